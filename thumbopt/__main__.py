@@ -1,0 +1,5 @@
+import sys
+
+from thumbopt.cli import main
+
+sys.exit(main())
