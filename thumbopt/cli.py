@@ -17,8 +17,8 @@ from thumbopt import __version__
 from thumbopt.errors import InputError, SolverError
 
 #: Command modules, in the order their commands appear in ``thumbopt --help``.
-COMMAND_MODULES = (
-    "thumbopt.commands.model",
+COMMAND_MODULES: tuple[str, ...] = (
+    "thumbopt.commands.bench",
 )
 
 

@@ -1,0 +1,1 @@
+"""Benchmarks behind ``thumbopt bench``: each module measures one thing against a same-run baseline."""
