@@ -1,0 +1,948 @@
+"""Read OpenSim model files (4.x XML and the 1.9 format, document version 10902) and reduce them
+to a thumb :class:`~thumbopt.model.spec.ModelSpec`.
+
+Two steps:
+
+1. :func:`parse_osim` reads the XML into plain records (:class:`OsimDocument`): bodies, joints
+   (CustomJoint spatial transforms, WeldJoint, PinJoint), coordinates, coordinate coupler
+   constraints, wrap objects, and every path actuator (PathPoint, ConditionalPathPoint,
+   MovingPathPoint, PathWrap with range).
+2. :func:`reduce_to_thumb` holds every coordinate outside the thumb chain at a fixed posture
+   (the file's defaults; the wrist neutral unless told otherwise), evaluates coupler constraints,
+   and returns the base body (trapezium), the four-joint thumb chain, every body a thumb muscle
+   touches as a rigid offset in the base frame (or as moving path points where a coupler ties it
+   to a thumb coordinate, as Holzbaur's FPLpt2 phantom body), the wrap objects and the muscles.
+
+Unsupported or malformed input raises :class:`~thumbopt.errors.ModelFormatError` or
+:class:`~thumbopt.errors.UnsupportedElementError` naming the element and the file.
+
+Nothing here imports OpenSim: it is a reader of the file format, checked against OpenSim 4.6 in
+the tests.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from thumbopt.errors import ModelFormatError, UnsupportedElementError
+from thumbopt.model import spatial
+from thumbopt.model.functions import Constant, Function, Linear, PiecewiseLinear, Polynomial, SimmSpline
+from thumbopt.model.spec import (
+    THUMB_MUSCLES,
+    Body,
+    Coordinate,
+    Joint,
+    ModelSpec,
+    Muscle,
+    MovingTerm,
+    PathPoint,
+    PathWrap,
+    WrapObject,
+)
+
+#: Default thumb chain (Holzbaur 2005 and the ARMS model share it).
+THUMB_CHAIN = ("trapezium", "firstmc1", "firstmc", "proximal_thumb", "distal_thumb")
+#: Anatomical DOF of each thumb coordinate name.
+ANATOMICAL_DOF_OF = {
+    "cmc_flexion": "CMC_flexion",
+    "cmc_abduction": "CMC_abduction",
+    "mp_flexion": "MP_flexion",
+    "mp_abduction": "MP_abduction",
+    "ip_flexion": "IP_flexion",
+}
+#: The wrist coordinates held neutral (0 rad) unless the caller says otherwise.
+WRIST_COORDINATES = ("flexion", "deviation")
+
+_FUNCTION_TAGS = {
+    "Constant",
+    "LinearFunction",
+    "SimmSpline",
+    "NaturalCubicSpline",
+    "PiecewiseLinearFunction",
+    "PolynomialFunction",
+    "GCVSpline",
+    "MultiplierFunction",
+    "PiecewiseConstantFunction",
+    "StepFunction",
+    "Sine",
+    "MultivariatePolynomialFunction",
+    "ExpressionBasedFunction",
+}
+_SUPPORTED_FUNCTIONS = "Constant, LinearFunction, SimmSpline, NaturalCubicSpline, PiecewiseLinearFunction, PolynomialFunction"
+_SUPPORTED_JOINTS = ("CustomJoint", "WeldJoint", "PinJoint")
+_SUPPORTED_WRAPS = ("WrapCylinder", "WrapEllipsoid", "WrapSphere")
+
+
+# ============================================================================ records
+@dataclass(frozen=True)
+class TransformAxis:
+    kind: str  # "rotation" | "translation"
+    axis: np.ndarray
+    coordinate: str | None
+    function: Function
+
+
+@dataclass(frozen=True)
+class OsimJoint:
+    name: str
+    kind: str
+    parent: str
+    child: str
+    parent_offset: tuple[np.ndarray, np.ndarray]  # (R, p) of the joint frame F in the parent body
+    child_offset: tuple[np.ndarray, np.ndarray]  # (R, p) of the joint frame M in the child body
+    axes: tuple[TransformAxis, ...]
+    coordinates: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class OsimCoordinate:
+    name: str
+    joint: str
+    default: float
+    range: tuple[float, float]
+    locked: bool
+
+
+@dataclass(frozen=True)
+class OsimCoupler:
+    name: str
+    dependent: str
+    independent: str
+    function: Function
+    scale: float
+
+
+@dataclass(frozen=True)
+class OsimWrap:
+    name: str
+    kind: str
+    body: str
+    rotation: np.ndarray
+    translation: np.ndarray
+    radius: float
+    length: float
+    dimensions: np.ndarray
+    quadrant: str
+    active: bool
+
+
+@dataclass(frozen=True)
+class OsimPoint:
+    kind: str  # PathPoint | ConditionalPathPoint | MovingPathPoint
+    body: str
+    location: np.ndarray
+    coordinate: str | None = None
+    range: tuple[float, float] | None = None
+    moving: tuple[tuple[str | None, Function | None], ...] = ()  # (coordinate, function) for x, y, z
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class OsimMuscle:
+    name: str
+    kind: str
+    max_isometric_force: float
+    points: tuple[OsimPoint, ...]
+    wraps: tuple[tuple[str, int, int], ...]
+
+
+@dataclass
+class OsimDocument:
+    path: str
+    version: int
+    sha256: str
+    model_name: str
+    bodies: set[str] = field(default_factory=set)
+    joints: dict[str, OsimJoint] = field(default_factory=dict)  # keyed by child body
+    coordinates: dict[str, OsimCoordinate] = field(default_factory=dict)
+    couplers: dict[str, OsimCoupler] = field(default_factory=dict)  # keyed by dependent coordinate
+    wraps: dict[str, OsimWrap] = field(default_factory=dict)
+    muscles: dict[str, OsimMuscle] = field(default_factory=dict)
+
+    @property
+    def legacy(self) -> bool:
+        return self.version < 30000
+
+
+# ============================================================================ parsing helpers
+def _floats(text: str | None, file: str, key: str, n: int | None = None) -> np.ndarray:
+    if text is None:
+        raise ModelFormatError("missing value", file=file, key=key)
+    try:
+        vals = np.array([float(t) for t in text.split()], dtype=float)
+    except ValueError:
+        raise ModelFormatError(f"expected numbers, got {text.strip()[:60]!r}", file=file, key=key) from None
+    if n is not None and vals.size != n:
+        raise ModelFormatError(f"expected {n} numbers, got {vals.size}", file=file, key=key)
+    return vals
+
+
+def _text(el: ET.Element, tag: str) -> str | None:
+    t = el.findtext(tag)
+    return None if t is None else t.strip()
+
+
+def _strip_path(p: str | None) -> str | None:
+    """'/bodyset/firstmc' -> 'firstmc'; '/jointset/IP/ip_flexion' -> 'ip_flexion'; '/ground' -> 'ground'."""
+    if p is None:
+        return None
+    p = p.strip()
+    if not p:
+        return None
+    return p.rstrip("/").split("/")[-1]
+
+
+def _parse_function(el: ET.Element | None, file: str, key: str) -> Function | None:
+    """A function element, or a wrapper element holding exactly one function element."""
+    if el is None:
+        return None
+    if el.tag not in _FUNCTION_TAGS:
+        inner = [c for c in el if isinstance(c.tag, str)]
+        if not inner:
+            return None
+        fn_children = [c for c in inner if c.tag in _FUNCTION_TAGS]
+        if len(fn_children) != 1:
+            tags = ", ".join(c.tag for c in inner)
+            raise UnsupportedElementError(f"cannot read function element(s) <{tags}>", file=file, key=key,
+                                          accepted=_SUPPORTED_FUNCTIONS)
+        el = fn_children[0]
+    tag = el.tag
+    where = f"{key}/{tag}"
+    if tag == "Constant":
+        return Constant(float(_floats(_text(el, "value"), file, where + "/value", 1)[0]))
+    if tag == "LinearFunction":
+        co = _floats(_text(el, "coefficients"), file, where + "/coefficients", 2)
+        return Linear(float(co[0]), float(co[1]))
+    if tag in ("SimmSpline", "NaturalCubicSpline"):
+        x = _floats(_text(el, "x"), file, where + "/x")
+        y = _floats(_text(el, "y"), file, where + "/y")
+        if x.size != y.size or x.size < 1:
+            raise ModelFormatError("spline x and y differ in length or are empty", file=file, key=where)
+        if x.size == 1:  # OpenSim extends a one-point spline to a constant
+            return Constant(float(y[0]))
+        try:
+            return SimmSpline(tuple(x), tuple(y))
+        except ValueError as exc:
+            raise ModelFormatError(str(exc), file=file, key=where) from None
+    if tag == "PiecewiseLinearFunction":
+        x = _floats(_text(el, "x"), file, where + "/x")
+        y = _floats(_text(el, "y"), file, where + "/y")
+        try:
+            return PiecewiseLinear(tuple(x), tuple(y))
+        except ValueError as exc:
+            raise ModelFormatError(str(exc), file=file, key=where) from None
+    if tag == "PolynomialFunction":
+        return Polynomial(tuple(_floats(_text(el, "coefficients"), file, where + "/coefficients")))
+    raise UnsupportedElementError(f"function type <{tag}> cannot be evaluated", file=file, key=where,
+                                  accepted=_SUPPORTED_FUNCTIONS)
+
+
+def _parse_coordinate(c: ET.Element, joint: str, file: str) -> OsimCoordinate:
+    name = c.get("name") or ""
+    key = f"Coordinate {name!r} of joint {joint!r}"
+    default = float(_floats(_text(c, "default_value") or "0", file, key + "/default_value", 1)[0])
+    rng_text = _text(c, "range")
+    rng = _floats(rng_text, file, key + "/range", 2) if rng_text else np.array([-np.inf, np.inf])
+    locked = (_text(c, "locked") or "false").lower() == "true"
+    return OsimCoordinate(name, joint, default, (float(rng[0]), float(rng[1])), locked)
+
+
+def _parse_spatial_transform(
+    st: ET.Element | None, joint: str, file: str, missing_function: str
+) -> tuple[TransformAxis, ...]:
+    if st is None:
+        return ()
+    axes = []
+    for ta in st.findall("TransformAxis"):
+        tname = ta.get("name") or ""
+        key = f"CustomJoint {joint!r}/TransformAxis {tname!r}"
+        kind = "rotation" if tname.startswith("rotation") else "translation" if tname.startswith("translation") else None
+        if kind is None:
+            raise ModelFormatError(f"TransformAxis name {tname!r} is neither rotationN nor translationN", file=file, key=key)
+        axis = _floats(_text(ta, "axis"), file, key + "/axis", 3)
+        coords = (_text(ta, "coordinates") or "").split()
+        if len(coords) > 1:
+            raise UnsupportedElementError("a TransformAxis driven by more than one coordinate", file=file, key=key,
+                                          accepted="zero or one coordinate per TransformAxis")
+        fn_el = None
+        for ch in ta:
+            if isinstance(ch.tag, str) and (ch.tag in _FUNCTION_TAGS or ch.tag == "function"):
+                fn_el = ch
+        fn = _parse_function(fn_el, file, key)
+        coord = coords[0] if coords else None
+        if fn is None:
+            # A TransformAxis with a coordinate and no function: the identity in OpenSim 1.9 files
+            # (what the SIMM originals mean), Constant 0 in OpenSim 4 (its property default).
+            fn = Linear(1.0, 0.0) if (coord and missing_function == "identity") else Constant(0.0)
+        axes.append(TransformAxis(kind, axis, coord, fn))
+    return tuple(axes)
+
+
+def _offset(translation: np.ndarray | None, orientation: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    R = spatial.body_fixed_xyz(orientation) if orientation is not None else np.eye(3)
+    p = translation if translation is not None else np.zeros(3)
+    return R, np.asarray(p, dtype=float)
+
+
+def _parse_wrapset(body_el: ET.Element, body: str, file: str, out: dict[str, OsimWrap]) -> None:
+    for ws in body_el.findall("WrapObjectSet"):
+        for w in ws.findall("objects/*"):
+            if not isinstance(w.tag, str):
+                continue
+            name = w.get("name") or ""
+            key = f"{w.tag} {name!r} on body {body!r}"
+            rot = _floats(_text(w, "xyz_body_rotation") or "0 0 0", file, key + "/xyz_body_rotation", 3)
+            trans = _floats(_text(w, "translation") or "0 0 0", file, key + "/translation", 3)
+            active = (_text(w, "active") or "true").lower() == "true"
+            quadrant = (_text(w, "quadrant") or "all").strip()
+            q = quadrant.lower()
+            if q in ("x", "y", "z"):
+                q = "+" + q
+            if q not in ("all", "+x", "-x", "+y", "-y", "+z", "-z"):
+                raise ModelFormatError(f"unknown quadrant {quadrant!r}", file=file, key=key + "/quadrant",
+                                       accepted="all, x, +x, -x, y, +y, -y, z, +z, -z")
+            radius = float(_floats(_text(w, "radius") or "0", file, key + "/radius", 1)[0])
+            length = float(_floats(_text(w, "length") or "0", file, key + "/length", 1)[0])
+            dims = _floats(_text(w, "dimensions") or "0 0 0", file, key + "/dimensions", 3)
+            out[name] = OsimWrap(name, w.tag, body, spatial.body_fixed_xyz(rot), trans, radius, length, dims, q, active)
+
+
+def _parse_points(gp: ET.Element, muscle: str, file: str) -> tuple[OsimPoint, ...]:
+    pts = []
+    for i, p in enumerate(gp.findall("PathPointSet/objects/*")):
+        if not isinstance(p.tag, str):
+            continue
+        key = f"muscle {muscle!r}/path point {i + 1} <{p.tag}>"
+        body = _strip_path(_text(p, "socket_parent_frame") or _text(p, "body"))
+        if body is None:
+            raise ModelFormatError("path point without a body", file=file, key=key)
+        tag = p.tag
+        loc_text = _text(p, "location")
+        loc = _floats(loc_text, file, key + "/location", 3) if loc_text else np.zeros(3)
+        name = p.get("name") or ""
+        if tag in ("PathPoint", "MusclePoint"):
+            pts.append(OsimPoint("PathPoint", body, loc, name=name))
+        elif tag in ("ConditionalPathPoint", "MuscleViaPoint"):
+            coord = _strip_path(_text(p, "socket_coordinate") or _text(p, "coordinate"))
+            rng = _floats(_text(p, "range"), file, key + "/range", 2)
+            pts.append(OsimPoint("ConditionalPathPoint", body, loc, coord, (float(rng[0]), float(rng[1])), name=name))
+        elif tag in ("MovingPathPoint", "MovingMusclePoint"):
+            moving = []
+            for ax in ("x", "y", "z"):
+                coord = _strip_path(_text(p, f"socket_{ax}_coordinate") or _text(p, f"{ax}_coordinate"))
+                fn = _parse_function(p.find(f"{ax}_location"), file, f"{key}/{ax}_location")
+                moving.append((coord, fn))
+            pts.append(OsimPoint("MovingPathPoint", body, loc, moving=tuple(moving), name=name))
+        else:
+            raise UnsupportedElementError(f"path point type <{tag}>", file=file, key=key,
+                                          accepted="PathPoint, ConditionalPathPoint, MovingPathPoint")
+    return tuple(pts)
+
+
+def _parse_wraps_of_path(gp: ET.Element, muscle: str, file: str) -> tuple[tuple[str, int, int], ...]:
+    out = []
+    for w in gp.findall("PathWrapSet/objects/PathWrap"):
+        obj = _text(w, "wrap_object")
+        if not obj:
+            raise ModelFormatError("PathWrap without wrap_object", file=file, key=f"muscle {muscle!r}/PathWrap")
+        rng_text = _text(w, "range")
+        rng = _floats(rng_text, file, f"muscle {muscle!r}/PathWrap {obj!r}/range", 2) if rng_text else np.array([-1, -1])
+        out.append((obj, int(rng[0]), int(rng[1])))
+    return tuple(out)
+
+
+def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") -> OsimDocument:
+    """Read an OpenSim model file into plain records. Raises ModelFormatError naming the file.
+
+    ``missing_transform_function`` says what a CustomJoint TransformAxis that names a coordinate
+    but has no function means: ``"identity"`` (angle or translation = coordinate: OpenSim 1.9 and
+    the SIMM originals, e.g. Holzbaur's FPLpt2 phantom body that follows cmc_flexion through a
+    coupler), ``"zero"`` (OpenSim 4's property default ``Constant(0)``: OpenSim 4.x reads such an
+    axis as not moving), or ``"auto"`` (identity for 1.9 documents, zero for 4.x ones).
+    """
+    if missing_transform_function not in ("auto", "identity", "zero"):
+        raise ValueError("missing_transform_function must be 'auto', 'identity' or 'zero'")
+    path = Path(path)
+    file = str(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise ModelFormatError("file not found", file=file) from None
+    try:
+        root = ET.fromstring(raw)
+    except ET.ParseError as exc:
+        raise ModelFormatError(f"not well-formed XML: {exc}", file=file) from None
+    if root.tag != "OpenSimDocument":
+        raise ModelFormatError(f"root element is <{root.tag}>, not <OpenSimDocument>", file=file)
+    try:
+        version = int(root.get("Version", "0"))
+    except ValueError:
+        raise ModelFormatError(f"bad document Version {root.get('Version')!r}", file=file) from None
+    model = root.find("Model")
+    if model is None:
+        raise ModelFormatError("no <Model> element", file=file)
+    doc = OsimDocument(file, version, hashlib.sha256(raw).hexdigest(), model.get("name") or "")
+    if missing_transform_function == "auto":
+        missing_transform_function = "identity" if doc.legacy else "zero"
+
+    defaults: dict[str, float] = {}
+    for dflt in list(model.findall("defaults/*")) + list(root.findall("defaults/*")):
+        if isinstance(dflt.tag, str) and dflt.findtext("max_isometric_force") is not None:
+            defaults.setdefault(dflt.tag, float(dflt.findtext("max_isometric_force")))
+
+    def add_joint(j: ET.Element, parent: str, child: str, pofs, cofs) -> None:
+        name = j.get("name") or ""
+        kind = j.tag
+        if kind == "CustomJoint":
+            axes = _parse_spatial_transform(j.find("SpatialTransform"), name, file, missing_transform_function)
+        elif kind == "WeldJoint":
+            axes = ()
+        elif kind == "PinJoint":
+            axes = None  # filled from the coordinate below
+        else:
+            axes = "unsupported"
+        coord_els = j.findall("CoordinateSet/objects/Coordinate") + j.findall("coordinates/Coordinate")
+        coords = []
+        for c in coord_els:
+            oc = _parse_coordinate(c, name, file)
+            doc.coordinates[oc.name] = oc
+            coords.append(oc.name)
+        if axes is None:  # PinJoint: rotation about z of the joint frame
+            axes = (TransformAxis("rotation", np.array([0.0, 0.0, 1.0]), coords[0] if coords else None, Linear(1.0, 0.0)),)
+        if isinstance(axes, str):
+            axes = ()
+            # Remember the type; it is an error only if the reduction needs this joint.
+            kind = f"unsupported:{kind}"
+        doc.joints[child] = OsimJoint(name, kind, parent, child, pofs, cofs, axes, tuple(coords))
+
+    if doc.legacy:
+        for b in model.iter("Body"):
+            bname = b.get("name") or ""
+            doc.bodies.add(bname)
+            _parse_wrapset(b, bname, file, doc.wraps)
+            jw = b.find("Joint")
+            if jw is None:
+                continue
+            js = [c for c in jw if isinstance(c.tag, str)]
+            if not js:
+                continue
+            j = js[0]
+            parent = _text(j, "parent_body")
+            if not parent:
+                raise ModelFormatError("joint without parent_body", file=file, key=f"Body {bname!r}/{j.tag}")
+            def vec(tag: str) -> np.ndarray | None:
+                t = _text(j, tag)
+                return _floats(t, file, f"{j.tag} {j.get('name')!r}/{tag}", 3) if t else None
+            pofs = _offset(vec("location_in_parent"), vec("orientation_in_parent"))
+            cofs = _offset(vec("location"), vec("orientation"))
+            add_joint(j, parent, bname, pofs, cofs)
+        doc.bodies.add("ground")
+    else:
+        g = model.find("Ground")
+        doc.bodies.add("ground")
+        if g is not None:
+            _parse_wrapset(g, "ground", file, doc.wraps)
+        for b in model.findall("BodySet/objects/Body"):
+            bname = b.get("name") or ""
+            doc.bodies.add(bname)
+            _parse_wrapset(b, bname, file, doc.wraps)
+        for j in model.findall("JointSet/objects/*"):
+            if not isinstance(j.tag, str):
+                continue
+            jname = j.get("name") or ""
+            frames = {}
+            for f in j.findall("frames/PhysicalOffsetFrame"):
+                fname = f.get("name") or ""
+                key = f"{j.tag} {jname!r}/PhysicalOffsetFrame {fname!r}"
+                t = _floats(_text(f, "translation") or "0 0 0", file, key + "/translation", 3)
+                o = _floats(_text(f, "orientation") or "0 0 0", file, key + "/orientation", 3)
+                frames[fname] = (_strip_path(_text(f, "socket_parent")), _offset(t, o))
+
+            def resolve(sock: str | None):
+                s = (sock or "").strip()
+                if s in frames:
+                    return frames[s]
+                return _strip_path(s), (np.eye(3), np.zeros(3))
+
+            parent, pofs = resolve(_text(j, "socket_parent_frame"))
+            child, cofs = resolve(_text(j, "socket_child_frame"))
+            if not parent or not child:
+                raise ModelFormatError("joint without parent or child frame", file=file, key=f"{j.tag} {jname!r}")
+            add_joint(j, parent, child, pofs, cofs)
+
+    for c in model.findall("ConstraintSet/objects/CoordinateCouplerConstraint"):
+        cname = c.get("name") or ""
+        key = f"CoordinateCouplerConstraint {cname!r}"
+        disabled = (_text(c, "isDisabled") or "false").lower() == "true"
+        enforced = (_text(c, "isEnforced") or "true").lower() == "true"
+        if disabled or not enforced:
+            continue
+        dep = _text(c, "dependent_coordinate_name")
+        ind = (_text(c, "independent_coordinate_names") or "").split()
+        if not dep or len(ind) != 1:
+            raise UnsupportedElementError("coupler without exactly one independent coordinate", file=file, key=key,
+                                          accepted="one independent coordinate")
+        fn = _parse_function(c.find("coupled_coordinates_function"), file, key + "/coupled_coordinates_function")
+        if fn is None:
+            raise ModelFormatError("coupler without a function", file=file, key=key)
+        scale = float(_floats(_text(c, "scale_factor") or "1", file, key + "/scale_factor", 1)[0])
+        doc.couplers[dep] = OsimCoupler(cname, dep, ind[0], fn, scale)
+
+    fs = model.find("ForceSet/objects")
+    for mu in [] if fs is None else list(fs):
+        if not isinstance(mu.tag, str):
+            continue
+        gp = mu.find("GeometryPath")
+        if gp is None:
+            continue
+        name = mu.get("name") or ""
+        fmax_text = _text(mu, "max_isometric_force")
+        if fmax_text is None:
+            fmax = defaults.get(mu.tag, float("nan"))
+        else:
+            fmax = float(_floats(fmax_text, file, f"muscle {name!r}/max_isometric_force", 1)[0])
+        doc.muscles[name] = OsimMuscle(name, mu.tag, fmax, _parse_points(gp, name, file), _parse_wraps_of_path(gp, name, file))
+    return doc
+
+
+# ============================================================================ evaluation at a posture
+def coordinate_values(doc: OsimDocument, overrides: dict[str, float] | None = None) -> dict[str, float]:
+    """Every coordinate's value: defaults, then ``overrides`` (rad), then coupler constraints.
+
+    A dependent coordinate of a coupler is ``scale * f(independent)``; chains of couplers are
+    resolved in dependency order. Overriding a dependent coordinate is refused.
+    """
+    values = {name: c.default for name, c in doc.coordinates.items()}
+    for name, v in (overrides or {}).items():
+        if name not in doc.coordinates:
+            raise ModelFormatError(f"no coordinate {name!r} in the model", file=doc.path, key="fixed posture",
+                                   accepted=sorted(doc.coordinates))
+        if name in doc.couplers:
+            raise ModelFormatError(f"coordinate {name!r} is set by coupler {doc.couplers[name].name!r} and cannot be fixed",
+                                   file=doc.path, key="fixed posture")
+        values[name] = float(v)
+    pending = dict(doc.couplers)
+    for _ in range(len(pending) + 1):
+        progressed = False
+        for dep, cp in list(pending.items()):
+            if cp.independent in pending:
+                continue
+            if cp.independent not in values:
+                raise ModelFormatError(f"coupler independent coordinate {cp.independent!r} does not exist",
+                                       file=doc.path, key=f"CoordinateCouplerConstraint {cp.name!r}")
+            values[dep] = cp.scale * float(cp.function(np.array(values[cp.independent])))
+            del pending[dep]
+            progressed = True
+        if not progressed:
+            break
+    if pending:
+        raise ModelFormatError("circular coordinate coupler constraints", file=doc.path,
+                               key=", ".join(cp.name for cp in pending.values()))
+    return values
+
+
+def joint_transform(doc: OsimDocument, joint: OsimJoint, values: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (R, p) of ``joint.child`` in ``joint.parent`` at the coordinate ``values``.
+
+    CustomJoint: rotations about rotation1, rotation2, rotation3 in sequence (each axis in the
+    frame produced by the previous rotations), translations along their axes in the parent
+    joint frame F: ``X_parent_child = X_PF * (R1 R2 R3, sum t_i a_i) * inv(X_BM)``.
+    """
+    if joint.kind.startswith("unsupported:"):
+        raise UnsupportedElementError(f"joint type <{joint.kind.split(':', 1)[1]}>", file=doc.path,
+                                      key=f"joint {joint.name!r}", accepted=", ".join(_SUPPORTED_JOINTS))
+    R = np.eye(3)
+    p = np.zeros(3)
+    for ta in joint.axes:
+        x = values[ta.coordinate] if ta.coordinate else 0.0
+        v = float(ta.function(np.array(x)))
+        if ta.kind == "rotation":
+            if v != 0.0:
+                R = R @ spatial.axis_angle(ta.axis, v)
+        else:
+            p = p + v * np.asarray(ta.axis, dtype=float) / np.linalg.norm(ta.axis)
+    Rpf, ppf = joint.parent_offset
+    Rbm, pbm = joint.child_offset
+    R1, p1 = spatial.compose(Rpf, ppf, R, p)
+    Ri, pi = spatial.invert(Rbm, pbm)
+    return spatial.compose(R1, p1, Ri, pi)
+
+
+def ground_transform(doc: OsimDocument, body: str, values: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Pose of ``body`` in ground at the coordinate ``values``."""
+    chain = []
+    b = body
+    seen = set()
+    while b != "ground":
+        if b not in doc.joints:
+            raise ModelFormatError(f"body {b!r} has no joint to its parent", file=doc.path, key=f"body {b!r}")
+        if b in seen:
+            raise ModelFormatError("joint loop", file=doc.path, key=f"body {b!r}")
+        seen.add(b)
+        chain.append(doc.joints[b])
+        b = doc.joints[b].parent
+    R, p = np.eye(3), np.zeros(3)
+    for j in reversed(chain):
+        Rj, pj = joint_transform(doc, j, values)
+        R, p = spatial.compose(R, p, Rj, pj)
+    return R, p
+
+
+# ============================================================================ reduction to the thumb
+#: Thumb-tip point in the distal_thumb frame (m), derived from the Holzbaur distal phalanx mesh.
+DEFAULT_TIP_M = (0.010386, -0.018086, -0.007410)
+DEFAULT_TIP_SOURCE = (
+    "derived, not a model quantity: vertex of geometry/thumbdist.vtp (Holzbaur 2005 distal phalanx mesh, "
+    "sha256 102bc916...) farthest along the line from the IP joint centre through the mesh centroid, in the "
+    "distal_thumb frame; 22.0 mm from the IP centre (shared/reference/model/SUMMARY.md section 7)"
+)
+
+
+def _sha_short(doc: OsimDocument) -> str:
+    return f"{Path(doc.path).name} (sha256 {doc.sha256[:12]})"
+
+
+def _thumb_joint(doc: OsimDocument, child: str, parent: str) -> tuple[OsimJoint, TransformAxis]:
+    """The joint moving ``child`` on ``parent``: it must be a single revolute axis (LinearFunction)."""
+    j = doc.joints.get(child)
+    if j is None:
+        raise ModelFormatError(f"missing body {child!r} of the thumb chain", file=doc.path, key=f"body {child!r}",
+                               accepted=" -> ".join(THUMB_CHAIN))
+    if j.parent != parent:
+        raise ModelFormatError(f"body {child!r} hangs on {j.parent!r}, not on {parent!r}", file=doc.path,
+                               key=f"joint {j.name!r}", accepted=" -> ".join(THUMB_CHAIN))
+    if j.kind.startswith("unsupported:"):
+        raise UnsupportedElementError(f"thumb joint type <{j.kind.split(':', 1)[1]}>", file=doc.path,
+                                      key=f"joint {j.name!r}", accepted="CustomJoint or PinJoint with one rotation")
+    moving = [ta for ta in j.axes if ta.coordinate is not None and not isinstance(ta.function, Constant)]
+    if len(moving) != 1 or moving[0].kind != "rotation":
+        raise UnsupportedElementError(
+            "thumb joint must rotate about exactly one coordinate-driven axis", file=doc.path, key=f"joint {j.name!r}",
+            accepted="one rotation TransformAxis with a LinearFunction of one coordinate; all others Constant 0",
+        )
+    ta = moving[0]
+    if not isinstance(ta.function, Linear):
+        raise UnsupportedElementError(f"thumb joint axis function {type(ta.function).__name__}", file=doc.path,
+                                      key=f"joint {j.name!r}/{ta.kind}", accepted="LinearFunction")
+    for other in j.axes:
+        if other is ta:
+            continue
+        if not (isinstance(other.function, Constant) and other.function.value == 0.0):
+            raise UnsupportedElementError("thumb joint has a second non-zero transform axis", file=doc.path,
+                                          key=f"joint {j.name!r}", accepted="all other TransformAxes Constant 0")
+    return j, ta
+
+
+def _mat_tuple(R: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(x) for x in row) for row in R)
+
+
+def _compose_spline(fn: Function, coupler: OsimCoupler | None, file: str, key: str) -> Function:
+    """Function of the thumb coordinate: ``fn(scale * coupler(q))``, or ``fn(q)`` without a coupler."""
+    if coupler is None:
+        return fn
+    inner = coupler.function
+    if isinstance(fn, Constant):
+        return fn
+    if not isinstance(fn, Linear):
+        raise UnsupportedElementError("a non-linear transform of a coupled coordinate", file=file, key=key,
+                                      accepted="LinearFunction of a coupler-driven coordinate")
+    a, b = fn.slope * coupler.scale, fn.intercept
+    if isinstance(inner, SimmSpline):
+        return SimmSpline(inner.x, tuple(a * y + b for y in inner.y))
+    if isinstance(inner, Linear):
+        return Linear(a * inner.slope, a * inner.intercept + b)
+    if isinstance(inner, PiecewiseLinear):
+        return PiecewiseLinear(inner.x, tuple(a * y + b for y in inner.y))
+    if isinstance(inner, Constant):
+        return Constant(a * inner.value + b)
+    raise UnsupportedElementError(f"coupler function {type(inner).__name__}", file=file, key=key,
+                                  accepted="SimmSpline, NaturalCubicSpline, LinearFunction, PiecewiseLinearFunction")
+
+
+def reduce_to_thumb(
+    doc: OsimDocument,
+    *,
+    fixed_coordinates_rad: dict[str, float] | None = None,
+    chain: tuple[str, ...] = THUMB_CHAIN,
+    tip_location_m: tuple[float, float, float] = DEFAULT_TIP_M,
+    tip_source: str = DEFAULT_TIP_SOURCE,
+    anatomical_signs: dict[str, int] | None = None,
+) -> ModelSpec:
+    """The thumb of ``doc`` as a :class:`ModelSpec` (see the module docstring).
+
+    ``fixed_coordinates_rad`` overrides the fixed posture of coordinates outside the thumb
+    (the wrist ``flexion`` and ``deviation`` default to 0, every other one to the file's
+    default). ``anatomical_signs`` maps thumb coordinate names to +1/-1 (positive = anatomical
+    flexion/abduction or not); those not given are inferred from the muscle geometry by
+    :func:`thumbopt.model.thumb.infer_anatomical_signs`.
+    """
+    file = doc.path
+    base = chain[0]
+    if base not in doc.bodies:
+        raise ModelFormatError(f"missing base body {base!r}", file=file, key=f"body {base!r}",
+                               accepted=" -> ".join(chain))
+    joints: list[tuple[OsimJoint, TransformAxis]] = []
+    for parent, child in zip(chain[:-1], chain[1:]):
+        joints.append(_thumb_joint(doc, child, parent))
+    thumb_coords = [ta.coordinate for _, ta in joints]
+    for c in thumb_coords:
+        if c in doc.couplers:
+            raise UnsupportedElementError(f"thumb coordinate {c!r} is itself driven by a coupler", file=file,
+                                          key=f"coordinate {c!r}", accepted="independent thumb coordinates")
+
+    fixed = {c: 0.0 for c in WRIST_COORDINATES if c in doc.coordinates}
+    for k, v in (fixed_coordinates_rad or {}).items():
+        if k in thumb_coords:
+            raise ModelFormatError(f"{k!r} is a thumb coordinate and cannot be fixed", file=file, key="fixed posture")
+        fixed[k] = float(v)
+    values = coordinate_values(doc, fixed)
+    for c in thumb_coords:
+        values[c] = 0.0
+    values = coordinate_values(doc, {**fixed, **{c: 0.0 for c in thumb_coords}})
+
+    # Coordinates whose value follows a thumb coordinate through couplers (transitively).
+    driven: dict[str, tuple[str, OsimCoupler | None]] = {c: (c, None) for c in thumb_coords}
+    changed = True
+    while changed:
+        changed = False
+        for dep, cp in doc.couplers.items():
+            if dep not in driven and cp.independent in driven:
+                root, prev = driven[cp.independent]
+                if prev is not None:
+                    raise UnsupportedElementError("a coupler of a coupler of a thumb coordinate", file=file,
+                                                  key=f"CoordinateCouplerConstraint {cp.name!r}",
+                                                  accepted="one coupler between a thumb coordinate and a moving point")
+                driven[dep] = (root, cp)
+                changed = True
+
+    T_ground_base = ground_transform(doc, base, values)
+    Rgb_inv, pgb_inv = spatial.invert(*T_ground_base)
+
+    def chain_coords(body: str) -> set[str]:
+        out, b = set(), body
+        while b != "ground" and b in doc.joints:
+            out.update(doc.joints[b].coordinates)
+            b = doc.joints[b].parent
+        return out
+
+    def is_static(body: str) -> bool:
+        if body in chain[1:]:
+            return False
+        return not (chain_coords(body) & set(driven))
+
+    bodies: dict[str, Body] = {}
+    src = _sha_short(doc)
+    # Thumb chain bodies.
+    for (j, ta), child in zip(joints, chain[1:]):
+        bodies[child] = Body(
+            name=child,
+            parent=j.parent,
+            parent_offset_rotation=_mat_tuple(j.parent_offset[0]),
+            parent_offset_m=tuple(float(x) for x in j.parent_offset[1]),
+            child_offset_rotation=_mat_tuple(j.child_offset[0]),
+            child_offset_m=tuple(float(x) for x in j.child_offset[1]),
+            joint=Joint(j.name, ta.coordinate, tuple(float(x) for x in ta.axis / np.linalg.norm(ta.axis)),
+                        float(ta.function.slope), float(ta.function.intercept)),
+            source=f"{src}, joint {j.name!r} ({j.kind}); verbatim",
+        )
+
+    def ensure_body(name: str, key: str) -> None:
+        """Add ``name`` as a body fixed in the base frame or welded to a chain body."""
+        if name == base or name in bodies:
+            return
+        if name not in doc.bodies:
+            raise ModelFormatError(f"missing body {name!r}", file=file, key=key, accepted=sorted(doc.bodies))
+        if is_static(name):
+            R, p = spatial.compose(Rgb_inv, pgb_inv, *ground_transform(doc, name, values))
+            posture = ", ".join(f"{k}={math.degrees(v):g} deg" for k, v in sorted(fixed.items()))
+            bodies[name] = Body(name=name, parent=base, parent_offset_rotation=_mat_tuple(R),
+                                parent_offset_m=tuple(float(x) for x in p),
+                                source=f"{src}: pose of {name!r} in the {base!r} frame at the fixed posture "
+                                       f"({posture or 'file defaults'}; other coordinates at file defaults); derived")
+            return
+        # Welded (no driven coordinates of its own) below a chain body?
+        j = doc.joints.get(name)
+        if j is not None and not (set(j.coordinates) & set(driven)) and (j.parent in chain[1:] or j.parent in bodies):
+            ensure_body(j.parent, key)
+            R, p = joint_transform(doc, j, values)
+            bodies[name] = Body(name=name, parent=j.parent, parent_offset_rotation=_mat_tuple(R),
+                                parent_offset_m=tuple(float(x) for x in p),
+                                source=f"{src}: {name!r} rigidly fixed on {j.parent!r} at the fixed posture; derived")
+            return
+        raise UnsupportedElementError(
+            f"body {name!r} moves with a thumb coordinate in a way the reader cannot represent as a body",
+            file=file, key=key, accepted="bodies fixed to the carpus, bodies welded to thumb bones, "
+                                         "translation-only phantom bodies driven by couplers (as moving points)")
+
+    def phantom_point(body: str, loc: np.ndarray, key: str) -> PathPoint:
+        """A point on a coupler-driven translation-only phantom body, as a moving point on its parent."""
+        j = doc.joints[body]
+        ensure_body(j.parent, key)
+        if not is_static(j.parent) and j.parent not in chain[1:]:
+            raise UnsupportedElementError(f"phantom body {body!r} hangs on a moving non-chain body", file=file, key=key)
+        terms = []
+        Rpf, ppf = j.parent_offset
+        Rbm, pbm = j.child_offset
+        base_loc = ppf + Rpf @ (Rbm.T @ (loc - pbm))
+        for ta in j.axes:
+            coord = ta.coordinate
+            if coord in driven:
+                if ta.kind != "translation":
+                    raise UnsupportedElementError(f"phantom body {body!r} rotates with a thumb coordinate", file=file,
+                                                  key=key, accepted="translation-only phantom bodies")
+                root, cp = driven[coord]
+                fn = _compose_spline(ta.function, cp, file, f"{key}/joint {j.name!r}")
+                axis = Rpf @ (np.asarray(ta.axis, float) / np.linalg.norm(ta.axis))
+                terms.append(MovingTerm(root, tuple(float(x) for x in axis), fn))
+            else:
+                v = float(ta.function(np.array(values[coord] if coord else 0.0)))
+                if v != 0.0:
+                    if ta.kind != "translation":
+                        raise UnsupportedElementError(f"phantom body {body!r} has a fixed non-zero rotation", file=file,
+                                                      key=key)
+                    base_loc = base_loc + v * (Rpf @ (np.asarray(ta.axis, float) / np.linalg.norm(ta.axis)))
+        return PathPoint(j.parent, tuple(float(x) for x in base_loc), "moving" if terms else "fixed", terms=tuple(terms))
+
+    chain_moving = set(chain[1:])
+    wraps: dict[str, WrapObject] = {}
+    muscles = []
+    for mu in doc.muscles.values():
+        touches = {p.body for p in mu.points} & chain_moving
+        if not touches:
+            continue
+        key_m = f"muscle {mu.name!r}"
+        points = []
+        for i, p in enumerate(mu.points):
+            key = f"{key_m}/path point {i + 1}"
+            name = p.name
+            body = p.body
+            if body not in doc.bodies:
+                raise ModelFormatError(f"path point on missing body {body!r}", file=file, key=key,
+                                       accepted=sorted(doc.bodies))
+            if p.kind == "ConditionalPathPoint":
+                if p.coordinate not in doc.coordinates:
+                    raise ModelFormatError(f"conditional point coordinate {p.coordinate!r} does not exist", file=file,
+                                           key=key, accepted=sorted(doc.coordinates))
+                if p.coordinate in thumb_coords:
+                    ensure_body(body, key)
+                    points.append(PathPoint(body, tuple(map(float, p.location)), "conditional", p.coordinate, p.range, name=name))
+                    continue
+                if not (p.range[0] <= values[p.coordinate] <= p.range[1]):
+                    continue  # inactive at the fixed posture
+                # active at the fixed posture: an ordinary point
+            if p.kind == "MovingPathPoint":
+                loc = np.array(p.location, dtype=float)
+                terms = []
+                for k, (coord, fn) in enumerate(p.moving):
+                    if fn is None:
+                        continue
+                    if coord is None or coord not in doc.coordinates:
+                        raise ModelFormatError(f"moving point coordinate {coord!r} does not exist", file=file, key=key,
+                                               accepted=sorted(doc.coordinates))
+                    if coord in driven:
+                        root, cp = driven[coord]
+                        axis = np.eye(3)[k]
+                        terms.append(MovingTerm(root, tuple(axis), _compose_spline(fn, cp, file, key)))
+                        loc[k] = 0.0
+                    else:
+                        loc[k] = float(fn(np.array(values[coord])))
+                if body in doc.joints and not is_static(body) and body not in chain_moving:
+                    raise UnsupportedElementError("a moving path point on a moving phantom body", file=file, key=key)
+                ensure_body(body, key)
+                points.append(PathPoint(body, tuple(map(float, loc)), "moving" if terms else "fixed", terms=tuple(terms), name=name))
+                continue
+            # ordinary point (PathPoint, or ConditionalPathPoint active at the fixed posture)
+            if body not in chain_moving and body != base and not is_static(body):
+                pt = phantom_point(body, np.asarray(p.location, float), key)
+                points.append(PathPoint(pt.body, pt.location_m, pt.kind, terms=pt.terms, name=name))
+                continue
+            ensure_body(body, key)
+            points.append(PathPoint(body, tuple(map(float, p.location)), name=name))
+        pws = []
+        for obj, start, end in mu.wraps:
+            key = f"{key_m}/PathWrap {obj!r}"
+            wo = doc.wraps.get(obj)
+            if wo is None:
+                raise ModelFormatError(f"wrap object {obj!r} does not exist", file=file, key=key,
+                                       accepted=sorted(doc.wraps))
+            if not wo.active:
+                continue  # an inactive wrap object is ignored, as OpenSim does
+            if wo.kind not in _SUPPORTED_WRAPS:
+                raise UnsupportedElementError(f"wrap type <{wo.kind}> ({obj!r} on {wo.body!r})", file=file, key=key,
+                                              accepted=", ".join(_SUPPORTED_WRAPS))
+            ensure_body(wo.body, key)
+            if obj not in wraps:
+                wraps[obj] = WrapObject(
+                    name=obj,
+                    kind={"WrapCylinder": "cylinder", "WrapEllipsoid": "ellipsoid", "WrapSphere": "sphere"}[wo.kind],
+                    body=wo.body,
+                    rotation=_mat_tuple(wo.rotation),
+                    translation_m=tuple(float(x) for x in wo.translation),
+                    radius_m=float(wo.radius),
+                    length_m=float(wo.length),
+                    dimensions_m=tuple(float(x) for x in wo.dimensions),
+                    quadrant=wo.quadrant,
+                    active=True,
+                    source=f"{src}, {wo.kind} {obj!r} on body {wo.body!r}; verbatim",
+                )
+            pws.append(PathWrap(obj, start, end))
+        if not np.isfinite(mu.max_isometric_force):
+            raise ModelFormatError("muscle has no max_isometric_force and no default", file=file, key=key_m)
+        muscles.append(
+            Muscle(
+                name=mu.name,
+                max_isometric_force_N=float(mu.max_isometric_force),
+                points=tuple(points),
+                wraps=tuple(pws),
+                source=f"{src}, {mu.kind} {mu.name!r} (path and max_isometric_force)",
+                confidence="verbatim",
+            )
+        )
+    order = {n: i for i, n in enumerate(THUMB_MUSCLES)}
+    muscles.sort(key=lambda m: (order.get(m.name, len(order)), m.name))
+
+    coords = []
+    for (j, ta) in joints:
+        oc = doc.coordinates[ta.coordinate]
+        dof = ANATOMICAL_DOF_OF.get(ta.coordinate)
+        if dof is None:
+            raise ModelFormatError(f"thumb coordinate {ta.coordinate!r} has no known anatomical meaning", file=file,
+                                   key=f"coordinate {ta.coordinate!r}", accepted=sorted(ANATOMICAL_DOF_OF))
+        coords.append(Coordinate(ta.coordinate, oc.range, dof, 0, default_rad=oc.default,
+                                 source=f"{src}, coordinate {ta.coordinate!r} of joint {j.name!r}; range verbatim"))
+
+    ordered_bodies = [bodies[b] for b in chain[1:]] + [b for n, b in bodies.items() if n not in chain]
+    spec = ModelSpec(
+        name=doc.model_name or Path(file).stem,
+        base_body=base,
+        coordinates=tuple(coords),
+        bodies=tuple(ordered_bodies),
+        wraps=tuple(wraps.values()),
+        muscles=tuple(muscles),
+        tip_body=chain[-1],
+        tip_location_m=tuple(float(x) for x in tip_location_m),
+        tip_source=tip_source,
+        source=f"imported from {src} by thumbopt.model.osim (document version {doc.version})",
+        fixed_posture_rad=dict(sorted(fixed.items())),
+    )
+    from thumbopt.model.thumb import infer_anatomical_signs  # late import: thumb builds on this module's output
+
+    signs = infer_anatomical_signs(spec)
+    signs.update(anatomical_signs or {})
+    from dataclasses import replace
+
+    coords = tuple(replace(c, anatomical_sign=int(signs[c.name])) for c in spec.coordinates)
+    return replace(spec, coordinates=coords)
+
+
+def load_osim_spec(path: str | Path, **kwargs) -> ModelSpec:
+    """Parse ``path`` and reduce it to the thumb (keyword arguments of both functions accepted)."""
+    mode = kwargs.pop("missing_transform_function", "auto")
+    return reduce_to_thumb(parse_osim(path, missing_transform_function=mode), **kwargs)

@@ -1,0 +1,491 @@
+"""The thumb model: moment arms, tip frame, Jacobians, endpoint forces and the C matrix.
+
+:class:`ThumbModel` wraps a :class:`~thumbopt.model.spec.ModelSpec` (an imported ``.osim`` or a
+thumbopt TOML model) and computes, batched over N postures ``q`` of shape (N, n_q) in radians
+and model coordinates:
+
+- ``moment_arms(q)``: (N, n_q, n_muscles) in m, ``r = -dL/dq`` (a positive moment arm means
+  tension drives q positive); muscles without a path use the Smutz 1998 table converted to model
+  coordinates through each coordinate's anatomical sign;
+- ``tip_jacobian(q)``: (N, 6, n_q), rows (v_x, v_y, v_z, w_x, w_y, w_z) of the tip point in the
+  tip frame (+x palmar, +y ulnar, +z proximal);
+- ``selected_jacobian(q)``: (N, n_q, n_q), the square J_s: the three force rows and, for 4 DOF,
+  the axial torque row w_z;
+- ``c_matrix(q)``: (N, n_out, n_muscles) = (J_s^T)^-1 R diag(F_max), the tip wrench per unit
+  activation (force in N, torque in N m), the seed's eq. (4);
+- ``endpoint_forces(q, map=...)``: (N, 3, n_muscles) tip force per newton of tension, the
+  seed's eq. (2) (3x3 map with the IP joint rigid for muscles that do not cross it).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from thumbopt.errors import InputError, ModelFormatError, NearSingularWarning
+from thumbopt.model import literature, spatial
+from thumbopt.model.kinematics import Chain, Pose
+from thumbopt.model.paths import MusclePath
+from thumbopt.model.spec import THUMB_MUSCLES, ModelSpec
+
+#: Batches at least this large evaluate muscle paths in threads (THUMBOPT_THREADS, default: cores).
+PARALLEL_MIN_SAMPLES = 512
+
+
+def _threads() -> int:
+    try:
+        return max(1, int(os.environ.get("THUMBOPT_THREADS", "0")) or (os.cpu_count() or 1))
+    except ValueError:
+        return os.cpu_count() or 1
+
+
+#: Seed Table 1 postures in anatomical angles (deg; flexion +, abduction +). The seed states them
+#: in the Holzbaur convention (positive = extension or abduction): lateral CMC flexion 20, CMC
+#: abduction -25, MCP flexion -45, IP flexion -10; opposition 20, 20, -10, -45.
+POSTURES_ANATOMICAL_DEG = {
+    "lateral": {"CMC_flexion": -20.0, "CMC_abduction": -25.0, "MP_flexion": 45.0, "IP_flexion": 10.0},
+    "opposition": {"CMC_flexion": -20.0, "CMC_abduction": 20.0, "MP_flexion": 10.0, "IP_flexion": 45.0},
+}
+POSTURE_SOURCE = "Wohlman & Murray 2013 Table 1 (Holzbaur et al. 2005 generalized coordinates)"
+
+#: Named tip directions in the tip frame (+x palmar, +y ulnar, +z proximal).
+DIRECTIONS = {
+    "palmar": (1.0, 0.0, 0.0),
+    "dorsal": (-1.0, 0.0, 0.0),
+    "medial": (0.0, 1.0, 0.0),
+    "lateral": (0.0, -1.0, 0.0),
+    "distal": (0.0, 0.0, -1.0),
+}
+DIRECTION_ALIASES = {"ulnar": "medial", "radial": "lateral"}
+
+#: Extensor hood (Valero-Cuevas et al. 2003 section 1d angles): fraction of APB and ADPo tension
+#: that reaches the IP joint as EPL (extensor) tension. APB bifurcates at theta (medial) and
+#: beta (lateral); force balance gives the medial slip T sin(beta)/sin(theta+beta), projected on
+#: the EPL at gamma. ADPo projects on the EPL at alpha. docs/model.md "Extensor hood".
+HOOD_ANGLES_DEG = {"alpha": 35.0, "gamma": 30.0, "theta": 15.0, "beta": 25.0}
+
+
+def hood_fractions(angles_deg: dict[str, float] = HOOD_ANGLES_DEG) -> dict[str, float]:
+    a, g, t, b = (math.radians(angles_deg[k]) for k in ("alpha", "gamma", "theta", "beta"))
+    return {"APB": math.sin(b) * math.cos(g) / math.sin(t + b), "ADPo": math.cos(a)}
+
+
+def resolve_direction(direction: str) -> str:
+    d = DIRECTION_ALIASES.get(direction, direction)
+    if d not in DIRECTIONS:
+        raise InputError(f"unknown direction {direction!r}", key="direction",
+                         accepted=list(DIRECTIONS) + list(DIRECTION_ALIASES))
+    return d
+
+
+@dataclass(frozen=True)
+class ThumbModel:
+    """A thumb model ready to compute. Construct with :func:`thumbopt.model.load_model`.
+
+    Parameters
+    ----------
+    spec : the model data.
+    muscles : muscle names and order of the columns of moment arms and C (default: the nine
+        thumb muscles present in the spec, in the order of :data:`THUMB_MUSCLES`).
+    extensor_hood : add the extensor-hood IP moment arms of APB and ADPo (default True).
+    singular_condition : J_s condition number above which a posture is flagged near singular.
+    """
+
+    spec: ModelSpec
+    muscles: tuple[str, ...] | None = None
+    extensor_hood: bool = True
+    singular_condition: float = 1e8
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        names = [m.name for m in self.spec.muscles]
+        if self.muscles is None:
+            chosen = tuple(m for m in THUMB_MUSCLES if m in names)
+        else:
+            chosen = tuple(self.muscles)
+            missing = [m for m in chosen if m not in names]
+            if missing:
+                raise InputError(f"model has no muscles {missing}", key="muscles", accepted=names)
+        object.__setattr__(self, "muscles", chosen)
+
+    # ------------------------------------------------------------------ names
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def muscle_names(self) -> tuple[str, ...]:
+        return self.muscles
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        return self.spec.coordinate_names
+
+    @property
+    def n_q(self) -> int:
+        return len(self.spec.coordinates)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return ("force_x", "force_y", "force_z") + tuple(f"torque_{c}" for c in self.torque_components)
+
+    @property
+    def torque_components(self) -> tuple[str, ...]:
+        """Tip torque components kept in J_s: the axial torque z for 4 DOF."""
+        if self.n_q == 3:
+            return ()
+        if self.n_q == 4:
+            return ("z",)
+        if self.n_q == 5:
+            return ("y", "z")  # as the orthogonal model (thumbopt.model.orthogonal)
+        raise ModelFormatError(f"a thumb model needs 3 to 5 coordinates, this one has {self.n_q}", key="coordinate")
+
+    @property
+    def max_force_N(self) -> np.ndarray:
+        """(n_muscles,) maximal isometric forces stored in the model."""
+        by = {m.name: m for m in self.spec.muscles}
+        return np.array([by[m].max_isometric_force_N for m in self.muscles])
+
+    @property
+    def pcsa_cm2(self) -> np.ndarray:
+        """(n_muscles,) literature PCSA (cm^2), for muscle stress."""
+        return literature.pcsa_cm2(self.muscles)[0]
+
+    # ------------------------------------------------------------------ compiled parts
+    @cached_property
+    def chain(self) -> Chain:
+        return Chain(self.spec)
+
+    @cached_property
+    def paths(self) -> dict[str, MusclePath]:
+        by = {m.name: m for m in self.spec.muscles}
+        return {m: MusclePath(by[m], self.chain, self.spec) for m in self.muscles if by[m].has_path}
+
+    @cached_property
+    def anatomical_sign(self) -> np.ndarray:
+        return np.array([c.anatomical_sign for c in self.spec.coordinates], dtype=float)
+
+    @cached_property
+    def _dof_index(self) -> dict[str, int]:
+        return {c.anatomical_dof: i for i, c in enumerate(self.spec.coordinates)}
+
+    @cached_property
+    def ip_index(self) -> int | None:
+        return self._dof_index.get("IP_flexion")
+
+    @cached_property
+    def tip_frame(self) -> np.ndarray:
+        """(3, 3) columns x, y, z of the tip frame expressed in the tip body's frame.
+
+        z = unit(IP joint centre - tip point); x = the tip's velocity under anatomical IP
+        flexion, made perpendicular to z; y = z x x (points ulnar, toward the index finger).
+        """
+        spec = self.spec
+        tip_body = spec.body(spec.tip_body)
+        if tip_body.joint is None or self.ip_index is None:
+            raise ModelFormatError("the tip body must be moved by the IP flexion joint", key="model.tip_body")
+        Rbm = np.array(tip_body.child_offset_rotation)
+        centre = np.array(tip_body.child_offset_m)  # joint centre in the tip body frame
+        axis_b = Rbm @ np.asarray(tip_body.joint.axis, dtype=float)  # IP axis in the tip body frame
+        axis_b = axis_b / np.linalg.norm(axis_b) * np.sign(tip_body.joint.slope)
+        tip = np.asarray(spec.tip_location_m, dtype=float)
+        z = spatial.unit(centre - tip)
+        v = np.cross(self.anatomical_sign[self.ip_index] * axis_b, tip - centre)
+        x = spatial.unit(v - np.dot(v, z) * z)
+        y = np.cross(z, x)
+        return np.stack([x, y, z], axis=1)
+
+    # ------------------------------------------------------------------ postures
+    def posture(self, name: str) -> np.ndarray:
+        """(n_q,) radians: a seed Table 1 posture (``lateral`` or ``opposition``) in model coordinates."""
+        if name not in POSTURES_ANATOMICAL_DEG:
+            raise InputError(f"unknown posture {name!r}", key="posture", accepted=list(POSTURES_ANATOMICAL_DEG))
+        anat = POSTURES_ANATOMICAL_DEG[name]
+        q = np.zeros(self.n_q)
+        for i, c in enumerate(self.spec.coordinates):
+            q[i] = math.radians(anat.get(c.anatomical_dof, 0.0)) * c.anatomical_sign
+        return q
+
+    def nearest_posture(self, q: np.ndarray) -> np.ndarray:
+        """(N,) names of the Table 1 posture nearest to each row of q (anatomical angle distance)."""
+        q = np.atleast_2d(q)
+        names = list(POSTURES_ANATOMICAL_DEG)
+        d = np.stack([np.linalg.norm(q - self.posture(n), axis=1) for n in names], axis=1)
+        return np.array(names)[np.argmin(d, axis=1)]
+
+    def coords_from_degrees(self, values_deg: dict[str, float]) -> np.ndarray:
+        """(n_q,) radians from ``{coordinate: degrees}``; unknown names are an InputError."""
+        unknown = [k for k in values_deg if k not in self.coordinate_names]
+        if unknown:
+            raise InputError(f"unknown coordinates {unknown}", key="--coords", accepted=self.coordinate_names)
+        missing = [c for c in self.coordinate_names if c not in values_deg]
+        if missing:
+            raise InputError(f"missing coordinates {missing}", key="--coords", accepted=self.coordinate_names)
+        return np.array([math.radians(values_deg[c]) for c in self.coordinate_names])
+
+    # ------------------------------------------------------------------ kinematics
+    def _q(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.ndim == 1:
+            q = q[None, :]
+        if q.ndim != 2 or q.shape[1] != self.n_q:
+            raise InputError(f"q must have shape (N, {self.n_q}), got {q.shape}", key="q")
+        return q
+
+    def pose(self, q: np.ndarray) -> Pose:
+        return self.chain.pose(self._q(q))
+
+    def tip_position(self, q: np.ndarray, pose: Pose | None = None) -> np.ndarray:
+        """(N, 3) tip point in the base frame (m)."""
+        pose = pose or self.pose(q)
+        b = self.spec.tip_body
+        return np.einsum("nij,j->ni", pose.R[b], np.asarray(self.spec.tip_location_m)) + pose.p[b]
+
+    def tip_rotation(self, pose: Pose) -> np.ndarray:
+        """(N, 3, 3) tip frame in the base frame."""
+        return pose.R[self.spec.tip_body] @ self.tip_frame
+
+    def tip_jacobian(self, q: np.ndarray, pose: Pose | None = None) -> np.ndarray:
+        """(N, 6, n_q): (v; w) of the tip per unit q, expressed in the tip frame."""
+        q = self._q(q)
+        pose = pose or self.chain.pose(q)
+        tip = self.tip_position(q, pose)
+        Jv = np.swapaxes(self.chain.point_jacobian(pose, self.spec.tip_body, tip), -1, -2)  # (N, 3, n_q)
+        mask = np.zeros(self.n_q)
+        mask[list(self.chain.ancestors[self.spec.tip_body])] = 1.0
+        Jw = np.swapaxes(pose.axis, -1, -2) * mask  # (N, 3, n_q)
+        Rt = np.swapaxes(self.tip_rotation(pose), -1, -2)
+        return np.concatenate([Rt @ Jv, Rt @ Jw], axis=1)
+
+    def _selected_rows(self) -> list[int]:
+        return [0, 1, 2] + [3 + "xyz".index(c) for c in self.torque_components]
+
+    def selected_jacobian(self, q: np.ndarray, pose: Pose | None = None) -> np.ndarray:
+        """(N, n_out, n_q) square J_s: force rows, then the kept torque rows."""
+        return self.tip_jacobian(q, pose)[:, self._selected_rows(), :]
+
+    def jacobian_condition(self, q: np.ndarray) -> np.ndarray:
+        """(N,) 1-norm condition number of J_s (inf where singular)."""
+        return self._inverse_and_condition(self.selected_jacobian(q))[1]
+
+    # ------------------------------------------------------------------ moment arms
+    def path_lengths(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """{muscle: (N,) path length in m} for muscles with a path."""
+        q = self._q(q)
+        pose = self.chain.pose(q)
+        return {m: p.evaluate(pose, q).length_m for m, p in self.paths.items()}
+
+    def geometric_moment_arms(self, q: np.ndarray, pose: Pose | None = None) -> np.ndarray:
+        """(N, n_q, n_muscles) -dL/dq of the paths (m); NaN columns for muscles without a path."""
+        q = self._q(q)
+        pose = pose or self.chain.pose(q)
+        R = np.full((q.shape[0], self.n_q, len(self.muscles)), np.nan)
+        work = [(k, m) for k, m in enumerate(self.muscles) if m in self.paths]
+        if q.shape[0] >= PARALLEL_MIN_SAMPLES and len(work) > 1:
+            # numpy releases the GIL in its array kernels: two threads use both cores.
+            with ThreadPoolExecutor(max_workers=_threads()) as pool:
+                results = list(pool.map(lambda km: self.paths[km[1]].evaluate(pose, q).moment_arm_m, work))
+        else:
+            results = [self.paths[m].evaluate(pose, q).moment_arm_m for _, m in work]
+        for (k, _), r in zip(work, results):
+            R[:, :, k] = r
+        return R
+
+    def literature_moment_arms(self, posture: str) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, sd) of shape (n_q, n_muscles) in m, model coordinates, from Smutz 1998.
+
+        Entries the table does not have are zero (e.g. OPP and APL do not cross the MP joint).
+        """
+        table = literature.smutz_moment_arms(posture)
+        mean = np.zeros((self.n_q, len(self.muscles)))
+        sd = np.zeros_like(mean)
+        for i, c in enumerate(self.spec.coordinates):
+            for k, m in enumerate(self.muscles):
+                e = table.get((c.anatomical_dof, m))
+                if e is not None:
+                    mean[i, k] = c.anatomical_sign * e.mean_mm * 1e-3
+                    sd[i, k] = e.sd_mm * 1e-3
+        return mean, sd
+
+    def moment_arms(
+        self,
+        q: np.ndarray,
+        posture: str | np.ndarray | None = None,
+        extensor_hood: bool | None = None,
+        pose: Pose | None = None,
+    ) -> np.ndarray:
+        """(N, n_q, n_muscles) moment arms in m, model coordinates, as used in C.
+
+        Muscles with a path: -dL/dq. Muscles without one: the Smutz 1998 table for ``posture``
+        (a name, or (N,) names; default: the Table 1 posture nearest to each q). The extensor
+        hood adds APB and ADPo moment arms at the IP joint (see :func:`hood_fractions`).
+        """
+        q = self._q(q)
+        R = self.geometric_moment_arms(q, pose)
+        tabled = [k for k, m in enumerate(self.muscles) if m not in self.paths]
+        if tabled:
+            names = np.broadcast_to(np.asarray(self.nearest_posture(q) if posture is None else posture), (q.shape[0],))
+            for name in np.unique(names):
+                mean, _ = self.literature_moment_arms(str(name))
+                rows = names == name
+                R[np.ix_(rows, np.arange(self.n_q), tabled)] = mean[:, tabled][None]
+        hood = self.extensor_hood if extensor_hood is None else extensor_hood
+        return self.add_extensor_hood(R) if hood else R
+
+    def add_extensor_hood(self, R: np.ndarray) -> np.ndarray:
+        """Copy of R (N, n_q, n_muscles) with the hood's IP moment arms added to APB and ADPo.
+
+        The hood transmits a fixed fraction of APB and ADPo tension to the EPL at the IP joint,
+        so each gets ``fraction * r_IP(EPL)`` (EPL's IP moment arm, an extension moment arm).
+        """
+        if self.ip_index is None or "EPL" not in self.muscles:
+            return R
+        R = np.array(R, copy=True)
+        epl = self.muscles.index("EPL")
+        for m, frac in hood_fractions().items():
+            if m in self.muscles:
+                k = self.muscles.index(m)
+                R[:, self.ip_index, k] = R[:, self.ip_index, k] + frac * R[:, self.ip_index, epl]
+        return R
+
+    def crosses(self, muscle: str) -> np.ndarray:
+        """(n_q,) bool: which coordinates ``muscle`` crosses (from its path bodies, or its table)."""
+        by = {m.name: m for m in self.spec.muscles}
+        mu = by[muscle]
+        out = np.zeros(self.n_q, dtype=bool)
+        if mu.has_path:
+            bodies = {p.body for p in mu.points}
+            anc = [set(self.chain.ancestors[b]) for b in bodies]
+            for j in range(self.n_q):
+                out[j] = any(j in a for a in anc) and any(j not in a for a in anc)
+            return out
+        table = literature.smutz_moment_arms("lateral")
+        for i, c in enumerate(self.spec.coordinates):
+            out[i] = (c.anatomical_dof, muscle) in table
+        return out
+
+    # ------------------------------------------------------------------ forces
+    @staticmethod
+    def _inverse_and_condition(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Batched inverse of square A (N, n, n) and its 1-norm condition number (inf if singular)."""
+        with np.errstate(all="ignore"):
+            det_ok = np.abs(np.linalg.det(A)) > 0
+            inv = np.full(A.shape, np.nan)
+            if det_ok.any():
+                inv[det_ok] = np.linalg.inv(A[det_ok])
+            cond = np.abs(A).sum(axis=-2).max(axis=-1) * np.abs(inv).sum(axis=-2).max(axis=-1)
+        return inv, np.where(det_ok & np.isfinite(cond), cond, np.inf)
+
+    def _solve(self, Js: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """(J_s^T)^-1 tau for each sample, NaN where J_s is near singular (with a warning)."""
+        inv, cond = self._inverse_and_condition(np.swapaxes(Js, -1, -2))
+        bad = ~(cond < self.singular_condition)
+        out = np.full(tau.shape, np.nan)
+        good = ~bad
+        if good.any():
+            out[good] = inv[good] @ tau[good]
+        if bad.any():
+            warnings.warn(
+                f"{int(bad.sum())} of {bad.size} postures have a near-singular tip Jacobian "
+                f"(condition > {self.singular_condition:g}); their outputs are NaN",
+                NearSingularWarning, stacklevel=3,
+            )
+        return out
+
+    def c_matrix(
+        self,
+        q: np.ndarray,
+        *,
+        moment_arms: np.ndarray | None = None,
+        max_force_N: np.ndarray | None = None,
+        posture: str | np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(N, n_out, n_muscles) = (J_s^T)^-1 R diag(F_max): tip wrench per unit activation.
+
+        ``moment_arms`` (N, n_q, n_muscles) in m overrides the model's (e.g. sampled literature
+        values); ``max_force_N`` (n_muscles,) or (N, n_muscles) overrides the stored forces.
+        Rows follow :attr:`output_names`. Near-singular postures give NaN (and a warning).
+        """
+        q = self._q(q)
+        N = q.shape[0]
+        pose = self.chain.pose(q)
+        if moment_arms is None:
+            R = self.moment_arms(q, posture, pose=pose)
+        else:
+            R = np.broadcast_to(np.asarray(moment_arms, dtype=float), (N, self.n_q, len(self.muscles)))
+        F = self.max_force_N if max_force_N is None else np.asarray(max_force_N, dtype=float)
+        F = np.broadcast_to(F, (N, len(self.muscles)))
+        Js = self.selected_jacobian(q, pose)
+        return self._solve(Js, R * F[:, None, :])
+
+    def endpoint_forces(self, q: np.ndarray, *, map: str = "auto", posture: str | np.ndarray | None = None) -> np.ndarray:
+        """(N, 3, n_muscles) tip force (tip frame) per newton of muscle tension, the seed's eq. (2).
+
+        ``map``: ``4x4`` (the square J_s of the LP, for every muscle; the force part of C per
+        newton); ``3x3`` (IP joint held rigid: J over the non-IP coordinates, for every muscle);
+        ``auto`` (3x3 for muscles that do not cross the IP joint, as in a cadaver with the thumb
+        glued to the sensor; 4x4 for those that do). No extensor hood: the cadaveric set-up loads
+        one tendon at a time.
+        """
+        if map not in ("auto", "3x3", "4x4"):
+            raise InputError(f"unknown map {map!r}", key="--map", accepted="auto, 3x3, 4x4")
+        q = self._q(q)
+        N = q.shape[0]
+        pose = self.chain.pose(q)
+        R = self.moment_arms(q, posture, extensor_hood=False, pose=pose)
+        J = self.tip_jacobian(q, pose)
+        out = np.full((N, 3, len(self.muscles)), np.nan)
+        Js = J[:, self._selected_rows(), :]
+        full = self._solve(Js, R)[:, :3, :]
+        if map == "4x4":
+            return full
+        ip = self.ip_index
+        keep = [j for j in range(self.n_q) if j != ip]
+        J3 = J[:, :3, keep]
+        rigid = self._solve(J3, R[:, keep, :])
+        if map == "3x3":
+            return rigid
+        for k, m in enumerate(self.muscles):
+            crosses_ip = ip is not None and bool(self.crosses(m)[ip])
+            out[:, :, k] = full[:, :, k] if crosses_ip else rigid[:, :, k]
+        return out
+
+
+# ====================================================================== anatomical signs
+#: Muscles whose action defines the anatomical direction of each DOF (Smutz 1998 signs):
+#: FPL flexes the CMC, MP and IP joints; APL abducts the CMC joint.
+SIGN_REFERENCE = {"CMC_flexion": "FPL", "MP_flexion": "FPL", "IP_flexion": "FPL", "CMC_abduction": "APL", "MP_abduction": "APB"}
+
+
+def infer_anatomical_signs(spec: ModelSpec) -> dict[str, int]:
+    """+1/-1 per coordinate: does a positive coordinate flex (abduct)? From the path geometry.
+
+    The reference muscle of each DOF (:data:`SIGN_REFERENCE`) has a positive anatomical moment
+    arm in Smutz 1998; the sign of its geometric moment arm at the neutral posture gives the
+    coordinate's sign. Raises ModelFormatError when the muscle is missing or its moment arm is
+    under 0.5 mm (then give ``anatomical_signs`` explicitly).
+    """
+    signs = {c.name: 1 for c in spec.coordinates}
+    # temporary spec with +1 signs so geometric moment arms can be computed
+    model = ThumbModel(spec, muscles=tuple(m.name for m in spec.muscles if m.has_path), extensor_hood=False)
+    q0 = np.zeros((1, len(spec.coordinates)))
+    for c in spec.coordinates:
+        ref = SIGN_REFERENCE.get(c.anatomical_dof)
+        if ref is None or ref not in model.paths:
+            raise ModelFormatError(
+                f"cannot infer the anatomical sign of {c.name!r}: reference muscle {ref!r} has no path",
+                key=f"coordinate {c.name!r}", accepted="give anatomical_signs explicitly")
+        pose = model.chain.pose(q0)
+        r = model.paths[ref].evaluate(pose, q0).moment_arm_m[0, model.chain.coordinate_index(c.name)]
+        if abs(r) < 5e-4:
+            raise ModelFormatError(
+                f"cannot infer the anatomical sign of {c.name!r}: {ref} moment arm {r * 1e3:.2f} mm is too small",
+                key=f"coordinate {c.name!r}", accepted="give anatomical_signs explicitly")
+        signs[c.name] = 1 if r > 0 else -1
+    return signs
