@@ -18,6 +18,7 @@ from thumbopt.errors import InputError, SolverError
 
 #: Command modules, in the order their commands appear in ``thumbopt --help``.
 COMMAND_MODULES: tuple[str, ...] = (
+    "thumbopt.commands.model",
     "thumbopt.commands.bench",
 )
 

@@ -1,0 +1,221 @@
+"""``thumbopt model ...``: inspect and convert thumb models.
+
+- ``thumbopt model show [--model PATH]``: joints, axes, ranges, muscles, forces.
+- ``thumbopt model moment-arms [--model PATH] --coords c=deg,... [--format table|csv]``
+  (degrees, model coordinates; CSV columns ``muscle,coordinate,moment_arm_mm``).
+- ``thumbopt model endpoint-forces [--model PATH] (--posture lateral|opposition | --coords ...)
+  [--map auto|3x3|4x4] [--format table|csv]`` (CSV columns
+  ``muscle,palmar_N_per_N,ulnar_N_per_N,proximal_N_per_N``, tip frame, per newton of tension).
+- ``thumbopt model import FILE.osim -o FILE.toml``: convert to the project's model format.
+- ``thumbopt model build-default FILE.osim -o FILE.toml``: rebuild the embedded default model.
+
+``PATH`` is ``default`` (the embedded model), a converted ``.toml`` or an ``.osim`` file.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+from thumbopt.commands._table import format_csv, format_table
+from thumbopt.errors import InputError
+
+
+def _add_model_arg(p) -> None:
+    p.add_argument("--model", default=None, metavar="PATH",
+                   help="model: 'default' (embedded), a thumbopt .toml or an OpenSim .osim file")
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("model", help="inspect and convert thumb models")
+    msub = parser.add_subparsers(dest="model_command", metavar="SUBCOMMAND")
+    msub.required = True
+
+    p = msub.add_parser("show", help="joints, axes, ranges, muscles, forces")
+    _add_model_arg(p)
+    p.set_defaults(func=cmd_show)
+
+    p = msub.add_parser("moment-arms", help="moment arms (mm) at a posture")
+    _add_model_arg(p)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--coords", metavar="C=DEG,...", help="posture in model coordinates, degrees")
+    g.add_argument("--posture", choices=("lateral", "opposition"), help="a seed Table 1 posture")
+    p.add_argument("--format", choices=("table", "csv"), default="table")
+    p.set_defaults(func=cmd_moment_arms)
+
+    p = msub.add_parser("endpoint-forces", help="tip force per newton of muscle tension")
+    _add_model_arg(p)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--posture", choices=("lateral", "opposition"), help="a seed Table 1 posture")
+    g.add_argument("--coords", metavar="C=DEG,...", help="posture in model coordinates, degrees")
+    p.add_argument("--map", choices=("auto", "3x3", "4x4"), default="auto",
+                   help="auto: IP joint rigid (3x3) for muscles that do not cross it, 4x4 otherwise")
+    p.add_argument("--format", choices=("table", "csv"), default="table")
+    p.set_defaults(func=cmd_endpoint_forces)
+
+    p = msub.add_parser("import", help="convert an OpenSim model to a thumbopt .toml")
+    p.add_argument("osim", metavar="FILE.osim")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.toml")
+    p.add_argument("--wrist", metavar="flexion=DEG,deviation=DEG",
+                   help="fixed posture of coordinates above the trapezium (degrees; default wrist neutral)")
+    p.set_defaults(func=cmd_import)
+
+    p = msub.add_parser("build-default", help="rebuild the embedded default model from the Holzbaur .osim")
+    p.add_argument("osim", metavar="Stanford_VA_upper_limb_model_0.osim")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.toml")
+    p.set_defaults(func=cmd_build_default)
+
+
+def parse_coords(text: str, key: str = "--coords") -> dict[str, float]:
+    """'a=1,b=-2.5' -> {'a': 1.0, 'b': -2.5}; InputError naming the bad item."""
+    out: dict[str, float] = {}
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise InputError(f"expected NAME=DEGREES, got {item!r}", key=key, accepted="name=value pairs separated by commas")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"not a number: {value!r} for {name.strip()!r}", key=key) from None
+    return out
+
+
+def _model(path):
+    from thumbopt.model import load_model
+
+    return load_model(path)
+
+
+def _posture_q(model, args) -> tuple[np.ndarray, str]:
+    if getattr(args, "posture", None):
+        return model.posture(args.posture), args.posture
+    q = model.coords_from_degrees(parse_coords(args.coords))
+    lo = np.array([c.range_rad[0] for c in model.spec.coordinates])
+    hi = np.array([c.range_rad[1] for c in model.spec.coordinates])
+    tol = 1e-9  # the files store ranges to 12 digits
+    out = [f"{c.name}={math.degrees(v):g}" for c, v, a, b in zip(model.spec.coordinates, q, lo, hi)
+           if not a - tol <= v <= b + tol]
+    if out:
+        print(f"thumbopt: note: outside the coordinate range: {', '.join(out)}", file=sys.stderr)
+    return q, "coords"
+
+
+def _tabled_note(model, q) -> None:
+    tabled = [m for m in model.muscle_names if m not in model.paths]
+    if tabled:
+        near = model.nearest_posture(q[None])[0]
+        print(f"thumbopt: note: {', '.join(tabled)} have no path; their moment arms are Smutz 1998 values for the "
+              f"{near} posture (the nearest seed posture)", file=sys.stderr)
+
+
+def cmd_show(args) -> int:
+    model = _model(args.model)
+    spec = model.spec
+    print(f"model: {spec.name}")
+    print(f"source: {spec.source}")
+    for n in spec.notes:
+        print(f"  note: {n}")
+    fixed = ", ".join(f"{k}={math.degrees(v):g} deg" for k, v in spec.fixed_posture_rad.items()) or "file defaults"
+    print(f"base body: {spec.base_body}; held fixed above it: {fixed}")
+    print(f"tip: {spec.tip_body} at {[round(x * 1000, 3) for x in spec.tip_location_m]} mm ({spec.tip_source[:80]}...)")
+    print()
+    rows = []
+    for c in spec.coordinates:
+        b = next(b for b in spec.bodies if b.joint is not None and b.joint.coordinate == c.name)
+        pos, neg = ("abduction", "adduction") if "abduction" in c.anatomical_dof else ("flexion", "extension")
+        meaning = f"+ = {pos if c.anatomical_sign > 0 else neg}"
+        ax = ", ".join(f"{x:+.4f}" for x in b.joint.axis)
+        rows.append([b.joint.name, f"{b.parent} -> {b.name}", c.name, f"[{ax}]",
+                     f"{math.degrees(c.range_rad[0]):g} .. {math.degrees(c.range_rad[1]):g}", f"{c.anatomical_dof} ({meaning})"])
+    print(format_table(["joint", "bodies", "coordinate", "axis (parent frame)", "range_deg", "anatomical"], rows))
+    print()
+    rows = []
+    for m in spec.muscles:
+        if m.has_path:
+            kind = f"{len(m.points)} points"
+            wr = ", ".join(f"{w.wrap}" + ("" if w.start < 1 and w.end < 1 else f"[{w.start}-{w.end}]") for w in m.wraps) or "-"
+        else:
+            kind, wr = f"table: {m.moment_arm_table}", "-"
+        used = "yes" if m.name in model.muscle_names else "no"
+        rows.append([m.name, float(m.max_isometric_force_N), kind, wr, used])
+    print(format_table(["muscle", "max_force_N", "path", "wraps", "in C"], rows, floatfmt="{:.1f}"))
+    if spec.wraps:
+        print()
+        rows = []
+        for w in spec.wraps:
+            size = (f"r={w.radius_m * 1000:g} mm, L={w.length_m * 1000:g} mm" if w.kind == "cylinder"
+                    else f"r={w.radius_m * 1000:g} mm" if w.kind == "sphere"
+                    else "semi-axes " + "x".join(f"{d * 1000:g}" for d in w.dimensions_m) + " mm")
+            rows.append([w.name, w.kind, w.body, size, w.quadrant])
+        print(format_table(["wrap", "kind", "body", "size", "quadrant"], rows))
+    print()
+    print(f"C matrix: (N, {len(model.output_names)}, {len(model.muscle_names)}) rows {', '.join(model.output_names)}")
+    return 0
+
+
+def cmd_moment_arms(args) -> int:
+    model = _model(args.model)
+    q, _ = _posture_q(model, args)
+    R = model.moment_arms(q[None])[0] * 1000.0
+    _tabled_note(model, q)
+    if args.format == "csv":
+        rows = [[m, c, float(R[j, k])] for k, m in enumerate(model.muscle_names) for j, c in enumerate(model.coordinate_names)]
+        sys.stdout.write(format_csv(["muscle", "coordinate", "moment_arm_mm"], rows))
+        return 0
+    header = ["muscle"] + [f"{c}_mm" for c in model.coordinate_names]
+    rows = [[m] + [float(R[j, k]) for j in range(model.n_q)] for k, m in enumerate(model.muscle_names)]
+    print("moment arms r = -dL/dq (mm), model coordinates (extensor hood included)")
+    print(format_table(header, rows))
+    return 0
+
+
+def cmd_endpoint_forces(args) -> int:
+    model = _model(args.model)
+    q, _ = _posture_q(model, args)
+    F = model.endpoint_forces(q[None], map=args.map)[0]
+    _tabled_note(model, q)
+    ip = model.ip_index
+    if args.format == "csv":
+        rows = [[m, float(F[0, k]), float(F[1, k]), float(F[2, k])] for k, m in enumerate(model.muscle_names)]
+        sys.stdout.write(format_csv(["muscle", "palmar_N_per_N", "ulnar_N_per_N", "proximal_N_per_N"], rows))
+        return 0
+    rows = []
+    for k, m in enumerate(model.muscle_names):
+        used = args.map if args.map != "auto" else ("4x4" if ip is not None and model.crosses(m)[ip] else "3x3")
+        rows.append([m, float(F[0, k]), float(F[1, k]), float(F[2, k]), float(np.linalg.norm(F[:, k])), used])
+    print("tip force per newton of tension (tip frame: +x palmar, +y ulnar, +z proximal)")
+    print(format_table(["muscle", "palmar_N_per_N", "ulnar_N_per_N", "proximal_N_per_N", "magnitude", "map"], rows))
+    return 0
+
+
+def cmd_import(args) -> int:
+    from thumbopt.model import load_osim, write_spec
+
+    fixed = {k: math.radians(v) for k, v in parse_coords(args.wrist, "--wrist").items()} if args.wrist else None
+    spec = load_osim(args.osim, fixed_coordinates_rad=fixed)
+    write_spec(spec, args.output, header=f"thumbopt model imported from {args.osim}\nby `thumbopt model import`.")
+    print(f"wrote {args.output}: {len(spec.coordinates)} coordinates, {len(spec.muscles)} muscles "
+          f"({', '.join(m.name for m in spec.muscles)}), {len(spec.wraps)} wrap objects")
+    return 0
+
+
+def cmd_build_default(args) -> int:
+    from thumbopt.model.default_model import build_default_spec
+    from thumbopt.model.spec import write_spec
+
+    spec = build_default_spec(args.osim)
+    header = (
+        "thumbopt default model: Holzbaur et al. 2005 thumb + five intrinsic muscles.\n"
+        "Generated; do not edit by hand. Rebuild with:\n"
+        "  thumbopt model build-default ../shared/reference/model/Stanford_VA_upper_limb_model_0.osim "
+        "-o thumbopt/data/holzbaur2005_thumb.toml\n"
+        "Every value carries its source (the `source` keys); docs/model.md explains the changes from the file."
+    )
+    write_spec(spec, args.output, header=header)
+    print(f"wrote {args.output}")
+    return 0
