@@ -1,7 +1,12 @@
 """Solver backends. Each lives in its own module and is registered only if its import works.
 
-See :mod:`thumbopt.solvers.base` for the contracts (StandardLP, SolutionBatch, the registry).
+See :mod:`thumbopt.solvers.base` for the contracts (StandardLP, SolutionBatch, the registry) and
+:mod:`thumbopt.solvers.qp` for the QP form and its certificate; ``docs/solvers.md`` describes how
+a backend plugs in. A backend module exposes ``register()``, which calls
+:func:`register_backend` for each name it offers; it is listed in :data:`BACKEND_MODULES`.
 """
+
+import importlib
 
 from thumbopt.solvers.base import (  # noqa: F401
     STATUSES,
@@ -12,3 +17,33 @@ from thumbopt.solvers.base import (  # noqa: F401
     lp_certificate,
     register_backend,
 )
+from thumbopt.solvers.qp import StandardQP, qp_certificate, reconstruct_multipliers  # noqa: F401
+
+#: Backend modules tried in this order; one whose import fails (solver not installed, module not
+#: written yet) is skipped and its reason kept in :data:`SKIPPED`.
+BACKEND_MODULES = (
+    "thumbopt.solvers.cvxpy_backend",
+    "thumbopt.solvers.highspy_backend",
+    "thumbopt.solvers.clarabel_backend",
+    "thumbopt.solvers.batched_simplex",
+)
+
+#: module name -> why it was not registered.
+SKIPPED: dict[str, str] = {}
+
+
+def _register_all() -> None:
+    for name in BACKEND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ImportError as exc:
+            SKIPPED[name] = f"{type(exc).__name__}: {exc}"
+            continue
+        register = getattr(module, "register", None)
+        if register is None:
+            SKIPPED[name] = "module has no register()"
+            continue
+        register()
+
+
+_register_all()

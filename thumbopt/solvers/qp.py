@@ -1,0 +1,167 @@
+"""QP standard form and thumbopt's own KKT certificate for QPs (and LPs solved without duals).
+
+- :class:`StandardQP`: N quadratic programs of one shape,
+  ``minimize 1/2 x'Px + q.x  s.t.  G x <= h,  A x == b,  lb <= x <= ub`` (P positive semidefinite).
+- :func:`qp_certificate`: primal residual, dual residual and gap of a primal point x with row
+  multipliers (y >= 0 for G, free nu for A), recomputed from the original data. It is the
+  Lagrangian (Wolfe) bound: the bound multipliers are the ones that make the Lagrangian
+  stationary at x, ``zu - zl = -(P x + q + G'y + A'nu)``, so ``L(x; y, nu, zu, zl) = min_x' L``
+  is a lower bound on the optimum whenever y, zu, zl >= 0, and the gap ``f(x) - L`` is the
+  complementarity ``-[y.(Gx - h) + nu.(Ax - b) + zu.(x - ub) + zl.(lb - x)]``. With P = 0 this is
+  exactly :func:`thumbopt.solvers.base.lp_certificate` on the maximize form.
+- :func:`reconstruct_multipliers`: multipliers for a primal point from a backend that returns
+  none in thumbopt's row order (the CVXPY path): per sample, a bounded least-squares fit of the
+  stationarity equation with a complementarity penalty (``|slack_i| * y_i``), so rows and bounds
+  that are not active get no weight. Any y >= 0 it returns is a valid certificate: if x is not
+  optimal, no y gives a small gap, and the certificate says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+
+@dataclass(frozen=True)
+class StandardQP:
+    """N QPs of one shape: minimize ``1/2 x'Px + q.x`` s.t. ``G x <= h``, ``A x == b``, ``lb <= x <= ub``.
+
+    Attributes
+    ----------
+    P : (N, n, n) symmetric positive semidefinite (zeros for an LP).
+    q : (N, n).
+    G : (N, m, n), h : (N, m) inequality rows.
+    A : (N, p, n), b : (N, p) equality rows.
+    lb, ub : (N, n) bounds, ``-inf`` / ``+inf`` where unbounded (the pattern of finite bounds is
+        the same for every sample).
+    """
+
+    P: np.ndarray
+    q: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+
+    @property
+    def N(self) -> int:
+        return self.q.shape[0]
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[1]
+
+    @property
+    def m(self) -> int:
+        return self.G.shape[1]
+
+    @property
+    def p(self) -> int:
+        return self.A.shape[1]
+
+    def objective(self, x: np.ndarray) -> np.ndarray:
+        """(N,) value of 1/2 x'Px + q.x."""
+        return 0.5 * np.einsum("nv,nvw,nw->n", x, self.P, x) + np.einsum("nv,nv->n", self.q, x)
+
+
+def qp_certificate(
+    qp: StandardQP, x: np.ndarray, y: np.ndarray, nu: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Relative primal residual, dual residual and gap, each (N,), in float64.
+
+    - primal: ``max(G x - h, |A x - b|, lb - x, x - ub, 0)`` divided by ``1 + max(|h|, |b|)``;
+    - dual: ``max(-y, |stationarity residual| on variables without the bound it would need)``
+      divided by ``1 + max|P x + q|``;
+    - gap: ``|f(x) - L(x; multipliers)|`` divided by ``1 + |f(x)|`` (see the module docstring).
+
+    Non-finite inputs give ``inf`` (never a false certificate).
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    nu = np.asarray(nu, dtype=float)
+    P, q, G, h, A, b, lb, ub = qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub
+    with np.errstate(invalid="ignore", over="ignore"):
+        Gx = np.einsum("kmn,kn->km", G, x)
+        Ax = np.einsum("kpn,kn->kp", A, x)
+        viol = np.maximum(Gx - h, 0.0).max(axis=1, initial=0.0)
+        viol = np.maximum(viol, np.abs(Ax - b).max(axis=1, initial=0.0))
+        viol = np.maximum(viol, np.maximum(lb - x, 0.0).max(axis=1, initial=0.0))
+        viol = np.maximum(viol, np.maximum(x - ub, 0.0).max(axis=1, initial=0.0))
+        scale_h = 1.0 + np.maximum(np.abs(h).max(axis=1, initial=0.0), np.abs(b).max(axis=1, initial=0.0))
+        primal = viol / scale_h
+
+        grad = np.einsum("kvw,kw->kv", P, x) + q
+        r = -(grad + np.einsum("kmn,km->kn", G, y) + np.einsum("kpn,kp->kn", A, nu))
+        zu = np.maximum(r, 0.0)
+        zl = np.maximum(-r, 0.0)
+        inf_ub = ~np.isfinite(ub)
+        inf_lb = ~np.isfinite(lb)
+        dual_inf = np.maximum(np.where(inf_ub, zu, 0.0), np.where(inf_lb, zl, 0.0)).max(axis=1, initial=0.0)
+        neg_y = np.maximum(-y, 0.0).max(axis=1, initial=0.0)
+        dual = np.maximum(dual_inf, neg_y) / (1.0 + np.abs(grad).max(axis=1, initial=0.0))
+
+        ubf = np.where(inf_ub, 0.0, ub)
+        lbf = np.where(inf_lb, 0.0, lb)
+        comp = (
+            np.einsum("km,km->k", y, Gx - h)
+            + np.einsum("kp,kp->k", nu, Ax - b)
+            + np.einsum("kn,kn->k", np.where(inf_ub, 0.0, zu), x - ubf)
+            + np.einsum("kn,kn->k", np.where(inf_lb, 0.0, zl), lbf - x)
+        )
+        f = qp.objective(x)
+        gap = np.abs(comp) / (1.0 + np.abs(f))
+    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) & np.isfinite(nu).all(axis=1))
+    for arr in (primal, dual, gap):
+        arr[bad | ~np.isfinite(arr)] = np.inf
+    return primal, dual, gap
+
+
+def reconstruct_multipliers(qp: StandardQP, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row multipliers ``(y, nu)``, shapes (N, m) and (N, p), that certify x as well as possible.
+
+    Per sample, with ``g = P x + q`` and slacks ``s = h - G x`` (rows), ``ub - x``, ``x - lb``
+    (finite bounds), solve the bounded least squares
+
+        min || g + G'y + A'nu + zu - zl ||^2 + ||s * y||^2 + ||(ub - x) zu||^2 + ||(x - lb) zl||^2
+        s.t. y, zu, zl >= 0
+
+    Samples with a non-finite x get NaN multipliers.
+    """
+    N, n, m, p = qp.N, qp.n, qp.m, qp.p
+    Y = np.full((N, m), np.nan)
+    NU = np.full((N, p), np.nan)
+    for k in range(N):
+        xk = x[k]
+        if not np.all(np.isfinite(xk)):
+            continue
+        g = qp.P[k] @ xk + qp.q[k]
+        fin_u = np.flatnonzero(np.isfinite(qp.ub[k]))
+        fin_l = np.flatnonzero(np.isfinite(qp.lb[k]))
+        Eu = np.zeros((n, fin_u.size))
+        Eu[fin_u, np.arange(fin_u.size)] = 1.0
+        El = np.zeros((n, fin_l.size))
+        El[fin_l, np.arange(fin_l.size)] = -1.0
+        stat = np.hstack([qp.G[k].T, qp.A[k].T, Eu, El])
+        w = np.concatenate(
+            [
+                np.abs(qp.h[k] - qp.G[k] @ xk),
+                np.zeros(p),
+                np.abs(qp.ub[k][fin_u] - xk[fin_u]),
+                np.abs(xk[fin_l] - qp.lb[k][fin_l]),
+            ]
+        )
+        M = np.vstack([stat, np.diag(w)])
+        rhs = np.concatenate([-g, np.zeros(w.size)])
+        lo = np.concatenate([np.zeros(m), np.full(p, -np.inf), np.zeros(fin_u.size + fin_l.size)])
+        hi = np.full(lo.size, np.inf)
+        if lo.size == 0:
+            Y[k], NU[k] = np.zeros(m), np.zeros(p)
+            continue
+        sol = lsq_linear(M, rhs, bounds=(lo, hi), method="bvls", tol=1e-12, lsmr_tol=None)
+        Y[k] = sol.x[:m]
+        NU[k] = sol.x[m : m + p]
+    return Y, NU
