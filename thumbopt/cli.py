@@ -19,6 +19,7 @@ from thumbopt.errors import InputError, SolverError
 #: Command modules, in the order their commands appear in ``thumbopt --help``.
 COMMAND_MODULES: tuple[str, ...] = (
     "thumbopt.commands.bench",
+    "thumbopt.commands.solve",
 )
 
 

@@ -9,7 +9,9 @@ from __future__ import annotations
 import importlib
 
 #: Benchmark modules, each adding one ``thumbopt bench NAME`` command.
-BENCH_MODULES: tuple[str, ...] = ()
+BENCH_MODULES: tuple[str, ...] = (
+    "thumbopt.bench.problems",
+)
 
 
 def register(sub) -> None:

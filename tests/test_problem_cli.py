@@ -1,0 +1,123 @@
+"""``thumbopt solve`` / ``thumbopt compare`` / ``thumbopt bench problems`` end to end.
+
+Until the model core lands these run on a small fake model with the documented API
+(``load_model``, ``posture``, ``c_matrix``, names, ``max_force_N``, ``pcsa_cm2``); when
+``thumbopt.model`` is importable the embedded model is used as well.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from thumbopt import cli
+from thumbopt.commands import solve as solve_cmd
+from thumbopt.problems.synthetic import MUSCLES, OUTPUTS, synthetic_c_matrices
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
+KEYS = {"solver", "status", "objective", "activations", "force_N", "torque_Nm", "primal_residual",
+        "dual_residual", "gap", "seconds"}
+
+
+class FakeModel:
+    muscle_names = MUSCLES
+    output_names = OUTPUTS
+
+    def __init__(self) -> None:
+        C, F = synthetic_c_matrices(2, np.random.default_rng(7))
+        self._C = {"lateral": C[0], "opposition": C[1]}
+        self.max_force_N = F[0]
+        self.pcsa_cm2 = np.linspace(0.5, 4.0, 9)
+
+    def posture(self, name):
+        return np.array([0.1, 0.2, 0.3, 0.4]) if name == "lateral" else np.array([0.5, 0.6, 0.7, 0.8])
+
+    def c_matrix(self, q):
+        name = "lateral" if np.allclose(q[0], [0.1, 0.2, 0.3, 0.4]) else "opposition"
+        return self._C[name][None]
+
+
+@pytest.fixture
+def fake_model(monkeypatch):
+    monkeypatch.setattr(solve_cmd, "_load_model", lambda path: FakeModel())
+
+
+def run(capsys, *argv):
+    status = cli.main(list(argv))
+    out = capsys.readouterr()
+    return status, out.out, out.err
+
+
+def test_solve_json_all_solvers(fake_model, capsys):
+    status, out, err = run(capsys, "solve", str(PROBLEMS / "max_force.toml"), "--posture", "lateral",
+                           "--direction", "ulnar", "--solver", "all", "--format", "json")
+    assert status == 0
+    rows = json.loads(out)
+    solvers = [r["solver"] for r in rows]
+    assert {"cvxpy:CLARABEL", "cvxpy:HIGHS", "highspy", "clarabel"} <= set(solvers)
+    for r in rows:
+        assert KEYS <= set(r)
+        assert set(r["activations"]) == set(MUSCLES) and len(r["force_N"]) == 3
+        assert r["direction"] == "medial" and r["torque_names"] == ["torque_z"]
+    exact = [r for r in rows if r["solver"] in ("highspy", "clarabel", "cvxpy:CLARABEL")]
+    assert all(r["certified"] for r in exact)
+    objs = [r["objective"] for r in exact]
+    np.testing.assert_allclose(objs, objs[0], rtol=1e-6)
+    # force along medial (+y) is the objective
+    np.testing.assert_allclose(exact[0]["force_N"][1], exact[0]["objective"], rtol=1e-9)
+    assert "OSQP on an LP" in err
+
+
+def test_solve_table_and_qp_skips_lp_only_solvers(fake_model, capsys):
+    status, out, err = run(capsys, "solve", "min_stress_squared", "--posture", "opposition",
+                           "--direction", "distal", "--solver", "all")
+    assert status == 0
+    assert "min_stress_squared" in out and "certified" in out
+    assert "clarabel" in out and "\nhighspy" not in out
+    assert "highspy: highspy here solves LPs only" in err
+
+
+def test_compare_side_by_side(fake_model, capsys):
+    status, out, _ = run(capsys, "compare", "max_force", "min_stress_squared", "min_max_activation",
+                         "--posture", "lateral", "--direction", "palmar", "--solver", "clarabel")
+    assert status == 0
+    assert "a.FPL" in out and "max_force" in out and "min_stress_squared" in out
+    status, out, _ = run(capsys, "compare", "max_force", "min_stress_squared", "--posture", "lateral",
+                         "--direction", "palmar", "--format", "json")
+    rows = json.loads(out)
+    assert [r["problem"] for r in rows] == ["max_force", "min_stress_squared"]
+    # the QP's force along palmar is half the LP's maximum (its target)
+    np.testing.assert_allclose(rows[1]["force_N"][0], 0.5 * rows[0]["objective"], rtol=1e-6)
+
+
+def test_bad_input_is_one_line_exit_2(fake_model, capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('sense = "maximize"\nobjective = "dot(force, direction)"\n[constraints]\nc = "abs(tork.z) <= 1"\n')
+    status, out, err = run(capsys, "solve", str(bad), "--posture", "lateral", "--direction", "palmar")
+    assert status == 2 and err.count("\n") == 1
+    assert f"{bad}:4 [constraints.c]: unknown name `tork`" in err
+    status, _, err = run(capsys, "solve", "no_such_problem", "--posture", "lateral", "--direction", "palmar")
+    assert status == 2 and "no such problem spec" in err and "max_force" in err
+    status, _, err = run(capsys, "solve", "min_stress_squared", "--posture", "lateral", "--direction", "palmar",
+                         "--solver", "highspy")
+    assert status == 2 and "LPs only" in err
+
+
+def test_bench_problems_runs(capsys):
+    status, out, _ = run(capsys, "bench", "problems", "--samples", "5", "--rounds", "1")
+    assert status == 0 and "ratio rebuild / compiled" in out
+
+
+def test_embedded_model_if_present(capsys):
+    pytest.importorskip("thumbopt.model", reason="model core (issue 2) not merged yet")
+    for stem in ("max_force", "max_force_free_torque", "min_stress_squared", "min_activation_squared",
+                 "min_max_activation"):
+        for posture in ("lateral", "opposition"):
+            status, out, err = run(capsys, "solve", stem, "--posture", posture, "--direction", "palmar",
+                                   "--solver", "clarabel", "--format", "json")
+            assert status == 0, err
+            (row,) = json.loads(out)
+            assert row["status"] == "optimal" and row["certified"], (stem, posture, row)
