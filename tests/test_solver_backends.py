@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from thumbopt.errors import SolverError
+from thumbopt.errors import SolverError, SpecError
 from thumbopt.problems import compile_problem, load_spec, solve, spec_from_mapping
 from thumbopt.problems.synthetic import MUSCLES, OUTPUTS, synthetic_task_data
 from thumbopt.solvers import available_backends, get_backend
@@ -174,3 +174,48 @@ def test_certificate_is_not_fooled_by_a_wrong_point(data):
     again = compiled.solution_from_activations(data, good.activations, solver="again",
                                                status=["optimal"] * data.N, seconds=0.0)
     assert again.is_optimal(EPS).all()
+
+
+def test_five_dof_model_torques_are_generic():
+    rng = np.random.default_rng(4)
+    from thumbopt.problems import TaskData
+    from thumbopt.problems.synthetic import synthetic_c_matrices
+
+    C4, F = synthetic_c_matrices(3, rng)
+    C = np.concatenate([C4[:, :3], 0.5 * C4[:, 3:], C4[:, 3:]], axis=1)  # force, torque_x, torque_z
+    outputs = ("force_x", "force_y", "force_z", "torque_x", "torque_z")
+    data = TaskData.build(C, output_names=outputs, muscle_names=MUSCLES, max_force_N=F, pcsa_cm2=np.ones(9),
+                          direction="palmar")
+    both = spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)",
+                              "constraints": {**{k: v for k, v in UNBOUNDED["constraints"].items()},
+                                              "t": "abs(torque) <= 0.05"}})
+    compiled = compile_problem(both, outputs, MUSCLES)
+    assert compiled.kind == "LP" and compiled.m == 8
+    a = solve(compiled, data, solver="highspy")
+    b = solve(compiled, data, solver="cvxpy:CLARABEL")
+    assert a.is_optimal(EPS).all() and b.is_optimal(EPS).all()
+    assert a.torque_names == ("torque_x", "torque_z") and a.torque_Nm.shape == (3, 2)
+    assert np.all(np.abs(a.torque_Nm) <= 0.05 + 1e-9)
+    np.testing.assert_allclose(a.objective, b.objective, rtol=1e-6)
+    # the seed spec on a 5-DOF model limits torque.z only: fewer constraints, so at least as much force
+    seed = solve(spec("max_force"), data, solver="highspy")
+    assert np.all(np.abs(seed.torque_Nm[:, 1]) <= 0.05 + 1e-9) and np.all(seed.objective >= a.objective - 1e-9)
+
+
+def test_conic_spec_solves_with_cvxpy_but_is_not_certified(data):
+    s = spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)",
+                           "constraints": {"cone": "norm2(force - dot(force, direction) * direction) <= "
+                                                   "0.17 * dot(force, direction)"}})
+    with pytest.raises(SpecError):
+        compile_problem(s, OUTPUTS, MUSCLES)  # data x data: not DPP
+    s = spec_from_mapping({"sense": "maximize", "objective": "force.x",
+                           "constraints": {"cone": "norm2(force) <= 20"}})
+    compiled = compile_problem(s, OUTPUTS, MUSCLES)
+    assert compiled.kind == "conic"
+    with pytest.raises(SolverError, match="LPs and QPs"):
+        solve(compiled, data, solver="clarabel")
+    sol = solve(compiled, data, solver="cvxpy:CLARABEL")
+    assert list(sol.status) == ["optimal"] * data.N
+    assert np.all(sol.primal_residual <= 1e-7)
+    assert np.all(np.linalg.norm(sol.force_N, axis=1) <= 20 + 1e-6)
+    assert np.isnan(sol.gap).all() and not sol.is_optimal(EPS).any()
