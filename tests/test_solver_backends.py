@@ -152,8 +152,9 @@ def test_compiled_problem_is_reused_not_rebuilt(data):
 
 def test_reference_failure_marks_samples_not_solved(data):
     s = spec("min_max_activation")
-    from thumbopt.problems import FractionOfMax
     from dataclasses import replace
+
+    from thumbopt.problems import FractionOfMax
 
     infeasible_ref = spec_from_mapping(INFEASIBLE)
     s_bad = replace(s, targets=(("target_N", FractionOfMax(0.5, infeasible_ref)),))
@@ -219,3 +220,10 @@ def test_conic_spec_solves_with_cvxpy_but_is_not_certified(data):
     assert np.all(sol.primal_residual <= 1e-7)
     assert np.all(np.linalg.norm(sol.force_N, axis=1) <= 20 + 1e-6)
     assert np.isnan(sol.gap).all() and not sol.is_optimal(EPS).any()
+
+
+def test_highspy_with_presolve_tells_infeasible_from_unbounded(data):
+    assert list(solve(spec_from_mapping(INFEASIBLE), data, solver="highspy", presolve=True).status) == [
+        "infeasible"] * data.N
+    assert list(solve(spec_from_mapping(UNBOUNDED), data, solver="highspy", presolve=True).status) == [
+        "unbounded"] * data.N

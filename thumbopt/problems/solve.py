@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from thumbopt.errors import SolverError
 from thumbopt.problems.compiled import CompiledProblem, compile_problem
 from thumbopt.problems.data import TaskData
 from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec
-from thumbopt.errors import SolverError
 from thumbopt.solvers.base import SolutionBatch, available_backends, get_backend
 
 DEFAULT_SOLVER = "cvxpy:CLARABEL"

@@ -30,7 +30,7 @@ STATUS_MAP = {
     cp.UNBOUNDED_INACCURATE: "unbounded",
     cp.USER_LIMIT: "iteration_limit",
     cp.SOLVER_ERROR: "failed",
-    getattr(cp, "INFEASIBLE_OR_UNBOUNDED", "infeasible_or_unbounded"): "infeasible",
+    # "infeasible or unbounded" (the solver could not tell) stays "failed": thumbopt will not guess
 }
 
 #: CVXPY solvers offered as ``cvxpy:NAME`` when installed (LP/QP/SOCP capable ones).

@@ -23,7 +23,6 @@ STATUS_MAP = {
     _MS.kOptimal: "optimal",
     _MS.kInfeasible: "infeasible",
     _MS.kUnbounded: "unbounded",
-    _MS.kUnboundedOrInfeasible: "infeasible",
     _MS.kIterationLimit: "iteration_limit",
     _MS.kTimeLimit: "iteration_limit",
 }
@@ -105,7 +104,16 @@ class HighspyBackend:
                 model.a_matrix_.value_ = np.ascontiguousarray(lp.G[i].T).ravel()
                 h.passModel(model)
                 h.run()
-                st = STATUS_MAP.get(h.getModelStatus(), "failed")
+                ms = h.getModelStatus()
+                if ms == _MS.kUnboundedOrInfeasible:
+                    # HiGHS could not tell: decide with the feasibility problem (zero objective)
+                    model.col_cost_ = np.zeros(n)
+                    h.passModel(model)
+                    h.run()
+                    feasible = h.getModelStatus() == _MS.kOptimal
+                    st = "unbounded" if feasible else "infeasible"
+                else:
+                    st = STATUS_MAP.get(ms, "failed")
                 if st in ("optimal", "iteration_limit"):
                     sol = h.getSolution()
                     x[i] = np.asarray(sol.col_value)
