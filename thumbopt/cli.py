@@ -20,6 +20,7 @@ from thumbopt.errors import InputError, SolverError
 COMMAND_MODULES: tuple[str, ...] = (
     "thumbopt.commands.model",
     "thumbopt.commands.bench",
+    "thumbopt.commands.solve",
 )
 
 
