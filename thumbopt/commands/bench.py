@@ -10,6 +10,7 @@ import importlib
 
 #: Benchmark modules, each adding one ``thumbopt bench NAME`` command.
 BENCH_MODULES: tuple[str, ...] = (
+    "thumbopt.bench.model",
     "thumbopt.bench.problems",
 )
 

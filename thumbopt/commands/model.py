@@ -55,6 +55,13 @@ def register(sub) -> None:
     p.add_argument("--format", choices=("table", "csv"), default="table")
     p.set_defaults(func=cmd_endpoint_forces)
 
+    p = msub.add_parser("pearlman", help="endpoint force directions against Pearlman et al. 2004")
+    _add_model_arg(p)
+    p.add_argument("--muscles", default="APL,EPB,EPL,FPL", help="comma-separated muscles (default the extrinsic four)")
+    p.add_argument("--map", choices=("auto", "3x3", "4x4"), default="auto")
+    p.add_argument("--format", choices=("table", "csv", "markdown"), default="table")
+    p.set_defaults(func=cmd_pearlman)
+
     p = msub.add_parser("import", help="convert an OpenSim model to a thumbopt .toml")
     p.add_argument("osim", metavar="FILE.osim")
     p.add_argument("-o", "--output", required=True, metavar="FILE.toml")
@@ -190,6 +197,35 @@ def cmd_endpoint_forces(args) -> int:
         rows.append([m, float(F[0, k]), float(F[1, k]), float(F[2, k]), float(np.linalg.norm(F[:, k])), used])
     print("tip force per newton of tension (tip frame: +x palmar, +y ulnar, +z proximal)")
     print(format_table(["muscle", "palmar_N_per_N", "ulnar_N_per_N", "proximal_N_per_N", "magnitude", "map"], rows))
+    return 0
+
+
+def cmd_pearlman(args) -> int:
+    from thumbopt.model.validation import compare_model
+
+    model = _model(args.model)
+    muscles = tuple(m.strip() for m in args.muscles.split(",") if m.strip())
+    unknown = [m for m in muscles if m not in model.muscle_names]
+    if unknown:
+        raise InputError(f"unknown muscles {unknown}", key="--muscles", accepted=model.muscle_names)
+    rows = []
+    for c in compare_model(model, muscles, map=args.map):
+        rows.append([c.muscle, c.posture, c.map,
+                     "({:.2f}, {:.2f}, {:.2f})".format(*c.model_force_N), "({:.1f}, {:.1f}, {:.1f})".format(*c.target_force_N),
+                     float(c.magnitude_error_pct), float(c.angle_deg), float(c.radial_view_deg), float(c.radial_view_sd_deg),
+                     float(c.dorsal_view_deg), float(c.dorsal_view_sd_deg), "yes" if c.within_sd else "no"])
+    header = ["muscle", "posture", "map", "model_N (plm, uln, prx)", "pearlman_N", "magnitude_error_pct", "angle_deg",
+              "radial_view_diff_deg", "radial_view_sd_deg", "dorsal_view_diff_deg", "dorsal_view_sd_deg", "within_1sd"]
+    if args.format == "csv":
+        sys.stdout.write(format_csv(header, rows))
+    elif args.format == "markdown":
+        print("| " + " | ".join(header) + " |")
+        print("|" + "---|" * len(header))
+        for r in rows:
+            print("| " + " | ".join(f"{v:.1f}" if isinstance(v, float) else str(v) for v in r) + " |")
+    else:
+        print("model tip force at Pearlman's applied load vs Pearlman et al. 2004 Table 1 (tip frame)")
+        print(format_table(header, rows, floatfmt="{:.1f}"))
     return 0
 
 

@@ -1,0 +1,43 @@
+"""Every modelling assumption thumbopt makes, with an ID, for docs/assumptions.md and run manifests.
+
+Each entry: (id, layer, text). ``docs/assumptions.md`` lists the same IDs (a test checks it); a
+study's manifest lists the ones its run relied on.
+"""
+
+from __future__ import annotations
+
+ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
+    ("A1", "model", "Everything above the trapezium is held at a fixed posture: wrist flexion and deviation 0 "
+                    "(neutral), every other non-thumb coordinate at the model file's default."),
+    ("A2", "model", "ADD (the whole adductor pollicis, one line of action in Smutz 1998) gives both ADPt and ADPo "
+                    "their literature moment arms; the two heads keep separate maximal forces."),
+    ("A3", "model", "ADPt and ADPo PCSAs are the ARMS hand-wrist model's forces divided by 50.8 N/cm^2 (1.18 and "
+                    "2.01 cm^2); their SDs keep ADD's 20 % coefficient of variation (0.236, 0.402 cm^2)."),
+    ("A4", "model", "Extensor hood, linear: APB adds 0.569 and ADPo 0.819 times the EPL's IP moment arm to their IP "
+                    "moment arm (Valero-Cuevas 2003 angles; force balance at the APB bifurcation)."),
+    ("A5", "model", "The default model's FPL wraps over its ellipsoid only between points 1-6 and over IPthumb only "
+                    "between points 10-11, as in the ARMS hand-wrist model (the Holzbaur file allows the whole "
+                    "path, which gives forced wraps on forearm segments)."),
+    ("A6", "model", "Orthogonal model: within the CMC and MP joints flexion comes before abduction; J_s keeps the "
+                    "tip torques about y and z (the torque about x is assumed zero)."),
+    ("A7", "model", "Thumb-tip point: the distal phalanx mesh vertex farthest along the IP-centre-to-centroid line, "
+                    "(10.386, -18.086, -7.410) mm in the distal_thumb frame."),
+    ("A8", "model", "In OpenSim 1.9 files a CustomJoint TransformAxis with a coordinate and no function is the "
+                    "identity (as the SIMM originals define it; OpenSim 4 reads Constant 0)."),
+    ("A9", "model", "An intrinsic muscle without a fitted path uses the Smutz 1998 moment arms of the seed posture "
+                    "nearest to the sampled joint angles."),
+    ("A10", "model", "Where a path wraps a cylinder or sphere, thumbopt uses the exact shortest path over the surface "
+                     "(OpenSim approximates it to 0.1 deg of tangency); on an ellipsoid, the shortest path within one "
+                     "plane through the two end points."),
+    ("A11", "model", "Orthogonal model: abduction moves the tip radially (away from the index finger), as the "
+                     "Holzbaur cmc_abduction does at both seed postures."),
+)
+
+
+def assumption_ids() -> tuple[str, ...]:
+    return tuple(a[0] for a in ASSUMPTIONS)
+
+
+def as_records(ids: tuple[str, ...] | None = None) -> list[dict[str, str]]:
+    """The assumptions (all, or those with ``ids``) as dicts for JSON manifests."""
+    return [{"id": i, "layer": layer, "text": t} for i, layer, t in ASSUMPTIONS if ids is None or i in ids]
