@@ -31,6 +31,25 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
                      "plane through the two end points."),
     ("A11", "model", "Orthogonal model: abduction moves the tip radially (away from the index finger), as the "
                      "Holzbaur cmc_abduction does at both seed postures."),
+    ("S1", "study", "Joint-angle SDs of Valero-Cuevas 2003 (by anatomical DOF and posture) apply around the seed's "
+                    "Table 1 postures (experimental kinematics) and around the VC2003 postures (orthogonal)."),
+    ("S2", "study", "Joint angles outside a coordinate's range are redrawn (truncation = resample) in the shipped "
+                    "studies; at the lateral posture (MP flexion at its 45 deg limit) this moves the sampled MP "
+                    "flexion mean to about 37 deg (reported per run in the manifest)."),
+    ("S3", "study", "Model moment arms vary around the path value by Smutz 1998's SD (where Smutz has an entry); "
+                    "literature moment arms are Smutz mean and SD."),
+    ("S4", "study", "Orthogonal kinematics with model moment arms: the Holzbaur paths at the Holzbaur seed posture "
+                    "with the same angle draws (clipped to its ranges), mapped by anatomical DOF; MP abduction, "
+                    "absent in Holzbaur, takes Smutz values."),
+    ("S5", "study", "Imaging maximal forces of the extrinsic muscles vary with the PCSA's coefficient of variation; "
+                    "every PCSA is redrawn until positive."),
+    ("S6", "study", "The orthogonal model's joint ranges are the Holzbaur ranges in anatomical terms; MP abduction "
+                    "is unbounded."),
+    ("S7", "study", "The shipped studies limit every output tip torque (problems/max_force_tip_torques.toml): the "
+                    "axial torque for the 4-DOF thumb, torque_y and torque_z for the 5-DOF thumb."),
+    ("S8", "study", "ADD (the whole adductor) takes ADPo's extensor-hood share."),
+    ("S9", "study", "One random stream per (cell, posture): SeedSequence(seed, spawn_key=(simulation, posture "
+                    "index)); a sample counts in the summaries only when its LP answer is certified optimal."),
 )
 
 

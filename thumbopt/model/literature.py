@@ -61,7 +61,7 @@ def smutz_moment_arms(posture: str) -> dict[tuple[str, str], MomentArmEntry]:
         raise InputError(f"unknown posture {posture!r}", key="posture", accepted=sorted(LITERATURE_POSTURE)) from None
     out = {}
     for r in _smutz_rows():
-        entry_muscles = [m for m, alias in LITERATURE_ALIAS.items() if alias == r["muscle"]] or [r["muscle"]]
+        entry_muscles = [r["muscle"]] + [m for m, alias in LITERATURE_ALIAS.items() if alias == r["muscle"]]
         for m in entry_muscles:
             out[(r["dof"], m)] = MomentArmEntry(
                 r["dof"], m, float(r[f"{lit}_mean_mm"]), float(r[f"{lit}_sd_mm"]), r["source"], r["confidence"]

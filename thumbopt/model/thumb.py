@@ -457,6 +457,19 @@ class ThumbModel:
         return out
 
 
+def wrench_matrix(Js: np.ndarray, tau: np.ndarray, singular_condition: float = 1e8) -> tuple[np.ndarray, np.ndarray]:
+    """``((J_s^T)^-1 tau, singular)`` batched: tau (N, n, m) joint torques per unit of each column
+    (e.g. R diag(F_max)); rows of near-singular J_s (1-norm condition above the threshold) are
+    NaN and flagged in ``singular`` (N,). No warning: callers report the flags."""
+    inv, cond = ThumbModel._inverse_and_condition(np.swapaxes(Js, -1, -2))
+    singular = ~(cond < singular_condition)
+    out = np.full(np.shape(tau), np.nan)
+    good = ~singular
+    if good.any():
+        out[good] = inv[good] @ np.asarray(tau)[good]
+    return out, singular
+
+
 # ====================================================================== anatomical signs
 #: Muscles whose action defines the anatomical direction of each DOF (Smutz 1998 signs):
 #: FPL flexes the CMC, MP and IP joints; APL abducts the CMC joint.

@@ -1,0 +1,98 @@
+"""``thumbopt study run SPEC.toml -o DIR [--samples N] [--solver NAME] [--resume]
+[--workers N | --executor dask --scheduler ADDRESS] [--no-report]``.
+
+Writes DIR/samples.parquet, summary.csv, table3.csv, manifest.json (docs/study.md) and prints
+the Table 3 analog beside the published values, then the factor effects.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from thumbopt.commands._table import format_table
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("study", help="Monte Carlo factorial studies")
+    ssub = parser.add_subparsers(dest="study_command", metavar="SUBCOMMAND")
+    ssub.required = True
+    p = ssub.add_parser("run", help="run (or --resume) a study spec into a results directory")
+    p.add_argument("spec", metavar="SPEC.toml")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="results directory (new, or --resume)")
+    p.add_argument("--samples", type=int, default=None, help="samples per cell and posture (overrides the spec)")
+    p.add_argument("--solver", default=None, help="solver backend (overrides the spec; e.g. batched-simplex, highspy)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted study in DIR")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    p.add_argument("--executor", choices=("inprocess", "process", "dask"), default=None)
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler address")
+    p.add_argument("--no-report", action="store_true", help="do not write the HTML/Markdown report")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+
+def _f(v: float, fmt: str = "{:.2f}") -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
+
+
+def print_summary(summary, spec) -> None:
+    rows = []
+    for r in summary.table3:
+        rows.append([r["simulation"], r["kinematics"], r["moment_arms"], r["max_forces"], r["posture"],
+                     _f(r["mean_ratio"]), _f(r["sd_ratio"]), _f(r["published_mean_ratio"]), _f(r["published_sd_ratio"])])
+    print(f"Table 3 analog ({spec.name}): Monte Carlo mean force / human mean force (Valero-Cuevas 2003), "
+          "mean and SD over the five directions")
+    print(format_table(["sim", "kinematics", "moment_arms", "max_forces", "posture", "mean_ratio", "sd_ratio",
+                        "published_mean", "published_sd"], rows))
+    if summary.factor_effects:
+        from thumbopt.study.analysis import FACTOR_PAIRS, SEED_FACTOR_EFFECTS
+
+        print()
+        print("factor effects (mean ratio of Table-3 mean ratios over cells differing only in that factor)")
+        rows = []
+        for f, (a, b) in FACTOR_PAIRS.items():
+            eff = summary.factor_effects.get(f)
+            if eff is None:
+                continue
+            rows.append([f"{a}/{b}"] + [_f(eff.get(p, float("nan"))) for p in spec.postures] + [_f(eff["both"]),
+                         _f(SEED_FACTOR_EFFECTS[f], "{:.1f}")])
+        print(format_table(["factor"] + list(spec.postures) + ["both", "seed"], rows))
+    bad = [r for r in summary.rows if not r["converged"]]
+    print()
+    if bad:
+        print(f"convergence: {len(bad)} of {len(summary.rows)} (cell, posture, direction) means did NOT converge "
+              f"(last {spec.last_fraction:.0%} within {spec.tolerance:.0%}); e.g. sim{bad[0]['simulation']} "
+              f"{bad[0]['posture']} {bad[0]['direction']}: {bad[0]['convergence_error']:.1%}")
+    else:
+        print(f"convergence: all {len(summary.rows)} means converged (last {spec.last_fraction:.0%} within "
+              f"{spec.tolerance:.0%} of the final mean)")
+
+
+def cmd_run(args) -> int:
+    from thumbopt.study import load_study, run_study
+
+    spec = load_study(args.spec).with_overrides(samples=args.samples, solver=args.solver)
+    executor = args.executor or ("process" if args.workers > 1 else "inprocess")
+    try:
+        summary = run_study(spec, args.output, resume=args.resume, executor=executor, workers=args.workers,
+                            scheduler=args.scheduler, progress=False if args.quiet else None)
+    except KeyboardInterrupt:
+        print(f"thumbopt: interrupted; finished tasks are kept in {args.output}: continue with --resume",
+              file=sys.stderr)
+        return 130
+    print_summary(summary, spec)
+    print(f"\nresults: {args.output}/samples.parquet, summary.csv, table3.csv, manifest.json")
+    if not args.no_report:
+        write_report = _report_writer()
+        if write_report is not None:
+            path = write_report(args.output)
+            print(f"report: {path}")
+    return 0
+
+
+def _report_writer():
+    try:
+        from thumbopt.report import write_report
+    except ImportError:
+        return None
+    return write_report

@@ -1,0 +1,162 @@
+"""Summaries of a study's samples: per cell, posture and direction; the seed's Table 3 analog;
+factor effects; convergence. Pure functions of the stored table (numpy), so a report can
+recompute them without rerunning anything.
+
+Conventions:
+
+- A sample counts when its LP answer is certified optimal by thumbopt (``certified``); failed,
+  infeasible and singular samples keep their status in ``samples.parquet`` and are excluded here
+  (their count is in ``summary.csv``).
+- ratio = Monte Carlo mean force / human mean force (Valero-Cuevas 2003 Table 3; their "key"
+  posture is the lateral pinch).
+- Table 3: per cell and posture, ``mean_ratio`` and ``sd_ratio`` are the mean and SD (ddof = 1)
+  of the five per-direction ratios, the convention of Valero-Cuevas 2003 (their 4.1 +- 2.9 is the
+  mean and SD of exp:model over directions and postures) that the seed's Table 3 follows.
+- Convergence (the seed's criterion): the mean over the last 10 % of samples within 2 % of the
+  final mean, per cell, posture and direction.
+- Factor effects: for each pair of cells that differ only in one factor, the ratio of their
+  Table-3 mean ratios (e.g. experimental / orthogonal), averaged over the pairs; per posture and
+  over both postures.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+import pyarrow as pa
+
+from thumbopt.model import literature
+from thumbopt.study.spec import SIMULATION_NUMBER
+
+LIT_POSTURE = {"lateral": "key", "opposition": "opposition"}
+FACTOR_PAIRS = {
+    "kinematics": ("experimental", "orthogonal"),
+    "max_forces": ("imaging", "cadaveric"),
+    "moment_arms": ("model", "literature"),
+}
+SEED_FACTOR_EFFECTS = {"kinematics": 3.2, "max_forces": 1.8, "moment_arms": 1.0}
+SUMMARY_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "n_samples",
+                   "n_certified", "n_failed", "force_mean_N", "force_sd_N", "human_mean_N", "human_sd_N", "ratio",
+                   "last_fraction_mean_N", "convergence_error", "converged")
+TABLE3_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "mean_ratio", "sd_ratio",
+                  "published_mean_ratio", "published_sd_ratio")
+
+
+def human_forces(reference: str = "valero_cuevas_2003") -> dict[tuple[str, str], tuple[float, float]]:
+    """{(posture, direction): (mean, sd)} in N; posture names lateral/opposition."""
+    out = {}
+    inv = {v: k for k, v in LIT_POSTURE.items()}
+    for r in literature.subject_forces():
+        if r["direction"] == "MEAN_RATIO":
+            continue
+        out[(inv[r["posture"]], r["direction"])] = (float(r["experiment_mean_N"]), float(r["experiment_sd_N"]))
+    return out
+
+
+def published_table3(which: str) -> dict[tuple[int, str], tuple[float, float]]:
+    """{(simulation, posture): (mean_ratio, sd_ratio)} as published (model / human)."""
+    if which == "wohlman_2013":
+        text = resources.files("thumbopt.data").joinpath("wohlman_2013_table3.csv").read_text(encoding="utf-8")
+        rows = csv.DictReader(io.StringIO("\n".join(ln for ln in text.splitlines() if not ln.startswith("#"))))
+        return {(int(r["simulation"]), r["posture"]): (float(r["mean_ratio"]), float(r["sd_ratio"])) for r in rows}
+    if which == "valero_cuevas_2003":
+        # VC2003 Table 3 reports exp:model per direction; the model/human ratio is its inverse.
+        out = {}
+        by: dict[str, list[float]] = {}
+        for r in literature.subject_forces():
+            if r["direction"] != "MEAN_RATIO":
+                by.setdefault(r["posture"], []).append(float(r["model_LP_torque_constrained_mean_N"]) / float(r["experiment_mean_N"]))
+        for lit, vals in by.items():
+            p = {v: k for k, v in LIT_POSTURE.items()}[lit]
+            out[(8, p)] = (float(np.mean(vals)), float(np.std(vals, ddof=1)))
+        return out
+    return {}
+
+
+@dataclass(frozen=True)
+class Summary:
+    rows: list[dict]
+    table3: list[dict]
+    factor_effects: dict[str, dict[str, float]]
+
+    def all_converged(self) -> bool:
+        return all(r["converged"] for r in self.rows)
+
+
+def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[str, ...], last_fraction: float,
+              tolerance: float, human: str = "valero_cuevas_2003", published: str = "wohlman_2013") -> Summary:
+    cols = {n: table.column(n).to_numpy(zero_copy_only=False) for n in
+            ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "sample", "force_N",
+             "certified", "status")}
+    hum = human_forces(human)
+    pub = published_table3(published)
+    rows = []
+    keys = sorted({(int(s), str(p), str(d)) for s, p, d in zip(cols["simulation"], cols["posture"], cols["direction"])},
+                  key=lambda k: (k[0], postures.index(k[1]) if k[1] in postures else 9,
+                                 directions.index(k[2]) if k[2] in directions else 9))
+    sim_levels = {v: k for k, v in SIMULATION_NUMBER.items()}
+    for sim, posture, direction in keys:
+        m = (cols["simulation"] == sim) & (cols["posture"] == posture) & (cols["direction"] == direction)
+        order = np.argsort(cols["sample"][m], kind="stable")
+        force = cols["force_N"][m][order]
+        cert = cols["certified"][m][order].astype(bool)
+        vals = force[cert]
+        n = int(m.sum())
+        mean = float(np.mean(vals)) if vals.size else float("nan")
+        sd = float(np.std(vals, ddof=1)) if vals.size > 1 else float("nan")
+        k = max(1, int(round(last_fraction * vals.size)))
+        last = float(np.mean(vals[-k:])) if vals.size else float("nan")
+        err = abs(last - mean) / abs(mean) if vals.size and mean != 0 else float("inf")
+        hm, hs = hum.get((posture, direction), (float("nan"), float("nan")))
+        kin, ma, mf = sim_levels[sim]
+        rows.append({
+            "simulation": sim, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,
+            "direction": direction, "n_samples": n, "n_certified": int(cert.sum()), "n_failed": int(n - cert.sum()),
+            "force_mean_N": mean, "force_sd_N": sd, "human_mean_N": hm, "human_sd_N": hs, "ratio": mean / hm,
+            "last_fraction_mean_N": last, "convergence_error": err, "converged": bool(err <= tolerance),
+        })
+    table3 = []
+    for sim, posture in sorted({(r["simulation"], r["posture"]) for r in rows},
+                               key=lambda k: (k[0], postures.index(k[1]) if k[1] in postures else 9)):
+        ratios = np.array([r["ratio"] for r in rows if r["simulation"] == sim and r["posture"] == posture])
+        kin, ma, mf = sim_levels[sim]
+        pm, ps = pub.get((sim, posture), (float("nan"), float("nan")))
+        table3.append({"simulation": sim, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,
+                       "mean_ratio": float(np.mean(ratios)), "sd_ratio": float(np.std(ratios, ddof=1)) if ratios.size > 1 else float("nan"),
+                       "published_mean_ratio": pm, "published_sd_ratio": ps})
+    return Summary(rows, table3, factor_effects(table3, postures))
+
+
+def factor_effects(table3: list[dict], postures: tuple[str, ...]) -> dict[str, dict[str, float]]:
+    """{factor: {posture or 'both': mean ratio of level A over level B}} over pairs of cells."""
+    out: dict[str, dict[str, float]] = {}
+    index = {(r["kinematics"], r["moment_arms"], r["max_forces"], r["posture"]): r["mean_ratio"] for r in table3}
+    names = ("kinematics", "moment_arms", "max_forces")
+    for f, (a, b) in FACTOR_PAIRS.items():
+        i = names.index(f)
+        per: dict[str, list[float]] = {}
+        for key, v in index.items():
+            if key[i] != a:
+                continue
+            other = list(key)
+            other[i] = b
+            w = index.get(tuple(other))
+            if w is not None and w > 0:
+                per.setdefault(key[3], []).append(v / w)
+        if per:
+            out[f] = {p: float(np.mean(v)) for p, v in per.items()}
+            out[f]["both"] = float(np.mean([x for v in per.values() for x in v]))
+    return out
+
+
+def write_csv(rows: list[dict], columns: tuple[str, ...]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()

@@ -1,0 +1,181 @@
+"""Running the (cell, posture) tasks of a study: one task = sample, build C, solve every direction.
+
+:func:`run_task` is a pure function of (spec, cell, posture): its result depends on nothing
+else, which is what makes results identical across executors and worker counts. Executors:
+
+- ``inprocess`` (default): tasks one after another in this process;
+- ``process``: a pool of ``workers`` processes (``--workers N``);
+- ``dask``: an existing dask.distributed cluster (``--executor dask --scheduler ADDRESS``).
+
+Each finished task is handed to a callback in the parent process (which stores it at once), so
+an interrupted study keeps every completed task.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from thumbopt.errors import InputError, SolverError
+from thumbopt.study.sampling import TaskSamples, sample_task, task_seed
+from thumbopt.study.spec import Cell, StudySpec
+
+EXECUTORS = ("inprocess", "process", "dask")
+
+
+@dataclass
+class TaskResult:
+    """Everything one (cell, posture) produced. Arrays are (N,) or (N, k), per direction."""
+
+    cell: Cell
+    posture: str
+    samples: TaskSamples
+    directions: tuple[str, ...]
+    objective: dict[str, np.ndarray]
+    force_N: dict[str, np.ndarray]
+    torque_Nm: dict[str, np.ndarray]
+    activations: dict[str, np.ndarray]
+    status: dict[str, np.ndarray]
+    primal_residual: dict[str, np.ndarray]
+    dual_residual: dict[str, np.ndarray]
+    gap: dict[str, np.ndarray]
+    certified: dict[str, np.ndarray]
+    torque_names: tuple[str, ...]
+    solver: str
+    fallbacks: int
+    seconds: dict[str, float] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    spawn_key: tuple[int, ...] = ()
+
+
+@lru_cache(maxsize=4)
+def _model(path: str):
+    from thumbopt.model import load_model
+
+    return load_model(None if path == "default" else path)
+
+
+@lru_cache(maxsize=8)
+def _problem(problem_path: str, output_names: tuple[str, ...], muscle_names: tuple[str, ...]):
+    from thumbopt.problems import compile_problem, load_spec
+
+    return compile_problem(load_spec(problem_path), output_names, muscle_names)
+
+
+CERTIFY_EPS = 1e-6
+
+
+def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
+    """Sample (cell, posture), build its C matrices and solve the problem in every direction."""
+    from thumbopt.problems import TaskData
+    from thumbopt.solvers import get_backend
+
+    t0 = time.perf_counter()
+    model = _model(spec.model)
+    samples = sample_task(spec, cell, posture, model)
+    t_sample = time.perf_counter() - t0
+    problem = _problem(spec.problem, samples.output_names, samples.muscle_names)
+    backend = get_backend(spec.solver)
+    reason = backend.unsupported_reason(problem)
+    if reason:
+        raise SolverError(f"solver {spec.solver!r} cannot solve {spec.problem}: {reason}")
+    N = spec.samples
+    ok = ~samples.singular
+    C = np.where(ok[:, None, None], samples.C, 0.0)
+    res = {k: {} for k in ("objective", "force_N", "torque_Nm", "activations", "status", "primal_residual",
+                           "dual_residual", "gap", "certified")}
+    fallbacks = 0
+    warnings: list[str] = []
+    torque_names: tuple[str, ...] = ()
+    t1 = time.perf_counter()
+    for d in spec.directions:
+        data = TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
+                              max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction=d)
+        sol = backend.solve_batch(problem, data)
+        fallbacks += int(sol.fallbacks)
+        warnings.extend(w for w in sol.warnings if w not in warnings)
+        torque_names = tuple(sol.torque_names)
+        status = np.asarray(sol.status).astype("<U16")
+        status = np.where(ok, status, "singular")
+        cert = sol.is_optimal(CERTIFY_EPS) & ok
+        res["objective"][d] = np.where(ok, sol.objective, np.nan)
+        res["force_N"][d] = np.where(ok[:, None], sol.force_N, np.nan)
+        res["torque_Nm"][d] = np.where(ok[:, None], sol.torque_Nm, np.nan)
+        res["activations"][d] = np.where(ok[:, None], sol.activations, np.nan)
+        res["status"][d] = status
+        res["primal_residual"][d] = np.where(ok, sol.primal_residual, np.nan)
+        res["dual_residual"][d] = np.where(ok, sol.dual_residual, np.nan)
+        res["gap"][d] = np.where(ok, sol.gap, np.nan)
+        res["certified"][d] = cert
+    t_solve = time.perf_counter() - t1
+    return TaskResult(
+        cell=cell, posture=posture, samples=samples, directions=spec.directions, torque_names=torque_names,
+        solver=backend.name, fallbacks=fallbacks, warnings=tuple(warnings),
+        seconds={"sampling_and_C": t_sample, "solving": t_solve, "total": time.perf_counter() - t0, "lps": N * len(spec.directions)},
+        spawn_key=tuple(task_seed(spec, cell, posture).spawn_key), **res,
+    )
+
+
+def _worker_init() -> None:
+    # one process per core: keep each process's model evaluation single-threaded
+    os.environ.setdefault("THUMBOPT_THREADS", "1")
+
+
+def execute(
+    spec: StudySpec,
+    tasks: Iterable[tuple[Cell, str]],
+    on_result: Callable[[TaskResult], None],
+    *,
+    executor: str = "inprocess",
+    workers: int = 1,
+    scheduler: str | None = None,
+) -> None:
+    """Run ``tasks`` and call ``on_result`` in this process as each one finishes."""
+    tasks = list(tasks)
+    if executor not in EXECUTORS:
+        raise InputError(f"unknown executor {executor!r}", key="--executor", accepted=EXECUTORS)
+    if workers < 1:
+        raise InputError("--workers must be >= 1", key="--workers")
+    if executor == "inprocess" and workers > 1:
+        executor = "process"
+    if executor == "inprocess":
+        for cell, posture in tasks:
+            on_result(run_task(spec, cell, posture))
+        return
+    if executor == "process":
+        with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+            pending = {pool.submit(run_task, spec, c, p) for c, p in tasks}
+            try:
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        on_result(f.result())
+            except BaseException:
+                for f in pending:
+                    f.cancel()
+                raise
+        return
+    # dask
+    if not scheduler:
+        raise InputError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)", key="--scheduler")
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError as exc:
+        raise InputError(f"dask.distributed is not installed ({exc}); pip install 'thumbopt[dask]'",
+                         key="--executor") from None
+    try:
+        client = Client(scheduler, timeout="10s")
+    except Exception as exc:  # noqa: BLE001 - any connection failure is bad input here
+        raise InputError(f"cannot connect to the dask scheduler at {scheduler}: {exc}", key="--scheduler") from None
+    try:
+        futures = [client.submit(run_task, spec, c, p, pure=False) for c, p in tasks]
+        for f in as_completed(futures):
+            on_result(f.result())
+    finally:
+        client.close()

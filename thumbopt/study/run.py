@@ -1,0 +1,149 @@
+"""Run a study end to end: tasks, storage, summaries, manifest (``thumbopt study run``).
+
+:func:`run_study` writes, in the results directory: ``samples.parquet``, ``summary.csv``,
+``table3.csv``, ``manifest.json`` (and the per-task files it assembled them from; see
+:mod:`thumbopt.study.store`). A task that finishes is stored at once; an interrupted study is
+continued with ``resume=True`` and repeats no finished task.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import sys
+import time
+from importlib import metadata, resources
+from pathlib import Path
+from typing import Any
+
+from thumbopt import __version__
+from thumbopt.assumptions import as_records
+from thumbopt.bench._machine import machine_info
+from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, summarize, write_csv
+from thumbopt.study.execute import execute
+from thumbopt.study.spec import StudySpec
+from thumbopt.study.store import ResultsStore, atomic_write_text
+
+PACKAGES = ("numpy", "scipy", "cvxpy", "highspy", "clarabel", "osqp", "pyarrow", "matplotlib", "dask", "distributed")
+DATA_FILES = ("holzbaur2005_thumb.toml", "smutz_1998_moment_arms.csv", "muscle_parameters.csv",
+              "valero_cuevas_2003_subject_forces.csv", "valero_cuevas_2003_kinematic_params.csv",
+              "wohlman_2013_table3.csv", "pearlman_2004_endpoint_forces.csv")
+
+
+class _Progress:
+    """A tqdm bar over LPs on a terminal; silent otherwise."""
+
+    def __init__(self, total: int, enabled: bool | None) -> None:
+        self.bar = None
+        if enabled is None:
+            enabled = sys.stderr.isatty()
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="LP", unit_scale=True, desc="study", file=sys.stderr)
+
+    def update(self, n: int, text: str) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix_str(text, refresh=False)
+            self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _versions() -> dict[str, str]:
+    out = {"thumbopt": __version__, "python": platform.python_version()}
+    for p in PACKAGES:
+        try:
+            out[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def _data_sources(spec: StudySpec) -> dict[str, Any]:
+    out = {}
+    for name in DATA_FILES:
+        data = resources.files("thumbopt.data").joinpath(name).read_bytes()
+        out[f"thumbopt/data/{name}"] = hashlib.sha256(data).hexdigest()
+    for label, path in (("problem", spec.problem), ("study", spec.path)):
+        p = Path(path)
+        out[label] = {"path": str(p), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+    if spec.model != "default":
+        p = Path(spec.model)
+        out["model"] = {"path": str(p), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+    return out
+
+
+def run_study(
+    spec: StudySpec,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    executor: str = "inprocess",
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+) -> Summary:
+    """Run (or continue) ``spec`` into ``out_dir`` and return its summary."""
+    from thumbopt.solvers import available_backends, get_backend
+
+    get_backend(spec.solver)  # unknown solver: SolverError before any work
+    store = ResultsStore(out_dir, spec)
+    todo = store.open(resume)
+    t0 = time.perf_counter()
+    per_task = spec.samples * len(spec.directions)
+    bar = _Progress(per_task * len(todo), progress)
+
+    def on_result(res) -> None:
+        store.save(res)
+        bar.update(per_task, f"{res.cell.key} {res.posture}")
+
+    try:
+        execute(spec, todo, on_result, executor=executor, workers=workers, scheduler=scheduler)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - t0
+    table = store.assemble()
+    summary = summarize(table, directions=spec.directions, postures=spec.postures, last_fraction=spec.last_fraction,
+                        tolerance=spec.tolerance, human=spec.human, published=spec.published)
+    d = Path(out_dir)
+    atomic_write_text(d / "summary.csv", write_csv(summary.rows, SUMMARY_COLUMNS))
+    atomic_write_text(d / "table3.csv", write_csv(summary.table3, TABLE3_COLUMNS))
+    meta = store.load_task_metadata()
+    from thumbopt.model import load_spec
+
+    mspec = load_spec(None if spec.model == "default" else spec.model)
+    intrinsic_paths = {m.name: ("path" if m.has_path else f"table:{m.moment_arm_table}") for m in mspec.muscles}
+    manifest = {
+        "format": "thumbopt-study-manifest-1",
+        "study": spec.name,
+        "spec": spec.to_dict(),
+        "fingerprint": store.fingerprint,
+        "versions": _versions(),
+        "machine": machine_info(),
+        "seeds": {"seed": spec.seed, "streams": {k: v["spawn_key"] for k, v in meta.items()},
+                  "scheme": "numpy SeedSequence(seed, spawn_key=(simulation, posture index)), PCG64"},
+        "solver": {"name": spec.solver, "registered": list(available_backends()),
+                   "fallbacks": sum(v["fallbacks"] for v in meta.values()),
+                   "fallbacks_per_task": {k: v["fallbacks"] for k, v in meta.items()},
+                   "warnings": sorted({w for v in meta.values() for w in v["warnings"]})},
+        "timings_s": {"this_run_wall": wall, "tasks_run_now": len(todo),
+                      "per_task": {k: v["seconds"] for k, v in meta.items()}},
+        "executor": {"kind": executor, "workers": workers, "scheduler": scheduler, "resumed": resume},
+        "sampling": {k: v["notes"] for k, v in meta.items()},
+        "model": {"name": mspec.name, "source": mspec.source, "moment_arms_of_muscles": intrinsic_paths,
+                  "notes": list(mspec.notes)},
+        "data_sources": _data_sources(spec),
+        "assumptions": as_records(),
+        "convergence": {"criterion": f"mean of the last {spec.last_fraction:.0%} of certified samples within "
+                                     f"{spec.tolerance:.0%} of the final mean", "all_converged": summary.all_converged(),
+                        "failed": [f"sim{r['simulation']} {r['posture']} {r['direction']}" for r in summary.rows
+                                   if not r["converged"]]},
+        "factor_effects": summary.factor_effects,
+        "outputs": ["samples.parquet", "summary.csv", "table3.csv", "manifest.json"],
+    }
+    atomic_write_text(d / "manifest.json", json.dumps(manifest, indent=2, default=float))
+    return summary
