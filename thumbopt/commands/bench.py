@@ -12,6 +12,7 @@ import importlib
 BENCH_MODULES: tuple[str, ...] = (
     "thumbopt.bench.model",
     "thumbopt.bench.problems",
+    "thumbopt.bench.study",
 )
 
 

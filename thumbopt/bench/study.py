@@ -1,0 +1,105 @@
+"""``thumbopt bench study``: the full study spec with the batched LP engine, wall time, and the
+same study's cost with the CVXPY Parameter loop measured on a subsample in the same run.
+
+The study is run into a temporary directory (sampling, C matrices, 400,000 LPs for
+``studies/wohlman2013.toml``, storage, summaries). The CVXPY loop solves a subsample of the
+same LPs (first ``--cvxpy-subsample`` samples of one task per kinematics, every direction) and
+is extrapolated to the study's LP count, saying so.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from thumbopt.bench._machine import machine_info
+
+TARGET_S = 10.0  # issue 6: the full wohlman2013 study in at most 10 s wall with the batched engine
+
+
+def register(sub) -> None:
+    p = sub.add_parser("study", help="a full study with the batched LP engine vs the CVXPY loop")
+    p.add_argument("--spec", default=None, help="study spec (default studies/wohlman2013.toml of the source tree)")
+    p.add_argument("--solver", default="batched-simplex")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--cvxpy-subsample", type=int, default=40, help="samples per direction for the CVXPY loop")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def _default_spec() -> Path:
+    here = Path(__file__).resolve().parents[2] / "studies" / "wohlman2013.toml"
+    return here
+
+
+def run(args) -> int:
+    from thumbopt.errors import InputError
+    from thumbopt.model import load_model
+    from thumbopt.problems import TaskData
+    from thumbopt.solvers import available_backends, get_backend
+    from thumbopt.study import load_study, run_study
+    from thumbopt.study.execute import _problem
+    from thumbopt.study.sampling import sample_task
+
+    spec_path = Path(args.spec) if args.spec else _default_spec()
+    if not spec_path.exists():
+        raise InputError("study spec not found (run from a source checkout or give --spec)", file=str(spec_path),
+                         key="--spec")
+    spec = load_study(spec_path).with_overrides(solver=args.solver)
+    n_lps = len(spec.tasks()) * spec.samples * len(spec.directions)
+    with tempfile.TemporaryDirectory(prefix="thumbopt-bench-study-") as tmp:
+        t = time.perf_counter()
+        run_study(spec, Path(tmp) / "out", workers=args.workers, executor="process" if args.workers > 1 else "inprocess",
+                  progress=False)
+        wall = time.perf_counter() - t
+        manifest = json.loads((Path(tmp) / "out" / "manifest.json").read_text())
+    fallbacks = manifest["solver"]["fallbacks"]
+    per_task = manifest["timings_s"]["per_task"]
+    t_c = sum(v["sampling_and_C"] for v in per_task.values())
+    t_lp = sum(v["solving"] for v in per_task.values())
+
+    # the CVXPY Parameter loop on a subsample of the same LPs
+    model = load_model(None if spec.model == "default" else spec.model)
+    backend = get_backend("cvxpy:HIGHS" if "cvxpy:HIGHS" in available_backends() else "cvxpy:CLARABEL")
+    k = args.cvxpy_subsample
+    solved, seconds = 0, 0.0
+    seen = set()
+    for cell, posture in spec.tasks():
+        if cell.kinematics in seen:
+            continue
+        seen.add(cell.kinematics)
+        s = sample_task(spec.with_overrides(samples=max(k, 10)), cell, posture, model)
+        problem = _problem(spec.problem, s.output_names, s.muscle_names)
+        for d in spec.directions:
+            data = TaskData.build(s.C[:k], output_names=s.output_names, muscle_names=s.muscle_names,
+                                  max_force_N=s.max_force_N[:k], pcsa_cm2=s.pcsa_cm2[:k], direction=d)
+            t = time.perf_counter()
+            backend.solve_batch(problem, data)
+            seconds += time.perf_counter() - t
+            solved += k
+    cvx_per_lp = seconds / solved
+    cvx_study = cvx_per_lp * n_lps + t_c
+    out = {
+        "spec": str(spec_path), "lps": n_lps, "solver": spec.solver, "workers": args.workers,
+        "wall_seconds": wall, "sampling_and_C_seconds": t_c, "lp_seconds": t_lp, "fallbacks": fallbacks,
+        "target_seconds": TARGET_S, "meets_target": wall <= TARGET_S,
+        "cvxpy_backend": backend.name, "cvxpy_seconds_per_lp": cvx_per_lp, "cvxpy_lps_measured": solved,
+        "cvxpy_study_seconds_extrapolated": cvx_study, "ratio_cvxpy_to_engine": cvx_study / wall,
+        "machine": machine_info(),
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"study {spec.name}: {len(spec.tasks())} tasks, {n_lps} LPs, solver {spec.solver}, workers {args.workers}")
+    print(f"  wall time            {wall:8.2f} s   target <= {TARGET_S:.0f} s: {'met' if out['meets_target'] else 'NOT met'}")
+    print(f"    sampling + C       {t_c:8.2f} s   (sum over tasks)")
+    print(f"    LPs                {t_lp:8.2f} s   ({n_lps / max(t_lp, 1e-9):,.0f} LPs/s), fallbacks {fallbacks}")
+    print(f"  CVXPY loop ({backend.name}): {cvx_per_lp * 1e3:.2f} ms per LP measured on {solved} LPs; the study would take "
+          f"about {cvx_study:,.0f} s (extrapolated) -> {out['ratio_cvxpy_to_engine']:.0f}x the batched engine")
+    m = out["machine"]
+    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['load_average']}")
+    return 0
