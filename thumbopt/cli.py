@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "thumbopt.commands.bench",
     "thumbopt.commands.solve",
     "thumbopt.commands.study",
+    "thumbopt.commands.report",
 )
 
 

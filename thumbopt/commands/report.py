@@ -1,0 +1,58 @@
+"""``thumbopt report DIR [-o OUT] [--cell N ... | --cell all] [--compare DIR2 ...]``.
+
+Writes OUT/report.html (self-contained), OUT/report.md and OUT/figures/*.png, *.svg from the
+stored study results in DIR (default OUT = DIR/report); never reruns the study. See
+docs/report.md. A part of the report that cannot be made is named in the page and on stderr
+(exit status 1); ``thumbopt --debug report ...`` stops at it with the traceback instead.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from thumbopt.errors import InputError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("report", help="write the HTML/Markdown report of a stored study results directory")
+    p.add_argument("results", metavar="DIR", help="a results directory written by thumbopt study run")
+    p.add_argument("-o", "--output", default=None, metavar="OUT", help="report directory (default DIR/report)")
+    p.add_argument("--cell", action="append", default=None, metavar="N",
+                   help="a cell (the seed's Table 3 number) that gets its own Fig. 3 analog and activation heatmap; "
+                        "repeat for several, or 'all' (default: simulation 1 when present)")
+    p.add_argument("--compare", action="append", default=[], metavar="DIR2",
+                   help="results of the same spec with another --solver: compare forces sample by sample")
+    p.set_defaults(func=cmd_report)
+
+
+def _cells(values: list[str] | None):
+    if not values:
+        return None
+    if "all" in values:
+        return "all"
+    out = []
+    for v in values:
+        try:
+            out.append(int(v))
+        except ValueError:
+            raise InputError(f"not a cell number: {v!r}", key="--cell", accepted="1-8, all") from None
+    return out
+
+
+def cmd_report(args) -> int:
+    from thumbopt.report import build_report
+    from thumbopt.report import write_files
+
+    cells = _cells(args.cell)
+    report = build_report(args.results, cells=cells, compare=args.compare, strict=bool(getattr(args, "debug", False)))
+    out = Path(args.results) / "report" if args.output is None else Path(args.output)
+    path = write_files(report, out)
+    print(f"report: {path} (and report.md, figures/ beside it)")
+    if report.problems:
+        for p in report.problems:
+            print(f"thumbopt: report problem: {p}", file=sys.stderr)
+        print(f"thumbopt: the report was written, but {len(report.problems)} part(s) could not be made (named in "
+              "the page); `thumbopt --debug report ...` shows the traceback", file=sys.stderr)
+        return 1
+    return 0

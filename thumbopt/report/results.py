@@ -1,0 +1,220 @@
+"""A stored study results directory, read back for a report (never rerun).
+
+:func:`load_results` reads ``samples.parquet``, ``summary.csv``, ``table3.csv`` and
+``manifest.json`` (and, when present, the per-task ``tasks/*.json``), checks that each is there
+and has what the report needs, and recomputes the summaries from the samples with
+:func:`thumbopt.study.analysis.summarize` (pure numpy). A missing or malformed file raises
+:class:`~thumbopt.errors.ResultsError` naming the file (and the column or key).
+
+The stored ``summary.csv`` and ``table3.csv`` are compared with the recomputed values; any
+disagreement is kept in :attr:`StoredResults.inconsistencies` for the report to show (a stale CSV
+is worth knowing about, not worth refusing to look at the samples).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from thumbopt.errors import ResultsError
+from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, summarize
+from thumbopt.study.spec import SIMULATION_NUMBER
+
+#: The files every results directory must hold (written by ``thumbopt study run``).
+REQUIRED_FILES = ("samples.parquet", "summary.csv", "table3.csv", "manifest.json")
+#: Columns of samples.parquet that the report reads (besides ``activation_<muscle>``).
+REQUIRED_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "sample",
+                    "force_N", "status", "certified")
+#: Manifest keys the report reads.
+REQUIRED_MANIFEST_KEYS = ("spec",)
+REQUIRED_SPEC_KEYS = ("name", "postures", "directions", "last_fraction", "tolerance")
+
+#: Relative tolerance of the stored-CSV versus recomputed comparison.
+CONSISTENCY_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class StoredResults:
+    """What a results directory holds, plus the summaries recomputed from its samples.
+
+    ``table``: samples.parquet (one row per sample and direction); ``summary``: recomputed
+    :class:`~thumbopt.study.analysis.Summary`; ``tasks``: ``{task name: tasks/<name>.json}``
+    (empty when the per-task files are gone); ``inconsistencies``: sentences naming each
+    disagreement of summary.csv / table3.csv with the recomputed values.
+    """
+
+    directory: Path
+    table: pa.Table
+    manifest: dict[str, Any]
+    summary: Summary
+    tasks: dict[str, dict[str, Any]] = field(default_factory=dict)
+    inconsistencies: tuple[str, ...] = ()
+
+    # --- the spec, as stored -------------------------------------------------------------------
+    @property
+    def spec(self) -> dict[str, Any]:
+        return self.manifest["spec"]
+
+    @property
+    def name(self) -> str:
+        return str(self.spec.get("name", self.directory.name))
+
+    @property
+    def postures(self) -> tuple[str, ...]:
+        return tuple(self.spec["postures"])
+
+    @property
+    def directions(self) -> tuple[str, ...]:
+        return tuple(self.spec["directions"])
+
+    @property
+    def simulations(self) -> tuple[int, ...]:
+        """The cells (seed Table 3 numbers) present in the samples, ascending."""
+        return tuple(sorted({int(r["simulation"]) for r in self.summary.rows}))
+
+    @property
+    def baseline(self) -> int:
+        """Simulation 1 (the seed's model) when present, otherwise the lowest cell number."""
+        sims = self.simulations
+        return 1 if 1 in sims else sims[0]
+
+    @property
+    def muscles(self) -> tuple[str, ...]:
+        return tuple(c[len("activation_"):] for c in self.table.column_names if c.startswith("activation_"))
+
+    def column(self, name: str) -> np.ndarray:
+        return self.table.column(name).to_numpy(zero_copy_only=False)
+
+    def rows(self, simulation: int, posture: str | None = None) -> list[dict[str, Any]]:
+        """Summary rows (per direction) of one cell, optionally one posture."""
+        return [r for r in self.summary.rows
+                if r["simulation"] == simulation and (posture is None or r["posture"] == posture)]
+
+
+def cell_label(simulation: int) -> str:
+    """``sim 1 (experimental, model, imaging)``: the seed's number and the factor levels."""
+    levels = {v: k for k, v in SIMULATION_NUMBER.items()}.get(simulation)
+    return f"sim {simulation}" + (f" ({', '.join(levels)})" if levels else "")
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ResultsError(f"not valid JSON ({exc.msg} at line {exc.lineno})", file=str(path)) from None
+    except OSError as exc:
+        raise ResultsError(f"cannot read the file ({exc.strerror})", file=str(path)) from None
+
+
+def _read_csv(path: Path, columns: tuple[str, ...]) -> list[dict[str, str]]:
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError as exc:
+        raise ResultsError(f"cannot read the file ({exc.strerror})", file=str(path)) from None
+    header = tuple(rows[0]) if rows else ()
+    missing = [c for c in columns if c not in header]
+    if missing:
+        raise ResultsError(f"missing column {missing[0]!r}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""),
+                           file=str(path), accepted=", ".join(columns))
+    return rows
+
+
+def _close(a: float, b: float) -> bool:
+    if math.isnan(a) and math.isnan(b):
+        return True
+    return math.isclose(a, b, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-12)
+
+
+def _compare(stored: list[dict[str, str]], recomputed: list[dict], keys: tuple[str, ...], values: tuple[str, ...],
+             file: str) -> list[str]:
+    def key_of(r) -> tuple:
+        return tuple(str(r[k]) for k in keys)
+
+    new = {key_of(r): r for r in recomputed}
+    old = {key_of(r): r for r in stored}
+    out = []
+    if set(new) != set(old):
+        out.append(f"{file} has {len(old)} rows, the samples give {len(new)} "
+                   f"({len(set(old) - set(new))} stored rows unknown to the samples, {len(set(new) - set(old))} missing)")
+    bad = []
+    for k in sorted(set(new) & set(old)):
+        for v in values:
+            try:
+                a = float(old[k][v])
+            except ValueError:
+                bad.append((k, v))
+                continue
+            if not _close(a, float(new[k][v])):
+                bad.append((k, v))
+    if bad:
+        k, v = bad[0]
+        out.append(f"{file}: {len(bad)} values differ from those recomputed from samples.parquet "
+                   f"(first: {v} of {' '.join(k)}); the report shows the recomputed values")
+    return out
+
+
+def load_results(directory: str | Path) -> StoredResults:
+    """Read a results directory written by ``thumbopt study run`` (see the module docstring)."""
+    d = Path(directory)
+    if not d.exists():
+        raise ResultsError("no such results directory", file=str(d), accepted="a directory written by thumbopt study run")
+    if not d.is_dir():
+        raise ResultsError("not a directory", file=str(d), accepted="a directory written by thumbopt study run")
+    for name in REQUIRED_FILES:
+        if not (d / name).is_file():
+            hint = " (the study has not finished: continue it with thumbopt study run --resume)" \
+                if (d / "progress.json").exists() else ""
+            raise ResultsError(f"missing {name}: not a complete study results directory{hint}", file=str(d / name),
+                               accepted=", ".join(REQUIRED_FILES))
+    manifest = _read_json(d / "manifest.json")
+    if not isinstance(manifest, dict):
+        raise ResultsError("the manifest is not a JSON object", file=str(d / "manifest.json"))
+    for k in REQUIRED_MANIFEST_KEYS:
+        if not isinstance(manifest.get(k), dict):
+            raise ResultsError(f"missing key {k!r}", file=str(d / "manifest.json"), key=k)
+    for k in REQUIRED_SPEC_KEYS:
+        if k not in manifest["spec"]:
+            raise ResultsError(f"missing key {k!r}", file=str(d / "manifest.json"), key=f"spec.{k}")
+    try:
+        table = pq.read_table(d / "samples.parquet")
+    except (OSError, pa.ArrowException) as exc:
+        raise ResultsError(f"cannot read the Parquet table ({exc})", file=str(d / "samples.parquet")) from None
+    missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]
+    if missing:
+        raise ResultsError(f"missing column {missing[0]!r}", file=str(d / "samples.parquet"),
+                           accepted=", ".join(REQUIRED_COLUMNS))
+    if table.num_rows == 0:
+        raise ResultsError("the samples table has no rows", file=str(d / "samples.parquet"))
+    spec = manifest["spec"]
+    postures, directions = tuple(spec["postures"]), tuple(spec["directions"])
+    sims = {int(s) for s in np.unique(table.column("simulation").to_numpy())}
+    unknown = sims - set(SIMULATION_NUMBER.values())
+    if unknown:
+        raise ResultsError(f"unknown simulation number {sorted(unknown)[0]}", file=str(d / "samples.parquet"),
+                           key="simulation", accepted="1-8 (the seed's Table 3 numbering)")
+    summary = summarize(table, directions=directions, postures=postures, last_fraction=float(spec["last_fraction"]),
+                        tolerance=float(spec["tolerance"]), human=spec.get("human", "valero_cuevas_2003"),
+                        published=spec.get("published", "wohlman_2013"))
+    stored_summary = _read_csv(d / "summary.csv", SUMMARY_COLUMNS)
+    stored_t3 = _read_csv(d / "table3.csv", TABLE3_COLUMNS)
+    issues = _compare(stored_summary, summary.rows, ("simulation", "posture", "direction"),
+                      ("force_mean_N", "force_sd_N", "ratio"), "summary.csv")
+    issues += _compare(stored_t3, summary.table3, ("simulation", "posture"), ("mean_ratio", "sd_ratio"), "table3.csv")
+    tasks = {}
+    tdir = d / "tasks"
+    if tdir.is_dir():
+        for p in sorted(tdir.glob("*.json")):
+            meta = _read_json(p)
+            if isinstance(meta, dict):
+                tasks[p.stem] = meta
+    return StoredResults(directory=d, table=table, manifest=manifest, summary=summary, tasks=tasks,
+                         inconsistencies=tuple(issues))
