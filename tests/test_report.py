@@ -1,0 +1,431 @@
+"""Study reports: a tiny stored study, report files and sections, self-containment, Markdown links,
+numbers against the summaries, layers (no solver imports), bad directories, the path-fit hook,
+isolation of a failing part, and the page in headless Chromium."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import json
+import re
+import shutil
+import subprocess
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+from matplotlib.figure import Figure
+
+from thumbopt.cli import main
+from thumbopt.errors import ResultsError
+from thumbopt.report import ReportWarning, build_report, load_results, pathfit_figures, write_report
+from thumbopt.report import content as content_mod
+from thumbopt.report import figures as figures_mod
+from thumbopt.report import pathfit_hook
+from thumbopt.report import style as style_mod
+from thumbopt.report.results import REQUIRED_FILES
+
+REPO = Path(__file__).resolve().parents[1]
+SECTION_IDS = ("overview", "fig3", "table3", "factors", "convergence", "activations", "solvers", "pathfit", "manifest",
+               "versions", "machine", "timings", "sampling", "model", "data-sources", "assumptions", "manifest-json")
+
+
+def tiny_spec(tmp: Path) -> Path:
+    """quick.toml cut to two cells (sim 1 and sim 3: kinematics varies) and 12 samples, solved by highspy."""
+    text = (REPO / "studies" / "quick.toml").read_text()
+    text = text.replace('problem = "../problems/', f'problem = "{REPO}/problems/')
+    for old, new in (("samples = 300", "samples = 12"), ('solver = "batched-simplex"', 'solver = "highspy"')):
+        assert old in text
+        text = text.replace(old, new)
+    text = re.sub(r"(?m)^moment_arms = \[.*\]", 'moment_arms = ["model"]', text)
+    text = re.sub(r"(?m)^max_forces = \[.*\]", 'max_forces = ["imaging"]', text)
+    p = tmp / "tiny.toml"
+    p.write_text(text)
+    return p
+
+
+SOLVER_MODULES = ("cvxpy", "highspy", "clarabel", "osqp")
+#: Writes the report in a fresh interpreter and prints the solver/problem modules it imported.
+WRITE_AND_LIST_IMPORTS = """
+import json, sys
+import thumbopt.report as r
+path = r.write_report(sys.argv[1], strict=True)
+bad = sorted(m for m in sys.modules if m.split('.')[0] in {solvers!r}
+             or m.startswith(('thumbopt.solvers', 'thumbopt.problems')))
+print(json.dumps({{"path": str(path), "imported": bad}}))
+""".format(solvers=SOLVER_MODULES)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory) -> Path:
+    """A stored tiny study (made by the CLI), and its report written by a fresh interpreter that must
+    not import the solver or problem layers (recorded in ``study / 'imports.json'``)."""
+    tmp = tmp_path_factory.mktemp("report")
+    out = tmp / "results"
+    assert main(["study", "run", str(tiny_spec(tmp)), "-o", str(out), "--quiet", "--no-report"]) == 0
+    proc = subprocess.run([sys.executable, "-c", WRITE_AND_LIST_IMPORTS, str(out)], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (tmp / "imports.json").write_text(proc.stdout.strip().splitlines()[-1])
+    return out
+
+
+@pytest.fixture
+def fast_render(monkeypatch):
+    """Figures are still built, but rendered to a constant tiny PNG/SVG (for tests of options, not pixels)."""
+    fig = Figure(figsize=(0.1, 0.1))
+    png, svg, size = style_mod.render(fig)
+    monkeypatch.setattr(content_mod.st, "render", lambda f: (png, svg, size))
+
+
+def figure_names(report_dir: Path) -> set[str]:
+    return {p.stem for p in (report_dir / "figures").glob("*.png")}
+
+
+class _Page(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.imgs: list[dict] = []
+        self.tags: set[str] = set()
+        self.hrefs: list[str] = []
+        self.ids: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tags.add(tag)
+        if tag == "img":
+            self.imgs.append(a)
+        if "href" in a:
+            self.hrefs.append(a["href"])
+        if "src" in a and tag != "img":
+            self.hrefs.append(a["src"])
+        if "id" in a:
+            self.ids.append(a["id"])
+
+
+def parse(html_text: str) -> _Page:
+    p = _Page()
+    p.feed(html_text)
+    return p
+
+
+# --------------------------------------------------------------------------------- the report files
+def test_report_files(study):
+    html_path = study / "report" / "report.html"
+    assert html_path.exists() and (study / "report" / "report.md").exists()
+    names = figure_names(study / "report")
+    assert {"fig3_sim1", "fig3_all_cells", "table3", "factor_effects", "convergence_lateral",
+            "convergence_opposition", "activations_sim1"} <= names
+    for n in names:
+        assert (study / "report" / "figures" / f"{n}.svg").read_bytes().lstrip().startswith((b"<?xml", b"<svg"))
+        assert (study / "report" / "figures" / f"{n}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_study_run_calls_this_report_writer():
+    from thumbopt.commands.study import _report_writer
+
+    assert _report_writer() is write_report
+
+
+def test_required_sections_and_no_problems(study):
+    page = parse((study / "report" / "report.html").read_text())  # written with strict=True: no part failed
+    assert [i for i in page.ids if i in SECTION_IDS] == list(SECTION_IDS)
+    md = (study / "report" / "report.md").read_text()
+    assert "could not be made" not in md
+    for title in ("Fig. 3 analog", "Table 3 analog", "Factor effects", "Convergence", "Muscle activation patterns",
+                  "Solvers", "Path-fit figures", "Manifest", "Versions", "Data sources", "Assumptions", "Timings",
+                  "Machine"):
+        assert f"## {title}" in md or f"### {title}" in md or title in md, title
+
+
+def test_html_is_self_contained(study):
+    text = (study / "report" / "report.html").read_text()
+    page = parse(text)
+    assert not page.tags & {"script", "link", "iframe", "object", "embed"}
+    assert all(h.startswith("#") for h in page.hrefs), page.hrefs
+    assert "http://" not in text.split("<details>")[0] and "https://" not in text.split("<details>")[0]
+    names = figure_names(study / "report")
+    assert len(page.imgs) == len(names)
+    for img in page.imgs:
+        assert img["src"].startswith("data:image/png;base64,")
+        png = base64.b64decode(img["src"].split(",", 1)[1])
+        assert png == (study / "report" / "figures" / f"{img['data-figure']}.png").read_bytes()
+        assert img["alt"]
+
+
+def test_markdown_references_existing_files(study):
+    md_path = study / "report" / "report.md"
+    links = re.findall(r"\]\(([^)#][^)]*)\)", md_path.read_text())
+    assert links
+    for link in links:
+        assert (md_path.parent / link).exists(), link
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md_path.read_text())
+    assert {Path(i).stem for i in images} == figure_names(study / "report")
+
+
+def test_numbers_are_the_stored_summaries(study):
+    res = load_results(study)
+    assert res.inconsistencies == ()
+    md = (study / "report" / "report.md").read_text()
+    with open(study / "table3.csv") as fh:
+        for row in csv.DictReader(fh):
+            ours = f"{float(row['mean_ratio']):.2f} ± {float(row['sd_ratio']):.2f}"
+            assert ours in md
+            if row["published_mean_ratio"] not in ("nan", ""):
+                assert f"{float(row['published_mean_ratio']):.2f} ± {float(row['published_sd_ratio']):.2f}" in md
+    manifest = json.loads((study / "manifest.json").read_text())
+    k = manifest["factor_effects"]["kinematics"]
+    assert f"{k['lateral']:.2f}" in md and f"{k['both']:.2f}" in md
+    assert "| 3.2 |" in md  # the seed's stated kinematics effect beside ours
+    assert "One solver: `highspy`" in md
+    # the stored human reference appears beside the simulation (palmar, lateral pinch: VC2003 51.9 +- 20.4 N)
+    assert "51.9 ± 20.4" in md
+
+
+def test_stale_summary_is_reported(study, tmp_path, fast_render):
+    d = tmp_path / "r"
+    d.mkdir()
+    for f in REQUIRED_FILES:
+        shutil.copy(study / f, d / f)
+    rows = list(csv.DictReader(open(d / "table3.csv")))
+    rows[0]["mean_ratio"] = "9.99"
+    with open(d / "table3.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    res = load_results(d)
+    assert len(res.inconsistencies) == 1 and "table3.csv" in res.inconsistencies[0]
+    rep = build_report(res, strict=True)
+    assert any("table3.csv" in b.text for b in rep.sections[0].blocks if hasattr(b, "text"))
+
+
+# ------------------------------------------------------------------------------------ options
+def test_cell_selection_and_stale_figures(study, tmp_path, fast_render):
+    out = tmp_path / "rep"
+    write_report(study, out, cells="all", strict=True)
+    assert {"fig3_sim1", "fig3_sim3", "activations_sim3"} <= figure_names(out)
+    write_report(study, out, cells=[3], strict=True)
+    names = figure_names(out)
+    assert "fig3_sim3" in names and "fig3_sim1" not in names and "activations_sim1" not in names
+    with pytest.raises(ResultsError, match="simulation 5 is not in this study"):
+        build_report(study, cells=[5])
+    assert main(["report", str(study), "-o", str(tmp_path / "x"), "--cell", "7"]) == 2
+
+
+def test_solver_comparison_on_the_same_samples(study, tmp_path, fast_render):
+    rep = build_report(study, compare=[study], strict=True)
+    assert "solver_agreement" in rep.figures
+    md_blocks = [b for s in rep.sections if s.id == "solvers" for b in s.blocks]
+    table = next(b for b in md_blocks if getattr(b, "caption", "").startswith("Per-sample force differences"))
+    assert all(r[3] == "0.00e+00" for r in table.rows)  # the same answers
+    other = tmp_path / "other"
+    other.mkdir()
+    for f in REQUIRED_FILES:
+        shutil.copy(study / f, other / f)
+    m = json.loads((other / "manifest.json").read_text())
+    m["fingerprint"] = "0000000000000000"
+    (other / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ResultsError, match="different spec"):
+        build_report(study, compare=[other])
+
+
+# ------------------------------------------------------------------------------------- layers
+def test_report_never_imports_solvers_or_problems(study):
+    record = json.loads((study.parent / "imports.json").read_text())
+    assert Path(record["path"]) == study / "report" / "report.html"
+    assert record["imported"] == []
+    # and no module of the package names them in an import statement
+    import ast
+
+    for path in (REPO / "thumbopt" / "report").glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            for n in names:
+                assert not n.startswith(("thumbopt.solvers", "thumbopt.problems") + SOLVER_MODULES), (path, n)
+
+
+def test_figures_never_use_pyplot():
+    """Figures are matplotlib Figure objects rendered by Agg/SVG: no pyplot, no GUI backend."""
+    import ast
+
+    for path in (REPO / "thumbopt" / "report").glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                assert not any("pyplot" in a.name for a in node.names), path
+            if isinstance(node, ast.ImportFrom):
+                assert "pyplot" not in (node.module or "") and not any(a.name == "pyplot" for a in node.names), path
+
+
+# --------------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("missing", REQUIRED_FILES)
+def test_missing_file_is_a_typed_error_naming_it(study, tmp_path, missing, capsys):
+    d = tmp_path / "r"
+    d.mkdir()
+    for f in REQUIRED_FILES:
+        if f != missing:
+            shutil.copy(study / f, d / f)
+    with pytest.raises(ResultsError, match=re.escape(missing)):
+        load_results(d)
+    assert main(["report", str(d)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("thumbopt: error:") and missing in err[0]
+
+
+def test_other_bad_directories(study, tmp_path, capsys):
+    with pytest.raises(ResultsError, match="no such results directory"):
+        load_results(tmp_path / "absent")
+    d = tmp_path / "r"
+    d.mkdir()
+    for f in REQUIRED_FILES:
+        shutil.copy(study / f, d / f)
+    (d / "manifest.json").write_text("{not json")
+    with pytest.raises(ResultsError, match=r"manifest\.json.*not valid JSON"):
+        load_results(d)
+    (d / "manifest.json").write_text(json.dumps({"spec": {"name": "x"}}))
+    with pytest.raises(ResultsError, match=r"spec\.postures"):
+        load_results(d)
+    shutil.copy(study / "manifest.json", d / "manifest.json")
+    import pyarrow.parquet as pq
+
+    pq.write_table(pq.read_table(study / "samples.parquet").drop(["certified"]), d / "samples.parquet")
+    with pytest.raises(ResultsError, match=r"samples\.parquet.*'certified'"):
+        load_results(d)
+    (d / "samples.parquet").write_bytes(b"not parquet")
+    assert main(["report", str(d)]) == 2
+    assert "samples.parquet" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------------- path fit
+def test_pathfit_section_says_why_it_is_absent(study):
+    m = json.loads((study / "manifest.json").read_text())
+    out = pathfit_figures(m)
+    assert not out.figures and "no fitted path for 5 of the 5 intrinsic muscles" in out.absent_reason
+    md = (study / "report" / "report.md").read_text()
+    assert "are absent: the study's model has no fitted path" in md
+
+
+def _fitted(manifest: dict) -> dict:
+    m = json.loads(json.dumps(manifest))
+    for k in pathfit_hook.INTRINSIC:
+        m["model"]["moment_arms_of_muscles"][k] = "path"
+    return m
+
+
+def test_pathfit_hook_interface(study, monkeypatch, fast_render):
+    m = _fitted(json.loads((study / "manifest.json").read_text()))
+    # the model has paths; without a provider module the section says so
+    provider, why = pathfit_hook._provider()
+    if provider is None:
+        out = pathfit_figures(m)
+        assert not out.figures and "thumbopt.pathfit.report" in out.absent_reason
+
+    def provider(model):
+        fig = Figure(figsize=(4, 3))
+        fig.subplots().plot([0, 1], [0, 1])
+        return [("fig4_moment_arms", fig, "Fitted moment arms beside Smutz 1998")]
+
+    out = pathfit_figures(m, provider=provider, model_loader=lambda _m: "model")
+    assert [f[0] for f in out.figures] == ["fig4_moment_arms"] and out.problem == ""
+    out = pathfit_figures(m, provider=lambda model: [("Bad Name", None, "")], model_loader=lambda _m: "model")
+    assert not out.figures and out.problem
+    out = pathfit_figures(m, provider=lambda model: 1 / 0, model_loader=lambda _m: "model")
+    assert "ZeroDivisionError" in out.problem
+
+    # wired through the package module the report looks for, into a whole report
+    fake = ModuleType("thumbopt.pathfit.report")
+    fake.figures = provider
+    monkeypatch.setitem(sys.modules, "thumbopt.pathfit.report", fake)
+    monkeypatch.setattr(pathfit_hook.importlib.util, "find_spec", lambda name: object())
+    monkeypatch.setattr(pathfit_hook, "_load_model", lambda manifest: "model")
+    res = load_results(study)
+    res = type(res)(**{**res.__dict__, "manifest": m})
+    rep = build_report(res, strict=True)
+    assert "pathfit_fig4_moment_arms" in rep.figures
+
+
+# ----------------------------------------------------------------------------------- isolation
+def test_a_failing_figure_is_reported_not_fatal(study, tmp_path, monkeypatch, capsys, fast_render):
+    def broken(*a, **k):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(figures_mod, "activation_heatmap", broken)
+    with pytest.raises(RuntimeError, match="boom"):
+        build_report(study, strict=True)
+    with pytest.warns(ReportWarning, match="activations_sim1"):
+        path = write_report(study, tmp_path / "rep")
+    html_text = path.read_text()
+    assert "could not be made: RuntimeError: boom" in html_text
+    assert "fig3_sim1" in figure_names(tmp_path / "rep") and "activations_sim1" not in figure_names(tmp_path / "rep")
+    assert main(["report", str(study), "-o", str(tmp_path / "cli")]) == 1
+    assert "could not be made" in capsys.readouterr().err
+    assert content_mod.figs is figures_mod
+
+
+# ----------------------------------------------------------------------------- headless Chromium
+CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "chromium", "chromium-browser")
+CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-extensions",
+                  "--disable-default-apps", "--virtual-time-budget=10000")
+#: Test-only checker, injected into a copy of the page: after load, records each image's decoded size
+#: and every resource the page fetched, in a <pre id="report-check">; --dump-dom prints it.
+CHECKER = """<script>
+window.addEventListener('load', () => {
+  const imgs = [...document.images].map(i => ({figure: i.dataset.figure || i.id, complete: i.complete,
+                                              w: i.naturalWidth, h: i.naturalHeight}));
+  const res = performance.getEntriesByType('resource').map(e => e.name);
+  const pre = document.createElement('pre');
+  pre.id = 'report-check';
+  pre.textContent = JSON.stringify({title: document.title, sections: document.querySelectorAll('section').length,
+                                    imgs: imgs, resources: res});
+  document.body.appendChild(pre);
+});
+</script>"""
+CONTROL = '<img id="broken-control" src="data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAA" alt="control">'
+
+
+def _chromium() -> str | None:
+    for c in CHROMIUM_CANDIDATES:
+        p = shutil.which(c)
+        if p:
+            return p
+    return None
+
+
+def _png_size(data: bytes) -> tuple[int, int]:
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+
+
+def test_report_renders_in_headless_chromium(study, tmp_path):
+    exe = _chromium()
+    if exe is None:
+        pytest.skip("chromium is not installed (Debian: apt-get install chromium; .ci/run installs it when it runs "
+                    "as root with apt-get): the report's browser check is skipped")
+    report_dir = study / "report"
+    page = (report_dir / "report.html").read_text()
+    # the checker needs a script: drop the page's no-script policy in the test copy only
+    page = re.sub(r'<meta http-equiv="Content-Security-Policy"[^>]*>', "", page)
+    assert "</body>" in page
+    checked = tmp_path / "checked.html"
+    checked.write_text(page.replace("</body>", CONTROL + CHECKER + "</body>"))
+    cmd = [exe, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", "--dump-dom", checked.as_uri()]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    m = re.search(r'<pre id="report-check">(.*?)</pre>', proc.stdout, re.S)
+    assert m, f"chromium did not load the page (exit {proc.returncode}): {proc.stderr[-800:]}"
+    import html as html_mod
+
+    check = json.loads(html_mod.unescape(m.group(1)))
+    assert check["title"].startswith("Study report:")
+    assert check["sections"] == len(SECTION_IDS)
+    assert check["resources"] == []  # nothing fetched: every figure is inline
+    imgs = {i["figure"]: i for i in check["imgs"]}
+    control = imgs.pop("broken-control")
+    assert control["complete"] and control["w"] == 0  # the checker does see a broken image
+    names = figure_names(report_dir)
+    assert set(imgs) == names
+    for name, i in imgs.items():
+        w, h = _png_size((report_dir / "figures" / f"{name}.png").read_bytes())
+        assert i["complete"] and (i["w"], i["h"]) == (w, h), (name, i, (w, h))
