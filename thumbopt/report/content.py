@@ -31,8 +31,8 @@ from thumbopt.study.spec import SIMULATION_NUMBER
 PUBLISHED_LABEL = {"wohlman_2013": "Wohlman & Murray 2013", "valero_cuevas_2003": "Valero-Cuevas 2003"}
 HUMAN_LABEL = {"valero_cuevas_2003": "Valero-Cuevas et al. 2003 (7 nonimpaired subjects)"}
 #: What the seed reports for its simulation 1 (Results, first paragraph).
-SEED_SIM1 = ("The seed reports for its simulation 1: on average 1.2 times stronger than the human subjects in lateral "
-             "pinch and equivalent in strength in opposition pinch; the mean force within one SD of the human data in "
+SEED_SIM1 = ("its simulation 1 is on average 1.2 times stronger than the human subjects in lateral pinch and "
+             "equivalent in strength in opposition pinch; its mean force lies within one SD of the human data in "
              "three of five directions in both postures.")
 
 
@@ -186,10 +186,8 @@ class _Builder:
             t3 = {x["posture"]: x for x in r.summary.table3 if x["simulation"] == sim}
             said = "; ".join(f"{p}: {_f(t3[p]['mean_ratio'])} times the human force on average, mean within 1 SD "
                              f"in {within.get(p, 0)} of {len(r.directions)} directions" for p in r.postures if p in t3)
-            if sim == 1:
-                blocks.append(Text(f"{SEED_SIM1} thumbopt, {cell_label(sim)}: {said}."))
-            else:
-                blocks.append(Text(f"thumbopt, {cell_label(sim)}: {said}."))
+            items = ((f"Seed: {SEED_SIM1}",) if sim == 1 else ()) + (f"thumbopt, {cell_label(sim)}: {said}.",)
+            blocks.append(Bullets(items))
         if len(r.simulations) > 1:
             blocks.append(self.figure(
                 "fig3_all_cells", lambda: figs.fig3_all_cells(r),
@@ -213,9 +211,10 @@ class _Builder:
                  "directions of the ratio thumbopt mean force / human mean force (the convention of Valero-Cuevas 2003 "
                  "that the seed's Table 3 follows)."),
             Table(("sim", "kinematics", "moment arms", "max forces", "posture", "thumbopt mean ± SD",
-                   f"{pub} mean ± SD", "Δ mean (thumbopt − published)", "Δ SD"), tuple(rows),
+                   f"{pub} mean ± SD", "Δ mean", "Δ SD"), tuple(rows),
                   caption=f"Table 3 analog beside {pub}" + (" (its Table 3 covers lateral pinch only)"
-                                                           if self.published == "wohlman_2013" else "")),
+                                                           if self.published == "wohlman_2013" else "")
+                  + "; Δ = thumbopt − published"),
         ]
         if self.published == "valero_cuevas_2003":
             blocks.append(Text("Valero-Cuevas 2003 reports exp:model per direction; the published column is the mean "
@@ -272,8 +271,8 @@ class _Builder:
                 f"convergence_{p}", lambda p=p: figs.convergence_figure(r, p, forces),
                 f"Convergence, {p} pinch: running mean of the certified forces against the number of samples, as a "
                 f"difference from the final mean (% of the final mean; clipped at ± 30 %), per cell (rows) and "
-                f"direction (columns). Blue band: ± {100 * tol:g} %; grey: the last {100 * last:g} % of samples, whose "
-                "mean the criterion tests (its error in each panel title).",
+                f"direction (columns). Blue band: ± {100 * tol:g} %; grey: the last {100 * last:g} % of samples; red bar: "
+                "their mean, which the criterion requires inside the band (its error in each panel title).",
                 f"Small multiples of running means, {p} pinch"))
         rows = []
         for sim in r.simulations:

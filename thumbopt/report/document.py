@@ -116,7 +116,9 @@ caption { caption-side: top; text-align: left; color: var(--muted); padding-bott
 th, td { border-bottom: 1px solid var(--rule); padding: 3px 10px; text-align: left; vertical-align: top; }
 th { background: var(--band); font-weight: 600; }
 table.kv th { background: none; white-space: nowrap; }
-td.num, th.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+td.num, th.num { text-align: right; font-variant-numeric: tabular-nums; }
+td.num { white-space: nowrap; }
+.table-wrap { max-width: 100%; overflow-x: auto; }
 figure { margin: 14px 0 26px; } figure img { max-width: 100%; height: auto; display: block; }
 figcaption { color: var(--muted); font-size: 14px; margin-top: 6px; max-width: 900px; }
 figcaption a { color: inherit; }
@@ -144,11 +146,11 @@ def _html_block(b: Block, report: Report) -> str:
         if not any(h.strip() for h in b.header):  # a key-value table: no header row
             body = "".join("<tr>" + "".join(f"<{'th' if i == 0 else 'td'}{a}>{_inline_html(c)}</{'th' if i == 0 else 'td'}>"
                                             for i, (c, a) in enumerate(zip(r, attr))) + "</tr>" for r in b.rows)
-            return f'<table class="kv">{cap}<tbody>{body}</tbody></table>'
+            return f'<div class="table-wrap"><table class="kv">{cap}<tbody>{body}</tbody></table></div>'
         head = "".join(f"<th{a}>{_inline_html(h)}</th>" for h, a in zip(b.header, attr))
         body = "".join("<tr>" + "".join(f"<td{a}>{_inline_html(c)}</td>" for c, a in zip(r, attr)) + "</tr>"
                        for r in b.rows)
-        return f"<table>{cap}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+        return f'<div class="table-wrap"><table>{cap}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
     if isinstance(b, FigureRef):
         f = report.figures[b.name]
         w, h = (round(v * st.DISPLAY_DPI / st.PNG_DPI) for v in f.size_px)

@@ -57,7 +57,7 @@ def _fig3_panel(ax, rows: list[dict], directions: Sequence[str], *, annotate: bo
         for i, d in enumerate(directions):
             if d in by and by[d]["n_certified"] < by[d]["n_samples"]:
                 ax.annotate(f"{by[d]['n_certified']}/{by[d]['n_samples']}", (x[i] - w / 2, 0), xytext=(0, 2),
-                            textcoords="offset points", ha="center", va="bottom", fontsize=7, color="white")
+                            textcoords="offset points", ha="center", va="bottom", fontsize=8, color="white")
     ax.set_xticks(x, directions)
     ax.set_xlabel("force direction at the thumb tip")
     return float(np.nanmax(np.concatenate([sim_m + sim_s, hum_m + hum_s, [1.0]])))
@@ -258,10 +258,10 @@ def convergence_figure(res: StoredResults, posture: str, forces: dict[tuple[int,
                             lw=2.0, solid_capstyle="butt")
                     ok = row["converged"]
                     ax.set_title(f"{'ok' if ok else 'NOT converged'}: {100 * row['convergence_error']:.1f} %",
-                                 fontsize=7.5, color=st.OKABE_ITO["black"] if ok else st.FAIL, pad=2, y=1.0)
+                                 fontsize=8, color=st.OKABE_ITO["black"] if ok else st.FAIL, pad=2, y=1.0)
                 else:
                     ax.text(0.5, 0.5, "no certified samples", transform=ax.transAxes, ha="center", fontsize=7)
-                ax.tick_params(labelsize=7)
+                ax.tick_params(labelsize=8)
                 if i == 0:
                     ax.annotate(d, (0.5, 1.0), xycoords="axes fraction", xytext=(0, 14), textcoords="offset points",
                                 ha="center", fontsize=9, fontweight="bold")

@@ -57,6 +57,7 @@ class StoredResults:
     summary: Summary
     tasks: dict[str, dict[str, Any]] = field(default_factory=dict)
     inconsistencies: tuple[str, ...] = ()
+    _columns: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     # --- the spec, as stored -------------------------------------------------------------------
     @property
@@ -91,7 +92,11 @@ class StoredResults:
         return tuple(c[len("activation_"):] for c in self.table.column_names if c.startswith("activation_"))
 
     def column(self, name: str) -> np.ndarray:
-        return self.table.column(name).to_numpy(zero_copy_only=False)
+        """One column of samples.parquet as a numpy array (text as fixed-width str), read once."""
+        if name not in self._columns:
+            a = self.table.column(name).to_numpy(zero_copy_only=False)
+            self._columns[name] = a.astype(str) if a.dtype == object else a
+        return self._columns[name]
 
     def rows(self, simulation: int, posture: str | None = None) -> list[dict[str, Any]]:
         """Summary rows (per direction) of one cell, optionally one posture."""
@@ -185,7 +190,10 @@ def load_results(directory: str | Path) -> StoredResults:
         if k not in manifest["spec"]:
             raise ResultsError(f"missing key {k!r}", file=str(d / "manifest.json"), key=f"spec.{k}")
     try:
-        table = pq.read_table(d / "samples.parquet")
+        names = pq.read_schema(d / "samples.parquet").names
+        # only what the report reads: the factor levels, keys, force, status and activations
+        table = pq.read_table(d / "samples.parquet", columns=[c for c in names if c in REQUIRED_COLUMNS
+                                                              or c.startswith("activation_")])
     except (OSError, pa.ArrowException) as exc:
         raise ResultsError(f"cannot read the Parquet table ({exc})", file=str(d / "samples.parquet")) from None
     missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]
