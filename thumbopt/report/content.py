@@ -167,8 +167,8 @@ class _Builder:
             blocks.append(self.figure(
                 f"fig3_sim{sim}", lambda sim=sim: figs.fig3(r, sim),
                 f"Fig. 3 analog, {cell_label(sim)}: force magnitude (N) per direction, lateral and opposition pinch; "
-                "blue = thumbopt (mean ± SD), grey = human subjects (mean ± SD). Numbers in white at the foot of a bar: "
-                "certified / all samples where some LPs were not certified.",
+                "blue = thumbopt (mean ± SD), grey = human subjects (mean ± SD); error bars are cut at 0 N. Numbers in "
+                "white at the foot of a bar: certified / all samples where some LPs were not certified.",
                 f"Bar chart of thumb-tip force per direction for {cell_label(sim)}"))
             rows = []
             within: dict[str, int] = {}
