@@ -85,7 +85,14 @@ def cmd_run(args) -> int:
     if not args.no_report:
         write_report = _report_writer()
         if write_report is not None:
-            path = write_report(args.output)
+            from thumbopt.errors import ThumboptError
+
+            try:
+                path = write_report(args.output)
+            except ThumboptError as exc:
+                print(f"thumbopt: the results are kept in {args.output}, but the report failed: {exc}; "
+                      f"retry with `thumbopt report {args.output}`", file=sys.stderr)
+                return 1
             print(f"report: {path}")
     return 0
 
