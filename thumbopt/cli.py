@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "thumbopt.commands.model",
     "thumbopt.commands.bench",
     "thumbopt.commands.solve",
+    "thumbopt.commands.pathfit",
 )
 
 

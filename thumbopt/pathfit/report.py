@@ -1,0 +1,352 @@
+"""``thumbopt pathfit report``: the fitted intrinsic muscles against the cadaveric data, from a model.
+
+It reads the model it is given (never refits) and computes, for the five intrinsic muscles at the
+two seed postures:
+
+- the endpoint-force table (seed eq. 2, IP joint rigid, at Pearlman's applied load) against
+  Pearlman et al. 2004: vectors, magnitude error, 3-D direction error, the view-plane angle
+  differences beside Pearlman's direction SDs (:func:`thumbopt.model.validation.compare_model`);
+- the moment arms (anatomical signs: flexion +, abduction +) against Smutz et al. 1998 and the
+  list of those with the sign opposite to Smutz's, beside the seed's list;
+- the seed's discussion claim: the same endpoint forces with Smutz 1998 moment arms instead of
+  the model's, as a ratio to Pearlman's magnitudes (the seed: "nearly 4 times");
+- where the ARMS hand-wrist model file is available, its intrinsic endpoint forces and moment
+  arms beside ours (compared only: its numbers are never shipped);
+- the fit record (every start, the spread of the solutions) when one lies beside the model file.
+
+:func:`write_report` writes ``pathfit.csv`` (the table, fixed columns), ``moment_arms.csv``,
+``report.md`` and the figures (Fig. 5 and Fig. 4 analogs, PNG and SVG).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from thumbopt.model import literature
+from thumbopt.model.spec import INTRINSIC, ModelSpec
+from thumbopt.model.thumb import ThumbModel
+from thumbopt.model.validation import EndpointComparison, compare_model
+
+POSTURES = ("lateral", "opposition")
+CSV_COLUMNS = ("muscle", "posture", "fit_palmar_N", "fit_ulnar_N", "fit_proximal_N", "target_palmar_N", "target_ulnar_N",
+               "target_proximal_N", "magnitude_error_pct", "direction_error_deg")
+#: The three DOFs of the seed's Fig. 4 (anatomical names of literature.smutz_moment_arms).
+FIG4_DOFS = ("CMC_flexion", "CMC_abduction", "MP_flexion")
+DOF_LABEL = {"CMC_flexion": "CMC flexion (+) / extension", "CMC_abduction": "CMC abduction (+) / adduction",
+             "MP_flexion": "MCP flexion (+) / extension"}
+#: Moment arms whose sign the seed reports opposite to Smutz 1998 (section 3, Fig. 4).
+SEED_SIGN_MISMATCHES = (("FPB", "CMC_abduction", "lateral"), ("FPB", "CMC_abduction", "opposition"),
+                        ("OPP", "CMC_abduction", "lateral"), ("ADPt", "MP_flexion", "lateral"))
+SEED_SMUTZ_RATIO = "nearly 4"
+#: "At the mean" in the issue's words: within this of Pearlman's magnitude.
+AT_MEAN_PCT = 5.0
+#: Okabe-Ito colour-blind-safe palette.
+COLOURS = {"fit": "#0072B2", "target": "#000000", "sd": "#E69F00", "smutz": "#999999", "arms": "#009E73",
+           "seed": "#D55E00"}
+SMALL_MOMENT_ARM_MM = 0.5  # below this a sign is reported but flagged as not meaningful
+
+
+@dataclass(frozen=True)
+class ForceRow:
+    """One muscle and posture: the model's fitted force against Pearlman's."""
+
+    comparison: EndpointComparison
+
+    @property
+    def muscle(self) -> str:
+        return self.comparison.muscle
+
+    @property
+    def posture(self) -> str:
+        return self.comparison.posture
+
+    @property
+    def at_mean(self) -> bool:
+        """Within AT_MEAN_PCT of Pearlman's magnitude and within his SD of both view directions."""
+        c = self.comparison
+        return (abs(c.magnitude_error_pct) <= AT_MEAN_PCT and abs(c.radial_view_deg) <= c.radial_view_sd_deg
+                and abs(c.dorsal_view_deg) <= c.dorsal_view_sd_deg)
+
+    def csv_row(self) -> list[object]:
+        c = self.comparison
+        return [c.muscle, c.posture, *[float(v) for v in c.model_force_N], *[float(v) for v in c.target_force_N],
+                float(c.magnitude_error_pct), float(c.angle_deg)]
+
+
+@dataclass(frozen=True)
+class MomentArmRow:
+    """Moment arm (mm, anatomical sign) of one muscle, DOF and posture: ours, Smutz, ARMS."""
+
+    muscle: str
+    dof: str
+    posture: str
+    model_mm: float
+    smutz_mean_mm: float | None
+    smutz_sd_mm: float | None
+    arms_mm: float | None = None
+
+    @property
+    def sign_opposite(self) -> bool:
+        return self.smutz_mean_mm is not None and self.smutz_mean_mm != 0.0 and self.model_mm * self.smutz_mean_mm < 0
+
+    @property
+    def arms_sign_opposite(self) -> bool:
+        return (self.smutz_mean_mm is not None and self.arms_mm is not None and self.smutz_mean_mm != 0.0
+                and self.arms_mm * self.smutz_mean_mm < 0)
+
+
+@dataclass(frozen=True)
+class SmutzCheck:
+    """The intrinsic endpoint forces with Smutz 1998 moment arms, against Pearlman's magnitudes."""
+
+    comparisons: tuple[EndpointComparison, ...]
+
+    @property
+    def ratios(self) -> np.ndarray:
+        return np.array([np.linalg.norm(c.model_force_N) / np.linalg.norm(c.target_force_N) for c in self.comparisons])
+
+    @property
+    def mean_ratio(self) -> float:
+        return float(self.ratios.mean())
+
+
+@dataclass(frozen=True)
+class PathfitReport:
+    model_name: str
+    forces: tuple[ForceRow, ...]
+    moment_arms: tuple[MomentArmRow, ...]
+    smutz: SmutzCheck
+    fitted_smutz_ratio: float  # mean |F_model| / |F_pearlman| of the model itself
+    muscles_with_path: tuple[str, ...]
+    arms_forces: tuple[ForceRow, ...] = ()
+    arms_source: str = ""
+    record: dict | None = field(default=None, compare=False)
+
+    @property
+    def sign_mismatches(self) -> tuple[MomentArmRow, ...]:
+        return tuple(r for r in self.moment_arms if r.sign_opposite)
+
+
+# ============================================================================ computing
+def _anatomical_moment_arms(model: ThumbModel, posture: str) -> dict[tuple[str, str], float]:
+    """{(muscle, dof): mm} at a seed posture, flexion and abduction positive (no extensor hood)."""
+    q = model.posture(posture)[None]
+    R = model.moment_arms(q, posture=posture, extensor_hood=False)[0] * 1e3
+    out = {}
+    for i, c in enumerate(model.spec.coordinates):
+        for k, m in enumerate(model.muscle_names):
+            out[(m, c.anatomical_dof)] = float(R[i, k] * c.anatomical_sign)
+    return out
+
+
+def smutz_check(model: ThumbModel, muscles: tuple[str, ...] = INTRINSIC) -> SmutzCheck:
+    """The seed's discussion claim: endpoint forces with Smutz 1998 moment arms (via the model's
+    table, ``moment_arm_table = "smutz1998"``) in the model's kinematics, at Pearlman's load."""
+    spec = model.spec
+    muscles_tab = tuple(replace(m, points=(), wraps=(), moment_arm_table="smutz1998") if m.name in muscles else m
+                        for m in spec.muscles)
+    tab = ThumbModel(replace(spec, muscles=muscles_tab), muscles=model.muscle_names, extensor_hood=False)
+    return SmutzCheck(tuple(compare_model(tab, muscles, map="3x3")))
+
+
+def _force_rows(model: ThumbModel, muscles: tuple[str, ...]) -> tuple[ForceRow, ...]:
+    rows = compare_model(model, muscles, map="3x3")
+    order = {m: i for i, m in enumerate(muscles)}
+    return tuple(ForceRow(c) for c in sorted(rows, key=lambda c: (order[c.muscle], POSTURES.index(c.posture))))
+
+
+def build_report(spec: ModelSpec, *, arms_spec: ModelSpec | None = None, arms_source: str = "",
+                 record: dict | None = None, muscles: tuple[str, ...] = INTRINSIC) -> PathfitReport:
+    """Everything the report shows, from a model (and optionally the ARMS model and a fit record)."""
+    model = ThumbModel(spec)
+    forces = _force_rows(model, muscles)
+    ours = {p: _anatomical_moment_arms(model, p) for p in POSTURES}
+    arms = None
+    arms_forces: tuple[ForceRow, ...] = ()
+    if arms_spec is not None:
+        am = ThumbModel(arms_spec)
+        arms = {p: _anatomical_moment_arms(am, p) for p in POSTURES}
+        arms_forces = _force_rows(am, tuple(m for m in muscles if m in am.muscle_names))
+    rows = []
+    for m in muscles:
+        for dof in FIG4_DOFS:
+            for p in POSTURES:
+                e = literature.smutz_moment_arms(p).get((dof, m))
+                rows.append(MomentArmRow(
+                    m, dof, p, ours[p].get((m, dof), 0.0), None if e is None else e.mean_mm, None if e is None else e.sd_mm,
+                    None if arms is None else arms[p].get((m, dof)),
+                ))
+    sm = smutz_check(model, muscles)
+    fitted_ratio = float(np.mean([np.linalg.norm(r.comparison.model_force_N) / np.linalg.norm(r.comparison.target_force_N)
+                                  for r in forces]))
+    with_path = tuple(m for m in muscles if spec.muscle(m).has_path)
+    return PathfitReport(spec.name, forces, tuple(rows), sm, fitted_ratio, with_path, arms_forces, arms_source, record)
+
+
+# ============================================================================ text
+def _vec(v) -> str:
+    return "(" + ", ".join(f"{x:+.2f}" for x in v) + ")"
+
+
+def force_table(rows: tuple[ForceRow, ...]) -> tuple[list[str], list[list[object]]]:
+    header = ["muscle", "posture", "fit_N (plm, uln, prx)", "pearlman_N", "magnitude_error_pct", "magnitude_sd_pct",
+              "direction_error_deg", "radial_view_diff_deg", "radial_view_sd_deg", "dorsal_view_diff_deg",
+              "dorsal_view_sd_deg", "at_mean", "within_1sd"]
+    out = []
+    for r in rows:
+        c = r.comparison
+        t = float(np.linalg.norm(c.target_force_N))
+        out.append([c.muscle, c.posture, _vec(c.model_force_N), _vec(c.target_force_N), float(c.magnitude_error_pct),
+                    float(100.0 * c.target_magnitude_sd_N / t), float(c.angle_deg), float(c.radial_view_deg),
+                    float(c.radial_view_sd_deg), float(c.dorsal_view_deg), float(c.dorsal_view_sd_deg),
+                    "yes" if r.at_mean else "no", "yes" if c.within_sd else "no"])
+    return header, out
+
+
+def _md_table(header, rows) -> str:
+    def cell(v):
+        return f"{v:.1f}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def markdown(rep: PathfitReport) -> str:
+    """The whole report as Markdown (report.md)."""
+    out = [f"# Intrinsic path fit report: {rep.model_name}", ""]
+    tabled = [m for m in INTRINSIC if m not in rep.muscles_with_path]
+    if tabled:
+        out += [f"**Note:** {', '.join(tabled)} have no path in this model (Smutz 1998 moment arms).", ""]
+    out += ["## Endpoint forces against Pearlman et al. 2004", "",
+            "Tip frame (+palmar, +ulnar, +proximal), N at Pearlman's applied load, seed eq. 2 with the IP joint rigid. "
+            "`at_mean`: magnitude within 5 % and both view directions within Pearlman's SD; `within_1sd`: magnitude "
+            "within his magnitude SD and both view-plane directions within his SDs "
+            "(thumbopt.model.validation).", ""]
+    out += [_md_table(*force_table(rep.forces)), ""]
+    out += ["## Moment arms against Smutz et al. 1998 (mm; flexion +, abduction +)", ""]
+    header = ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "within_smutz_sd", "sign_opposite"]
+    if any(r.arms_mm is not None for r in rep.moment_arms):
+        header.append("arms_mm")
+    rows = []
+    for r in rep.moment_arms:
+        within = "-" if r.smutz_mean_mm is None else ("yes" if abs(r.model_mm - r.smutz_mean_mm) <= r.smutz_sd_mm else "no")
+        row = [r.muscle, r.dof, r.posture, r.model_mm, "-" if r.smutz_mean_mm is None else r.smutz_mean_mm,
+               "-" if r.smutz_sd_mm is None else r.smutz_sd_mm, within, "yes" if r.sign_opposite else "no"]
+        if "arms_mm" in header:
+            row.append("-" if r.arms_mm is None else r.arms_mm)
+        rows.append(row)
+    out += [_md_table(header, rows), ""]
+    out += ["## Moment arms with the sign opposite to Smutz 1998", ""]
+    seed = {(m, d, p) for m, d, p in SEED_SIGN_MISMATCHES}
+    ours = {(r.muscle, r.dof, r.posture) for r in rep.sign_mismatches}
+    mrows = []
+    for key in sorted(seed | ours, key=lambda k: (INTRINSIC.index(k[0]), FIG4_DOFS.index(k[1]), POSTURES.index(k[2]))):
+        r = next(x for x in rep.moment_arms if (x.muscle, x.dof, x.posture) == key)
+        small = " (|r| < 0.5 mm)" if abs(r.model_mm) < SMALL_MOMENT_ARM_MM else ""
+        mrows.append([*key, f"{r.model_mm:+.2f}{small}", f"{r.smutz_mean_mm:+.2f}", "yes" if key in seed else "no",
+                      "yes" if key in ours else "no"] + (["yes" if r.arms_sign_opposite else "no"] if r.arms_mm is not None else []))
+    mh = ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "opposite_in_seed", "opposite_here"]
+    if any(r.arms_mm is not None for r in rep.moment_arms):
+        mh.append("opposite_in_arms")
+    out += [_md_table(mh, mrows), ""]
+    out += ["## The seed's claim: endpoint forces with Smutz 1998 moment arms", "",
+            f"Mean |F| / |F_pearlman| over the ten muscle-posture pairs with Smutz 1998 moment arms in this model's "
+            f"kinematics: **{rep.smutz.mean_ratio:.2f}** (the seed: {SEED_SMUTZ_RATIO}); with the model's own moment arms: "
+            f"{rep.fitted_smutz_ratio:.2f}.", ""]
+    srows = [[c.muscle, c.posture, _vec(c.model_force_N), _vec(c.target_force_N),
+              float(np.linalg.norm(c.model_force_N) / np.linalg.norm(c.target_force_N)), float(c.angle_deg)]
+             for c in rep.smutz.comparisons]
+    out += [_md_table(["muscle", "posture", "smutz_moment_arms_N", "pearlman_N", "magnitude_ratio", "direction_error_deg"],
+                      srows), ""]
+    if rep.arms_forces:
+        out += ["## The ARMS hand-wrist model's intrinsic paths (published reference, compared only)", "",
+                f"Source: {rep.arms_source}. Its own kinematics (the same Holzbaur joints, flexion axes negated) and "
+                "tip point; same map and loads.", "", _md_table(*force_table(rep.arms_forces)), ""]
+    if rep.record:
+        out += ["## The fit (record beside the model file)", ""]
+        rrows = []
+        for m, d in rep.record.get("muscles", {}).items():
+            s = d.get("spread", {})
+            rrows.append([m, d["origin_body"], d["insertion_body"], float(d["residual_N"]), s.get("n_starts"),
+                          s.get("n_feasible"), s.get("n_equivalent"), float(s.get("origin_spread_mm", float("nan"))),
+                          float(s.get("insertion_spread_mm", float("nan"))), float(s.get("moment_arm_spread_mm", float("nan"))),
+                          float(s.get("residual_median_N", float("nan"))), _active_bounds(d)])
+        out += [_md_table(["muscle", "origin_body", "insertion_body", "residual_N", "starts", "feasible", "equivalent",
+                           "origin_spread_mm", "insertion_spread_mm", "moment_arm_spread_mm", "median_start_residual_N",
+                           "at_bounds"], rrows), ""]
+    return "\n".join(out)
+
+
+def _active_bounds(d: dict) -> str:
+    names = ["o.palmar", "o.radial", "o.distal", "i.palmar", "i.radial", "i.distal"]
+    x, lo, hi = (np.asarray(d[k], dtype=float) for k in ("x_mm", "lower_mm", "upper_mm"))
+    at = [f"{n}={'lo' if abs(v - a) < 1e-6 else 'hi'}" for n, v, a, b in zip(names, x, lo, hi)
+          if abs(v - a) < 1e-6 or abs(v - b) < 1e-6]
+    return ", ".join(at) or "-"
+
+
+# ============================================================================ files
+def write_csv(rep: PathfitReport, path: str | Path) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(CSV_COLUMNS)
+        for r in rep.forces:
+            w.writerow([repr(v) if isinstance(v, float) else v for v in r.csv_row()])
+
+
+def write_moment_arm_csv(rep: PathfitReport, path: str | Path) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "sign_opposite", "arms_mm"])
+        for r in rep.moment_arms:
+            w.writerow([r.muscle, r.dof, r.posture, repr(r.model_mm), "" if r.smutz_mean_mm is None else repr(r.smutz_mean_mm),
+                        "" if r.smutz_sd_mm is None else repr(r.smutz_sd_mm), int(r.sign_opposite),
+                        "" if r.arms_mm is None else repr(r.arms_mm)])
+
+
+def write_report(rep: PathfitReport, out_dir: str | Path, figures: bool = True) -> list[Path]:
+    """Write pathfit.csv, moment_arms.csv, report.md and (``figures``) the two figures; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "pathfit.csv", out / "moment_arms.csv", out / "report.md"]
+    write_csv(rep, paths[0])
+    write_moment_arm_csv(rep, paths[1])
+    paths[2].write_text(markdown(rep) + "\n", encoding="utf-8")
+    if figures:
+        from thumbopt.pathfit import figures as figs
+
+        paths += figs.fig5(rep, out / "fig5_endpoint_forces")
+        paths += figs.fig4(rep, out / "fig4_moment_arms")
+    return paths
+
+
+def radial_view(v: np.ndarray) -> tuple[float, float]:
+    """(proximal, palmar) components: the palmar-proximal plane of Pearlman's radial view."""
+    return float(v[2]), float(v[0])
+
+
+def sd_region(c: EndpointComparison, n: int = 60) -> np.ndarray:
+    """(k, 2) polygon (proximal, palmar) of the +-1 SD region of Pearlman's vector in the radial view:
+    angles within his radial-view direction SD of his vector's, lengths within his magnitude SD
+    (scaled by the vector's projection onto the plane)."""
+    T = c.target_force_N
+    px, py = radial_view(T)
+    L = math.hypot(px, py)
+    th = math.atan2(py, px)
+    scale = L / float(np.linalg.norm(T))
+    r0 = max(0.0, (float(np.linalg.norm(T)) - c.target_magnitude_sd_N) * scale)
+    r1 = (float(np.linalg.norm(T)) + c.target_magnitude_sd_N) * scale
+    sd = math.radians(c.radial_view_sd_deg)
+    a = np.linspace(th - sd, th + sd, n)
+    outer = np.stack([r1 * np.cos(a), r1 * np.sin(a)], axis=1)
+    inner = np.stack([r0 * np.cos(a[::-1]), r0 * np.sin(a[::-1])], axis=1)
+    return np.vstack([outer, inner])
+
+
+__all__ = ["CSV_COLUMNS", "PathfitReport", "build_report", "markdown", "smutz_check", "write_report"]
