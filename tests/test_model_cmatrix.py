@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from thumbopt.errors import InputError, NearSingularWarning
-from thumbopt.model import load_model
-from thumbopt.model import literature
+from thumbopt.model import literature, load_model
+from thumbopt.model.spec import INTRINSIC
 from thumbopt.model.thumb import ThumbModel, hood_fractions
 
 
@@ -61,11 +61,19 @@ def test_literature_moment_arms_follow_the_anatomical_signs(model):
 
 
 def test_intrinsic_muscles_without_paths_use_the_table(model):
-    q = model.posture("opposition")[None]
-    R = model.moment_arms(q, extensor_hood=False)[0]
-    mean, _ = model.literature_moment_arms("opposition")
+    # The pre-fit default (as build_default_spec makes it): the intrinsic muscles added with Smutz 1998
+    # moment arms and no path. The embedded default has fitted paths (thumbopt pathfit run).
+    from thumbopt.model.default_model import with_literature_intrinsics
+
+    extrinsic = tuple(m for m in model.spec.muscles if m.name not in INTRINSIC)
+    prefit = ThumbModel(with_literature_intrinsics(model.spec.with_muscles(extrinsic)))
+    assert prefit.muscle_names == model.muscle_names
+    assert not any(prefit.spec.muscle(m).has_path for m in INTRINSIC)
+    q = prefit.posture("opposition")[None]
+    R = prefit.moment_arms(q, extensor_hood=False)[0]
+    mean, _ = prefit.literature_moment_arms("opposition")
     for m in ("APB", "ADPt", "ADPo", "FPB", "OPP"):
-        k = model.muscle_names.index(m)
+        k = prefit.muscle_names.index(m)
         assert np.array_equal(R[:, k], mean[:, k])
 
 

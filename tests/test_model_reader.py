@@ -6,6 +6,7 @@ import pytest
 from support.minimal_osim import LINEAR, make_osim
 from thumbopt.errors import ModelFormatError, UnsupportedElementError
 from thumbopt.model import load_model, load_osim, load_spec, read_spec, write_spec
+from thumbopt.model.spec import INTRINSIC
 from thumbopt.model.thumb import ThumbModel
 
 
@@ -40,10 +41,32 @@ def test_toml_round_trip_keeps_everything(tmp_path, reference_dir):
 
 
 def test_embedded_default_is_reproducible_from_the_osim(reference_dir):
+    # The embedded default is build_default_spec (this test) followed by `thumbopt pathfit run`, which
+    # replaces the five intrinsic muscles' table moment arms by fitted paths, adds the body they use
+    # (thirdmc) and a note. Everything else must equal the build exactly; the fitted part is checked in
+    # tests/test_pathfit_default.py (exactly, from the fit record; and by a slow refit).
+    from dataclasses import replace
+
     from thumbopt.model.default_model import build_default_spec
 
     built = build_default_spec(reference_dir / "model" / "Stanford_VA_upper_limb_model_0.osim")
-    assert load_spec(None) == built
+    embedded = load_spec(None)
+    names = {b.name for b in built.bodies}
+    assert [b.name for b in embedded.bodies if b.name not in names] == ["thirdmc"]
+    assert embedded.notes[: len(built.notes)] == built.notes and len(embedded.notes) == len(built.notes) + 1
+    assert [m.name for m in embedded.muscles] == [m.name for m in built.muscles]
+    for mb, me in zip(built.muscles, embedded.muscles):
+        if mb.name in INTRINSIC:
+            assert not mb.has_path and me.has_path and me.moment_arm_table is None
+            assert me.max_isometric_force_N == mb.max_isometric_force_N
+        else:
+            assert me == mb
+
+    def strip(s):
+        return replace(s, muscles=tuple(m for m in s.muscles if m.name not in INTRINSIC),
+                       bodies=tuple(b for b in s.bodies if b.name in names), notes=s.notes[: len(built.notes)])
+
+    assert strip(embedded) == strip(built)
 
 
 def test_default_model_needs_no_reference_files():

@@ -13,12 +13,24 @@ sha256 4fbc7224..., the SIMM originals beside it agree), with three documented c
    does: FPL ellipsoid over points 1-6, IPthumb over points 10-11, MPthumb over the whole path.
 2. Maximal isometric forces: the ``imaging`` set of the seed (extrinsic MoBL-ARMS 4.1 values,
    intrinsic PCSA x 50.8 N/cm^2), not the 2005 values in the file.
-3. The five intrinsic muscles (APB, ADPt, ADPo, FPB, OPP), which the file does not have: until
-   their paths are fitted (``thumbopt pathfit run``) they carry Smutz 1998 moment arms
-   (``moment_arm_table = "smutz1998"``).
+3. The five intrinsic muscles (APB, ADPt, ADPo, FPB, OPP), which the file does not have:
+   :func:`build_default_spec` adds them with Smutz 1998 moment arms and no path
+   (``moment_arm_table = "smutz1998"``, the *pre-fit* model); the embedded file then has their
+   paths fitted to Pearlman et al.'s (2004) endpoint forces by ``thumbopt pathfit run`` (the
+   seed's section 2.1; :mod:`thumbopt.pathfit`, docs/pathfit.md), which also adds the fixed body
+   ``thirdmc`` the adductor's transverse head starts on, and a note.
 
-:func:`build_default_spec` rebuilds the file from the ``.osim`` file; ``thumbopt model
-build-default`` is its command line.
+The embedded file is rebuilt in two steps (from the repository root; the second takes about
+half a minute on two cores; the model core does not import :mod:`thumbopt.pathfit`, so the fit is a
+separate command)::
+
+    thumbopt model build-default ../shared/reference/model/Stanford_VA_upper_limb_model_0.osim -o prefit.toml
+    thumbopt pathfit run --model prefit.toml -o thumbopt/data/holzbaur2005_thumb.toml
+
+The second command also writes the fit record ``thumbopt/data/holzbaur2005_thumb.pathfit.json``
+(every start, the spread of the solutions). ``tests/test_model_reader.py`` checks that everything
+but the fitted paths equals :func:`build_default_spec`; ``tests/test_pathfit_default.py`` that the
+fitted paths follow exactly from the recorded solution (and, marked slow, that a refit gives them).
 """
 
 from __future__ import annotations

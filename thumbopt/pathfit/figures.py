@@ -58,8 +58,8 @@ def fig5(rep: PathfitReport, stem: str | Path) -> list[Path]:
             lim = max(np.abs(poly).max(), *[max(abs(a), abs(b)) for (a, b), *_ in vecs]) * 1.15 + 0.05
             for (x, y), col, ls, lw, lab in vecs:
                 ax.annotate("", xy=(x, y), xytext=(0.0, 0.0),
-                            arrowprops=dict(arrowstyle="-|>", color=col, lw=lw, linestyle=ls, shrinkA=0, shrinkB=0,
-                                            mutation_scale=8 + 3 * lw))
+                            arrowprops={"arrowstyle": "-|>", "color": col, "lw": lw, "linestyle": ls, "shrinkA": 0, "shrinkB": 0,
+                                            "mutation_scale": 8 + 3 * lw})
                 ax.plot([], [], color=col, linestyle=ls, lw=lw, label=lab)
             ax.axhline(0.0, color="0.8", lw=0.6)
             ax.axvline(0.0, color="0.8", lw=0.6)
@@ -100,7 +100,7 @@ def fig4(rep: PathfitReport, stem: str | Path) -> list[Path]:
             off = -width if has_arms else -width / 2
             ax.bar(x + off, model, width, color=COLOURS["fit"], label="model (fitted paths)")
             ax.bar(x + off + width, np.nan_to_num(smean), width, color=COLOURS["smutz"], label="Smutz 1998 mean +- SD",
-                   yerr=np.nan_to_num(ssd), capsize=3, error_kw=dict(lw=1.0))
+                   yerr=np.nan_to_num(ssd), capsize=3, error_kw={"lw": 1.0})
             if has_arms:
                 arms = np.array([np.nan if rows[m].arms_mm is None else rows[m].arms_mm for m in muscles])
                 ax.bar(x + off + 2 * width, np.nan_to_num(arms), width, color=COLOURS["arms"], label="ARMS model")

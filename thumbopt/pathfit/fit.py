@@ -380,11 +380,24 @@ def fit_muscle(spec: ModelSpec, muscle: str, *, proxies: ProxySet | None = None,
     return _muscle_fit(prob, x, tuple(r for _, r in results), spread, options)
 
 
+def muscle_fit_at(spec: ModelSpec, muscle: str, x_mm, *, proxies: ProxySet | None = None,
+                  options: FitOptions | None = None, msetup: MuscleSetup | None = None,
+                  starts: tuple[StartResult, ...] = (), spread: dict | None = None) -> MuscleFit:
+    """The :class:`MuscleFit` at given parameters ``x_mm`` (6,), without optimizing: what the fit
+    produces from its solution (used to rebuild a fitted model from its record)."""
+    proxies = proxies or load_proxies()
+    options = options or FitOptions()
+    msetup = msetup or setup(muscle)
+    spec = with_fit_bodies(spec, proxies)
+    prob = _Problem(spec, muscle, msetup, proxies, options)
+    return _muscle_fit(prob, np.asarray(x_mm, dtype=float), tuple(starts), dict(spread or {}), options)
+
+
 def _muscle_fit(prob: _Problem, x: np.ndarray, starts: tuple[StartResult, ...], spread: dict,
                 options: FitOptions) -> MuscleFit:
     a, b, ca, cb = prob.points(x)
     c = prob.clearance(x)
-    tup = lambda v: None if v is None else tuple(float(t) for t in v)  # noqa: E731
+    tup = lambda v: None if v is None else tuple(float(t) for t in v)
     return MuscleFit(
         muscle=prob.muscle, setup=prob.setup, origin_frame=prob.fo, insertion_frame=prob.fi,
         x_mm=tuple(float(v) for v in x), origin_m=tup(a), insertion_m=tup(b), origin_attachment_m=tup(ca),

@@ -70,7 +70,7 @@ _FORCE_PREFIX = "max_isometric_force_N unchanged from the input model: "
 def _force_provenance(source: str) -> str:
     """The parts of a muscle source that say where its maximal force came from."""
     parts = [p.strip() for p in source.split("; ")]
-    keep = [p[len(_FORCE_PREFIX):] if p.startswith(_FORCE_PREFIX) else p for p in parts
+    keep = [p.removeprefix(_FORCE_PREFIX) for p in parts
             if "max force" in p or "max_isometric_force_N" in p]
     return "; ".join(keep) or "not stated"
 

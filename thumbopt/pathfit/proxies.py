@@ -175,7 +175,7 @@ def derive_capsule(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]
     that contains every vertex (see the module docstring)."""
     P = np.asarray(vertices, dtype=float)
     c = P.mean(axis=0)
-    w, V = np.linalg.eigh(np.cov((P - c).T))
+    _w, V = np.linalg.eigh(np.cov((P - c).T))
     axis = V[:, -1]
     s = (P - c) @ axis
     rho = np.linalg.norm((P - c) - s[:, None] * axis, axis=1)
@@ -200,7 +200,7 @@ def derive_proxies(geometry_dir: str | Path) -> tuple[CapsuleProxy, ...]:
         a, b, r = derive_capsule(mesh.vertices)
         out.append(CapsuleProxy(
             bone=bone, body=body, axis_start_m=tuple(float(x) for x in a), axis_end_m=tuple(float(x) for x in b),
-            radius_m=float(r), mesh=fname, mesh_sha256=mesh.sha256, n_vertices=int(len(mesh.vertices)),
+            radius_m=float(r), mesh=fname, mesh_sha256=mesh.sha256, n_vertices=len(mesh.vertices),
             source=(f"derived by thumbopt.pathfit.proxies.derive_capsule from geometry/{fname} (Holzbaur 2005 mesh, "
                     f"sha256 {mesh.sha256[:12]}, {len(mesh.vertices)} vertices, {body} frame): principal axis of the "
                     "vertices through their centroid; radius = the largest vertex distance from that line; the segment "
@@ -346,8 +346,8 @@ def proxy_file_text(geometry_dir: str | Path, osim_path: str | Path) -> str:
         "thumbopt bone proxies: one capsule per thumb bone (points within radius_m of the segment",
         "axis_start_m -> axis_end_m, body frame, m), for the intrinsic path fit (docs/pathfit.md).",
         "Generated; do not edit by hand. Re-derive with:",
-        "  thumbopt pathfit proxies ../shared/reference/model/geometry "
-        "../shared/reference/model/Stanford_VA_upper_limb_model_0.osim -o thumbopt/data/bone_proxies.toml",
+        ("  thumbopt pathfit proxies ../shared/reference/model/geometry "
+        "../shared/reference/model/Stanford_VA_upper_limb_model_0.osim -o thumbopt/data/bone_proxies.toml"),
         "Derivation (thumbopt.pathfit.proxies.derive_capsule):",
     ] + ["  " + line for line in DERIVATION.split("; ")] + [
         "fixed_body: bodies the fit may use that the reduced model may lack (the third metacarpal);",

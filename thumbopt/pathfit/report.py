@@ -224,10 +224,10 @@ def markdown(rep: PathfitReport) -> str:
     if tabled:
         out += [f"**Note:** {', '.join(tabled)} have no path in this model (Smutz 1998 moment arms).", ""]
     out += ["## Endpoint forces against Pearlman et al. 2004", "",
-            "Tip frame (+palmar, +ulnar, +proximal), N at Pearlman's applied load, seed eq. 2 with the IP joint rigid. "
+            ("Tip frame (+palmar, +ulnar, +proximal), N at Pearlman's applied load, seed eq. 2 with the IP joint rigid. "
             "`at_mean`: magnitude within 5 % and both view directions within Pearlman's SD; `within_1sd`: magnitude "
             "within his magnitude SD and both view-plane directions within his SDs "
-            "(thumbopt.model.validation).", ""]
+            "(thumbopt.model.validation)."), ""]
     out += [_md_table(*force_table(rep.forces)), ""]
     out += ["## Moment arms against Smutz et al. 1998 (mm; flexion +, abduction +)", ""]
     header = ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "within_smutz_sd", "sign_opposite"]
@@ -256,9 +256,9 @@ def markdown(rep: PathfitReport) -> str:
         mh.append("opposite_in_arms")
     out += [_md_table(mh, mrows), ""]
     out += ["## The seed's claim: endpoint forces with Smutz 1998 moment arms", "",
-            f"Mean |F| / |F_pearlman| over the ten muscle-posture pairs with Smutz 1998 moment arms in this model's "
+            (f"Mean |F| / |F_pearlman| over the ten muscle-posture pairs with Smutz 1998 moment arms in this model's "
             f"kinematics: **{rep.smutz.mean_ratio:.2f}** (the seed: {SEED_SMUTZ_RATIO}); with the model's own moment arms: "
-            f"{rep.fitted_smutz_ratio:.2f}.", ""]
+            f"{rep.fitted_smutz_ratio:.2f}."), ""]
     srows = [[c.muscle, c.posture, _vec(c.model_force_N), _vec(c.target_force_N),
               float(np.linalg.norm(c.model_force_N) / np.linalg.norm(c.target_force_N)), float(c.angle_deg)]
              for c in rep.smutz.comparisons]
@@ -266,8 +266,8 @@ def markdown(rep: PathfitReport) -> str:
                       srows), ""]
     if rep.arms_forces:
         out += ["## The ARMS hand-wrist model's intrinsic paths (published reference, compared only)", "",
-                f"Source: {rep.arms_source}. Its own kinematics (the same Holzbaur joints, flexion axes negated) and "
-                "tip point; same map and loads.", "", _md_table(*force_table(rep.arms_forces)), ""]
+                (f"Source: {rep.arms_source}. Its own kinematics (the same Holzbaur joints, flexion axes negated) and "
+                "tip point; same map and loads."), "", _md_table(*force_table(rep.arms_forces)), ""]
     if rep.record:
         out += ["## The fit (record beside the model file)", ""]
         rrows = []
