@@ -7,7 +7,8 @@
   [--map auto|3x3|4x4] [--format table|csv]`` (CSV columns
   ``muscle,palmar_N_per_N,ulnar_N_per_N,proximal_N_per_N``, tip frame, per newton of tension).
 - ``thumbopt model import FILE.osim -o FILE.toml``: convert to the project's model format.
-- ``thumbopt model build-default FILE.osim -o FILE.toml``: rebuild the embedded default model.
+- ``thumbopt model build-default FILE.osim -o FILE.toml``: build the pre-fit default model (the
+  embedded default is it after ``thumbopt pathfit run``, see thumbopt/model/default_model.py).
 
 ``PATH`` is ``default`` (the embedded model), a converted ``.toml`` or an ``.osim`` file.
 """
@@ -69,7 +70,8 @@ def register(sub) -> None:
                    help="fixed posture of coordinates above the trapezium (degrees; default wrist neutral)")
     p.set_defaults(func=cmd_import)
 
-    p = msub.add_parser("build-default", help="rebuild the embedded default model from the Holzbaur .osim")
+    p = msub.add_parser("build-default", help="build the pre-fit default model from the Holzbaur .osim "
+                                              "(the embedded default is it after `thumbopt pathfit run`)")
     p.add_argument("osim", metavar="Stanford_VA_upper_limb_model_0.osim")
     p.add_argument("-o", "--output", required=True, metavar="FILE.toml")
     p.set_defaults(func=cmd_build_default)
@@ -246,10 +248,11 @@ def cmd_build_default(args) -> int:
 
     spec = build_default_spec(args.osim)
     header = (
-        "thumbopt default model: Holzbaur et al. 2005 thumb + five intrinsic muscles.\n"
-        "Generated; do not edit by hand. Rebuild with:\n"
-        "  thumbopt model build-default ../shared/reference/model/Stanford_VA_upper_limb_model_0.osim "
-        "-o thumbopt/data/holzbaur2005_thumb.toml\n"
+        "thumbopt pre-fit default model: Holzbaur et al. 2005 thumb + five intrinsic muscles with Smutz 1998\n"
+        "moment arms (no paths yet). Generated; do not edit by hand. Rebuild with:\n"
+        "  thumbopt model build-default ../shared/reference/model/Stanford_VA_upper_limb_model_0.osim -o prefit.toml\n"
+        "The embedded default (thumbopt/data/holzbaur2005_thumb.toml) is this model with fitted intrinsic paths:\n"
+        "  thumbopt pathfit run --model prefit.toml -o thumbopt/data/holzbaur2005_thumb.toml\n"
         "Every value carries its source (the `source` keys); docs/model.md explains the changes from the file."
     )
     write_spec(spec, args.output, header=header)
