@@ -141,10 +141,12 @@ def test_anatomical_frames(spec, proxies):
     # flexor radial (+x) of the little finger's; EPL crosses the capitate dorsally, FPL palmarly
     lm = {m.name: np.array(m.location_m) for m in proxies.landmarks}
     cap = anatomical_frame(spec, "capitate")
-    pal = lambda x: cap.from_body(x)[0]  # noqa: E731
+    def pal(x):
+        return cap.from_body(x)[0]
+
     assert all(pal(lm[f"{m} tendon at the capitate"]) > 0 for m in ("FDPL", "FDPR", "FDPM", "FDPI"))
     assert cap.from_body(lm["FDPI tendon at the capitate"])[1] > cap.from_body(lm["FDPL tendon at the capitate"])[1]
-    on_cap = {m: [p for p in spec.muscle(m).points if p.body == "capitate"][0].location_m for m in ("EPL", "FPL")}
+    on_cap = {m: next(p for p in spec.muscle(m).points if p.body == "capitate").location_m for m in ("EPL", "FPL")}
     assert pal(on_cap["EPL"]) < 0 < pal(on_cap["FPL"])
     # thumb bones: FPL runs on the palmar side, EPL and EPB on the dorsal side
     for body in ("firstmc", "proximal_thumb"):

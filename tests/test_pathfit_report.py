@@ -89,10 +89,11 @@ def test_report_reads_the_model_it_is_given(capsys, tmp_path):
                 if p.name == "APB-insertion-fitted" else p for p in apb.points)
     moved = replace(spec, muscles=tuple(replace(m, points=pts) if m.name == "APB" else m for m in spec.muscles))
     write_spec(moved, tmp_path / "moved.toml")
-    code, out, err = run(capsys, "pathfit", "report", "--model", str(tmp_path / "moved.toml"), "-o",
-                         str(tmp_path / "rep"), "--no-figures", "--arms", "none")
+    code, out, _ = run(capsys, "pathfit", "report", "--model", str(tmp_path / "moved.toml"), "-o",
+                       str(tmp_path / "rep"), "--no-figures", "--arms", "none")
     assert code == 0 and "Smutz 1998" in out
-    rows = {(r["muscle"], r["posture"]): r for r in csv.DictReader(open(tmp_path / "rep" / "pathfit.csv"))}
+    with open(tmp_path / "rep" / "pathfit.csv", newline="") as fh:
+        rows = {(r["muscle"], r["posture"]): r for r in csv.DictReader(fh)}
     model = ThumbModel(read_spec(tmp_path / "moved.toml"))
     F = model.endpoint_forces(model.posture("lateral")[None], map="3x3")[0][:, model.muscle_names.index("APB")] * 10.5
     assert np.allclose([float(rows[("APB", "lateral")][c]) for c in CSV_COLUMNS[2:5]], F, atol=1e-12)
@@ -103,11 +104,12 @@ def test_report_reads_the_model_it_is_given(capsys, tmp_path):
 
 def test_report_of_the_default_with_the_arms_model(capsys, tmp_path, reference_dir):
     arms = reference_dir / "model" / "Hand_Wrist_Model_for_development.osim"
-    code, out, _ = run(capsys, "pathfit", "report", "-o", str(tmp_path), "--no-figures", "--arms", str(arms))
+    code, _, _ = run(capsys, "pathfit", "report", "-o", str(tmp_path), "--no-figures", "--arms", str(arms))
     assert code == 0
     md = (tmp_path / "report.md").read_text()
     assert "ARMS hand-wrist model" in md and "The fit (record beside the model file)" in md
-    rows = list(csv.DictReader(open(tmp_path / "moment_arms.csv")))
+    with open(tmp_path / "moment_arms.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
     assert all(r["arms_mm"] != "" for r in rows)
 
 
@@ -131,7 +133,7 @@ def test_run_fits_the_chosen_muscles_and_writes_model_and_record(capsys, tmp_pat
     (("pathfit", "report", "--arms", "nowhere.osim"), ["nowhere.osim", "--arms"]),
 ])
 def test_bad_input_prints_one_line_and_exits_2(capsys, tmp_path, argv, words):
-    code, out, err = run(capsys, *argv, *(["-o", str(tmp_path / "x")] if argv[1] == "report" else []))
+    code, _, err = run(capsys, *argv, *(["-o", str(tmp_path / "x")] if argv[1] == "report" else []))
     assert code == 2
     assert len(err.strip().splitlines()) == 1
     for w in words:

@@ -31,6 +31,27 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
                      "plane through the two end points."),
     ("A11", "model", "Orthogonal model: abduction moves the tip radially (away from the index finger), as the "
                      "Holzbaur cmc_abduction does at both seed postures."),
+    ("A12", "pathfit", "Each thumb bone (trapezium, first metacarpal, proximal and distal phalanx) is represented by the "
+                       "smallest capsule about its mesh's principal axis that contains the whole mesh "
+                       "(thumbopt/data/bone_proxies.toml); a fitted path must clear every capsule in the two seed "
+                       "postures (other postures are not checked). The capsule is conservative at the shafts."),
+    ("A13", "pathfit", "The fitted points are points of the muscle's line of action inside soft-tissue boxes "
+                       "(thenar eminence, first web space, around the insertion), not bony attachments; connecting "
+                       "points on the same body join them to the nearest point of the bone capsule, or, for the "
+                       "adductor heads (no capitate or 3rd metacarpal mesh), to anchors placed from the model's "
+                       "landmarks (capitate palmar surface; palmar ridge of the distal 3rd metacarpal)."),
+    ("A14", "pathfit", "Anatomical frames: the Holzbaur carpal frames are +x radial, +y proximal, +z dorsal (read from "
+                       "the model's tendon positions); a thumb bone's palmar direction is its motion under anatomical "
+                       "flexion of its distal joint, as the tip frame's."),
+    ("A15", "pathfit", "Fit targets: Pearlman 2004 mean vectors at his applied load (FMAX), his key posture taken as "
+                       "the seed's lateral posture; simulated force by the seed's eq. 2 with the IP joint rigid (3x3) "
+                       "and no extensor hood; the third metacarpal is welded to the capitate as in the Holzbaur file."),
+    ("A16", "pathfit", "Bone constraint as a penalty k max(0, 0.1 mm - clearance)^2 (k = 1e4 N/mm^2), zero when the "
+                       "0.1 mm margin is kept; solutions may sit up to ~1 um inside the margin (clearance >= 0.099 mm)."),
+    ("A17", "pathfit", "Starts: the box centre and 15 scrambled Sobol points (seed 0); the best start that clears bone "
+                       "is kept; starts within 1e-3 N of its residual count as equivalent for the reported spread. "
+                       "The seed's stopping rule (predicted force change <= 1e-6 N) is applied to the whole residual "
+                       "vector (force errors and penalties) between accepted iterations."),
 )
 
 

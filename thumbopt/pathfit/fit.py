@@ -38,6 +38,8 @@ the best feasible solution is kept, and the spread of the equally good solutions
 
 from __future__ import annotations
 
+import inspect
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -52,6 +54,8 @@ from thumbopt.pathfit.proxies import CapsuleProxy, ProxySet, closest_point_on_ca
 from thumbopt.pathfit.regions import AnatomicalFrame, MuscleSetup, anatomical_frame, setup
 
 POSTURES = ("lateral", "opposition")
+#: scipy >= 1.16 lets least_squares stop from a callback (the seed's force-change criterion).
+_HAS_CALLBACK = "callback" in inspect.signature(least_squares).parameters
 _EPS_SQRT = float(np.sqrt(np.finfo(float).eps))
 
 
@@ -102,6 +106,7 @@ class MuscleFit:
     starts: tuple[StartResult, ...] = ()
     spread: dict = field(default_factory=dict, compare=False)
     options: FitOptions = FitOptions()
+    clearance_by_bone_m: dict = field(default_factory=dict, compare=False)  # {posture: {bone: smallest clearance}}
 
     @property
     def residual_N(self) -> float:
@@ -336,9 +341,13 @@ class _Problem:
                 raise StopIteration
 
         x0 = np.clip(np.asarray(x0, dtype=float), self.lower, self.upper)
+        kwargs = {"callback": stop_when_force_settles} if _HAS_CALLBACK else {"ftol": 1e-12, "xtol": 1e-12}
+        if not _HAS_CALLBACK:
+            warnings.warn("scipy < 1.16: least_squares has no callback, so the fit stops at ftol/xtol 1e-12 "
+                          "instead of the seed's force-change criterion", RuntimeWarning, stacklevel=2)
         res = least_squares(self.residuals, x0, bounds=(self.lower, self.upper), method="trf", jac=self.jacobian,
-                            ftol=1e-15, xtol=1e-15, gtol=1e-15, x_scale=1.0, max_nfev=self.options.max_nfev,
-                            callback=stop_when_force_settles)
+                            **{"ftol": 1e-15, "xtol": 1e-15, "gtol": 1e-15, **kwargs}, x_scale=1.0,
+                            max_nfev=self.options.max_nfev)
         stop = {-2: "force change <= tol", -1: "improper input", 0: "max_nfev", 1: "gtol", 2: "ftol", 3: "xtol",
                 4: "ftol and xtol"}.get(res.status, str(res.status))
         x = res.x
@@ -404,6 +413,8 @@ def _muscle_fit(prob: _Problem, x: np.ndarray, starts: tuple[StartResult, ...], 
         insertion_attachment_m=tup(cb), fmax_N=prob.fmax, fitted_force_N=prob.force(x), target_force_N=prob.target,
         clearance_m=c.reshape(2, -1).min(axis=1), moment_arm_m=prob.seg.moment_arms(a, b), starts=starts,
         spread=spread, options=options,
+        clearance_by_bone_m={p: {pr.bone: float(c[i, :, k].min()) for k, pr in enumerate(prob.seg.proxies)}
+                             for i, p in enumerate(POSTURES)},
     )
 
 

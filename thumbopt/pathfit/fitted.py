@@ -130,6 +130,7 @@ def fit_record(run: FitRun) -> dict:
             "target_force_N": f.target_force_N.tolist(),
             "residual_N": f.residual_N,
             "clearance_mm": (1e3 * f.clearance_m).tolist(),
+            "clearance_by_bone_mm": {p: {b: 1e3 * v for b, v in d.items()} for p, d in f.clearance_by_bone_m.items()},
             "spread": f.spread,
             "starts": [asdict(s) for s in f.starts],
         }

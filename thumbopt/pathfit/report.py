@@ -43,7 +43,8 @@ DOF_LABEL = {"CMC_flexion": "CMC flexion (+) / extension", "CMC_abduction": "CMC
 SEED_SIGN_MISMATCHES = (("FPB", "CMC_abduction", "lateral"), ("FPB", "CMC_abduction", "opposition"),
                         ("OPP", "CMC_abduction", "lateral"), ("ADPt", "MP_flexion", "lateral"))
 SEED_SMUTZ_RATIO = "nearly 4"
-#: "At the mean" in the issue's words: within this of Pearlman's magnitude.
+#: "At the mean" (the issue: "say within 5 % of magnitude"): the whole vector error within this
+#: percentage of Pearlman's magnitude, which bounds the magnitude error and the direction error.
 AT_MEAN_PCT = 5.0
 #: Okabe-Ito colour-blind-safe palette.
 COLOURS = {"fit": "#0072B2", "target": "#000000", "sd": "#E69F00", "smutz": "#999999", "arms": "#009E73",
@@ -66,11 +67,16 @@ class ForceRow:
         return self.comparison.posture
 
     @property
-    def at_mean(self) -> bool:
-        """Within AT_MEAN_PCT of Pearlman's magnitude and within his SD of both view directions."""
+    def vector_error_pct(self) -> float:
+        """|F_model - F_pearlman| as a percentage of |F_pearlman|."""
         c = self.comparison
-        return (abs(c.magnitude_error_pct) <= AT_MEAN_PCT and abs(c.radial_view_deg) <= c.radial_view_sd_deg
-                and abs(c.dorsal_view_deg) <= c.dorsal_view_sd_deg)
+        return float(100.0 * np.linalg.norm(c.model_force_N - c.target_force_N) / np.linalg.norm(c.target_force_N))
+
+    @property
+    def at_mean(self) -> bool:
+        """At Pearlman's mean: the vector error within AT_MEAN_PCT of his magnitude (so the magnitude
+        is within 5 % and the direction within 2.9 deg)."""
+        return self.vector_error_pct <= AT_MEAN_PCT
 
     def csv_row(self) -> list[object]:
         c = self.comparison
@@ -194,15 +200,15 @@ def _vec(v) -> str:
 
 
 def force_table(rows: tuple[ForceRow, ...]) -> tuple[list[str], list[list[object]]]:
-    header = ["muscle", "posture", "fit_N (plm, uln, prx)", "pearlman_N", "magnitude_error_pct", "magnitude_sd_pct",
-              "direction_error_deg", "radial_view_diff_deg", "radial_view_sd_deg", "dorsal_view_diff_deg",
+    header = ["muscle", "posture", "fit_N (plm, uln, prx)", "pearlman_N", "vector_error_pct", "magnitude_error_pct",
+              "magnitude_sd_pct", "direction_error_deg", "radial_view_diff_deg", "radial_view_sd_deg", "dorsal_view_diff_deg",
               "dorsal_view_sd_deg", "at_mean", "within_1sd"]
     out = []
     for r in rows:
         c = r.comparison
         t = float(np.linalg.norm(c.target_force_N))
-        out.append([c.muscle, c.posture, _vec(c.model_force_N), _vec(c.target_force_N), float(c.magnitude_error_pct),
-                    float(100.0 * c.target_magnitude_sd_N / t), float(c.angle_deg), float(c.radial_view_deg),
+        out.append([c.muscle, c.posture, _vec(c.model_force_N), _vec(c.target_force_N), r.vector_error_pct,
+                    float(c.magnitude_error_pct), float(100.0 * c.target_magnitude_sd_N / t), float(c.angle_deg), float(c.radial_view_deg),
                     float(c.radial_view_sd_deg), float(c.dorsal_view_deg), float(c.dorsal_view_sd_deg),
                     "yes" if r.at_mean else "no", "yes" if c.within_sd else "no"])
     return header, out
@@ -225,9 +231,10 @@ def markdown(rep: PathfitReport) -> str:
         out += [f"**Note:** {', '.join(tabled)} have no path in this model (Smutz 1998 moment arms).", ""]
     out += ["## Endpoint forces against Pearlman et al. 2004", "",
             ("Tip frame (+palmar, +ulnar, +proximal), N at Pearlman's applied load, seed eq. 2 with the IP joint rigid. "
-            "`at_mean`: magnitude within 5 % and both view directions within Pearlman's SD; `within_1sd`: magnitude "
-            "within his magnitude SD and both view-plane directions within his SDs "
-            "(thumbopt.model.validation)."), ""]
+             "`vector_error_pct`: |F - F_pearlman| / |F_pearlman|; `at_mean`: that within 5 % (so the magnitude is "
+             "within 5 % and the direction within 2.9 deg); `within_1sd`: magnitude within Pearlman's magnitude SD and "
+             "both view-plane directions (radial view: palmar-proximal plane; dorsal view: ulnar-proximal plane) "
+             "within his SDs (thumbopt.model.validation)."), ""]
     out += [_md_table(*force_table(rep.forces)), ""]
     out += ["## Moment arms against Smutz et al. 1998 (mm; flexion +, abduction +)", ""]
     header = ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "within_smutz_sd", "sign_opposite"]
@@ -248,7 +255,7 @@ def markdown(rep: PathfitReport) -> str:
     mrows = []
     for key in sorted(seed | ours, key=lambda k: (INTRINSIC.index(k[0]), FIG4_DOFS.index(k[1]), POSTURES.index(k[2]))):
         r = next(x for x in rep.moment_arms if (x.muscle, x.dof, x.posture) == key)
-        small = " (|r| < 0.5 mm)" if abs(r.model_mm) < SMALL_MOMENT_ARM_MM else ""
+        small = " (under 0.5 mm)" if abs(r.model_mm) < SMALL_MOMENT_ARM_MM else ""
         mrows.append([*key, f"{r.model_mm:+.2f}{small}", f"{r.smutz_mean_mm:+.2f}", "yes" if key in seed else "no",
                       "yes" if key in ours else "no"] + (["yes" if r.arms_sign_opposite else "no"] if r.arms_mm is not None else []))
     mh = ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "opposite_in_seed", "opposite_here"]
@@ -273,14 +280,28 @@ def markdown(rep: PathfitReport) -> str:
         rrows = []
         for m, d in rep.record.get("muscles", {}).items():
             s = d.get("spread", {})
-            rrows.append([m, d["origin_body"], d["insertion_body"], float(d["residual_N"]), s.get("n_starts"),
+            rrows.append([m, d["origin_body"], d["insertion_body"], f"{d['residual_N']:.3g}", s.get("n_starts"),
                           s.get("n_feasible"), s.get("n_equivalent"), float(s.get("origin_spread_mm", float("nan"))),
                           float(s.get("insertion_spread_mm", float("nan"))), float(s.get("moment_arm_spread_mm", float("nan"))),
-                          float(s.get("residual_median_N", float("nan"))), _active_bounds(d)])
+                          f"{s.get('residual_median_N', float('nan')):.3g}", _active_bounds(d), _nearest_bone(d)])
         out += [_md_table(["muscle", "origin_body", "insertion_body", "residual_N", "starts", "feasible", "equivalent",
                            "origin_spread_mm", "insertion_spread_mm", "moment_arm_spread_mm", "median_start_residual_N",
-                           "at_bounds"], rrows), ""]
+                           "at_bounds", "nearest_bone_mm (lateral; opposition)"], rrows), "",
+                ("`equivalent`: starts within 1e-3 N of the best residual that clear bone; the spreads are the largest "
+                "distances of their fitted points (and moment arms) from the chosen solution's. `at_bounds`: fitted "
+                "coordinates on their box bound (o = origin side, i = insertion side)."), ""]
     return "\n".join(out)
+
+
+def _nearest_bone(d: dict) -> str:
+    by = d.get("clearance_by_bone_mm")
+    if not by:
+        return "-"
+    parts = []
+    for p in POSTURES:
+        bone, v = min(by[p].items(), key=lambda kv: kv[1])
+        parts.append(f"{bone} {v:.3f}")
+    return "; ".join(parts)
 
 
 def _active_bounds(d: dict) -> str:
