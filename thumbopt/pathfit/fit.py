@@ -141,7 +141,8 @@ def with_fit_bodies(spec: ModelSpec, proxies: ProxySet | None = None) -> ModelSp
         if fb.parent not in have:
             raise SpecError(f"fixed body {fb.name!r} needs parent body {fb.parent!r}, which the model lacks",
                             file=proxies.file, key=f"fixed_body {fb.name!r}", accepted=sorted(have))
-        added.append(Body(name=fb.name, parent=fb.parent, parent_offset_m=fb.parent_offset_m, source=fb.source))
+        added.append(Body(name=fb.name, parent=fb.parent, parent_offset_rotation=fb.parent_offset_rotation,
+                          parent_offset_m=fb.parent_offset_m, source=fb.source))
         have.add(fb.name)
     return replace(spec, bodies=spec.bodies + tuple(added)) if added else spec
 
