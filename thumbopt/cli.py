@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "thumbopt.commands.solve",
     "thumbopt.commands.study",
     "thumbopt.commands.report",
+    "thumbopt.commands.pathfit",
 )
 
 
