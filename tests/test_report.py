@@ -299,12 +299,28 @@ def test_other_bad_directories(study, tmp_path, capsys):
 
 
 # ----------------------------------------------------------------------------------- path fit
+def _unfitted(manifest: dict) -> dict:
+    m = json.loads(json.dumps(manifest))
+    for k in pathfit_hook.INTRINSIC:
+        m["model"]["moment_arms_of_muscles"][k] = "table:smutz1998"
+    return m
+
+
 def test_pathfit_section_says_why_it_is_absent(study):
-    m = json.loads((study / "manifest.json").read_text())
+    m = _unfitted(json.loads((study / "manifest.json").read_text()))
     out = pathfit_figures(m)
     assert not out.figures and "no fitted path for 5 of the 5 intrinsic muscles" in out.absent_reason
+
+
+def test_pathfit_figures_of_the_default_model_are_in_the_report(study):
+    m = json.loads((study / "manifest.json").read_text())
+    assert all(m["model"]["moment_arms_of_muscles"][k] == "path" for k in pathfit_hook.INTRINSIC)
+    out = pathfit_figures(m)
+    assert [f[0] for f in out.figures] == ["fig5_endpoint_forces", "fig4_moment_arms"] and out.problem == ""
     md = (study / "report" / "report.md").read_text()
-    assert "are absent: the study's model has no fitted path" in md
+    for name in ("fig5_endpoint_forces", "fig4_moment_arms"):
+        assert f"figures/pathfit_{name}.png" in md
+        assert (study / "report" / "figures" / f"pathfit_{name}.png").exists()
 
 
 def _fitted(manifest: dict) -> dict:

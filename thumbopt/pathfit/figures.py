@@ -7,7 +7,8 @@
   MCP flexion (flexion and abduction positive), both postures.
 
 Colours: the Okabe-Ito colour-blind-safe palette (:data:`thumbopt.pathfit.report.COLOURS`).
-Each function writes ``<stem>.png`` and ``<stem>.svg`` and returns both paths.
+``fig5_figure``/``fig4_figure`` build ``matplotlib.figure.Figure`` objects (no pyplot; drawn by
+Agg when saved); ``fig5``/``fig4`` write ``<stem>.png`` and ``<stem>.svg`` and return both paths.
 """
 
 from __future__ import annotations
@@ -15,18 +16,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from thumbopt.model.spec import INTRINSIC
 from thumbopt.pathfit.report import COLOURS, DOF_LABEL, FIG4_DOFS, POSTURES, PathfitReport, radial_view, sd_region
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _save(fig, stem: Path) -> list[Path]:
@@ -36,12 +29,12 @@ def _save(fig, stem: Path) -> list[Path]:
     return out
 
 
-def fig5(rep: PathfitReport, stem: str | Path) -> list[Path]:
-    plt = _plt()
+def fig5_figure(rep: PathfitReport) -> Figure:
     from matplotlib.patches import Polygon
 
     muscles = [m for m in INTRINSIC if any(r.muscle == m for r in rep.forces)]
-    fig, axes = plt.subplots(len(POSTURES), len(muscles), figsize=(3.0 * len(muscles), 7.0), squeeze=False)
+    fig = Figure(figsize=(3.0 * len(muscles), 7.0))
+    axes = fig.subplots(len(POSTURES), len(muscles), squeeze=False)
     arms = {(r.muscle, r.posture): r.comparison for r in rep.arms_forces}
     for i, posture in enumerate(POSTURES):
         for j, m in enumerate(muscles):
@@ -78,16 +71,18 @@ def fig5(rep: PathfitReport, stem: str | Path) -> list[Path]:
     fig.suptitle("Tip forces in the proximal-palmar plane (Pearlman's radial view), at Pearlman's applied loads",
                  fontsize=11)
     fig.tight_layout(rect=(0, 0.03, 1, 0.97), h_pad=2.0)
-    out = _save(fig, Path(stem))
-    plt.close(fig)
-    return out
+    return fig
 
 
-def fig4(rep: PathfitReport, stem: str | Path) -> list[Path]:
-    plt = _plt()
+def fig5(rep: PathfitReport, stem: str | Path) -> list[Path]:
+    return _save(fig5_figure(rep), Path(stem))
+
+
+def fig4_figure(rep: PathfitReport) -> Figure:
     muscles = [m for m in INTRINSIC if any(r.muscle == m for r in rep.moment_arms)]
     has_arms = any(r.arms_mm is not None for r in rep.moment_arms)
-    fig, axes = plt.subplots(len(FIG4_DOFS), len(POSTURES), figsize=(10.0, 9.0), squeeze=False, sharey="row")
+    fig = Figure(figsize=(10.0, 9.0))
+    axes = fig.subplots(len(FIG4_DOFS), len(POSTURES), squeeze=False, sharey="row")
     width = 0.27 if has_arms else 0.38
     x = np.arange(len(muscles))
     for i, dof in enumerate(FIG4_DOFS):
@@ -123,6 +118,8 @@ def fig4(rep: PathfitReport, stem: str | Path) -> list[Path]:
                bbox_to_anchor=(0.5, -0.01))
     fig.suptitle("Intrinsic moment arms against Smutz et al. 1998 (* = sign opposite to Smutz)", fontsize=11)
     fig.tight_layout(rect=(0, 0.03, 1, 0.97))
-    out = _save(fig, Path(stem))
-    plt.close(fig)
-    return out
+    return fig
+
+
+def fig4(rep: PathfitReport, stem: str | Path) -> list[Path]:
+    return _save(fig4_figure(rep), Path(stem))

@@ -347,6 +347,25 @@ def write_report(rep: PathfitReport, out_dir: str | Path, figures: bool = True) 
     return paths
 
 
+def figures(model: ThumbModel) -> list[tuple[str, object, str]]:
+    """The Fig. 5 and Fig. 4 analogs of ``model``'s intrinsic paths, for study reports.
+
+    The interface of :mod:`thumbopt.report.pathfit_hook`: ``[(name, Figure, caption)]``; drawn
+    from the model's stored paths and the shipped literature data (no refit).
+    """
+    from thumbopt.pathfit import figures as figs
+
+    rep = build_report(model.spec)
+    return [
+        ("fig5_endpoint_forces", figs.fig5_figure(rep),
+         "Seed Fig. 5 analog: tip forces of the fitted intrinsic paths (eq. 2, IP joint rigid) against Pearlman et al. "
+         "2004 mean +- 1 SD (magnitude and radial-view direction), in the proximal-palmar plane, at Pearlman's loads."),
+        ("fig4_moment_arms", figs.fig4_figure(rep),
+         "Seed Fig. 4 analog: moment arms of the fitted intrinsic paths against Smutz et al. 1998 mean +- SD "
+         "(flexion and abduction positive); * marks a sign opposite to Smutz's."),
+    ]
+
+
 def radial_view(v: np.ndarray) -> tuple[float, float]:
     """(proximal, palmar) components: the palmar-proximal plane of Pearlman's radial view."""
     return float(v[2]), float(v[0])
