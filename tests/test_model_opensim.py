@@ -47,11 +47,13 @@ def test_moment_arms_agree_with_opensim(osim_ok, reference_dir, tmp_path, case):
     hi = np.array([c.range_rad[1] for c in spec.coordinates])
     Q = np.vstack([model.posture("lateral"), model.posture("opposition"), rng.uniform(lo, hi, (N_RANDOM, 4))])
     R = model.geometric_moment_arms(Q)
+    L = model.path_lengths(Q)
     oracle = Oracle(oracle_file)
     worst = 0.0
     for i, q in enumerate(Q):
         oracle.set(dict(zip(model.coordinate_names, q)))
         for k, m in enumerate(model.muscle_names):
+            assert abs(L[m][i] - oracle.length(m)) < 2e-5, f"{m} length at {np.degrees(q).round(1)} deg"
             for j, c in enumerate(model.coordinate_names):
                 d = abs(R[i, j, k] - oracle.moment_arm(m, c))
                 worst = max(worst, d)

@@ -136,6 +136,23 @@ def test_cylinder_wrap_beyond_its_length_is_ignored():
 
 
 @pytest.mark.parametrize("quadrant", ["all", "-x", "+z"])
+def test_spheres_and_ellipsoids_wrap_only_segments_that_cut_them(quadrant):
+    rng = np.random.default_rng(5)
+    p1 = rng.normal(size=(400, 3)) * 0.03
+    p2 = rng.normal(size=(400, 3)) * 0.03
+    u = p2 - p1
+    t = np.clip(-np.einsum("ki,ki->k", p1, u) / np.einsum("ki,ki->k", u, u), 0, 1)
+    cuts = np.linalg.norm(p1 + t[:, None] * u, axis=1) < 0.01
+    outside = (np.linalg.norm(p1, axis=1) > 0.01) & (np.linalg.norm(p2, axis=1) > 0.01)
+    for w in (wrap_sphere(p1, p2, 0.01, quadrant), wrap_ellipsoid(p1, p2, np.array([0.01, 0.01, 0.01]), quadrant)):
+        assert np.array_equal(w.wraps[outside], cuts[outside])
+        if quadrant != "all":  # the quadrant picks the side: the tangent points lie on the active side
+            ax, sg = "xyz".index(quadrant[1]), 1 if quadrant[0] == "+" else -1
+            mid = (w.t1 + w.t2)[w.wraps]
+            assert (np.sign(mid[:, ax]) == sg).mean() > 0.9
+
+
+@pytest.mark.parametrize("quadrant", ["all", "-x", "+z"])
 def test_ellipsoid_with_equal_axes_is_the_sphere(quadrant):
     rng = np.random.default_rng(2)
     p1 = rng.normal(size=(400, 3)) * 0.03

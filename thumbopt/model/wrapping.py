@@ -7,12 +7,14 @@ the wrap frame) and the length of the path on the surface.
 When a segment wraps is decided as in OpenSim (``WrapCylinder``/``WrapSphere`` ``wrapLine``):
 
 - an end point inside the surface: no wrap (status ``INSIDE``);
-- unconstrained (quadrant ``all``): the segment wraps only if it cuts the surface
-  (``MANDATORY``);
-- constrained to a quadrant (axis ``a``, sign ``s``): if an end point lies on the active side,
-  the segment wraps if it cuts the surface (``MANDATORY``) or if its end points lie on opposite
-  sides and its closest approach lies on the inactive side (``WRAPPED``); if neither end point
-  lies on the active side, it always wraps around the active side (``WRAPPED``);
+- spheres and ellipsoids wrap only a segment that cuts them (``MANDATORY``); a quadrant only
+  picks the side the path goes around;
+- cylinders, unconstrained (quadrant ``all``): only a segment that cuts the (infinite)
+  cylinder wraps (``MANDATORY``); constrained to a quadrant (axis ``a``, sign ``s``): if an end
+  point lies on the active side, the segment wraps if it cuts the cylinder (``MANDATORY``) or
+  if its end points lie on opposite sides and its closest approach lies on the inactive side
+  (``WRAPPED``); if neither end point lies on the active side, it always wraps around the
+  active side (``WRAPPED``);
 - a cylinder wrap whose two tangent points both lie beyond the cylinder's length: no wrap.
 
 Where it wraps, the path is the exact shortest path over the surface (not OpenSim's iterative
@@ -183,7 +185,7 @@ def wrap_sphere(p1: np.ndarray, p2: np.ndarray, radius: float, quadrant: str = "
         t12 = np.where(uu > 1e-30, -np.einsum("ki,ki->k", p1, u) / uu, 0.5)
     near = p1 + t12[:, None] * u
     hits = (np.linalg.norm(near, axis=1) < r) & (t12 > 0.0) & (t12 < 1.0)
-    status = _decide(p1, p2, near, hits, inside, axis, sign)
+    status = np.where(inside, INSIDE, np.where(hits, MANDATORY, NO_WRAP))  # OpenSim WrapSphere: cut or nothing
     t1 = np.full((K, 3), np.nan)
     t2 = np.full((K, 3), np.nan)
     surf = np.zeros(K)
@@ -290,9 +292,8 @@ def wrap_ellipsoid(p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadr
                    grid: int = 24, refine: int = 30) -> SegmentWrap:
     """Wrap segments over an ellipsoid with semi-axes ``dimensions`` (3,) centred at the origin.
 
-    The wrap/no-wrap decision follows the module rules (the straight segment cutting the
-    ellipsoid is tested in coordinates scaled to the unit sphere). Where the segment cuts the
-    ellipsoid, the path is the shortest one among paths lying in one plane through the two end
+    The segment wraps only if it cuts the ellipsoid (tested in coordinates scaled to the unit
+    sphere). The path is the shortest one among paths lying in one plane through the two end
     points (under a quadrant restriction: the plane through the centre): tangent lines to the plane's
     ellipse section plus the elliptic arc between them, minimized over the plane's angle (a grid
     of ``grid`` angles refined by ``refine`` golden-section steps). For a sphere this is the exact
@@ -314,7 +315,7 @@ def wrap_ellipsoid(p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadr
         t12 = np.where(uu > 1e-30, -np.einsum("ki,ki->k", s1, u) / uu, 0.5)
     near = s1 + t12[:, None] * u
     hits = (np.linalg.norm(near, axis=1) < 1.0) & (t12 > 0.0) & (t12 < 1.0)
-    status = _decide(p1, p2, near * dims, hits, inside, axis, sign)
+    status = np.where(inside, INSIDE, np.where(hits, MANDATORY, NO_WRAP))  # OpenSim WrapEllipsoid: cut or nothing
     t1 = np.full((K, 3), np.nan)
     t2 = np.full((K, 3), np.nan)
     surf = np.zeros(K)
