@@ -76,6 +76,12 @@ class MusclePath:
         self.owner = np.array([-1] * P + [w for w in range(W) for _ in (0, 1)])
         self._idx = {c: i for i, c in enumerate(spec.coordinate_names)}
         self._memo: dict = {}
+        groups: dict[str, list[int]] = {}
+        for i, pt in enumerate(self.points):
+            if pt.kind != "moving":
+                groups.setdefault(pt.body, []).append(i)
+        self._fixed_groups = [(b, np.array(ix), np.array([self.points[i].location_m for i in ix], dtype=float))
+                              for b, ix in groups.items()]
 
     # ------------------------------------------------------------------ points
     def _points(self, pose: Pose, q: np.ndarray):
@@ -84,23 +90,27 @@ class MusclePath:
         pos = np.zeros((N, self.P, 3))
         jac = np.zeros((N, self.P, nq, 3))
         active = np.ones((N, self.P), dtype=bool)
+        # fixed and conditional points: all points of one body at once
+        for body, idx, locs in self._fixed_groups:
+            R, p = pose.R[body], pose.p[body]
+            x = np.matmul(R, locs.T[None])
+            x = np.swapaxes(x, 1, 2) + p[:, None, :]
+            pos[:, idx] = x
+            jac[:, idx] = self.chain.point_jacobian(pose, body, x)
         for i, pt in enumerate(self.points):
-            R, p = pose.R[pt.body], pose.p[pt.body]
-            loc = np.broadcast_to(np.asarray(pt.location_m, dtype=float), (N, 3)).copy()
-            dloc = None
             if pt.kind == "moving":
+                R, p = pose.R[pt.body], pose.p[pt.body]
+                loc = np.broadcast_to(np.asarray(pt.location_m, dtype=float), (N, 3)).copy()
                 dloc = np.zeros((N, nq, 3))
                 for term in pt.terms:
                     j = self._idx[term.coordinate]
                     ax = np.asarray(term.axis, dtype=float)
                     loc += term.function(q[:, j])[:, None] * ax
                     dloc[:, j] += term.function.derivative(q[:, j])[:, None] * ax
-            x = np.matmul(R, loc[:, :, None])[:, :, 0] + p
-            pos[:, i] = x
-            jac[:, i] = self.chain.point_jacobian(pose, pt.body, x)
-            if dloc is not None:
-                jac[:, i] += np.einsum("nij,nkj->nki", R, dloc)
-            if pt.kind == "conditional":
+                x = np.matmul(R, loc[:, :, None])[:, :, 0] + p
+                pos[:, i] = x
+                jac[:, i] = self.chain.point_jacobian(pose, pt.body, x) + np.einsum("nij,nkj->nki", R, dloc)
+            elif pt.kind == "conditional":
                 j = self._idx[pt.coordinate]
                 lo, hi = pt.range_rad
                 active[:, i] = (q[:, j] >= lo) & (q[:, j] <= hi)
@@ -186,15 +196,22 @@ class MusclePath:
         k0, k1 = rng[0][rows], rng[1][rows]
         valid = np.isfinite(ka) & np.isfinite(kb) & (ka >= k0[:, None]) & (kb <= k1[:, None])
         valid &= ~((own[:, :-1] == own[:, 1:]) & (own[:, :-1] >= 0))
-        local = np.matmul(pos[rows] - frame[1][rows][:, None, :], frame[0][rows])  # R^T (x - p), row vectors
-        if w.obj.kind == "cylinder":
-            # Tangent points lie between the end points along the axis: a segment whose two ends
-            # are beyond the same end of the cylinder cannot wrap it (exact, not a heuristic).
-            h = 0.5 * w.obj.length_m
-            zs = np.take_along_axis(local[..., 2], order, axis=1)
-            za, zb = zs[:, :-1], zs[:, 1:]
-            valid &= ~(((za > h) & (zb > h)) | ((za < -h) & (zb < -h)))
-        r_i, g_i = np.nonzero(valid)  # candidate segments, row-major: by sample, then along the path
+        # The segments in range are consecutive along the sorted path: work on a window of them
+        # (its width bounds the original points in range plus the other objects' tangent points).
+        width = min(M - 1, (w.last - w.first) + 2 * (len(self.wraps) - 1))
+        start = np.argmax(valid, axis=1)
+        gidx = np.minimum(start[:, None] + np.arange(width), M - 2)
+        vw = np.take_along_axis(valid, gidx, axis=1) & (start[:, None] + np.arange(width) <= M - 2)
+        nodes = np.take_along_axis(order, np.minimum(start[:, None] + np.arange(width + 1), M - 1), axis=1)
+        xw = np.take_along_axis(pos[rows], nodes[..., None], axis=1)
+        ls = np.matmul(xw - frame[1][rows][:, None, :], frame[0][rows])  # R^T (x - p), row vectors, wrap frame
+        # Only segments the object could wrap go on to the full computation (an exact pre-filter).
+        obj = w.obj
+        with np.errstate(invalid="ignore"):
+            vw &= wrapping.could_wrap(obj.kind, ls[:, :-1], ls[:, 1:], radius=obj.radius_m, length=obj.length_m,
+                                      dimensions=np.asarray(obj.dimensions_m), quadrant=obj.quadrant)
+        r_i, gw = np.nonzero(vw)  # candidate segments, row-major: by sample, then along the path
+        g_i = gidx[r_i, gw]
         loc = np.arange(n)
         g = np.zeros(n, dtype=int)
         chosen = np.zeros(n, dtype=bool)
@@ -203,8 +220,8 @@ class MusclePath:
         Sc = np.zeros(n)
         if r_i.size:
             na, nb = order[r_i, g_i], order[r_i, g_i + 1]
-            xa = local[r_i, na]
-            xb = local[r_i, nb]
+            xa = ls[r_i, gw]
+            xb = ls[r_i, gw + 1]
             static = self._static_in(wi)
             is_static = (na < P) & (nb < P)
             is_static[is_static] = static[na[is_static]] & static[nb[is_static]]
@@ -276,7 +293,6 @@ class MusclePath:
             return d.sum(axis=1), -dLdq
         order, act, own = self._sorted(pos, active, key)
         xs = np.take_along_axis(pos, order[..., None], axis=1)
-        js = np.take_along_axis(jac, order[..., None, None], axis=1)
         both = act[:, :-1] & act[:, 1:]
         on_surface = (own[:, :-1] == own[:, 1:]) & (own[:, :-1] >= 0)
         straight = both & ~on_surface
@@ -285,6 +301,13 @@ class MusclePath:
         L = np.where(straight, d, 0.0).sum(axis=1) + surface.sum(axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
             u = np.where(straight[..., None], dx / np.where(d > 0, d, 1.0)[..., None], 0.0)
-        dv = js[:, 1:] - js[:, :-1]  # (N, M-1, nq, 3)
-        dLdq = np.einsum("ngi,ngji->nj", u, dv)
+        # dL/dx of each node (in path order): incoming unit vector minus outgoing one; then back
+        # to the node's own slot, so the Jacobians need no reordering.
+        N, M = order.shape
+        c_sorted = np.zeros((N, M, 3))
+        c_sorted[:, 1:] += u
+        c_sorted[:, :-1] -= u
+        c = np.zeros_like(c_sorted)
+        np.put_along_axis(c, order[..., None], c_sorted, axis=1)
+        dLdq = np.einsum("nmi,nmji->nj", c, jac)
         return L, -dLdq

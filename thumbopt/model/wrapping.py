@@ -116,6 +116,45 @@ def _choose_winding(a1, D, w, lengths, r, wrap_axis, wrap_sign, basis=None):
     return np.where(only0, 0, np.where(only1, 1, shorter))
 
 
+def could_wrap(kind: str, p1: np.ndarray, p2: np.ndarray, *, radius: float = 0.0, length: float = np.inf,
+               dimensions: np.ndarray | None = None, quadrant: str = "all") -> np.ndarray:
+    """Bool mask over segments (any leading shape, last axis 3) that the wrap functions could
+    wrap: exactly those whose status would be WRAPPED or MANDATORY before the tangent-point
+    tests. A cheap pre-filter: segments outside it are NO_WRAP or INSIDE for certain."""
+    p1 = np.asarray(p1, dtype=float)
+    p2 = np.asarray(p2, dtype=float)
+    if kind in ("sphere", "ellipsoid"):
+        s = np.ones(3) * radius if kind == "sphere" else np.asarray(dimensions, dtype=float)
+        a, b = p1 / s, p2 / s
+        u = b - a
+        uu = np.einsum("...i,...i->...", u, u)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.where(uu > 1e-30, -np.einsum("...i,...i->...", a, u) / uu, 0.5)
+        near = a + t[..., None] * u
+        inside = (np.einsum("...i,...i->...", a, a) < 1.0) | (np.einsum("...i,...i->...", b, b) < 1.0)
+        return ~inside & (np.einsum("...i,...i->...", near, near) < 1.0) & (t > 0.0) & (t < 1.0)
+    r = float(radius)
+    half = 0.5 * float(length)
+    za, zb = p1[..., 2], p2[..., 2]
+    beyond = ((za > half) & (zb > half)) | ((za < -half) & (zb < -half))  # tangent z lies between za and zb
+    inside = (p1[..., 0] ** 2 + p1[..., 1] ** 2 < r * r) | (p2[..., 0] ** 2 + p2[..., 1] ** 2 < r * r)
+    u = p2 - p1
+    uu = u[..., 0] ** 2 + u[..., 1] ** 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(uu > 1e-30, -(p1[..., 0] * u[..., 0] + p1[..., 1] * u[..., 1]) / uu, 0.5)
+    near = p1 + t[..., None] * u
+    hits = (near[..., 0] ** 2 + near[..., 1] ** 2 < r * r) & (t > 0.0) & (t < 1.0)
+    axis, sign = quadrant_axis_sign(quadrant)
+    if axis is None:
+        ok = hits
+    else:
+        s1, s2 = _dsign(p1[..., axis]), _dsign(p2[..., axis])
+        either = (s1 == sign) | (s2 == sign)
+        crossing = (s1 != s2) & (_dsign(near[..., axis]) != sign)
+        ok = np.where(either, hits | crossing, True)
+    return ok & ~inside & ~beyond
+
+
 def wrap_cylinder(p1: np.ndarray, p2: np.ndarray, radius: float, length: float, quadrant: str = "all") -> SegmentWrap:
     """Wrap segments over a cylinder of ``radius`` along the local z axis, centred at z = 0."""
     p1 = np.asarray(p1, dtype=float)
