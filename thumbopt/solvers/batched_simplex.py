@@ -1,0 +1,928 @@
+"""Batched exact LP engine: a bounded-variable primal simplex vectorized over N problems.
+
+Solves a :class:`~thumbopt.solvers.base.StandardLP` (N problems of one shape: maximize ``c.x``
+s.t. ``G x <= h``, ``lb <= x <= ub``) with every problem of a chunk advanced together: one
+simplex iteration is a handful of numpy operations on arrays of shape (chunk, m + 1, n). There is
+no Python loop over problems in the hot path; Python loops run over simplex iterations, chunks
+and (at the end) over the few problems that need the per-problem HiGHS fallback.
+
+Method (see ``docs/batched_lp.md`` for the full account)
+------------------------------------------------------
+- Slacks ``s = h - G x >= 0`` make the rows equalities over ``z = (x, s)`` (K = n + m variables,
+  m rows). The start basis is the slacks; every x is nonbasic at a finite bound (lb if finite,
+  else ub, else 0 for a free variable).
+- The tableau is kept in condensed (Tucker) form: ``z_B = beta - T z_N`` with ``T = B^-1 N`` of
+  shape (m, n), plus an objective row holding the negated reduced costs. A pivot is one rank-1
+  update of the (m + 1, n) array. Basic values ``z_B`` are carried explicitly (bounded variables).
+- Pricing is Dantzig's rule (largest reduced cost). After ``bland_after`` consecutive degenerate
+  steps a problem switches to Bland's rule (smallest index enters, smallest index leaves among
+  ties) until it makes a nondegenerate step: any cycle consists of degenerate steps only, so this
+  terminates. An iteration cap backs this up (status ``iteration_limit`` -> fallback).
+- Ratio test: textbook bounded-variable test with a bound flip of the entering variable when its
+  own range is the shortest step; ties broken by the largest pivot magnitude (Dantzig mode) or the
+  smallest variable index (Bland mode).
+- Phase 1 (only for problems whose start basis is infeasible, e.g. some ``h < 0``) minimizes the
+  sum of bound violations of the basic variables, with the step stopped at the first breakpoint,
+  on the same tableau; a problem switches to phase 2 as soon as it is feasible.
+- At termination the answer is recomputed from the final basis and the original data in float64:
+  ``z_B = B^-1 (h - N z_N)`` and ``y = B^-T c_B`` by batched LU (``refine=True``, the default).
+  The tableau only chooses the basis; the reported numbers come from the data.
+
+Certificate
+-----------
+- optimal: :func:`~thumbopt.solvers.base.lp_certificate` (relative primal residual, dual residual
+  and duality gap recomputed from the original data) all at most ``tol``.
+- infeasible: a Farkas vector ``w >= 0`` (the phase-1 duals) with
+  ``min over the box of (G^T w).x  >  w.h`` by a relative margin ``tol`` (:func:`farkas_margin`).
+- unbounded: a feasible point (primal residual at most ``tol``) and a ray ``r`` with
+  ``G r <= 0``, ``r`` in the recession cone of the bounds and ``c.r > 0``, each to relative
+  tolerance ``tol`` (:func:`ray_check`).
+
+A problem that does not certify, or on which the engine stops without an answer (iteration
+limit, numerical failure), is re-solved by HiGHS (highspy) alone when ``fallback=True``; HiGHS's
+answer is then certified the same way. Only a certified answer is reported as ``"optimal"``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from thumbopt.errors import SolverError
+from thumbopt.solvers.base import StandardLP, lp_certificate
+
+__all__ = [
+    "BatchedLPResult",
+    "solve_standard_lp",
+    "default_chunk_size",
+    "farkas_margin",
+    "ray_check",
+]
+
+# Internal status codes (mapped to words of thumbopt.solvers.base.STATUSES at the end).
+_RUNNING, _OPTIMAL, _INFEASIBLE, _UNBOUNDED, _ITERLIMIT, _FAILED = 0, 1, 2, 3, 4, 5
+_STATUS_WORDS = np.array(["not_solved", "optimal", "infeasible", "unbounded", "iteration_limit", "failed"])
+
+#: Relative pricing tolerance: a reduced cost counts as improving above ``_DUAL_TOL * (1 + max|c|)``.
+_DUAL_TOL = 1e-11
+#: Relative primal feasibility tolerance used by phase 1 to call a basic variable in bounds.
+_FEAS_TOL = 1e-10
+#: Pivot tolerance relative to the largest entry of the entering column.
+_PIVOT_TOL = 1e-9
+#: Relative tolerance under which two ratios are a tie.
+_TIE_TOL = 1e-13
+#: Compact the working arrays once this fraction (1 / value) of their problems has finished.
+_COMPACT_FRACTION = 4
+#: Iterative refinement steps of the final basic solution and duals (``refine=True``).
+_REFINE_STEPS = 1
+#: A step at most this long is degenerate (counts toward the switch to Bland's rule).
+_DEGENERATE_STEP = 1e-12
+
+#: Test hook (tests only, never set in library code): ``f(x, y, status) -> (x, y, status)`` applied
+#: to the engine's raw answer of each chunk before it is certified, so that the certificate-failure
+#: path and the HiGHS fallback can be exercised on purpose.
+_TEST_HOOK: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+
+#: Target bytes of the simplex working arrays per chunk (tableau + temporaries) for the default
+#: chunk size: small enough to stay in cache-friendly sizes, large enough to amortize numpy calls.
+_CHUNK_TARGET_BYTES = 4 * 2**20
+
+
+def default_chunk_size(n: int, m: int) -> int:
+    """Default number of problems solved together for LPs with ``n`` variables and ``m`` rows.
+
+    About 4 MiB of tableau per chunk, clamped to [256, 65536]. Peak memory of the engine is a
+    small multiple of this plus the caller's input and output arrays (see ``docs/batched_lp.md``).
+    """
+    per_problem = 8 * ((m + 1) * max(n, 1) + 6 * (m + n))
+    return int(min(65536, max(256, _CHUNK_TARGET_BYTES // per_problem)))
+
+
+@dataclass(frozen=True)
+class BatchedLPResult:
+    """Result of :func:`solve_standard_lp` for a batch of N problems with n variables, m rows.
+
+    Attributes
+    ----------
+    status : (N,) str, one of ``optimal``, ``infeasible``, ``unbounded``, ``inaccurate``
+        (HiGHS said optimal but its answer failed the certificate), ``iteration_limit``,
+        ``failed``. ``optimal`` is only reported where ``certified`` is True.
+    x : (N, n) primal solution; for ``unbounded`` a feasible point; NaN rows otherwise.
+    y : (N, m) row multipliers (dual of ``G x <= h``, >= 0) for ``optimal``; NaN otherwise.
+    objective : (N,) ``c.x`` for optimal, ``+inf`` for unbounded, NaN otherwise.
+    iterations : (N,) int, simplex iterations (pivots and bound flips) of the engine, or HiGHS's
+        simplex iteration count for a problem that fell back.
+    certified : (N,) bool, the status is backed by thumbopt's own check from the original data
+        (lp_certificate for optimal, a Farkas vector for infeasible, a point and a ray for
+        unbounded) to relative tolerance ``tol``.
+    fallback : (N,) bool, the problem was re-solved by HiGHS alone.
+    primal_residual, dual_residual, gap : (N,) from :func:`lp_certificate` (``inf`` where there
+        is no optimal answer).
+    farkas : (N, m) the Farkas multipliers ``w`` for ``infeasible`` problems; NaN otherwise.
+    ray : (N, n) the improving ray for ``unbounded`` problems; NaN otherwise.
+    tol : the certification tolerance used.
+    seconds : wall time of the whole call.
+    """
+
+    status: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    objective: np.ndarray
+    iterations: np.ndarray
+    certified: np.ndarray
+    fallback: np.ndarray
+    primal_residual: np.ndarray
+    dual_residual: np.ndarray
+    gap: np.ndarray
+    farkas: np.ndarray
+    ray: np.ndarray
+    tol: float
+    seconds: float
+
+    @property
+    def N(self) -> int:
+        return int(self.status.shape[0])
+
+    @property
+    def fallbacks(self) -> int:
+        """Number of problems re-solved by HiGHS."""
+        return int(self.fallback.sum())
+
+
+# --------------------------------------------------------------------------------------------
+# certificates for infeasible and unbounded answers (from the original data, float64)
+# --------------------------------------------------------------------------------------------
+
+
+def farkas_margin(lp: StandardLP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Relative Farkas margin and residual of row multipliers ``w`` (N, m), each (N,).
+
+    Infeasibility is proven, to relative tolerance ``tol``, where ``margin > tol`` and
+    ``residual <= tol``. With ``w+ = max(w, 0)`` and ``g = G^T w+``, every x in the box satisfies
+    ``g.x >= L = sum_j min(g_j lb_j, g_j ub_j)``, while ``G x <= h`` would imply ``g.x <= w+.h``;
+    so ``L > w+.h`` proves infeasibility. A component ``g_j`` that would multiply an infinite
+    bound (``g_j > 0`` with ``lb_j = -inf``, or ``g_j < 0`` with ``ub_j = +inf``) must be zero: it
+    is left out of L and counted in the residual, as are negative entries of w. (A residual at
+    most tol means the problem is provably infeasible after a relative perturbation of G of
+    that size, the same sense in which :func:`lp_certificate` accepts residuals.)
+
+    - margin: ``(L - w+.h) / (sum_i w+_i (1 + |h_i|) + sum_j |g_j| max(|lb_j|, |ub_j|))`` over
+      finite bounds; ``-inf`` where w is 0 or not finite;
+    - residual: ``max(|g_j| on infinite bounds, max(-w_i)) / (sum_i |w_i| (1 + max|G|))``.
+    """
+    w = np.asarray(w, dtype=float)
+    G, h, lb, ub = lp.G, lp.h, lp.lb, lp.ub
+    with np.errstate(invalid="ignore", over="ignore"):
+        wp = np.maximum(w, 0.0)
+        g = np.einsum("kmn,km->kn", G, wp)
+        on_inf = ((g > 0.0) & ~np.isfinite(lb)) | ((g < 0.0) & ~np.isfinite(ub))
+        gg = np.where(on_inf, 0.0, g)
+        low = np.minimum(np.where(gg == 0.0, 0.0, gg * lb), np.where(gg == 0.0, 0.0, gg * ub)).sum(axis=1)
+        wh = np.einsum("km,km->k", wp, h)
+        bmax = np.maximum(np.where(np.isfinite(lb), np.abs(lb), 0.0), np.where(np.isfinite(ub), np.abs(ub), 0.0))
+        scale = (wp * (1.0 + np.abs(h))).sum(axis=1) + (np.abs(gg) * bmax).sum(axis=1)
+        margin = (low - wh) / scale
+        wscale = np.abs(w).sum(axis=1) * (1.0 + np.abs(G).max(axis=(1, 2), initial=0.0))
+        resid = np.maximum(np.where(on_inf, np.abs(g), 0.0).max(axis=1, initial=0.0), np.maximum(-w, 0.0).max(axis=1, initial=0.0))
+        resid = resid / wscale
+    bad = ~np.isfinite(margin) | ~np.isfinite(w).all(axis=1) | (scale <= 0.0) | ~(wscale > 0.0)
+    margin[bad] = -np.inf
+    resid = np.where(bad | ~np.isfinite(resid), np.inf, resid)
+    return margin, resid
+
+
+def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Relative violation and gain of candidate improving rays ``r`` (N, n), each (N,).
+
+    Together with a feasible point, a ray proves the problem unbounded, to relative tolerance
+    ``tol``, where ``violation <= tol`` and ``gain > tol``. With ``r`` scaled to ``max|r_j| = 1``:
+
+    - violation: the largest of ``max(G r)_+ / (1 + max|G|)`` (moving along r must keep
+      ``G x <= h``), ``r_j`` where ``ub_j`` is finite and ``-r_j`` where ``lb_j`` is finite (it
+      must stay in the box); ``inf`` for a zero or non-finite r;
+    - gain: ``c.r / (1 + max|c|)``, the objective's relative increase per unit step.
+    """
+    r = np.asarray(r, dtype=float)
+    G, c, lb, ub = lp.G, lp.c, lp.lb, lp.ub
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        rmax = np.abs(r).max(axis=1, initial=0.0)
+        rn = r / rmax[:, None]
+        Gr = np.einsum("kmn,kn->km", G, rn)
+        v = np.maximum(Gr, 0.0).max(axis=1, initial=0.0) / (1.0 + np.abs(G).max(axis=(1, 2), initial=0.0))
+        v = np.maximum(v, np.where(np.isfinite(ub), np.maximum(rn, 0.0), 0.0).max(axis=1, initial=0.0))
+        v = np.maximum(v, np.where(np.isfinite(lb), np.maximum(-rn, 0.0), 0.0).max(axis=1, initial=0.0))
+        gain = np.einsum("kn,kn->k", c, rn) / (1.0 + np.abs(c).max(axis=1, initial=0.0))
+    bad = ~np.isfinite(v) | ~np.isfinite(gain) | ~(rmax > 0.0) | ~np.isfinite(r).all(axis=1)
+    return np.where(bad, np.inf, v), np.where(bad, -np.inf, gain)
+
+
+# --------------------------------------------------------------------------------------------
+# the engine on one chunk
+#
+# Layout: the problem axis is LAST (contiguous). All per-problem state lives in one packed
+# float array S (R, P), one column per problem, so that every per-problem reduction over the
+# few rows or columns is an elementwise operation over long vectors, and moving problems
+# around is a single gather. Rows of S (see _Layout):
+#   T  (m + 1) * n   condensed tableau: rows 0..m-1 = B^-1 N, row m = negated reduced costs
+#   VN, SN, FN   (n each) nonbasic position j: variable index, pricing sign (-1 at its lower
+#       bound, +1 at its upper bound, 0 if fixed or free), free flag. The value of a nonbasic
+#       variable follows from its sign and its bounds (a free one sits at 0)
+#   VB, LB, UB, XB   (m each) basic row r: variable index, lower and upper bound, value
+#   DT, FT, PH, DG, IT, ID   per problem: dual tolerance, feasibility tolerance, phase-1 flag,
+#       consecutive degenerate steps, iterations, position of the problem in the chunk
+# Variables are numbered x_0..x_{n-1}, then slack_0..slack_{m-1}.
+# --------------------------------------------------------------------------------------------
+
+
+class _Layout:
+    """Row offsets of the packed state for n variables and m rows."""
+
+    def __init__(self, n: int, m: int) -> None:
+        self.n, self.m = n, m
+        self.T = 0
+        self.VN = (m + 1) * n
+        self.SN, self.FN = self.VN + n, self.VN + 2 * n
+        self.VB = self.VN + 3 * n
+        self.LB, self.UB, self.XB = (self.VB + k * m for k in range(1, 4))
+        self.DT = self.VB + 4 * m
+        self.FT, self.PH, self.DG, self.IT, self.ID = (self.DT + k for k in range(1, 6))
+        self.R = self.DT + 6
+
+
+class _Chunk:
+    """The chunk's original data, problem axis last, in chunk order (for lookups by ``ID``)."""
+
+    def __init__(self, c, G, h, lb, ub):
+        N, m, n = G.shape
+        self.N, self.n, self.m = N, n, m
+        self.GT = np.ascontiguousarray(G.transpose(1, 2, 0))  # (m, n, N)
+        self.cT = np.ascontiguousarray(c.T)  # (n, N)
+        self.hT = np.ascontiguousarray(h.T)  # (m, N)
+        self.lbT = np.ascontiguousarray(lb.T)
+        self.ubT = np.ascontiguousarray(ub.T)
+        self.cz = np.concatenate([self.cT, np.zeros((m, N))], axis=0)  # (K, N) costs of all variables
+        self.loz = np.concatenate([self.lbT, np.zeros((m, N))], axis=0)  # (K, N) lower bounds
+        self.upz = np.concatenate([self.ubT, np.full((m, N), np.inf)], axis=0)  # (K, N) upper bounds
+
+
+def _initial_state(ch: _Chunk, L: _Layout) -> np.ndarray:
+    """(R, N) packed state at the slack basis; nonbasic x at a finite bound (or 0 if free)."""
+    n, m, N = ch.n, ch.m, ch.N
+    S = np.empty((L.R, N))
+    lb, ub = ch.lbT, ch.ubT
+    T = S[L.T : L.VN].reshape(m + 1, n, N)
+    T[:m] = ch.GT
+    T[m] = -ch.cT  # c_B = 0 at the slack basis
+    S[L.VN : L.SN] = np.arange(n, dtype=float)[:, None]
+    flo, fup = np.isfinite(lb), np.isfinite(ub)
+    S[L.SN : L.FN] = np.where(flo, np.where(lb < ub, -1.0, 0.0), np.where(fup, 1.0, 0.0))
+    S[L.FN : L.VB] = (~flo & ~fup).astype(float)
+    xN = np.where(flo, lb, np.where(fup, ub, 0.0))
+    S[L.VB : L.LB] = np.arange(n, n + m, dtype=float)[:, None]
+    S[L.LB : L.UB] = 0.0
+    S[L.UB : L.XB] = np.inf
+    S[L.XB : L.DT] = ch.hT - _mv(ch.GT, xN)
+    S[L.DT] = _DUAL_TOL * (1.0 + np.abs(ch.cT).max(axis=0, initial=0.0))
+    bnd = np.maximum(
+        np.where(flo, np.abs(lb), 0.0).max(axis=0, initial=0.0), np.where(fup, np.abs(ub), 0.0).max(axis=0, initial=0.0)
+    )
+    S[L.FT] = _FEAS_TOL * (1.0 + np.abs(ch.hT).max(axis=0, initial=0.0) + bnd)
+    xb = S[L.XB : L.DT]
+    S[L.PH] = ((xb < S[L.LB : L.UB] - S[L.FT]) | (xb > S[L.UB : L.XB] + S[L.FT])).any(axis=0)
+    S[L.DG] = 0.0
+    S[L.IT] = 0.0
+    S[L.ID] = np.arange(N, dtype=float)
+    return S
+
+
+def _solve_chunk(
+    c: np.ndarray, G: np.ndarray, h: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+    *, max_iter: int, bland_after: int, refine: bool,
+) -> dict[str, np.ndarray]:
+    """Run the vectorized simplex on one chunk; returns raw (uncertified) answers.
+
+    Shapes (problem axis first, as in StandardLP): c (N, n), G (N, m, n), h (N, m), lb/ub (N, n).
+    Returns a dict with ``code`` (N,) int8, ``x`` (N, n), ``y`` (N, m), ``farkas`` (N, m),
+    ``ray`` (N, n), ``iters`` (N,) int64.
+    """
+    N, m, n = G.shape
+    out = dict(
+        code=np.zeros(N, dtype=np.int8),
+        iters=np.zeros(N, dtype=np.int64),
+        x=np.full((N, n), np.nan),
+        y=np.full((N, m), np.nan),
+        farkas=np.full((N, m), np.nan),
+        ray=np.full((N, n), np.nan),
+    )
+    if N == 0:
+        return out
+    ch = _Chunk(c, G, h, lb, ub)
+    L = _Layout(n, m)
+    S = _initial_state(ch, L)
+    has_free = bool(S[L.FN : L.VB].any())
+    done: list[np.ndarray] = []
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        _run(S, L, ch, out, done, max_iter=max_iter, bland_after=bland_after, has_free=has_free)
+        _finalize(done[0] if len(done) == 1 else np.concatenate(done, axis=1), L, ch, out, refine=refine)
+    return out
+
+
+def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, max_iter, bland_after, has_free) -> None:
+    """Iterate the simplex on the problems (columns) of S until each has finished.
+
+    When a share (1 / _COMPACT_FRACTION) of the columns has finished, the running ones are
+    gathered into a new, narrower state and this function recurses on it. The finished columns
+    of every level are appended to ``done`` (blocks of S) for :func:`_finalize`.
+    """
+    n, m, N = L.n, L.m, ch.N
+    P = S.shape[1]
+    Sf = S.reshape(-1)
+    T = S[L.T : L.VN].reshape(m + 1, n, P)
+    nd = T[m]
+    VN, SN, FN = S[L.VN : L.SN], S[L.SN : L.FN], S[L.FN : L.VB]
+    VB, LB, UB, XB = S[L.VB : L.LB], S[L.LB : L.UB], S[L.UB : L.XB], S[L.XB : L.DT]
+    DT, FT, PH, DG, IT, ID = S[L.DT], S[L.FT], S[L.PH], S[L.DG], S[L.IT], S[L.ID]
+    ar = np.arange(P)
+    big = float(n + m + 1)
+    # flat indices into S of: column 0 of T's rows (m + 1, P); the n entries of T's row 0 (n, P);
+    # VN, SN (, FN) at nonbasic position 0; VB, LB, UB, XB at basic row 0
+    baseT = ((L.T + np.arange(m + 1) * n) * P)[:, None] + ar
+    baseTn = ((L.T + np.arange(n)) * P)[:, None] + ar
+    nrows = 3 if has_free else 2
+    baseN = ((L.VN + np.arange(nrows) * n) * P)[:, None] + ar
+    baseB = ((L.VB + np.arange(4) * m) * P)[:, None] + ar
+    jn = np.arange(n, dtype=np.int64)[:, None]
+    jm = np.arange(m, dtype=np.int64)[:, None]
+    ID_int = ID.astype(np.int64)
+    lozf, upzf = ch.loz.reshape(-1), ch.upz.reshape(-1)
+
+    live = np.ones(P, dtype=bool)
+    n_dead = 0
+    handed = None  # columns handed over to a narrower level
+
+    def finish(mask: np.ndarray, code: int) -> None:
+        nonlocal n_dead
+        ii = ID_int[mask]
+        out["code"][ii] = code
+        out["iters"][ii] = IT[mask].astype(np.int64)
+        live[mask] = False
+        n_dead += int(mask.sum())
+
+    while n_dead < P:
+        if n_dead and _COMPACT_FRACTION * n_dead >= P:
+            handed = np.flatnonzero(live)
+            _run(np.take(S, handed, axis=1), L, ch, out, done, max_iter=max_iter, bland_after=bland_after,
+                 has_free=has_free)
+            break
+
+        # phase 1: objective row from the current infeasibility pattern
+        c1 = None
+        ph = (PH != 0.0) & live
+        if ph.any():
+            c1 = _phase1_costs(XB, LB, UB, FT) * ph
+            now_feas = ph & ~(c1 != 0.0).any(axis=0)
+            if now_feas.any():  # feasible: switch to phase 2 (the real objective row)
+                cB = _lookup(ch.cz, VB, ID_int, N)
+                cN = _lookup(ch.cz, VN, ID_int, N)
+                nd[...] = np.where(now_feas, _wT(cB, T[:m]) - cN, nd)
+                PH[now_feas] = 0.0
+                ph &= ~now_feas
+            if ph.any():
+                nd[...] = np.where(ph, _wT(c1, T[:m]), nd)
+            else:
+                c1 = None
+
+        # pricing (Dantzig): score = improvement rate of each nonbasic variable
+        score = nd * SN
+        if has_free:
+            score += np.abs(nd) * FN
+        q, smax = _argmax0(score, jn)
+        has = (smax > DT) & live
+        stop = live & ~has
+        if stop.any():
+            if c1 is not None:
+                infeas = stop & ph
+                if infeas.any():
+                    finish(infeas, _INFEASIBLE)
+                stop &= ~infeas
+            if stop.any():
+                finish(stop, _OPTIMAL)
+        over = has & (IT >= max_iter)
+        if over.any():
+            finish(over, _ITERLIMIT)
+            has &= ~over
+        if not has.any():
+            continue
+
+        bland = DG >= bland_after
+        any_bland = bool(bland.any())
+        if any_bland:  # Bland: the eligible variable of smallest index enters
+            qb = np.where(score > DT, VN, big).argmin(axis=0)
+            q = np.where(bland, qb, q)
+        qP = q * P
+        dq = Sf.take(baseN + qP)  # (2 or 3, P): VN, SN (, FN) of the entering variable
+        zq = dq[0].astype(np.int64) * N + ID_int
+        lo_q, up_q = lozf.take(zq), upzf.take(zq)
+        delta = -dq[1]
+        if has_free:
+            delta -= dq[2] * np.sign(nd.reshape(-1).take(qP + ar))
+        vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))  # its current value
+        colidx = baseT + qP
+        col = Sf.take(colidx)  # (m + 1, P): entering column incl. objective row
+        alpha = col[:m] * delta  # basic values move by -t * alpha
+
+        # ratio test as rates: a row blocks at step 1 / rate; distances clipped at 0
+        aabs = np.abs(alpha)
+        a_eff = alpha * (aabs > _PIVOT_TOL * aabs.max(axis=0))
+        if c1 is None:
+            dl = np.maximum(XB - LB, 0.0)  # room to decrease
+            ndu = np.minimum(XB - UB, -0.0)  # minus the room to increase (-0.0: see rate)
+        else:  # infeasible rows may only move toward their violated bound, up to it
+            below = c1 > 0.0
+            above = c1 < 0.0
+            dl = np.where(above, XB - UB, np.where(below, np.inf, np.maximum(XB - LB, 0.0)))
+            ndu = -np.where(below, LB - XB, np.where(above, np.inf, np.maximum(UB - XB, 0.0)))
+        rate = np.fmax(a_eff / dl, a_eff / ndu)  # >= 0, or NaN (does not block)
+        rmax = np.fmax.reduce(rate, axis=0)
+        rmax = np.where(rmax > 0.0, rmax, 0.0)  # NaN -> 0 (no blocking row)
+        tmin = 1.0 / rmax  # inf if nothing blocks
+        ties = rate >= rmax * (1.0 - _TIE_TOL)
+        r, _ = _argmax0(aabs * ties, jm)  # among tied rows, the largest pivot
+        if any_bland:  # Bland: among tied rows, the basic variable of smallest index leaves
+            rb = np.where(ties, VB, big).argmin(axis=0)
+            r = np.where(bland, rb, r)
+        rng = up_q - lo_q
+        flip = rng <= tmin
+        t = np.minimum(rng, tmin)
+        unb = has & ~(t < np.inf)
+        if unb.any():
+            ph1 = unb & ph
+            if ph1.any():  # cannot happen in exact arithmetic: phase 1 is bounded
+                finish(ph1, _FAILED)
+            un2 = unb & ~ph
+            if un2.any():
+                _record_unbounded(out, S, L, ch, un2, q, delta, alpha)
+                finish(un2, _UNBOUNDED)
+            has &= ~unb
+        # problems that are not moving (finished now, or earlier) keep their final state
+        # untouched: every update below is masked
+        flip &= has
+        piv = has & ~flip
+        t = np.where(has, t, 0.0)
+
+        # move along the edge
+        XB -= t * alpha
+        rP = r * P
+        rk = rP + ar
+        a_r = a_eff.reshape(-1).take(rk)
+        db = Sf.take(baseB + rP)  # (4, P): VB, LB, UB, XB of the leaving variable (after the move)
+        if c1 is None:  # the leaving variable lands exactly on the bound it reached
+            at_lo = a_r > 0.0
+        else:
+            c1r = c1.reshape(-1).take(rk)
+            at_lo = np.where(a_r > 0.0, c1r >= 0.0, c1r > 0.0)
+        leave_sg = np.where(db[1] < db[2], np.where(at_lo, -1.0, 1.0), 0.0)
+        # new nonbasic data at position q: the leaving variable (pivot) or the flipped sign
+        newN = dq.copy()
+        newN[0] = np.where(piv, db[0], dq[0])
+        newN[1] = np.where(piv, leave_sg, np.where(flip, -dq[1], dq[1]))
+        if has_free:
+            newN[2] = np.where(piv, 0.0, dq[2])  # a free variable never leaves the basis
+        # new basic data at row r: the entering variable
+        newB = np.where(piv, np.stack([dq[0], lo_q, up_q, vq + delta * t]), db)
+        Sf.put(baseN + qP, newN)
+        Sf.put(baseB + rP, newB)
+
+        # condensed (Tucker) pivot on (r, q) where piv: rank-1 update, then column q
+        colf = col.reshape(-1)
+        p = np.where(piv, colf.take(rk), 1.0)
+        ip = 1.0 / p
+        prow = Sf.take(baseTn + rP * n) * ip  # (n, P): pivot row / pivot
+        u = col * piv
+        uf = u.reshape(-1)
+        uf.put(rk, uf.take(rk) - piv)
+        for i in range(m + 1):
+            T[i] -= u[i] * prow
+        # new column q: -col / p, and 1 / p in row r (unchanged where no pivot)
+        newcol = col * np.where(piv, -ip, 1.0)
+        ncf = newcol.reshape(-1)
+        ncf.put(rk, np.where(piv, ip, ncf.take(rk)))
+        Sf.put(colidx, newcol)
+
+        IT += has
+        deg = has & (t <= _DEGENERATE_STEP)
+        DG[...] = (DG + 1.0) * deg + DG * ~has
+
+    if handed is None:
+        done.append(S)
+    else:
+        own = np.ones(P, dtype=bool)
+        own[handed] = False
+        done.append(np.take(S, np.flatnonzero(own), axis=1))
+
+
+def _nonbasic_values(VN: np.ndarray, SN: np.ndarray, ch: _Chunk, ids: np.ndarray) -> np.ndarray:
+    """(n, Q) values of the nonbasic variables: at the bound their sign says, a free one at 0."""
+    z = VN.astype(np.int64) * ch.N + ids
+    lo, up = ch.loz.reshape(-1).take(z), ch.upz.reshape(-1).take(z)
+    return np.where(SN > 0.0, up, np.where(lo > -np.inf, lo, 0.0))
+
+
+def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> None:
+    """Read x, y (optimal) or the Farkas vector (infeasible) off the final bases in S (R, Q)."""
+    n, m = L.n, L.m
+    ID = S[L.ID].astype(np.int64)
+    code = out["code"][ID]
+    opt = code == _OPTIMAL
+    if opt.any():
+        F = S if opt.all() else S[:, opt]
+        ii = ID[opt]
+        Q = ii.size
+        Tm = F[L.T : L.T + m * n].reshape(m, n, Q)
+        VN, VB, XB = F[L.VN : L.SN], F[L.VB : L.LB], F[L.XB : L.DT].copy()
+        XN = _nonbasic_values(VN, F[L.SN : L.FN], ch, ii)
+        sN, sB = _slack_rows(VN, VB, n)
+        cB = _lookup(ch.cz, VB, ii, ch.N)
+        y = _btsolve(Tm, sN, sB, cB)
+        if refine:
+            GT = np.take(ch.GT.reshape(m * n, ch.N), ii, axis=1).reshape(m, n, Q)
+            hT = np.take(ch.hT, ii, axis=1)
+            for _ in range(_REFINE_STEPS):
+                XB, y = _refine_step(Tm, sN, sB, VN, VB, XN, XB, y, cB, GT, hT, n, m)
+        out["x"][ii] = _assemble_z(VN, VB, XN, XB, n + m)[:n].T
+        out["y"][ii] = y.T
+    inf = code == _INFEASIBLE
+    if inf.any():
+        F = S[:, inf]
+        ii = ID[inf]
+        Q = ii.size
+        Tm = F[L.T : L.T + m * n].reshape(m, n, Q)
+        VN, VB = F[L.VN : L.SN], F[L.VB : L.LB]
+        sN, sB = _slack_rows(VN, VB, n)
+        c1 = _phase1_costs(F[L.XB : L.DT], F[L.LB : L.UB], F[L.UB : L.XB], F[L.FT])
+        out["farkas"][ii] = _btsolve(Tm, sN, sB, c1).T
+
+
+def _argmax0(a: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index and (rounded) value of the maximum over axis 0 of ``a`` (k, P), for a positive maximum.
+
+    ``j`` is ``arange(k)`` as a (k, 1) int64 column. The row index is written into the low bits
+    of each float64's bit pattern and one integer max is taken: for non-negative floats the
+    integer order of the bit patterns is the float order, and negative floats have negative
+    patterns. So where the maximum is positive, the index returned is that of a row holding the
+    maximum up to its last few mantissa bits (a relative 1e-14 or so, immaterial to the pricing
+    and ratio rules, which need *an* eligible row) and the value is that maximum, rounded down
+    in those bits. Deterministic; several times faster than ``np.argmax(axis=0)`` here. ``a``
+    must not contain NaN.
+    """
+    k = a.shape[0]
+    bits = max(1, (k - 1).bit_length())
+    low = np.int64((1 << bits) - 1)
+    key = a.view(np.int64) & ~low
+    key |= j
+    km = key.max(axis=0)
+    return km & low, (km & ~low).view(np.float64)
+
+
+def _mv(GT: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(m, P) = G @ v per problem for GT (m, n, P), v (n, P); fixed summation order."""
+    out = GT[:, 0, :] * v[0]
+    for j in range(1, GT.shape[1]):
+        out += GT[:, j, :] * v[j]
+    return out
+
+
+def _wT(w: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """(n, P) = sum_i w_i T_i per problem for w (m, P), T (m, n, P); fixed summation order."""
+    out = w[0] * T[0]
+    for i in range(1, T.shape[0]):
+        out += w[i] * T[i]
+    return out
+
+
+def _lookup(table: np.ndarray, var: np.ndarray, cols: np.ndarray, stride: int) -> np.ndarray:
+    """(k, P) ``table[var[a, p], cols[p]]`` for a (K, stride) table and float indices var (k, P)."""
+    return table.reshape(-1).take(var.astype(np.int64) * stride + cols)
+
+
+def _phase1_costs(xB: np.ndarray, loB: np.ndarray, upB: np.ndarray, ftol: np.ndarray) -> np.ndarray:
+    """(m, P) phase-1 costs of the basic variables: +1 below its lower bound, -1 above its upper."""
+    return (xB < loB - ftol).astype(float) - (xB > upB + ftol).astype(float)
+
+
+def _slack_rows(VN: np.ndarray, VB: np.ndarray, n: int):
+    """Slack index at each nonbasic position (n, Q) and basic row (m, Q), or m where not a slack."""
+    m = VB.shape[0]
+    vn, vb = VN.astype(np.int64) - n, VB.astype(np.int64) - n
+    return np.where(vn >= 0, vn, m), np.where(vb >= 0, vb, m)
+
+
+def _bsolve(Tm, sN, sB, v):
+    """(m, Q) B^-1 v with the tableau's B^-1: column i is ``T[:m, j]`` for slack i nonbasic at
+    position j, and ``e_r`` for slack i basic in row r (B e_r is then the slack column e_i)."""
+    m, Q = v.shape
+    ar = np.arange(Q)
+    vf = np.concatenate([v, np.zeros((1, Q))]).reshape(-1)  # row m: 0 for non-slacks
+    return _mv(Tm, vf.take(sN * Q + ar)) + vf.take(sB * Q + ar)
+
+
+def _btsolve(Tm, sN, sB, v):
+    """(m, Q) B^-T v (see :func:`_bsolve`): entry i is column i of B^-1 dotted with v."""
+    m, Q = v.shape
+    ar = np.arange(Q)
+    y = np.zeros((m + 1, Q))  # row m: dump for non-slacks
+    yf = y.reshape(-1)
+    yf.put(sN * Q + ar, _wT(v, Tm))
+    yf.put(sB * Q + ar, v)
+    return y[:m]
+
+
+def _assemble_z(VN, VB, XN, XB, K: int) -> np.ndarray:
+    """(K, Q) all variable values (x then slacks) from the nonbasic and basic values."""
+    Q = XN.shape[-1]
+    z = np.zeros((K, Q))
+    z.reshape(-1).put(np.concatenate([VN, VB]).astype(np.int64) * Q + np.arange(Q), np.concatenate([XN, XB]))
+    return z
+
+
+def _refine_step(Tm, sN, sB, VN, VB, XN, XB, y, cB, GT, hT, n, m):
+    """One step of iterative refinement of the basic values and the duals, from the original data.
+
+    Primal: ``rho = h - G x - s`` and ``x_B += B^-1 rho``; dual: ``sigma = c_B - B^T y`` and
+    ``y += B^-T sigma``; residuals in float64 from the original data. Returns (XB, y), (m, Q).
+    """
+    Q = XN.shape[-1]
+    z = _assemble_z(VN, VB, XN, XB, n + m)
+    rho = hT - _mv(GT, z[:n]) - z[n:]
+    XB = XB + _bsolve(Tm, sN, sB, rho)
+    ext = np.concatenate([_wT(y, GT), y], axis=0)  # (K, Q): a_j . y for every variable j
+    sigma = cB - ext.reshape(-1).take(VB.astype(np.int64) * Q + np.arange(Q))
+    y = y + _btsolve(Tm, sN, sB, sigma)
+    return XB, y
+
+
+def _record_unbounded(out, S, L: _Layout, ch: _Chunk, mask, q, delta, alpha) -> None:
+    """Store the feasible point and the improving ray (x parts) of the problems ``mask``."""
+    n, m = L.n, L.m
+    ii = np.flatnonzero(mask)
+    k = ii.size
+    F = S[:, ii]
+    VN, VB = F[L.VN : L.SN], F[L.VB : L.LB]
+    ids = F[L.ID].astype(np.int64)
+    XN = _nonbasic_values(VN, F[L.SN : L.FN], ch, ids)
+    out["x"][ids] = _assemble_z(VN, VB, XN, F[L.XB : L.DT], n + m)[:n].T
+    ray = np.zeros((k, n + 1))
+    ent = VN[q[ii], np.arange(k)].astype(np.int64)
+    ray[np.arange(k), np.where(ent < n, ent, n)] = delta[ii]
+    vb = VB.astype(np.int64)
+    for r in range(m):
+        ray[np.arange(k), np.where(vb[r] < n, vb[r], n)] = -alpha[r, ii]
+    out["ray"][ids] = ray[:, :n]
+
+
+# --------------------------------------------------------------------------------------------
+# public entry point
+# --------------------------------------------------------------------------------------------
+
+
+def solve_standard_lp(
+    lp: StandardLP,
+    *,
+    chunk_size: int | None = None,
+    tol: float = 1e-9,
+    fallback: bool = True,
+    workers: int = 1,
+    max_iter: int | None = None,
+    bland_after: int = 10,
+    refine: bool = True,
+) -> BatchedLPResult:
+    """Solve the N LPs of ``lp`` together; certify each answer; re-solve uncertified ones by HiGHS.
+
+    Parameters
+    ----------
+    lp : the batch (maximize ``c.x`` s.t. ``G x <= h``, ``lb <= x <= ub``), N problems of n
+        variables and m rows.
+    chunk_size : problems advanced together (default :func:`default_chunk_size`). Results do not
+        depend on it (bit for bit).
+    tol : certification tolerance on each of the relative primal residual, dual residual and
+        duality gap of :func:`lp_certificate` (and on the Farkas margin / ray checks).
+    fallback : re-solve every problem that does not certify by highspy, alone. If False such
+        problems keep the engine's status word (``failed`` where it claimed optimal) and
+        ``certified`` False.
+    workers : processes to split the chunks over (1 = in this process). Results are identical.
+    max_iter : iteration cap per problem (default ``50 * (n + m) + 100``).
+    bland_after : consecutive degenerate steps after which a problem uses Bland's rule.
+    refine : recompute x and y from the final basis and the original data (batched LU).
+
+    Returns
+    -------
+    :class:`BatchedLPResult`.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(lp, StandardLP):
+        raise SolverError(f"batched-simplex: expected a StandardLP, got {type(lp).__name__}")
+    N, n, m = lp.N, lp.n, lp.m
+    if not (tol > 0.0 and math.isfinite(tol)):
+        raise SolverError(f"batched-simplex: tol must be a positive finite number, got {tol!r}")
+    if chunk_size is None:
+        chunk_size = default_chunk_size(n, m)
+    chunk_size = int(chunk_size)
+    if chunk_size < 1:
+        raise SolverError(f"batched-simplex: chunk_size must be >= 1, got {chunk_size}")
+    if max_iter is None:
+        max_iter = 50 * (n + m) + 100
+    workers = int(workers)
+    if workers < 1:
+        raise SolverError(f"batched-simplex: workers must be >= 1, got {workers}")
+    if np.isnan(lp.c).any() or np.isnan(lp.G).any() or np.isnan(lp.h).any() or np.isnan(lp.lb).any() or np.isnan(lp.ub).any():
+        raise SolverError("batched-simplex: the LP data contain NaN")
+    if (lp.lb > lp.ub).any():
+        bad = int(np.flatnonzero((lp.lb > lp.ub).any(axis=1))[0])
+        raise SolverError(f"batched-simplex: lb > ub in problem {bad} (trivially infeasible bounds are refused)")
+    if (~np.isfinite(lp.c)).any() or (~np.isfinite(lp.G)).any():
+        raise SolverError("batched-simplex: c and G must be finite")
+    if (lp.h == -np.inf).any():
+        raise SolverError("batched-simplex: h contains -inf (a row that can never hold)")
+
+    opts = dict(chunk_size=chunk_size, tol=tol, fallback=fallback, max_iter=max_iter, bland_after=bland_after, refine=refine)
+    if workers == 1 or N <= chunk_size:
+        parts = [_solve_range(lp, 0, N, **opts)]
+    else:
+        parts = _solve_parallel(lp, workers, **opts)
+    res = {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+    return BatchedLPResult(
+        status=res["status"],
+        x=res["x"],
+        y=res["y"],
+        objective=res["objective"],
+        iterations=res["iterations"],
+        certified=res["certified"],
+        fallback=res["fallback"],
+        primal_residual=res["primal_residual"],
+        dual_residual=res["dual_residual"],
+        gap=res["gap"],
+        farkas=res["farkas"],
+        ray=res["ray"],
+        tol=tol,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _solve_range(lp: StandardLP, start: int, stop: int, *, chunk_size, tol, fallback, max_iter, bland_after, refine):
+    """Solve problems ``start:stop`` of ``lp`` chunk by chunk; returns a dict of per-problem arrays."""
+    N, n, m = stop - start, lp.n, lp.m
+    out = dict(
+        status=np.empty(N, dtype="<U16"),
+        x=np.full((N, n), np.nan),
+        y=np.full((N, m), np.nan),
+        objective=np.full(N, np.nan),
+        iterations=np.zeros(N, dtype=np.int64),
+        certified=np.zeros(N, dtype=bool),
+        fallback=np.zeros(N, dtype=bool),
+        primal_residual=np.full(N, np.inf),
+        dual_residual=np.full(N, np.inf),
+        gap=np.full(N, np.inf),
+        farkas=np.full((N, m), np.nan),
+        ray=np.full((N, n), np.nan),
+    )
+    for a in range(start, stop, chunk_size):
+        b = min(a + chunk_size, stop)
+        sub = lp.take(slice(a, b))
+        raw = _solve_chunk(
+            np.ascontiguousarray(sub.c), np.ascontiguousarray(sub.G), np.ascontiguousarray(sub.h),
+            np.ascontiguousarray(sub.lb), np.ascontiguousarray(sub.ub),
+            max_iter=max_iter, bland_after=bland_after, refine=refine,
+        )
+        code, x, y = raw["code"], raw["x"], raw["y"]
+        if _TEST_HOOK is not None:
+            x, y, code = _TEST_HOOK(x.copy(), y.copy(), code.copy())
+        _certify_into(out, a - start, sub, code, x, y, raw["farkas"], raw["ray"], raw["iters"], tol)
+    bad = np.flatnonzero(~out["certified"])
+    if bad.size and fallback:
+        _fallback_into(out, lp, start, bad, tol)
+    elif bad.size:
+        engine_said_optimal = out["status"][bad] == "optimal"
+        out["status"][bad[engine_said_optimal]] = "failed"
+    return out
+
+
+def _certify_into(out, off, sub: StandardLP, code, x, y, farkas, ray, iters, tol) -> None:
+    """Certify one chunk's raw answers and store them at rows ``off:off+len`` of ``out``."""
+    k = code.shape[0]
+    sl = slice(off, off + k)
+    out["iterations"][sl] = iters
+    status = _STATUS_WORDS[code]
+    cert = np.zeros(k, dtype=bool)
+    pr, du, gp = lp_certificate(sub, np.where(np.isnan(x), 0.0, x), np.where(np.isnan(y), 0.0, y))
+    opt = code == _OPTIMAL
+    pr = np.where(opt, pr, np.inf)
+    du = np.where(opt, du, np.inf)
+    gp = np.where(opt, gp, np.inf)
+    cert |= opt & (pr <= tol) & (du <= tol) & (gp <= tol)
+    inf_ = code == _INFEASIBLE
+    if inf_.any():
+        marg, fres = farkas_margin(sub, np.where(np.isnan(farkas), 0.0, farkas))
+        cert |= inf_ & (marg > tol) & (fres <= tol)
+    unb = code == _UNBOUNDED
+    if unb.any():
+        xs = np.where(np.isnan(x), 0.0, x)
+        prx, _, _ = lp_certificate(sub, xs, np.zeros_like(y))
+        viol, gain = ray_check(sub, np.where(np.isnan(ray), 0.0, ray))
+        cert |= unb & (prx <= tol) & (viol <= tol) & (gain > tol) & np.isfinite(x).all(axis=1)
+    out["status"][sl] = status
+    out["certified"][sl] = cert
+    out["primal_residual"][sl] = pr
+    out["dual_residual"][sl] = du
+    out["gap"][sl] = gp
+    c_x = np.einsum("kn,kn->k", sub.c, np.where(np.isnan(x), 0.0, x))
+    out["objective"][sl] = np.where(opt & cert, c_x, np.where(unb & cert, np.inf, np.nan))
+    keep_x = (opt | unb) & cert
+    out["x"][sl] = np.where(keep_x[:, None], x, np.nan)
+    out["y"][sl] = np.where((opt & cert)[:, None], y, np.nan)
+    out["farkas"][sl] = np.where((inf_ & cert)[:, None], farkas, np.nan)
+    out["ray"][sl] = np.where((unb & cert)[:, None], ray, np.nan)
+
+
+def _fallback_into(out, lp: StandardLP, start: int, bad: np.ndarray, tol: float) -> None:
+    """Re-solve problems ``start + bad`` one by one with highspy and certify HiGHS's answers."""
+    from thumbopt.solvers._highs_single import HighsSingle
+
+    solver = HighsSingle()
+    n, m = lp.n, lp.m
+    for i in bad:
+        k = start + int(i)
+        ans = solver.solve(lp.c[k], lp.G[k], lp.h[k], lp.lb[k], lp.ub[k])
+        out["fallback"][i] = True
+        out["iterations"][i] = ans.iterations
+        one = lp.take(slice(k, k + 1))
+        x = np.full(n, np.nan)
+        y = np.full(m, np.nan)
+        cert = False
+        status = ans.status
+        if ans.status == "optimal":
+            pr, du, gp = lp_certificate(one, ans.x[None, :], ans.y[None, :])
+            cert = bool(pr[0] <= tol and du[0] <= tol and gp[0] <= tol)
+            out["primal_residual"][i], out["dual_residual"][i], out["gap"][i] = pr[0], du[0], gp[0]
+            if cert:
+                x, y = ans.x, ans.y
+                out["objective"][i] = float(lp.c[k] @ ans.x)
+            else:
+                status = "inaccurate"
+                out["objective"][i] = np.nan
+        elif ans.status == "infeasible":
+            out["objective"][i] = np.nan
+            if ans.farkas is not None:  # HiGHS's dual ray, either sign (its convention varies)
+                for w in (ans.farkas, -ans.farkas):
+                    marg, fres = farkas_margin(one, w[None, :])
+                    if marg[0] > tol and fres[0] <= tol:
+                        cert = True
+                        out["farkas"][i] = w
+                        break
+        elif ans.status == "unbounded":
+            out["objective"][i] = np.inf
+            if ans.x is not None and ans.ray is not None:
+                prx, _, _ = lp_certificate(one, ans.x[None, :], np.zeros((1, m)))
+                viol, gain = ray_check(one, ans.ray[None, :])
+                cert = bool(prx[0] <= tol and viol[0] <= tol and gain[0] > tol)
+                if cert:
+                    x = ans.x
+                    out["ray"][i] = ans.ray
+        else:
+            out["objective"][i] = np.nan
+        out["status"][i] = status
+        out["certified"][i] = cert
+        out["x"][i] = x
+        out["y"][i] = y
+
+
+def _worker(args):
+    lp, a, b, opts = args
+    return _solve_range(lp, a, b, **opts)
+
+
+def _solve_parallel(lp: StandardLP, workers: int, **opts):
+    """Split the batch into ``workers`` contiguous ranges (chunk aligned), one process each."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    N, cs = lp.N, opts["chunk_size"]
+    n_chunks = -(-N // cs)
+    per = -(-n_chunks // workers)
+    bounds = [(i * per * cs, min(N, (i + 1) * per * cs)) for i in range(workers) if i * per * cs < N]
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=len(bounds), mp_context=ctx) as ex:
+        futs = [ex.submit(_worker, (lp.take(slice(a, b)), 0, b - a, opts)) for a, b in bounds]
+        return [f.result() for f in futs]
+
+
+def cpu_count() -> int:
+    """Usable CPU count of this process (for docs and benchmarks)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover
+        return os.cpu_count() or 1
