@@ -1,42 +1,43 @@
-"""Batched exact LP engine: a bounded-variable primal simplex vectorized over N problems.
+"""Batched exact LP engine: bounded-variable dual and primal simplex, vectorized over N problems.
 
 Solves a :class:`~thumbopt.solvers.base.StandardLP` (N problems of one shape: maximize ``c.x``
 s.t. ``G x <= h``, ``lb <= x <= ub``) with every problem of a chunk advanced together: one
-simplex iteration is a handful of numpy operations on arrays of shape (chunk, m + 1, n). There is
-no Python loop over problems in the hot path; Python loops run over simplex iterations, chunks
-and (at the end) over the few problems that need the per-problem HiGHS fallback.
+simplex iteration is a fixed sequence of numpy operations on arrays whose last axis runs over
+the problems. There is no Python loop over problems in the hot path; Python loops run over
+simplex iterations, chunks, the few rows/columns of one LP, and (at the end) over the few
+problems that need the per-problem HiGHS fallback.
 
-Method (see ``docs/batched_lp.md`` for the full account)
-------------------------------------------------------
-- Slacks ``s = h - G x >= 0`` make the rows equalities over ``z = (x, s)`` (K = n + m variables,
-  m rows). The start basis is the slacks; every x is nonbasic at a finite bound (lb if finite,
-  else ub, else 0 for a free variable).
-- The tableau is kept in condensed (Tucker) form: ``z_B = beta - T z_N`` with ``T = B^-1 N`` of
-  shape (m, n), plus an objective row holding the negated reduced costs. A pivot is one rank-1
-  update of the (m + 1, n) array. Basic values ``z_B`` are carried explicitly (bounded variables).
-- Pricing is Dantzig's rule (largest reduced cost). After ``bland_after`` consecutive degenerate
-  steps a problem switches to Bland's rule (smallest index enters, smallest index leaves among
-  ties) until it makes a nondegenerate step: any cycle consists of degenerate steps only, so this
-  terminates. An iteration cap backs this up (status ``iteration_limit`` -> fallback).
-- Ratio test: textbook bounded-variable test with a bound flip of the entering variable when its
-  own range is the shortest step; ties broken by the largest pivot magnitude (Dantzig mode) or the
-  smallest variable index (Bland mode).
-- Phase 1 (only for problems whose start basis is infeasible, e.g. some ``h < 0``) minimizes the
-  sum of bound violations of the basic variables, with the step stopped at the first breakpoint,
-  on the same tableau; a problem switches to phase 2 as soon as it is feasible.
-- At termination the answer is recomputed from the final basis and the original data in float64:
-  ``z_B = B^-1 (h - N z_N)`` and ``y = B^-T c_B`` by batched LU (``refine=True``, the default).
-  The tableau only chooses the basis; the reported numbers come from the data.
+Method (``docs/batched_lp.md`` has the full account)
+---------------------------------------------------
+- Slacks ``s = h - G x >= 0`` make the rows equalities over ``z = (x, s)`` (n + m variables, m
+  rows). Every problem starts from the slack basis.
+- Condensed (Tucker) tableau ``z_B = beta - T z_N``, ``T = B^-1 N`` (m x n), plus an objective
+  row of negated reduced costs; a pivot is a rank-1 update of the (m + 1) x n array. Basic values
+  are carried explicitly; a nonbasic variable sits on one of its bounds (0 if free).
+- Dual simplex (problems whose start is dual feasible: each x at the bound its cost sign asks
+  for, which needs a finite upper bound where c > 0 and a finite lower one where c < 0; every
+  max-force LP qualifies): the leaving row is the largest bound violation; the entering variable
+  comes from the dual ratio test with a bound-flipping ("long step") pass over up to
+  ``_BFRT_FLIPS`` boxed candidates.
+- Primal simplex (all other problems): Dantzig pricing, textbook bounded-variable ratio test with
+  bound flips, and a composite phase 1 (minimize the sum of bound violations, step stopped at the
+  first breakpoint) where the start is infeasible.
+- Anti-cycling, both methods: after ``bland_after`` consecutive degenerate steps a problem uses
+  Bland's rule (smallest index enters, smallest index leaves among ties; no bound-flipping
+  passes) until it makes a nondegenerate step. Any cycle consists of degenerate steps only, so
+  this terminates; an iteration cap backs it up (status ``iteration_limit`` -> fallback).
+- The tableau only chooses the basis. The answer is read off the final basis and refined from
+  the original data in float64 (``refine=True``): residuals ``h - G x - s`` and
+  ``c_B - B^T y`` are recomputed and corrected with the tableau's copy of B^-1.
 
-Certificate
------------
-- optimal: :func:`~thumbopt.solvers.base.lp_certificate` (relative primal residual, dual residual
-  and duality gap recomputed from the original data) all at most ``tol``.
-- infeasible: a Farkas vector ``w >= 0`` (the phase-1 duals) with
-  ``min over the box of (G^T w).x  >  w.h`` by a relative margin ``tol`` (:func:`farkas_margin`).
-- unbounded: a feasible point (primal residual at most ``tol``) and a ray ``r`` with
-  ``G r <= 0``, ``r`` in the recession cone of the bounds and ``c.r > 0``, each to relative
-  tolerance ``tol`` (:func:`ray_check`).
+Certificate (all from the original data, float64, relative tolerance ``tol``)
+---------------------------------------------------------------------------
+- optimal: :func:`~thumbopt.solvers.base.lp_certificate`: primal residual, dual residual and
+  duality gap all at most ``tol``.
+- infeasible: a Farkas vector ``w >= 0`` (phase-1 duals, or the dual simplex's blocked row of
+  B^-1) with ``min over the box of (G^T w).x > w.h`` (:func:`farkas_margin`).
+- unbounded: a feasible point (primal residual at most ``tol``) and an improving ray
+  (:func:`ray_check`).
 
 A problem that does not certify, or on which the engine stops without an answer (iteration
 limit, numerical failure), is re-solved by HiGHS (highspy) alone when ``fallback=True``; HiGHS's
@@ -78,6 +79,8 @@ _PIVOT_TOL = 1e-9
 _TIE_TOL = 1e-13
 #: Compact the working arrays once this fraction (1 / value) of their problems has finished.
 _COMPACT_FRACTION = 4
+#: Bound flips per dual iteration (bound-flipping ratio test), at most.
+_BFRT_FLIPS = 2
 #: Iterative refinement steps of the final basic solution and duals (``refine=True``).
 _REFINE_STEPS = 1
 #: A step at most this long is degenerate (counts toward the switch to Bland's rule).
@@ -229,9 +232,9 @@ def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # few rows or columns is an elementwise operation over long vectors, and moving problems
 # around is a single gather. Rows of S (see _Layout):
 #   T  (m + 1) * n   condensed tableau: rows 0..m-1 = B^-1 N, row m = negated reduced costs
-#   VN, SN, FN   (n each) nonbasic position j: variable index, pricing sign (-1 at its lower
-#       bound, +1 at its upper bound, 0 if fixed or free), free flag. The value of a nonbasic
-#       variable follows from its sign and its bounds (a free one sits at 0)
+#   VN, SN, RN, FN   (n each) nonbasic position j: variable index, pricing sign (-1 at its
+#       lower bound, +1 at its upper bound, 0 if fixed or free), range ub - lb, free flag. The
+#       value of a nonbasic variable follows from its sign and its bounds (a free one sits at 0)
 #   VB, LB, UB, XB   (m each) basic row r: variable index, lower and upper bound, value
 #   DT, FT, PH, DG, IT, ID   per problem: dual tolerance, feasibility tolerance, phase-1 flag,
 #       consecutive degenerate steps, iterations, position of the problem in the chunk
@@ -240,18 +243,32 @@ def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _Layout:
-    """Row offsets of the packed state for n variables and m rows."""
+    """Row offsets (ints) and row blocks (slices) of the packed state for n variables, m rows.
+
+    The rows a finished problem needs for its answer (VN, SN, VB, XB, ID and B^-1 N) come first
+    and together, so that finished columns are gathered with one take of rows ``[0, fin)``.
+    """
 
     def __init__(self, n: int, m: int) -> None:
         self.n, self.m = n, m
-        self.T = 0
-        self.VN = (m + 1) * n
-        self.SN, self.FN = self.VN + n, self.VN + 2 * n
-        self.VB = self.VN + 3 * n
-        self.LB, self.UB, self.XB = (self.VB + k * m for k in range(1, 4))
-        self.DT = self.VB + 4 * m
-        self.FT, self.PH, self.DG, self.IT, self.ID = (self.DT + k for k in range(1, 6))
-        self.R = self.DT + 6
+        off = 0
+
+        def block(k: int) -> int:
+            nonlocal off
+            start = off
+            off += k
+            return start
+
+        self.VN, self.SN, self.VB, self.XB, self.ID = block(n), block(n), block(m), block(m), block(1)
+        self.T = block((m + 1) * n)  # rows 0..m-1 of T first: B^-1 N, then the objective row
+        self.fin = self.T + m * n
+        self.RN, self.FN, self.LB, self.UB = block(n), block(n), block(m), block(m)
+        self.DT, self.FT, self.PH, self.DG, self.IT = (block(1) for _ in range(5))
+        self.R = off
+        for name, k in (("VN", n), ("SN", n), ("RN", n), ("FN", n), ("VB", m), ("XB", m), ("LB", m), ("UB", m)):
+            setattr(self, "s" + name, slice(getattr(self, name), getattr(self, name) + k))
+        self.sT = slice(self.T, self.T + (m + 1) * n)
+        self.sTm = slice(self.T, self.T + m * n)
 
 
 class _Chunk:
@@ -270,43 +287,63 @@ class _Chunk:
         self.upz = np.concatenate([self.ubT, np.full((m, N), np.inf)], axis=0)  # (K, N) upper bounds
 
 
-def _initial_state(ch: _Chunk, L: _Layout) -> np.ndarray:
-    """(R, N) packed state at the slack basis; nonbasic x at a finite bound (or 0 if free)."""
+def _initial_state(ch: _Chunk, L: _Layout, dual: np.ndarray) -> np.ndarray:
+    """(R, N) packed state at the slack basis.
+
+    Nonbasic x sit at a finite bound: for the problems marked ``dual`` (N,) at the bound that
+    makes the start dual feasible (the upper bound where c > 0, the lower one where c < 0);
+    otherwise at lb if finite, else ub, else 0 (free).
+    """
     n, m, N = ch.n, ch.m, ch.N
     S = np.empty((L.R, N))
-    lb, ub = ch.lbT, ch.ubT
-    T = S[L.T : L.VN].reshape(m + 1, n, N)
+    lb, ub, c = ch.lbT, ch.ubT, ch.cT
+    T = S[L.sT].reshape(m + 1, n, N)
     T[:m] = ch.GT
-    T[m] = -ch.cT  # c_B = 0 at the slack basis
-    S[L.VN : L.SN] = np.arange(n, dtype=float)[:, None]
+    T[m] = -c  # c_B = 0 at the slack basis
+    S[L.sVN] = np.arange(n, dtype=float)[:, None]
     flo, fup = np.isfinite(lb), np.isfinite(ub)
-    S[L.SN : L.FN] = np.where(flo, np.where(lb < ub, -1.0, 0.0), np.where(fup, 1.0, 0.0))
-    S[L.FN : L.VB] = (~flo & ~fup).astype(float)
-    xN = np.where(flo, lb, np.where(fup, ub, 0.0))
-    S[L.VB : L.LB] = np.arange(n, n + m, dtype=float)[:, None]
-    S[L.LB : L.UB] = 0.0
-    S[L.UB : L.XB] = np.inf
-    S[L.XB : L.DT] = ch.hT - _mv(ch.GT, xN)
-    S[L.DT] = _DUAL_TOL * (1.0 + np.abs(ch.cT).max(axis=0, initial=0.0))
+    at_up = np.where(dual, (c > 0.0) | ~flo, ~flo) & fup
+    sg = np.where(at_up, 1.0, np.where(flo, -1.0, 0.0))
+    S[L.sSN] = np.where(lb < ub, sg, 0.0)
+    S[L.sRN] = ub - lb
+    S[L.sFN] = (~flo & ~fup).astype(float)
+    xN = np.where(at_up, ub, np.where(flo, lb, 0.0))
+    S[L.sVB] = np.arange(n, n + m, dtype=float)[:, None]
+    S[L.sLB] = 0.0
+    S[L.sUB] = np.inf
+    S[L.sXB] = ch.hT - _mv(ch.GT, xN)
+    S[L.DT] = _DUAL_TOL * (1.0 + np.abs(c).max(axis=0, initial=0.0))
     bnd = np.maximum(
         np.where(flo, np.abs(lb), 0.0).max(axis=0, initial=0.0), np.where(fup, np.abs(ub), 0.0).max(axis=0, initial=0.0)
     )
     S[L.FT] = _FEAS_TOL * (1.0 + np.abs(ch.hT).max(axis=0, initial=0.0) + bnd)
-    xb = S[L.XB : L.DT]
-    S[L.PH] = ((xb < S[L.LB : L.UB] - S[L.FT]) | (xb > S[L.UB : L.XB] + S[L.FT])).any(axis=0)
+    xb = S[L.sXB]
+    S[L.PH] = ((xb < S[L.sLB] - S[L.FT]) | (xb > S[L.sUB] + S[L.FT])).any(axis=0) & ~dual
     S[L.DG] = 0.0
     S[L.IT] = 0.0
     S[L.ID] = np.arange(N, dtype=float)
     return S
 
 
+def _dual_feasible_start(ch: _Chunk) -> np.ndarray:
+    """(N,) bool: the slack basis with each x at the bound its cost sign asks for is dual feasible.
+
+    Needs a finite upper bound wherever c > 0 and a finite lower bound wherever c < 0 (a free
+    variable with c = 0 is fine). True for every max-force LP (0 <= a <= 1).
+    """
+    c, lb, ub = ch.cT, ch.lbT, ch.ubT
+    return ~(((c > 0.0) & ~np.isfinite(ub)) | ((c < 0.0) & ~np.isfinite(lb))).any(axis=0)
+
+
 def _solve_chunk(
     c: np.ndarray, G: np.ndarray, h: np.ndarray, lb: np.ndarray, ub: np.ndarray,
-    *, max_iter: int, bland_after: int, refine: bool,
+    *, max_iter: int, bland_after: int, refine: bool, method: str = "auto",
 ) -> dict[str, np.ndarray]:
     """Run the vectorized simplex on one chunk; returns raw (uncertified) answers.
 
     Shapes (problem axis first, as in StandardLP): c (N, n), G (N, m, n), h (N, m), lb/ub (N, n).
+    ``method``: ``"auto"`` (dual simplex where the start is dual feasible, primal elsewhere),
+    ``"primal"`` or ``"dual"`` (dual where possible, primal elsewhere).
     Returns a dict with ``code`` (N,) int8, ``x`` (N, n), ``y`` (N, m), ``farkas`` (N, m),
     ``ray`` (N, n), ``iters`` (N,) int64.
     """
@@ -323,17 +360,41 @@ def _solve_chunk(
         return out
     ch = _Chunk(c, G, h, lb, ub)
     L = _Layout(n, m)
-    S = _initial_state(ch, L)
-    has_free = bool(S[L.FN : L.VB].any())
+    dual = _dual_feasible_start(ch) if method != "primal" else np.zeros(N, dtype=bool)
+    S = _initial_state(ch, L, dual)
+    has_free = bool(S[L.sFN].any())
     done: list[np.ndarray] = []
+    opts = dict(max_iter=max_iter, bland_after=bland_after, has_free=has_free)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        _run(S, L, ch, out, done, max_iter=max_iter, bland_after=bland_after, has_free=has_free)
+        if dual.all():
+            _run(S, L, ch, out, done, dual=True, **opts)
+        elif not dual.any():
+            _run(S, L, ch, out, done, dual=False, **opts)
+        else:
+            _run(np.take(S, np.flatnonzero(dual), axis=1), L, ch, out, done, dual=True, **opts)
+            _run(np.take(S, np.flatnonzero(~dual), axis=1), L, ch, out, done, dual=False, **opts)
         _finalize(done[0] if len(done) == 1 else np.concatenate(done, axis=1), L, ch, out, refine=refine)
     return out
 
 
-def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, max_iter, bland_after, has_free) -> None:
-    """Iterate the simplex on the problems (columns) of S until each has finished.
+class _Idx:
+    """Flat indices into a state of P columns (see _Layout), shared by the primal and dual loops."""
+
+    def __init__(self, L: _Layout, P: int, has_free: bool) -> None:
+        n, m = L.n, L.m
+        ar = np.arange(P)
+        self.ar = ar
+        self.T = ((L.T + np.arange(m + 1) * n) * P)[:, None] + ar  # column 0 of T's rows (m + 1, P)
+        self.Tn = ((L.T + np.arange(n)) * P)[:, None] + ar  # the n entries of T's row 0 (n, P)
+        nrows = 4 if has_free else 3
+        self.N = (np.array([L.VN, L.SN, L.RN, L.FN][:nrows]) * P)[:, None] + ar  # VN, SN, RN (, FN) at position 0
+        self.B = (np.array([L.VB, L.LB, L.UB, L.XB]) * P)[:, None] + ar  # VB, LB, UB, XB at row 0
+        self.jn = np.arange(n, dtype=np.int64)[:, None]
+        self.jm = np.arange(m, dtype=np.int64)[:, None]
+
+
+def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_after, has_free) -> None:
+    """Iterate the primal (``dual=False``) or dual simplex on the columns of S until each finishes.
 
     When a share (1 / _COMPACT_FRACTION) of the columns has finished, the running ones are
     gathered into a new, narrower state and this function recurses on it. The finished columns
@@ -342,22 +403,14 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, max_iter, bland_after, h
     n, m, N = L.n, L.m, ch.N
     P = S.shape[1]
     Sf = S.reshape(-1)
-    T = S[L.T : L.VN].reshape(m + 1, n, P)
+    T = S[L.sT].reshape(m + 1, n, P)
     nd = T[m]
-    VN, SN, FN = S[L.VN : L.SN], S[L.SN : L.FN], S[L.FN : L.VB]
-    VB, LB, UB, XB = S[L.VB : L.LB], S[L.LB : L.UB], S[L.UB : L.XB], S[L.XB : L.DT]
+    VN, SN, FN = S[L.sVN], S[L.sSN], S[L.sFN]
+    VB, LB, UB, XB = S[L.sVB], S[L.sLB], S[L.sUB], S[L.sXB]
     DT, FT, PH, DG, IT, ID = S[L.DT], S[L.FT], S[L.PH], S[L.DG], S[L.IT], S[L.ID]
-    ar = np.arange(P)
+    ix = _Idx(L, P, has_free)
+    ar = ix.ar
     big = float(n + m + 1)
-    # flat indices into S of: column 0 of T's rows (m + 1, P); the n entries of T's row 0 (n, P);
-    # VN, SN (, FN) at nonbasic position 0; VB, LB, UB, XB at basic row 0
-    baseT = ((L.T + np.arange(m + 1) * n) * P)[:, None] + ar
-    baseTn = ((L.T + np.arange(n)) * P)[:, None] + ar
-    nrows = 3 if has_free else 2
-    baseN = ((L.VN + np.arange(nrows) * n) * P)[:, None] + ar
-    baseB = ((L.VB + np.arange(4) * m) * P)[:, None] + ar
-    jn = np.arange(n, dtype=np.int64)[:, None]
-    jm = np.arange(m, dtype=np.int64)[:, None]
     ID_int = ID.astype(np.int64)
     lozf, upzf = ch.loz.reshape(-1), ch.upz.reshape(-1)
 
@@ -376,133 +429,49 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, max_iter, bland_after, h
     while n_dead < P:
         if n_dead and _COMPACT_FRACTION * n_dead >= P:
             handed = np.flatnonzero(live)
-            _run(np.take(S, handed, axis=1), L, ch, out, done, max_iter=max_iter, bland_after=bland_after,
-                 has_free=has_free)
+            _run(np.take(S, handed, axis=1), L, ch, out, done, dual=dual, max_iter=max_iter,
+                 bland_after=bland_after, has_free=has_free)
             break
-
-        # phase 1: objective row from the current infeasibility pattern
-        c1 = None
-        ph = (PH != 0.0) & live
-        if ph.any():
-            c1 = _phase1_costs(XB, LB, UB, FT) * ph
-            now_feas = ph & ~(c1 != 0.0).any(axis=0)
-            if now_feas.any():  # feasible: switch to phase 2 (the real objective row)
-                cB = _lookup(ch.cz, VB, ID_int, N)
-                cN = _lookup(ch.cz, VN, ID_int, N)
-                nd[...] = np.where(now_feas, _wT(cB, T[:m]) - cN, nd)
-                PH[now_feas] = 0.0
-                ph &= ~now_feas
-            if ph.any():
-                nd[...] = np.where(ph, _wT(c1, T[:m]), nd)
-            else:
-                c1 = None
-
-        # pricing (Dantzig): score = improvement rate of each nonbasic variable
-        score = nd * SN
-        if has_free:
-            score += np.abs(nd) * FN
-        q, smax = _argmax0(score, jn)
-        has = (smax > DT) & live
-        stop = live & ~has
-        if stop.any():
-            if c1 is not None:
-                infeas = stop & ph
-                if infeas.any():
-                    finish(infeas, _INFEASIBLE)
-                stop &= ~infeas
-            if stop.any():
-                finish(stop, _OPTIMAL)
+        if dual:
+            step = _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish)
+        else:
+            step = _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish)
+        if step is None:
+            continue
+        has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, leave_at_lo, degenerate = step
         over = has & (IT >= max_iter)
         if over.any():
             finish(over, _ITERLIMIT)
-            has &= ~over
-        if not has.any():
-            continue
-
-        bland = DG >= bland_after
-        any_bland = bool(bland.any())
-        if any_bland:  # Bland: the eligible variable of smallest index enters
-            qb = np.where(score > DT, VN, big).argmin(axis=0)
-            q = np.where(bland, qb, q)
-        qP = q * P
-        dq = Sf.take(baseN + qP)  # (2 or 3, P): VN, SN (, FN) of the entering variable
-        zq = dq[0].astype(np.int64) * N + ID_int
-        lo_q, up_q = lozf.take(zq), upzf.take(zq)
-        delta = -dq[1]
-        if has_free:
-            delta -= dq[2] * np.sign(nd.reshape(-1).take(qP + ar))
-        vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))  # its current value
-        colidx = baseT + qP
-        col = Sf.take(colidx)  # (m + 1, P): entering column incl. objective row
-        alpha = col[:m] * delta  # basic values move by -t * alpha
-
-        # ratio test as rates: a row blocks at step 1 / rate; distances clipped at 0
-        aabs = np.abs(alpha)
-        a_eff = alpha * (aabs > _PIVOT_TOL * aabs.max(axis=0))
-        if c1 is None:
-            dl = np.maximum(XB - LB, 0.0)  # room to decrease
-            ndu = np.minimum(XB - UB, -0.0)  # minus the room to increase (-0.0: see rate)
-        else:  # infeasible rows may only move toward their violated bound, up to it
-            below = c1 > 0.0
-            above = c1 < 0.0
-            dl = np.where(above, XB - UB, np.where(below, np.inf, np.maximum(XB - LB, 0.0)))
-            ndu = -np.where(below, LB - XB, np.where(above, np.inf, np.maximum(UB - XB, 0.0)))
-        rate = np.fmax(a_eff / dl, a_eff / ndu)  # >= 0, or NaN (does not block)
-        rmax = np.fmax.reduce(rate, axis=0)
-        rmax = np.where(rmax > 0.0, rmax, 0.0)  # NaN -> 0 (no blocking row)
-        tmin = 1.0 / rmax  # inf if nothing blocks
-        ties = rate >= rmax * (1.0 - _TIE_TOL)
-        r, _ = _argmax0(aabs * ties, jm)  # among tied rows, the largest pivot
-        if any_bland:  # Bland: among tied rows, the basic variable of smallest index leaves
-            rb = np.where(ties, VB, big).argmin(axis=0)
-            r = np.where(bland, rb, r)
-        rng = up_q - lo_q
-        flip = rng <= tmin
-        t = np.minimum(rng, tmin)
-        unb = has & ~(t < np.inf)
-        if unb.any():
-            ph1 = unb & ph
-            if ph1.any():  # cannot happen in exact arithmetic: phase 1 is bounded
-                finish(ph1, _FAILED)
-            un2 = unb & ~ph
-            if un2.any():
-                _record_unbounded(out, S, L, ch, un2, q, delta, alpha)
-                finish(un2, _UNBOUNDED)
-            has &= ~unb
+            has = has & ~over
         # problems that are not moving (finished now, or earlier) keep their final state
         # untouched: every update below is masked
-        flip &= has
+        flip = flip & has
         piv = has & ~flip
         t = np.where(has, t, 0.0)
 
-        # move along the edge
-        XB -= t * alpha
-        rP = r * P
+        # move along the edge: entering variable by delta * t, basic values by -t * alpha
+        XB -= t * (col[:m] * delta)
+        qP, rP = q * P, r * P
         rk = rP + ar
-        a_r = a_eff.reshape(-1).take(rk)
-        db = Sf.take(baseB + rP)  # (4, P): VB, LB, UB, XB of the leaving variable (after the move)
-        if c1 is None:  # the leaving variable lands exactly on the bound it reached
-            at_lo = a_r > 0.0
-        else:
-            c1r = c1.reshape(-1).take(rk)
-            at_lo = np.where(a_r > 0.0, c1r >= 0.0, c1r > 0.0)
-        leave_sg = np.where(db[1] < db[2], np.where(at_lo, -1.0, 1.0), 0.0)
+        db = Sf.take(ix.B + rP)  # (4, P): VB, LB, UB, XB of the leaving variable (after the move)
+        leave_sg = np.where(db[1] < db[2], np.where(leave_at_lo, -1.0, 1.0), 0.0)
         # new nonbasic data at position q: the leaving variable (pivot) or the flipped sign
         newN = dq.copy()
         newN[0] = np.where(piv, db[0], dq[0])
         newN[1] = np.where(piv, leave_sg, np.where(flip, -dq[1], dq[1]))
+        newN[2] = np.where(piv, db[2] - db[1], dq[2])
         if has_free:
-            newN[2] = np.where(piv, 0.0, dq[2])  # a free variable never leaves the basis
+            newN[3] = np.where(piv, 0.0, dq[3])  # a free variable never leaves the basis
         # new basic data at row r: the entering variable
         newB = np.where(piv, np.stack([dq[0], lo_q, up_q, vq + delta * t]), db)
-        Sf.put(baseN + qP, newN)
-        Sf.put(baseB + rP, newB)
+        Sf.put(ix.N + qP, newN)
+        Sf.put(ix.B + rP, newB)
 
         # condensed (Tucker) pivot on (r, q) where piv: rank-1 update, then column q
         colf = col.reshape(-1)
         p = np.where(piv, colf.take(rk), 1.0)
         ip = 1.0 / p
-        prow = Sf.take(baseTn + rP * n) * ip  # (n, P): pivot row / pivot
+        prow = Sf.take(ix.Tn + rP * n) * ip  # (n, P): pivot row / pivot
         u = col * piv
         uf = u.reshape(-1)
         uf.put(rk, uf.take(rk) - piv)
@@ -512,18 +481,248 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, max_iter, bland_after, h
         newcol = col * np.where(piv, -ip, 1.0)
         ncf = newcol.reshape(-1)
         ncf.put(rk, np.where(piv, ip, ncf.take(rk)))
-        Sf.put(colidx, newcol)
+        Sf.put(ix.T + qP, newcol)
 
         IT += has
-        deg = has & (t <= _DEGENERATE_STEP)
+        deg = has & degenerate
         DG[...] = (DG + 1.0) * deg + DG * ~has
 
+    # keep the rows [0, fin) a finished column needs for its answer
     if handed is None:
-        done.append(S)
+        done.append(S[: L.fin])
     else:
         own = np.ones(P, dtype=bool)
         own[handed] = False
-        done.append(np.take(S, np.flatnonzero(own), axis=1))
+        done.append(np.take(S[: L.fin], np.flatnonzero(own), axis=1))
+
+
+def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
+    """One primal iteration's choices for every column: entering q, leaving row r, step t.
+
+    Returns None if no column moves, else the tuple consumed by :func:`_run`. Finishes
+    (optimal, infeasible after phase 1, unbounded) the columns that stop here.
+    """
+    n, m, N = L.n, L.m, ch.N
+    P = S.shape[1]
+    ar = ix.ar
+    nd = T[m]
+    VN, SN, FN = S[L.sVN], S[L.sSN], S[L.sFN]
+    VB, LB, UB, XB = S[L.sVB], S[L.sLB], S[L.sUB], S[L.sXB]
+    DT, FT, PH, DG = S[L.DT], S[L.FT], S[L.PH], S[L.DG]
+    ID_int = S[L.ID].astype(np.int64)
+    big = float(n + m + 1)
+
+    # phase 1: objective row from the current infeasibility pattern
+    c1 = None
+    ph = (PH != 0.0) & live
+    if ph.any():
+        c1 = _phase1_costs(XB, LB, UB, FT) * ph
+        now_feas = ph & ~(c1 != 0.0).any(axis=0)
+        if now_feas.any():  # feasible: switch to phase 2 (the real objective row)
+            cB = _lookup(ch.cz, VB, ID_int, N)
+            cN = _lookup(ch.cz, VN, ID_int, N)
+            nd[...] = np.where(now_feas, _wT(cB, T[:m]) - cN, nd)
+            PH[now_feas] = 0.0
+            ph &= ~now_feas
+        if ph.any():
+            nd[...] = np.where(ph, _wT(c1, T[:m]), nd)
+        else:
+            c1 = None
+
+    # pricing (Dantzig): score = improvement rate of each nonbasic variable
+    score = nd * SN
+    if has_free:
+        score += np.abs(nd) * FN
+    q, smax = _argmax0(score, ix.jn)
+    has = (smax > DT) & live
+    stop = live & ~has
+    if stop.any():
+        if c1 is not None:
+            infeas = stop & ph
+            if infeas.any():
+                _record_farkas(out, S, L, infeas, c1=c1)
+                finish(infeas, _INFEASIBLE)
+            stop &= ~infeas
+        if stop.any():
+            finish(stop, _OPTIMAL)
+    if not has.any():
+        return None
+
+    bland = DG >= bland_after
+    any_bland = bool(bland.any())
+    if any_bland:  # Bland: the eligible variable of smallest index enters
+        qb = np.where(score > DT, VN, big).argmin(axis=0)
+        q = np.where(bland, qb, q)
+    qP = q * P
+    dq = Sf.take(ix.N + qP)  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
+    zq = dq[0].astype(np.int64) * N + ID_int
+    lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
+    delta = -dq[1]
+    if has_free:
+        delta -= dq[3] * np.sign(nd.reshape(-1).take(qP + ar))
+    vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))  # its current value
+    col = Sf.take(ix.T + qP)  # (m + 1, P): entering column incl. objective row
+    alpha = col[:m] * delta  # basic values move by -t * alpha
+
+    # ratio test as rates: a row blocks at step 1 / rate; distances clipped at 0
+    aabs = np.abs(alpha)
+    a_eff = alpha * (aabs > _PIVOT_TOL * aabs.max(axis=0))
+    if c1 is None:
+        dl = np.maximum(XB - LB, 0.0)  # room to decrease
+        ndu = np.minimum(XB - UB, -0.0)  # minus the room to increase (-0.0: see rate)
+    else:  # infeasible rows may only move toward their violated bound, up to it
+        below = c1 > 0.0
+        above = c1 < 0.0
+        dl = np.where(above, XB - UB, np.where(below, np.inf, np.maximum(XB - LB, 0.0)))
+        ndu = -np.where(below, LB - XB, np.where(above, np.inf, np.maximum(UB - XB, 0.0)))
+    rate = np.fmax(a_eff / dl, a_eff / ndu)  # >= 0, or NaN (does not block)
+    rmax = np.fmax.reduce(rate, axis=0)
+    rmax = np.where(rmax > 0.0, rmax, 0.0)  # NaN -> 0 (no blocking row)
+    tmin = 1.0 / rmax  # inf if nothing blocks
+    ties = rate >= rmax * (1.0 - _TIE_TOL)
+    r, _ = _argmax0(aabs * ties, ix.jm)  # among tied rows, the largest pivot
+    if any_bland:  # Bland: among tied rows, the basic variable of smallest index leaves
+        rb = np.where(ties, VB, big).argmin(axis=0)
+        r = np.where(bland, rb, r)
+    rng = dq[2]
+    flip = rng <= tmin
+    t = np.minimum(rng, tmin)
+    unb = has & ~(t < np.inf)
+    if unb.any():
+        ph1 = unb & ph
+        if ph1.any():  # cannot happen in exact arithmetic: phase 1 is bounded
+            finish(ph1, _FAILED)
+        un2 = unb & ~ph
+        if un2.any():
+            _record_unbounded(out, S, L, ch, un2, q, delta, alpha)
+            finish(un2, _UNBOUNDED)
+        has = has & ~unb
+    # the leaving variable lands exactly on the bound it reached
+    a_r = a_eff.reshape(-1).take(r * P + ar)
+    if c1 is None:
+        at_lo = a_r > 0.0
+    else:
+        c1r = c1.reshape(-1).take(r * P + ar)
+        at_lo = np.where(a_r > 0.0, c1r >= 0.0, c1r > 0.0)
+    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, at_lo, t <= _DEGENERATE_STEP
+
+
+def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
+    """One dual-simplex iteration's choices for every column, with bound-flipping ratio test.
+
+    The leaving row is the basic variable farthest outside its bounds (Bland mode: the
+    infeasible one of smallest index). The entering variable comes from the dual ratio test on
+    that row; up to _BFRT_FLIPS boxed candidates with the smallest ratios are passed (flipped to
+    their other bound) while the dual objective keeps improving (the slope stays positive).
+    Returns None if no column moves, else the tuple consumed by :func:`_run`; the flips are
+    applied here. Finishes (optimal, infeasible) the columns that stop here.
+    """
+    n, m, N = L.n, L.m, ch.N
+    P = S.shape[1]
+    ar = ix.ar
+    nd = T[m]
+    VN, SN, RN, FN = S[L.sVN], S[L.sSN], S[L.sRN], S[L.sFN]
+    VB, LB, UB, XB = S[L.sVB], S[L.sLB], S[L.sUB], S[L.sXB]
+    FT, DG = S[L.FT], S[L.DG]
+    ID_int = S[L.ID].astype(np.int64)
+    big = float(n + m + 1)
+
+    # leaving row: largest bound violation
+    vlo = LB - XB
+    viol = np.maximum(vlo, XB - UB)
+    r, vmax = _argmax0(viol, ix.jm)
+    has = (vmax > FT) & live
+    stop = live & ~has
+    if stop.any():
+        finish(stop, _OPTIMAL)
+    if not has.any():
+        return None
+    bland = DG >= bland_after
+    any_bland = bool(bland.any())
+    if any_bland:
+        rb = np.where(viol > FT, VB, big).argmin(axis=0)
+        r = np.where(bland, rb, r)
+    rP = r * P
+    rk = rP + ar
+    below = vlo.reshape(-1).take(rk) > 0.0  # the leaving variable must rise to its lower bound
+    slope = viol.reshape(-1).take(rk)  # rate of dual improvement; falls as candidates are passed
+    sigma = np.where(below, 1.0, -1.0)
+
+    # dual ratio test on the pivot row
+    arow = Sf.take(ix.Tn + rP * n)  # (n, P): row r of B^-1 N
+    aabs = np.abs(arow)
+    big_a = aabs > _PIVOT_TOL * aabs.max(axis=0)
+    score = nd * SN  # <= 0 (dual feasible), up to rounding
+    num = np.maximum(-score, 0.0)  # |reduced cost|
+    elig = (arow * sigma * SN > 0.0) & big_a
+    if has_free:
+        num += np.abs(nd) * FN
+        elig |= (FN != 0.0) & big_a
+    rate = (aabs * elig) / (num + ~elig)  # 1 / ratio where eligible (inf if d = 0), else 0
+    wrange = aabs * RN  # slope lost by passing a candidate (inf if it is not boxed)
+    rf = rate.reshape(-1)
+    flips = []
+    k = 0
+    while True:
+        rmax = rate.max(axis=0)
+        if k == 0:
+            none = has & ~(rmax > 0.0)
+            if none.any():  # nothing can move the leaving row toward its bound: infeasible
+                _record_farkas(out, S, L, none, row=r, sigma=sigma)
+                finish(none, _INFEASIBLE)
+                has = has & ~none
+                if not has.any():
+                    return None
+        ties = rate >= rmax * (1.0 - _TIE_TOL)
+        jq, _ = _argmax0(aabs * ties, ix.jn)  # among tied candidates, the largest pivot
+        if any_bland and k == 0:  # Bland: among tied candidates, the smallest index enters
+            jb = np.where(ties & (rate > 0.0), VN, big).argmin(axis=0)
+            jq = np.where(bland, jb, jq)
+        if k == _BFRT_FLIPS:
+            break
+        # pass (flip) the candidate if the dual objective still improves beyond its breakpoint
+        # and another candidate is left to enter; never in Bland mode
+        jk = jq * P + ar
+        w = wrange.reshape(-1).take(jk)
+        r_old = rf.take(jk)
+        rf.put(jk, 0.0)
+        can = has & (slope - w > 0.0) & (rate.max(axis=0) > 0.0)
+        if any_bland:
+            can &= ~bland
+        rf.put(jk, np.where(can, 0.0, r_old))
+        if not can.any():
+            break
+        slope = np.where(can, slope - w, slope)
+        flips.append((jq, can))
+        k += 1
+    q = jq
+    # apply the flips of passed candidates: x_j to its other bound, basic values follow
+    for jf, mask in flips:
+        if not mask.any():
+            continue
+        jP = jf * P
+        dj = Sf.take(ix.N[1:3] + jP)  # SN, RN of the flipped variable
+        dx = np.where(mask, -dj[0] * dj[1], 0.0)  # +range from the lower bound, -range from the upper
+        colj = Sf.take(ix.T[:m] + jP)
+        XB -= colj * dx
+        Sf.put(ix.N[1] + jP, np.where(mask, -dj[0], dj[0]))
+    qP = q * P
+    dq = Sf.take(ix.N + qP)  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
+    zq = dq[0].astype(np.int64) * N + ID_int
+    lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
+    vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))
+    col = Sf.take(ix.T + qP)
+    a_rq = col.reshape(-1).take(rk)
+    # the leaving variable goes exactly to its violated bound: x_Br - a_rq * dxq = bound
+    xr = XB.reshape(-1).take(rk)
+    target = np.where(below, LB.reshape(-1).take(rk), UB.reshape(-1).take(rk))
+    a_safe = np.where(has, a_rq, 1.0)
+    dxq = (xr - target) / a_safe
+    delta = np.where(dxq >= 0.0, 1.0, -1.0)
+    t = np.abs(dxq)
+    dual_step = np.where(has, num.reshape(-1).take(qP + ar) / np.maximum(np.abs(a_safe), 1e-300), 0.0)
+    flip = np.zeros(P, dtype=bool)
+    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, below, dual_step <= _DEGENERATE_STEP
 
 
 def _nonbasic_values(VN: np.ndarray, SN: np.ndarray, ch: _Chunk, ids: np.ndarray) -> np.ndarray:
@@ -534,38 +733,48 @@ def _nonbasic_values(VN: np.ndarray, SN: np.ndarray, ch: _Chunk, ids: np.ndarray
 
 
 def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> None:
-    """Read x, y (optimal) or the Farkas vector (infeasible) off the final bases in S (R, Q)."""
+    """Read x and y off the final bases of the optimal columns of S (rows [0, fin) of the state, Q)."""
     n, m = L.n, L.m
     ID = S[L.ID].astype(np.int64)
-    code = out["code"][ID]
-    opt = code == _OPTIMAL
-    if opt.any():
-        F = S if opt.all() else S[:, opt]
-        ii = ID[opt]
-        Q = ii.size
-        Tm = F[L.T : L.T + m * n].reshape(m, n, Q)
-        VN, VB, XB = F[L.VN : L.SN], F[L.VB : L.LB], F[L.XB : L.DT].copy()
-        XN = _nonbasic_values(VN, F[L.SN : L.FN], ch, ii)
-        sN, sB = _slack_rows(VN, VB, n)
-        cB = _lookup(ch.cz, VB, ii, ch.N)
-        y = _btsolve(Tm, sN, sB, cB)
-        if refine:
-            GT = np.take(ch.GT.reshape(m * n, ch.N), ii, axis=1).reshape(m, n, Q)
-            hT = np.take(ch.hT, ii, axis=1)
-            for _ in range(_REFINE_STEPS):
-                XB, y = _refine_step(Tm, sN, sB, VN, VB, XN, XB, y, cB, GT, hT, n, m)
-        out["x"][ii] = _assemble_z(VN, VB, XN, XB, n + m)[:n].T
-        out["y"][ii] = y.T
-    inf = code == _INFEASIBLE
-    if inf.any():
-        F = S[:, inf]
-        ii = ID[inf]
-        Q = ii.size
-        Tm = F[L.T : L.T + m * n].reshape(m, n, Q)
-        VN, VB = F[L.VN : L.SN], F[L.VB : L.LB]
-        sN, sB = _slack_rows(VN, VB, n)
-        c1 = _phase1_costs(F[L.XB : L.DT], F[L.LB : L.UB], F[L.UB : L.XB], F[L.FT])
-        out["farkas"][ii] = _btsolve(Tm, sN, sB, c1).T
+    opt = out["code"][ID] == _OPTIMAL
+    if not opt.any():
+        return
+    F = S if opt.all() else S[:, opt]
+    ii = ID[opt]
+    Q = ii.size
+    Tm = F[L.sTm].reshape(m, n, Q)
+    VN, VB, XB = F[L.sVN], F[L.sVB], F[L.sXB].copy()
+    XN = _nonbasic_values(VN, F[L.sSN], ch, ii)
+    sN, sB = _slack_rows(VN, VB, n)
+    cB = _lookup(ch.cz, VB, ii, ch.N)
+    y = _btsolve(Tm, sN, sB, cB)
+    if refine:
+        GT = np.take(ch.GT.reshape(m * n, ch.N), ii, axis=1).reshape(m, n, Q)
+        hT = np.take(ch.hT, ii, axis=1)
+        for _ in range(_REFINE_STEPS):
+            XB, y = _refine_step(Tm, sN, sB, VN, VB, XN, XB, y, cB, GT, hT, n, m)
+    out["x"][ii] = _assemble_z(VN, VB, XN, XB, n + m)[:n].T
+    out["y"][ii] = y.T
+
+
+def _record_farkas(out, S, L: _Layout, mask, *, c1=None, row=None, sigma=None) -> None:
+    """Store the Farkas multipliers w = B^-T v of the columns ``mask`` that stopped infeasible.
+
+    Primal phase 1: v = the phase-1 costs ``c1`` (m, P); dual simplex: v = sigma e_row for the
+    leaving row that no variable can move toward its bound (sigma = +1 below, -1 above).
+    """
+    n, m = L.n, L.m
+    F = S[:, mask]
+    Q = F.shape[1]
+    Tm = F[L.sTm].reshape(m, n, Q)
+    VN, VB = F[L.sVN], F[L.sVB]
+    sN, sB = _slack_rows(VN, VB, n)
+    if c1 is not None:
+        v = c1[:, mask]
+    else:
+        v = np.zeros((m, Q))
+        v[row[mask], np.arange(Q)] = sigma[mask]
+    out["farkas"][F[L.ID].astype(np.int64)] = _btsolve(Tm, sN, sB, v).T
 
 
 def _argmax0(a: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -672,10 +881,10 @@ def _record_unbounded(out, S, L: _Layout, ch: _Chunk, mask, q, delta, alpha) -> 
     ii = np.flatnonzero(mask)
     k = ii.size
     F = S[:, ii]
-    VN, VB = F[L.VN : L.SN], F[L.VB : L.LB]
+    VN, VB = F[L.sVN], F[L.sVB]
     ids = F[L.ID].astype(np.int64)
-    XN = _nonbasic_values(VN, F[L.SN : L.FN], ch, ids)
-    out["x"][ids] = _assemble_z(VN, VB, XN, F[L.XB : L.DT], n + m)[:n].T
+    XN = _nonbasic_values(VN, F[L.sSN], ch, ids)
+    out["x"][ids] = _assemble_z(VN, VB, XN, F[L.sXB], n + m)[:n].T
     ray = np.zeros((k, n + 1))
     ent = VN[q[ii], np.arange(k)].astype(np.int64)
     ray[np.arange(k), np.where(ent < n, ent, n)] = delta[ii]
