@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 
 #: Benchmark modules, each adding one ``thumbopt bench NAME`` command.
-BENCH_MODULES: tuple[str, ...] = ()
+BENCH_MODULES: tuple[str, ...] = ("thumbopt.bench.lp",)
 
 
 def register(sub) -> None:

@@ -9,11 +9,37 @@ has one.
 
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 from thumbopt.errors import SolverError
+
+_BANNER_DONE = False
+
+
+def _new_highs(highspy):
+    """A Highs object; the first of the process is made with stdout at /dev/null, because HiGHS
+    prints its banner on stdout then (even with output_flag off), which would spoil JSON output."""
+    global _BANNER_DONE
+    if _BANNER_DONE:
+        return highspy.Highs()
+    _BANNER_DONE = True
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no real stdout (captured): nothing to protect
+        return highspy.Highs()
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            h = highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    return h
 
 
 @dataclass(frozen=True)
@@ -46,7 +72,7 @@ class HighsSingle:
         except ImportError as exc:  # pragma: no cover - highspy is a hard dependency
             raise SolverError(f"highspy is not installed: {exc}") from exc
         self._hs = highspy
-        self._h = highspy.Highs()
+        self._h = _new_highs(highspy)
         self._h.setOptionValue("output_flag", False)
         self._h.setOptionValue("presolve", "on" if presolve else "off")
         self._shape: tuple[int, int] | None = None

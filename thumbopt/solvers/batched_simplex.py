@@ -47,7 +47,6 @@ answer is then certified the same way. Only a certified answer is reported as ``
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -83,6 +82,9 @@ _COMPACT_FRACTION = 4
 _BFRT_FLIPS = 2
 #: Iterative refinement steps of the final basic solution and duals (``refine=True``).
 _REFINE_STEPS = 1
+#: Added to ratio-test denominators: keeps 1 / 0 finite and lets the larger pivot win among
+#: the degenerate (zero-ratio) candidates.
+_TINY = 1e-290
 #: A step at most this long is degenerate (counts toward the switch to Bland's rule).
 _DEGENERATE_STEP = 1e-12
 
@@ -540,7 +542,7 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
         if c1 is not None:
             infeas = stop & ph
             if infeas.any():
-                _record_farkas(out, S, L, infeas, c1=c1)
+                _record_farkas(out, S, L, ch, infeas, c1=c1)
                 finish(infeas, _INFEASIBLE)
             stop &= ~infeas
         if stop.any():
@@ -568,20 +570,21 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
     aabs = np.abs(alpha)
     a_eff = alpha * (aabs > _PIVOT_TOL * aabs.max(axis=0))
     if c1 is None:
-        dl = np.maximum(XB - LB, 0.0)  # room to decrease
-        ndu = np.minimum(XB - UB, -0.0)  # minus the room to increase (-0.0: see rate)
+        dl = np.maximum(XB - LB, 0.0) + _TINY  # room to decrease (_TINY: see rate)
+        ndu = np.minimum(XB - UB, 0.0) - _TINY  # minus the room to increase
     else:  # infeasible rows may only move toward their violated bound, up to it
         below = c1 > 0.0
         above = c1 < 0.0
-        dl = np.where(above, XB - UB, np.where(below, np.inf, np.maximum(XB - LB, 0.0)))
-        ndu = -np.where(below, LB - XB, np.where(above, np.inf, np.maximum(UB - XB, 0.0)))
-    rate = np.fmax(a_eff / dl, a_eff / ndu)  # >= 0, or NaN (does not block)
-    rmax = np.fmax.reduce(rate, axis=0)
-    rmax = np.where(rmax > 0.0, rmax, 0.0)  # NaN -> 0 (no blocking row)
-    tmin = 1.0 / rmax  # inf if nothing blocks
-    ties = rate >= rmax * (1.0 - _TIE_TOL)
-    r, _ = _argmax0(aabs * ties, ix.jm)  # among tied rows, the largest pivot
-    if any_bland:  # Bland: among tied rows, the basic variable of smallest index leaves
+        dl = np.where(above, XB - UB, np.where(below, np.inf, np.maximum(XB - LB, 0.0))) + _TINY
+        ndu = -np.where(below, LB - XB, np.where(above, np.inf, np.maximum(UB - XB, 0.0))) - _TINY
+    # rate = 1 / ratio >= 0 (0: does not block); _TINY keeps it finite at a zero distance and
+    # lets the larger pivot win among such (degenerate) rows
+    rate = np.fmax(a_eff / dl, a_eff / ndu)
+    r, rmax = _argmax0(rate, ix.jm)
+    tmin = np.where(rmax > 0.0, 1.0 / rmax, np.inf)  # inf if nothing blocks
+    if any_bland:  # Bland: among the minimum-ratio rows, the basic variable of smallest index leaves
+        ratio = np.where(rate > 0.0, 1.0 / rate, np.inf)
+        ties = ratio <= tmin * (1.0 + _TIE_TOL) + 1e40 * _TINY  # zero-distance rows: ratio ~ _TINY / |a|
         rb = np.where(ties, VB, big).argmin(axis=0)
         r = np.where(bland, rb, r)
     rng = dq[2]
@@ -648,63 +651,56 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     slope = viol.reshape(-1).take(rk)  # rate of dual improvement; falls as candidates are passed
     sigma = np.where(below, 1.0, -1.0)
 
-    # dual ratio test on the pivot row
+    # dual ratio test on the pivot row: rate = 1 / ratio = |a_rj| / |d_j| for eligible candidates
+    # (0 for the others); _TINY keeps it finite where d_j = 0 and lets the larger pivot win there
     arow = Sf.take(ix.Tn + rP * n)  # (n, P): row r of B^-1 N
     aabs = np.abs(arow)
-    big_a = aabs > _PIVOT_TOL * aabs.max(axis=0)
-    score = nd * SN  # <= 0 (dual feasible), up to rounding
-    num = np.maximum(-score, 0.0)  # |reduced cost|
-    elig = (arow * sigma * SN > 0.0) & big_a
+    num = np.maximum(nd * -SN, 0.0)  # |reduced cost| (dual feasible: nd * SN <= 0, up to rounding)
+    elig = (arow * (SN * sigma) > 0.0) & (aabs > _PIVOT_TOL * aabs.max(axis=0))
     if has_free:
         num += np.abs(nd) * FN
-        elig |= (FN != 0.0) & big_a
-    rate = (aabs * elig) / (num + ~elig)  # 1 / ratio where eligible (inf if d = 0), else 0
+        elig |= (FN != 0.0) & (aabs > _PIVOT_TOL * aabs.max(axis=0))
+    rate = aabs / (num + _TINY) * elig
+    jq, rmax = _argmax0(rate, ix.jn)
+    none = has & ~(rmax > 0.0)
+    if none.any():  # nothing can move the leaving row toward its bound: infeasible
+        _record_farkas(out, S, L, ch, none, row=r, sigma=sigma)
+        finish(none, _INFEASIBLE)
+        has = has & ~none
+        if not has.any():
+            return None
+    if any_bland:  # Bland: among the minimum-ratio candidates, the smallest index enters
+        ratio = np.where(elig, num / np.where(elig, aabs, 1.0), np.inf)
+        rmin = ratio.min(axis=0)
+        jb = np.where(ratio <= rmin * (1.0 + _TIE_TOL) + _TINY, VN, big).argmin(axis=0)
+        jq = np.where(bland, jb, jq)
+    # bound-flipping passes: pass (flip) the best candidate while the dual objective still
+    # improves beyond its breakpoint (slope stays positive) and another candidate is left
     wrange = aabs * RN  # slope lost by passing a candidate (inf if it is not boxed)
+    n_elig = elig.sum(axis=0)
     rf = rate.reshape(-1)
     flips = []
-    k = 0
-    while True:
-        rmax = rate.max(axis=0)
-        if k == 0:
-            none = has & ~(rmax > 0.0)
-            if none.any():  # nothing can move the leaving row toward its bound: infeasible
-                _record_farkas(out, S, L, none, row=r, sigma=sigma)
-                finish(none, _INFEASIBLE)
-                has = has & ~none
-                if not has.any():
-                    return None
-        ties = rate >= rmax * (1.0 - _TIE_TOL)
-        jq, _ = _argmax0(aabs * ties, ix.jn)  # among tied candidates, the largest pivot
-        if any_bland and k == 0:  # Bland: among tied candidates, the smallest index enters
-            jb = np.where(ties & (rate > 0.0), VN, big).argmin(axis=0)
-            jq = np.where(bland, jb, jq)
-        if k == _BFRT_FLIPS:
-            break
-        # pass (flip) the candidate if the dual objective still improves beyond its breakpoint
-        # and another candidate is left to enter; never in Bland mode
+    for k in range(_BFRT_FLIPS):
         jk = jq * P + ar
         w = wrange.reshape(-1).take(jk)
-        r_old = rf.take(jk)
-        rf.put(jk, 0.0)
-        can = has & (slope - w > 0.0) & (rate.max(axis=0) > 0.0)
+        can = has & (slope - w > 0.0) & (n_elig > k + 1)
         if any_bland:
             can &= ~bland
-        rf.put(jk, np.where(can, 0.0, r_old))
         if not can.any():
             break
         slope = np.where(can, slope - w, slope)
         flips.append((jq, can))
-        k += 1
+        rf.put(jk, np.where(can, 0.0, rf.take(jk)))
+        j2, r2 = _argmax0(rate, ix.jn)
+        jq = np.where(can, j2, jq)
+        rmax = np.where(can, r2, rmax)
     q = jq
     # apply the flips of passed candidates: x_j to its other bound, basic values follow
     for jf, mask in flips:
-        if not mask.any():
-            continue
         jP = jf * P
         dj = Sf.take(ix.N[1:3] + jP)  # SN, RN of the flipped variable
         dx = np.where(mask, -dj[0] * dj[1], 0.0)  # +range from the lower bound, -range from the upper
-        colj = Sf.take(ix.T[:m] + jP)
-        XB -= colj * dx
+        XB -= Sf.take(ix.T[:m] + jP) * dx
         Sf.put(ix.N[1] + jP, np.where(mask, -dj[0], dj[0]))
     qP = q * P
     dq = Sf.take(ix.N + qP)  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
@@ -712,28 +708,24 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
     vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))
     col = Sf.take(ix.T + qP)
-    a_rq = col.reshape(-1).take(rk)
     # the leaving variable goes exactly to its violated bound: x_Br - a_rq * dxq = bound
+    a_rq = np.where(has, col.reshape(-1).take(rk), 1.0)
     xr = XB.reshape(-1).take(rk)
-    target = np.where(below, LB.reshape(-1).take(rk), UB.reshape(-1).take(rk))
-    a_safe = np.where(has, a_rq, 1.0)
-    dxq = (xr - target) / a_safe
+    target = Sf.take(np.where(below, L.LB * P, L.UB * P) + rk)
+    dxq = (xr - target) / a_rq
     delta = np.where(dxq >= 0.0, 1.0, -1.0)
     t = np.abs(dxq)
-    dual_step = np.where(has, num.reshape(-1).take(qP + ar) / np.maximum(np.abs(a_safe), 1e-300), 0.0)
     flip = np.zeros(P, dtype=bool)
-    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, below, dual_step <= _DEGENERATE_STEP
-
-
-def _nonbasic_values(VN: np.ndarray, SN: np.ndarray, ch: _Chunk, ids: np.ndarray) -> np.ndarray:
-    """(n, Q) values of the nonbasic variables: at the bound their sign says, a free one at 0."""
-    z = VN.astype(np.int64) * ch.N + ids
-    lo, up = ch.loz.reshape(-1).take(z), ch.upz.reshape(-1).take(z)
-    return np.where(SN > 0.0, up, np.where(lo > -np.inf, lo, 0.0))
+    degenerate = rmax * _DEGENERATE_STEP >= 1.0  # dual step 1 / rmax at most _DEGENERATE_STEP
+    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, below, degenerate
 
 
 def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> None:
-    """Read x and y off the final bases of the optimal columns of S (rows [0, fin) of the state, Q)."""
+    """Read x and y off the final bases of the optimal columns of S (rows [0, fin) of the state, Q).
+
+    ``y = B^-T c_B`` from the tableau; with ``refine``, one step of iterative refinement from
+    the original data: ``x_B += B^-1 (h - G x - s)`` and ``y += B^-T (c_B - B^T y)``.
+    """
     n, m = L.n, L.m
     ID = S[L.ID].astype(np.int64)
     opt = out["code"][ID] == _OPTIMAL
@@ -742,39 +734,39 @@ def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> No
     F = S if opt.all() else S[:, opt]
     ii = ID[opt]
     Q = ii.size
-    Tm = F[L.sTm].reshape(m, n, Q)
-    VN, VB, XB = F[L.sVN], F[L.sVB], F[L.sXB].copy()
-    XN = _nonbasic_values(VN, F[L.sSN], ch, ii)
-    sN, sB = _slack_rows(VN, VB, n)
-    cB = _lookup(ch.cz, VB, ii, ch.N)
-    y = _btsolve(Tm, sN, sB, cB)
+    bas = _Basis(F, L, ch, ii)
+    XB = F[L.sXB]
+    y = bas.btsolve(bas.cB)
+    z = bas.z(XB)
     if refine:
         GT = np.take(ch.GT.reshape(m * n, ch.N), ii, axis=1).reshape(m, n, Q)
         hT = np.take(ch.hT, ii, axis=1)
         for _ in range(_REFINE_STEPS):
-            XB, y = _refine_step(Tm, sN, sB, VN, VB, XN, XB, y, cB, GT, hT, n, m)
-    out["x"][ii] = _assemble_z(VN, VB, XN, XB, n + m)[:n].T
+            rho = hT - _mv(GT, z[:n]) - z[n:]
+            XB = XB + bas.bsolve(rho)
+            z.reshape(-1).put(bas.kB, XB)
+            ext = np.concatenate([_wT(y, GT), y], axis=0)  # (n + m, Q): a_j . y for every variable j
+            y = y + bas.btsolve(bas.cB - ext.reshape(-1).take(bas.kB))
+    out["x"][ii] = z[:n].T
     out["y"][ii] = y.T
 
 
-def _record_farkas(out, S, L: _Layout, mask, *, c1=None, row=None, sigma=None) -> None:
+def _record_farkas(out, S, L: _Layout, ch: _Chunk, mask, *, c1=None, row=None, sigma=None) -> None:
     """Store the Farkas multipliers w = B^-T v of the columns ``mask`` that stopped infeasible.
 
     Primal phase 1: v = the phase-1 costs ``c1`` (m, P); dual simplex: v = sigma e_row for the
     leaving row that no variable can move toward its bound (sigma = +1 below, -1 above).
     """
-    n, m = L.n, L.m
+    m = L.m
     F = S[:, mask]
     Q = F.shape[1]
-    Tm = F[L.sTm].reshape(m, n, Q)
-    VN, VB = F[L.sVN], F[L.sVB]
-    sN, sB = _slack_rows(VN, VB, n)
+    ids = F[L.ID].astype(np.int64)
     if c1 is not None:
         v = c1[:, mask]
     else:
         v = np.zeros((m, Q))
         v[row[mask], np.arange(Q)] = sigma[mask]
-    out["farkas"][F[L.ID].astype(np.int64)] = _btsolve(Tm, sN, sB, v).T
+    out["farkas"][ids] = _Basis(F, L, ch, ids).btsolve(v).T
 
 
 def _argmax0(a: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -824,55 +816,55 @@ def _phase1_costs(xB: np.ndarray, loB: np.ndarray, upB: np.ndarray, ftol: np.nda
     return (xB < loB - ftol).astype(float) - (xB > upB + ftol).astype(float)
 
 
-def _slack_rows(VN: np.ndarray, VB: np.ndarray, n: int):
-    """Slack index at each nonbasic position (n, Q) and basic row (m, Q), or m where not a slack."""
-    m = VB.shape[0]
-    vn, vb = VN.astype(np.int64) - n, VB.astype(np.int64) - n
-    return np.where(vn >= 0, vn, m), np.where(vb >= 0, vb, m)
+class _Basis:
+    """The final bases of Q columns of the state (rows [0, fin) suffice), for reading answers off.
 
-
-def _bsolve(Tm, sN, sB, v):
-    """(m, Q) B^-1 v with the tableau's B^-1: column i is ``T[:m, j]`` for slack i nonbasic at
-    position j, and ``e_r`` for slack i basic in row r (B e_r is then the slack column e_i)."""
-    m, Q = v.shape
-    ar = np.arange(Q)
-    vf = np.concatenate([v, np.zeros((1, Q))]).reshape(-1)  # row m: 0 for non-slacks
-    return _mv(Tm, vf.take(sN * Q + ar)) + vf.take(sB * Q + ar)
-
-
-def _btsolve(Tm, sN, sB, v):
-    """(m, Q) B^-T v (see :func:`_bsolve`): entry i is column i of B^-1 dotted with v."""
-    m, Q = v.shape
-    ar = np.arange(Q)
-    y = np.zeros((m + 1, Q))  # row m: dump for non-slacks
-    yf = y.reshape(-1)
-    yf.put(sN * Q + ar, _wT(v, Tm))
-    yf.put(sB * Q + ar, v)
-    return y[:m]
-
-
-def _assemble_z(VN, VB, XN, XB, K: int) -> np.ndarray:
-    """(K, Q) all variable values (x then slacks) from the nonbasic and basic values."""
-    Q = XN.shape[-1]
-    z = np.zeros((K, Q))
-    z.reshape(-1).put(np.concatenate([VN, VB]).astype(np.int64) * Q + np.arange(Q), np.concatenate([XN, XB]))
-    return z
-
-
-def _refine_step(Tm, sN, sB, VN, VB, XN, XB, y, cB, GT, hT, n, m):
-    """One step of iterative refinement of the basic values and the duals, from the original data.
-
-    Primal: ``rho = h - G x - s`` and ``x_B += B^-1 rho``; dual: ``sigma = c_B - B^T y`` and
-    ``y += B^-T sigma``; residuals in float64 from the original data. Returns (XB, y), (m, Q).
+    Holds the tableau rows ``Tm`` = B^-1 N (m, n, Q), flat indices of each nonbasic position and
+    basic row into (n + m, Q) arrays (``kN``, ``kB``) and of the slack each one is into
+    (m + 1, Q) arrays (``sNk``, ``sBk``; row m for non-slacks), the nonbasic values ``XN`` and
+    the basic costs ``cB``. Column i of B^-1 is ``T[:m, j]`` for slack i nonbasic at position j,
+    and ``e_r`` for slack i basic in row r (B e_r is then the slack's own column e_i).
     """
-    Q = XN.shape[-1]
-    z = _assemble_z(VN, VB, XN, XB, n + m)
-    rho = hT - _mv(GT, z[:n]) - z[n:]
-    XB = XB + _bsolve(Tm, sN, sB, rho)
-    ext = np.concatenate([_wT(y, GT), y], axis=0)  # (K, Q): a_j . y for every variable j
-    sigma = cB - ext.reshape(-1).take(VB.astype(np.int64) * Q + np.arange(Q))
-    y = y + _btsolve(Tm, sN, sB, sigma)
-    return XB, y
+
+    def __init__(self, F: np.ndarray, L: _Layout, ch: _Chunk, ids: np.ndarray) -> None:
+        n, m = L.n, L.m
+        Q = F.shape[1]
+        self.n, self.m, self.Q = n, m, Q
+        ar = np.arange(Q)
+        self.Tm = F[L.sTm].reshape(m, n, Q)
+        vn = F[L.sVN].astype(np.int64)
+        vb = F[L.sVB].astype(np.int64)
+        self.kN, self.kB = vn * Q + ar, vb * Q + ar
+        self.sNk = np.where(vn >= n, vn - n, m) * Q + ar
+        self.sBk = np.where(vb >= n, vb - n, m) * Q + ar
+        zN = vn * ch.N + ids
+        lo, up = ch.loz.reshape(-1).take(zN), ch.upz.reshape(-1).take(zN)
+        self.XN = np.where(F[L.sSN] > 0.0, up, np.where(lo > -np.inf, lo, 0.0))
+        self.cB = ch.cz.reshape(-1).take(vb * ch.N + ids)
+
+    def bsolve(self, v: np.ndarray) -> np.ndarray:
+        """(m, Q) B^-1 v."""
+        buf = np.empty((self.m + 1, self.Q))
+        buf[: self.m] = v
+        buf[self.m] = 0.0
+        bf = buf.reshape(-1)
+        return _mv(self.Tm, bf.take(self.sNk)) + bf.take(self.sBk)
+
+    def btsolve(self, v: np.ndarray) -> np.ndarray:
+        """(m, Q) B^-T v: entry i is column i of B^-1 dotted with v."""
+        y = np.zeros((self.m + 1, self.Q))  # row m: dump for non-slacks
+        yf = y.reshape(-1)
+        yf.put(self.sNk, _wT(v, self.Tm))
+        yf.put(self.sBk, v)
+        return y[: self.m]
+
+    def z(self, XB: np.ndarray) -> np.ndarray:
+        """(n + m, Q) every variable's value (x then slacks) for basic values XB (m, Q)."""
+        z = np.empty((self.n + self.m, self.Q))
+        zf = z.reshape(-1)
+        zf.put(self.kN, self.XN)
+        zf.put(self.kB, XB)
+        return z
 
 
 def _record_unbounded(out, S, L: _Layout, ch: _Chunk, mask, q, delta, alpha) -> None:
@@ -881,14 +873,12 @@ def _record_unbounded(out, S, L: _Layout, ch: _Chunk, mask, q, delta, alpha) -> 
     ii = np.flatnonzero(mask)
     k = ii.size
     F = S[:, ii]
-    VN, VB = F[L.sVN], F[L.sVB]
     ids = F[L.ID].astype(np.int64)
-    XN = _nonbasic_values(VN, F[L.sSN], ch, ids)
-    out["x"][ids] = _assemble_z(VN, VB, XN, F[L.sXB], n + m)[:n].T
+    out["x"][ids] = _Basis(F, L, ch, ids).z(F[L.sXB])[:n].T
     ray = np.zeros((k, n + 1))
-    ent = VN[q[ii], np.arange(k)].astype(np.int64)
+    ent = F[L.sVN][q[ii], np.arange(k)].astype(np.int64)
     ray[np.arange(k), np.where(ent < n, ent, n)] = delta[ii]
-    vb = VB.astype(np.int64)
+    vb = F[L.sVB].astype(np.int64)
     for r in range(m):
         ray[np.arange(k), np.where(vb[r] < n, vb[r], n)] = -alpha[r, ii]
     out["ray"][ids] = ray[:, :n]
@@ -906,6 +896,7 @@ def solve_standard_lp(
     tol: float = 1e-9,
     fallback: bool = True,
     workers: int = 1,
+    method: str = "auto",
     max_iter: int | None = None,
     bland_after: int = 10,
     refine: bool = True,
@@ -915,18 +906,26 @@ def solve_standard_lp(
     Parameters
     ----------
     lp : the batch (maximize ``c.x`` s.t. ``G x <= h``, ``lb <= x <= ub``), N problems of n
-        variables and m rows.
+        variables and m rows. c, G and h must be finite; lb/ub may be infinite.
     chunk_size : problems advanced together (default :func:`default_chunk_size`). Results do not
-        depend on it (bit for bit).
-    tol : certification tolerance on each of the relative primal residual, dual residual and
-        duality gap of :func:`lp_certificate` (and on the Farkas margin / ray checks).
-    fallback : re-solve every problem that does not certify by highspy, alone. If False such
-        problems keep the engine's status word (``failed`` where it claimed optimal) and
-        ``certified`` False.
-    workers : processes to split the chunks over (1 = in this process). Results are identical.
+        depend on it, bit for bit.
+    tol : certification tolerance: each of the relative primal residual, dual residual and
+        duality gap of :func:`lp_certificate` at most ``tol``; Farkas margin above ``tol`` with
+        residual at most ``tol``; ray violation at most ``tol`` and gain above ``tol``.
+    fallback : re-solve every problem that does not certify (or that the engine gives up on) by
+        highspy, alone, and certify HiGHS's answer the same way. If False, such problems keep
+        the engine's status word, except that an uncertified ``optimal`` becomes ``failed``.
+    workers : processes to split the chunks over (1: this process). Results are identical.
+    method : ``"auto"`` (dual simplex where the start is dual feasible, primal simplex
+        elsewhere) or ``"primal"`` (primal simplex for every problem).
     max_iter : iteration cap per problem (default ``50 * (n + m) + 100``).
     bland_after : consecutive degenerate steps after which a problem uses Bland's rule.
-    refine : recompute x and y from the final basis and the original data (batched LU).
+    refine : refine x and y from the final basis and the original data (one step of iterative
+        refinement, in float64); False reports the tableau's values.
+
+    Problems whose data are not finite (NaN anywhere, or infinite c, G, h) are not attempted:
+    status ``failed``. Problems whose bounds cross (``lb > ub``, ``lb = +inf`` or
+    ``ub = -inf``) are ``infeasible``, certified by the bounds themselves.
 
     Returns
     -------
@@ -948,22 +947,33 @@ def solve_standard_lp(
     workers = int(workers)
     if workers < 1:
         raise SolverError(f"batched-simplex: workers must be >= 1, got {workers}")
-    if np.isnan(lp.c).any() or np.isnan(lp.G).any() or np.isnan(lp.h).any() or np.isnan(lp.lb).any() or np.isnan(lp.ub).any():
-        raise SolverError("batched-simplex: the LP data contain NaN")
-    if (lp.lb > lp.ub).any():
-        bad = int(np.flatnonzero((lp.lb > lp.ub).any(axis=1))[0])
-        raise SolverError(f"batched-simplex: lb > ub in problem {bad} (trivially infeasible bounds are refused)")
-    if (~np.isfinite(lp.c)).any() or (~np.isfinite(lp.G)).any():
-        raise SolverError("batched-simplex: c and G must be finite")
-    if (lp.h == -np.inf).any():
-        raise SolverError("batched-simplex: h contains -inf (a row that can never hold)")
+    if method not in ("auto", "primal"):
+        raise SolverError(f"batched-simplex: method must be 'auto' or 'primal', got {method!r}")
 
-    opts = dict(chunk_size=chunk_size, tol=tol, fallback=fallback, max_iter=max_iter, bland_after=bland_after, refine=refine)
-    if workers == 1 or N <= chunk_size:
-        parts = [_solve_range(lp, 0, N, **opts)]
+    bad = ~(np.isfinite(lp.c).all(axis=1) & np.isfinite(lp.G).all(axis=(1, 2)) & np.isfinite(lp.h).all(axis=1))
+    bad |= np.isnan(lp.lb).any(axis=1) | np.isnan(lp.ub).any(axis=1)
+    with np.errstate(invalid="ignore"):
+        crossed = ~bad & ((lp.lb > lp.ub) | (lp.lb == np.inf) | (lp.ub == -np.inf)).any(axis=1)
+    ok = ~bad & ~crossed
+    work = lp if ok.all() else lp.take(ok)
+
+    opts = dict(chunk_size=chunk_size, tol=tol, fallback=fallback, max_iter=max_iter, bland_after=bland_after,
+                refine=refine, method=method)
+    if work.N == 0:
+        parts = [_solve_range(work, 0, 0, **opts)]
+    elif workers == 1 or work.N <= chunk_size:
+        parts = [_solve_range(work, 0, work.N, **opts)]
     else:
-        parts = _solve_parallel(lp, workers, **opts)
+        parts = _solve_parallel(work, workers, **opts)
     res = {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+    if not ok.all():
+        full = _empty_results(N, n, m)
+        for k, v in res.items():
+            full[k][ok] = v
+        full["status"][bad] = "failed"
+        full["status"][crossed] = "infeasible"
+        full["certified"][crossed] = True  # lb_j > ub_j is its own proof
+        res = full
     return BatchedLPResult(
         status=res["status"],
         x=res["x"],
@@ -982,11 +992,9 @@ def solve_standard_lp(
     )
 
 
-def _solve_range(lp: StandardLP, start: int, stop: int, *, chunk_size, tol, fallback, max_iter, bland_after, refine):
-    """Solve problems ``start:stop`` of ``lp`` chunk by chunk; returns a dict of per-problem arrays."""
-    N, n, m = stop - start, lp.n, lp.m
-    out = dict(
-        status=np.empty(N, dtype="<U16"),
+def _empty_results(N: int, n: int, m: int) -> dict[str, np.ndarray]:
+    return dict(
+        status=np.full(N, "not_solved", dtype="<U16"),
         x=np.full((N, n), np.nan),
         y=np.full((N, m), np.nan),
         objective=np.full(N, np.nan),
@@ -999,13 +1007,19 @@ def _solve_range(lp: StandardLP, start: int, stop: int, *, chunk_size, tol, fall
         farkas=np.full((N, m), np.nan),
         ray=np.full((N, n), np.nan),
     )
+
+
+def _solve_range(lp: StandardLP, start: int, stop: int, *, chunk_size, tol, fallback, max_iter, bland_after, refine,
+                 method):
+    """Solve problems ``start:stop`` of ``lp`` chunk by chunk; returns a dict of per-problem arrays."""
+    out = _empty_results(stop - start, lp.n, lp.m)
     for a in range(start, stop, chunk_size):
         b = min(a + chunk_size, stop)
         sub = lp.take(slice(a, b))
         raw = _solve_chunk(
             np.ascontiguousarray(sub.c), np.ascontiguousarray(sub.G), np.ascontiguousarray(sub.h),
             np.ascontiguousarray(sub.lb), np.ascontiguousarray(sub.ub),
-            max_iter=max_iter, bland_after=bland_after, refine=refine,
+            max_iter=max_iter, bland_after=bland_after, refine=refine, method=method,
         )
         code, x, y = raw["code"], raw["x"], raw["y"]
         if _TEST_HOOK is not None:
@@ -1129,9 +1143,8 @@ def _solve_parallel(lp: StandardLP, workers: int, **opts):
         return [f.result() for f in futs]
 
 
-def cpu_count() -> int:
-    """Usable CPU count of this process (for docs and benchmarks)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover
-        return os.cpu_count() or 1
+def register() -> None:
+    """Register the ``batched-simplex`` backend (it lives in :mod:`.batched_simplex_backend`)."""
+    from thumbopt.solvers.batched_simplex_backend import register as _register
+
+    _register()

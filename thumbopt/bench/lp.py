@@ -1,0 +1,338 @@
+"""``thumbopt bench lp``: the batched LP engine against direct highspy and a CVXPY loop, one run.
+
+The LP family is the seed's max-force LP (Wohlman & Murray 2013, section 2.2): for direction d
+with perpendicular unit vectors p1, p2, maximize ``(d.C_F) a`` subject to
+``(+-p_i - 0.17 d).C_F a <= 0`` (i = 1, 2), ``+-C_tau a <= 0.05`` and ``0 <= a <= 1``
+(9 activations, 6 rows). C comes from a *source*: ``synthetic`` (seed-shaped random matrices,
+:func:`synthetic_c_matrices`) or ``model`` (the model core's C at postures near lateral pinch,
+once :mod:`thumbopt.model` exists).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+
+import numpy as np
+
+from thumbopt.errors import InputError
+from thumbopt.solvers.base import StandardLP
+
+#: The seed's five directions in the tip frame (+x palmar, +y ulnar, +z proximal).
+DIRECTIONS: dict[str, tuple[float, float, float]] = {
+    "palmar": (1.0, 0.0, 0.0),
+    "dorsal": (-1.0, 0.0, 0.0),
+    "medial": (0.0, 1.0, 0.0),
+    "lateral": (0.0, -1.0, 0.0),
+    "distal": (0.0, 0.0, -1.0),
+}
+
+
+def perpendiculars(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors p1, p2 (3,) with (d, p1, p2) orthonormal, for a unit 3-vector d."""
+    d = np.asarray(d, dtype=float)
+    e = np.eye(3)[int(np.argmin(np.abs(d)))]
+    p1 = np.cross(d, e)
+    p1 /= np.linalg.norm(p1)
+    p2 = np.cross(d, p1)
+    return p1, p2
+
+
+def max_force_lp(
+    C: np.ndarray, direction: np.ndarray, *, off_axis: float = 0.17, torque_limit: float = 0.05
+) -> StandardLP:
+    """The seed's max-force LP for each C.
+
+    Parameters
+    ----------
+    C : (N, 4, k) rows force_x, force_y, force_z (N, tip frame) and torque_z (N m), k muscles.
+    direction : (3,) or (N, 3) unit vector(s) d.
+    off_axis : each perpendicular force component is at most this fraction of the force along d.
+    torque_limit : |torque_z| at most this (N m).
+
+    Returns a :class:`StandardLP` with n = k activations and m = 6 rows:
+    ``(p1 - f d), (-p1 - f d), (p2 - f d), (-p2 - f d)`` applied to C_F, then ``+C_tau``, ``-C_tau``.
+    """
+    C = np.asarray(C, dtype=float)
+    N, _, k = C.shape
+    D = np.broadcast_to(np.asarray(direction, dtype=float), (N, 3))
+    CF, Ct = C[:, :3, :], C[:, 3, :]
+    P1 = np.empty((N, 3))
+    P2 = np.empty((N, 3))
+    for key in {tuple(r) for r in np.unique(D, axis=0)}:
+        sel = (D == np.asarray(key)).all(axis=1)
+        p1, p2 = perpendiculars(np.asarray(key))
+        P1[sel], P2[sel] = p1, p2
+    rows = [P1 - off_axis * D, -P1 - off_axis * D, P2 - off_axis * D, -P2 - off_axis * D]
+    Gf = np.stack([np.einsum("kc,kcj->kj", r, CF) for r in rows], axis=1)
+    G = np.concatenate([Gf, Ct[:, None, :], -Ct[:, None, :]], axis=1)
+    c = np.einsum("kc,kcj->kj", D, CF)
+    h = np.concatenate([np.zeros((N, 4)), np.full((N, 2), torque_limit)], axis=1)
+    return StandardLP(c=c, G=G, h=h, lb=np.zeros((N, k)), ub=np.ones((N, k)))
+
+
+def synthetic_c_matrices(N: int, rng: np.random.Generator, n_muscles: int = 9) -> np.ndarray:
+    """(N, 4, n_muscles) seed-shaped C = J^-T R diag(F), random but physically scaled.
+
+    J (4 x 4): a random well-conditioned matrix (orthogonal times singular values in [0.5, 1.5])
+    whose three linear rows are scaled to ~0.05 m (the angular row stays ~1); R: moment arms
+    ~N(0, 10 mm), shape (4, n_muscles); F: maximal muscle forces uniform in [20, 200] N.
+    """
+    Q1 = np.linalg.qr(rng.standard_normal((N, 4, 4)))[0]
+    Q2 = np.linalg.qr(rng.standard_normal((N, 4, 4)))[0]
+    sv = rng.uniform(0.5, 1.5, size=(N, 4))
+    W = np.einsum("kij,kj,kjl->kil", Q1, sv, Q2)
+    J = W * np.array([0.05, 0.05, 0.05, 1.0])[None, :, None]
+    R = rng.normal(0.0, 0.010, size=(N, 4, n_muscles))
+    F = rng.uniform(20.0, 200.0, size=(N, n_muscles))
+    JinvT = np.linalg.inv(np.swapaxes(J, 1, 2))
+    return np.einsum("kij,kjl->kil", JinvT, R) * F[:, None, :]
+
+
+def model_c_matrices(N: int, rng: np.random.Generator, posture: str = "lateral", sd_deg: float = 5.0) -> np.ndarray:
+    """(N, 4, 9) C from the model core at postures ~N(posture, sd_deg) (needs :mod:`thumbopt.model`)."""
+    try:
+        from thumbopt.model import load_model  # type: ignore[import-not-found]
+    except ImportError as exc:
+        raise InputError(
+            "the model core (thumbopt.model) is not available in this checkout", key="--source", accepted="synthetic"
+        ) from exc
+    m = load_model(None)
+    q0 = np.asarray(m.posture(posture), dtype=float)
+    q = q0[None, :] + np.deg2rad(sd_deg) * rng.standard_normal((N, q0.shape[-1]))
+    return np.asarray(m.c_matrix(q), dtype=float)
+
+
+#: C sources the benchmark can use: name -> f(N, rng) -> (N, 4, 9).
+C_SOURCES = {"synthetic": synthetic_c_matrices, "model": model_c_matrices}
+
+
+def seed_lp_batch(N: int, *, seed: int = 0, source: str = "synthetic") -> StandardLP:
+    """N seed LPs: C from ``source``, directions cycling over the five seed directions."""
+    rng = np.random.default_rng(seed)
+    if source not in C_SOURCES:
+        raise InputError(f"unknown C source {source!r}", key="--source", accepted=sorted(C_SOURCES))
+    C = C_SOURCES[source](N, rng)
+    dirs = np.array(list(DIRECTIONS.values()))
+    D = dirs[np.arange(N) % len(dirs)]
+    return max_force_lp(C, D)
+
+
+# ------------------------------------------------------------------------------------------
+# the benchmark
+# ------------------------------------------------------------------------------------------
+
+
+def machine_info() -> dict[str, str]:
+    """nproc, CPU model (/proc/cpuinfo), load averages, Python and numpy versions."""
+    import os
+
+    cpu = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        load = "unknown"
+    try:
+        nproc = len(os.sched_getaffinity(0))
+    except AttributeError:
+        nproc = os.cpu_count() or 1
+    return {
+        "nproc": str(nproc),
+        "cpu": cpu,
+        "loadavg_1_5_15": load,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+
+
+def _peak_rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+
+
+def _bench_engine(lp: StandardLP, repeat: int, chunk_size: int | None):
+    from thumbopt.solvers.batched_simplex import solve_standard_lp
+
+    solve_standard_lp(lp.take(slice(0, min(lp.N, 4096))), chunk_size=chunk_size)  # warm up
+    times, res = [], None
+    for _ in range(max(1, repeat)):
+        t = time.perf_counter()
+        res = solve_standard_lp(lp, chunk_size=chunk_size)
+        times.append(time.perf_counter() - t)
+    return res, times
+
+
+def _bench_highspy(lp: StandardLP, n: int):
+    from thumbopt.solvers._highs_single import HighsSingle
+
+    hs = HighsSingle(presolve=False)
+    obj = np.full(n, np.nan)
+    status = np.empty(n, dtype=object)
+    t = time.perf_counter()
+    for k in range(n):
+        a = hs.solve(lp.c[k], lp.G[k], lp.h[k], lp.lb[k], lp.ub[k])
+        obj[k] = a.objective
+        status[k] = a.status
+    return obj, status, time.perf_counter() - t
+
+
+def _bench_cvxpy(lp: StandardLP, n: int):
+    import cvxpy as cp
+
+    nv, m = lp.n, lp.m
+    a = cp.Variable(nv)
+    c = cp.Parameter(nv)
+    G = cp.Parameter((m, nv))
+    h = cp.Parameter(m)
+    lb = cp.Parameter(nv)
+    ub = cp.Parameter(nv)
+    prob = cp.Problem(cp.Maximize(c @ a), [G @ a <= h, a >= lb, a <= ub])
+    obj = np.full(n, np.nan)
+    solver_name = "?"
+    t = time.perf_counter()
+    for k in range(n):
+        c.value, G.value, h.value, lb.value, ub.value = lp.c[k], lp.G[k], lp.h[k], lp.lb[k], lp.ub[k]
+        prob.solve()
+        obj[k] = prob.value
+        solver_name = prob.solver_stats.solver_name
+    return obj, time.perf_counter() - t, solver_name
+
+
+def run_benchmark(
+    n: int = 100_000,
+    *,
+    seed: int = 0,
+    source: str = "synthetic",
+    repeat: int = 3,
+    highs_n: int | None = None,
+    cvxpy_n: int = 500,
+    chunk_size: int | None = None,
+) -> dict:
+    """Solve ``n`` seed LPs with the engine, direct highspy and a CVXPY Parameter loop; one run.
+
+    The engine solves all ``n`` ``repeat`` times (its rate is the median of those runs); highspy
+    solves the first ``highs_n`` (default all ``n``) once, one LP at a time, presolve off; the
+    CVXPY loop (compiled once with Parameters, CVXPY's default solver) solves the first
+    ``cvxpy_n`` and its rate is extrapolated from that subsample. Returns a dict with the six
+    JSON keys and the details.
+    """
+    if n < 1:
+        raise InputError("the number of LPs must be at least 1", key="--n")
+    lp = seed_lp_batch(n, seed=seed, source=source)
+    res, times = _bench_engine(lp, repeat, chunk_size)
+    t_med = float(np.median(times))
+    peak_mb = _peak_rss_mb()
+    nh = n if highs_n is None else max(1, min(n, highs_n))
+    h_obj, h_status, t_h = _bench_highspy(lp, nh)
+    nc = max(1, min(n, cvxpy_n))
+    c_obj, t_c, cvx_solver = _bench_cvxpy(lp, nc)
+
+    both = (res.status[:nh] == "optimal") & (h_status == "optimal")
+    with np.errstate(invalid="ignore"):
+        rel = np.abs(res.objective[:nh] - h_obj) / np.maximum(1.0, np.abs(h_obj))
+    max_rel = float(rel[both].max()) if both.any() else float("nan")
+    mismatch = int(np.sum(res.status[:nh] != h_status))
+    with np.errstate(invalid="ignore"):
+        rel_c = np.abs(res.objective[:nc] - c_obj) / np.maximum(1.0, np.abs(c_obj))
+    eng = n / t_med
+    hsp = nh / t_h
+    cvx = nc / t_c
+    return {
+        "engine_lps_per_s": eng,
+        "highspy_lps_per_s": hsp,
+        "cvxpy_lps_per_s": cvx,
+        "max_rel_diff_vs_highs": max_rel,
+        "fallbacks": int(res.fallbacks),
+        "n": int(n),
+        "_details": {
+            "engine_times_s": times,
+            "engine_certified": int(res.certified.sum()),
+            "engine_status_counts": {str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True))},
+            "engine_mean_iterations": float(res.iterations.mean()),
+            "engine_max_iterations": int(res.iterations.max()),
+            "highspy_n": nh,
+            "highspy_seconds": t_h,
+            "status_mismatches_vs_highs": mismatch,
+            "cvxpy_n": nc,
+            "cvxpy_seconds": t_c,
+            "cvxpy_solver": cvx_solver,
+            "cvxpy_max_rel_diff": float(np.nanmax(rel_c)) if np.isfinite(rel_c).any() else float("nan"),
+            "peak_rss_mb": peak_mb,
+            "source": source,
+            "seed": seed,
+            "machine": machine_info(),
+        },
+    }
+
+
+def format_report(r: dict) -> str:
+    d = r["_details"]
+    eng, hsp, cvx = r["engine_lps_per_s"], r["highspy_lps_per_s"], r["cvxpy_lps_per_s"]
+    times = ", ".join(f"{t:.3f}" for t in d["engine_times_s"])
+    m = d["machine"]
+    lines = [
+        f"thumbopt bench lp: {r['n']} seed max-force LPs (9 activations, 6 rows), C source: {d['source']}, seed {d['seed']}",
+        f"machine: {m['nproc']} CPUs ({m['cpu']}), load average {m['loadavg_1_5_15']} (1/5/15 min), "
+        f"Python {m['python']}, numpy {m['numpy']}; engine on one core (workers=1)",
+        "",
+        f"{'method':<44} {'LPs/s':>12} {'us/LP':>10} {'engine is':>12}",
+        f"{'batched engine (median of ' + str(len(d['engine_times_s'])) + ' runs of all N)':<44} {eng:>12,.0f} {1e6 / eng:>10.2f} {'':>12}",
+        f"{'highspy direct, presolve off (' + str(d['highspy_n']) + ' LPs, one by one)':<44} {hsp:>12,.0f} {1e6 / hsp:>10.2f} {eng / hsp:>11.1f}x",
+        f"{'CVXPY Parameter loop, ' + d['cvxpy_solver'] + ' (' + str(d['cvxpy_n']) + ' LPs, extrapolated)':<44} {cvx:>12,.0f} {1e6 / cvx:>10.2f} {eng / cvx:>11.1f}x",
+        "",
+        f"engine runs (s): {times}; certified {d['engine_certified']} of {r['n']}; statuses {d['engine_status_counts']}; "
+        f"iterations mean {d['engine_mean_iterations']:.2f}, max {d['engine_max_iterations']}",
+        f"fallbacks to highspy: {r['fallbacks']}",
+        f"largest relative objective difference to HiGHS (|f - f_HiGHS| / max(1, |f_HiGHS|), {d['highspy_n']} LPs): "
+        f"{r['max_rel_diff_vs_highs']:.2e}; status mismatches: {d['status_mismatches_vs_highs']}",
+        f"largest relative objective difference to the CVXPY loop ({d['cvxpy_n']} LPs): {d['cvxpy_max_rel_diff']:.2e}",
+        f"CVXPY rate extrapolated from {d['cvxpy_n']} LPs ({d['cvxpy_seconds']:.2f} s) to {r['n']}: "
+        f"{r['n'] / cvx:.0f} s for the whole batch",
+        f"peak resident memory of this process: {d['peak_rss_mb']:.0f} MB",
+    ]
+    return "\n".join(lines)
+
+
+def _command(args: argparse.Namespace) -> int:
+    r = run_benchmark(
+        args.n, seed=args.seed, source=args.source, repeat=args.repeat, highs_n=args.highs_n, cvxpy_n=args.cvxpy_n,
+        chunk_size=args.chunk_size,
+    )
+    if args.json:
+        keys = ("engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s", "max_rel_diff_vs_highs", "fallbacks", "n")
+        json.dump({k: r[k] for k in keys}, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(format_report(r))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "lp",
+        help="batched LP engine vs direct highspy vs a CVXPY Parameter loop on seed LPs (one run)",
+        description="Solve N seed max-force LPs with the batched engine, direct highspy and a CVXPY "
+        "Parameter loop (on a subsample, extrapolated) in one run; print LPs/s, us/LP, ratios, "
+        "the fallback count and the largest relative objective difference to HiGHS.",
+    )
+    p.add_argument("--n", type=int, default=100_000, help="number of LPs (default 100000)")
+    p.add_argument("--json", action="store_true", help="print one JSON object with the headline numbers")
+    p.add_argument("--source", choices=sorted(C_SOURCES), default="synthetic", help="where the C matrices come from")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the C matrices")
+    p.add_argument("--repeat", type=int, default=3, help="engine runs over all N (the median is reported)")
+    p.add_argument("--highs-n", type=int, default=None, help="LPs for highspy (default: all N)")
+    p.add_argument("--cvxpy-n", type=int, default=500, help="LPs for the CVXPY loop (default 500, extrapolated)")
+    p.add_argument("--chunk-size", type=int, default=None, help="engine chunk size (default: the engine's)")
+    p.set_defaults(func=_command)
