@@ -121,8 +121,17 @@ class HighsSingle:
             info = h_.getInfo()
             iters = int(info.simplex_iteration_count)
             status = self._status.get(ms)
-            if ms == self._unb_or_inf:  # resolve the ambiguity with a dual ray check
-                status = "infeasible" if h_.getDualRayExist()[1] else "unbounded" if h_.getPrimalRayExist()[1] else "failed"
+            if ms == self._unb_or_inf:  # HiGHS could not tell: settle it with the feasibility problem
+                lp.col_cost_ = np.zeros(n)
+                h_.clearSolver()
+                h_.passModel(lp)
+                h_.run()
+                feasible = h_.getModelStatus() == self._hs.HighsModelStatus.kOptimal
+                lp.col_cost_ = np.asarray(c, dtype=float)
+                h_.clearSolver()
+                h_.passModel(lp)
+                h_.run()  # the original problem again, for its rays
+                status = "unbounded" if feasible else "infeasible"
             if status is None:
                 return HighsAnswer("failed", None, None, None, None, float("nan"), iters)
             if status == "optimal":
