@@ -95,16 +95,17 @@ _TEST_HOOK: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.
 
 #: Target bytes of the simplex working arrays per chunk (tableau + temporaries) for the default
 #: chunk size: small enough to stay in cache-friendly sizes, large enough to amortize numpy calls.
-_CHUNK_TARGET_BYTES = 4 * 2**20
+_CHUNK_TARGET_BYTES = 6 * 2**20
 
 
 def default_chunk_size(n: int, m: int) -> int:
     """Default number of problems solved together for LPs with ``n`` variables and ``m`` rows.
 
-    About 4 MiB of tableau per chunk, clamped to [256, 65536]. Peak memory of the engine is a
-    small multiple of this plus the caller's input and output arrays (see ``docs/batched_lp.md``).
+    About 6 MiB of packed simplex state per chunk (``(m + 1) n + 4 n + 4 m + 6`` floats per
+    problem: 6000 seed LPs, 600 LPs of 32 x 32), clamped to [256, 65536]: small enough for
+    cache-friendly working arrays, large enough to amortize the cost of each numpy call.
     """
-    per_problem = 8 * ((m + 1) * max(n, 1) + 6 * (m + n))
+    per_problem = 8 * _Layout(n, m).R
     return int(min(65536, max(256, _CHUNK_TARGET_BYTES // per_problem)))
 
 
@@ -440,7 +441,7 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
             step = _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish)
         if step is None:
             continue
-        has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, leave_at_lo, degenerate = step
+        has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, leave_at_lo, degenerate, row_r = step
         over = has & (IT >= max_iter)
         if over.any():
             finish(over, _ITERLIMIT)
@@ -473,7 +474,9 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
         colf = col.reshape(-1)
         p = np.where(piv, colf.take(rk), 1.0)
         ip = 1.0 / p
-        prow = Sf.take(ix.Tn + rP * n) * ip  # (n, P): pivot row / pivot
+        if row_r is None:  # (the dual simplex has the pivot row already; flips do not change T)
+            row_r = Sf.take(ix.Tn + rP * n)
+        prow = row_r * ip  # (n, P): pivot row / pivot
         u = col * piv
         uf = u.reshape(-1)
         uf.put(rk, uf.take(rk) - piv)
@@ -607,7 +610,7 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
     else:
         c1r = c1.reshape(-1).take(r * P + ar)
         at_lo = np.where(a_r > 0.0, c1r >= 0.0, c1r > 0.0)
-    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, at_lo, t <= _DEGENERATE_STEP
+    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, at_lo, t <= _DEGENERATE_STEP, None
 
 
 def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
@@ -717,7 +720,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     t = np.abs(dxq)
     flip = np.zeros(P, dtype=bool)
     degenerate = rmax * _DEGENERATE_STEP >= 1.0  # dual step 1 / rmax at most _DEGENERATE_STEP
-    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, below, degenerate
+    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, below, degenerate, arow
 
 
 def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> None:
@@ -965,7 +968,7 @@ def solve_standard_lp(
         parts = [_solve_range(work, 0, work.N, **opts)]
     else:
         parts = _solve_parallel(work, workers, **opts)
-    res = {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+    res = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
     if not ok.all():
         full = _empty_results(N, n, m)
         for k, v in res.items():
