@@ -18,7 +18,10 @@ from thumbopt.errors import InputError, SolverError
 
 #: Command modules, in the order their commands appear in ``thumbopt --help``.
 COMMAND_MODULES: tuple[str, ...] = (
+    "thumbopt.commands.model",
     "thumbopt.commands.bench",
+    "thumbopt.commands.solve",
+    "thumbopt.commands.study",
 )
 
 

@@ -9,7 +9,12 @@ from __future__ import annotations
 import importlib
 
 #: Benchmark modules, each adding one ``thumbopt bench NAME`` command.
-BENCH_MODULES: tuple[str, ...] = ("thumbopt.bench.lp",)
+BENCH_MODULES: tuple[str, ...] = (
+    "thumbopt.bench.lp",
+    "thumbopt.bench.model",
+    "thumbopt.bench.problems",
+    "thumbopt.bench.study",
+)
 
 
 def register(sub) -> None:
