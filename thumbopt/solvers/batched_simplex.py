@@ -354,14 +354,15 @@ def _solve_chunk(
     out = dict(
         code=np.zeros(N, dtype=np.int8),
         iters=np.zeros(N, dtype=np.int64),
-        x=np.full((N, n), np.nan),
-        y=np.full((N, m), np.nan),
+        xT=np.full((n, N), np.nan),  # problem axis last; returned as x = xT.T
+        yT=np.full((m, N), np.nan),
         farkas=np.full((N, m), np.nan),
         ray=np.full((N, n), np.nan),
     )
-    if N == 0:
-        return out
     ch = _Chunk(c, G, h, lb, ub)
+    out["chunk"] = ch
+    if N == 0:
+        return _with_views(out)
     L = _Layout(n, m)
     dual = _dual_feasible_start(ch) if method != "primal" else np.zeros(N, dtype=bool)
     S = _initial_state(ch, L, dual)
@@ -377,6 +378,11 @@ def _solve_chunk(
             _run(np.take(S, np.flatnonzero(dual), axis=1), L, ch, out, done, dual=True, **opts)
             _run(np.take(S, np.flatnonzero(~dual), axis=1), L, ch, out, done, dual=False, **opts)
         _finalize(done[0] if len(done) == 1 else np.concatenate(done, axis=1), L, ch, out, refine=refine)
+    return _with_views(out)
+
+
+def _with_views(out: dict) -> dict:
+    out["x"], out["y"] = out["xT"].T, out["yT"].T  # (N, n), (N, m) views, problem axis contiguous
     return out
 
 
@@ -750,8 +756,9 @@ def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> No
             z.reshape(-1).put(bas.kB, XB)
             ext = np.concatenate([_wT(y, GT), y], axis=0)  # (n + m, Q): a_j . y for every variable j
             y = y + bas.btsolve(bas.cB - ext.reshape(-1).take(bas.kB))
-    out["x"][ii] = z[:n].T
-    out["y"][ii] = y.T
+    N = ch.N
+    out["xT"].reshape(-1).put(np.arange(n)[:, None] * N + ii, z[:n])
+    out["yT"].reshape(-1).put(np.arange(m)[:, None] * N + ii, y)
 
 
 def _record_farkas(out, S, L: _Layout, ch: _Chunk, mask, *, c1=None, row=None, sigma=None) -> None:
@@ -877,7 +884,7 @@ def _record_unbounded(out, S, L: _Layout, ch: _Chunk, mask, q, delta, alpha) -> 
     k = ii.size
     F = S[:, ii]
     ids = F[L.ID].astype(np.int64)
-    out["x"][ids] = _Basis(F, L, ch, ids).z(F[L.sXB])[:n].T
+    out["xT"][:, ids] = _Basis(F, L, ch, ids).z(F[L.sXB])[:n]
     ray = np.zeros((k, n + 1))
     ent = F[L.sVN][q[ii], np.arange(k)].astype(np.int64)
     ray[np.arange(k), np.where(ent < n, ent, n)] = delta[ii]
@@ -1027,7 +1034,7 @@ def _solve_range(lp: StandardLP, start: int, stop: int, *, chunk_size, tol, fall
         code, x, y = raw["code"], raw["x"], raw["y"]
         if _TEST_HOOK is not None:
             x, y, code = _TEST_HOOK(x.copy(), y.copy(), code.copy())
-        _certify_into(out, a - start, sub, code, x, y, raw["farkas"], raw["ray"], raw["iters"], tol)
+        _certify_into(out, a - start, sub, _nlast_view(raw["chunk"]), code, x, y, raw["farkas"], raw["ray"], raw["iters"], tol)
     bad = np.flatnonzero(~out["certified"])
     if bad.size and fallback:
         _fallback_into(out, lp, start, bad, tol)
@@ -1037,14 +1044,37 @@ def _solve_range(lp: StandardLP, start: int, stop: int, *, chunk_size, tol, fall
     return out
 
 
-def _certify_into(out, off, sub: StandardLP, code, x, y, farkas, ray, iters, tol) -> None:
-    """Certify one chunk's raw answers and store them at rows ``off:off+len`` of ``out``."""
+def _nlast_view(ch: _Chunk) -> StandardLP:
+    """The chunk's LP as views of its problem-last copies (the same numbers as the chunk).
+
+    :func:`lp_certificate` on these views reduces over the few rows and columns with the
+    problem axis contiguous, about three times faster than on the problem-first arrays.
+    """
+    return StandardLP(ch.cT.T, ch.GT.transpose(2, 0, 1), ch.hT.T, ch.lbT.T, ch.ubT.T)
+
+
+def _certificate(lpv: StandardLP, x: np.ndarray, y: np.ndarray):
+    """lp_certificate on problem-last views; a 1-problem chunk is computed as 2 copies of itself,
+    so that numpy sums each problem in the same order whatever the chunk size."""
+    if lpv.N != 1:
+        return lp_certificate(lpv, x, y)
+    two = lambda a: np.ascontiguousarray(np.repeat(a.T, 2, axis=-1)).T  # noqa: E731
+    pr, du, gp = lp_certificate(StandardLP(two(lpv.c), np.ascontiguousarray(np.repeat(lpv.G.transpose(1, 2, 0), 2, axis=-1)).transpose(2, 0, 1),
+                                           two(lpv.h), two(lpv.lb), two(lpv.ub)), two(x), two(y))
+    return pr[:1], du[:1], gp[:1]
+
+
+def _certify_into(out, off, sub: StandardLP, subv: StandardLP, code, x, y, farkas, ray, iters, tol) -> None:
+    """Certify one chunk's raw answers and store them at rows ``off:off+len`` of ``out``.
+
+    ``sub``: the chunk's LP (problem-first, as given); ``subv``: the same as problem-last views.
+    """
     k = code.shape[0]
     sl = slice(off, off + k)
     out["iterations"][sl] = iters
     status = _STATUS_WORDS[code]
     cert = np.zeros(k, dtype=bool)
-    pr, du, gp = lp_certificate(sub, np.where(np.isnan(x), 0.0, x), np.where(np.isnan(y), 0.0, y))
+    pr, du, gp = _certificate(subv, np.where(np.isnan(x), 0.0, x), np.where(np.isnan(y), 0.0, y))
     opt = code == _OPTIMAL
     pr = np.where(opt, pr, np.inf)
     du = np.where(opt, du, np.inf)
@@ -1065,7 +1095,10 @@ def _certify_into(out, off, sub: StandardLP, code, x, y, farkas, ray, iters, tol
     out["primal_residual"][sl] = pr
     out["dual_residual"][sl] = du
     out["gap"][sl] = gp
-    c_x = np.einsum("kn,kn->k", sub.c, np.where(np.isnan(x), 0.0, x))
+    xz = np.where(np.isnan(x), 0.0, x)
+    c_x = sub.c[:, 0] * xz[:, 0]  # c.x summed in a fixed order (the same for any chunk size)
+    for j in range(1, sub.n):
+        c_x += sub.c[:, j] * xz[:, j]
     out["objective"][sl] = np.where(opt & cert, c_x, np.where(unb & cert, np.inf, np.nan))
     keep_x = (opt | unb) & cert
     out["x"][sl] = np.where(keep_x[:, None], x, np.nan)

@@ -1,0 +1,62 @@
+"""``thumbopt bench lp``: runs end to end on a small N (speed is measured there, never asserted here)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from thumbopt.bench.lp import DIRECTIONS, max_force_lp, perpendiculars, run_benchmark, seed_lp_batch, synthetic_c_matrices
+from thumbopt.cli import main
+
+KEYS = {"engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s", "max_rel_diff_vs_highs", "fallbacks", "n"}
+
+
+def test_json_has_exactly_the_issue_keys(capsys):
+    assert main(["bench", "lp", "--n", "150", "--cvxpy-n", "3", "--repeat", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == KEYS
+    assert out["n"] == 150 and out["fallbacks"] == 0
+    assert out["max_rel_diff_vs_highs"] <= 1e-9
+    assert all(out[k] > 0 for k in ("engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s"))
+
+
+def test_table_report_says_what_was_measured(capsys):
+    assert main(["bench", "lp", "--n", "120", "--cvxpy-n", "2", "--highs-n", "50", "--repeat", "2"]) == 0
+    text = capsys.readouterr().out
+    for word in ("LPs/s", "us/LP", "extrapolated", "fallbacks to highspy: 0", "largest relative objective difference",
+                 "load average", "CPUs"):
+        assert word in text
+
+
+def test_run_benchmark_details():
+    r = run_benchmark(80, cvxpy_n=2, highs_n=80, repeat=1)
+    d = r["_details"]
+    assert d["status_mismatches_vs_highs"] == 0 and d["engine_certified"] == 80
+    assert d["cvxpy_max_rel_diff"] < 1e-5  # CVXPY's default (interior point) solver is not exact
+
+
+def test_seed_lp_construction():
+    rng = np.random.default_rng(0)
+    C = synthetic_c_matrices(5, rng)
+    assert C.shape == (5, 4, 9) and np.isfinite(C).all()
+    for name, d in DIRECTIONS.items():
+        p1, p2 = perpendiculars(np.array(d))
+        M = np.stack([d, p1, p2])
+        np.testing.assert_allclose(M @ M.T, np.eye(3), atol=1e-15, err_msg=name)
+        lp = max_force_lp(C, np.array(d))
+        F, tz = C[:, :3], C[:, 3]
+        np.testing.assert_allclose(lp.c, np.einsum("c,kcj->kj", d, F))
+        np.testing.assert_allclose(lp.G[:, 0], np.einsum("c,kcj->kj", p1 - 0.17 * np.array(d), F))
+        np.testing.assert_allclose(lp.G[:, 4], tz)
+        np.testing.assert_allclose(lp.G[:, 5], -tz)
+        np.testing.assert_array_equal(lp.h, [[0, 0, 0, 0, 0.05, 0.05]] * 5)
+    lp = seed_lp_batch(10, seed=1)
+    assert (lp.n, lp.m, lp.N) == (9, 6, 10)
+
+
+def test_model_source_needs_the_model_core():
+    pytest.importorskip("thumbopt.model", reason="the model core is not in this checkout")
+    lp = seed_lp_batch(4, seed=0, source="model")
+    assert (lp.n, lp.m) == (9, 6)
