@@ -36,8 +36,8 @@ _HS = None
 def highs(lp: StandardLP):
     """(status (N,) object, objective (N,)) from HiGHS, one problem at a time."""
     global _HS
-    if _HS is None:
-        _HS = HighsSingle()
+    if _HS is None:  # tolerances below HiGHS's default 1e-7: its answers are then exact to ~1e-16 too
+        _HS = HighsSingle(feasibility_tol=1e-10)
     status = np.empty(lp.N, dtype=object)
     obj = np.full(lp.N, np.nan)
     for k in range(lp.N):

@@ -64,9 +64,14 @@ class HighsAnswer:
 
 
 class HighsSingle:
-    """A reusable highspy solver for single small dense LPs (see the module docstring)."""
+    """A reusable highspy solver for single small dense LPs (see the module docstring).
 
-    def __init__(self, *, presolve: bool = False) -> None:
+    ``presolve``: HiGHS presolve (off: these LPs are tiny). ``feasibility_tol``: HiGHS's primal
+    and dual feasibility tolerances (default HiGHS's own, 1e-7); the engine's fallback sets it
+    below its certification tolerance, so that HiGHS's answer can pass the same certificate.
+    """
+
+    def __init__(self, *, presolve: bool = False, feasibility_tol: float | None = None) -> None:
         try:
             import highspy
         except ImportError as exc:  # pragma: no cover - highspy is a hard dependency
@@ -75,6 +80,9 @@ class HighsSingle:
         self._h = _new_highs(highspy)
         self._h.setOptionValue("output_flag", False)
         self._h.setOptionValue("presolve", "on" if presolve else "off")
+        if feasibility_tol is not None:  # HiGHS's defaults are 1e-7 (primal and dual)
+            self._h.setOptionValue("primal_feasibility_tolerance", float(feasibility_tol))
+            self._h.setOptionValue("dual_feasibility_tolerance", float(feasibility_tol))
         self._shape: tuple[int, int] | None = None
         self._lp = None
         ms = highspy.HighsModelStatus

@@ -266,7 +266,7 @@ class _Layout:
         self.T = block((m + 1) * n)  # rows 0..m-1 of T first: B^-1 N, then the objective row
         self.fin = self.T + m * n
         self.RN, self.FN, self.LB, self.UB = block(n), block(n), block(m), block(m)
-        self.DT, self.FT, self.PH, self.DG, self.IT = (block(1) for _ in range(5))
+        self.DT, self.FT, self.PH, self.DG, self.IT, self.RF = (block(1) for _ in range(6))
         self.R = off
         for name, k in (("VN", n), ("SN", n), ("RN", n), ("FN", n), ("VB", m), ("XB", m), ("LB", m), ("UB", m)):
             setattr(self, "s" + name, slice(getattr(self, name), getattr(self, name) + k))
@@ -324,6 +324,7 @@ def _initial_state(ch: _Chunk, L: _Layout, dual: np.ndarray) -> np.ndarray:
     S[L.PH] = ((xb < S[L.sLB] - S[L.FT]) | (xb > S[L.sUB] + S[L.FT])).any(axis=0) & ~dual
     S[L.DG] = 0.0
     S[L.IT] = 0.0
+    S[L.RF] = 0.0
     S[L.ID] = np.arange(N, dtype=float)
     return S
 
@@ -447,7 +448,7 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
             step = _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish)
         if step is None:
             continue
-        has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, leave_at_lo, degenerate, row_r = step
+        has, q, r, col, colidx, dq, lo_q, up_q, vq, delta, t, flip, leave_at_lo, degenerate, row_r = step
         over = has & (IT >= max_iter)
         if over.any():
             finish(over, _ITERLIMIT)
@@ -456,25 +457,26 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
         # untouched: every update below is masked
         flip = flip & has
         piv = has & ~flip
-        t = np.where(has, t, 0.0)
+        dx = np.where(has, t * delta, 0.0)  # signed step of the entering variable
 
-        # move along the edge: entering variable by delta * t, basic values by -t * alpha
-        XB -= t * (col[:m] * delta)
+        # move along the edge: entering variable by dx, basic values by -dx * column
+        XB -= col[:m] * dx
         qP, rP = q * P, r * P
         rk = rP + ar
-        db = Sf.take(ix.B + rP)  # (4, P): VB, LB, UB, XB of the leaving variable (after the move)
+        iB = ix.B + rP
+        db = Sf.take(iB)  # (4, P): VB, LB, UB, XB of the leaving variable (after the move)
         leave_sg = np.where(db[1] < db[2], np.where(leave_at_lo, -1.0, 1.0), 0.0)
         # new nonbasic data at position q: the leaving variable (pivot) or the flipped sign
         newN = dq.copy()
         newN[0] = np.where(piv, db[0], dq[0])
-        newN[1] = np.where(piv, leave_sg, np.where(flip, -dq[1], dq[1]))
+        newN[1] = np.where(piv, leave_sg, np.where(flip, -dq[1], dq[1]) if not dual else dq[1])
         newN[2] = np.where(piv, db[2] - db[1], dq[2])
         if has_free:
             newN[3] = np.where(piv, 0.0, dq[3])  # a free variable never leaves the basis
         # new basic data at row r: the entering variable
-        newB = np.where(piv, np.stack([dq[0], lo_q, up_q, vq + delta * t]), db)
+        newB = np.where(piv, np.stack([dq[0], lo_q, up_q, vq + dx]), db)
         Sf.put(ix.N + qP, newN)
-        Sf.put(ix.B + rP, newB)
+        Sf.put(iB, newB)
 
         # condensed (Tucker) pivot on (r, q) where piv: rank-1 update, then column q
         colf = col.reshape(-1)
@@ -492,9 +494,10 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
         newcol = col * np.where(piv, -ip, 1.0)
         ncf = newcol.reshape(-1)
         ncf.put(rk, np.where(piv, ip, ncf.take(rk)))
-        Sf.put(ix.T + qP, newcol)
+        Sf.put(colidx, newcol)
 
         IT += has
+        S[L.RF] *= ~has  # the basis or the values moved: basic values no longer fresh from the data
         deg = has & degenerate
         DG[...] = (DG + 1.0) * deg + DG * ~has
 
@@ -550,9 +553,14 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
     if stop.any():
         if c1 is not None:
             infeas = stop & ph
-            if infeas.any():
-                _record_farkas(out, S, L, ch, infeas, c1=c1)
-                finish(infeas, _INFEASIBLE)
+            if infeas.any():  # as in the dual: recompute the basic values once before deciding
+                fresh = infeas & (S[L.RF] == 0.0)
+                if fresh.any():
+                    _refresh_basic_values(S, L, ch, fresh)
+                stuck = infeas & ~fresh
+                if stuck.any():
+                    _record_farkas(out, S, L, ch, stuck, c1=c1)
+                    finish(stuck, _INFEASIBLE)
             stop &= ~infeas
         if stop.any():
             finish(stop, _OPTIMAL)
@@ -572,7 +580,8 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
     if has_free:
         delta -= dq[3] * np.sign(nd.reshape(-1).take(qP + ar))
     vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))  # its current value
-    col = Sf.take(ix.T + qP)  # (m + 1, P): entering column incl. objective row
+    colidx = ix.T + qP
+    col = Sf.take(colidx)  # (m + 1, P): entering column incl. objective row
     alpha = col[:m] * delta  # basic values move by -t * alpha
 
     # ratio test as rates: a row blocks at step 1 / rate; distances clipped at 0
@@ -616,7 +625,7 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
     else:
         c1r = c1.reshape(-1).take(r * P + ar)
         at_lo = np.where(a_r > 0.0, c1r >= 0.0, c1r > 0.0)
-    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, at_lo, t <= _DEGENERATE_STEP, None
+    return has, q, r, col, colidx, dq, lo_q, up_q, vq, delta, t, flip, at_lo, t <= _DEGENERATE_STEP, None
 
 
 def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
@@ -664,22 +673,32 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     # (0 for the others); _TINY keeps it finite where d_j = 0 and lets the larger pivot win there
     arow = Sf.take(ix.Tn + rP * n)  # (n, P): row r of B^-1 N
     aabs = np.abs(arow)
-    num = np.maximum(nd * -SN, 0.0)  # |reduced cost| (dual feasible: nd * SN <= 0, up to rounding)
-    elig = (arow * (SN * sigma) > 0.0) & (aabs > _PIVOT_TOL * aabs.max(axis=0))
+    ptol = _PIVOT_TOL * aabs.max(axis=0)
+    # eligible: moves the leaving row toward its bound (sign), by a large enough pivot; for
+    # SN = +-1, arow * SN * sigma is +-|arow|
+    elig = arow * (SN * sigma) > ptol
+    den = _TINY - np.minimum(nd * SN, 0.0)  # |reduced cost| + _TINY (dual feasible: nd * SN <= 0)
     if has_free:
-        num += np.abs(nd) * FN
-        elig |= (FN != 0.0) & (aabs > _PIVOT_TOL * aabs.max(axis=0))
-    rate = aabs / (num + _TINY) * elig
+        den += np.abs(nd) * FN
+        elig |= (FN != 0.0) & (aabs > ptol)
+    rate = aabs / den * elig
     jq, rmax = _argmax0(rate, ix.jn)
     none = has & ~(rmax > 0.0)
-    if none.any():  # nothing can move the leaving row toward its bound: infeasible
-        _record_farkas(out, S, L, ch, none, row=r, sigma=sigma)
-        finish(none, _INFEASIBLE)
+    if none.any():  # nothing can move the leaving row toward its bound
         has = has & ~none
+        # first recompute the basic values from the data (the violation may be rounding);
+        # infeasible only if the row is still stuck at the same basis with exact values
+        fresh = none & (S[L.RF] == 0.0)
+        if fresh.any():
+            _refresh_basic_values(S, L, ch, fresh)
+        stuck = none & ~fresh
+        if stuck.any():
+            _record_farkas(out, S, L, ch, stuck, row=r, sigma=sigma)
+            finish(stuck, _INFEASIBLE)
         if not has.any():
             return None
     if any_bland:  # Bland: among the minimum-ratio candidates, the smallest index enters
-        ratio = np.where(elig, num / np.where(elig, aabs, 1.0), np.inf)
+        ratio = np.where(elig, (den - _TINY) / np.where(elig, aabs, 1.0), np.inf)
         rmin = ratio.min(axis=0)
         jb = np.where(ratio <= rmin * (1.0 + _TIE_TOL) + _TINY, VN, big).argmin(axis=0)
         jq = np.where(bland, jb, jq)
@@ -716,7 +735,8 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     zq = dq[0].astype(np.int64) * N + ID_int
     lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
     vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))
-    col = Sf.take(ix.T + qP)
+    colidx = ix.T + qP
+    col = Sf.take(colidx)
     # the leaving variable goes exactly to its violated bound: x_Br - a_rq * dxq = bound
     a_rq = np.where(has, col.reshape(-1).take(rk), 1.0)
     xr = XB.reshape(-1).take(rk)
@@ -726,7 +746,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     t = np.abs(dxq)
     flip = np.zeros(P, dtype=bool)
     degenerate = rmax * _DEGENERATE_STEP >= 1.0  # dual step 1 / rmax at most _DEGENERATE_STEP
-    return has, q, r, col, dq, lo_q, up_q, vq, delta, t, flip, below, degenerate, arow
+    return has, q, r, col, colidx, dq, lo_q, up_q, vq, delta, t, flip, below, degenerate, arow
 
 
 def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> None:
@@ -759,6 +779,23 @@ def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> No
     N = ch.N
     out["xT"].reshape(-1).put(np.arange(n)[:, None] * N + ii, z[:n])
     out["yT"].reshape(-1).put(np.arange(m)[:, None] * N + ii, y)
+
+
+def _refresh_basic_values(S, L: _Layout, ch: _Chunk, mask) -> None:
+    """Recompute the basic values of the columns ``mask`` from the original data (one step of
+    iterative refinement with the tableau's B^-1) and mark them fresh (row RF)."""
+    n, m = L.n, L.m
+    F = S[:, mask]
+    ids = F[L.ID].astype(np.int64)
+    Q = ids.size
+    bas = _Basis(F, L, ch, ids)
+    XB = F[L.sXB]
+    z = bas.z(XB)
+    GT = np.take(ch.GT.reshape(m * n, ch.N), ids, axis=1).reshape(m, n, Q)
+    rho = np.take(ch.hT, ids, axis=1) - _mv(GT, z[:n]) - z[n:]
+    cols = np.flatnonzero(mask)
+    S[L.XB : L.XB + m, cols] = XB + bas.bsolve(rho)
+    S[L.RF, cols] = 1.0
 
 
 def _record_farkas(out, S, L: _Layout, ch: _Chunk, mask, *, c1=None, row=None, sigma=None) -> None:
@@ -1111,7 +1148,7 @@ def _fallback_into(out, lp: StandardLP, start: int, bad: np.ndarray, tol: float)
     """Re-solve problems ``start + bad`` one by one with highspy and certify HiGHS's answers."""
     from thumbopt.solvers._highs_single import HighsSingle
 
-    solver = HighsSingle()
+    solver = HighsSingle(feasibility_tol=min(1e-7, 0.1 * tol))
     n, m = lp.n, lp.m
     for i in bad:
         k = start + int(i)
