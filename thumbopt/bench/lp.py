@@ -3,9 +3,10 @@
 The LP family is the seed's max-force LP (Wohlman & Murray 2013, section 2.2): for direction d
 with perpendicular unit vectors p1, p2, maximize ``(d.C_F) a`` subject to
 ``(+-p_i - 0.17 d).C_F a <= 0`` (i = 1, 2), ``+-C_tau a <= 0.05`` and ``0 <= a <= 1``
-(9 activations, 6 rows). C comes from a *source*: ``synthetic`` (seed-shaped random matrices,
-:func:`synthetic_c_matrices`) or ``model`` (the model core's C at postures near lateral pinch,
-once :mod:`thumbopt.model` exists).
+(9 activations, 6 rows), directions cycling over the seed's five. C comes from a *source*:
+``model`` (the default model's C at postures near lateral pinch, :func:`model_c_matrices`) or
+``synthetic`` (seed-shaped random matrices, :func:`synthetic_c_matrices`, no model needed).
+Speed is measured here and reported with the machine and its load; tests never assert it.
 """
 
 from __future__ import annotations
@@ -77,23 +78,32 @@ def max_force_lp(
 def synthetic_c_matrices(N: int, rng: np.random.Generator, n_muscles: int = 9) -> np.ndarray:
     """(N, 4, n_muscles) seed-shaped C = J^-T R diag(F), random but physically scaled.
 
-    J (4 x 4): a random well-conditioned matrix (orthogonal times singular values in [0.5, 1.5])
-    whose three linear rows are scaled to ~0.05 m (the angular row stays ~1); R: moment arms
-    ~N(0, 10 mm), shape (4, n_muscles); F: maximal muscle forces uniform in [20, 200] N.
+    J (4 x 4): a random well-conditioned matrix (orthogonal times singular values in [0.5, 1.5]
+    times orthogonal) whose three linear rows are scaled to ~0.05 m (the angular row stays ~1);
+    R: moment arms ~N(0, 10 mm), shape (4, n_muscles); F: maximal muscle forces uniform in
+    [20, 200] N. Generated in blocks of 50,000 (bounded temporaries).
     """
-    Q1 = np.linalg.qr(rng.standard_normal((N, 4, 4)))[0]
-    Q2 = np.linalg.qr(rng.standard_normal((N, 4, 4)))[0]
-    sv = rng.uniform(0.5, 1.5, size=(N, 4))
-    W = np.einsum("kij,kj,kjl->kil", Q1, sv, Q2)
-    J = W * np.array([0.05, 0.05, 0.05, 1.0])[None, :, None]
-    R = rng.normal(0.0, 0.010, size=(N, 4, n_muscles))
-    F = rng.uniform(20.0, 200.0, size=(N, n_muscles))
-    JinvT = np.linalg.inv(np.swapaxes(J, 1, 2))
-    return np.einsum("kij,kjl->kil", JinvT, R) * F[:, None, :]
+    out = np.empty((N, 4, n_muscles))
+    for a in range(0, N, 50_000):
+        k = min(N, a + 50_000) - a
+        Q1 = np.linalg.qr(rng.standard_normal((k, 4, 4)))[0]
+        Q2 = np.linalg.qr(rng.standard_normal((k, 4, 4)))[0]
+        sv = rng.uniform(0.5, 1.5, size=(k, 4))
+        W = np.einsum("kij,kj,kjl->kil", Q1, sv, Q2)
+        J = W * np.array([0.05, 0.05, 0.05, 1.0])[None, :, None]
+        R = rng.normal(0.0, 0.010, size=(k, 4, n_muscles))
+        F = rng.uniform(20.0, 200.0, size=(k, n_muscles))
+        JinvT = np.linalg.inv(np.swapaxes(J, 1, 2))
+        out[a : a + k] = np.einsum("kij,kjl->kil", JinvT, R) * F[:, None, :]
+    return out
 
 
 def model_c_matrices(N: int, rng: np.random.Generator, posture: str = "lateral", sd_deg: float = 5.0) -> np.ndarray:
-    """(N, 4, 9) C from the model core at postures ~N(posture, sd_deg) (needs :mod:`thumbopt.model`)."""
+    """(N, 4, 9) C of the default model at postures ~N(posture, sd_deg) per coordinate.
+
+    Only the joint angles vary (the study also samples moment arms and muscle forces); postures
+    near a singular tip Jacobian give large entries (up to ~1e5 N), which the LPs must survive.
+    """
     try:
         from thumbopt.model import load_model  # type: ignore[import-not-found]
     except ImportError as exc:
@@ -103,7 +113,9 @@ def model_c_matrices(N: int, rng: np.random.Generator, posture: str = "lateral",
     m = load_model(None)
     q0 = np.asarray(m.posture(posture), dtype=float)
     q = q0[None, :] + np.deg2rad(sd_deg) * rng.standard_normal((N, q0.shape[-1]))
-    return np.asarray(m.c_matrix(q), dtype=float)
+    block = 10_000  # the model core's temporaries grow with N: evaluate in blocks
+    C = [np.asarray(m.c_matrix(q[a : a + block]), dtype=float) for a in range(0, N, block)]
+    return np.concatenate(C, axis=0) if C else np.zeros((0, 4, 9))
 
 
 #: C sources the benchmark can use: name -> f(N, rng) -> (N, 4, 9).
@@ -200,7 +212,9 @@ def _bench_cvxpy(lp: StandardLP, n: int):
     ub = cp.Parameter(nv)
     prob = cp.Problem(cp.Maximize(c @ a), [G @ a <= h, a >= lb, a <= ub])
     obj = np.full(n, np.nan)
-    solver_name = "?"
+    c.value, G.value, h.value, lb.value, ub.value = lp.c[0], lp.G[0], lp.h[0], lp.lb[0], lp.ub[0]
+    prob.solve()  # the first solve compiles the parametrized problem: not timed
+    solver_name = prob.solver_stats.solver_name
     t = time.perf_counter()
     for k in range(n):
         c.value, G.value, h.value, lb.value, ub.value = lp.c[k], lp.G[k], lp.h[k], lp.lb[k], lp.ub[k]
@@ -214,7 +228,7 @@ def run_benchmark(
     n: int = 100_000,
     *,
     seed: int = 0,
-    source: str = "synthetic",
+    source: str = "model",
     repeat: int = 3,
     highs_n: int | None = None,
     cvxpy_n: int = 500,
@@ -222,11 +236,12 @@ def run_benchmark(
 ) -> dict:
     """Solve ``n`` seed LPs with the engine, direct highspy and a CVXPY Parameter loop; one run.
 
-    The engine solves all ``n`` ``repeat`` times (its rate is the median of those runs); highspy
-    solves the first ``highs_n`` (default all ``n``) once, one LP at a time, presolve off; the
-    CVXPY loop (compiled once with Parameters, CVXPY's default solver) solves the first
-    ``cvxpy_n`` and its rate is extrapolated from that subsample. Returns a dict with the six
-    JSON keys and the details.
+    The engine solves all ``n`` ``repeat`` times, one process (its rate is the median of those
+    runs, after a warm-up on a few thousand LPs); highspy solves the first ``highs_n`` (default
+    all ``n``) once, one LP at a time, presolve off, HiGHS's default tolerances; the CVXPY loop
+    (one Problem with Parameters for c, G, h and the bounds, CVXPY's default solver, first solve
+    not timed) solves the first ``cvxpy_n`` and its rate is extrapolated from that subsample.
+    Returns a dict with the six JSON keys and the details under ``_details``.
     """
     if n < 1:
         raise InputError("the number of LPs must be at least 1", key="--n")
@@ -329,7 +344,8 @@ def register(sub) -> None:
     )
     p.add_argument("--n", type=int, default=100_000, help="number of LPs (default 100000)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the headline numbers")
-    p.add_argument("--source", choices=sorted(C_SOURCES), default="synthetic", help="where the C matrices come from")
+    p.add_argument("--source", choices=sorted(C_SOURCES), default="model",
+                   help="C matrices: 'model' (the default model near lateral pinch, +-5 deg) or 'synthetic'")
     p.add_argument("--seed", type=int, default=0, help="random seed of the C matrices")
     p.add_argument("--repeat", type=int, default=3, help="engine runs over all N (the median is reported)")
     p.add_argument("--highs-n", type=int, default=None, help="LPs for highspy (default: all N)")
