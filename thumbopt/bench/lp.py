@@ -274,7 +274,7 @@ def run_benchmark(
         "_details": {
             "engine_times_s": times,
             "engine_certified": int(res.certified.sum()),
-            "engine_status_counts": {str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True))},
+            "engine_status_counts": {str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True), strict=True)},
             "engine_mean_iterations": float(res.iterations.mean()),
             "engine_max_iterations": int(res.iterations.max()),
             "highspy_n": nh,
@@ -292,6 +292,11 @@ def run_benchmark(
     }
 
 
+def _row(label: str, rate: float, engine: float | None) -> str:
+    ratio = "" if engine is None else f"{engine / rate:.1f}x"
+    return f"{label:<56} {rate:>10,.0f} {1e6 / rate:>9.2f} {ratio:>10}"
+
+
 def format_report(r: dict) -> str:
     d = r["_details"]
     eng, hsp, cvx = r["engine_lps_per_s"], r["highspy_lps_per_s"], r["cvxpy_lps_per_s"]
@@ -302,10 +307,10 @@ def format_report(r: dict) -> str:
         f"machine: {m['nproc']} CPUs ({m['cpu']}), load average {m['loadavg_1_5_15']} (1/5/15 min), "
         f"Python {m['python']}, numpy {m['numpy']}; engine on one core (workers=1)",
         "",
-        f"{'method':<44} {'LPs/s':>12} {'us/LP':>10} {'engine is':>12}",
-        f"{'batched engine (median of ' + str(len(d['engine_times_s'])) + ' runs of all N)':<44} {eng:>12,.0f} {1e6 / eng:>10.2f} {'':>12}",
-        f"{'highspy direct, presolve off (' + str(d['highspy_n']) + ' LPs, one by one)':<44} {hsp:>12,.0f} {1e6 / hsp:>10.2f} {eng / hsp:>11.1f}x",
-        f"{'CVXPY Parameter loop, ' + d['cvxpy_solver'] + ' (' + str(d['cvxpy_n']) + ' LPs, extrapolated)':<44} {cvx:>12,.0f} {1e6 / cvx:>10.2f} {eng / cvx:>11.1f}x",
+        f"{'method':<56} {'LPs/s':>10} {'us/LP':>9} {'engine is':>10}",
+        _row(f"batched engine (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
+        _row(f"highspy direct, presolve off ({d['highspy_n']} LPs, one by one)", hsp, eng),
+        _row(f"CVXPY Parameter loop, {d['cvxpy_solver']} ({d['cvxpy_n']} LPs, extrapolated)", cvx, eng),
         "",
         f"engine runs (s): {times}; certified {d['engine_certified']} of {r['n']}; statuses {d['engine_status_counts']}; "
         f"iterations mean {d['engine_mean_iterations']:.2f}, max {d['engine_max_iterations']}",

@@ -101,7 +101,7 @@ _CHUNK_TARGET_BYTES = 6 * 2**20
 def default_chunk_size(n: int, m: int) -> int:
     """Default number of problems solved together for LPs with ``n`` variables and ``m`` rows.
 
-    About 6 MiB of packed simplex state per chunk (``(m + 1) n + 4 n + 4 m + 6`` floats per
+    About 6 MiB of packed simplex state per chunk (``(m + 1) n + 4 n + 4 m + 7`` floats per
     problem: 6000 seed LPs, 600 LPs of 32 x 32), clamped to [256, 65536]: small enough for
     cache-friendly working arrays, large enough to amortize the cost of each numpy call.
     """
@@ -194,8 +194,8 @@ def farkas_margin(lp: StandardLP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray
         scale = (wp * (1.0 + np.abs(h))).sum(axis=1) + (np.abs(gg) * bmax).sum(axis=1)
         margin = (low - wh) / scale
         wscale = np.abs(w).sum(axis=1) * (1.0 + np.abs(G).max(axis=(1, 2), initial=0.0))
-        resid = np.maximum(np.where(on_inf, np.abs(g), 0.0).max(axis=1, initial=0.0), np.maximum(-w, 0.0).max(axis=1, initial=0.0))
-        resid = resid / wscale
+        resid = np.maximum(np.where(on_inf, np.abs(g), 0.0).max(axis=1, initial=0.0),
+                           np.maximum(-w, 0.0).max(axis=1, initial=0.0)) / wscale
     bad = ~np.isfinite(margin) | ~np.isfinite(w).all(axis=1) | (scale <= 0.0) | ~(wscale > 0.0)
     margin[bad] = -np.inf
     resid = np.where(bad | ~np.isfinite(resid), np.inf, resid)
@@ -410,19 +410,15 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
     gathered into a new, narrower state and this function recurses on it. The finished columns
     of every level are appended to ``done`` (blocks of S) for :func:`_finalize`.
     """
-    n, m, N = L.n, L.m, ch.N
+    n, m = L.n, L.m
     P = S.shape[1]
     Sf = S.reshape(-1)
     T = S[L.sT].reshape(m + 1, n, P)
-    nd = T[m]
-    VN, SN, FN = S[L.sVN], S[L.sSN], S[L.sFN]
-    VB, LB, UB, XB = S[L.sVB], S[L.sLB], S[L.sUB], S[L.sXB]
-    DT, FT, PH, DG, IT, ID = S[L.DT], S[L.FT], S[L.PH], S[L.DG], S[L.IT], S[L.ID]
+    XB = S[L.sXB]
+    DG, IT = S[L.DG], S[L.IT]
     ix = _Idx(L, P, has_free)
     ar = ix.ar
-    big = float(n + m + 1)
-    ID_int = ID.astype(np.int64)
-    lozf, upzf = ch.loz.reshape(-1), ch.upz.reshape(-1)
+    ID_int = S[L.ID].astype(np.int64)
 
     live = np.ones(P, dtype=bool)
     n_dead = 0
@@ -1095,9 +1091,10 @@ def _certificate(lpv: StandardLP, x: np.ndarray, y: np.ndarray):
     so that numpy sums each problem in the same order whatever the chunk size."""
     if lpv.N != 1:
         return lp_certificate(lpv, x, y)
-    two = lambda a: np.ascontiguousarray(np.repeat(a.T, 2, axis=-1)).T  # noqa: E731
-    pr, du, gp = lp_certificate(StandardLP(two(lpv.c), np.ascontiguousarray(np.repeat(lpv.G.transpose(1, 2, 0), 2, axis=-1)).transpose(2, 0, 1),
-                                           two(lpv.h), two(lpv.lb), two(lpv.ub)), two(x), two(y))
+    def two(a):  # (1, ...) problem-first view -> 2 copies, problem axis last, viewed back
+        return np.ascontiguousarray(np.repeat(np.moveaxis(a, 0, -1), 2, axis=-1)).transpose(-1, *range(a.ndim - 1))
+
+    pr, du, gp = lp_certificate(StandardLP(two(lpv.c), two(lpv.G), two(lpv.h), two(lpv.lb), two(lpv.ub)), two(x), two(y))
     return pr[:1], du[:1], gp[:1]
 
 
