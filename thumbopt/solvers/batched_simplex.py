@@ -239,8 +239,9 @@ def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 #       lower bound, +1 at its upper bound, 0 if fixed or free), range ub - lb, free flag. The
 #       value of a nonbasic variable follows from its sign and its bounds (a free one sits at 0)
 #   VB, LB, UB, XB   (m each) basic row r: variable index, lower and upper bound, value
-#   DT, FT, PH, DG, IT, ID   per problem: dual tolerance, feasibility tolerance, phase-1 flag,
-#       consecutive degenerate steps, iterations, position of the problem in the chunk
+#   ID, DT, FT, PH, DG, IT, RF   per problem: position of the problem in the chunk, dual
+#       tolerance, feasibility tolerance, phase-1 flag, consecutive degenerate steps, iterations,
+#       'basic values fresh from the data at this basis' flag
 # Variables are numbered x_0..x_{n-1}, then slack_0..slack_{m-1}.
 # --------------------------------------------------------------------------------------------
 
