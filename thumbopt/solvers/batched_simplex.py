@@ -1194,24 +1194,40 @@ def _fallback_into(out, lp: StandardLP, start: int, bad: np.ndarray, tol: float)
         out["y"][i] = y
 
 
+#: The batch of the current parallel solve, inherited by forked workers (no pickling of the input).
+_FORK_LP: StandardLP | None = None
+
+
 def _worker(args):
     lp, a, b, opts = args
+    if lp is None:  # forked: the batch is inherited from the parent
+        lp = _FORK_LP
     return _solve_range(lp, a, b, **opts)
 
 
 def _solve_parallel(lp: StandardLP, workers: int, **opts):
-    """Split the batch into ``workers`` contiguous ranges (chunk aligned), one process each."""
+    """Split the batch into ``workers`` contiguous, chunk-aligned ranges, one process each.
+
+    On platforms with ``fork`` the workers inherit the batch (only the results travel back);
+    elsewhere each range is pickled to a spawned process.
+    """
     import concurrent.futures as cf
     import multiprocessing as mp
 
+    global _FORK_LP
     N, cs = lp.N, opts["chunk_size"]
     n_chunks = -(-N // cs)
     per = -(-n_chunks // workers)
     bounds = [(i * per * cs, min(N, (i + 1) * per * cs)) for i in range(workers) if i * per * cs < N]
-    ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=len(bounds), mp_context=ctx) as ex:
-        futs = [ex.submit(_worker, (lp.take(slice(a, b)), 0, b - a, opts)) for a, b in bounds]
-        return [f.result() for f in futs]
+    fork = "fork" in mp.get_all_start_methods()
+    ctx = mp.get_context("fork" if fork else "spawn")
+    _FORK_LP = lp if fork else None
+    try:
+        with cf.ProcessPoolExecutor(max_workers=len(bounds), mp_context=ctx) as ex:
+            jobs = [(None, a, b, opts) if fork else (lp.take(slice(a, b)), 0, b - a, opts) for a, b in bounds]
+            return [f.result() for f in [ex.submit(_worker, j) for j in jobs]]
+    finally:
+        _FORK_LP = None
 
 
 def register() -> None:
