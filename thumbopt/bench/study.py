@@ -25,7 +25,8 @@ def register(sub) -> None:
     p = sub.add_parser("study", help="a full study with the batched LP engine vs the CVXPY loop")
     p.add_argument("--spec", default=None, help="study spec (default studies/wohlman2013.toml of the source tree)")
     p.add_argument("--solver", default="batched-simplex")
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes for the second run (default: the machine's cores); a one-process run is always measured")
     p.add_argument("--cvxpy-subsample", type=int, default=40, help="samples per direction for the CVXPY loop")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
@@ -51,16 +52,25 @@ def run(args) -> int:
                          key="--spec")
     spec = load_study(spec_path).with_overrides(solver=args.solver)
     n_lps = len(spec.tasks()) * spec.samples * len(spec.directions)
-    with tempfile.TemporaryDirectory(prefix="thumbopt-bench-study-") as tmp:
-        t = time.perf_counter()
-        run_study(spec, Path(tmp) / "out", workers=args.workers, executor="process" if args.workers > 1 else "inprocess",
-                  progress=False)
-        wall = time.perf_counter() - t
-        manifest = json.loads((Path(tmp) / "out" / "manifest.json").read_text())
-    fallbacks = manifest["solver"]["fallbacks"]
-    per_task = manifest["timings_s"]["per_task"]
-    t_c = sum(v["sampling_and_C"] for v in per_task.values())
-    t_lp = sum(v["solving"] for v in per_task.values())
+    import os
+
+    counts = sorted({1, args.workers or (os.cpu_count() or 1)})
+    runs = {}
+    for w in counts:
+        with tempfile.TemporaryDirectory(prefix="thumbopt-bench-study-") as tmp:
+            t = time.perf_counter()
+            run_study(spec, Path(tmp) / "out", workers=w, executor="process" if w > 1 else "inprocess", progress=False)
+            wall = time.perf_counter() - t
+            manifest = json.loads((Path(tmp) / "out" / "manifest.json").read_text())
+        per_task = manifest["timings_s"]["per_task"]
+        runs[w] = {"wall_seconds": wall, "fallbacks": manifest["solver"]["fallbacks"],
+                   "sampling_and_C_seconds": sum(v["sampling_and_C"] for v in per_task.values()),
+                   "lp_seconds": sum(v["solving"] for v in per_task.values())}
+    best_w = min(runs, key=lambda w: runs[w]["wall_seconds"])
+    wall = runs[best_w]["wall_seconds"]
+    fallbacks = runs[best_w]["fallbacks"]
+    t_c = runs[1]["sampling_and_C_seconds"]
+    t_lp = runs[1]["lp_seconds"]
 
     # the CVXPY Parameter loop on a subsample of the same LPs
     model = load_model(None if spec.model == "default" else spec.model)
@@ -84,7 +94,7 @@ def run(args) -> int:
     cvx_per_lp = seconds / solved
     cvx_study = cvx_per_lp * n_lps + t_c
     out = {
-        "spec": str(spec_path), "lps": n_lps, "solver": spec.solver, "workers": args.workers,
+        "spec": str(spec_path), "lps": n_lps, "solver": spec.solver, "runs_by_workers": runs, "best_workers": best_w,
         "wall_seconds": wall, "sampling_and_C_seconds": t_c, "lp_seconds": t_lp, "fallbacks": fallbacks,
         "target_seconds": TARGET_S, "meets_target": wall <= TARGET_S,
         "cvxpy_backend": backend.name, "cvxpy_seconds_per_lp": cvx_per_lp, "cvxpy_lps_measured": solved,
@@ -94,12 +104,13 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"study {spec.name}: {len(spec.tasks())} tasks, {n_lps} LPs, solver {spec.solver}, workers {args.workers}")
-    print(f"  wall time            {wall:8.2f} s   target <= {TARGET_S:.0f} s: {'met' if out['meets_target'] else 'NOT met'}")
-    print(f"    sampling + C       {t_c:8.2f} s   (sum over tasks)")
-    print(f"    LPs                {t_lp:8.2f} s   ({n_lps / max(t_lp, 1e-9):,.0f} LPs/s), fallbacks {fallbacks}")
+    print(f"study {spec.name}: {len(spec.tasks())} tasks, {n_lps} LPs with sampling and C matrices, solver {spec.solver}")
+    for w, r in runs.items():
+        print(f"  {w} worker{'s' if w > 1 else ' '}   wall {r['wall_seconds']:7.2f} s   (tasks: sampling + C {r['sampling_and_C_seconds']:.2f} s, "
+              f"LPs {r['lp_seconds']:.2f} s = {n_lps / max(r['lp_seconds'], 1e-9):,.0f} LPs/s; fallbacks {r['fallbacks']})")
+    print(f"  best: {wall:.2f} s with {best_w} worker(s); target <= {TARGET_S:.0f} s: {'met' if out['meets_target'] else 'NOT met'}")
     print(f"  CVXPY loop ({backend.name}): {cvx_per_lp * 1e3:.2f} ms per LP measured on {solved} LPs; the study would take "
-          f"about {cvx_study:,.0f} s (extrapolated) -> {out['ratio_cvxpy_to_engine']:.0f}x the batched engine")
+          f"about {cvx_study:,.0f} s (extrapolated, plus the same sampling) -> {out['ratio_cvxpy_to_engine']:.0f}x the batched run")
     m = out["machine"]
     print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['load_average']}")
     return 0

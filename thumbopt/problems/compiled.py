@@ -169,6 +169,7 @@ class CompiledProblem:
         warnings=(),
         fallbacks: int = 0,
         lp: StandardLP | None = None,
+        certificate: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> SolutionBatch:
         """SolutionBatch from standard-form LP answers.
 
@@ -180,17 +181,23 @@ class CompiledProblem:
         status : (N,) status words (:data:`thumbopt.solvers.base.STATUSES`).
         seconds : (N,) per-sample wall time, or a scalar for every sample.
         lp : the StandardLP already built for ``data`` (saves lowering it again).
+        certificate : ``(primal, dual, gap)`` already computed with :func:`lp_certificate` on
+            this ``lp`` and these ``x``, ``y`` (a backend that certifies its own answers passes
+            them to save recomputing them); None: computed here.
 
         The certificate is :func:`lp_certificate` on the original data; the objective is
         recomputed from x in the spec's sense.
         """
         lp = self.standard_lp(data) if lp is None else lp
         x = np.asarray(x, dtype=float)
-        if y is None:
-            qp = StandardQP(np.zeros((lp.N, lp.n, lp.n)), -lp.c, lp.G, lp.h, np.zeros((lp.N, 0, lp.n)),
-                            np.zeros((lp.N, 0)), lp.lb, lp.ub)
-            y, _ = reconstruct_multipliers(qp, x)
-        primal, dual, gap = lp_certificate(lp, x, y)
+        if certificate is not None:
+            primal, dual, gap = (np.array(c, dtype=float, copy=True) for c in certificate)
+        else:
+            if y is None:
+                qp = StandardQP(np.zeros((lp.N, lp.n, lp.n)), -lp.c, lp.G, lp.h, np.zeros((lp.N, 0, lp.n)),
+                                np.zeros((lp.N, 0)), lp.lb, lp.ub)
+                y, _ = reconstruct_multipliers(qp, x)
+            primal, dual, gap = lp_certificate(lp, x, y)
         lw_sign = -1.0 if self.spec.sense == "maximize" else 1.0
         with np.errstate(invalid="ignore"):
             objective = -lw_sign * np.einsum("nv,nv->n", lp.c, x)

@@ -87,6 +87,7 @@ class BatchedSimplexBackend:
             warnings=tuple(warnings),
             fallbacks=res.fallbacks,
             lp=lp,
+            certificate=(res.primal_residual, res.dual_residual, res.gap),  # lp_certificate on this lp, x, y
         )
 
 

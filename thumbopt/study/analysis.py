@@ -89,32 +89,45 @@ class Summary:
 
 def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[str, ...], last_fraction: float,
               tolerance: float, human: str = "valero_cuevas_2003", published: str = "wohlman_2013") -> Summary:
-    cols = {n: table.column(n).to_numpy(zero_copy_only=False) for n in
-            ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "sample", "force_N",
-             "certified", "status")}
+    sim = table.column("simulation").to_numpy(zero_copy_only=False).astype(np.int64)
+    posture_col = table.column("posture").to_numpy(zero_copy_only=False)
+    direction_col = table.column("direction").to_numpy(zero_copy_only=False)
+    sample = table.column("sample").to_numpy(zero_copy_only=False).astype(np.int64)
+    force = table.column("force_N").to_numpy(zero_copy_only=False)
+    certified = table.column("certified").to_numpy(zero_copy_only=False).astype(bool)
+    p_names, p_code = np.unique(posture_col.astype(str), return_inverse=True)
+    d_names, d_code = np.unique(direction_col.astype(str), return_inverse=True)
+    key = (sim * len(p_names) + p_code) * len(d_names) + d_code
+    order = np.lexsort((sample, key))  # groups contiguous, each in draw order
+    key_s = key[order]
+    bounds = np.flatnonzero(np.diff(key_s)) + 1
+    starts = np.concatenate([[0], bounds])
+    ends = np.concatenate([bounds, [key_s.size]])
     hum = human_forces(human)
     pub = published_table3(published)
-    rows = []
-    keys = sorted({(int(s), str(p), str(d)) for s, p, d in zip(cols["simulation"], cols["posture"], cols["direction"])},
-                  key=lambda k: (k[0], postures.index(k[1]) if k[1] in postures else 9,
-                                 directions.index(k[2]) if k[2] in directions else 9))
     sim_levels = {v: k for k, v in SIMULATION_NUMBER.items()}
-    for sim, posture, direction in keys:
-        m = (cols["simulation"] == sim) & (cols["posture"] == posture) & (cols["direction"] == direction)
-        order = np.argsort(cols["sample"][m], kind="stable")
-        force = cols["force_N"][m][order]
-        cert = cols["certified"][m][order].astype(bool)
-        vals = force[cert]
-        n = int(m.sum())
+    groups = []
+    for a, b in zip(starts, ends):
+        k = int(key_s[a])
+        d_i = k % len(d_names)
+        p_i = (k // len(d_names)) % len(p_names)
+        groups.append((k // (len(d_names) * len(p_names)), str(p_names[p_i]), str(d_names[d_i]), order[a:b]))
+    groups.sort(key=lambda g: (g[0], postures.index(g[1]) if g[1] in postures else 9,
+                               directions.index(g[2]) if g[2] in directions else 9))
+    rows = []
+    for sim_n, posture, direction, idx in groups:
+        cert = certified[idx]
+        vals = force[idx][cert]
+        n = int(idx.size)
         mean = float(np.mean(vals)) if vals.size else float("nan")
         sd = float(np.std(vals, ddof=1)) if vals.size > 1 else float("nan")
         k = max(1, int(round(last_fraction * vals.size)))
         last = float(np.mean(vals[-k:])) if vals.size else float("nan")
         err = abs(last - mean) / abs(mean) if vals.size and mean != 0 else float("inf")
         hm, hs = hum.get((posture, direction), (float("nan"), float("nan")))
-        kin, ma, mf = sim_levels[sim]
+        kin, ma, mf = sim_levels[sim_n]
         rows.append({
-            "simulation": sim, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,
+            "simulation": sim_n, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,
             "direction": direction, "n_samples": n, "n_certified": int(cert.sum()), "n_failed": int(n - cert.sum()),
             "force_mean_N": mean, "force_sd_N": sd, "human_mean_N": hm, "human_sd_N": hs, "ratio": mean / hm,
             "last_fraction_mean_N": last, "convergence_error": err, "converged": bool(err <= tolerance),

@@ -90,29 +90,34 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     C = np.where(ok[:, None, None], samples.C, 0.0)
     res = {k: {} for k in ("objective", "force_N", "torque_Nm", "activations", "status", "primal_residual",
                            "dual_residual", "gap", "certified")}
-    fallbacks = 0
     warnings: list[str] = []
-    torque_names: tuple[str, ...] = ()
     t1 = time.perf_counter()
-    for d in spec.directions:
-        data = TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
+    # All directions in one batch (per-sample direction vectors): one engine call per task.
+    per_dir = [TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
                               max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction=d)
-        sol = backend.solve_batch(problem, data)
-        fallbacks += int(sol.fallbacks)
-        warnings.extend(w for w in sol.warnings if w not in warnings)
-        torque_names = tuple(sol.torque_names)
-        status = np.asarray(sol.status).astype("<U16")
-        status = np.where(ok, status, "singular")
-        cert = sol.is_optimal(CERTIFY_EPS) & ok
-        res["objective"][d] = np.where(ok, sol.objective, np.nan)
-        res["force_N"][d] = np.where(ok[:, None], sol.force_N, np.nan)
-        res["torque_Nm"][d] = np.where(ok[:, None], sol.torque_Nm, np.nan)
-        res["activations"][d] = np.where(ok[:, None], sol.activations, np.nan)
-        res["status"][d] = status
-        res["primal_residual"][d] = np.where(ok, sol.primal_residual, np.nan)
-        res["dual_residual"][d] = np.where(ok, sol.dual_residual, np.nan)
-        res["gap"][d] = np.where(ok, sol.gap, np.nan)
-        res["certified"][d] = cert
+               for d in spec.directions]
+    data = TaskData(
+        C=np.concatenate([t.C for t in per_dir]), output_names=per_dir[0].output_names,
+        muscle_names=per_dir[0].muscle_names, max_force_N=np.concatenate([t.max_force_N for t in per_dir]),
+        pcsa_cm2=np.concatenate([t.pcsa_cm2 for t in per_dir]), direction=np.concatenate([t.direction for t in per_dir]),
+        perp1=np.concatenate([t.perp1 for t in per_dir]), perp2=np.concatenate([t.perp2 for t in per_dir]))
+    sol = backend.solve_batch(problem, data)
+    fallbacks = int(sol.fallbacks)
+    warnings.extend(sol.warnings)
+    torque_names = tuple(sol.torque_names)
+    cert_all = sol.is_optimal(CERTIFY_EPS)
+    for i, d in enumerate(spec.directions):
+        sl = slice(i * N, (i + 1) * N)
+        status = np.asarray(sol.status[sl]).astype("<U16")
+        res["status"][d] = np.where(ok, status, "singular")
+        res["certified"][d] = cert_all[sl] & ok
+        res["objective"][d] = np.where(ok, sol.objective[sl], np.nan)
+        res["force_N"][d] = np.where(ok[:, None], sol.force_N[sl], np.nan)
+        res["torque_Nm"][d] = np.where(ok[:, None], sol.torque_Nm[sl], np.nan)
+        res["activations"][d] = np.where(ok[:, None], sol.activations[sl], np.nan)
+        res["primal_residual"][d] = np.where(ok, sol.primal_residual[sl], np.nan)
+        res["dual_residual"][d] = np.where(ok, sol.dual_residual[sl], np.nan)
+        res["gap"][d] = np.where(ok, sol.gap[sl], np.nan)
     t_solve = time.perf_counter() - t1
     return TaskResult(
         cell=cell, posture=posture, samples=samples, directions=spec.directions, torque_names=torque_names,

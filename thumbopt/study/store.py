@@ -67,7 +67,9 @@ def atomic_write_table(path: Path, table: pa.Table) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
-        pq.write_table(table, tmp, compression="zstd")
+        strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
+        # dictionary-encode only the label columns: trying it on the float columns costs time
+        pq.write_table(table, tmp, compression="zstd", use_dictionary=strings)
         os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
     except BaseException:
