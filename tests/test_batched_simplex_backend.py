@@ -42,10 +42,16 @@ class FakeLP:
     def standard_lp(self, data: StandardLP) -> StandardLP:
         return data
 
-    def solution_from_lp(self, data, x, y, *, solver, status, seconds, warnings=(), fallbacks=0, lp=None):
-        self.calls.append(dict(solver=solver, status=status, seconds=seconds, warnings=warnings, fallbacks=fallbacks, lp=lp))
+    def solution_from_lp(self, data, x, y, *, solver, status, seconds, warnings=(), fallbacks=0, lp=None,
+                         certificate=None):
+        self.calls.append(dict(solver=solver, status=status, seconds=seconds, warnings=warnings, fallbacks=fallbacks, lp=lp,
+                               certificate=certificate))
         lp = data if lp is None else lp
         p, d, g = lp_certificate(lp, np.nan_to_num(x), np.nan_to_num(y))
+        if certificate is not None:  # the engine's own certificate is lp_certificate on the same data
+            ok = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
+            for mine, theirs in zip((p, d, g), certificate):
+                assert np.allclose(np.asarray(theirs)[ok], mine[ok], rtol=1e-9, atol=1e-12)
         N = lp.N
         return SolutionBatch(
             solver=solver, status=np.asarray(status), objective=np.einsum("kn,kn->k", lp.c, x),
