@@ -58,14 +58,19 @@ def print_summary(summary, spec) -> None:
                          _f(SEED_FACTOR_EFFECTS[f], "{:.1f}")])
         print(format_table(["factor"] + list(spec.postures) + ["both", "seed"], rows))
     bad = [r for r in summary.rows if not r["converged"]]
+    bad_run = [r for r in summary.rows if not r["running_mean_converged"]]
+    n = len(summary.rows)
     print()
     if bad:
-        print(f"convergence: {len(bad)} of {len(summary.rows)} (cell, posture, direction) means did NOT converge "
-              f"(last {spec.last_fraction:.0%} within {spec.tolerance:.0%}); e.g. sim{bad[0]['simulation']} "
-              f"{bad[0]['posture']} {bad[0]['direction']}: {bad[0]['convergence_error']:.1%}")
+        worst = max(bad, key=lambda r: r["convergence_error"])
+        print(f"convergence (mean of the last {spec.last_fraction:.0%} of samples within {spec.tolerance:.0%} of the final "
+              f"mean): {len(bad)} of {n} (cell, posture, direction) means did NOT converge; worst sim{worst['simulation']} "
+              f"{worst['posture']} {worst['direction']}: {worst['convergence_error']:.1%}")
     else:
-        print(f"convergence: all {len(summary.rows)} means converged (last {spec.last_fraction:.0%} within "
-              f"{spec.tolerance:.0%} of the final mean)")
+        print(f"convergence (mean of the last {spec.last_fraction:.0%} within {spec.tolerance:.0%} of the final mean): "
+              f"all {n} means converged")
+    print(f"running mean within {spec.tolerance:.0%} of the final mean over the last {spec.last_fraction:.0%} of samples "
+          f"(Valero-Cuevas 2003's wording): {n - len(bad_run)} of {n}")
 
 
 def cmd_run(args) -> int:

@@ -12,8 +12,13 @@ Conventions:
 - Table 3: per cell and posture, ``mean_ratio`` and ``sd_ratio`` are the mean and SD (ddof = 1)
   of the five per-direction ratios, the convention of Valero-Cuevas 2003 (their 4.1 +- 2.9 is the
   mean and SD of exp:model over directions and postures) that the seed's Table 3 follows.
-- Convergence (the seed's criterion): the mean over the last 10 % of samples within 2 % of the
-  final mean, per cell, posture and direction.
+- Convergence (the seed's criterion, as the issue states it): the mean over the last 10 % of
+  samples within 2 % of the final mean, per cell, posture and direction (``converged``). Also
+  reported, Valero-Cuevas 2003's wording of the same idea ("mean ... within 2 % over the last
+  10 % of valid runs"): the running mean stays within 2 % of the final mean over the last 10 %
+  of samples (``running_mean_converged``, with its largest deviation). The first is a far
+  stricter test: the mean of the last 500 of 5000 samples has a standard error of
+  SD / sqrt(500), about 3-5 % of the mean for these heavy-tailed forces.
 - Factor effects: for each pair of cells that differ only in one factor, the ratio of their
   Table-3 mean ratios (e.g. experimental / orthogonal), averaged over the pairs; per posture and
   over both postures.
@@ -41,7 +46,8 @@ FACTOR_PAIRS = {
 SEED_FACTOR_EFFECTS = {"kinematics": 3.2, "max_forces": 1.8, "moment_arms": 1.0}
 SUMMARY_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "n_samples",
                    "n_certified", "n_failed", "force_mean_N", "force_sd_N", "human_mean_N", "human_sd_N", "ratio",
-                   "last_fraction_mean_N", "convergence_error", "converged")
+                   "last_fraction_mean_N", "convergence_error", "converged", "running_mean_max_deviation",
+                   "running_mean_converged")
 TABLE3_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "mean_ratio", "sd_ratio",
                   "published_mean_ratio", "published_sd_ratio")
 
@@ -124,6 +130,11 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
         k = max(1, int(round(last_fraction * vals.size)))
         last = float(np.mean(vals[-k:])) if vals.size else float("nan")
         err = abs(last - mean) / abs(mean) if vals.size and mean != 0 else float("inf")
+        if vals.size and mean != 0:
+            running = np.cumsum(vals) / np.arange(1, vals.size + 1)
+            run_dev = float(np.max(np.abs(running[-k:] - mean)) / abs(mean))
+        else:
+            run_dev = float("inf")
         hm, hs = hum.get((posture, direction), (float("nan"), float("nan")))
         kin, ma, mf = sim_levels[sim_n]
         rows.append({
@@ -131,6 +142,7 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
             "direction": direction, "n_samples": n, "n_certified": int(cert.sum()), "n_failed": int(n - cert.sum()),
             "force_mean_N": mean, "force_sd_N": sd, "human_mean_N": hm, "human_sd_N": hs, "ratio": mean / hm,
             "last_fraction_mean_N": last, "convergence_error": err, "converged": bool(err <= tolerance),
+            "running_mean_max_deviation": run_dev, "running_mean_converged": bool(run_dev <= tolerance),
         })
     table3 = []
     for sim, posture in sorted({(r["simulation"], r["posture"]) for r in rows},

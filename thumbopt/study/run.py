@@ -141,7 +141,11 @@ def run_study(
         "convergence": {"criterion": f"mean of the last {spec.last_fraction:.0%} of certified samples within "
                                      f"{spec.tolerance:.0%} of the final mean", "all_converged": summary.all_converged(),
                         "failed": [f"sim{r['simulation']} {r['posture']} {r['direction']}" for r in summary.rows
-                                   if not r["converged"]]},
+                                   if not r["converged"]],
+                        "running_mean_criterion": "the running mean within the tolerance of the final mean over the "
+                                                  "last fraction of samples (Valero-Cuevas 2003's wording)",
+                        "running_mean_failed": [f"sim{r['simulation']} {r['posture']} {r['direction']}"
+                                                for r in summary.rows if not r["running_mean_converged"]]},
         "factor_effects": summary.factor_effects,
         "outputs": ["samples.parquet", "summary.csv", "table3.csv", "manifest.json"],
     }
