@@ -147,6 +147,14 @@ class _Builder:
                 f"provisional; the seed used 5000 samples per cell.", "warning"))
         else:
             blocks.append(Text(f"Convergence: all {len(r.summary.rows)} means converged by the seed's criterion.", "note"))
+        if r.summary.rows and "running_mean_converged" in r.summary.rows[0]:
+            run_ok = sum(bool(x["running_mean_converged"]) for x in r.summary.rows)
+            dev = max(float(x["running_mean_max_deviation"]) for x in r.summary.rows)
+            blocks.append(Text(
+                f"By Valero-Cuevas 2003's wording of the criterion (the running mean stays within "
+                f"{100 * float(spec['tolerance']):g} % of the final mean over the last {100 * float(spec['last_fraction']):g} % "
+                f"of samples), {run_ok} of {len(r.summary.rows)} means converged (largest deviation {_pct(dev)}). "
+                "docs/study.md explains the two readings.", "note"))
         for issue in r.inconsistencies:
             blocks.append(Text(f"Stored summaries disagree with the samples: {issue}.", "warning"))
         blocks.append(Text(
