@@ -1,4 +1,4 @@
-"""What machine a benchmark ran on (for reports and JSON output)."""
+"""What machine a benchmark or a study ran on (for reports, manifests and JSON output)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import platform
 
 
 def machine_info() -> dict[str, object]:
-    cpu = platform.processor() or ""
+    """CPU model (/proc/cpuinfo), usable cores, load averages, Python and numpy versions."""
+    cpu = platform.processor() or "unknown"
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as fh:
             for line in fh:
@@ -20,5 +21,12 @@ def machine_info() -> dict[str, object]:
         load = os.getloadavg()
     except OSError:
         load = None
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
-            "load_average": load}
+    try:
+        nproc = len(os.sched_getaffinity(0))
+    except AttributeError:
+        nproc = os.cpu_count() or 1
+    import numpy
+
+    return {"cpu": cpu, "cores": os.cpu_count(), "nproc": nproc, "python": platform.python_version(),
+            "numpy": numpy.__version__, "platform": platform.platform(), "load_average": load,
+            "loadavg_1_5_15": " ".join(f"{x:.2f}" for x in load) if load else "unknown"}

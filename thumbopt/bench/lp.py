@@ -19,6 +19,8 @@ import time
 
 import numpy as np
 
+from thumbopt.bench._machine import machine_info
+
 from thumbopt.errors import InputError
 from thumbopt.solvers.base import StandardLP
 
@@ -136,36 +138,6 @@ def seed_lp_batch(N: int, *, seed: int = 0, source: str = "synthetic") -> Standa
 # ------------------------------------------------------------------------------------------
 # the benchmark
 # ------------------------------------------------------------------------------------------
-
-
-def machine_info() -> dict[str, str]:
-    """nproc, CPU model (/proc/cpuinfo), load averages, Python and numpy versions."""
-    import os
-
-    cpu = platform.processor() or "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    except OSError:
-        load = "unknown"
-    try:
-        nproc = len(os.sched_getaffinity(0))
-    except AttributeError:
-        nproc = os.cpu_count() or 1
-    return {
-        "nproc": str(nproc),
-        "cpu": cpu,
-        "loadavg_1_5_15": load,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-    }
 
 
 def _peak_rss_mb() -> float:

@@ -174,16 +174,7 @@ class OrthogonalThumbModel:
 
 
 def hood_moment_arms(R: np.ndarray, muscles: tuple[str, ...], ip_row: int) -> np.ndarray:
-    """R (N, n_q, n_muscles) with the extensor hood's IP moment arms added (see thumb.hood_fractions)."""
-    from thumbopt.model.thumb import hood_fractions
+    """R (N, n_q, n_muscles) with the extensor hood's IP moment arms added (thumb.extensor_hood)."""
+    from thumbopt.model.thumb import extensor_hood
 
-    R = np.array(R, copy=True)
-    if "EPL" not in muscles:
-        return R
-    epl = muscles.index("EPL")
-    for m, frac in hood_fractions().items():
-        if m in muscles:
-            k = muscles.index(m)
-            R[:, ip_row, k] += frac * R[:, ip_row, epl]
-    return R
-
+    return extensor_hood(R, muscles, ip_row)

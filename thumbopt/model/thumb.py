@@ -71,9 +71,32 @@ DIRECTION_ALIASES = {"ulnar": "medial", "radial": "lateral"}
 HOOD_ANGLES_DEG = {"alpha": 35.0, "gamma": 30.0, "theta": 15.0, "beta": 25.0}
 
 
+#: A muscle that takes another's hood share: ADD, the whole adductor, joins the hood by its oblique head.
+HOOD_ALIAS = {"ADD": "ADPo"}
+
+
 def hood_fractions(angles_deg: dict[str, float] = HOOD_ANGLES_DEG) -> dict[str, float]:
     a, g, t, b = (math.radians(angles_deg[k]) for k in ("alpha", "gamma", "theta", "beta"))
     return {"APB": math.sin(b) * math.cos(g) / math.sin(t + b), "ADPo": math.cos(a)}
+
+
+def extensor_hood(R: np.ndarray, muscles: tuple[str, ...], ip_row: int | None) -> np.ndarray:
+    """Copy of moment arms R (N, n_q, n_muscles) with the hood's IP moment arms added.
+
+    The hood transmits a fixed fraction of APB and ADPo (and ADD, as its oblique head) tension
+    to the EPL at the IP joint, so each gets ``fraction * r_IP(EPL)`` (EPL's IP moment arm, an
+    extension moment arm) on row ``ip_row``. Unchanged without an IP row or an EPL.
+    """
+    if ip_row is None or "EPL" not in muscles:
+        return R
+    R = np.array(R, copy=True)
+    epl = muscles.index("EPL")
+    fractions = hood_fractions()
+    for k, m in enumerate(muscles):
+        frac = fractions.get(HOOD_ALIAS.get(m, m))
+        if frac is not None:
+            R[:, ip_row, k] += frac * R[:, ip_row, epl]
+    return R
 
 
 def resolve_direction(direction: str) -> str:
@@ -339,20 +362,8 @@ class ThumbModel:
         return self.add_extensor_hood(R) if hood else R
 
     def add_extensor_hood(self, R: np.ndarray) -> np.ndarray:
-        """Copy of R (N, n_q, n_muscles) with the hood's IP moment arms added to APB and ADPo.
-
-        The hood transmits a fixed fraction of APB and ADPo tension to the EPL at the IP joint,
-        so each gets ``fraction * r_IP(EPL)`` (EPL's IP moment arm, an extension moment arm).
-        """
-        if self.ip_index is None or "EPL" not in self.muscles:
-            return R
-        R = np.array(R, copy=True)
-        epl = self.muscles.index("EPL")
-        for m, frac in hood_fractions().items():
-            if m in self.muscles:
-                k = self.muscles.index(m)
-                R[:, self.ip_index, k] = R[:, self.ip_index, k] + frac * R[:, self.ip_index, epl]
-        return R
+        """Copy of R (N, n_q, n_muscles) with the hood's IP moment arms added (:func:`extensor_hood`)."""
+        return extensor_hood(R, self.muscles, self.ip_index)
 
     def crosses(self, muscle: str) -> np.ndarray:
         """(n_q,) bool: which coordinates ``muscle`` crosses (from its path bodies, or its table)."""

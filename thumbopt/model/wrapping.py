@@ -78,6 +78,19 @@ def _decide(p1, p2, near, hits, inside, wrap_axis, wrap_sign):
     return np.where(inside, INSIDE, status)
 
 
+def _unit_sphere_cut(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For segments a -> b in coordinates scaled to the unit sphere (any leading shape, last
+    axis 3): (an end point inside, the segment cuts the sphere, the closest point's parameter)."""
+    u = b - a
+    uu = np.einsum("...i,...i->...", u, u)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(uu > 1e-30, -np.einsum("...i,...i->...", a, u) / uu, 0.5)
+    near = a + t[..., None] * u
+    inside = (np.einsum("...i,...i->...", a, a) < 1.0) | (np.einsum("...i,...i->...", b, b) < 1.0)
+    cuts = (np.einsum("...i,...i->...", near, near) < 1.0) & (t > 0.0) & (t < 1.0)
+    return inside, cuts, t
+
+
 def _circle_windings(x1, y1, x2, y2, r):
     """Both windings of the shortest path around a circle of radius r (centre 0) in a plane.
 
@@ -125,14 +138,8 @@ def could_wrap(kind: str, p1: np.ndarray, p2: np.ndarray, *, radius: float = 0.0
     p2 = np.asarray(p2, dtype=float)
     if kind in ("sphere", "ellipsoid"):
         s = np.ones(3) * radius if kind == "sphere" else np.asarray(dimensions, dtype=float)
-        a, b = p1 / s, p2 / s
-        u = b - a
-        uu = np.einsum("...i,...i->...", u, u)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.where(uu > 1e-30, -np.einsum("...i,...i->...", a, u) / uu, 0.5)
-        near = a + t[..., None] * u
-        inside = (np.einsum("...i,...i->...", a, a) < 1.0) | (np.einsum("...i,...i->...", b, b) < 1.0)
-        return ~inside & (np.einsum("...i,...i->...", near, near) < 1.0) & (t > 0.0) & (t < 1.0)
+        inside, cuts, _ = _unit_sphere_cut(p1 / s, p2 / s)
+        return ~inside & cuts
     r = float(radius)
     half = 0.5 * float(length)
     za, zb = p1[..., 2], p2[..., 2]
@@ -215,15 +222,7 @@ def wrap_sphere(p1: np.ndarray, p2: np.ndarray, radius: float, quadrant: str = "
     K = p1.shape[0]
     r = float(radius)
     axis, sign = quadrant_axis_sign(quadrant)
-    n1 = np.linalg.norm(p1, axis=1)
-    n2 = np.linalg.norm(p2, axis=1)
-    inside = (n1 < r) | (n2 < r)
-    u = p2 - p1
-    uu = np.einsum("ki,ki->k", u, u)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t12 = np.where(uu > 1e-30, -np.einsum("ki,ki->k", p1, u) / uu, 0.5)
-    near = p1 + t12[:, None] * u
-    hits = (np.linalg.norm(near, axis=1) < r) & (t12 > 0.0) & (t12 < 1.0)
+    inside, hits, _ = _unit_sphere_cut(p1 / r, p2 / r)
     status = np.where(inside, INSIDE, np.where(hits, MANDATORY, NO_WRAP))  # OpenSim WrapSphere: cut or nothing
     t1 = np.full((K, 3), np.nan)
     t2 = np.full((K, 3), np.nan)
@@ -345,15 +344,7 @@ def wrap_ellipsoid(p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadr
     dims = np.asarray(dimensions, dtype=float)
     K = p1.shape[0]
     axis, sign = quadrant_axis_sign(quadrant)
-    s1 = p1 / dims
-    s2 = p2 / dims
-    inside = (np.einsum("ki,ki->k", s1, s1) < 1.0) | (np.einsum("ki,ki->k", s2, s2) < 1.0)
-    u = s2 - s1
-    uu = np.einsum("ki,ki->k", u, u)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t12 = np.where(uu > 1e-30, -np.einsum("ki,ki->k", s1, u) / uu, 0.5)
-    near = s1 + t12[:, None] * u
-    hits = (np.linalg.norm(near, axis=1) < 1.0) & (t12 > 0.0) & (t12 < 1.0)
+    inside, hits, _ = _unit_sphere_cut(p1 / dims, p2 / dims)
     status = np.where(inside, INSIDE, np.where(hits, MANDATORY, NO_WRAP))  # OpenSim WrapEllipsoid: cut or nothing
     t1 = np.full((K, 3), np.nan)
     t2 = np.full((K, 3), np.nan)

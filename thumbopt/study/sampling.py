@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from thumbopt.model import literature
-from thumbopt.model.orthogonal import ANATOMICAL_DOFS, OrthogonalThumbModel, bone_lengths_m, hood_moment_arms, posture_deg
-from thumbopt.model.thumb import POSTURES_ANATOMICAL_DEG, ThumbModel, hood_fractions, wrench_matrix
+from thumbopt.model.orthogonal import ANATOMICAL_DOFS, OrthogonalThumbModel, bone_lengths_m, posture_deg
+from thumbopt.model.thumb import POSTURES_ANATOMICAL_DEG, ThumbModel, extensor_hood, wrench_matrix
 from thumbopt.study.spec import POSTURES, Cell, StudySpec
 
 MAX_REDRAWS = 200
@@ -200,17 +200,16 @@ def sample_task(spec: StudySpec, cell: Cell, posture: str, model: ThumbModel) ->
                 F[:, k] = mp[m].imaging_max_force_N * pcsa[:, k] / pcsa_mean[k]
 
     # ---------------------------------------------------------------- kinematics and C
-    hood_muscles = tuple("ADPo" if m == "ADD" else m for m in muscles)  # ADD's hood share: its oblique head
     if cell.kinematics == "experimental":
         R = np.stack([R5[:, ANAT_INDEX[d]] for d in h_dofs], axis=1) * sign_h[None, :, None]
-        R = _hood(R, hood_muscles, model.ip_index)
+        R = extensor_hood(R, muscles, model.ip_index)
         Js = model.selected_jacobian(q)
         out_names = model.output_names
         bones = None
     else:
         bl_mean, bl_sd = bone_lengths_m()
         bones = _positive(rng, bl_mean, bl_sd * (1.0 if "bone_lengths" in vary else 0.0), N, dist)
-        R = hood_moment_arms(R5, hood_muscles, ip_row=4)
+        R = extensor_hood(R5, muscles, ip_row=4)
         orth = OrthogonalThumbModel(muscles=muscles)
         Js = orth.selected_jacobian(q, bones)
         out_names = orth.output_names
@@ -220,14 +219,3 @@ def sample_task(spec: StudySpec, cell: Cell, posture: str, model: ThumbModel) ->
     return TaskSamples(cell, posture, tuple(coords), tuple(out_names), muscles, q, q_h, R, F, pcsa, bones, C, singular,
                        tuple(dofs), anat, notes)
 
-
-def _hood(R: np.ndarray, muscles: tuple[str, ...], ip: int | None) -> np.ndarray:
-    if ip is None or "EPL" not in muscles:
-        return R
-    R = np.array(R, copy=True)
-    epl = muscles.index("EPL")
-    for m, frac in hood_fractions().items():
-        if m in muscles:
-            k = muscles.index(m)
-            R[:, ip, k] += frac * R[:, ip, epl]
-    return R

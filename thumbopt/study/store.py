@@ -40,14 +40,14 @@ def task_name(cell: Cell, posture: str) -> str:
     return f"{cell.key}_{posture}"
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
+def _atomic(path: Path, write) -> None:
+    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it into place
+    (a crash never leaves a half-written file under the real name)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+        write(tmp)
         os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
     except BaseException:
@@ -56,6 +56,16 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    _atomic(path, write)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -63,21 +73,9 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def atomic_write_table(path: Path, table: pa.Table) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
-        # dictionary-encode only the label columns: trying it on the float columns costs time
-        pq.write_table(table, tmp, compression="zstd", use_dictionary=strings)
-        os.chmod(tmp, _file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
+    # dictionary-encode only the label columns: trying it on the float columns costs time
+    _atomic(path, lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=strings))
 
 
 def _anatomical_angles_deg(res: TaskResult) -> dict[str, np.ndarray]:
