@@ -63,6 +63,8 @@ DIRECTIONS = {
     "distal": (0.0, 0.0, -1.0),
 }
 DIRECTION_ALIASES = {"ulnar": "medial", "radial": "lateral"}
+#: Every name a direction may be given by: the five, then the aliases.
+DIRECTION_NAMES = tuple(DIRECTIONS) + tuple(DIRECTION_ALIASES)
 
 #: Extensor hood (Valero-Cuevas et al. 2003 section 1d angles): fraction of APB and ADPo tension
 #: that reaches the IP joint as EPL (extensor) tension. APB bifurcates at theta (medial) and
@@ -102,8 +104,7 @@ def extensor_hood(R: np.ndarray, muscles: tuple[str, ...], ip_row: int | None) -
 def resolve_direction(direction: str) -> str:
     d = DIRECTION_ALIASES.get(direction, direction)
     if d not in DIRECTIONS:
-        raise InputError(f"unknown direction {direction!r}", key="direction",
-                         accepted=list(DIRECTIONS) + list(DIRECTION_ALIASES))
+        raise InputError(f"unknown direction {direction!r}", key="direction", accepted=DIRECTION_NAMES)
     return d
 
 

@@ -27,20 +27,15 @@ from types import MappingProxyType
 import numpy as np
 
 from thumbopt.errors import InputError
+from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTION_NAMES, DIRECTIONS
 
 FORCE_NAMES = ("force_x", "force_y", "force_z")
 
-_AXES = np.eye(3)
-#: name -> (direction, perp1, perp2)
+#: name -> (direction, perp1, perp2): the model's five tip-frame directions, each with the two
+#: other tip-frame axes (in x, y, z order) as its perpendiculars.
 NAMED_DIRECTIONS: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {
-    "palmar": (_AXES[0], _AXES[1], _AXES[2]),
-    "dorsal": (-_AXES[0], _AXES[1], _AXES[2]),
-    "medial": (_AXES[1], _AXES[0], _AXES[2]),
-    "lateral": (-_AXES[1], _AXES[0], _AXES[2]),
-    "distal": (-_AXES[2], _AXES[0], _AXES[1]),
+    name: (np.asarray(v, dtype=float), *np.eye(3)[np.asarray(v) == 0.0]) for name, v in DIRECTIONS.items()
 }
-DIRECTION_ALIASES = {"ulnar": "medial", "radial": "lateral"}
-DIRECTION_NAMES = tuple(NAMED_DIRECTIONS) + tuple(DIRECTION_ALIASES)
 
 
 def direction_vectors(direction: str | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, str | None]:
@@ -62,7 +57,7 @@ def direction_vectors(direction: str | np.ndarray) -> tuple[np.ndarray, np.ndarr
     if norm < 1e-12:
         raise InputError("a direction vector must not be zero", key="direction")
     d = v / norm
-    e = _AXES[int(np.argmin(np.abs(d)))]
+    e = np.eye(3)[int(np.argmin(np.abs(d)))]
     p1 = e - (e @ d) * d
     p1 /= np.linalg.norm(p1)
     p2 = np.cross(d, p1)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from thumbopt.errors import SpecError
+from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS
 
 FACTORS = {
     "kinematics": ("experimental", "orthogonal"),
@@ -25,8 +26,6 @@ FACTORS = {
     "max_forces": ("imaging", "cadaveric"),
 }
 POSTURES = ("lateral", "opposition")
-DIRECTIONS = ("palmar", "dorsal", "distal", "medial", "lateral")
-DIRECTION_ALIASES = {"ulnar": "medial", "radial": "lateral"}
 DISTRIBUTIONS = ("normal", "uniform")
 TRUNCATIONS = ("resample", "clip")
 VARIED = ("joint_angles", "moment_arms", "max_forces", "bone_lengths")
