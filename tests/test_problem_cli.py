@@ -1,8 +1,8 @@
 """``thumbopt solve`` / ``thumbopt compare`` / ``thumbopt bench problems`` end to end.
 
-Until the model core lands these run on a small fake model with the documented API
-(``load_model``, ``posture``, ``c_matrix``, names, ``max_force_N``, ``pcsa_cm2``); when
-``thumbopt.model`` is importable the embedded model is used as well.
+Most run on a small fake model with the model's API (``posture``, ``c_matrix``, names,
+``max_force_N``, ``pcsa_cm2``), so they do not depend on the embedded model's numbers;
+``test_embedded_model`` runs every shipped spec on the embedded model.
 """
 
 from __future__ import annotations
@@ -111,8 +111,7 @@ def test_bench_problems_runs(capsys):
     assert status == 0 and "ratio rebuild / compiled" in out
 
 
-def test_embedded_model_if_present(capsys):
-    pytest.importorskip("thumbopt.model", reason="model core (issue 2) not merged yet")
+def test_embedded_model(capsys):
     for stem in ("max_force", "max_force_free_torque", "min_stress_squared", "min_activation_squared",
                  "min_max_activation"):
         for posture in ("lateral", "opposition"):
@@ -121,3 +120,24 @@ def test_embedded_model_if_present(capsys):
             assert status == 0, err
             (row,) = json.loads(out)
             assert row["status"] == "optimal" and row["certified"], (stem, posture, row)
+
+
+def test_building_the_parser_does_not_import_the_solver_stack():
+    """Any command (``thumbopt model show``, ``--help``) builds every parser: it must not pay for CVXPY."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from thumbopt.cli import build_parser; build_parser(); "
+            "print(sorted(m for m in ('cvxpy', 'thumbopt.problems', 'thumbopt.solvers') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_the_solver_default_in_help_is_the_problem_layers():
+    from thumbopt.problems import DEFAULT_SOLVER
+
+    assert solve_cmd._DEFAULT_SOLVER_HELP == DEFAULT_SOLVER
+    args = cli.build_parser().parse_args(["solve", "max_force", "--posture", "lateral", "--direction", "palmar"])
+    assert args.solver is None  # resolved by the handler, so the parser needs no solver import
+    solve_cmd._default_solver(args)
+    assert args.solver == DEFAULT_SOLVER

@@ -13,25 +13,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from thumbopt.bench._machine import machine_info
-
 from thumbopt.errors import InputError
-from thumbopt.solvers.base import StandardLP
+from thumbopt.model import DIRECTIONS, load_model  # DIRECTIONS: the seed's five, in the tip frame
 
-#: The seed's five directions in the tip frame (+x palmar, +y ulnar, +z proximal).
-DIRECTIONS: dict[str, tuple[float, float, float]] = {
-    "palmar": (1.0, 0.0, 0.0),
-    "dorsal": (-1.0, 0.0, 0.0),
-    "medial": (0.0, 1.0, 0.0),
-    "lateral": (0.0, -1.0, 0.0),
-    "distal": (0.0, 0.0, -1.0),
-}
+if TYPE_CHECKING:  # the solver layer (and CVXPY with it) is imported when a benchmark runs
+    from thumbopt.solvers.base import StandardLP
 
 
 def perpendiculars(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -59,6 +52,8 @@ def max_force_lp(
     Returns a :class:`StandardLP` with n = k activations and m = 6 rows:
     ``(p1 - f d), (-p1 - f d), (p2 - f d), (-p2 - f d)`` applied to C_F, then ``+C_tau``, ``-C_tau``.
     """
+    from thumbopt.solvers.base import StandardLP
+
     C = np.asarray(C, dtype=float)
     N, _, k = C.shape
     D = np.broadcast_to(np.asarray(direction, dtype=float), (N, 3))
@@ -106,12 +101,6 @@ def model_c_matrices(N: int, rng: np.random.Generator, posture: str = "lateral",
     Only the joint angles vary (the study also samples moment arms and muscle forces); postures
     near a singular tip Jacobian give large entries (up to ~1e5 N), which the LPs must survive.
     """
-    try:
-        from thumbopt.model import load_model  # type: ignore[import-not-found]
-    except ImportError as exc:
-        raise InputError(
-            "the model core (thumbopt.model) is not available in this checkout", key="--source", accepted="synthetic"
-        ) from exc
     m = load_model(None)
     q0 = np.asarray(m.posture(posture), dtype=float)
     q = q0[None, :] + np.deg2rad(sd_deg) * rng.standard_normal((N, q0.shape[-1]))

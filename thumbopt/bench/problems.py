@@ -21,17 +21,18 @@ from pathlib import Path
 
 import numpy as np
 
-from thumbopt.problems import compile_problem, load_spec, resolve_targets, solve
-from thumbopt.problems.cvx import build_cvxpy, sample_values
-from thumbopt.problems.synthetic import synthetic_task_data
-from thumbopt.solvers import available_backends
-
 DEFAULT_PROBLEM = Path(__file__).resolve().parents[2] / "problems" / "max_force.toml"
 
 
 def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABEL", rounds: int = 2,
             direction: str = "palmar", seed: int = 0) -> dict:
     """Per-solve seconds of the compiled and rebuild paths (and direct backends), as a dict."""
+    # imported here, not at module level: `thumbopt --help` should not pay for CVXPY
+    from thumbopt.problems import compile_problem, load_spec, resolve_targets, solve
+    from thumbopt.problems.cvx import build_cvxpy, sample_values
+    from thumbopt.problems.synthetic import synthetic_task_data
+    from thumbopt.solvers import available_backends
+
     spec = load_spec(problem_path)
     data = synthetic_task_data(samples, direction=direction, seed=seed)
     compiled = compile_problem(spec, data.output_names, data.muscle_names)

@@ -14,8 +14,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from thumbopt.bench._machine import machine_info
 
 TARGET_S = 10.0  # issue 6: the full wohlman2013 study in at most 10 s wall with the batched engine

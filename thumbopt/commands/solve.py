@@ -26,22 +26,22 @@ from pathlib import Path
 import numpy as np
 
 from thumbopt.errors import InputError
-from thumbopt.problems import DEFAULT_SOLVER, TaskData, compile_problem, load_spec, solve
-from thumbopt.problems.data import DIRECTION_NAMES
-from thumbopt.solvers import available_backends, get_backend
+from thumbopt.model import load_model
+from thumbopt.model.thumb import DIRECTION_NAMES
+
+# The problem and solver layers (and CVXPY with them) are imported by the handlers, not here:
+# building the parser for any command (`thumbopt model show`, `--help`) should not pay for them.
 
 POSTURES = ("lateral", "opposition")
 CERTIFY_EPS = 1e-6
 #: Registry names that are aliases of another entry (left out of ``--solver all``).
 ALIASES = ("cvxpy",)
 SHIPPED_DIR = Path(__file__).resolve().parents[2] / "problems"
+#: What `--help` says the default is (a test keeps it equal to thumbopt.problems.DEFAULT_SOLVER).
+_DEFAULT_SOLVER_HELP = "cvxpy:CLARABEL"
 
 
 def _load_model(path: str | None):
-    try:
-        from thumbopt.model import load_model
-    except ImportError as exc:  # the model core is its own layer; say so rather than crash
-        raise InputError(f"the model core (thumbopt.model) is not available: {exc}") from None
     return load_model(path)
 
 
@@ -57,8 +57,10 @@ def problem_path(name: str) -> Path:
     raise InputError(f"no such problem spec: {name}", key="PROBLEM", accepted=accepted)
 
 
-def model_task_data(model, posture: str, direction: str) -> TaskData:
+def model_task_data(model, posture: str, direction: str):
     """TaskData (N = 1) for ``model`` at a named posture and direction."""
+    from thumbopt.problems import TaskData
+
     q = np.asarray(model.posture(posture), dtype=float)
     C = model.c_matrix(q[None, :])
     return TaskData.build(
@@ -97,6 +99,8 @@ def solution_record(sol, i: int = 0) -> dict:
 def _solver_names(requested: str, compiled) -> tuple[list[str], list[str]]:
     if requested != "all":
         return [requested], []
+    from thumbopt.solvers import available_backends, get_backend
+
     names, skipped = [], []
     for name in available_backends():
         if name in ALIASES:
@@ -119,6 +123,8 @@ def _fmt(v, spec: str) -> str:
 
 
 def _solve_records(path: Path, args) -> tuple[str, list[dict], list[str]]:
+    from thumbopt.problems import compile_problem, load_spec, solve
+
     spec = load_spec(path)
     model = _load_model(args.model)
     data = model_task_data(model, args.posture, args.direction)
@@ -142,7 +148,15 @@ def _print_notes(notes: list[str]) -> None:
         print(f"note: {n}", file=sys.stderr)
 
 
+def _default_solver(args) -> None:
+    if args.solver is None:
+        from thumbopt.problems import DEFAULT_SOLVER
+
+        args.solver = DEFAULT_SOLVER
+
+
 def run_solve(args) -> int:
+    _default_solver(args)
     name, records, notes = _solve_records(problem_path(args.problem), args)
     if args.format == "json":
         print(json.dumps(records, indent=2))
@@ -169,6 +183,7 @@ def run_solve(args) -> int:
 
 
 def run_compare(args) -> int:
+    _default_solver(args)
     if args.solver == "all":
         raise InputError("compare takes one solver", key="--solver")
     rows, notes = [], []
@@ -207,12 +222,12 @@ def register(sub) -> None:
     p = sub.add_parser("solve", help="solve a task spec at a posture and direction with one or all solvers")
     p.add_argument("problem", metavar="PROBLEM.toml", help="problem spec file (or a shipped name, e.g. max_force)")
     _common(p)
-    p.add_argument("--solver", default=DEFAULT_SOLVER,
-                   help=f"backend name or 'all' (default {DEFAULT_SOLVER}; see available_backends())")
+    p.add_argument("--solver", default=None,
+                   help=f"backend name or 'all' (default: {_DEFAULT_SOLVER_HELP}; see available_backends())")
     p.set_defaults(func=run_solve)
 
     c = sub.add_parser("compare", help="activation patterns of several task specs side by side")
     c.add_argument("problems", metavar="PROBLEM.toml", nargs="+", help="problem spec files (or shipped names)")
     _common(c)
-    c.add_argument("--solver", default=DEFAULT_SOLVER, help=f"backend name (default {DEFAULT_SOLVER})")
+    c.add_argument("--solver", default=None, help=f"backend name (default: {_DEFAULT_SOLVER_HELP})")
     c.set_defaults(func=run_compare)
