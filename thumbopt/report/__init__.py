@@ -19,7 +19,6 @@ never the solver or problem layers. See docs/report.md.
 
 from __future__ import annotations
 
-import os
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,6 +28,7 @@ from thumbopt.report.content import build_report
 from thumbopt.report.document import Report, render_html, render_markdown
 from thumbopt.report.pathfit_hook import PathfitFigures, pathfit_figures
 from thumbopt.report.results import StoredResults, load_results
+from thumbopt.study.store import atomic_write_bytes
 
 __all__ = ["Report", "ReportWarning", "StoredResults", "PathfitFigures", "build_report", "load_results",
            "pathfit_figures", "render_html", "render_markdown", "write_report", "write_files"]
@@ -39,12 +39,6 @@ FIGURE_LIST = ".thumbopt-report-figures"
 
 class ReportWarning(UserWarning):
     """A part of a report (a section or a figure) could not be made; the report says which."""
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
 
 
 def write_files(report: Report, out_dir: str | Path) -> Path:
@@ -58,14 +52,14 @@ def write_files(report: Report, out_dir: str | Path) -> Path:
         new = set()
         for f in report.figures.values():
             for ext, data in (("png", f.png), ("svg", f.svg)):
-                _atomic_write(fig_dir / f"{f.name}.{ext}", data)
+                atomic_write_bytes(fig_dir / f"{f.name}.{ext}", data)
                 new.add(f"{f.name}.{ext}")
         for stale in sorted(old - new):
             (fig_dir / stale).unlink(missing_ok=True)
-        _atomic_write(listing, ("\n".join(sorted(new)) + "\n").encode())
-        _atomic_write(out / "report.md", render_markdown(report, "figures", link_base=out).encode("utf-8"))
+        atomic_write_bytes(listing, ("\n".join(sorted(new)) + "\n").encode())
+        atomic_write_bytes(out / "report.md", render_markdown(report, "figures", link_base=out).encode("utf-8"))
         html_path = out / "report.html"
-        _atomic_write(html_path, render_html(report).encode("utf-8"))
+        atomic_write_bytes(html_path, render_html(report).encode("utf-8"))
     except OSError as exc:
         raise ResultsError(f"cannot write the report ({exc.strerror or exc})", file=str(exc.filename or out),
                            key="-o") from None
