@@ -2,8 +2,8 @@
 
 The problem layer (issue 3) provides ``CompiledProblem`` with ``is_lp``, ``kind``, ``reason``,
 ``standard_lp(data)`` and ``solution_from_lp(data, x, y, *, solver, status, seconds, warnings,
-fallbacks, lp)``. A stand-in with that contract tests the backend alone; when
-:mod:`thumbopt.problems` is importable, the real thing is tested too.
+fallbacks, lp)``. A stand-in with that contract tests the backend alone; the real problem
+layer is tested too.
 """
 
 from __future__ import annotations
@@ -125,8 +125,9 @@ def test_registration():
 
 
 def _problem_layer():
-    problems = pytest.importorskip("thumbopt.problems", reason="the problem layer (issue 3) is not in this checkout")
-    synthetic = pytest.importorskip("thumbopt.problems.synthetic")
+    import thumbopt.problems as problems
+    import thumbopt.problems.synthetic as synthetic
+
     return problems, synthetic
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from thumbopt.bench.lp import DIRECTIONS, max_force_lp, perpendiculars, run_benchmark, seed_lp_batch, synthetic_c_matrices
 from thumbopt.cli import main
@@ -56,7 +55,6 @@ def test_seed_lp_construction():
     assert (lp.n, lp.m, lp.N) == (9, 6, 10)
 
 
-def test_model_source_needs_the_model_core():
-    pytest.importorskip("thumbopt.model", reason="the model core is not in this checkout")
+def test_model_source_builds_seed_lps():
     lp = seed_lp_batch(4, seed=0, source="model")
     assert (lp.n, lp.m) == (9, 6)

@@ -11,6 +11,7 @@ import math
 import sys
 
 from thumbopt.commands._table import format_table
+from thumbopt.errors import ThumboptError
 
 
 def register(sub) -> None:
@@ -89,22 +90,17 @@ def cmd_run(args) -> int:
     print(f"\nresults: {args.output}/samples.parquet, summary.csv, table3.csv, manifest.json")
     if not args.no_report:
         write_report = _report_writer()
-        if write_report is not None:
-            from thumbopt.errors import ThumboptError
-
-            try:
-                path = write_report(args.output)
-            except ThumboptError as exc:
-                print(f"thumbopt: the results are kept in {args.output}, but the report failed: {exc}; "
-                      f"retry with `thumbopt report {args.output}`", file=sys.stderr)
-                return 1
-            print(f"report: {path}")
+        try:
+            path = write_report(args.output)
+        except ThumboptError as exc:
+            print(f"thumbopt: the results are kept in {args.output}, but the report failed: {exc}; "
+                  f"retry with `thumbopt report {args.output}`", file=sys.stderr)
+            return 1
+        print(f"report: {path}")
     return 0
 
 
 def _report_writer():
-    try:
-        from thumbopt.report import write_report
-    except ImportError:
-        return None
+    from thumbopt.report import write_report
+
     return write_report

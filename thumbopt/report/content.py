@@ -308,7 +308,7 @@ class _Builder:
         return blocks
 
     def solvers(self) -> list:
-        r, m = self.res, self.res.manifest
+        m = self.res.manifest
         per_task = self.task_solvers()
         timings = (m.get("timings_s") or {}).get("per_task", {})
         fallbacks = (m.get("solver") or {}).get("fallbacks_per_task", {})

@@ -19,8 +19,8 @@ from thumbopt.solvers.base import (  # noqa: F401
 )
 from thumbopt.solvers.qp import StandardQP, qp_certificate, reconstruct_multipliers  # noqa: F401
 
-#: Backend modules tried in this order; one whose import fails (solver not installed, module not
-#: written yet) is skipped and its reason kept in :data:`SKIPPED`.
+#: Backend modules tried in this order; one whose import fails (its solver package is not
+#: installed) is skipped and its reason kept in :data:`SKIPPED`.
 BACKEND_MODULES = (
     "thumbopt.solvers.cvxpy_backend",
     "thumbopt.solvers.highspy_backend",
