@@ -22,6 +22,7 @@ import numpy as np
 
 from thumbopt.commands._table import format_csv, format_table
 from thumbopt.errors import InputError
+from thumbopt.model.thumb import POSTURES_ANATOMICAL_DEG
 
 
 def _add_model_arg(p) -> None:
@@ -42,14 +43,14 @@ def register(sub) -> None:
     _add_model_arg(p)
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--coords", metavar="C=DEG,...", help="posture in model coordinates, degrees")
-    g.add_argument("--posture", choices=("lateral", "opposition"), help="a seed Table 1 posture")
+    g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
     p.add_argument("--format", choices=("table", "csv"), default="table")
     p.set_defaults(func=cmd_moment_arms)
 
     p = msub.add_parser("endpoint-forces", help="tip force per newton of muscle tension")
     _add_model_arg(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--posture", choices=("lateral", "opposition"), help="a seed Table 1 posture")
+    g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
     g.add_argument("--coords", metavar="C=DEG,...", help="posture in model coordinates, degrees")
     p.add_argument("--map", choices=("auto", "3x3", "4x4"), default="auto",
                    help="auto: IP joint rigid (3x3) for muscles that do not cross it, 4x4 otherwise")

@@ -27,12 +27,12 @@ import numpy as np
 
 from thumbopt.errors import InputError
 from thumbopt.model import load_model
-from thumbopt.model.thumb import DIRECTION_NAMES
+from thumbopt.model.thumb import DIRECTION_NAMES, POSTURES_ANATOMICAL_DEG
 
 # The problem and solver layers (and CVXPY with them) are imported by the handlers, not here:
 # building the parser for any command (`thumbopt model show`, `--help`) should not pay for them.
 
-POSTURES = ("lateral", "opposition")
+POSTURES = tuple(POSTURES_ANATOMICAL_DEG)  # the model's named postures (seed Table 1)
 CERTIFY_EPS = 1e-6
 #: Registry names that are aliases of another entry (left out of ``--solver all``).
 ALIASES = ("cvxpy",)

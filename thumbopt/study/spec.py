@@ -18,14 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from thumbopt.errors import SpecError
-from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS
+from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS, POSTURES_ANATOMICAL_DEG
 
 FACTORS = {
     "kinematics": ("experimental", "orthogonal"),
     "moment_arms": ("model", "literature"),
     "max_forces": ("imaging", "cadaveric"),
 }
-POSTURES = ("lateral", "opposition")
+POSTURES = tuple(POSTURES_ANATOMICAL_DEG)
 DISTRIBUTIONS = ("normal", "uniform")
 TRUNCATIONS = ("resample", "clip")
 VARIED = ("joint_angles", "moment_arms", "max_forces", "bone_lengths")
