@@ -145,3 +145,24 @@ def test_task_data_validation():
                        pcsa_cm2=data.pcsa_cm2, direction="palmar")
     sub = data.take(np.array([1]))
     assert sub.N == 1 and np.array_equal(sub.C[0], data.C[1])
+
+
+def test_concatenated_task_data_lowers_to_the_stacked_parts():
+    """One batch of several directions (as the study solves them) is the parts one after another."""
+    compiled = compile_problem(load_spec(PROBLEMS / "max_force.toml"), OUTPUTS, MUSCLES)
+    parts = [synthetic_task_data(3, direction=d, seed=5) for d in ("palmar", "distal", "ulnar")]
+    data = TaskData.concatenate(parts)
+    assert data.N == 9 and data.direction_name is None
+    lp, lps = compiled.standard_lp(data), [compiled.standard_lp(p) for p in parts]
+    for field in ("c", "G", "h", "lb", "ub"):
+        np.testing.assert_array_equal(getattr(lp, field), np.concatenate([getattr(p, field) for p in lps]))
+    np.testing.assert_array_equal(data.perp2, np.concatenate([p.perp2 for p in parts]))
+    same = TaskData.concatenate(parts[:1] * 2)
+    assert same.direction_name == "palmar" and same.N == 6
+    other = TaskData.build(parts[0].C[:, :, :8], output_names=OUTPUTS, muscle_names=MUSCLES[:8],
+                           max_force_N=parts[0].max_force_N[:, :8], pcsa_cm2=parts[0].pcsa_cm2[:, :8],
+                           direction="palmar")
+    with pytest.raises(ValueError, match="differ in output, muscle or target names"):
+        TaskData.concatenate([parts[0], other])
+    with pytest.raises(ValueError, match="at least one part"):
+        TaskData.concatenate([])

@@ -20,7 +20,7 @@ perpendicular to d and normalized, ``perp2 = d x perp1``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -175,6 +175,38 @@ class TaskData:
             perp2=p2,
             direction_name=name,
             targets=dict(targets or {}),
+        )
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[TaskData]) -> TaskData:
+        """One batch of ``parts`` in order (e.g. one per direction, so that one solve covers all).
+
+        The parts must share output and muscle names and target names; ``direction_name`` is
+        kept where every part has the same one, else None.
+        """
+        if not parts:
+            raise ValueError("TaskData.concatenate needs at least one part")
+        first = parts[0]
+        for p in parts[1:]:
+            if (p.output_names, p.muscle_names, set(p.targets)) != (first.output_names, first.muscle_names,
+                                                                    set(first.targets)):
+                raise ValueError("TaskData.concatenate: the parts differ in output, muscle or target names")
+
+        def cat(arrays) -> np.ndarray:
+            return np.concatenate(list(arrays))
+
+        names = {p.direction_name for p in parts}
+        return cls(
+            C=cat(p.C for p in parts),
+            output_names=first.output_names,
+            muscle_names=first.muscle_names,
+            max_force_N=cat(p.max_force_N for p in parts),
+            pcsa_cm2=cat(p.pcsa_cm2 for p in parts),
+            direction=cat(p.direction for p in parts),
+            perp1=cat(p.perp1 for p in parts),
+            perp2=cat(p.perp2 for p in parts),
+            direction_name=names.pop() if len(names) == 1 else None,
+            targets={k: cat(p.targets[k] for p in parts) for k in first.targets},
         )
 
     @property

@@ -93,14 +93,10 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     warnings: list[str] = []
     t1 = time.perf_counter()
     # All directions in one batch (per-sample direction vectors): one engine call per task.
-    per_dir = [TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
-                              max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction=d)
-               for d in spec.directions]
-    data = TaskData(
-        C=np.concatenate([t.C for t in per_dir]), output_names=per_dir[0].output_names,
-        muscle_names=per_dir[0].muscle_names, max_force_N=np.concatenate([t.max_force_N for t in per_dir]),
-        pcsa_cm2=np.concatenate([t.pcsa_cm2 for t in per_dir]), direction=np.concatenate([t.direction for t in per_dir]),
-        perp1=np.concatenate([t.perp1 for t in per_dir]), perp2=np.concatenate([t.perp2 for t in per_dir]))
+    data = TaskData.concatenate([
+        TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
+                       max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction=d)
+        for d in spec.directions])
     sol = backend.solve_batch(problem, data)
     fallbacks = int(sol.fallbacks)
     warnings.extend(sol.warnings)
