@@ -379,8 +379,19 @@ def _solve_chunk(
         else:
             _run(np.take(S, np.flatnonzero(dual), axis=1), L, ch, out, done, dual=True, **opts)
             _run(np.take(S, np.flatnonzero(~dual), axis=1), L, ch, out, done, dual=False, **opts)
-        _finalize(done[0] if len(done) == 1 else np.concatenate(done, axis=1), L, ch, out, refine=refine)
+        _finalize(_in_chunk_order(done, L, N), L, ch, out, refine=refine)
     return _with_views(out)
+
+
+def _in_chunk_order(done: list[np.ndarray], L: _Layout, N: int) -> np.ndarray:
+    """The finished columns of every level (blocks of rows [0, fin) of the state), as one array
+    with column k = problem k of the chunk."""
+    if len(done) == 1 and (done[0][L.ID] == np.arange(N)).all():
+        return done[0]
+    F = np.empty((L.fin, N))
+    for blk in done:
+        F[:, blk[L.ID].astype(np.int64)] = blk
+    return F
 
 
 def _with_views(out: dict) -> dict:
@@ -389,17 +400,19 @@ def _with_views(out: dict) -> dict:
 
 
 class _Idx:
-    """Flat indices into a state of P columns (see _Layout), shared by the primal and dual loops."""
+    """Flat row offsets into a state of P columns (see _Layout), shared by the primal and dual
+    loops. Each is a (k, 1) column: ``ix.T + (q * P + ar)`` are the flat indices of column q of
+    T's rows, for per-problem positions q (P,) and ``ar = arange(P)``."""
 
     def __init__(self, L: _Layout, P: int, has_free: bool) -> None:
         n, m = L.n, L.m
-        ar = np.arange(P)
-        self.ar = ar
-        self.T = ((L.T + np.arange(m + 1) * n) * P)[:, None] + ar  # column 0 of T's rows (m + 1, P)
-        self.Tn = ((L.T + np.arange(n)) * P)[:, None] + ar  # the n entries of T's row 0 (n, P)
+        self.ar = np.arange(P)
+        self.T = ((L.T + np.arange(m + 1) * n) * P)[:, None]  # T's rows (m + 1, 1)
+        self.Tc = self.T[:m]  # the rows of B^-1 N (m, 1)
+        self.Tn = ((L.T + np.arange(n)) * P)[:, None]  # the n entries of T's row 0 (n, 1)
         nrows = 4 if has_free else 3
-        self.N = (np.array([L.VN, L.SN, L.RN, L.FN][:nrows]) * P)[:, None] + ar  # VN, SN, RN (, FN) at position 0
-        self.B = (np.array([L.VB, L.LB, L.UB, L.XB]) * P)[:, None] + ar  # VB, LB, UB, XB at row 0
+        self.N = (np.array([L.VN, L.SN, L.RN, L.FN][:nrows]) * P)[:, None]  # VN, SN, RN (, FN) at position 0
+        self.B = (np.array([L.VB, L.LB, L.UB, L.XB]) * P)[:, None]  # VB, LB, UB, XB at row 0
         self.jn = np.arange(n, dtype=np.int64)[:, None]
         self.jm = np.arange(m, dtype=np.int64)[:, None]
 
@@ -460,7 +473,7 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
         XB -= col[:m] * dx
         qP, rP = q * P, r * P
         rk = rP + ar
-        iB = ix.B + rP
+        iB = ix.B + rk
         db = Sf.take(iB)  # (4, P): VB, LB, UB, XB of the leaving variable (after the move)
         leave_sg = np.where(db[1] < db[2], np.where(leave_at_lo, -1.0, 1.0), 0.0)
         # new nonbasic data at position q: the leaving variable (pivot) or the flipped sign
@@ -472,7 +485,7 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
             newN[3] = np.where(piv, 0.0, dq[3])  # a free variable never leaves the basis
         # new basic data at row r: the entering variable
         newB = np.where(piv, np.stack([dq[0], lo_q, up_q, vq + dx]), db)
-        Sf.put(ix.N + qP, newN)
+        Sf.put(ix.N + (qP + ar), newN)
         Sf.put(iB, newB)
 
         # condensed (Tucker) pivot on (r, q) where piv: rank-1 update, then column q
@@ -480,7 +493,7 @@ def _run(S, L: _Layout, ch: _Chunk, out, done: list, *, dual, max_iter, bland_af
         p = np.where(piv, colf.take(rk), 1.0)
         ip = 1.0 / p
         if row_r is None:  # (the dual simplex has the pivot row already; flips do not change T)
-            row_r = Sf.take(ix.Tn + rP * n)
+            row_r = Sf.take(ix.Tn + (rP * n + ar))
         prow = row_r * ip  # (n, P): pivot row / pivot
         u = col * piv
         uf = u.reshape(-1)
@@ -570,14 +583,14 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
         qb = np.where(score > DT, VN, big).argmin(axis=0)
         q = np.where(bland, qb, q)
     qP = q * P
-    dq = Sf.take(ix.N + qP)  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
+    dq = Sf.take(ix.N + (qP + ar))  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
     zq = dq[0].astype(np.int64) * N + ID_int
     lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
     delta = -dq[1]
     if has_free:
         delta -= dq[3] * np.sign(nd.reshape(-1).take(qP + ar))
     vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))  # its current value
-    colidx = ix.T + qP
+    colidx = ix.T + (qP + ar)
     col = Sf.take(colidx)  # (m + 1, P): entering column incl. objective row
     alpha = col[:m] * delta  # basic values move by -t * alpha
 
@@ -668,7 +681,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
 
     # dual ratio test on the pivot row: rate = 1 / ratio = |a_rj| / |d_j| for eligible candidates
     # (0 for the others); _TINY keeps it finite where d_j = 0 and lets the larger pivot win there
-    arow = Sf.take(ix.Tn + rP * n)  # (n, P): row r of B^-1 N
+    arow = Sf.take(ix.Tn + (rP * n + ar))  # (n, P): row r of B^-1 N
     aabs = np.abs(arow)
     ptol = _PIVOT_TOL * aabs.max(axis=0)
     # eligible: moves the leaving row toward its bound (sign), by a large enough pivot; for
@@ -679,7 +692,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
         den += np.abs(nd) * FN
         elig |= (FN != 0.0) & (aabs > ptol)
     rate = aabs / den * elig
-    jq, rmax = _argmax0(rate, ix.jn)
+    jq, rmax, key = _argmax0(rate, ix.jn, keys=True)
     none = has & ~(rmax > 0.0)
     if none.any():  # nothing can move the leaving row toward its bound
         has = has & ~none
@@ -703,7 +716,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     # improves beyond its breakpoint (slope stays positive) and another candidate is left
     wrange = aabs * RN  # slope lost by passing a candidate (inf if it is not boxed)
     n_elig = elig.sum(axis=0)
-    rf = rate.reshape(-1)
+    kf = key.reshape(-1)
     flips = []
     for k in range(_BFRT_FLIPS):
         jk = jq * P + ar
@@ -715,24 +728,28 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
             break
         slope = np.where(can, slope - w, slope)
         flips.append((jq, can))
-        rf.put(jk, np.where(can, 0.0, rf.take(jk)))
-        j2, r2 = _argmax0(rate, ix.jn)
+        # pass the candidate: its rate becomes 0, whose key is its row index alone
+        kf.put(jk, np.where(can, jq, kf.take(jk)))
+        j2, r2 = _argmax_keys(key)
         jq = np.where(can, j2, jq)
         rmax = np.where(can, r2, rmax)
     q = jq
-    # apply the flips of passed candidates: x_j to its other bound, basic values follow
+    # apply the flips of passed candidates: x_j to its other bound, basic values follow (on the
+    # columns that flip only: a pass flips a fraction of them)
     for jf, mask in flips:
-        jP = jf * P
-        dj = Sf.take(ix.N[1:3] + jP)  # SN, RN of the flipped variable
-        dx = np.where(mask, -dj[0] * dj[1], 0.0)  # +range from the lower bound, -range from the upper
-        XB -= Sf.take(ix.T[:m] + jP) * dx
-        Sf.put(ix.N[1] + jP, np.where(mask, -dj[0], dj[0]))
+        cols = np.flatnonzero(mask)
+        base = jf.take(cols) * P + cols  # flat offset of nonbasic position jf in row 0
+        i_sn = L.SN * P + base
+        sn = Sf.take(i_sn)
+        dx = -sn * Sf.take(i_sn + (L.RN - L.SN) * P)  # +range from the lower bound, -range from the upper
+        XB[:, cols] -= Sf.take(ix.Tc + base) * dx
+        Sf.put(i_sn, -sn)
     qP = q * P
-    dq = Sf.take(ix.N + qP)  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
+    dq = Sf.take(ix.N + (qP + ar))  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
     zq = dq[0].astype(np.int64) * N + ID_int
     lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
     vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))
-    colidx = ix.T + qP
+    colidx = ix.T + (qP + ar)
     col = Sf.take(colidx)
     # the leaving variable goes exactly to its violated bound: x_Br - a_rq * dxq = bound
     a_rq = np.where(has, col.reshape(-1).take(rk), 1.0)
@@ -747,35 +764,39 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
 
 
 def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> None:
-    """Read x and y off the final bases of the optimal columns of S (rows [0, fin) of the state, Q).
+    """Read x and y off the final bases of the optimal columns of S (rows [0, fin) of the state,
+    one column per problem of the chunk, in chunk order).
 
     ``y = B^-T c_B`` from the tableau; with ``refine``, one step of iterative refinement from
     the original data: ``x_B += B^-1 (h - G x - s)`` and ``y += B^-T (c_B - B^T y)``.
     """
     n, m = L.n, L.m
-    ID = S[L.ID].astype(np.int64)
-    opt = out["code"][ID] == _OPTIMAL
+    opt = out["code"] == _OPTIMAL  # the columns of S are the chunk's problems, in order
     if not opt.any():
         return
-    F = S if opt.all() else S[:, opt]
-    ii = ID[opt]
+    every = bool(opt.all())
+    F = S if every else S[:, opt]
+    ii = np.flatnonzero(opt)
     Q = ii.size
     bas = _Basis(F, L, ch, ii)
     XB = F[L.sXB]
     y = bas.btsolve(bas.cB)
     z = bas.z(XB)
     if refine:
-        GT = np.take(ch.GT.reshape(m * n, ch.N), ii, axis=1).reshape(m, n, Q)
-        hT = np.take(ch.hT, ii, axis=1)
+        GT = ch.GT if every else np.take(ch.GT.reshape(m * n, ch.N), ii, axis=1).reshape(m, n, Q)
+        hT = ch.hT if every else np.take(ch.hT, ii, axis=1)
         for _ in range(_REFINE_STEPS):
             rho = hT - _mv(GT, z[:n]) - z[n:]
             XB = XB + bas.bsolve(rho)
             z.reshape(-1).put(bas.kB, XB)
             ext = np.concatenate([_wT(y, GT), y], axis=0)  # (n + m, Q): a_j . y for every variable j
             y = y + bas.btsolve(bas.cB - ext.reshape(-1).take(bas.kB))
-    N = ch.N
-    out["xT"].reshape(-1).put(np.arange(n)[:, None] * N + ii, z[:n])
-    out["yT"].reshape(-1).put(np.arange(m)[:, None] * N + ii, y)
+    if every:
+        out["xT"][...] = z[:n]
+        out["yT"][...] = y
+    else:
+        out["xT"][:, ii] = z[:n]
+        out["yT"][:, ii] = y
 
 
 def _refresh_basic_values(S, L: _Layout, ch: _Chunk, mask) -> None:
@@ -813,7 +834,7 @@ def _record_farkas(out, S, L: _Layout, ch: _Chunk, mask, *, c1=None, row=None, s
     out["farkas"][ids] = _Basis(F, L, ch, ids).btsolve(v).T
 
 
-def _argmax0(a: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _argmax0(a: np.ndarray, j: np.ndarray, *, keys: bool = False):
     """Index and (rounded) value of the maximum over axis 0 of ``a`` (k, P), for a positive maximum.
 
     ``j`` is ``arange(k)`` as a (k, 1) int64 column. The row index is written into the low bits
@@ -823,13 +844,26 @@ def _argmax0(a: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     maximum up to its last few mantissa bits (a relative 1e-14 or so, immaterial to the pricing
     and ratio rules, which need *an* eligible row) and the value is that maximum, rounded down
     in those bits. Deterministic; several times faster than ``np.argmax(axis=0)`` here. ``a``
-    must not contain NaN.
+    must not contain NaN. With ``keys``, the (k, P) key array is returned as a third value:
+    setting an entry of it to its bare row index is setting that value to 0 (for a rerun of
+    the maximum with :func:`_argmax_keys`, as the bound-flipping ratio test does).
     """
     k = a.shape[0]
-    bits = max(1, (k - 1).bit_length())
-    low = np.int64((1 << bits) - 1)
-    key = a.view(np.int64) & ~low
+    key = a.view(np.int64) & ~_low_mask(k)
     key |= j
+    if keys:
+        return (*_argmax_keys(key), key)
+    return _argmax_keys(key)
+
+
+def _low_mask(k: int) -> np.int64:
+    """The low bits of a float64 pattern that hold a row index below ``k`` (see _argmax0)."""
+    return np.int64((1 << max(1, (k - 1).bit_length())) - 1)
+
+
+def _argmax_keys(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index and value of the maximum over axis 0 of the keys (k, P) built by :func:`_argmax0`."""
+    low = _low_mask(key.shape[0])
     km = key.max(axis=0)
     return km & low, (km & ~low).view(np.float64)
 
@@ -1060,10 +1094,9 @@ def _solve_range(lp: StandardLP, start: int, stop: int, *, chunk_size, tol, fall
     for a in range(start, stop, chunk_size):
         b = min(a + chunk_size, stop)
         sub = lp.take(slice(a, b))
-        raw = _solve_chunk(
-            np.ascontiguousarray(sub.c), np.ascontiguousarray(sub.G), np.ascontiguousarray(sub.h),
-            np.ascontiguousarray(sub.lb), np.ascontiguousarray(sub.ub),
-            max_iter=max_iter, bland_after=bland_after, refine=refine, method=method,
+        raw = _solve_chunk(  # (the chunk's problem-last copies are made from these views)
+            sub.c, sub.G, sub.h, sub.lb, sub.ub, max_iter=max_iter, bland_after=bland_after, refine=refine,
+            method=method,
         )
         code, x, y = raw["code"], raw["x"], raw["y"]
         if _TEST_HOOK is not None:
