@@ -6,27 +6,43 @@ import json
 
 import numpy as np
 
-from thumbopt.bench.lp import DIRECTIONS, max_force_lp, perpendiculars, run_benchmark, seed_lp_batch, synthetic_c_matrices
+from thumbopt.bench.lp import (
+    DIRECTIONS, max_force_lp, perpendiculars, run_benchmark, seed_lp_batch, synthetic_c_matrices, target_verdicts,
+)
 from thumbopt.cli import main
 
 KEYS = {"engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s", "max_rel_diff_vs_highs", "fallbacks", "n"}
+#: Beyond the issue's keys: the rate of the CVXPY Parameter loop (the issue's keys' cvxpy rate is
+#: the loop with a new Problem per LP).
+EXTRA_KEYS = {"cvxpy_param_lps_per_s"}
 
 
-def test_json_has_exactly_the_issue_keys(capsys):
+def test_json_has_the_issue_keys_and_the_parameter_loop(capsys):
     assert main(["bench", "lp", "--n", "150", "--cvxpy-n", "3", "--repeat", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == KEYS
+    assert set(out) == KEYS | EXTRA_KEYS
     assert out["n"] == 150 and out["fallbacks"] == 0
     assert out["max_rel_diff_vs_highs"] <= 1e-9
-    assert all(out[k] > 0 for k in ("engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s"))
+    assert all(out[k] > 0 for k in ("engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s", "cvxpy_param_lps_per_s"))
 
 
 def test_table_report_says_what_was_measured(capsys):
     assert main(["bench", "lp", "--n", "120", "--cvxpy-n", "2", "--highs-n", "50", "--repeat", "2"]) == 0
     text = capsys.readouterr().out
     for word in ("LPs/s", "us/LP", "extrapolated", "fallbacks to highspy: 0", "largest relative objective difference",
-                 "load average", "CPUs"):
+                 "load average", "CPUs", "new Problem per LP", "Parameter loop", "targets of the batched-engine issue"):
         assert word in text
+    verdicts = [line for line in text.splitlines() if line.rstrip().endswith(" met")]  # "met" or "NOT met"
+    assert len(verdicts) == 3  # one per target
+
+
+def test_target_verdicts_follow_the_measured_ratios():
+    r = {"engine_lps_per_s": 120_000.0, "highspy_lps_per_s": 30_000.0, "cvxpy_lps_per_s": 300.0}
+    got = target_verdicts(r)
+    assert [v for _, v, _ in got] == [120_000.0, 4.0, 400.0]
+    assert [ok for _, _, ok in got] == [True, False, True]
+    r["engine_lps_per_s"] = 99_999.0
+    assert not target_verdicts(r)[0][2]
 
 
 def test_run_benchmark_details():

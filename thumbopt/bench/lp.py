@@ -161,7 +161,26 @@ def _bench_highspy(lp: StandardLP, n: int):
     return obj, status, time.perf_counter() - t
 
 
+def _bench_cvxpy_problem(lp: StandardLP, n: int):
+    """A new CVXPY Problem per LP (the straightforward loop; the seed's study written this way is
+    the issue's 5.5-6.9 ms per LP), CVXPY's default solver. Returns (objectives, seconds, solver)."""
+    import cvxpy as cp
+
+    obj = np.full(n, np.nan)
+    solver_name = ""
+    t = time.perf_counter()
+    for k in range(n):
+        a = cp.Variable(lp.n)
+        prob = cp.Problem(cp.Maximize(lp.c[k] @ a), [lp.G[k] @ a <= lp.h[k], a >= lp.lb[k], a <= lp.ub[k]])
+        prob.solve()
+        obj[k] = prob.value
+        solver_name = prob.solver_stats.solver_name
+    return obj, time.perf_counter() - t, solver_name
+
+
 def _bench_cvxpy(lp: StandardLP, n: int):
+    """One CVXPY Problem with Parameters for c, G, h and the bounds, re-solved per LP (the first,
+    compiling, solve not timed). Returns (objectives, seconds, solver)."""
     import cvxpy as cp
 
     nv, m = lp.n, lp.m
@@ -195,14 +214,16 @@ def run_benchmark(
     cvxpy_n: int = 500,
     chunk_size: int | None = None,
 ) -> dict:
-    """Solve ``n`` seed LPs with the engine, direct highspy and a CVXPY Parameter loop; one run.
+    """Solve ``n`` seed LPs with the engine, direct highspy and two CVXPY loops; one run.
 
     The engine solves all ``n`` ``repeat`` times, one process (its rate is the median of those
     runs, after a warm-up on a few thousand LPs); highspy solves the first ``highs_n`` (default
-    all ``n``) once, one LP at a time, presolve off, HiGHS's default tolerances; the CVXPY loop
-    (one Problem with Parameters for c, G, h and the bounds, CVXPY's default solver, first solve
-    not timed) solves the first ``cvxpy_n`` and its rate is extrapolated from that subsample.
-    Returns a dict with the six JSON keys and the details under ``_details``.
+    all ``n``) once, one LP at a time, presolve off, HiGHS's default tolerances. Two CVXPY loops,
+    CVXPY's default solver, each on the first ``cvxpy_n`` LPs with its rate extrapolated from that
+    subsample: *the CVXPY loop* (``cvxpy_lps_per_s``), a new ``cp.Problem`` per LP, as the seed's
+    study would be written; and the *Parameter loop* (``cvxpy_param_lps_per_s``), one Problem with
+    Parameters for c, G, h and the bounds, first (compiling) solve not timed.
+    Returns a dict with the JSON keys and the details under ``_details``.
     """
     if n < 1:
         raise InputError("the number of LPs must be at least 1", key="--n")
@@ -213,7 +234,8 @@ def run_benchmark(
     nh = n if highs_n is None else max(1, min(n, highs_n))
     h_obj, h_status, t_h = _bench_highspy(lp, nh)
     nc = max(1, min(n, cvxpy_n))
-    c_obj, t_c, cvx_solver = _bench_cvxpy(lp, nc)
+    c_obj, t_c, cvx_solver = _bench_cvxpy_problem(lp, nc)
+    p_obj, t_p, par_solver = _bench_cvxpy(lp, nc)
 
     both = (res.status[:nh] == "optimal") & (h_status == "optimal")
     with np.errstate(invalid="ignore"):
@@ -221,14 +243,16 @@ def run_benchmark(
     max_rel = float(rel[both].max()) if both.any() else float("nan")
     mismatch = int(np.sum(res.status[:nh] != h_status))
     with np.errstate(invalid="ignore"):
-        rel_c = np.abs(res.objective[:nc] - c_obj) / np.maximum(1.0, np.abs(c_obj))
+        rel_c = np.abs(res.objective[:nc] - np.stack([c_obj, p_obj])) / np.maximum(1.0, np.abs(c_obj))
     eng = n / t_med
     hsp = nh / t_h
     cvx = nc / t_c
+    par = nc / t_p
     return {
         "engine_lps_per_s": eng,
         "highspy_lps_per_s": hsp,
         "cvxpy_lps_per_s": cvx,
+        "cvxpy_param_lps_per_s": par,
         "max_rel_diff_vs_highs": max_rel,
         "fallbacks": int(res.fallbacks),
         "n": int(n),
@@ -244,6 +268,8 @@ def run_benchmark(
             "cvxpy_n": nc,
             "cvxpy_seconds": t_c,
             "cvxpy_solver": cvx_solver,
+            "cvxpy_param_seconds": t_p,
+            "cvxpy_param_solver": par_solver,
             "cvxpy_max_rel_diff": float(np.nanmax(rel_c)) if np.isfinite(rel_c).any() else float("nan"),
             "peak_rss_mb": peak_mb,
             "source": source,
@@ -253,9 +279,27 @@ def run_benchmark(
     }
 
 
+#: Targets of the batched-engine issue on its machine, one core: (what, JSON key of the rate, bound).
+TARGETS = (
+    ("engine at least 100,000 LPs/s", None, 100_000.0),
+    ("engine at least 5x direct highspy", "highspy_lps_per_s", 5.0),
+    ("engine at least 300x the CVXPY loop (new Problem per LP)", "cvxpy_lps_per_s", 300.0),
+)
+
+
+def target_verdicts(r: dict) -> list[tuple[str, float, bool]]:
+    """(target, measured value, met) for each of :data:`TARGETS` on a :func:`run_benchmark` result."""
+    eng = r["engine_lps_per_s"]
+    out = []
+    for what, key, bound in TARGETS:
+        value = eng if key is None else eng / r[key]
+        out.append((what, value, bool(value >= bound)))
+    return out
+
+
 def _row(label: str, rate: float, engine: float | None) -> str:
     ratio = "" if engine is None else f"{engine / rate:.1f}x"
-    return f"{label:<56} {rate:>10,.0f} {1e6 / rate:>9.2f} {ratio:>10}"
+    return f"{label:<68} {rate:>10,.0f} {1e6 / rate:>9.2f} {ratio:>10}"
 
 
 def format_report(r: dict) -> str:
@@ -268,21 +312,28 @@ def format_report(r: dict) -> str:
         f"machine: {m['nproc']} CPUs ({m['cpu']}), load average {m['loadavg_1_5_15']} (1/5/15 min), "
         f"Python {m['python']}, numpy {m['numpy']}; engine on one core (workers=1)",
         "",
-        f"{'method':<56} {'LPs/s':>10} {'us/LP':>9} {'engine is':>10}",
+        f"{'method':<68} {'LPs/s':>10} {'us/LP':>9} {'engine is':>10}",
         _row(f"batched engine (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
         _row(f"highspy direct, presolve off ({d['highspy_n']} LPs, one by one)", hsp, eng),
-        _row(f"CVXPY Parameter loop, {d['cvxpy_solver']} ({d['cvxpy_n']} LPs, extrapolated)", cvx, eng),
+        _row(f"CVXPY loop, new Problem per LP, {d['cvxpy_solver']} ({d['cvxpy_n']} LPs, extrapolated)", cvx, eng),
+        _row(f"CVXPY Parameter loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} LPs, extrapolated)",
+             r["cvxpy_param_lps_per_s"], eng),
         "",
         f"engine runs (s): {times}; certified {d['engine_certified']} of {r['n']}; statuses {d['engine_status_counts']}; "
         f"iterations mean {d['engine_mean_iterations']:.2f}, max {d['engine_max_iterations']}",
         f"fallbacks to highspy: {r['fallbacks']}",
         f"largest relative objective difference to HiGHS (|f - f_HiGHS| / max(1, |f_HiGHS|), {d['highspy_n']} LPs): "
         f"{r['max_rel_diff_vs_highs']:.2e}; status mismatches: {d['status_mismatches_vs_highs']}",
-        f"largest relative objective difference to the CVXPY loop ({d['cvxpy_n']} LPs): {d['cvxpy_max_rel_diff']:.2e}",
-        f"CVXPY rate extrapolated from {d['cvxpy_n']} LPs ({d['cvxpy_seconds']:.2f} s) to {r['n']}: "
-        f"{r['n'] / cvx:.0f} s for the whole batch",
+        f"largest relative objective difference to the CVXPY loops ({d['cvxpy_n']} LPs): {d['cvxpy_max_rel_diff']:.2e}",
+        f"CVXPY rates extrapolated from {d['cvxpy_n']} LPs ({d['cvxpy_seconds']:.2f} s and {d['cvxpy_param_seconds']:.2f} s) "
+        f"to {r['n']}: {r['n'] / cvx:.0f} s and {r['n'] / r['cvxpy_param_lps_per_s']:.0f} s for the whole batch",
         f"peak resident memory of this process: {d['peak_rss_mb']:.0f} MB",
+        "",
+        "targets of the batched-engine issue (one core, this run):",
     ]
+    for what, value, met in target_verdicts(r):
+        shown = f"{value:,.0f} LPs/s" if what.endswith("LPs/s") else f"{value:.0f}x" if value >= 10 else f"{value:.1f}x"
+        lines.append(f"  {what:<58} {shown:>14}  {'met' if met else 'NOT met'}")
     return "\n".join(lines)
 
 
@@ -292,7 +343,8 @@ def _command(args: argparse.Namespace) -> int:
         chunk_size=args.chunk_size,
     )
     if args.json:
-        keys = ("engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s", "max_rel_diff_vs_highs", "fallbacks", "n")
+        keys = ("engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s", "cvxpy_param_lps_per_s",
+                "max_rel_diff_vs_highs", "fallbacks", "n")
         json.dump({k: r[k] for k in keys}, sys.stdout)
         sys.stdout.write("\n")
     else:
@@ -303,10 +355,11 @@ def _command(args: argparse.Namespace) -> int:
 def register(sub) -> None:
     p = sub.add_parser(
         "lp",
-        help="batched LP engine vs direct highspy vs a CVXPY Parameter loop on seed LPs (one run)",
-        description="Solve N seed max-force LPs with the batched engine, direct highspy and a CVXPY "
-        "Parameter loop (on a subsample, extrapolated) in one run; print LPs/s, us/LP, ratios, "
-        "the fallback count and the largest relative objective difference to HiGHS.",
+        help="batched LP engine vs direct highspy vs CVXPY loops on seed LPs (one run)",
+        description="Solve N seed max-force LPs with the batched engine, direct highspy and two CVXPY "
+        "loops (a new Problem per LP, and one Problem with Parameters; each on a subsample, "
+        "extrapolated) in one run; print LPs/s, us/LP, ratios, the fallback count, the largest "
+        "relative objective difference to HiGHS and the issue's targets met or not.",
     )
     p.add_argument("--n", type=int, default=100_000, help="number of LPs (default 100000)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the headline numbers")
@@ -315,6 +368,6 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed of the C matrices")
     p.add_argument("--repeat", type=int, default=3, help="engine runs over all N (the median is reported)")
     p.add_argument("--highs-n", type=int, default=None, help="LPs for highspy (default: all N)")
-    p.add_argument("--cvxpy-n", type=int, default=500, help="LPs for the CVXPY loop (default 500, extrapolated)")
+    p.add_argument("--cvxpy-n", type=int, default=500, help="LPs for each CVXPY loop (default 500, extrapolated)")
     p.add_argument("--chunk-size", type=int, default=None, help="engine chunk size (default: the engine's)")
     p.set_defaults(func=_command)

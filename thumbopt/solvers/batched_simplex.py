@@ -1028,7 +1028,10 @@ def solve_standard_lp(
     if method not in ("auto", "primal"):
         raise SolverError(f"batched-simplex: method must be 'auto' or 'primal', got {method!r}")
 
-    bad = ~(np.isfinite(lp.c).all(axis=1) & np.isfinite(lp.G).all(axis=(1, 2)) & np.isfinite(lp.h).all(axis=1))
+    if np.isfinite(lp.c).all() and np.isfinite(lp.G).all() and np.isfinite(lp.h).all():
+        bad = np.zeros(N, dtype=bool)  # (the common case, without per-problem reductions)
+    else:
+        bad = ~(np.isfinite(lp.c).all(axis=1) & np.isfinite(lp.G).all(axis=(1, 2)) & np.isfinite(lp.h).all(axis=1))
     bad |= np.isnan(lp.lb).any(axis=1) | np.isnan(lp.ub).any(axis=1)
     with np.errstate(invalid="ignore"):
         crossed = ~bad & ((lp.lb > lp.ub) | (lp.lb == np.inf) | (lp.ub == -np.inf)).any(axis=1)
