@@ -306,23 +306,36 @@ def _initial_state(ch: _Chunk, L: _Layout, dual: np.ndarray) -> np.ndarray:
     T[m] = -c  # c_B = 0 at the slack basis
     S[L.sVN] = np.arange(n, dtype=float)[:, None]
     flo, fup = np.isfinite(lb), np.isfinite(ub)
-    at_up = np.where(dual, (c > 0.0) | ~flo, ~flo) & fup
-    sg = np.where(at_up, 1.0, np.where(flo, -1.0, 0.0))
+    # every bound finite and every start dual feasible (every max-force LP): the same values by
+    # shorter arithmetic
+    boxed = bool(dual.all() and flo.all() and fup.all())
+    if boxed:
+        at_up = c > 0.0
+        sg = np.where(at_up, 1.0, -1.0)
+    else:
+        at_up = np.where(dual, (c > 0.0) | ~flo, ~flo) & fup
+        sg = np.where(at_up, 1.0, np.where(flo, -1.0, 0.0))
     S[L.sSN] = np.where(lb < ub, sg, 0.0)
     S[L.sRN] = ub - lb
-    S[L.sFN] = (~flo & ~fup).astype(float)
-    xN = np.where(at_up, ub, np.where(flo, lb, 0.0))
+    S[L.sFN] = 0.0 if boxed else (~flo & ~fup).astype(float)
+    xN = np.where(at_up, ub, lb) if boxed else np.where(at_up, ub, np.where(flo, lb, 0.0))
     S[L.sVB] = np.arange(n, n + m, dtype=float)[:, None]
     S[L.sLB] = 0.0
     S[L.sUB] = np.inf
     S[L.sXB] = ch.hT - _mv(ch.GT, xN)
     S[L.DT] = _DUAL_TOL * (1.0 + np.abs(c).max(axis=0, initial=0.0))
-    bnd = np.maximum(
-        np.where(flo, np.abs(lb), 0.0).max(axis=0, initial=0.0), np.where(fup, np.abs(ub), 0.0).max(axis=0, initial=0.0)
-    )
+    if boxed:
+        bnd = np.maximum(np.abs(lb).max(axis=0, initial=0.0), np.abs(ub).max(axis=0, initial=0.0))
+    else:
+        bnd = np.maximum(
+            np.where(flo, np.abs(lb), 0.0).max(axis=0, initial=0.0), np.where(fup, np.abs(ub), 0.0).max(axis=0, initial=0.0)
+        )
     S[L.FT] = _FEAS_TOL * (1.0 + np.abs(ch.hT).max(axis=0, initial=0.0) + bnd)
-    xb = S[L.sXB]
-    S[L.PH] = ((xb < S[L.sLB] - S[L.FT]) | (xb > S[L.sUB] + S[L.FT])).any(axis=0) & ~dual
+    if boxed:
+        S[L.PH] = 0.0  # (phase 1 is for the primal simplex)
+    else:
+        xb = S[L.sXB]
+        S[L.PH] = ((xb < S[L.sLB] - S[L.FT]) | (xb > S[L.sUB] + S[L.FT])).any(axis=0) & ~dual
     S[L.DG] = 0.0
     S[L.IT] = 0.0
     S[L.RF] = 0.0
@@ -1145,7 +1158,8 @@ def _certify_into(out, off, sub: StandardLP, subv: StandardLP, code, x, y, farka
     out["iterations"][sl] = iters
     status = _STATUS_WORDS[code]
     cert = np.zeros(k, dtype=bool)
-    pr, du, gp = _certificate(subv, np.where(np.isnan(x), 0.0, x), np.where(np.isnan(y), 0.0, y))
+    # (NaN in x or y, as in the columns that are not optimal, gives inf residuals: no false certificate)
+    pr, du, gp = _certificate(subv, x, y)
     opt = code == _OPTIMAL
     pr = np.where(opt, pr, np.inf)
     du = np.where(opt, du, np.inf)
@@ -1166,10 +1180,9 @@ def _certify_into(out, off, sub: StandardLP, subv: StandardLP, code, x, y, farka
     out["primal_residual"][sl] = pr
     out["dual_residual"][sl] = du
     out["gap"][sl] = gp
-    xz = np.where(np.isnan(x), 0.0, x)
-    c_x = sub.c[:, 0] * xz[:, 0]  # c.x summed in a fixed order (the same for any chunk size)
+    c_x = sub.c[:, 0] * x[:, 0]  # c.x summed in a fixed order (the same for any chunk size); used where optimal
     for j in range(1, sub.n):
-        c_x += sub.c[:, j] * xz[:, j]
+        c_x += sub.c[:, j] * x[:, j]
     out["objective"][sl] = np.where(opt & cert, c_x, np.where(unb & cert, np.inf, np.nan))
     keep_x = (opt | unb) & cert
     out["x"][sl] = np.where(keep_x[:, None], x, np.nan)
