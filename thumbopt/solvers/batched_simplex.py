@@ -727,23 +727,24 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
         jq = np.where(bland, jb, jq)
     # bound-flipping passes: pass (flip) the best candidate while the dual objective still
     # improves beyond its breakpoint (slope stays positive) and another candidate is left
-    wrange = aabs * RN  # slope lost by passing a candidate (inf if it is not boxed)
-    n_elig = elig.sum(axis=0)
-    kf = key.reshape(-1)
+    kf, af = key.reshape(-1), aabs.reshape(-1)
     flips = []
-    for k in range(_BFRT_FLIPS):
+    for _ in range(_BFRT_FLIPS):
         jk = jq * P + ar
-        w = wrange.reshape(-1).take(jk)
-        can = has & (slope - w > 0.0) & (n_elig > k + 1)
+        w = af.take(jk) * Sf.take(L.RN * P + jk)  # slope lost by passing it: |a_rj| * range (inf if not boxed)
+        can = has & (slope - w > 0.0)
         if any_bland:
             can &= ~bland
         if not can.any():
             break
-        slope = np.where(can, slope - w, slope)
-        flips.append((jq, can))
-        # pass the candidate: its rate becomes 0, whose key is its row index alone
+        # pass the candidate: its rate becomes 0, whose key is its row index alone; the next
+        # best follows (a column without another eligible candidate gets 0 and does not pass;
+        # its key is not looked at again: it cannot pass in a later round either)
         kf.put(jk, np.where(can, jq, kf.take(jk)))
         j2, r2 = _argmax_keys(key)
+        can &= r2 > 0.0
+        slope = np.where(can, slope - w, slope)
+        flips.append((jq, can))
         jq = np.where(can, j2, jq)
         rmax = np.where(can, r2, rmax)
     q = jq
