@@ -1,4 +1,4 @@
-"""``thumbopt bench lp``: the batched LP engine against direct highspy and a CVXPY loop, one run.
+"""``thumbopt bench lp``: the batched LP engine against direct highspy and two CVXPY loops, one run.
 
 The LP family is the seed's max-force LP (Wohlman & Murray 2013, section 2.2): for direction d
 with perpendicular unit vectors p1, p2, maximize ``(d.C_F) a`` subject to
@@ -162,8 +162,8 @@ def _bench_highspy(lp: StandardLP, n: int):
 
 
 def _bench_cvxpy_problem(lp: StandardLP, n: int):
-    """A new CVXPY Problem per LP (the straightforward loop; the seed's study written this way is
-    the issue's 5.5-6.9 ms per LP), CVXPY's default solver. Returns (objectives, seconds, solver)."""
+    """A new CVXPY Problem per LP (the straightforward loop, which the issue measured at 5.5-6.9 ms
+    per LP), CVXPY's default solver. Returns (objectives, seconds, solver)."""
     import cvxpy as cp
 
     obj = np.full(n, np.nan)
