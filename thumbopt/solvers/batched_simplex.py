@@ -665,7 +665,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     P = S.shape[1]
     ar = ix.ar
     nd = T[m]
-    VN, SN, RN, FN = S[L.sVN], S[L.sSN], S[L.sRN], S[L.sFN]
+    VN, SN, FN = S[L.sVN], S[L.sSN], S[L.sFN]
     VB, LB, UB, XB = S[L.sVB], S[L.sLB], S[L.sUB], S[L.sXB]
     FT, DG = S[L.FT], S[L.DG]
     ID_int = S[L.ID].astype(np.int64)
