@@ -577,13 +577,7 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
         if c1 is not None:
             infeas = stop & ph
             if infeas.any():  # as in the dual: recompute the basic values once before deciding
-                fresh = infeas & (S[L.RF] == 0.0)
-                if fresh.any():
-                    _refresh_basic_values(S, L, ch, fresh)
-                stuck = infeas & ~fresh
-                if stuck.any():
-                    _record_farkas(out, S, L, ch, stuck, c1=c1)
-                    finish(stuck, _INFEASIBLE)
+                _infeasible_unless_rounding(S, L, ch, out, infeas, finish, c1=c1)
             stop &= ~infeas
         if stop.any():
             finish(stop, _OPTIMAL)
@@ -595,16 +589,10 @@ def _primal_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish
     if any_bland:  # Bland: the eligible variable of smallest index enters
         qb = np.where(score > DT, VN, big).argmin(axis=0)
         q = np.where(bland, qb, q)
-    qP = q * P
-    dq = Sf.take(ix.N + (qP + ar))  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
-    zq = dq[0].astype(np.int64) * N + ID_int
-    lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
+    qP, dq, lo_q, up_q, vq, colidx, col = _entering(Sf, ix, ch, q, ID_int)
     delta = -dq[1]
     if has_free:
         delta -= dq[3] * np.sign(nd.reshape(-1).take(qP + ar))
-    vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))  # its current value
-    colidx = ix.T + (qP + ar)
-    col = Sf.take(colidx)  # (m + 1, P): entering column incl. objective row
     alpha = col[:m] * delta  # basic values move by -t * alpha
 
     # ratio test as rates: a row blocks at step 1 / rate; distances clipped at 0
@@ -661,7 +649,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     Returns None if no column moves, else the tuple consumed by :func:`_run`; the flips are
     applied here. Finishes (optimal, infeasible) the columns that stop here.
     """
-    n, m, N = L.n, L.m, ch.N
+    n, m = L.n, L.m
     P = S.shape[1]
     ar = ix.ar
     nd = T[m]
@@ -711,13 +699,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
         has = has & ~none
         # first recompute the basic values from the data (the violation may be rounding);
         # infeasible only if the row is still stuck at the same basis with exact values
-        fresh = none & (S[L.RF] == 0.0)
-        if fresh.any():
-            _refresh_basic_values(S, L, ch, fresh)
-        stuck = none & ~fresh
-        if stuck.any():
-            _record_farkas(out, S, L, ch, stuck, row=r, sigma=sigma)
-            finish(stuck, _INFEASIBLE)
+        _infeasible_unless_rounding(S, L, ch, out, none, finish, row=r, sigma=sigma)
         if not has.any():
             return None
     if any_bland:  # Bland: among the minimum-ratio candidates, the smallest index enters
@@ -758,13 +740,7 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
         dx = -sn * Sf.take(i_sn + (L.RN - L.SN) * P)  # +range from the lower bound, -range from the upper
         XB[:, cols] -= Sf.take(ix.Tc + base) * dx
         Sf.put(i_sn, -sn)
-    qP = q * P
-    dq = Sf.take(ix.N + (qP + ar))  # (3 or 4, P): VN, SN, RN (, FN) of the entering variable
-    zq = dq[0].astype(np.int64) * N + ID_int
-    lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
-    vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))
-    colidx = ix.T + (qP + ar)
-    col = Sf.take(colidx)
+    _, dq, lo_q, up_q, vq, colidx, col = _entering(Sf, ix, ch, q, ID_int)
     # the leaving variable goes exactly to its violated bound: x_Br - a_rq * dxq = bound
     a_rq = np.where(has, col.reshape(-1).take(rk), 1.0)
     xr = XB.reshape(-1).take(rk)
@@ -775,6 +751,36 @@ def _dual_select(S, Sf, T, L, ix, ch, out, live, bland_after, has_free, finish):
     flip = np.zeros(P, dtype=bool)
     degenerate = rmax * _DEGENERATE_STEP >= 1.0  # dual step 1 / rmax at most _DEGENERATE_STEP
     return has, q, r, col, colidx, dq, lo_q, up_q, vq, delta, t, flip, below, degenerate, arow
+
+
+def _entering(Sf: np.ndarray, ix: _Idx, ch: _Chunk, q: np.ndarray, ID_int: np.ndarray):
+    """The entering variable at nonbasic position ``q`` (P,) of each column, for either loop.
+
+    Returns ``qP = q * P``; ``dq`` (3 or 4, P): its VN, SN, RN (, FN) rows; its bounds ``lo_q``,
+    ``up_q`` and current value ``vq`` (P,); the flat indices ``colidx`` of its tableau column
+    and the column itself (m + 1, P), objective row included.
+    """
+    qP = q * ix.ar.size
+    dq = Sf.take(ix.N + (qP + ix.ar))
+    zq = dq[0].astype(np.int64) * ch.N + ID_int
+    lo_q, up_q = ch.loz.reshape(-1).take(zq), ch.upz.reshape(-1).take(zq)
+    vq = np.where(dq[1] > 0.0, up_q, np.where(lo_q > -np.inf, lo_q, 0.0))
+    colidx = ix.T + (qP + ix.ar)
+    return qP, dq, lo_q, up_q, vq, colidx, Sf.take(colidx)
+
+
+def _infeasible_unless_rounding(S, L: _Layout, ch: _Chunk, out, mask, finish, **farkas) -> None:
+    """The columns ``mask`` look infeasible (no step reduces the bound violation). Those whose
+    basic values are not fresh from the data get them recomputed once and go on (the violation
+    may be rounding); the others are infeasible: :func:`_record_farkas` with ``farkas``
+    (``c1=`` for the primal phase 1, ``row=, sigma=`` for the dual) and ``finish``."""
+    fresh = mask & (S[L.RF] == 0.0)
+    if fresh.any():
+        _refresh_basic_values(S, L, ch, fresh)
+    stuck = mask & ~fresh
+    if stuck.any():
+        _record_farkas(out, S, L, ch, stuck, **farkas)
+        finish(stuck, _INFEASIBLE)
 
 
 def _finalize(S: np.ndarray, L: _Layout, ch: _Chunk, out, *, refine: bool) -> None:
