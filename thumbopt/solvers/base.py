@@ -86,6 +86,23 @@ class StandardLP:
         return StandardLP(self.c[index], self.G[index], self.h[index], self.lb[index], self.ub[index])
 
 
+def bound_multipliers(r: np.ndarray, y: np.ndarray, lb: np.ndarray, ub: np.ndarray):
+    """The best bound multipliers for reduced costs ``r`` (N, n) and the dual violation they leave.
+
+    ``zu = max(r, 0)`` (on the upper bounds), ``zl = max(-r, 0)`` (on the lower ones); a
+    multiplier needed on an infinite bound, and a negative row multiplier in ``y`` (N, m), are
+    dual infeasibility. Returns ``(zu, zl, violation (N,), inf_ub, inf_lb)``, the last two the
+    masks of infinite bounds. Shared by :func:`lp_certificate` and the QP certificate.
+    """
+    zu = np.maximum(r, 0.0)
+    zl = np.maximum(-r, 0.0)
+    inf_ub = ~np.isfinite(ub)
+    inf_lb = ~np.isfinite(lb)
+    dual_inf = np.maximum(np.where(inf_ub, zu, 0.0), np.where(inf_lb, zl, 0.0)).max(axis=1, initial=0.0)
+    neg_y = np.maximum(-y, 0.0).max(axis=1, initial=0.0)
+    return zu, zl, np.maximum(dual_inf, neg_y), inf_ub, inf_lb
+
+
 def lp_certificate(lp: StandardLP, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Relative primal residual, dual residual and duality gap, per problem, in float64.
 
@@ -115,14 +132,9 @@ def lp_certificate(lp: StandardLP, x: np.ndarray, y: np.ndarray) -> tuple[np.nda
         primal = viol / scale_h
 
         r = c - np.einsum("kmn,km->kn", G, y)  # reduced costs
-        zu = np.maximum(r, 0.0)
-        zl = np.maximum(-r, 0.0)
-        inf_ub = ~np.isfinite(ub)
-        inf_lb = ~np.isfinite(lb)
-        dual_inf = np.maximum(np.where(inf_ub, zu, 0.0), np.where(inf_lb, zl, 0.0)).max(axis=1, initial=0.0)
-        neg_y = np.maximum(-y, 0.0).max(axis=1, initial=0.0)
+        zu, zl, dual_viol, inf_ub, inf_lb = bound_multipliers(r, y, lb, ub)
         scale_c = 1.0 + np.abs(c).max(axis=1, initial=0.0)
-        dual = np.maximum(dual_inf, neg_y) / scale_c
+        dual = dual_viol / scale_c
 
         ubf = np.where(inf_ub, 0.0, ub)
         lbf = np.where(inf_lb, 0.0, lb)

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import lsq_linear
 
+from thumbopt.solvers.base import bound_multipliers
+
 
 @dataclass(frozen=True)
 class StandardQP:
@@ -96,13 +98,8 @@ def qp_certificate(
 
         grad = np.einsum("kvw,kw->kv", P, x) + q
         r = -(grad + np.einsum("kmn,km->kn", G, y) + np.einsum("kpn,kp->kn", A, nu))
-        zu = np.maximum(r, 0.0)
-        zl = np.maximum(-r, 0.0)
-        inf_ub = ~np.isfinite(ub)
-        inf_lb = ~np.isfinite(lb)
-        dual_inf = np.maximum(np.where(inf_ub, zu, 0.0), np.where(inf_lb, zl, 0.0)).max(axis=1, initial=0.0)
-        neg_y = np.maximum(-y, 0.0).max(axis=1, initial=0.0)
-        dual = np.maximum(dual_inf, neg_y) / (1.0 + np.abs(grad).max(axis=1, initial=0.0))
+        zu, zl, dual_viol, inf_ub, inf_lb = bound_multipliers(r, y, lb, ub)
+        dual = dual_viol / (1.0 + np.abs(grad).max(axis=1, initial=0.0))
 
         ubf = np.where(inf_ub, 0.0, ub)
         lbf = np.where(inf_lb, 0.0, lb)
