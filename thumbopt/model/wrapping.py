@@ -215,19 +215,27 @@ def wrap_cylinder(p1: np.ndarray, p2: np.ndarray, radius: float, length: float, 
     return SegmentWrap(status, t1, t2, surf)
 
 
+def _cut_or_nothing(a: np.ndarray, b: np.ndarray):
+    """OpenSim's rule for spheres and ellipsoids (WrapSphere, WrapEllipsoid): a segment wraps
+    only if it cuts the surface. ``a``, ``b`` (K, 3): the end points scaled to the unit sphere.
+
+    Returns the status per segment (INSIDE, MANDATORY or NO_WRAP), tangent points ``t1``, ``t2``
+    (K, 3) to fill (NaN), surface lengths ``surf`` (K,) to fill (0) and the mask ``go`` of the
+    segments that wrap.
+    """
+    K = a.shape[0]
+    inside, hits, _ = _unit_sphere_cut(a, b)
+    status = np.where(inside, INSIDE, np.where(hits, MANDATORY, NO_WRAP))
+    return status, np.full((K, 3), np.nan), np.full((K, 3), np.nan), np.zeros(K), status >= WRAPPED
+
+
 def wrap_sphere(p1: np.ndarray, p2: np.ndarray, radius: float, quadrant: str = "all") -> SegmentWrap:
     """Wrap segments over a sphere of ``radius`` centred at the origin (great-circle path)."""
     p1 = np.asarray(p1, dtype=float)
     p2 = np.asarray(p2, dtype=float)
-    K = p1.shape[0]
     r = float(radius)
     axis, sign = quadrant_axis_sign(quadrant)
-    inside, hits, _ = _unit_sphere_cut(p1 / r, p2 / r)
-    status = np.where(inside, INSIDE, np.where(hits, MANDATORY, NO_WRAP))  # OpenSim WrapSphere: cut or nothing
-    t1 = np.full((K, 3), np.nan)
-    t2 = np.full((K, 3), np.nan)
-    surf = np.zeros(K)
-    go = status >= WRAPPED
+    status, t1, t2, surf, go = _cut_or_nothing(p1 / r, p2 / r)
     if np.any(go):
         q1, q2 = p1[go], p2[go]
         e1 = q1 / np.linalg.norm(q1, axis=1, keepdims=True)
@@ -342,14 +350,8 @@ def wrap_ellipsoid(p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadr
     p1 = np.asarray(p1, dtype=float)
     p2 = np.asarray(p2, dtype=float)
     dims = np.asarray(dimensions, dtype=float)
-    K = p1.shape[0]
     axis, sign = quadrant_axis_sign(quadrant)
-    inside, hits, _ = _unit_sphere_cut(p1 / dims, p2 / dims)
-    status = np.where(inside, INSIDE, np.where(hits, MANDATORY, NO_WRAP))  # OpenSim WrapEllipsoid: cut or nothing
-    t1 = np.full((K, 3), np.nan)
-    t2 = np.full((K, 3), np.nan)
-    surf = np.zeros(K)
-    go = status >= WRAPPED
+    status, t1, t2, surf, go = _cut_or_nothing(p1 / dims, p2 / dims)
     if np.any(go):
         q1, q2 = p1[go], p2[go]
         d = q2 - q1
