@@ -108,6 +108,8 @@ def test_cylinder_length_derivative_is_the_straight_directions(xyz):
     u12 = p2[0, :2] - p1[0, :2]
     if abs(p1[0, 0] * u12[1] - p1[0, 1] * u12[0]) / np.linalg.norm(u12) < 1e-4:
         return  # the line meets the axis: both windings are equally short, no derivative
+    if np.linalg.norm(p1[0, :2]) - 0.01 < 1e-6:
+        return  # p1 on the surface: a step of h can put it inside, where no wrap (and no derivative) exists
 
     def total(a, b):
         r = wrap_cylinder(a, b, 0.01, 1.0)
