@@ -370,10 +370,9 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
         raise ValueError("missing_transform_function must be 'auto', 'identity' or 'zero'")
     path = Path(path)
     file = str(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ModelFormatError("file not found", file=file) from None
+    from thumbopt.files import read_bytes
+
+    raw = read_bytes(path, what="OpenSim model file", error=ModelFormatError)
     try:
         root = ET.fromstring(raw)
     except ET.ParseError as exc:

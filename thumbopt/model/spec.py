@@ -12,7 +12,6 @@ A :class:`ModelSpec` is immutable and carries, for each number, where it came fr
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -540,13 +539,8 @@ def spec_from_dict(d: dict[str, Any], file: str = "<dict>") -> ModelSpec:
 
 def read_spec(path: str | Path) -> ModelSpec:
     """Read a thumbopt TOML model file; :class:`ModelFormatError` names the file and key."""
+    from thumbopt.files import load_toml
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ModelFormatError("file not found", file=str(path)) from None
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelFormatError(f"invalid TOML: {exc}", file=str(path)) from None
+    d, _ = load_toml(path, what="model file", error=ModelFormatError)
     return spec_from_dict(d, file=str(path))

@@ -29,7 +29,6 @@ intersection, used to check fitted paths against the meshes themselves).
 from __future__ import annotations
 
 import hashlib
-import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from importlib import resources
@@ -232,12 +231,9 @@ def load_proxies(path: str | Path | None = None) -> ProxySet:
     """Read ``bone_proxies.toml`` (default: the packaged file); SpecError names file and key."""
     path = Path(path) if path is not None else default_proxy_path()
     file = str(path)
-    try:
-        d = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SpecError("bone proxy file not found", file=file) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"invalid TOML: {exc}", file=file) from None
+    from thumbopt.files import load_toml
+
+    d, _ = load_toml(path, what="bone proxy file", error=SpecError)
     if d.get("format") != PROXY_FORMAT:
         raise SpecError(f"not a bone proxy file (format = {d.get('format')!r})", file=file, key="format",
                         accepted=PROXY_FORMAT)

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -145,16 +144,10 @@ def _key_lines(text: str) -> dict[str, int]:
 
 def load_spec(path: str | Path, parameters: Mapping[str, Any] | None = None) -> ProblemSpec:
     """Read a problem spec from a TOML file, optionally replacing parameter values."""
+    from thumbopt.files import load_toml
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SpecError(f"cannot read problem spec: {exc.strerror or exc}", file=str(path)) from None
-    try:
-        mapping = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"line (\d+)", str(exc))
-        raise SpecError(f"not valid TOML: {exc}", file=str(path), line=int(m.group(1)) if m else None) from None
+    mapping, text = load_toml(path, what="problem spec", error=SpecError)
     spec = spec_from_mapping(mapping, file=str(path), lines=_key_lines(text), default_name=path.stem, base_dir=path.parent)
     if parameters:
         spec = spec.with_parameters(**parameters)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from itertools import product
 from pathlib import Path
@@ -134,14 +133,9 @@ def load_study(path: str | Path) -> StudySpec:
     """Read and validate a study spec; SpecError names the file, key and line."""
     p = Path(path)
     file = str(p)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SpecError("file not found", file=file) from None
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"invalid TOML: {exc}", file=file) from None
+    from thumbopt.files import load_toml
+
+    d, text = load_toml(p, what="study spec", error=SpecError)
 
     def err(msg: str, key: str, accepted=None) -> SpecError:
         leaf = key.split(".")[-1]

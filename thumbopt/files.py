@@ -1,0 +1,181 @@
+"""Reading input files and choosing output paths, with one-line errors for every way they fail.
+
+Every reader of a user's file (model TOML and .osim, problem, study, path-fit and proxy specs)
+goes through :func:`read_text` / :func:`load_toml`, and every command that writes a file or a
+results directory checks it first with :func:`output_file` / :func:`output_dir`. What each one
+refuses, always as an :class:`~thumbopt.errors.InputError` (or the subclass the caller names)
+that says which file and what is accepted:
+
+- a path that does not exist, is a directory where a file is expected (or a file where a
+  directory is expected), cannot be read or written (permissions, a read-only file system), is a
+  symlink loop, or whose name is too long for the file system;
+- a file larger than :data:`MAX_INPUT_BYTES`, a binary file (a NUL byte), text that is not UTF-8;
+- TOML that does not parse (with its line);
+- an output that would replace one of the run's own inputs.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+import tomllib
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from thumbopt.errors import InputError
+
+#: Largest input file read (bytes). Model files are about 100 kB; specs a few kB.
+MAX_INPUT_BYTES = 64 * 2**20
+
+_ERRNO_WORDS = {
+    errno.ENOENT: "file not found",
+    errno.EISDIR: "a directory, not a file",
+    errno.ENOTDIR: "a part of the path is not a directory",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "operation not permitted",
+    errno.ELOOP: "a symlink loop",
+    errno.ENAMETOOLONG: "a name too long for the file system",
+    errno.EROFS: "a read-only file system",
+    errno.ENOSPC: "no space left on the device",
+    errno.EFBIG: "file too large for the file system",
+    errno.EDQUOT: "disk quota exceeded",
+}
+
+
+def os_error_words(exc: OSError) -> str:
+    """A short phrase for an OSError (``"permission denied"``), without the path."""
+    return _ERRNO_WORDS.get(exc.errno or -1) or (exc.strerror or type(exc).__name__).lower()
+
+
+def _error(cls: type[InputError], message: str, path: str | os.PathLike, key: str | None, accepted=None) -> InputError:
+    return cls(message, file=str(path), key=key, accepted=accepted)
+
+
+def read_bytes(path: str | os.PathLike, *, what: str, error: type[InputError] = InputError,
+               key: str | None = None, max_bytes: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of the input file ``path`` (a ``what``, e.g. ``"model file"``).
+
+    Raises ``error`` naming the file (and ``key``, e.g. the option it came from) when the file
+    cannot be read as a regular file of at most ``max_bytes``.
+    """
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError as exc:
+        raise _error(error, f"cannot read the {what}: {os_error_words(exc)}", p, key) from None
+    except ValueError as exc:  # embedded NUL in the path
+        raise _error(error, f"cannot read the {what}: invalid path ({exc})", repr(str(path)), key) from None
+    if p.is_dir():
+        raise _error(error, f"the {what} is a directory, not a file", p, key)
+    if st.st_size > max_bytes:
+        raise _error(error, f"the {what} is {st.st_size} bytes, larger than the limit of {max_bytes}", p, key)
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise _error(error, f"cannot read the {what}: {os_error_words(exc)}", p, key) from None
+    if len(data) > max_bytes:
+        raise _error(error, f"the {what} is larger than the limit of {max_bytes} bytes", p, key)
+    return data
+
+
+def read_text(path: str | os.PathLike, *, what: str, error: type[InputError] = InputError,
+              key: str | None = None, max_bytes: int = MAX_INPUT_BYTES) -> str:
+    """The UTF-8 text of the input file ``path``; binary or non-UTF-8 content is refused."""
+    data = read_bytes(path, what=what, error=error, key=key, max_bytes=max_bytes)
+    if b"\x00" in data:
+        raise _error(error, f"the {what} is a binary file, not text", path, key, accepted="UTF-8 text")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise error(f"the {what} is not UTF-8 text (byte {exc.start}, line {line})", file=str(path), key=key,
+                    line=line, accepted="UTF-8 text") from None
+    return text.removeprefix("\ufeff")
+
+
+def load_toml(path: str | os.PathLike, *, what: str, error: type[InputError] = InputError,
+              key: str | None = None) -> tuple[dict[str, Any], str]:
+    """``(mapping, text)`` of the TOML file ``path``; a parse error names its line."""
+    text = read_text(path, what=what, error=error, key=key)
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        m = re.search(r"line (\d+)", str(exc))
+        raise error(f"the {what} is not valid TOML: {exc}", file=str(path), key=key,
+                    line=int(m.group(1)) if m else None) from None
+    except RecursionError:
+        raise error(f"the {what} nests tables or arrays too deeply", file=str(path), key=key) from None
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+    except (OSError, RuntimeError):
+        return False
+
+
+def _check_parent(p: Path, what: str, key: str | None, error: type[InputError]) -> None:
+    parent = p.parent if str(p.parent) else Path(".")
+    try:
+        if not parent.exists():
+            raise _error(error, f"cannot write the {what}: its directory {parent} does not exist", p, key)
+        if not parent.is_dir():
+            raise _error(error, f"cannot write the {what}: {parent} is not a directory", p, key)
+    except OSError as exc:
+        raise _error(error, f"cannot write the {what} in its directory: {os_error_words(exc)}", p, key) from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _error(error, f"cannot write the {what}: its directory {parent} is not writable", p, key)
+    try:
+        max_name = os.pathconf(parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        max_name = 255
+    if len(os.fsencode(p.name)) > max_name:
+        raise _error(error, f"cannot write the {what}: the name is longer than {max_name} bytes", p, key)
+
+
+def output_file(path: str | os.PathLike, *, what: str, key: str | None = None, overwrite: bool = True,
+                inputs: Iterable[str | os.PathLike] = (), error: type[InputError] = InputError) -> Path:
+    """Check that the file ``path`` can be written (its directory exists and is writable, it is not
+    a directory, not one of ``inputs``; with ``overwrite=False`` it must not exist yet).
+
+    Nothing is written here; write with an atomic helper (:func:`thumbopt.study.store.atomic_write_bytes`).
+    """
+    p = Path(path)
+    for src in inputs:
+        if _same_file(p, Path(src)):
+            raise _error(error, f"the {what} would replace the input file {src}; choose another output path", p, key)
+    try:
+        if p.is_symlink() and not p.exists():
+            raise _error(error, f"cannot write the {what}: it is a dangling symlink or a symlink loop", p, key)
+        if p.is_dir():
+            raise _error(error, f"cannot write the {what}: it is a directory", p, key)
+        if p.exists() and not overwrite:
+            raise _error(error, f"the {what} already exists; it is not replaced (remove it or choose another path)",
+                         p, key)
+    except OSError as exc:
+        raise _error(error, f"cannot write the {what}: {os_error_words(exc)}", p, key) from None
+    _check_parent(p, what, key, error)
+    return p
+
+
+def output_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
+               error: type[InputError] = InputError) -> Path:
+    """Check that the directory ``path`` exists as a writable directory or can be created (its
+    parent exists and is writable). Nothing is created here."""
+    p = Path(path)
+    try:
+        if p.is_symlink() and not p.exists():
+            raise _error(error, f"cannot use the {what}: it is a dangling symlink or a symlink loop", p, key)
+        if p.exists():
+            if not p.is_dir():
+                raise _error(error, f"the {what} is a file, not a directory", p, key)
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise _error(error, f"the {what} is not writable", p, key)
+            return p
+    except OSError as exc:
+        raise _error(error, f"cannot use the {what}: {os_error_words(exc)}", p, key) from None
+    _check_parent(p, what, key, error)
+    return p
