@@ -12,6 +12,10 @@ that says which file and what is accepted:
 - a file larger than :data:`MAX_INPUT_BYTES`, a binary file (a NUL byte), text that is not UTF-8;
 - TOML that does not parse (with its line);
 - an output that would replace one of the run's own inputs.
+
+Outputs are written with :func:`atomic_write_bytes` / :func:`atomic_write_text` (a temporary file
+beside the target, optionally checked, then renamed into place: a crash or a failed check never
+leaves a half-written or unloadable file under the real name).
 """
 
 from __future__ import annotations
@@ -19,8 +23,9 @@ from __future__ import annotations
 import errno
 import os
 import re
+import tempfile
 import tomllib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -137,11 +142,13 @@ def _check_parent(p: Path, what: str, key: str | None, error: type[InputError]) 
 
 
 def output_file(path: str | os.PathLike, *, what: str, key: str | None = None, overwrite: bool = True,
-                inputs: Iterable[str | os.PathLike] = (), error: type[InputError] = InputError) -> Path:
+                inputs: Iterable[str | os.PathLike] = (), error: type[InputError] = InputError,
+                force_option: str | None = None) -> Path:
     """Check that the file ``path`` can be written (its directory exists and is writable, it is not
-    a directory, not one of ``inputs``; with ``overwrite=False`` it must not exist yet).
+    a directory, not one of ``inputs``; with ``overwrite=False`` it must not exist yet, and the
+    error names ``force_option``, the option that allows replacing it, when given).
 
-    Nothing is written here; write with an atomic helper (:func:`thumbopt.study.store.atomic_write_bytes`).
+    Nothing is written here; write with :func:`atomic_write_bytes` or :func:`atomic_write_text`.
     """
     p = Path(path)
     for src in inputs:
@@ -153,8 +160,9 @@ def output_file(path: str | os.PathLike, *, what: str, key: str | None = None, o
         if p.is_dir():
             raise _error(error, f"cannot write the {what}: it is a directory", p, key)
         if p.exists() and not overwrite:
-            raise _error(error, f"the {what} already exists; it is not replaced (remove it or choose another path)",
-                         p, key)
+            how = f"give {force_option} to replace it, or choose another path" if force_option else \
+                "remove it or choose another path"
+            raise _error(error, f"the {what} already exists; it is not replaced ({how})", p, key)
     except OSError as exc:
         raise _error(error, f"cannot write the {what}: {os_error_words(exc)}", p, key) from None
     _check_parent(p, what, key, error)
@@ -179,3 +187,62 @@ def output_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
         raise _error(error, f"cannot use the {what}: {os_error_words(exc)}", p, key) from None
     _check_parent(p, what, key, error)
     return p
+
+
+# ============================================================================ atomic writes
+def _file_mode() -> int:
+    """0o666 minus the process umask (mkstemp makes 0o600 files)."""
+    um = os.umask(0)
+    os.umask(um)
+    return 0o666 & ~um
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[str], None],
+                 check: Callable[[str], None] | None = None) -> None:
+    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then ``check(tmp_path)`` if
+    given (it raises to refuse the file), then rename it into place. On any failure the temporary
+    file is removed and ``path`` is left as it was."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:200]}.", suffix=".tmp")
+        os.close(fd)
+    except OSError as exc:
+        raise _with_path(exc, path) from None
+    try:
+        write(tmp)
+        if check is not None:
+            check(tmp)
+        os.chmod(tmp, _file_mode())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(exc, OSError) and not isinstance(exc, BrokenPipeError):
+            raise _with_path(exc, path) from None
+        raise
+
+
+def _with_path(exc: OSError, path: Path) -> OSError:
+    """``exc`` naming the file being written (a full disk's ENOSPC from write or fsync names none)."""
+    if exc.filename is None or str(exc.filename).endswith(".tmp"):
+        return type(exc)(exc.errno, exc.strerror or os_error_words(exc), str(path))
+    return exc
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, check: Callable[[str], None] | None = None) -> None:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_write`), synced to disk."""
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    atomic_write(path, write, check)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, check: Callable[[str], None] | None = None) -> None:
+    """UTF-8 ``text`` to ``path`` atomically (see :func:`atomic_write`)."""
+    atomic_write_bytes(path, text.encode("utf-8"), check)

@@ -12,8 +12,6 @@ Layout of ``DIR``:
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +20,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
+# The atomic writers live in thumbopt.files (every layer writes through them); re-exported here.
+from thumbopt.files import atomic_write, atomic_write_bytes, atomic_write_text  # noqa: F401
 from thumbopt.model.orthogonal import ANATOMICAL_DOFS
 from thumbopt.study.execute import TaskResult
 from thumbopt.study.spec import Cell, StudySpec
@@ -29,53 +29,14 @@ from thumbopt.study.spec import Cell, StudySpec
 FORMAT = "thumbopt-study-1"
 
 
-def _file_mode() -> int:
-    """0o666 minus the process umask (mkstemp makes 0o600 files)."""
-    um = os.umask(0)
-    os.umask(um)
-    return 0o666 & ~um
-
-
 def task_name(cell: Cell, posture: str) -> str:
     return f"{cell.key}_{posture}"
-
-
-def _atomic(path: Path, write) -> None:
-    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it into place
-    (a crash never leaves a half-written file under the real name)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, _file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-
-    _atomic(path, write)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def atomic_write_table(path: Path, table: pa.Table) -> None:
     strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
     # dictionary-encode only the label columns: trying it on the float columns costs time
-    _atomic(path, lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=strings))
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=strings))
 
 
 def _anatomical_angles_deg(res: TaskResult) -> dict[str, np.ndarray]:
