@@ -312,11 +312,66 @@ def spec_to_dict(spec: ModelSpec) -> dict[str, Any]:
 
 
 def write_spec(spec: ModelSpec, path: str | Path, header: str = "") -> None:
-    """Write ``spec`` as a thumbopt TOML model file."""
+    """Write ``spec`` as a thumbopt TOML model file, atomically: the text goes to a temporary file
+    beside ``path``, is read back with :func:`read_spec` (so a file that would not load is never
+    left under ``path``) and then renamed into place. Check ``path`` first with
+    :func:`thumbopt.files.output_file`."""
+    from thumbopt.files import atomic_write_text
+
     text = tomli_w.dumps(spec_to_dict(spec))
     if header:
         text = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines()) + "\n" + text
-    Path(path).write_text(text, encoding="utf-8")
+
+    def loads_again(tmp: str) -> None:
+        try:
+            read_spec(tmp)
+        except ModelFormatError as exc:
+            raise ModelFormatError(f"the model written does not load again ({exc.message}); nothing was written",
+                                   file=str(path), key=exc.key) from None
+
+    atomic_write_text(path, text, check=loads_again)
+
+
+_IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+#: Keys each table of the model format may have (anything else is refused: a misspelt key such
+#: as ``radius_mm`` would otherwise be ignored and its default used).
+KEYS = {
+    "": ("format", "model", "coordinate", "body", "wrap", "muscle"),
+    "model": ("name", "source", "base_body", "tip_body", "tip_location_m", "tip_source", "fixed_posture_deg", "notes"),
+    "coordinate": ("name", "range_deg", "default_deg", "anatomical_dof", "anatomical_sign", "source"),
+    "body": ("name", "parent", "parent_offset_rotation", "parent_offset_m", "child_offset_rotation", "child_offset_m",
+             "joint", "source"),
+    "joint": ("name", "coordinate", "axis", "slope", "intercept_rad"),
+    "wrap": ("name", "kind", "body", "rotation", "translation_m", "radius_m", "length_m", "dimensions_m", "quadrant",
+             "active", "source"),
+    "muscle": ("name", "max_isometric_force_N", "source", "confidence", "moment_arm_table", "point", "wrap"),
+    "point": ("body", "location_m", "kind", "name", "coordinate", "range_deg", "term"),
+    "term": ("coordinate", "axis", "function"),
+    "path_wrap": ("object", "start", "end"),
+}
+#: Keys of each function type (besides ``type``).
+FUNCTION_KEYS = {
+    "constant": ("value",),
+    "linear": ("slope", "intercept"),
+    "simm_spline": ("x", "y"),
+    "piecewise_linear": ("x", "y"),
+    "polynomial": ("coefficients",),
+}
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _type_name(v: Any) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
+            dict: "a table"}.get(type(v), type(v).__name__)
+
+
+def _short(v: Any, width: int = 40) -> str:
+    text = repr(v)
+    return text if len(text) <= width else text[: width - 3] + "..."
 
 
 class _Reader:
@@ -325,215 +380,270 @@ class _Reader:
     def __init__(self, file: str) -> None:
         self.file = file
 
-    def get(self, d: dict[str, Any], key: str, where: str, kind: type | tuple[type, ...] | None = None, default: Any = ...):
+    def fail(self, message: str, key: str, accepted: Any = None) -> ModelFormatError:
+        return ModelFormatError(message, file=self.file, key=key, accepted=accepted)
+
+    @staticmethod
+    def _key(where: str, key: str) -> str:
+        return f"{where}.{key}" if where else key
+
+    def table(self, v: Any, where: str, kind: str) -> dict[str, Any]:
+        """``v`` as a table of the format's ``kind``, refusing keys the kind does not have."""
+        if not isinstance(v, dict):
+            raise self.fail(f"expected a table, got {_type_name(v)}", where or "(document)")
+        unknown = [k for k in v if k not in KEYS[kind]]
+        if unknown:
+            raise self.fail(f"unknown key {unknown[0]!r}", self._key(where, unknown[0]), accepted=KEYS[kind])
+        return v
+
+    def get(self, d: dict[str, Any], key: str, where: str, kind: str | None = None, default: Any = ...):
+        """``d[key]`` checked to be a ``kind`` ("str", "int", "number", "bool", "list", "table")."""
+        k = self._key(where, key)
         if key not in d:
             if default is not ...:
                 return default
-            raise ModelFormatError(f"missing key {key!r}", file=self.file, key=f"{where}.{key}" if where else key)
+            raise self.fail(f"missing key {key!r}", k)
         v = d[key]
-        if kind is not None and not isinstance(v, kind):
-            names = kind.__name__ if isinstance(kind, type) else "/".join(k.__name__ for k in kind)
-            raise ModelFormatError(
-                f"expected {names}, got {type(v).__name__}", file=self.file, key=f"{where}.{key}" if where else key
-            )
+        ok = {
+            None: True,
+            "str": isinstance(v, str),
+            "int": isinstance(v, int) and not isinstance(v, bool),
+            "number": _is_number(v),
+            "bool": isinstance(v, bool),
+            "list": isinstance(v, list),
+            "table": isinstance(v, dict),
+        }[kind]
+        if not ok:
+            want = {"str": "a string", "int": "an integer", "number": "a number", "bool": "true or false",
+                    "list": "a list", "table": "a table"}[kind]
+            raise self.fail(f"expected {want}, got {_type_name(v)}", k)
         return v
 
-    def vec(self, d: dict[str, Any], key: str, where: str, n: int = 3, default: Any = ...) -> tuple[float, ...]:
-        v = self.get(d, key, where, list, default)
-        if v is default and default is not ...:
-            return default
-        if len(v) != n or not all(isinstance(x, (int, float)) for x in v):
-            raise ModelFormatError(f"expected a list of {n} numbers", file=self.file, key=f"{where}.{key}")
+    def tables(self, d: dict[str, Any], key: str, where: str, kind: str, required: bool = True) -> list[dict[str, Any]]:
+        """The array of tables ``d[key]`` (``[[key]]``), each checked with :meth:`table`."""
+        v = self.get(d, key, where, "list", ... if required else [])
+        base = self._key(where, key)
+        return [self.table(item, f"{base}[{i}]", kind) for i, item in enumerate(v)]
+
+    def number(self, d: dict[str, Any], key: str, where: str, default: Any = ...) -> float:
+        v = self.get(d, key, where, "number", default)
+        return float(v)
+
+    def numbers(self, v: Any, key: str, n: int | None = None) -> tuple[float, ...]:
+        if not isinstance(v, list) or (n is not None and len(v) != n) or not all(_is_number(x) for x in v):
+            size = "numbers" if n is None else f"{n} numbers"
+            got = _type_name(v) if not isinstance(v, list) else f"{len(v)} items: {_short(v)}"
+            raise self.fail(f"expected a list of {size}, got {got}", key)
         return tuple(float(x) for x in v)
 
+    def vec(self, d: dict[str, Any], key: str, where: str, n: int = 3, default: Any = ...) -> tuple[float, ...]:
+        if key not in d and default is not ...:
+            return default
+        return self.numbers(self.get(d, key, where), self._key(where, key), n)
+
     def mat(self, d: dict[str, Any], key: str, where: str) -> tuple[tuple[float, ...], ...]:
-        v = self.get(d, key, where, list, default=None)
-        if v is None:
-            return ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        if key not in d:
+            return _IDENTITY
+        v = d[key]
+        k = self._key(where, key)
+        if not isinstance(v, list) or len(v) != 3:
+            raise self.fail(f"expected a 3x3 rotation matrix (three rows of three numbers), got {_type_name(v)}", k)
+        R = tuple(self.numbers(row, f"{k}[{i}]", 3) for i, row in enumerate(v))
+        a = np.array(R)
+        if np.isfinite(a).all() and not np.allclose(a @ a.T, np.eye(3), atol=1e-6):
+            raise self.fail("expected a 3x3 rotation matrix (orthonormal rows)", k)
+        return R
+
+    def one_of(self, d: dict[str, Any], key: str, where: str, accepted: tuple[str, ...], default: Any = ...) -> str:
+        v = self.get(d, key, where, "str", default)
+        if v not in accepted:
+            raise self.fail(f"unknown {key} {v!r}", self._key(where, key), accepted=accepted)
+        return v
+
+    def unique(self, names: list[str], what: str, key: str) -> None:
+        """Refuse a repeated name (``key`` formats with the index of the repeat)."""
+        first: dict[str, int] = {}
+        for i, n in enumerate(names):
+            if n in first:
+                raise self.fail(f"duplicate {what} name {n!r} (also {key.format(first[n])})", key.format(i),
+                                accepted=f"unique {what} names")
+            first[n] = i
+
+    def known(self, name: str, names: set[str], key: str, what: str) -> str:
+        if name not in names:
+            raise self.fail(f"{what} {name!r} does not exist", key, accepted=sorted(names))
+        return name
+
+    def function(self, d: dict[str, Any], key: str) -> Function:
+        kind = d.get("type")
+        if not isinstance(kind, str) or kind not in FUNCTION_KEYS:
+            raise self.fail(f"unknown function type {kind!r}", f"{key}.type", accepted=FUNCTION_TYPES)
+        unknown = [k for k in d if k != "type" and k not in FUNCTION_KEYS[kind]]
+        if unknown:
+            raise self.fail(f"unknown key {unknown[0]!r} for a {kind} function", f"{key}.{unknown[0]}",
+                            accepted=FUNCTION_KEYS[kind])
+        args: dict[str, Any] = {}
+        for name in FUNCTION_KEYS[kind]:
+            if kind == "linear" and name not in d:
+                continue  # slope 1, intercept 0
+            if kind in ("constant", "linear"):
+                args[name] = self.number(d, name, key)
+            else:
+                args[name] = self.numbers(self.get(d, name, key), f"{key}.{name}")
         try:
-            R = np.array(v, dtype=float)
-        except (TypeError, ValueError):
-            R = np.zeros((0,))
-        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
-            raise ModelFormatError("expected a 3x3 rotation matrix (orthonormal rows)", file=self.file, key=f"{where}.{key}")
-        return tuple(tuple(float(x) for x in row) for row in R)
+            return function_from_dict({"type": kind, **args})
+        except (KeyError, ValueError, TypeError) as exc:
+            raise self.fail(f"bad {kind} function: {exc}", key, accepted=FUNCTION_TYPES) from None
 
 
 def spec_from_dict(d: dict[str, Any], file: str = "<dict>") -> ModelSpec:
+    """A checked :class:`ModelSpec` from the TOML mapping ``d`` (:func:`thumbopt.model.checks.check_spec`)."""
+    from thumbopt.model.checks import check_spec
+
     r = _Reader(file)
-    if d.get("format") != "thumbopt-model-1":
-        raise ModelFormatError(
-            f"not a thumbopt model file (format = {d.get('format')!r})", file=file, key="format", accepted="thumbopt-model-1"
-        )
-    m = r.get(d, "model", "", dict)
-    coords = []
-    for i, c in enumerate(r.get(d, "coordinate", "", list)):
-        w = f"coordinate[{i}]"
-        rng = r.vec(c, "range_deg", w, 2)
-        dof = r.get(c, "anatomical_dof", w, str)
-        if dof not in ANATOMICAL_DOFS:
-            raise ModelFormatError(f"unknown anatomical_dof {dof!r}", file=file, key=f"{w}.anatomical_dof", accepted=ANATOMICAL_DOFS)
-        sign = r.get(c, "anatomical_sign", w, int)
-        if sign not in (-1, 1):
-            raise ModelFormatError("anatomical_sign must be +1 or -1", file=file, key=f"{w}.anatomical_sign", accepted="1, -1")
-        coords.append(
-            Coordinate(
-                name=r.get(c, "name", w, str),
-                range_rad=(math.radians(rng[0]), math.radians(rng[1])),
-                anatomical_dof=dof,
-                anatomical_sign=sign,
-                default_rad=math.radians(float(r.get(c, "default_deg", w, (int, float), 0.0))),
-                source=r.get(c, "source", w, str, ""),
-            )
-        )
+    if not isinstance(d, dict) or d.get("format") != "thumbopt-model-1":
+        fmt = d.get("format") if isinstance(d, dict) else None
+        raise ModelFormatError(f"not a thumbopt model file (format = {fmt!r})", file=file, key="format",
+                               accepted="thumbopt-model-1")
+    r.table(d, "", "")
+    m = r.table(r.get(d, "model", "", "table"), "model", "model")
+    coords = [_coordinate(r, c, f"coordinate[{i}]") for i, c in enumerate(r.tables(d, "coordinate", "", "coordinate"))]
+    r.unique([c.name for c in coords], "coordinate", "coordinate[{}]")
     coord_names = {c.name for c in coords}
-    bodies = []
-    for i, b in enumerate(r.get(d, "body", "", list)):
-        w = f"body[{i}]"
-        joint = None
-        if "joint" in b:
-            j = r.get(b, "joint", w, dict)
-            cn = r.get(j, "coordinate", w + ".joint", str)
-            if cn not in coord_names:
-                raise ModelFormatError(f"joint coordinate {cn!r} is not a model coordinate", file=file,
-                                       key=f"{w}.joint.coordinate", accepted=sorted(coord_names))
-            joint = Joint(
-                name=r.get(j, "name", w + ".joint", str),
-                coordinate=cn,
-                axis=r.vec(j, "axis", w + ".joint"),
-                slope=float(r.get(j, "slope", w + ".joint", (int, float), 1.0)),
-                intercept=float(r.get(j, "intercept_rad", w + ".joint", (int, float), 0.0)),
-            )
-        bodies.append(
-            Body(
-                name=r.get(b, "name", w, str),
-                parent=r.get(b, "parent", w, str),
-                parent_offset_rotation=r.mat(b, "parent_offset_rotation", w),
-                parent_offset_m=r.vec(b, "parent_offset_m", w, default=(0.0, 0.0, 0.0)),
-                child_offset_rotation=r.mat(b, "child_offset_rotation", w),
-                child_offset_m=r.vec(b, "child_offset_m", w, default=(0.0, 0.0, 0.0)),
-                joint=joint,
-                source=r.get(b, "source", w, str, ""),
-            )
-        )
-    body_names = {b.name for b in bodies} | {r.get(m, "base_body", "model", str)}
+    base = r.get(m, "base_body", "model", "str")
+    bodies = [_body(r, b, f"body[{i}]", coord_names) for i, b in enumerate(r.tables(d, "body", "", "body"))]
+    r.unique([b.name for b in bodies], "body", "body[{}]")
+    body_names = {b.name for b in bodies} | {base}
     for i, b in enumerate(bodies):
-        if b.parent not in body_names:
-            raise ModelFormatError(f"parent body {b.parent!r} does not exist", file=file, key=f"body[{i}].parent",
-                                   accepted=sorted(body_names))
-    wraps = []
-    for i, wo in enumerate(r.get(d, "wrap", "", list, [])):
-        w = f"wrap[{i}]"
-        kind = r.get(wo, "kind", w, str)
-        if kind not in ("cylinder", "ellipsoid", "sphere"):
-            raise ModelFormatError(f"unknown wrap kind {kind!r}", file=file, key=f"{w}.kind", accepted="cylinder, ellipsoid, sphere")
-        quad = r.get(wo, "quadrant", w, str, "all")
-        if quad not in QUADRANTS:
-            raise ModelFormatError(f"unknown quadrant {quad!r}", file=file, key=f"{w}.quadrant", accepted=QUADRANTS)
-        body = r.get(wo, "body", w, str)
-        if body not in body_names:
-            raise ModelFormatError(f"wrap body {body!r} does not exist", file=file, key=f"{w}.body", accepted=sorted(body_names))
-        wraps.append(
-            WrapObject(
-                name=r.get(wo, "name", w, str),
-                kind=kind,
-                body=body,
-                rotation=r.mat(wo, "rotation", w),
-                translation_m=r.vec(wo, "translation_m", w),
-                radius_m=float(r.get(wo, "radius_m", w, (int, float), 0.0)),
-                length_m=float(r.get(wo, "length_m", w, (int, float), 0.0)),
-                dimensions_m=r.vec(wo, "dimensions_m", w, default=(0.0, 0.0, 0.0)),
-                quadrant=quad,
-                active=bool(r.get(wo, "active", w, bool, True)),
-                source=r.get(wo, "source", w, str, ""),
-            )
-        )
+        r.known(b.parent, body_names, f"body[{i}].parent", "parent body")
+    wraps = [_wrap_object(r, w, f"wrap[{i}]", body_names)
+             for i, w in enumerate(r.tables(d, "wrap", "", "wrap", required=False))]
+    r.unique([w.name for w in wraps], "wrap object", "wrap[{}]")
     wrap_names = {w.name for w in wraps}
-    muscles = []
-    for i, mu in enumerate(r.get(d, "muscle", "", list)):
-        w = f"muscle[{i}]"
-        name = r.get(mu, "name", w, str)
-        w = f"muscle.{name}"
-        points = []
-        for k, p in enumerate(r.get(mu, "point", w, list, [])):
-            pw = f"{w}.point[{k}]"
-            kind = r.get(p, "kind", pw, str, "fixed")
-            body = r.get(p, "body", pw, str)
-            if body not in body_names:
-                raise ModelFormatError(f"path point body {body!r} does not exist", file=file, key=f"{pw}.body",
-                                       accepted=sorted(body_names))
-            loc = r.vec(p, "location_m", pw)
-            if kind == "fixed":
-                points.append(PathPoint(body, loc, name=r.get(p, "name", pw, str, "")))
-            elif kind == "conditional":
-                cn = r.get(p, "coordinate", pw, str)
-                if cn not in coord_names:
-                    raise ModelFormatError(f"coordinate {cn!r} is not a model coordinate", file=file,
-                                           key=f"{pw}.coordinate", accepted=sorted(coord_names))
-                rng = r.vec(p, "range_deg", pw, 2)
-                points.append(PathPoint(body, loc, "conditional", cn, (math.radians(rng[0]), math.radians(rng[1])),
-                                        name=r.get(p, "name", pw, str, "")))
-            elif kind == "moving":
-                terms = []
-                for t_i, t in enumerate(r.get(p, "term", pw, list)):
-                    tw = f"{pw}.term[{t_i}]"
-                    cn = r.get(t, "coordinate", tw, str)
-                    if cn not in coord_names:
-                        raise ModelFormatError(f"coordinate {cn!r} is not a model coordinate", file=file,
-                                               key=f"{tw}.coordinate", accepted=sorted(coord_names))
-                    fd = r.get(t, "function", tw, dict)
-                    try:
-                        fn = function_from_dict(fd)
-                    except (KeyError, ValueError, TypeError) as exc:
-                        raise ModelFormatError(f"bad function: {exc}", file=file, key=f"{tw}.function",
-                                               accepted=FUNCTION_TYPES) from None
-                    terms.append(MovingTerm(cn, r.vec(t, "axis", tw), fn))
-                points.append(PathPoint(body, loc, "moving", terms=tuple(terms), name=r.get(p, "name", pw, str, "")))
-            else:
-                raise ModelFormatError(f"unknown point kind {kind!r}", file=file, key=f"{pw}.kind",
-                                       accepted="fixed, conditional, moving")
-        pws = []
-        for k, pwd in enumerate(r.get(mu, "wrap", w, list, [])):
-            ww = f"{w}.wrap[{k}]"
-            obj = r.get(pwd, "object", ww, str)
-            if obj not in wrap_names:
-                raise ModelFormatError(f"wrap object {obj!r} does not exist", file=file, key=f"{ww}.object",
-                                       accepted=sorted(wrap_names))
-            pws.append(PathWrap(obj, int(r.get(pwd, "start", ww, int, -1)), int(r.get(pwd, "end", ww, int, -1))))
-        table = r.get(mu, "moment_arm_table", w, str, None)
-        if len(points) < 2 and table is None:
-            raise ModelFormatError("a muscle needs a path (>= 2 points) or a moment_arm_table", file=file, key=w)
-        fmax = float(r.get(mu, "max_isometric_force_N", w, (int, float)))
-        if not fmax > 0:
-            raise ModelFormatError("max_isometric_force_N must be > 0", file=file, key=f"{w}.max_isometric_force_N")
-        muscles.append(
-            Muscle(
-                name=name,
-                max_isometric_force_N=fmax,
-                points=tuple(points),
-                wraps=tuple(pws),
-                moment_arm_table=table,
-                source=r.get(mu, "source", w, str, ""),
-                confidence=r.get(mu, "confidence", w, str, ""),
-            )
-        )
-    tip_body = r.get(m, "tip_body", "model", str)
-    if tip_body not in body_names:
-        raise ModelFormatError(f"tip body {tip_body!r} does not exist", file=file, key="model.tip_body",
-                               accepted=sorted(body_names))
-    return ModelSpec(
-        name=r.get(m, "name", "model", str),
-        base_body=r.get(m, "base_body", "model", str),
+    muscles = [_muscle(r, mu, i, body_names, coord_names, wrap_names)
+               for i, mu in enumerate(r.tables(d, "muscle", "", "muscle"))]
+    tip_body = r.known(r.get(m, "tip_body", "model", "str"), body_names, "model.tip_body", "tip body")
+    fixed = r.get(m, "fixed_posture_deg", "model", "table", {})
+    notes = r.get(m, "notes", "model", "list", [])
+    for i, n in enumerate(notes):
+        if not isinstance(n, str):
+            raise r.fail(f"expected a string, got {_type_name(n)}", f"model.notes[{i}]")
+    spec = ModelSpec(
+        name=r.get(m, "name", "model", "str"),
+        base_body=base,
         coordinates=tuple(coords),
         bodies=tuple(bodies),
         wraps=tuple(wraps),
         muscles=tuple(muscles),
         tip_body=tip_body,
         tip_location_m=r.vec(m, "tip_location_m", "model"),
-        tip_source=r.get(m, "tip_source", "model", str, ""),
-        source=r.get(m, "source", "model", str, ""),
-        fixed_posture_rad={k: math.radians(float(v)) for k, v in r.get(m, "fixed_posture_deg", "model", dict, {}).items()},
-        notes=tuple(r.get(m, "notes", "model", list, [])),
+        tip_source=r.get(m, "tip_source", "model", "str", ""),
+        source=r.get(m, "source", "model", "str", ""),
+        fixed_posture_rad={k: math.radians(r.number(fixed, k, "model.fixed_posture_deg")) for k in fixed},
+        notes=tuple(notes),
+    )
+    return check_spec(spec, file)
+
+
+def _coordinate(r: _Reader, c: dict[str, Any], w: str) -> Coordinate:
+    rng = r.vec(c, "range_deg", w, 2)
+    sign = r.get(c, "anatomical_sign", w, "int")
+    if sign not in (-1, 1):
+        raise r.fail("anatomical_sign must be +1 or -1", f"{w}.anatomical_sign", accepted="1, -1")
+    return Coordinate(
+        name=r.get(c, "name", w, "str"),
+        range_rad=(math.radians(rng[0]), math.radians(rng[1])),
+        anatomical_dof=r.one_of(c, "anatomical_dof", w, ANATOMICAL_DOFS),
+        anatomical_sign=sign,
+        default_rad=math.radians(r.number(c, "default_deg", w, 0.0)),
+        source=r.get(c, "source", w, "str", ""),
+    )
+
+
+def _body(r: _Reader, b: dict[str, Any], w: str, coord_names: set[str]) -> Body:
+    joint = None
+    if "joint" in b:
+        jw = f"{w}.joint"
+        j = r.table(r.get(b, "joint", w, "table"), jw, "joint")
+        joint = Joint(
+            name=r.get(j, "name", jw, "str"),
+            coordinate=r.known(r.get(j, "coordinate", jw, "str"), coord_names, f"{jw}.coordinate", "joint coordinate"),
+            axis=r.vec(j, "axis", jw),
+            slope=r.number(j, "slope", jw, 1.0),
+            intercept=r.number(j, "intercept_rad", jw, 0.0),
+        )
+    return Body(
+        name=r.get(b, "name", w, "str"),
+        parent=r.get(b, "parent", w, "str"),
+        parent_offset_rotation=r.mat(b, "parent_offset_rotation", w),
+        parent_offset_m=r.vec(b, "parent_offset_m", w, default=(0.0, 0.0, 0.0)),
+        child_offset_rotation=r.mat(b, "child_offset_rotation", w),
+        child_offset_m=r.vec(b, "child_offset_m", w, default=(0.0, 0.0, 0.0)),
+        joint=joint,
+        source=r.get(b, "source", w, "str", ""),
+    )
+
+
+def _wrap_object(r: _Reader, wo: dict[str, Any], w: str, body_names: set[str]) -> WrapObject:
+    return WrapObject(
+        name=r.get(wo, "name", w, "str"),
+        kind=r.one_of(wo, "kind", w, ("cylinder", "ellipsoid", "sphere")),
+        body=r.known(r.get(wo, "body", w, "str"), body_names, f"{w}.body", "wrap body"),
+        rotation=r.mat(wo, "rotation", w),
+        translation_m=r.vec(wo, "translation_m", w),
+        radius_m=r.number(wo, "radius_m", w, 0.0),
+        length_m=r.number(wo, "length_m", w, 0.0),
+        dimensions_m=r.vec(wo, "dimensions_m", w, default=(0.0, 0.0, 0.0)),
+        quadrant=r.one_of(wo, "quadrant", w, QUADRANTS, "all"),
+        active=r.get(wo, "active", w, "bool", True),
+        source=r.get(wo, "source", w, "str", ""),
+    )
+
+
+def _point(r: _Reader, p: dict[str, Any], pw: str, body_names: set[str], coord_names: set[str]) -> PathPoint:
+    kind = r.one_of(p, "kind", pw, ("fixed", "conditional", "moving"), "fixed")
+    body = r.known(r.get(p, "body", pw, "str"), body_names, f"{pw}.body", "path point body")
+    loc = r.vec(p, "location_m", pw)
+    name = r.get(p, "name", pw, "str", "")
+    extra = [k for k in ("coordinate", "range_deg", "term") if k in p and
+             not (kind == "conditional" and k != "term") and not (kind == "moving" and k == "term")]
+    if extra:
+        raise r.fail(f"key {extra[0]!r} does not belong to a {kind} point", f"{pw}.{extra[0]}",
+                     accepted="coordinate and range_deg (conditional), term (moving)")
+    if kind == "conditional":
+        cn = r.known(r.get(p, "coordinate", pw, "str"), coord_names, f"{pw}.coordinate", "coordinate")
+        rng = r.vec(p, "range_deg", pw, 2)
+        return PathPoint(body, loc, "conditional", cn, (math.radians(rng[0]), math.radians(rng[1])), name=name)
+    if kind == "moving":
+        terms = []
+        for t_i, t in enumerate(r.tables(p, "term", pw, "term")):
+            tw = f"{pw}.term[{t_i}]"
+            cn = r.known(r.get(t, "coordinate", tw, "str"), coord_names, f"{tw}.coordinate", "coordinate")
+            fn = r.function(r.get(t, "function", tw, "table"), f"{tw}.function")
+            terms.append(MovingTerm(cn, r.vec(t, "axis", tw), fn))
+        return PathPoint(body, loc, "moving", terms=tuple(terms), name=name)
+    return PathPoint(body, loc, name=name)
+
+
+def _muscle(r: _Reader, mu: dict[str, Any], i: int, body_names: set[str], coord_names: set[str],
+            wrap_names: set[str]) -> Muscle:
+    name = r.get(mu, "name", f"muscle[{i}]", "str")
+    w = f"muscle.{name}"
+    points = tuple(_point(r, p, f"{w}.point[{k}]", body_names, coord_names)
+                   for k, p in enumerate(r.tables(mu, "point", w, "point", required=False)))
+    pws = []
+    for k, pwd in enumerate(r.tables(mu, "wrap", w, "path_wrap", required=False)):
+        ww = f"{w}.wrap[{k}]"
+        obj = r.known(r.get(pwd, "object", ww, "str"), wrap_names, f"{ww}.object", "wrap object")
+        pws.append(PathWrap(obj, r.get(pwd, "start", ww, "int", -1), r.get(pwd, "end", ww, "int", -1)))
+    return Muscle(
+        name=name,
+        max_isometric_force_N=r.number(mu, "max_isometric_force_N", w),
+        points=points,
+        wraps=tuple(pws),
+        moment_arm_table=r.get(mu, "moment_arm_table", w, "str", None),
+        source=r.get(mu, "source", w, "str", ""),
+        confidence=r.get(mu, "confidence", w, "str", ""),
     )
 
 
