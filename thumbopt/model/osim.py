@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +33,7 @@ import numpy as np
 
 from thumbopt.errors import ModelFormatError, UnsupportedElementError
 from thumbopt.model import spatial
+from thumbopt.model.checks import COINCIDENT_M, MAX_FORCE_N, MIN_AXIS_NORM, check_spec
 from thumbopt.model.functions import Constant, Function, Linear, PiecewiseLinear, Polynomial, SimmSpline
 from thumbopt.model.spec import (
     THUMB_MUSCLES,
@@ -58,6 +60,9 @@ ANATOMICAL_DOF_OF = {
 }
 #: The wrist coordinates held neutral (0 rad) unless the caller says otherwise.
 WRIST_COORDINATES = ("flexion", "deviation")
+#: A fixed coordinate value may exceed its range by this much (rad) and still be in range: files
+#: store ranges to about 12 digits.
+RANGE_TOLERANCE = 1e-9
 
 _FUNCTION_TAGS = {
     "Constant",
@@ -77,6 +82,15 @@ _FUNCTION_TAGS = {
 _SUPPORTED_FUNCTIONS = "Constant, LinearFunction, SimmSpline, NaturalCubicSpline, PiecewiseLinearFunction, PolynomialFunction"
 _SUPPORTED_JOINTS = ("CustomJoint", "WeldJoint", "PinJoint")
 _SUPPORTED_WRAPS = ("WrapCylinder", "WrapEllipsoid", "WrapSphere")
+#: Document versions read: the layout with joints inside bodies (OpenSim 1.x/2.x; the Holzbaur file is
+#: 10902) and the OpenSim 4 layout (JointSet, offset frames; 40000 and later 4.x). OpenSim 3.x
+#: documents (30000-39999) nest joints as ``<joint>`` in bodies and are not read.
+LEGACY_VERSIONS = (10000, 30000)
+OPENSIM4_VERSIONS = (40000, 50000)
+SUPPORTED_VERSIONS = "10000-29999 (OpenSim 1.x/2.x, e.g. 10902), 40000-49999 (OpenSim 4.x)"
+#: Range of a Coordinate without a <range> element: OpenSim 4's property default (rad; the
+#: value of ``opensim.Coordinate().getRangeMin()/getRangeMax()`` in OpenSim 4.6).
+OPENSIM_DEFAULT_RANGE = (-10.0, 10.0)
 
 
 # ============================================================================ records
@@ -147,7 +161,7 @@ class OsimPoint:
 class OsimMuscle:
     name: str
     kind: str
-    max_isometric_force: float
+    max_isometric_force: float | None  # None: neither the muscle nor the defaults give it
     points: tuple[OsimPoint, ...]
     wraps: tuple[tuple[str, int, int], ...]
 
@@ -171,6 +185,12 @@ class OsimDocument:
 
 
 # ============================================================================ parsing helpers
+def _add_body(doc: OsimDocument, name: str, file: str) -> None:
+    if name in doc.bodies:
+        raise ModelFormatError(f"duplicate body name {name!r}", file=file, key=f"Body {name!r}", accepted="unique body names")
+    doc.bodies.add(name)
+
+
 def _floats(text: str | None, file: str, key: str, n: int | None = None) -> np.ndarray:
     if text is None:
         raise ModelFormatError("missing value", file=file, key=key)
@@ -180,6 +200,10 @@ def _floats(text: str | None, file: str, key: str, n: int | None = None) -> np.n
         raise ModelFormatError(f"expected numbers, got {text.strip()[:60]!r}", file=file, key=key) from None
     if n is not None and vals.size != n:
         raise ModelFormatError(f"expected {n} numbers, got {vals.size}", file=file, key=key)
+    if not np.isfinite(vals).all():
+        bad = "NaN" if np.isnan(vals).any() else "infinite"
+        raise ModelFormatError(f"the value is {bad}: {text.strip()[:60]!r}", file=file, key=key,
+                               accepted="finite numbers")
     return vals
 
 
@@ -248,7 +272,10 @@ def _parse_coordinate(c: ET.Element, joint: str, file: str) -> OsimCoordinate:
     key = f"Coordinate {name!r} of joint {joint!r}"
     default = float(_floats(_text(c, "default_value") or "0", file, key + "/default_value", 1)[0])
     rng_text = _text(c, "range")
-    rng = _floats(rng_text, file, key + "/range", 2) if rng_text else np.array([-np.inf, np.inf])
+    rng = _floats(rng_text, file, key + "/range", 2) if rng_text else np.array(OPENSIM_DEFAULT_RANGE)
+    if not rng[0] < rng[1]:
+        raise ModelFormatError(f"range {rng_text!r} is reversed or empty", file=file, key=key + "/range",
+                               accepted="'lower upper' with lower < upper")
     locked = (_text(c, "locked") or "false").lower() == "true"
     return OsimCoordinate(name, joint, default, (float(rng[0]), float(rng[1])), locked)
 
@@ -266,6 +293,11 @@ def _parse_spatial_transform(
         if kind is None:
             raise ModelFormatError(f"TransformAxis name {tname!r} is neither rotationN nor translationN", file=file, key=key)
         axis = _floats(_text(ta, "axis"), file, key + "/axis", 3)
+        with np.errstate(over="ignore"):
+            length = float(np.linalg.norm(axis))
+        if not MIN_AXIS_NORM <= length < np.inf:
+            raise ModelFormatError(f"axis {_text(ta, 'axis')!r} has length {length:g}", file=file,
+                                   key=key + "/axis", accepted=f"a vector of length >= {MIN_AXIS_NORM:g}")
         coords = (_text(ta, "coordinates") or "").split()
         if len(coords) > 1:
             raise UnsupportedElementError("a TransformAxis driven by more than one coordinate", file=file, key=key,
@@ -310,6 +342,9 @@ def _parse_wrapset(body_el: ET.Element, body: str, file: str, out: dict[str, Osi
             radius = float(_floats(_text(w, "radius") or "0", file, key + "/radius", 1)[0])
             length = float(_floats(_text(w, "length") or "0", file, key + "/length", 1)[0])
             dims = _floats(_text(w, "dimensions") or "0 0 0", file, key + "/dimensions", 3)
+            if name in out:
+                raise ModelFormatError(f"duplicate wrap object name {name!r} (also on body {out[name].body!r})",
+                                       file=file, key=key, accepted="unique wrap object names")
             out[name] = OsimWrap(name, w.tag, body, spatial.body_fixed_xyz(rot), trans, radius, length, dims, q, active)
 
 
@@ -342,7 +377,16 @@ def _parse_points(gp: ET.Element, muscle: str, file: str) -> tuple[OsimPoint, ..
         else:
             raise UnsupportedElementError(f"path point type <{tag}>", file=file, key=key,
                                           accepted="PathPoint, ConditionalPathPoint, MovingPathPoint")
+        if len(pts) > 1 and _coincident(pts[-2], pts[-1]):
+            raise ModelFormatError(f"path points {len(pts) - 1} and {len(pts)} are at the same place on body {body!r}: "
+                                   "the segment between them has no direction", file=file, key=key,
+                                   accepted="consecutive points at distinct places")
     return tuple(pts)
+
+
+def _coincident(a: OsimPoint, b: OsimPoint) -> bool:
+    return (a.kind == b.kind == "PathPoint" and a.body == b.body
+            and float(np.linalg.norm(a.location - b.location)) < COINCIDENT_M)
 
 
 def _parse_wraps_of_path(gp: ET.Element, muscle: str, file: str) -> tuple[tuple[str, int, int], ...]:
@@ -355,6 +399,39 @@ def _parse_wraps_of_path(gp: ET.Element, muscle: str, file: str) -> tuple[tuple[
         rng = _floats(rng_text, file, f"muscle {muscle!r}/PathWrap {obj!r}/range", 2) if rng_text else np.array([-1, -1])
         out.append((obj, int(rng[0]), int(rng[1])))
     return tuple(out)
+
+
+def _parse_xml(raw: bytes, file: str) -> ET.Element:
+    """The root element of the XML bytes; every way the XML can fail is a ModelFormatError."""
+    try:
+        root = ET.fromstring(raw)
+    except ET.ParseError as exc:
+        raise ModelFormatError(f"not well-formed XML: {exc}", file=file) from None
+    except (LookupError, ValueError) as exc:  # an unknown or multi-byte encoding declaration
+        m = re.match(rb"\s*<\?xml[^>]*encoding\s*=\s*[\"']([^\"']*)", raw)
+        declared = m.group(1).decode("ascii", "replace") if m else "?"
+        raise ModelFormatError(f"cannot read the XML encoding declared as {declared!r} ({exc})", file=file,
+                               key="<?xml encoding?>", accepted="UTF-8, US-ASCII, ISO-8859-1 (latin-1), UTF-16") from None
+    except RecursionError:
+        raise ModelFormatError("the XML nests elements too deeply", file=file) from None
+    if root.tag != "OpenSimDocument":
+        raise ModelFormatError(f"root element is <{root.tag}>, not <OpenSimDocument>", file=file)
+    return root
+
+
+def _document_version(root: ET.Element, file: str) -> int:
+    text = root.get("Version")
+    key = "OpenSimDocument/@Version"
+    if text is None:
+        raise ModelFormatError("the document has no Version attribute", file=file, key=key, accepted=SUPPORTED_VERSIONS)
+    try:
+        version = int(text)
+    except ValueError:
+        raise ModelFormatError(f"bad document Version {text!r}", file=file, key=key, accepted=SUPPORTED_VERSIONS) from None
+    if not any(lo <= version < hi for lo, hi in (LEGACY_VERSIONS, OPENSIM4_VERSIONS)):
+        raise ModelFormatError(f"unsupported document Version {version}", file=file, key=key,
+                               accepted=SUPPORTED_VERSIONS)
+    return version
 
 
 def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") -> OsimDocument:
@@ -373,16 +450,8 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
     from thumbopt.files import read_bytes
 
     raw = read_bytes(path, what="OpenSim model file", error=ModelFormatError)
-    try:
-        root = ET.fromstring(raw)
-    except ET.ParseError as exc:
-        raise ModelFormatError(f"not well-formed XML: {exc}", file=file) from None
-    if root.tag != "OpenSimDocument":
-        raise ModelFormatError(f"root element is <{root.tag}>, not <OpenSimDocument>", file=file)
-    try:
-        version = int(root.get("Version", "0"))
-    except ValueError:
-        raise ModelFormatError(f"bad document Version {root.get('Version')!r}", file=file) from None
+    root = _parse_xml(raw, file)
+    version = _document_version(root, file)
     model = root.find("Model")
     if model is None:
         raise ModelFormatError("no <Model> element", file=file)
@@ -393,7 +462,8 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
     defaults: dict[str, float] = {}
     for dflt in list(model.findall("defaults/*")) + list(root.findall("defaults/*")):
         if isinstance(dflt.tag, str) and dflt.findtext("max_isometric_force") is not None:
-            defaults.setdefault(dflt.tag, float(dflt.findtext("max_isometric_force")))
+            value = _floats(dflt.findtext("max_isometric_force"), file, f"defaults/{dflt.tag}/max_isometric_force", 1)
+            defaults.setdefault(dflt.tag, float(value[0]))
 
     def add_joint(j: ET.Element, parent: str, child: str, pofs, cofs) -> None:
         name = j.get("name") or ""
@@ -410,6 +480,10 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
         coords = []
         for c in coord_els:
             oc = _parse_coordinate(c, name, file)
+            if oc.name in doc.coordinates:
+                raise ModelFormatError(f"duplicate coordinate name {oc.name!r} (also in joint {doc.coordinates[oc.name].joint!r})",
+                                       file=file, key=f"Coordinate {oc.name!r} of joint {name!r}",
+                                       accepted="unique coordinate names")
             doc.coordinates[oc.name] = oc
             coords.append(oc.name)
         if axes is None:  # PinJoint: rotation about z of the joint frame
@@ -418,12 +492,15 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
             axes = ()
             # Remember the type; it is an error only if the reduction needs this joint.
             kind = f"unsupported:{kind}"
+        if child in doc.joints:
+            raise ModelFormatError(f"body {child!r} is the child of two joints ({doc.joints[child].name!r}, {name!r})",
+                                   file=file, key=f"{kind} {name!r}", accepted="one joint per body")
         doc.joints[child] = OsimJoint(name, kind, parent, child, pofs, cofs, axes, tuple(coords))
 
     if doc.legacy:
         for b in model.iter("Body"):
             bname = b.get("name") or ""
-            doc.bodies.add(bname)
+            _add_body(doc, bname, file)
             _parse_wrapset(b, bname, file, doc.wraps)
             jw = b.find("Joint")
             if jw is None:
@@ -449,7 +526,7 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
             _parse_wrapset(g, "ground", file, doc.wraps)
         for b in model.findall("BodySet/objects/Body"):
             bname = b.get("name") or ""
-            doc.bodies.add(bname)
+            _add_body(doc, bname, file)
             _parse_wrapset(b, bname, file, doc.wraps)
         for j in model.findall("JointSet/objects/*"):
             if not isinstance(j.tag, str):
@@ -503,9 +580,12 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
         name = mu.get("name") or ""
         fmax_text = _text(mu, "max_isometric_force")
         if fmax_text is None:
-            fmax = defaults.get(mu.tag, float("nan"))
+            fmax = defaults.get(mu.tag)
         else:
             fmax = float(_floats(fmax_text, file, f"muscle {name!r}/max_isometric_force", 1)[0])
+        if name in doc.muscles:
+            raise ModelFormatError(f"duplicate muscle name {name!r}", file=file, key=f"{mu.tag} {name!r}",
+                                   accepted="unique muscle names")
         doc.muscles[name] = OsimMuscle(name, mu.tag, fmax, _parse_points(gp, name, file), _parse_wraps_of_path(gp, name, file))
     return doc
 
@@ -665,48 +745,52 @@ def _compose_spline(fn: Function, coupler: OsimCoupler | None, file: str, key: s
                                   accepted="SimmSpline, NaturalCubicSpline, LinearFunction, PiecewiseLinearFunction")
 
 
-def reduce_to_thumb(
-    doc: OsimDocument,
-    *,
-    fixed_coordinates_rad: dict[str, float] | None = None,
-    chain: tuple[str, ...] = THUMB_CHAIN,
-    tip_location_m: tuple[float, float, float] = DEFAULT_TIP_M,
-    tip_source: str = DEFAULT_TIP_SOURCE,
-    anatomical_signs: dict[str, int] | None = None,
-) -> ModelSpec:
-    """The thumb of ``doc`` as a :class:`ModelSpec` (see the module docstring).
-
-    ``fixed_coordinates_rad`` overrides the fixed posture of coordinates outside the thumb
-    (the wrist ``flexion`` and ``deviation`` default to 0, every other one to the file's
-    default). ``anatomical_signs`` maps thumb coordinate names to +1/-1 (positive = anatomical
-    flexion/abduction or not); those not given are inferred from the muscle geometry by
-    :func:`thumbopt.model.thumb.infer_anatomical_signs`.
-    """
-    file = doc.path
+def _chain_joints(doc: OsimDocument, chain: tuple[str, ...]) -> list[tuple[OsimJoint, TransformAxis]]:
+    """The revolute joint (and its moving axis) of each chain body; thumb coordinates must be independent."""
     base = chain[0]
     if base not in doc.bodies:
-        raise ModelFormatError(f"missing base body {base!r}", file=file, key=f"body {base!r}",
+        raise ModelFormatError(f"missing base body {base!r}", file=doc.path, key=f"body {base!r}",
                                accepted=" -> ".join(chain))
-    joints: list[tuple[OsimJoint, TransformAxis]] = []
-    for parent, child in zip(chain[:-1], chain[1:]):
-        joints.append(_thumb_joint(doc, child, parent))
-    thumb_coords = [ta.coordinate for _, ta in joints]
-    for c in thumb_coords:
-        if c in doc.couplers:
-            raise UnsupportedElementError(f"thumb coordinate {c!r} is itself driven by a coupler", file=file,
-                                          key=f"coordinate {c!r}", accepted="independent thumb coordinates")
+    joints = [_thumb_joint(doc, child, parent) for parent, child in zip(chain[:-1], chain[1:])]
+    for _, ta in joints:
+        if ta.coordinate in doc.couplers:
+            raise UnsupportedElementError(f"thumb coordinate {ta.coordinate!r} is itself driven by a coupler",
+                                          file=doc.path, key=f"coordinate {ta.coordinate!r}",
+                                          accepted="independent thumb coordinates")
+    return joints
 
-    fixed = {c: 0.0 for c in WRIST_COORDINATES if c in doc.coordinates}
-    for k, v in (fixed_coordinates_rad or {}).items():
-        if k in thumb_coords:
-            raise ModelFormatError(f"{k!r} is a thumb coordinate and cannot be fixed", file=file, key="fixed posture")
-        fixed[k] = float(v)
-    values = coordinate_values(doc, fixed)
-    for c in thumb_coords:
-        values[c] = 0.0
-    values = coordinate_values(doc, {**fixed, **{c: 0.0 for c in thumb_coords}})
 
-    # Coordinates whose value follows a thumb coordinate through couplers (transitively).
+def check_fixed_posture(doc: OsimDocument, fixed_rad: dict[str, float], *, chain: tuple[str, ...] = THUMB_CHAIN,
+                        allow_out_of_range: bool = False, key: str = "fixed posture",
+                        hint: str = "allow_out_of_range=True") -> None:
+    """Refuse a fixed posture of non-thumb coordinates that names a thumb coordinate or an unknown
+    or coupler-driven one, is not finite, or (unless ``allow_out_of_range``) lies outside the
+    coordinate's range. ``key`` names where the values came from (``--wrist``), ``hint`` how to
+    allow out-of-range values."""
+    thumb = set().union(*(doc.joints[c].coordinates for c in chain[1:] if c in doc.joints))
+    for name, v in fixed_rad.items():
+        if name in thumb:
+            raise ModelFormatError(f"{name!r} is a thumb coordinate and cannot be fixed", file=doc.path, key=key,
+                                   accepted="coordinates outside the thumb chain")
+        if name not in doc.coordinates:
+            raise ModelFormatError(f"no coordinate {name!r} in the model", file=doc.path, key=key,
+                                   accepted=sorted(c for c in doc.coordinates if c not in thumb))
+        if name in doc.couplers:
+            raise ModelFormatError(f"coordinate {name!r} is set by coupler {doc.couplers[name].name!r} and cannot be "
+                                   "fixed", file=doc.path, key=key)
+        if not math.isfinite(float(v)):
+            raise ModelFormatError(f"{name} = {v} is not a finite angle", file=doc.path, key=key, accepted="finite numbers")
+        lo, hi = doc.coordinates[name].range
+        if not allow_out_of_range and not lo - RANGE_TOLERANCE <= v <= hi + RANGE_TOLERANCE:
+            raise ModelFormatError(
+                f"{name}={math.degrees(v):g} deg is outside the coordinate's range "
+                f"[{math.degrees(lo):g}, {math.degrees(hi):g}] deg", file=doc.path, key=key,
+                accepted=f"angles within the range, or {hint}")
+
+
+def _driven_coordinates(doc: OsimDocument, thumb_coords: list[str]) -> dict[str, tuple[str, OsimCoupler | None]]:
+    """Coordinates whose value follows a thumb coordinate: ``{coordinate: (thumb coordinate, coupler)}``
+    (the thumb coordinates themselves with no coupler); a coupler of a coupler is refused."""
     driven: dict[str, tuple[str, OsimCoupler | None]] = {c: (c, None) for c in thumb_coords}
     changed = True
     while changed:
@@ -715,230 +799,296 @@ def reduce_to_thumb(
             if dep not in driven and cp.independent in driven:
                 root, prev = driven[cp.independent]
                 if prev is not None:
-                    raise UnsupportedElementError("a coupler of a coupler of a thumb coordinate", file=file,
+                    raise UnsupportedElementError("a coupler of a coupler of a thumb coordinate", file=doc.path,
                                                   key=f"CoordinateCouplerConstraint {cp.name!r}",
                                                   accepted="one coupler between a thumb coordinate and a moving point")
                 driven[dep] = (root, cp)
                 changed = True
+    return driven
 
-    T_ground_base = ground_transform(doc, base, values)
-    Rgb_inv, pgb_inv = spatial.invert(*T_ground_base)
 
-    def chain_coords(body: str) -> set[str]:
+_WRAP_KIND = {"WrapCylinder": "cylinder", "WrapEllipsoid": "ellipsoid", "WrapSphere": "sphere"}
+
+
+class _ThumbReduction:
+    """The state of one reduction: the document at the fixed posture, the chain and the bodies
+    collected so far. :func:`reduce_to_thumb` drives it; each method does one job."""
+
+    def __init__(self, doc: OsimDocument, chain: tuple[str, ...], joints: list[tuple[OsimJoint, TransformAxis]],
+                 fixed: dict[str, float]) -> None:
+        self.doc, self.file, self.chain, self.base = doc, doc.path, chain, chain[0]
+        self.joints = joints
+        self.thumb_coords = [ta.coordinate for _, ta in joints]
+        self.fixed = fixed
+        self.values = coordinate_values(doc, {**fixed, **{c: 0.0 for c in self.thumb_coords}})
+        self.driven = _driven_coordinates(doc, self.thumb_coords)
+        self.base_inv = spatial.invert(*ground_transform(doc, self.base, self.values))
+        self.chain_moving = set(chain[1:])
+        self.src = _sha_short(doc)
+        self.bodies: dict[str, Body] = {}
+        self.wraps: dict[str, WrapObject] = {}
+
+    # ------------------------------------------------------------------ bodies
+    def chain_coords(self, body: str) -> set[str]:
         out, b = set(), body
-        while b != "ground" and b in doc.joints:
-            out.update(doc.joints[b].coordinates)
-            b = doc.joints[b].parent
+        while b != "ground" and b in self.doc.joints:
+            out.update(self.doc.joints[b].coordinates)
+            b = self.doc.joints[b].parent
         return out
 
-    def is_static(body: str) -> bool:
-        if body in chain[1:]:
+    def is_static(self, body: str) -> bool:
+        if body in self.chain[1:]:
             return False
-        return not (chain_coords(body) & set(driven))
+        return not (self.chain_coords(body) & set(self.driven))
 
-    bodies: dict[str, Body] = {}
-    src = _sha_short(doc)
-    # Thumb chain bodies.
-    for (j, ta), child in zip(joints, chain[1:]):
-        bodies[child] = Body(
-            name=child,
-            parent=j.parent,
-            parent_offset_rotation=_mat_tuple(j.parent_offset[0]),
-            parent_offset_m=tuple(float(x) for x in j.parent_offset[1]),
-            child_offset_rotation=_mat_tuple(j.child_offset[0]),
-            child_offset_m=tuple(float(x) for x in j.child_offset[1]),
-            joint=Joint(j.name, ta.coordinate, tuple(float(x) for x in ta.axis / np.linalg.norm(ta.axis)),
-                        float(ta.function.slope), float(ta.function.intercept)),
-            source=f"{src}, joint {j.name!r} ({j.kind}); verbatim",
-        )
+    def add_chain_bodies(self) -> None:
+        for (j, ta), child in zip(self.joints, self.chain[1:]):
+            self.bodies[child] = Body(
+                name=child,
+                parent=j.parent,
+                parent_offset_rotation=_mat_tuple(j.parent_offset[0]),
+                parent_offset_m=tuple(float(x) for x in j.parent_offset[1]),
+                child_offset_rotation=_mat_tuple(j.child_offset[0]),
+                child_offset_m=tuple(float(x) for x in j.child_offset[1]),
+                joint=Joint(j.name, ta.coordinate, tuple(float(x) for x in ta.axis / np.linalg.norm(ta.axis)),
+                            float(ta.function.slope), float(ta.function.intercept)),
+                source=f"{self.src}, joint {j.name!r} ({j.kind}); verbatim",
+            )
 
-    def ensure_body(name: str, key: str) -> None:
+    def ensure_body(self, name: str, key: str) -> None:
         """Add ``name`` as a body fixed in the base frame or welded to a chain body."""
-        if name == base or name in bodies:
+        doc = self.doc
+        if name == self.base or name in self.bodies:
             return
         if name not in doc.bodies:
-            raise ModelFormatError(f"missing body {name!r}", file=file, key=key, accepted=sorted(doc.bodies))
-        if is_static(name):
-            R, p = spatial.compose(Rgb_inv, pgb_inv, *ground_transform(doc, name, values))
-            posture = ", ".join(f"{k}={math.degrees(v):g} deg" for k, v in sorted(fixed.items()))
-            bodies[name] = Body(name=name, parent=base, parent_offset_rotation=_mat_tuple(R),
-                                parent_offset_m=tuple(float(x) for x in p),
-                                source=f"{src}: pose of {name!r} in the {base!r} frame at the fixed posture "
-                                       f"({posture or 'file defaults'}; other coordinates at file defaults); derived")
+            raise ModelFormatError(f"missing body {name!r}", file=self.file, key=key, accepted=sorted(doc.bodies))
+        if self.is_static(name):
+            R, p = spatial.compose(*self.base_inv, *ground_transform(doc, name, self.values))
+            posture = ", ".join(f"{k}={math.degrees(v):g} deg" for k, v in sorted(self.fixed.items()))
+            self.bodies[name] = Body(
+                name=name, parent=self.base, parent_offset_rotation=_mat_tuple(R),
+                parent_offset_m=tuple(float(x) for x in p),
+                source=f"{self.src}: pose of {name!r} in the {self.base!r} frame at the fixed posture "
+                       f"({posture or 'file defaults'}; other coordinates at file defaults); derived")
             return
         # Welded (no driven coordinates of its own) below a chain body?
         j = doc.joints.get(name)
-        if j is not None and not (set(j.coordinates) & set(driven)) and (j.parent in chain[1:] or j.parent in bodies):
-            ensure_body(j.parent, key)
-            R, p = joint_transform(doc, j, values)
-            bodies[name] = Body(name=name, parent=j.parent, parent_offset_rotation=_mat_tuple(R),
-                                parent_offset_m=tuple(float(x) for x in p),
-                                source=f"{src}: {name!r} rigidly fixed on {j.parent!r} at the fixed posture; derived")
+        if j is not None and not (set(j.coordinates) & set(self.driven)) and (
+                j.parent in self.chain[1:] or j.parent in self.bodies):
+            self.ensure_body(j.parent, key)
+            R, p = joint_transform(doc, j, self.values)
+            self.bodies[name] = Body(name=name, parent=j.parent, parent_offset_rotation=_mat_tuple(R),
+                                     parent_offset_m=tuple(float(x) for x in p),
+                                     source=f"{self.src}: {name!r} rigidly fixed on {j.parent!r} at the fixed posture; "
+                                            "derived")
             return
         raise UnsupportedElementError(
             f"body {name!r} moves with a thumb coordinate in a way the reader cannot represent as a body",
-            file=file, key=key, accepted="bodies fixed to the carpus, bodies welded to thumb bones, "
-                                         "translation-only phantom bodies driven by couplers (as moving points)")
+            file=self.file, key=key, accepted="bodies fixed to the carpus, bodies welded to thumb bones, "
+                                              "translation-only phantom bodies driven by couplers (as moving points)")
 
-    def phantom_point(body: str, loc: np.ndarray, key: str) -> PathPoint:
+    # ------------------------------------------------------------------ path points
+    def phantom_point(self, body: str, loc: np.ndarray, key: str) -> PathPoint:
         """A point on a coupler-driven translation-only phantom body, as a moving point on its parent."""
-        j = doc.joints[body]
-        ensure_body(j.parent, key)
-        if not is_static(j.parent) and j.parent not in chain[1:]:
-            raise UnsupportedElementError(f"phantom body {body!r} hangs on a moving non-chain body", file=file, key=key)
+        j = self.doc.joints[body]
+        self.ensure_body(j.parent, key)
+        if not self.is_static(j.parent) and j.parent not in self.chain[1:]:
+            raise UnsupportedElementError(f"phantom body {body!r} hangs on a moving non-chain body", file=self.file,
+                                          key=key)
         terms = []
         Rpf, ppf = j.parent_offset
         Rbm, pbm = j.child_offset
         base_loc = ppf + Rpf @ (Rbm.T @ (loc - pbm))
         for ta in j.axes:
             coord = ta.coordinate
-            if coord in driven:
+            if coord in self.driven:
                 if ta.kind != "translation":
-                    raise UnsupportedElementError(f"phantom body {body!r} rotates with a thumb coordinate", file=file,
-                                                  key=key, accepted="translation-only phantom bodies")
-                root, cp = driven[coord]
-                fn = _compose_spline(ta.function, cp, file, f"{key}/joint {j.name!r}")
+                    raise UnsupportedElementError(f"phantom body {body!r} rotates with a thumb coordinate",
+                                                  file=self.file, key=key, accepted="translation-only phantom bodies")
+                root, cp = self.driven[coord]
+                fn = _compose_spline(ta.function, cp, self.file, f"{key}/joint {j.name!r}")
                 axis = Rpf @ (np.asarray(ta.axis, float) / np.linalg.norm(ta.axis))
                 terms.append(MovingTerm(root, tuple(float(x) for x in axis), fn))
             else:
-                v = float(ta.function(np.array(values[coord] if coord else 0.0)))
+                v = float(ta.function(np.array(self.values[coord] if coord else 0.0)))
                 if v != 0.0:
                     if ta.kind != "translation":
-                        raise UnsupportedElementError(f"phantom body {body!r} has a fixed non-zero rotation", file=file,
-                                                      key=key)
+                        raise UnsupportedElementError(f"phantom body {body!r} has a fixed non-zero rotation",
+                                                      file=self.file, key=key)
                     base_loc = base_loc + v * (Rpf @ (np.asarray(ta.axis, float) / np.linalg.norm(ta.axis)))
         return PathPoint(j.parent, tuple(float(x) for x in base_loc), "moving" if terms else "fixed", terms=tuple(terms))
 
-    chain_moving = set(chain[1:])
-    wraps: dict[str, WrapObject] = {}
-    muscles = []
-    for mu in doc.muscles.values():
-        touches = {p.body for p in mu.points} & chain_moving
-        if not touches:
-            continue
-        key_m = f"muscle {mu.name!r}"
-        points = []
-        for i, p in enumerate(mu.points):
-            key = f"{key_m}/path point {i + 1}"
-            name = p.name
-            body = p.body
-            if body not in doc.bodies:
-                raise ModelFormatError(f"path point on missing body {body!r}", file=file, key=key,
-                                       accepted=sorted(doc.bodies))
-            if p.kind == "ConditionalPathPoint":
-                if p.coordinate not in doc.coordinates:
-                    raise ModelFormatError(f"conditional point coordinate {p.coordinate!r} does not exist", file=file,
-                                           key=key, accepted=sorted(doc.coordinates))
-                if p.coordinate in thumb_coords:
-                    ensure_body(body, key)
-                    points.append(PathPoint(body, tuple(map(float, p.location)), "conditional", p.coordinate, p.range, name=name))
-                    continue
-                if not (p.range[0] <= values[p.coordinate] <= p.range[1]):
-                    continue  # inactive at the fixed posture
-                # active at the fixed posture: an ordinary point
-            if p.kind == "MovingPathPoint":
-                loc = np.array(p.location, dtype=float)
-                terms = []
-                for k, (coord, fn) in enumerate(p.moving):
-                    if fn is None:
-                        continue
-                    if coord is None or coord not in doc.coordinates:
-                        raise ModelFormatError(f"moving point coordinate {coord!r} does not exist", file=file, key=key,
-                                               accepted=sorted(doc.coordinates))
-                    if coord in driven:
-                        root, cp = driven[coord]
-                        axis = np.eye(3)[k]
-                        terms.append(MovingTerm(root, tuple(axis), _compose_spline(fn, cp, file, key)))
-                        loc[k] = 0.0
-                    else:
-                        loc[k] = float(fn(np.array(values[coord])))
-                if body in doc.joints and not is_static(body) and body not in chain_moving:
-                    raise UnsupportedElementError("a moving path point on a moving phantom body", file=file, key=key)
-                ensure_body(body, key)
-                points.append(PathPoint(body, tuple(map(float, loc)), "moving" if terms else "fixed", terms=tuple(terms), name=name))
+    def moving_point(self, p: OsimPoint, key: str) -> PathPoint:
+        """A MovingPathPoint: terms for coordinates that follow the thumb, the rest evaluated."""
+        loc = np.array(p.location, dtype=float)
+        terms = []
+        for k, (coord, fn) in enumerate(p.moving):
+            if fn is None:
                 continue
-            # ordinary point (PathPoint, or ConditionalPathPoint active at the fixed posture)
-            if body not in chain_moving and body != base and not is_static(body):
-                pt = phantom_point(body, np.asarray(p.location, float), key)
-                points.append(PathPoint(pt.body, pt.location_m, pt.kind, terms=pt.terms, name=name))
-                continue
-            ensure_body(body, key)
-            points.append(PathPoint(body, tuple(map(float, p.location)), name=name))
-        pws = []
-        for obj, start, end in mu.wraps:
-            key = f"{key_m}/PathWrap {obj!r}"
-            wo = doc.wraps.get(obj)
-            if wo is None:
-                raise ModelFormatError(f"wrap object {obj!r} does not exist", file=file, key=key,
-                                       accepted=sorted(doc.wraps))
-            if not wo.active:
-                continue  # an inactive wrap object is ignored, as OpenSim does
-            if wo.kind not in _SUPPORTED_WRAPS:
-                raise UnsupportedElementError(f"wrap type <{wo.kind}> ({obj!r} on {wo.body!r})", file=file, key=key,
-                                              accepted=", ".join(_SUPPORTED_WRAPS))
-            ensure_body(wo.body, key)
-            if obj not in wraps:
-                wraps[obj] = WrapObject(
-                    name=obj,
-                    kind={"WrapCylinder": "cylinder", "WrapEllipsoid": "ellipsoid", "WrapSphere": "sphere"}[wo.kind],
-                    body=wo.body,
-                    rotation=_mat_tuple(wo.rotation),
-                    translation_m=tuple(float(x) for x in wo.translation),
-                    radius_m=float(wo.radius),
-                    length_m=float(wo.length),
-                    dimensions_m=tuple(float(x) for x in wo.dimensions),
-                    quadrant=wo.quadrant,
-                    active=True,
-                    source=f"{src}, {wo.kind} {obj!r} on body {wo.body!r}; verbatim",
-                )
-            pws.append(PathWrap(obj, start, end))
-        if not np.isfinite(mu.max_isometric_force):
-            raise ModelFormatError("muscle has no max_isometric_force and no default", file=file, key=key_m)
-        muscles.append(
-            Muscle(
-                name=mu.name,
-                max_isometric_force_N=float(mu.max_isometric_force),
-                points=tuple(points),
-                wraps=tuple(pws),
-                source=f"{src}, {mu.kind} {mu.name!r} (path and max_isometric_force)",
-                confidence="verbatim",
+            if coord is None or coord not in self.doc.coordinates:
+                raise ModelFormatError(f"moving point coordinate {coord!r} does not exist", file=self.file, key=key,
+                                       accepted=sorted(self.doc.coordinates))
+            if coord in self.driven:
+                root, cp = self.driven[coord]
+                terms.append(MovingTerm(root, tuple(np.eye(3)[k]), _compose_spline(fn, cp, self.file, key)))
+                loc[k] = 0.0
+            else:
+                loc[k] = float(fn(np.array(self.values[coord])))
+        if p.body in self.doc.joints and not self.is_static(p.body) and p.body not in self.chain_moving:
+            raise UnsupportedElementError("a moving path point on a moving phantom body", file=self.file, key=key)
+        self.ensure_body(p.body, key)
+        return PathPoint(p.body, tuple(map(float, loc)), "moving" if terms else "fixed", terms=tuple(terms), name=p.name)
+
+    def point(self, p: OsimPoint, key: str) -> PathPoint | None:
+        """The reduced point of ``p`` (None: a conditional point inactive at the fixed posture)."""
+        doc, body = self.doc, p.body
+        if body not in doc.bodies:
+            raise ModelFormatError(f"path point on missing body {body!r}", file=self.file, key=key,
+                                   accepted=sorted(doc.bodies))
+        if p.kind == "ConditionalPathPoint":
+            if p.coordinate not in doc.coordinates:
+                raise ModelFormatError(f"conditional point coordinate {p.coordinate!r} does not exist", file=self.file,
+                                       key=key, accepted=sorted(doc.coordinates))
+            if p.coordinate in self.thumb_coords:
+                self.ensure_body(body, key)
+                return PathPoint(body, tuple(map(float, p.location)), "conditional", p.coordinate, p.range, name=p.name)
+            if not (p.range[0] <= self.values[p.coordinate] <= p.range[1]):
+                return None  # inactive at the fixed posture
+            # active at the fixed posture: an ordinary point
+        if p.kind == "MovingPathPoint":
+            return self.moving_point(p, key)
+        if body not in self.chain_moving and body != self.base and not self.is_static(body):
+            pt = self.phantom_point(body, np.asarray(p.location, float), key)
+            return PathPoint(pt.body, pt.location_m, pt.kind, terms=pt.terms, name=p.name)
+        self.ensure_body(body, key)
+        return PathPoint(body, tuple(map(float, p.location)), name=p.name)
+
+    # ------------------------------------------------------------------ wraps and muscles
+    def path_wrap(self, obj: str, start: int, end: int, key: str) -> PathWrap | None:
+        """The muscle's PathWrap over ``obj``, adding the wrap object (None: the object is inactive)."""
+        wo = self.doc.wraps.get(obj)
+        if wo is None:
+            raise ModelFormatError(f"wrap object {obj!r} does not exist", file=self.file, key=key,
+                                   accepted=sorted(self.doc.wraps))
+        if not wo.active:
+            return None  # an inactive wrap object is ignored, as OpenSim does
+        if wo.kind not in _SUPPORTED_WRAPS:
+            raise UnsupportedElementError(f"wrap type <{wo.kind}> ({obj!r} on {wo.body!r})", file=self.file, key=key,
+                                          accepted=", ".join(_SUPPORTED_WRAPS))
+        wkey = f"{wo.kind} {obj!r} on body {wo.body!r}"
+        sizes = {"WrapCylinder": (("radius", wo.radius), ("length", wo.length)), "WrapSphere": (("radius", wo.radius),),
+                 "WrapEllipsoid": tuple((f"dimensions[{i}]", float(d)) for i, d in enumerate(wo.dimensions))}[wo.kind]
+        for what, v in sizes:
+            if not v > 0:
+                raise ModelFormatError(f"{what} = {v:g} must be > 0", file=self.file, key=f"{wkey}/{what}",
+                                       accepted="a positive size in metres")
+        self.ensure_body(wo.body, key)
+        if obj not in self.wraps:
+            self.wraps[obj] = WrapObject(
+                name=obj, kind=_WRAP_KIND[wo.kind], body=wo.body, rotation=_mat_tuple(wo.rotation),
+                translation_m=tuple(float(x) for x in wo.translation), radius_m=float(wo.radius),
+                length_m=float(wo.length), dimensions_m=tuple(float(x) for x in wo.dimensions), quadrant=wo.quadrant,
+                active=True, source=f"{self.src}, {wo.kind} {obj!r} on body {wo.body!r}; verbatim",
             )
+        return PathWrap(obj, start, end)
+
+    def muscle(self, mu: OsimMuscle) -> Muscle | None:
+        """The reduced muscle (None when it touches no moving thumb body)."""
+        if not {p.body for p in mu.points} & self.chain_moving:
+            return None
+        key_m = f"muscle {mu.name!r}"
+        points = [self.point(p, f"{key_m}/path point {i + 1}") for i, p in enumerate(mu.points)]
+        pws = [self.path_wrap(obj, start, end, f"{key_m}/PathWrap {obj!r}") for obj, start, end in mu.wraps]
+        if mu.max_isometric_force is None:
+            raise ModelFormatError(f"muscle has no max_isometric_force and no default for <{mu.kind}>", file=self.file,
+                                   key=f"{key_m}/max_isometric_force", accepted=f"0 < F <= {MAX_FORCE_N:g} N")
+        if not 0 < mu.max_isometric_force <= MAX_FORCE_N:
+            raise ModelFormatError(f"max_isometric_force = {mu.max_isometric_force:g} N is out of range", file=self.file,
+                                   key=f"{key_m}/max_isometric_force", accepted=f"0 < F <= {MAX_FORCE_N:g} N")
+        return Muscle(
+            name=mu.name,
+            max_isometric_force_N=float(mu.max_isometric_force),
+            points=tuple(p for p in points if p is not None),
+            wraps=tuple(w for w in pws if w is not None),
+            source=f"{self.src}, {mu.kind} {mu.name!r} (path and max_isometric_force)",
+            confidence="verbatim",
         )
+
+    def coordinates(self) -> list[Coordinate]:
+        """The thumb coordinates (anatomical sign 0: inferred later)."""
+        coords = []
+        for j, ta in self.joints:
+            oc = self.doc.coordinates[ta.coordinate]
+            dof = ANATOMICAL_DOF_OF.get(ta.coordinate)
+            if dof is None:
+                raise ModelFormatError(f"thumb coordinate {ta.coordinate!r} has no known anatomical meaning",
+                                       file=self.file, key=f"coordinate {ta.coordinate!r}",
+                                       accepted=sorted(ANATOMICAL_DOF_OF))
+            coords.append(Coordinate(ta.coordinate, oc.range, dof, 0, default_rad=oc.default,
+                                     source=f"{self.src}, coordinate {ta.coordinate!r} of joint {j.name!r}; "
+                                            "range verbatim"))
+        return coords
+
+
+def reduce_to_thumb(
+    doc: OsimDocument,
+    *,
+    fixed_coordinates_rad: dict[str, float] | None = None,
+    chain: tuple[str, ...] = THUMB_CHAIN,
+    tip_location_m: tuple[float, float, float] = DEFAULT_TIP_M,
+    tip_source: str = DEFAULT_TIP_SOURCE,
+    anatomical_signs: dict[str, int] | None = None,
+    allow_out_of_range: bool = False,
+) -> ModelSpec:
+    """The thumb of ``doc`` as a :class:`ModelSpec` (see the module docstring).
+
+    ``fixed_coordinates_rad`` overrides the fixed posture of coordinates outside the thumb
+    (the wrist ``flexion`` and ``deviation`` default to 0, every other one to the file's
+    default); a value outside its coordinate's range is refused unless ``allow_out_of_range``.
+    ``anatomical_signs`` maps thumb coordinate names to +1/-1 (positive = anatomical
+    flexion/abduction or not); those not given are inferred from the muscle geometry by
+    :func:`thumbopt.model.thumb.infer_anatomical_signs`. The result passes
+    :func:`thumbopt.model.checks.check_spec` before the signs are inferred.
+    """
+    joints = _chain_joints(doc, chain)
+    check_fixed_posture(doc, dict(fixed_coordinates_rad or {}), chain=chain, allow_out_of_range=allow_out_of_range)
+    fixed = {c: 0.0 for c in WRIST_COORDINATES if c in doc.coordinates}
+    fixed.update({k: float(v) for k, v in (fixed_coordinates_rad or {}).items()})
+    red = _ThumbReduction(doc, chain, joints, fixed)
+    red.add_chain_bodies()
+    muscles = [m for m in (red.muscle(mu) for mu in doc.muscles.values()) if m is not None]
     order = {n: i for i, n in enumerate(THUMB_MUSCLES)}
     muscles.sort(key=lambda m: (order.get(m.name, len(order)), m.name))
-
-    coords = []
-    for (j, ta) in joints:
-        oc = doc.coordinates[ta.coordinate]
-        dof = ANATOMICAL_DOF_OF.get(ta.coordinate)
-        if dof is None:
-            raise ModelFormatError(f"thumb coordinate {ta.coordinate!r} has no known anatomical meaning", file=file,
-                                   key=f"coordinate {ta.coordinate!r}", accepted=sorted(ANATOMICAL_DOF_OF))
-        coords.append(Coordinate(ta.coordinate, oc.range, dof, 0, default_rad=oc.default,
-                                 source=f"{src}, coordinate {ta.coordinate!r} of joint {j.name!r}; range verbatim"))
-
-    ordered_bodies = [bodies[b] for b in chain[1:]] + [b for n, b in bodies.items() if n not in chain]
+    bodies = [red.bodies[b] for b in chain[1:]] + [b for n, b in red.bodies.items() if n not in chain]
     spec = ModelSpec(
-        name=doc.model_name or Path(file).stem,
-        base_body=base,
-        coordinates=tuple(coords),
-        bodies=tuple(ordered_bodies),
-        wraps=tuple(wraps.values()),
+        name=doc.model_name or Path(doc.path).stem,
+        base_body=chain[0],
+        coordinates=tuple(red.coordinates()),
+        bodies=tuple(bodies),
+        wraps=tuple(red.wraps.values()),
         muscles=tuple(muscles),
         tip_body=chain[-1],
         tip_location_m=tuple(float(x) for x in tip_location_m),
         tip_source=tip_source,
-        source=f"imported from {src} by thumbopt.model.osim (document version {doc.version})",
+        source=f"imported from {red.src} by thumbopt.model.osim (document version {doc.version})",
         fixed_posture_rad=dict(sorted(fixed.items())),
     )
+    check_spec(spec, doc.path, signs=False, prefix="thumb model: ")
+    return _with_anatomical_signs(spec, anatomical_signs)
+
+
+def _with_anatomical_signs(spec: ModelSpec, given: dict[str, int] | None) -> ModelSpec:
+    """``spec`` with each coordinate's anatomical sign: ``given``, else inferred from the geometry."""
+    from dataclasses import replace
+
     from thumbopt.model.thumb import infer_anatomical_signs  # late import: thumb builds on this module's output
 
     signs = infer_anatomical_signs(spec)
-    signs.update(anatomical_signs or {})
-    from dataclasses import replace
-
-    coords = tuple(replace(c, anatomical_sign=int(signs[c.name])) for c in spec.coordinates)
-    return replace(spec, coordinates=coords)
+    signs.update(given or {})
+    bad = {k: v for k, v in signs.items() if v not in (-1, 1)}
+    if bad:
+        raise ModelFormatError(f"anatomical signs must be +1 or -1, got {bad}", key="anatomical_signs", accepted="1, -1")
+    return replace(spec, coordinates=tuple(replace(c, anatomical_sign=int(signs[c.name])) for c in spec.coordinates))
 
 
 def load_osim_spec(path: str | Path, **kwargs) -> ModelSpec:
