@@ -44,6 +44,9 @@ MAX_FORCE_N = 1e5
 MIN_AXIS_NORM = 1e-6
 #: Consecutive fixed path points on one rigid body closer than this (m) are coincident.
 COINCIDENT_M = 1e-9
+#: A joint angle may lie this far (rad) outside its coordinate's range and still count as in range:
+#: model files store ranges to about 12 digits.
+RANGE_TOLERANCE = 1e-9
 #: Moment-arm tables a muscle without a path may name.
 MOMENT_ARM_TABLES = ("smutz1998",)
 

@@ -33,7 +33,7 @@ import numpy as np
 
 from thumbopt.errors import ModelFormatError, UnsupportedElementError
 from thumbopt.model import spatial
-from thumbopt.model.checks import COINCIDENT_M, MAX_FORCE_N, MIN_AXIS_NORM, check_spec
+from thumbopt.model.checks import COINCIDENT_M, MAX_FORCE_N, MIN_AXIS_NORM, RANGE_TOLERANCE, check_spec
 from thumbopt.model.functions import Constant, Function, Linear, PiecewiseLinear, Polynomial, SimmSpline
 from thumbopt.model.spec import (
     THUMB_MUSCLES,
@@ -60,9 +60,6 @@ ANATOMICAL_DOF_OF = {
 }
 #: The wrist coordinates held neutral (0 rad) unless the caller says otherwise.
 WRIST_COORDINATES = ("flexion", "deviation")
-#: A fixed coordinate value may exceed its range by this much (rad) and still be in range: files
-#: store ranges to about 12 digits.
-RANGE_TOLERANCE = 1e-9
 
 _FUNCTION_TAGS = {
     "Constant",
