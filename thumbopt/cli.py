@@ -2,9 +2,17 @@
 
 Each command group lives in its own module under :mod:`thumbopt.commands` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` to a handler taking the parsed
-arguments. A handler returns an exit status (0 on success). Bad input raises
-:class:`thumbopt.errors.InputError`: the CLI prints one line and exits with status 2
-(``--debug`` shows the traceback instead).
+arguments. A handler returns an exit status (0 on success).
+
+Errors, always one line on stderr (``--debug`` shows the traceback instead):
+
+- bad input (:class:`thumbopt.errors.InputError`, raised where the input is read or checked, and
+  argparse's own errors through :class:`thumbopt.commands._args.ArgumentParser`) and a solver
+  asked for what it cannot do: ``thumbopt: error: ...``, exit status 2;
+- an OSError the handler did not turn into an InputError (a full disk, a read-only file system
+  while writing): ``thumbopt: error: <path>: <what happened>``, exit status 2;
+- anything else is a bug in thumbopt: ``thumbopt: internal error: <type>: <message> (run with
+  --debug for the traceback)``, exit status 1.
 """
 
 from __future__ import annotations
@@ -12,8 +20,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from thumbopt import __version__
+from thumbopt.commands._args import ArgumentParser
 from thumbopt.errors import InputError, SolverError
 
 #: Command modules, in the order their commands appear in ``thumbopt --help``.
@@ -28,7 +38,7 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="thumbopt",
         description="Thumb-tip force from the nine thumb muscles, posed as convex optimization.",
     )
@@ -41,24 +51,60 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def os_error_line(exc: OSError) -> str:
+    """``<path>: <what happened>`` for an OSError (``results/x.parquet: no space left on the device``)."""
+    from thumbopt.files import os_error_words
+
+    paths = [p for p in (exc.filename, exc.filename2) if p is not None]
+    where = " -> ".join(str(p) for p in paths)
+    return _one_line(f"{where}: {os_error_words(exc)}" if where else os_error_words(exc))
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (a near-singular posture, ...) as one line: ``thumbopt: warning: ...``."""
+    print(f"thumbopt: warning: {_one_line(message)}", file=sys.stderr if file is None else file)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    with warnings.catch_warnings():
+        warnings.showwarning = _warning_line
+        return _run(argv)
+
+
+def _run(argv: list[str]) -> int:
+    debug = "--debug" in argv  # until the command line is parsed
     try:
-        status = args.func(args)
+        args = build_parser().parse_args(argv)
+        debug = args.debug
+        return int(args.func(args) or 0)
+    except SystemExit as exc:  # --help, --version
+        return exc.code if isinstance(exc.code, int) else 0
     except (InputError, SolverError) as exc:
-        if args.debug:
+        if debug:
             raise
-        print(f"thumbopt: error: {exc}", file=sys.stderr)
+        print(f"thumbopt: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("thumbopt: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `thumbopt model show | head`
         return 0
-    return int(status or 0)
+    except OSError as exc:
+        if debug:
+            raise
+        print(f"thumbopt: error: {os_error_line(exc)}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        if debug:
+            raise
+        print(f"thumbopt: internal error: {type(exc).__name__}: {_one_line(exc)} (run with --debug for the traceback)",
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover
