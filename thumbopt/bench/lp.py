@@ -20,8 +20,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from thumbopt.bench._machine import machine_info
+from thumbopt.commands._args import integer, seed
 from thumbopt.errors import InputError
 from thumbopt.model import DIRECTIONS, load_model  # DIRECTIONS: the seed's five, in the tip frame
+
+#: Largest --n and --highs-n: the C matrices and the engine's tableaux of all N are held at once.
+MAX_LPS = 1_000_000
 
 if TYPE_CHECKING:  # the solver layer (and CVXPY with it) is imported when a benchmark runs
     from thumbopt.solvers.base import StandardLP
@@ -361,13 +365,18 @@ def register(sub) -> None:
         "extrapolated) in one run; print LPs/s, us/LP, ratios, the fallback count, the largest "
         "relative objective difference to HiGHS and the issue's targets met or not.",
     )
-    p.add_argument("--n", type=int, default=100_000, help="number of LPs (default 100000)")
+    p.add_argument("--n", type=integer(1, MAX_LPS, why="memory"), default=100_000,
+                   help=f"number of LPs, 1..{MAX_LPS} (default 100000)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the headline numbers")
     p.add_argument("--source", choices=sorted(C_SOURCES), default="model",
                    help="C matrices: 'model' (the default model near lateral pinch, +-5 deg) or 'synthetic'")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the C matrices")
-    p.add_argument("--repeat", type=int, default=3, help="engine runs over all N (the median is reported)")
-    p.add_argument("--highs-n", type=int, default=None, help="LPs for highspy (default: all N)")
-    p.add_argument("--cvxpy-n", type=int, default=500, help="LPs for each CVXPY loop (default 500, extrapolated)")
-    p.add_argument("--chunk-size", type=int, default=None, help="engine chunk size (default: the engine's)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed of the C matrices (0..2**32-1)")
+    p.add_argument("--repeat", type=integer(1, 100), default=3,
+                   help="engine runs over all N, 1..100 (the median is reported)")
+    p.add_argument("--highs-n", type=integer(1, MAX_LPS, why="memory"), default=None,
+                   help=f"LPs for highspy, 1..{MAX_LPS} (default: all N)")
+    p.add_argument("--cvxpy-n", type=integer(1, 10_000, why="about 5 ms per LP"), default=500,
+                   help="LPs for each CVXPY loop, 1..10000 (default 500, extrapolated)")
+    p.add_argument("--chunk-size", type=integer(1, MAX_LPS), default=None,
+                   help=f"engine chunk size, 1..{MAX_LPS} (default: the engine's)")
     p.set_defaults(func=_command)

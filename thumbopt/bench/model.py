@@ -15,15 +15,21 @@ import time
 import numpy as np
 
 from thumbopt.bench._machine import machine_info
+from thumbopt.commands._args import integer
+
+#: Largest --n: every posture's path and wrap arrays are held at once.
+MAX_POSTURES = 200_000
 
 TARGET_S = 0.25  # issue 2: N = 5000 postures with wrapping in under 0.25 s on the 2-core machine
 
 
 def register(sub) -> None:
     p = sub.add_parser("model", help="C matrices for N sampled postures (with wrapping)")
-    p.add_argument("--n", type=int, default=5000, help="postures (default 5000)")
-    p.add_argument("--repeat", type=int, default=5, help="timed runs; the best is reported (default 5)")
-    p.add_argument("--loop-subsample", type=int, default=50, help="postures for the one-at-a-time baseline")
+    p.add_argument("--n", type=integer(1, MAX_POSTURES, why="memory"), default=5000,
+                   help=f"postures, 1..{MAX_POSTURES} (default 5000)")
+    p.add_argument("--repeat", type=integer(1, 100), default=5, help="timed runs, 1..100; the best is reported (default 5)")
+    p.add_argument("--loop-subsample", type=integer(1, 10_000, why="about 8 ms per posture"), default=50,
+                   help="postures for the one-at-a-time baseline, 1..10000 (default 50)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run)
 

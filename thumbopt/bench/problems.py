@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from thumbopt.commands._args import integer
+
 DEFAULT_PROBLEM = Path(__file__).resolve().parents[2] / "problems" / "max_force.toml"
 
 
@@ -120,7 +122,8 @@ def run(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("problems", help="compiled DPP path against a new CVXPY Problem per sample")
     p.add_argument("--problem", default=str(DEFAULT_PROBLEM), help="problem spec (default problems/max_force.toml)")
-    p.add_argument("--samples", type=int, default=200, help="samples per round (default 200)")
-    p.add_argument("--rounds", type=int, default=2, help="rounds; the best is reported (default 2)")
+    p.add_argument("--samples", type=integer(1, 100_000, why="each sample is a CVXPY solve"), default=200,
+                   help="samples per round, 1..100000 (default 200)")
+    p.add_argument("--rounds", type=integer(1, 100), default=2, help="rounds, 1..100; the best is reported (default 2)")
     p.add_argument("--solver", default="CLARABEL", help="CVXPY solver for both paths (default CLARABEL)")
     p.set_defaults(func=run)

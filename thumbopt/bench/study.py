@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from thumbopt.bench._machine import machine_info
+from thumbopt.commands._args import MAX_WORKERS, integer
 
 TARGET_S = 10.0  # issue 6: the full wohlman2013 study in at most 10 s wall with the batched engine
 
@@ -23,9 +24,10 @@ def register(sub) -> None:
     p = sub.add_parser("study", help="a full study with the batched LP engine vs the CVXPY loop")
     p.add_argument("--spec", default=None, help="study spec (default studies/wohlman2013.toml of the source tree)")
     p.add_argument("--solver", default="batched-simplex")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=None,
                    help="worker processes for the second run (default: the machine's cores); a one-process run is always measured")
-    p.add_argument("--cvxpy-subsample", type=int, default=40, help="samples per direction for the CVXPY loop")
+    p.add_argument("--cvxpy-subsample", type=integer(1, 10_000, why="about 5 ms per LP"), default=40,
+                   help="samples per direction for the CVXPY loop, 1..10000 (default 40)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 

@@ -6,11 +6,15 @@
 - ``thumbopt model endpoint-forces [--model PATH] (--posture lateral|opposition | --coords ...)
   [--map auto|3x3|4x4] [--format table|csv]`` (CSV columns
   ``muscle,palmar_N_per_N,ulnar_N_per_N,proximal_N_per_N``, tip frame, per newton of tension).
-- ``thumbopt model import FILE.osim -o FILE.toml``: convert to the project's model format.
-- ``thumbopt model build-default FILE.osim -o FILE.toml``: build the pre-fit default model (the
-  embedded default is it after ``thumbopt pathfit run``, see thumbopt/model/default_model.py).
+- ``thumbopt model import FILE.osim -o FILE.toml [--wrist flexion=DEG,...] [--force]``: convert to
+  the project's model format (an existing FILE.toml is replaced only with ``--force``; the file is
+  loaded back before it is moved into place).
+- ``thumbopt model build-default FILE.osim -o FILE.toml [--force]``: build the pre-fit default model
+  (the embedded default is it after ``thumbopt pathfit run``, see thumbopt/model/default_model.py).
 
-``PATH`` is ``default`` (the embedded model), a converted ``.toml`` or an ``.osim`` file.
+``PATH`` is ``default`` (the embedded model), a converted ``.toml`` or an ``.osim`` file. Joint
+angles (``--coords``, ``--wrist``) outside the model's coordinate ranges are refused unless
+``--allow-out-of-range`` is given.
 """
 
 from __future__ import annotations
@@ -20,9 +24,12 @@ import sys
 
 import numpy as np
 
+from thumbopt.commands._args import angles_deg
 from thumbopt.commands._table import format_csv, format_table
 from thumbopt.errors import InputError
+from thumbopt.model.checks import RANGE_TOLERANCE
 from thumbopt.model.thumb import POSTURES_ANATOMICAL_DEG
+_ALLOW_HELP = "accept joint angles outside the model's coordinate ranges (a note names them); default: refuse them"
 
 
 def _add_model_arg(p) -> None:
@@ -42,8 +49,10 @@ def register(sub) -> None:
     p = msub.add_parser("moment-arms", help="moment arms (mm) at a posture")
     _add_model_arg(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--coords", metavar="C=DEG,...", help="posture in model coordinates, degrees")
+    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
+                   help="posture in model coordinates, degrees: every coordinate once, within its range")
     g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
+    p.add_argument("--allow-out-of-range", action="store_true", help=_ALLOW_HELP)
     p.add_argument("--format", choices=("table", "csv"), default="table")
     p.set_defaults(func=cmd_moment_arms)
 
@@ -51,7 +60,9 @@ def register(sub) -> None:
     _add_model_arg(p)
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
-    g.add_argument("--coords", metavar="C=DEG,...", help="posture in model coordinates, degrees")
+    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
+                   help="posture in model coordinates, degrees: every coordinate once, within its range")
+    p.add_argument("--allow-out-of-range", action="store_true", help=_ALLOW_HELP)
     p.add_argument("--map", choices=("auto", "3x3", "4x4"), default="auto",
                    help="auto: IP joint rigid (3x3) for muscles that do not cross it, 4x4 otherwise")
     p.add_argument("--format", choices=("table", "csv"), default="table")
@@ -66,33 +77,23 @@ def register(sub) -> None:
 
     p = msub.add_parser("import", help="convert an OpenSim model to a thumbopt .toml")
     p.add_argument("osim", metavar="FILE.osim")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.toml")
-    p.add_argument("--wrist", metavar="flexion=DEG,deviation=DEG",
-                   help="fixed posture of coordinates above the trapezium (degrees; default wrist neutral)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.toml",
+                   help="the thumbopt model to write (not the input; an existing file only with --force)")
+    p.add_argument("--wrist", metavar="flexion=DEG,deviation=DEG", type=angles_deg,
+                   help="fixed posture of coordinates above the trapezium (degrees, within their ranges; "
+                        "default wrist neutral)")
+    p.add_argument("--allow-out-of-range", action="store_true",
+                   help="accept --wrist angles outside the coordinates' ranges; default: refuse them")
+    p.add_argument("--force", action="store_true", help="replace FILE.toml if it exists")
     p.set_defaults(func=cmd_import)
 
     p = msub.add_parser("build-default", help="build the pre-fit default model from the Holzbaur .osim "
                                               "(the embedded default is it after `thumbopt pathfit run`)")
     p.add_argument("osim", metavar="Stanford_VA_upper_limb_model_0.osim")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.toml")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.toml",
+                   help="the model to write (an existing file only with --force)")
+    p.add_argument("--force", action="store_true", help="replace FILE.toml if it exists")
     p.set_defaults(func=cmd_build_default)
-
-
-def parse_coords(text: str, key: str = "--coords") -> dict[str, float]:
-    """'a=1,b=-2.5' -> {'a': 1.0, 'b': -2.5}; InputError naming the bad item."""
-    out: dict[str, float] = {}
-    for item in text.split(","):
-        item = item.strip()
-        if not item:
-            continue
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise InputError(f"expected NAME=DEGREES, got {item!r}", key=key, accepted="name=value pairs separated by commas")
-        try:
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise InputError(f"not a number: {value!r} for {name.strip()!r}", key=key) from None
-    return out
 
 
 def _model(path):
@@ -102,16 +103,18 @@ def _model(path):
 
 
 def _posture_q(model, args) -> tuple[np.ndarray, str]:
+    """(n_q,) rad of ``--posture`` or ``--coords`` (checked against the coordinate ranges)."""
     if getattr(args, "posture", None):
         return model.posture(args.posture), args.posture
-    q = model.coords_from_degrees(parse_coords(args.coords))
-    lo = np.array([c.range_rad[0] for c in model.spec.coordinates])
-    hi = np.array([c.range_rad[1] for c in model.spec.coordinates])
-    tol = 1e-9  # the files store ranges to 12 digits
-    out = [f"{c.name}={math.degrees(v):g}" for c, v, a, b in zip(model.spec.coordinates, q, lo, hi)
-           if not a - tol <= v <= b + tol]
+    q = model.coords_from_degrees(args.coords)
+    out = [f"{c.name}={math.degrees(v):g} (range {math.degrees(c.range_rad[0]):g}..{math.degrees(c.range_rad[1]):g})"
+           for c, v in zip(model.spec.coordinates, q)
+           if not c.range_rad[0] - RANGE_TOLERANCE <= v <= c.range_rad[1] + RANGE_TOLERANCE]
+    if out and not args.allow_out_of_range:
+        raise InputError(f"outside the model's coordinate range: {', '.join(out)} deg", file=args.model, key="--coords",
+                         accepted="angles within the ranges, or --allow-out-of-range")
     if out:
-        print(f"thumbopt: note: outside the coordinate range: {', '.join(out)}", file=sys.stderr)
+        print(f"thumbopt: note: outside the coordinate range: {', '.join(out)} deg", file=sys.stderr)
     return q, "coords"
 
 
@@ -209,8 +212,12 @@ def cmd_pearlman(args) -> int:
     model = _model(args.model)
     muscles = tuple(m.strip() for m in args.muscles.split(",") if m.strip())
     unknown = [m for m in muscles if m not in model.muscle_names]
-    if unknown:
-        raise InputError(f"unknown muscles {unknown}", key="--muscles", accepted=model.muscle_names)
+    if unknown or not muscles:
+        raise InputError(f"unknown muscles {unknown}" if unknown else "no muscles given", key="--muscles",
+                         accepted=model.muscle_names)
+    twice = sorted({m for m in muscles if muscles.count(m) > 1})
+    if twice:
+        raise InputError(f"muscles given twice: {twice}", key="--muscles", accepted="each muscle once")
     rows = []
     for c in compare_model(model, muscles, map=args.map):
         rows.append([c.muscle, c.posture, c.map,
@@ -232,13 +239,31 @@ def cmd_pearlman(args) -> int:
     return 0
 
 
-def cmd_import(args) -> int:
-    from thumbopt.model import load_osim, write_spec
+def _output(args):
+    """The checked ``-o`` path of a command that writes a model file."""
+    from thumbopt.files import output_file
 
-    fixed = {k: math.radians(v) for k, v in parse_coords(args.wrist, "--wrist").items()} if args.wrist else None
-    spec = load_osim(args.osim, fixed_coordinates_rad=fixed)
-    write_spec(spec, args.output, header=f"thumbopt model imported from {args.osim}\nby `thumbopt model import`.")
-    print(f"wrote {args.output}: {len(spec.coordinates)} coordinates, {len(spec.muscles)} muscles "
+    out = output_file(args.output, what="output model file", key="-o", overwrite=args.force, inputs=[args.osim],
+                      force_option="--force")
+    if out.suffix.lower() != ".toml":
+        raise InputError("the output model must be a .toml file", file=str(out), key="-o",
+                         accepted="a path ending in .toml")
+    return out
+
+
+def cmd_import(args) -> int:
+    from thumbopt.model.osim import check_fixed_posture, parse_osim, reduce_to_thumb
+    from thumbopt.model.spec import write_spec
+
+    out = _output(args)
+    doc = parse_osim(args.osim)
+    fixed = {k: math.radians(v) for k, v in args.wrist.items()} if args.wrist else None
+    if fixed:
+        check_fixed_posture(doc, fixed, allow_out_of_range=args.allow_out_of_range, key="--wrist",
+                            hint="--allow-out-of-range")
+    spec = reduce_to_thumb(doc, fixed_coordinates_rad=fixed, allow_out_of_range=args.allow_out_of_range)
+    write_spec(spec, out, header=f"thumbopt model imported from {args.osim}\nby `thumbopt model import`.")
+    print(f"wrote {out}: {len(spec.coordinates)} coordinates, {len(spec.muscles)} muscles "
           f"({', '.join(m.name for m in spec.muscles)}), {len(spec.wraps)} wrap objects")
     return 0
 
@@ -247,6 +272,7 @@ def cmd_build_default(args) -> int:
     from thumbopt.model.default_model import build_default_spec
     from thumbopt.model.spec import write_spec
 
+    out = _output(args)
     spec = build_default_spec(args.osim)
     header = (
         "thumbopt pre-fit default model: Holzbaur et al. 2005 thumb + five intrinsic muscles with Smutz 1998\n"
@@ -256,6 +282,6 @@ def cmd_build_default(args) -> int:
         "  thumbopt pathfit run --model prefit.toml -o thumbopt/data/holzbaur2005_thumb.toml\n"
         "Every value carries its source (the `source` keys); docs/model.md explains the changes from the file."
     )
-    write_spec(spec, args.output, header=header)
-    print(f"wrote {args.output}")
+    write_spec(spec, out, header=header)
+    print(f"wrote {out}")
     return 0

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from thumbopt.commands._args import integer, seed
 from thumbopt.commands._table import format_table
 from thumbopt.errors import InputError
 
@@ -36,8 +37,9 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", default="pathfit.toml", metavar="FILE.toml",
                    help="fitted model (default pathfit.toml); the fit record goes beside it")
     p.add_argument("--muscles", default="APB,ADPt,ADPo,FPB,OPP", help="comma-separated intrinsic muscles")
-    p.add_argument("--starts", type=int, default=None, help="starts per muscle (default 16)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the Sobol starts (default 0)")
+    p.add_argument("--starts", type=integer(1, 1024, why="each start is a least-squares fit"), default=None,
+                   help="starts per muscle, 1..1024 (default 16)")
+    p.add_argument("--seed", type=seed, default=None, help="seed of the Sobol starts, 0..2**32-1 (default 0)")
     p.set_defaults(func=cmd_run)
 
     p = psub.add_parser("report", help="fitted vs Pearlman forces, moment arms vs Smutz, figures (no refit)")

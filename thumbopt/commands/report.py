@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from thumbopt.commands._args import cell
 from thumbopt.errors import InputError
 
 
@@ -18,7 +19,7 @@ def register(sub) -> None:
     p = sub.add_parser("report", help="write the HTML/Markdown report of a stored study results directory")
     p.add_argument("results", metavar="DIR", help="a results directory written by thumbopt study run")
     p.add_argument("-o", "--output", default=None, metavar="OUT", help="report directory (default DIR/report)")
-    p.add_argument("--cell", action="append", default=None, metavar="N",
+    p.add_argument("--cell", action="append", default=None, metavar="N", type=cell,
                    help="a cell (the seed's Table 3 number) that gets its own Fig. 3 analog and activation heatmap; "
                         "repeat for several, or 'all' (default: simulation 1 when present)")
     p.add_argument("--compare", action="append", default=[], metavar="DIR2",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import sys
 
+from thumbopt.commands._args import MAX_STUDY_SAMPLES, MAX_WORKERS, integer
 from thumbopt.commands._table import format_table
 from thumbopt.errors import ThumboptError
 
@@ -21,10 +22,12 @@ def register(sub) -> None:
     p = ssub.add_parser("run", help="run (or --resume) a study spec into a results directory")
     p.add_argument("spec", metavar="SPEC.toml")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="results directory (new, or --resume)")
-    p.add_argument("--samples", type=int, default=None, help="samples per cell and posture (overrides the spec)")
+    p.add_argument("--samples", type=integer(10, MAX_STUDY_SAMPLES, why="memory: a task holds all its samples"),
+                   default=None, help=f"samples per cell and posture, 10..{MAX_STUDY_SAMPLES} (overrides the spec)")
     p.add_argument("--solver", default=None, help="solver backend (overrides the spec; e.g. batched-simplex, highspy)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted study in DIR")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=1,
+                   help=f"worker processes, 1..{MAX_WORKERS} (default 1: in this process)")
     p.add_argument("--executor", choices=("inprocess", "process", "dask"), default=None)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler address")
     p.add_argument("--no-report", action="store_true", help="do not write the HTML/Markdown report")
