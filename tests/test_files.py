@@ -92,3 +92,42 @@ def test_read_only_directory_is_refused(tmp_path):
             output_file(ro / "x.toml", what="model file")
     finally:
         ro.chmod(0o700)
+
+
+def test_atomic_write_keeps_the_old_file_when_the_check_refuses(tmp_path):
+    from thumbopt.files import atomic_write_text
+
+    target = tmp_path / "out.toml"
+    target.write_text("old\n")
+
+    def refuse(tmp):
+        assert open(tmp).read() == "new\n"  # the check sees the new content before the rename
+        raise InputError("refused", file=tmp)
+
+    with pytest.raises(InputError, match="refused"):
+        atomic_write_text(target, "new\n", check=refuse)
+    assert target.read_text() == "old\n" and sorted(p.name for p in tmp_path.iterdir()) == ["out.toml"]
+    atomic_write_text(target, "new\n", check=lambda tmp: None)
+    assert target.read_text() == "new\n"
+
+
+def test_atomic_write_errors_name_the_target(tmp_path, monkeypatch):
+    import errno
+
+    from thumbopt import files
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(files.os, "fsync", full)
+    with pytest.raises(OSError) as info:
+        files.atomic_write_bytes(tmp_path / "x.bin", b"data")
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(tmp_path / "x.bin")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_store_reexports_the_atomic_writers():
+    from thumbopt import files
+    from thumbopt.study import store
+
+    assert store.atomic_write_bytes is files.atomic_write_bytes and store.atomic_write_text is files.atomic_write_text
