@@ -197,6 +197,8 @@ CASES = [
     model_case("wrap-radius-negative", toml_model(setitem("wrap.2.radius_m", -0.004)), "radius must be > 0"),
     model_case("ellipsoid-axis-zero", toml_model(setitem("wrap.1.dimensions_m", [0.01, 0.0, 0.01])),
                "semi-axis must be > 0"),
+    model_case("path-wrap-reversed", toml_model(lambda d: muscle(d, "FPL")["wrap"][0].update(start=6, end=1)),
+               "reversed point range 6..1"),
     model_case("range-reversed", toml_model(setitem("coordinate.0.range_deg", [45.0, -15.0])), "reversed"),
     model_case("range-nan", toml_model(setitem("coordinate.0.range_deg", [math.nan, 45.0])), "range (deg) is NaN: [nan, 45]"),
     model_case("range-inf", toml_model(setitem("coordinate.1.range_deg", [-math.inf, 25.0])), "range (deg) is infinite"),

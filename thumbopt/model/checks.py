@@ -253,17 +253,15 @@ def _check_muscles(c: _Checker, spec: ModelSpec, bodies: set[str]) -> None:
         for k, p in enumerate(mu.points):
             _check_point(c, p, f"{key}.point[{k}]", bodies, coord_names)
         _check_coincident(c, spec, mu.points, key)
-        n = len(mu.points)
         for k, pw in enumerate(mu.wraps):
+            # start/end below 1 mean the first/last point and beyond the path the last one, as
+            # OpenSim's PathWrap range (thumbopt.model.paths); a reversed range would never wrap.
             wkey = f"{key}.wrap[{k}]"
             if pw.wrap not in wrap_names:
                 c.fail(f"wrap object {pw.wrap!r} does not exist", f"{wkey}.object", accepted=sorted(wrap_names))
-            for end, v in (("start", pw.start), ("end", pw.end)):
-                if not (v == -1 or 1 <= v <= n):
-                    c.fail(f"{end} = {v} is not a point of the {n}-point path", f"{wkey}.{end}",
-                           accepted=f"-1 (the first/last point) or 1..{n}")
             if pw.start >= 1 and pw.end >= 1 and pw.start > pw.end:
-                c.fail(f"reversed point range {pw.start}..{pw.end}", wkey, accepted="start <= end")
+                c.fail(f"reversed point range {pw.start}..{pw.end}: the wrap would never apply", wkey,
+                       accepted="start <= end (-1: the first or last point)")
 
 
 def _check_point(c: _Checker, p: PathPoint, key: str, bodies: set[str], coords: set[str]) -> None:
