@@ -71,6 +71,8 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
                        "is kept; starts within 1e-3 N of its residual count as equivalent for the reported spread. "
                        "The seed's stopping rule (predicted force change <= 1e-6 N) is applied to the whole residual "
                        "vector (force errors and penalties) between accepted iterations."),
+    ("A18", "model", "An .osim Coordinate without <range> has OpenSim 4's default range [-10, 10] rad (as OpenSim 4.6 "
+                     "reads it), so the importer's range checks never refuse an angle of it."),
 )
 
 
