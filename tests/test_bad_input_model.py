@@ -301,7 +301,7 @@ CASES = [
     # ------------------------------------------------------------------ model import
     Case("import-over-input", ("model", "import", "{tmp}/m.osim", "-o", "{tmp}/m.osim"), "would replace the input file",
          {"m.osim": osim()}),
-    Case("import-over-input-by-other-name", ("model", "import", "{tmp}/m.osim", "-o", "{tmp}/./m.osim"),
+    Case("import-over-input-dot-path", ("model", "import", "{tmp}/m.osim", "-o", "{tmp}/./m.osim"),
          "would replace the input file", {"m.osim": osim()}),
     Case("import-missing-dir", ("model", "import", "{tmp}/m.osim", "-o", "{tmp}/nowhere/m.toml"),
          "its directory", {"m.osim": osim()}),
@@ -394,6 +394,15 @@ def test_import_replaces_only_with_force_and_writes_a_loadable_file(tmp_path, ca
     assert code == 0, err
     assert load_model(out_file).muscle_names == ("APL", "FPL")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.osim", "m.toml"]  # no temporary files left
+
+
+def test_force_never_replaces_the_input_through_a_symlink(tmp_path, capsys):
+    (tmp_path / "m.osim").write_text(osim()())
+    (tmp_path / "link.toml").symlink_to(tmp_path / "m.osim")
+    code, out, err = _run(capsys, ("model", "import", str(tmp_path / "m.osim"), "-o", str(tmp_path / "link.toml"),
+                                   "--force"))
+    assert code == 2 and out == "" and "would replace the input file" in err
+    assert (tmp_path / "m.osim").read_text() == osim()()
 
 
 def test_import_never_leaves_a_file_that_does_not_load(tmp_path, capsys, monkeypatch):
