@@ -17,13 +17,12 @@ from dataclasses import dataclass, field
 import pytest
 import tomli_w
 
-from support.minimal_osim import CHAIN, JOINT, LINEAR, make_osim
+from support.minimal_osim import JOINT, LINEAR, make_osim
 from thumbopt.cli import main
 from thumbopt.model.default_model import default_model_path
 
 DEFAULT = tomllib.loads(default_model_path().read_text(encoding="utf-8"))
 HOLZBAUR_COORDS = "cmc_flexion=20,cmc_abduction=-25,mp_flexion=-45,ip_flexion=-10"
-WRIST_WELD = CHAIN  # (the chain of the small model; its radius -> trapezium weld is replaced below)
 
 
 def toml_model(edit: Callable[[dict], None]) -> Callable[[], str]:

@@ -91,18 +91,24 @@ def dump(d) -> str:
 
 
 # ---------------------------------------------------------------------- thumbopt TOML model reader
-def test_valid_model_loads(tmp_path):
-    path = tmp_path / "m.toml"
-    path.write_text(tomli_w.dumps(DEFAULT))
-    assert loads_or_input_error(read_spec, path)
+READERS = pytest.mark.parametrize(("load", "name"), [(read_spec, "m.toml"), (load_osim, "m.osim")],
+                                  ids=["toml", "osim"])
 
 
+@READERS
+def test_valid_models_load(tmp_path, load, name):
+    path = tmp_path / name
+    path.write_text(tomli_w.dumps(DEFAULT) if name.endswith(".toml") else MINIMAL_OSIM)
+    assert loads_or_input_error(load, path)
+
+
+@READERS
 @SETTINGS
 @given(data=st.binary(max_size=600))
-def test_toml_reader_random_bytes(tmp_path, data):
-    path = tmp_path / "m.toml"
+def test_readers_random_bytes(tmp_path, load, name, data):
+    path = tmp_path / name
     path.write_bytes(data)
-    loads_or_input_error(read_spec, path)
+    loads_or_input_error(load, path)
 
 
 @SETTINGS
@@ -153,20 +159,6 @@ def _osim_mutation(text: str, data) -> bytes:
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
 
-def test_valid_osim_loads(tmp_path):
-    path = tmp_path / "m.osim"
-    path.write_text(MINIMAL_OSIM)
-    assert loads_or_input_error(load_osim, path)
-
-
-@SETTINGS
-@given(data=st.binary(max_size=600))
-def test_osim_reader_random_bytes(tmp_path, data):
-    path = tmp_path / "m.osim"
-    path.write_bytes(data)
-    loads_or_input_error(load_osim, path)
-
-
 @settings(SETTINGS, max_examples=80)
 @given(data=st.data())
 def test_osim_reader_mutations_of_a_small_model(tmp_path, data):
@@ -197,13 +189,6 @@ COORDS = st.one_of(
     st.lists(st.tuples(st.sampled_from(NAMES), NUMBER_TEXT), max_size=6).map(
         lambda items: ",".join(f"{n}={v}" for n, v in items)),
 )
-
-
-@pytest.fixture(scope="module")
-def default_model_loaded():
-    from thumbopt.model import load_model
-
-    return load_model()
 
 
 @settings(SETTINGS, max_examples=60)

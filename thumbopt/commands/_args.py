@@ -3,9 +3,9 @@
 - :class:`ArgumentParser`: argparse whose errors are one line (``thumbopt bench lp: argument
   --repeat: must be at least 1, got 0 (see `thumbopt bench lp --help`)``) raised as
   :class:`UsageError` (exit status 2), never a usage block and a second line.
-- ``type=`` helpers: :func:`integer` and :func:`number` (a range; numbers must be finite),
-  :func:`seed`, :func:`angles_deg` (``NAME=DEG,...``: finite, at most a full turn, each name
-  once), :func:`cell`. Each raises :class:`argparse.ArgumentTypeError` with what is accepted,
+- ``type=`` helpers: :func:`integer` (a range), :func:`seed`, :func:`angles_deg` (``NAME=DEG,...``:
+  finite, at most a full turn, each name once), :func:`cell`. (No command takes a plain float
+  option today; a new one should check finiteness the way :func:`angles_deg` does.) Each raises :class:`argparse.ArgumentTypeError` with what is accepted,
   which argparse reports as ``argument --option: ...``.
 
 Limits of counts (``--n``, ``--samples``, ...) are stated in each option's help: they bound the
@@ -62,24 +62,6 @@ def integer(lo: int, hi: int | None = None, *, why: str = "") -> Callable[[str],
         return v
 
     parse.__name__ = "integer"
-    return parse
-
-
-def number(lo: float = -math.inf, hi: float = math.inf) -> Callable[[str], float]:
-    """argparse type: a finite number in ``[lo, hi]``."""
-
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"{v:g} is out of range (accepted: {lo:g}..{hi:g})")
-        return v
-
-    parse.__name__ = "number"
     return parse
 
 
