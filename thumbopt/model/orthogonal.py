@@ -14,13 +14,17 @@ model: its cmc_abduction column of the tip Jacobian points radially at both seed
 the flexion axes are -y and the abduction axes -x, and the tip frame (built as DESIGN.md says)
 coincides with the distal phalanx frame.
 
-Coordinates are anatomical (flexion +, abduction +). The selected Jacobian keeps the three
-force rows and the tip torques about y and z; the torque about x is assumed zero:
-``output_names`` = force_x, force_y, force_z, torque_y, torque_z. Why these two (VC2003 says
-only "two thumb-tip torques"): without abduction the three flexion joints move the tip only in
-(v_x, v_z, w_y), so w_y must be kept for J_s to be invertible (with w_x and w_z instead, J_s is
-singular at the key posture); of the other two, the axial torque w_z is kept as in the seed's
-4-DOF model (docs/model.md "Orthogonal model").
+Coordinates are anatomical (flexion +, abduction +). The selected Jacobian J_s keeps the three
+force rows and two tip torques (``torque_components``, default x and y: the torques about the
+distal phalanx's palmar and ulnar axes; the axial torque about z is assumed zero):
+``output_names`` = force_x, force_y, force_z, torque_x, torque_y (docs/assumptions.md A6, which
+says why; docs/model.md "The orthogonal model"). ``("y", "z")``, the earlier choice, is an option.
+
+The choices VC2003 leave unstated are options of the model, so they can be compared
+(``thumbopt.study.vc2003_choices``): the torque pair, the rotation order within the CMC and the
+MP joint (``cmc_order``, ``mp_order``: flexion first, the default, or abduction first) and the
+side to which abduction moves the tip (``abduction_moves_tip``: radial, the default, A11, or
+ulnar). :func:`hood_moment_arms` has the extensor-mechanism variants.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import numpy as np
 
 from thumbopt.errors import InputError
 from thumbopt.model import literature
+from thumbopt.model.conditioning import jacobian_condition
 from thumbopt.model.spatial import axis_angle
 from thumbopt.model.spec import THUMB_MUSCLES
 
@@ -60,6 +65,16 @@ def posture_deg(name: str) -> tuple[np.ndarray, np.ndarray]:
     return np.array([v[0] for v in vals]), np.array([v[1] for v in vals])
 
 
+#: Tip torque pairs J_s may keep (the third torque is assumed zero); x and y is the default (A6).
+TORQUE_PAIRS = (("x", "y"), ("y", "z"), ("x", "z"))
+#: Rotation order within the CMC and the MP joint.
+JOINT_ORDERS = ("flexion_first", "abduction_first")
+#: Where positive abduction moves the tip, in the distal phalanx frame (A11: radial).
+ABDUCTION_SIDES = ("radial", "ulnar")
+#: Extensor-mechanism variants of :func:`hood_moment_arms`.
+HOOD_VARIANTS = ("linear", "none", "full")
+
+
 @dataclass(frozen=True)
 class OrthogonalThumbModel:
     """Five-DOF orthogonal and intersecting thumb; all arrays batched over a leading N axis.
@@ -68,17 +83,37 @@ class OrthogonalThumbModel:
     ----------
     bone_lengths : (3,) m, default the VC2003 means (metacarpal, proximal, distal phalanx).
     muscles : column order of moment arms and C (default the nine thumb muscles).
+    singular_condition : 1-norm condition number of J_s^T above which a posture is near singular.
+    torque_components : the two tip torques J_s keeps, one of :data:`TORQUE_PAIRS` (default
+        ``("x", "y")``, A6; ``("y", "z")`` was the earlier choice).
+    cmc_order, mp_order : rotation order within the joint, one of :data:`JOINT_ORDERS`.
+    abduction_moves_tip : ``"radial"`` (A11) or ``"ulnar"``: the tip's motion under positive
+        abduction at the zero posture.
     """
 
     bone_lengths: tuple[float, float, float] | None = None
     muscles: tuple[str, ...] = THUMB_MUSCLES
     singular_condition: float = 1e8
+    torque_components: tuple[str, str] = ("x", "y")
+    cmc_order: str = "flexion_first"
+    mp_order: str = "flexion_first"
+    abduction_moves_tip: str = "radial"
 
     name = "orthogonal and intersecting (Valero-Cuevas et al. 2003)"
     coordinate_names = COORDINATES
     anatomical_dofs = ANATOMICAL_DOFS
-    torque_components = ("y", "z")
     n_q = 5
+
+    def __post_init__(self) -> None:
+        pair = tuple(self.torque_components)
+        if pair not in TORQUE_PAIRS:
+            raise InputError(f"unknown tip torque pair {self.torque_components!r}", key="torque_components",
+                             accepted=["".join(t) for t in TORQUE_PAIRS])
+        object.__setattr__(self, "torque_components", pair)
+        for key, value, accepted in (("cmc_order", self.cmc_order, JOINT_ORDERS), ("mp_order", self.mp_order, JOINT_ORDERS),
+                                     ("abduction_moves_tip", self.abduction_moves_tip, ABDUCTION_SIDES)):
+            if value not in accepted:
+                raise InputError(f"unknown {key} {value!r}", key=key, accepted=accepted)
 
     @property
     def muscle_names(self) -> tuple[str, ...]:
@@ -86,7 +121,7 @@ class OrthogonalThumbModel:
 
     @property
     def output_names(self) -> tuple[str, ...]:
-        return ("force_x", "force_y", "force_z", "torque_y", "torque_z")
+        return ("force_x", "force_y", "force_z") + tuple(f"torque_{c}" for c in self.torque_components)
 
     @property
     def anatomical_sign(self) -> np.ndarray:
@@ -103,8 +138,20 @@ class OrthogonalThumbModel:
             bl = np.asarray(bone_lengths, dtype=float)
         return np.broadcast_to(bl, (N, 3))
 
+    def _plan(self) -> list[tuple[int, np.ndarray, int | None]]:
+        """(coordinate index, axis in the proximal body's frame, bone that follows or None), proximal first."""
+        abd = ABDUCTION_AXIS if self.abduction_moves_tip == "radial" else -ABDUCTION_AXIS
+        plan: list[tuple[int, np.ndarray, int | None]] = []
+        for (flex, ab), order, bone in (((0, 1), self.cmc_order, 0), ((2, 3), self.mp_order, 1)):
+            first, second = ((flex, FLEXION_AXIS), (ab, abd)) if order == "flexion_first" else ((ab, abd), (flex, FLEXION_AXIS))
+            plan += [(first[0], first[1], None), (second[0], second[1], bone)]
+        return plan + [(4, FLEXION_AXIS, 2)]
+
     def frames(self, q: np.ndarray, bone_lengths: np.ndarray | None = None):
-        """Joint axes (N, 5, 3), joint centres (N, 5, 3), tip (N, 3), tip rotation (N, 3, 3)."""
+        """Joint axes (N, 5, 3), joint centres (N, 5, 3), tip (N, 3), tip rotation (N, 3, 3).
+
+        Axes and centres are indexed by coordinate (:data:`COORDINATES`), whatever the rotation order.
+        """
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if q.shape[1] != 5:
             raise InputError(f"q must have shape (N, 5), got {q.shape}", key="q")
@@ -114,9 +161,7 @@ class OrthogonalThumbModel:
         p = np.zeros((N, 3))
         axes = np.zeros((N, 5, 3))
         centres = np.zeros((N, 5, 3))
-        plan = [(0, FLEXION_AXIS, None), (1, ABDUCTION_AXIS, 0), (2, FLEXION_AXIS, None), (3, ABDUCTION_AXIS, 1),
-                (4, FLEXION_AXIS, 2)]
-        for j, ax, bone_after in plan:
+        for j, ax, bone_after in self._plan():
             axes[:, j] = R @ ax
             centres[:, j] = p
             R = R @ axis_angle(ax, q[:, j])
@@ -131,9 +176,14 @@ class OrthogonalThumbModel:
         Rt = np.swapaxes(R, -1, -2)
         return np.concatenate([Rt @ np.swapaxes(Jv, -1, -2), Rt @ np.swapaxes(axes, -1, -2)], axis=1)
 
+    @property
+    def selected_rows(self) -> list[int]:
+        """Rows of :meth:`tip_jacobian` kept in J_s: v_x, v_y, v_z and the two torques' w rows."""
+        return [0, 1, 2] + [3 + "xyz".index(c) for c in self.torque_components]
+
     def selected_jacobian(self, q: np.ndarray, bone_lengths: np.ndarray | None = None) -> np.ndarray:
-        """(N, 5, 5): rows v_x, v_y, v_z, w_y, w_z."""
-        return self.tip_jacobian(q, bone_lengths)[:, [0, 1, 2, 4, 5], :]
+        """(N, 5, 5): rows v_x, v_y, v_z and w of the two kept torques (default w_x, w_y)."""
+        return self.tip_jacobian(q, bone_lengths)[:, self.selected_rows, :]
 
     def literature_moment_arms(self, posture: str) -> tuple[np.ndarray, np.ndarray]:
         """(mean, sd) (5, n_muscles) in m from Smutz 1998 (anatomical signs)."""
@@ -168,13 +218,30 @@ class OrthogonalThumbModel:
         return out
 
     def jacobian_condition(self, q: np.ndarray, bone_lengths: np.ndarray | None = None) -> np.ndarray:
-        from thumbopt.model.thumb import ThumbModel
+        """(N,) unit-free condition number of J_s (:func:`thumbopt.model.conditioning.jacobian_condition`);
+        the near-singular test of :meth:`c_matrix` is the 1-norm one against ``singular_condition``."""
+        return jacobian_condition(self.selected_jacobian(q, bone_lengths))
 
-        return ThumbModel._inverse_and_condition(self.selected_jacobian(q, bone_lengths))[1]
 
+def hood_moment_arms(R: np.ndarray, muscles: tuple[str, ...], ip_row: int, variant: str = "linear") -> np.ndarray:
+    """R (N, n_q, n_muscles) with the extensor mechanism's IP moment arms of APB and ADPo (ADD) added.
 
-def hood_moment_arms(R: np.ndarray, muscles: tuple[str, ...], ip_row: int) -> np.ndarray:
-    """R (N, n_q, n_muscles) with the extensor hood's IP moment arms added (thumb.extensor_hood)."""
-    from thumbopt.model.thumb import extensor_hood
+    ``variant``: ``"linear"``, the default (A4, ``thumb.extensor_hood``: fractions 0.569 and
+    0.819 of the EPL's IP moment arm); ``"none"``: APB and the adductor do not act at the IP
+    joint; ``"full"``: all of their tension reaches the EPL (fraction 1, an upper bound).
+    """
+    from thumbopt.model.thumb import HOOD_ALIAS, extensor_hood, hood_fractions
 
-    return extensor_hood(R, muscles, ip_row)
+    if variant not in HOOD_VARIANTS:
+        raise InputError(f"unknown extensor hood variant {variant!r}", key="hood", accepted=HOOD_VARIANTS)
+    if variant == "linear":
+        return extensor_hood(R, muscles, ip_row)
+    R = np.array(R, copy=True)
+    if variant == "none" or "EPL" not in muscles:
+        return R
+    epl = muscles.index("EPL")
+    hooded = set(hood_fractions())
+    for k, m in enumerate(muscles):
+        if HOOD_ALIAS.get(m, m) in hooded:
+            R[:, ip_row, k] += R[:, ip_row, epl]
+    return R
