@@ -220,7 +220,7 @@ def test_orthogonal_cells_sample_bone_lengths(tmp_path):
     spec = small_spec(tmp_path, samples=100)
     s = sample_task(spec, Cell("orthogonal", "literature", "cadaveric"), "opposition", load_model())
     assert s.C.shape == (100, 5, 9) and s.bone_lengths_m.shape == (100, 3) and (s.bone_lengths_m > 0).all()
-    assert s.output_names[-2:] == ("torque_y", "torque_z")
+    assert s.output_names[-2:] == ("torque_x", "torque_y")  # A6
 
 
 def test_cli_study_run(tmp_path, capsys):

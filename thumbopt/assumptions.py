@@ -19,7 +19,10 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
                     "between points 10-11, as in the ARMS hand-wrist model (the Holzbaur file allows the whole "
                     "path, which gives forced wraps on forearm segments)."),
     ("A6", "model", "Orthogonal model: within the CMC and MP joints flexion comes before abduction; J_s keeps the "
-                    "tip torques about y and z (the torque about x is assumed zero)."),
+                    "tip torques about the distal phalanx's x (palmar) and y (ulnar) axes, and the axial torque about "
+                    "z is assumed zero: the chain has no axis near the distal phalanx's long axis, so it can hardly "
+                    "make or resist an axial torque (keeping z instead of x leaves J_s nearly singular at the key "
+                    "posture). The pair is an option (studies: [orthogonal] torque_components)."),
     ("A7", "model", "Thumb-tip point: the distal phalanx mesh vertex farthest along the IP-centre-to-centroid line, "
                     "(10.386, -18.086, -7.410) mm in the distal_thumb frame."),
     ("A8", "model", "In OpenSim 1.9 files a CustomJoint TransformAxis with a coordinate and no function is the "
@@ -46,10 +49,14 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
     ("S6", "study", "The orthogonal model's joint ranges are the Holzbaur ranges in anatomical terms; MP abduction "
                     "is unbounded."),
     ("S7", "study", "The shipped studies limit every output tip torque (problems/max_force_tip_torques.toml): the "
-                    "axial torque for the 4-DOF thumb, torque_y and torque_z for the 5-DOF thumb."),
+                    "axial torque for the 4-DOF thumb, torque_x and torque_y for the 5-DOF thumb."),
     ("S8", "study", "ADD (the whole adductor) takes ADPo's extensor-hood share."),
     ("S9", "study", "One random stream per (cell, posture): SeedSequence(seed, spawn_key=(simulation, posture "
                     "index)); a sample counts in the summaries only when its LP answer is certified optimal."),
+    ("S10", "study", "Valero-Cuevas 2003's validity filter (the VC2003 specs; off in the Wohlman specs): a sample is "
+                     "valid when its certified maximal force exceeds 0.01 N in all five directions and its palmar, "
+                     "dorsal, lateral and medial forces divided by its distal force lie in the subjects' range, taken "
+                     "as interval arithmetic on each force's mean +- 1 SD (VC2003 Table 3); VC2003 state neither number."),
     ("A12", "pathfit", "Each thumb bone (trapezium, first metacarpal, proximal and distal phalanx) is represented by the "
                        "smallest capsule about its mesh's principal axis that contains the whole mesh "
                        "(thumbopt/data/bone_proxies.toml); a fitted path must clear every capsule in the two seed "

@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from thumbopt.model import literature
-from thumbopt.model.orthogonal import ANATOMICAL_DOFS, OrthogonalThumbModel, bone_lengths_m, posture_deg
+from thumbopt.model.conditioning import jacobian_condition
+from thumbopt.model.orthogonal import ANATOMICAL_DOFS, OrthogonalThumbModel, bone_lengths_m, hood_moment_arms, posture_deg
 from thumbopt.model.thumb import POSTURES_ANATOMICAL_DEG, ThumbModel, extensor_hood, wrench_matrix
 from thumbopt.study.spec import POSTURES, Cell, StudySpec
 
@@ -49,6 +50,7 @@ class TaskSamples:
     C : (N, n_out, n_m); singular : (N,) bool (J_s near singular: C is NaN, not solved).
     angles_anatomical_deg : (N, n_q) the same joint angles in anatomical degrees (flexion +,
         abduction +), one column per entry of ``anatomical_dofs``.
+    jacobian_condition : (N,) unit-free condition number of J_s (thumbopt.model.conditioning).
     """
 
     cell: Cell
@@ -67,6 +69,7 @@ class TaskSamples:
     anatomical_dofs: tuple[str, ...] = ()
     angles_anatomical_deg: np.ndarray | None = None
     notes: dict = field(default_factory=dict)
+    jacobian_condition: np.ndarray | None = None
 
 
 def task_seed(spec: StudySpec, cell: Cell, posture: str) -> np.random.SeedSequence:
@@ -209,13 +212,16 @@ def sample_task(spec: StudySpec, cell: Cell, posture: str, model: ThumbModel) ->
     else:
         bl_mean, bl_sd = bone_lengths_m()
         bones = _positive(rng, bl_mean, bl_sd * (1.0 if "bone_lengths" in vary else 0.0), N, dist)
-        R = extensor_hood(R5, muscles, ip_row=4)
-        orth = OrthogonalThumbModel(muscles=muscles)
+        R = hood_moment_arms(R5, muscles, ip_row=4, variant=spec.orthogonal.hood)
+        orth = OrthogonalThumbModel(muscles=muscles, **spec.orthogonal.model_options())
         Js = orth.selected_jacobian(q, bones)
         out_names = orth.output_names
         notes["bone_length_mean_m"] = bones.mean(axis=0).round(5).tolist()
     C, singular = wrench_matrix(Js, R * F[:, None, :])
     notes["singular_postures"] = int(singular.sum())
+    cond = jacobian_condition(Js)
+    notes["jacobian_condition_median"] = float(f"{np.median(cond):.4g}")
+    notes["jacobian_condition_max"] = float(f"{np.max(cond):.4g}")
     return TaskSamples(cell, posture, tuple(coords), tuple(out_names), muscles, q, q_h, R, F, pcsa, bones, C, singular,
-                       tuple(dofs), anat, notes)
+                       tuple(dofs), anat, notes, cond)
 

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from thumbopt.errors import SpecError
+from thumbopt.model.orthogonal import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS, TORQUE_PAIRS
 from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS, POSTURES_ANATOMICAL_DEG
 
 FACTORS = {
@@ -29,7 +30,8 @@ DISTRIBUTIONS = ("normal", "uniform")
 TRUNCATIONS = ("resample", "clip")
 VARIED = ("joint_angles", "moment_arms", "max_forces", "bone_lengths")
 HUMAN_REFERENCES = ("valero_cuevas_2003",)
-PUBLISHED = ("wohlman_2013", "valero_cuevas_2003", "none")
+PUBLISHED = ("wohlman_2013", "valero_cuevas_2003", "valero_cuevas_2003_sim2", "none")
+VALIDITY = ("none", "valero_cuevas_2003")
 NINE = ("APL", "EPB", "EPL", "FPL", "APB", "ADPt", "ADPo", "FPB", "OPP")
 EIGHT = ("APL", "EPB", "EPL", "FPL", "APB", "ADD", "FPB", "OPP")
 KNOWN_MUSCLES = NINE + ("ADD",)
@@ -64,6 +66,42 @@ class Cell:
 
 
 @dataclass(frozen=True)
+class OrthogonalOptions:
+    """``[orthogonal]``: how the orthogonal (VC2003) kinematics is built (thumbopt.model.orthogonal).
+
+    torque_components : the two tip torques J_s keeps (default x and y, A6).
+    cmc_order, mp_order : rotation order within the joint (default flexion first, A6).
+    abduction_moves_tip : radial (default, A11) or ulnar.
+    hood : extensor-mechanism variant of the orthogonal cells (default linear, A4).
+    """
+
+    torque_components: tuple[str, str] = ("x", "y")
+    cmc_order: str = "flexion_first"
+    mp_order: str = "flexion_first"
+    abduction_moves_tip: str = "radial"
+    hood: str = "linear"
+
+    def model_options(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`~thumbopt.model.orthogonal.OrthogonalThumbModel`."""
+        return {"torque_components": self.torque_components, "cmc_order": self.cmc_order,
+                "mp_order": self.mp_order, "abduction_moves_tip": self.abduction_moves_tip}
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """``[analysis]``: which samples the summaries average (thumbopt.study.validity).
+
+    validity : ``none`` (every certified sample) or ``valero_cuevas_2003`` (VC2003's valid runs).
+    validity_range_sd : the experimental range of each force is its mean +- this many SDs.
+    validity_nonzero_N : a force counts as non-zero above this (N).
+    """
+
+    validity: str = "none"
+    validity_range_sd: float = 1.0
+    validity_nonzero_N: float = 0.01
+
+
+@dataclass(frozen=True)
 class StudySpec:
     name: str
     path: str
@@ -83,6 +121,8 @@ class StudySpec:
     published: str = "wohlman_2013"
     last_fraction: float = 0.10
     tolerance: float = 0.02
+    orthogonal: OrthogonalOptions = OrthogonalOptions()
+    analysis: AnalysisOptions = AnalysisOptions()
     description: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -110,6 +150,7 @@ class StudySpec:
         d["factors"] = {k: list(v) for k, v in self.factors.items()}
         for k in ("postures", "directions", "muscles", "vary"):
             d[k] = list(d[k])
+        d["orthogonal"]["torque_components"] = list(self.orthogonal.torque_components)
         return d
 
     def fingerprint(self) -> str:
@@ -142,7 +183,7 @@ def load_study(path: str | Path) -> StudySpec:
         return SpecError(msg, file=file, key=key, line=_line_of(text, leaf), accepted=accepted)
 
     known = {"name", "description", "model", "problem", "solver", "samples", "seed", "postures", "directions",
-             "muscles", "factors", "sampling", "reference", "convergence"}
+             "muscles", "factors", "sampling", "reference", "convergence", "orthogonal", "analysis"}
     for k in d:
         if k not in known:
             raise err(f"unknown key {k!r}", k, accepted=sorted(known))
@@ -246,9 +287,56 @@ def load_study(path: str | Path) -> StudySpec:
         raise err("last_fraction must lie in (0, 1)", "convergence.last_fraction")
     if not tolerance > 0:
         raise err("tolerance must be > 0", "convergence.tolerance")
+    orthogonal = _orthogonal_options(get("orthogonal", dict, {}), err)
+    analysis = _analysis_options(get("analysis", dict, {}), err, directions)
     return StudySpec(
         name=name, path=file, model=model, problem=str(problem), solver=solver, samples=samples, seed=seed,
         postures=postures, directions=directions, factors=factors, muscles=muscles, distribution=distribution,
         truncation=truncation, vary=tuple(vary), human=human, published=published, last_fraction=last_fraction,
-        tolerance=tolerance, description=get("description", str, ""),
+        tolerance=tolerance, orthogonal=orthogonal, analysis=analysis, description=get("description", str, ""),
     )
+
+
+def _orthogonal_options(od: dict, err) -> OrthogonalOptions:
+    choices = {"cmc_order": JOINT_ORDERS, "mp_order": JOINT_ORDERS, "abduction_moves_tip": ABDUCTION_SIDES,
+               "hood": HOOD_VARIANTS}
+    for k in od:
+        if k not in ("torque_components", *choices):
+            raise err(f"unknown key {k!r}", f"orthogonal.{k}", accepted=["torque_components", *choices])
+    out = {}
+    if "torque_components" in od:
+        v = od["torque_components"]
+        pair = tuple(v) if isinstance(v, list) else ()
+        if pair not in TORQUE_PAIRS:
+            raise err(f"unknown tip torque pair {v!r}", "orthogonal.torque_components",
+                      accepted=[str(list(p)).replace("'", '"') for p in TORQUE_PAIRS])
+        out["torque_components"] = pair
+    for k, accepted in choices.items():
+        if k in od:
+            if od[k] not in accepted:
+                raise err(f"unknown {k} {od[k]!r}", f"orthogonal.{k}", accepted=accepted)
+            out[k] = od[k]
+    return OrthogonalOptions(**out)
+
+
+def _analysis_options(ad: dict, err, directions: tuple[str, ...]) -> AnalysisOptions:
+    keys = ("validity", "validity_range_sd", "validity_nonzero_N")
+    for k in ad:
+        if k not in keys:
+            raise err(f"unknown key {k!r}", f"analysis.{k}", accepted=keys)
+    validity = ad.get("validity", "none")
+    if validity not in VALIDITY:
+        raise err(f"unknown validity filter {validity!r}", "analysis.validity", accepted=VALIDITY)
+    out: dict[str, Any] = {"validity": validity}
+    for k, lo in (("validity_range_sd", 0.0), ("validity_nonzero_N", 0.0)):
+        if k in ad:
+            v = ad[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > lo:
+                raise err(f"expected a number > {lo:g}, got {v!r}", f"analysis.{k}", accepted=f"> {lo:g}")
+            out[k] = float(v)
+    if validity != "none":
+        missing = [d for d in DIRECTIONS if d not in directions]
+        if missing:
+            raise err(f"the {validity} validity filter needs all five directions; missing {', '.join(missing)}",
+                      "analysis.validity", accepted="directions = all five, or validity = \"none\"")
+    return AnalysisOptions(**out)

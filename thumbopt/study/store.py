@@ -87,6 +87,8 @@ def task_table(res: TaskResult) -> pa.Table:
     bones = s.bone_lengths_m if s.bone_lengths_m is not None else np.full((N, 3), np.nan)
     for i, b in enumerate(("metacarpal", "proximal_phalanx", "distal_phalanx")):
         cols[f"bone_{b}_m"] = rep(bones[:, i])
+    cond = s.jacobian_condition if s.jacobian_condition is not None else np.full(N, np.nan)
+    cols["jacobian_condition"] = rep(cond)
     return pa.table(cols)
 
 
