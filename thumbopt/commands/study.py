@@ -48,6 +48,7 @@ def print_summary(summary, spec) -> None:
           "mean and SD over the five directions")
     print(format_table(["sim", "kinematics", "moment_arms", "max_forces", "posture", "mean_ratio", "sd_ratio",
                         "published_mean", "published_sd"], rows))
+    print_samples_and_headline(summary, spec)
     if summary.factor_effects:
         from thumbopt.study.analysis import FACTOR_PAIRS, SEED_FACTOR_EFFECTS
 
@@ -75,6 +76,30 @@ def print_summary(summary, spec) -> None:
               f"all {n} means converged")
     print(f"running mean within {spec.tolerance:.0%} of the final mean over the last {spec.last_fraction:.0%} of samples "
           f"(Valero-Cuevas 2003's wording): {n - len(bad_run)} of {n}")
+
+
+def print_samples_and_headline(summary, spec) -> None:
+    """Which samples the means average (with a validity filter: how many are valid), and for a
+    Valero-Cuevas 2003 replication exp:model and the tip torque beside theirs."""
+    from thumbopt.study.analysis import VC2003_SIMULATION, vc2003_simulation_results
+
+    if spec.analysis.validity != "none":
+        print(f"means over {summary.sample_set}")
+        print("valid samples: " + "; ".join(f"sim{r['simulation']} {r['posture']} {r['n_valid']} of {r['n_samples']} "
+                                             f"({r['n_valid'] / max(1, r['n_samples']):.0%})" for r in summary.table3))
+    sim = VC2003_SIMULATION.get(spec.published)
+    if sim is None:
+        return
+    pub = vc2003_simulation_results()
+    h = summary.headline
+    em, tq, valid = pub.get((sim, "exp_model_ratio")), pub.get((sim, "tip_torque")), pub.get((sim, "valid_runs_min"))
+    line = (f"exp:model (subjects / model, mean +- SD over the {h['n_means']} means): {_f(h['exp_model_mean'])} +- "
+            f"{_f(h['exp_model_sd'])}" + (f" (VC2003 simulation {sim}: {em[0]:g} +- {em[1]:g})" if em else ""))
+    line += (f"; tip torque |tau|: {_f(h['tip_torque_mean_Nm'])} +- {_f(h['tip_torque_sd_Nm'])} N m"
+             + (f" (VC2003: {tq[0]:g} +- {tq[1]:g})" if tq else ""))
+    if valid:
+        line += f"; VC2003 kept at least {valid[0]:.0f} of 5000 runs per posture"
+    print(line)
 
 
 def cmd_run(args) -> int:

@@ -25,8 +25,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
-from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, summarize
+from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize
 from thumbopt.study.spec import SIMULATION_NUMBER
+from thumbopt.study.validity import filter_of_spec
 
 #: The files every results directory must hold (written by ``thumbopt study run``).
 REQUIRED_FILES = ("samples.parquet", "summary.csv", "table3.csv", "manifest.json")
@@ -211,7 +212,9 @@ def load_results(directory: str | Path) -> StoredResults:
                            key="simulation", accepted="1-8 (the seed's Table 3 numbering)")
     summary = summarize(table, directions=directions, postures=postures, last_fraction=float(spec["last_fraction"]),
                         tolerance=float(spec["tolerance"]), human=spec.get("human", "valero_cuevas_2003"),
-                        published=spec.get("published", "wohlman_2013"))
+                        published=spec.get("published", "wohlman_2013"),
+                        sample_filter=filter_of_spec(spec.get("analysis") or {},
+                                                     human_forces(spec.get("human", "valero_cuevas_2003"))))
     stored_summary = _read_csv(d / "summary.csv", SUMMARY_COLUMNS)
     stored_t3 = _read_csv(d / "table3.csv", TABLE3_COLUMNS)
     issues = _compare(stored_summary, summary.rows, ("simulation", "posture", "direction"),

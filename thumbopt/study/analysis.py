@@ -6,7 +6,17 @@ Conventions:
 
 - A sample counts when its LP answer is certified optimal by thumbopt (``certified``); failed,
   infeasible and singular samples keep their status in ``samples.parquet`` and are excluded here
-  (their count is in ``summary.csv``).
+  (their count is in ``summary.csv``). With a validity filter (``[analysis] validity``,
+  :mod:`thumbopt.study.validity`) only the valid samples count; ``n_valid`` and ``sample_set``
+  say which samples every averaged column of a row averages.
+- ``tip_torque_magnitude_mean_Nm``: mean over the counted samples of the length of the output
+  tip torque vector (|tau_z| for the 4-DOF thumb; the two output torques for the 5-DOF one).
+  ``jacobian_condition_median`` / ``_max``: the unit-free J_s condition number
+  (thumbopt.model.conditioning) over every sample of the row, singular ones included.
+- Headline (``Summary.headline``): exp:model = human mean / model mean per (posture,
+  direction), mean and SD (ddof 1) over the rows, and the mean and SD of the rows' tip torque
+  means: the numbers Valero-Cuevas 2003 report per simulation (4.1 +- 2.9 for simulation 1;
+  1.96 +- 1.28 and 0.64 +- 0.28 N m for simulation 2).
 - ratio = Monte Carlo mean force / human mean force (Valero-Cuevas 2003 Table 3; their "key"
   posture is the lateral pinch).
 - Table 3: per cell and posture, ``mean_ratio`` and ``sd_ratio`` are the mean and SD (ddof = 1)
@@ -28,7 +38,7 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 
 import numpy as np
@@ -36,6 +46,7 @@ import pyarrow as pa
 
 from thumbopt.model import literature
 from thumbopt.study.spec import SIMULATION_NUMBER
+from thumbopt.study.validity import ALL_FIVE, CertifiedSamples, SampleFilter
 
 LIT_POSTURE = {"lateral": "key", "opposition": "opposition"}
 FACTOR_PAIRS = {
@@ -47,9 +58,12 @@ SEED_FACTOR_EFFECTS = {"kinematics": 3.2, "max_forces": 1.8, "moment_arms": 1.0}
 SUMMARY_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "n_samples",
                    "n_certified", "n_failed", "force_mean_N", "force_sd_N", "human_mean_N", "human_sd_N", "ratio",
                    "last_fraction_mean_N", "convergence_error", "converged", "running_mean_max_deviation",
-                   "running_mean_converged")
+                   "running_mean_converged", "n_valid", "sample_set", "tip_torque_magnitude_mean_Nm",
+                   "jacobian_condition_median", "jacobian_condition_max", "published_mean_N", "published_sd_N")
 TABLE3_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "mean_ratio", "sd_ratio",
-                  "published_mean_ratio", "published_sd_ratio")
+                  "published_mean_ratio", "published_sd_ratio", "n_samples", "n_valid")
+#: Published references that are Valero-Cuevas 2003 simulations: {name: simulation number}.
+VC2003_SIMULATION = {"valero_cuevas_2003": 1, "valero_cuevas_2003_sim2": 2}
 
 
 def human_forces(reference: str = "valero_cuevas_2003") -> dict[tuple[str, str], tuple[float, float]]:
@@ -69,7 +83,7 @@ def published_table3(which: str) -> dict[tuple[int, str], tuple[float, float]]:
         text = resources.files("thumbopt.data").joinpath("wohlman_2013_table3.csv").read_text(encoding="utf-8")
         rows = csv.DictReader(io.StringIO("\n".join(ln for ln in text.splitlines() if not ln.startswith("#"))))
         return {(int(r["simulation"]), r["posture"]): (float(r["mean_ratio"]), float(r["sd_ratio"])) for r in rows}
-    if which == "valero_cuevas_2003":
+    if which == "valero_cuevas_2003":  # simulation 1; simulation 2 has no per-posture numbers
         # VC2003 Table 3 reports exp:model per direction; the model/human ratio is its inverse.
         out = {}
         by: dict[str, list[float]] = {}
@@ -83,27 +97,104 @@ def published_table3(which: str) -> dict[tuple[int, str], tuple[float, float]]:
     return {}
 
 
+def published_direction_forces(which: str) -> dict[tuple[str, str], tuple[float, float]]:
+    """{(posture, direction): (mean, sd)} N of a published model per direction (VC2003 simulation 1's
+    Table 3 model column for ``valero_cuevas_2003``; empty otherwise)."""
+    if which != "valero_cuevas_2003":
+        return {}
+    inv = {v: k for k, v in LIT_POSTURE.items()}
+    return {(inv[r["posture"]], r["direction"]): (float(r["model_LP_torque_constrained_mean_N"]), float(r["model_sd_N"]))
+            for r in literature.subject_forces() if r["direction"] != "MEAN_RATIO"}
+
+
+def vc2003_simulation_results() -> dict[tuple[int, str], tuple[float, float]]:
+    """{(simulation, quantity): (mean, sd)} of VC2003's headline results (exp_model_ratio, tip_torque in
+    N m, valid_runs_min; sd NaN where none), ``thumbopt/data/valero_cuevas_2003_simulation_results.csv``."""
+    text = resources.files("thumbopt.data").joinpath("valero_cuevas_2003_simulation_results.csv").read_text(encoding="utf-8")
+    rows = csv.DictReader(io.StringIO("\n".join(ln for ln in text.splitlines() if not ln.startswith("#"))))
+    return {(int(r["simulation"]), r["quantity"]): (float(r["mean"]), float(r["sd"]) if r["sd"] else float("nan"))
+            for r in rows}
+
+
 @dataclass(frozen=True)
 class Summary:
     rows: list[dict]
     table3: list[dict]
     factor_effects: dict[str, dict[str, float]]
+    headline: dict[str, float] = field(default_factory=dict)
+    #: which samples the means average, in words (``sample_set`` in ``rows`` is its short label)
+    sample_set: str = "certified samples"
 
     def all_converged(self) -> bool:
         return all(r["converged"] for r in self.rows)
 
 
-def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[str, ...], last_fraction: float,
-              tolerance: float, human: str = "valero_cuevas_2003", published: str = "wohlman_2013") -> Summary:
+def _column(table: pa.Table, name: str) -> np.ndarray:
+    """A float column, or NaN where the table (older results) lacks it."""
+    if name not in table.column_names:
+        return np.full(table.num_rows, np.nan)
+    return table.column(name).to_numpy(zero_copy_only=False).astype(float)
+
+
+def tip_torque_magnitude(table: pa.Table) -> np.ndarray:
+    """(rows,) |tip torque vector| (N m) over the torque columns the model outputs."""
+    cols = [_column(table, f"torque_{c}_Nm") for c in "xyz"]
+    present = [c for c in cols if np.isfinite(c).any()]
+    if not present:
+        return np.full(table.num_rows, np.nan)
+    return np.sqrt(sum(np.where(np.isfinite(c), c, 0.0) ** 2 for c in present))
+
+
+def sample_validity(table: pa.Table, sample_filter: SampleFilter) -> np.ndarray:
+    """(rows,) bool: does the row's sample (its simulation, posture and sample index) pass the filter?
+
+    The filter sees each sample's maximal force and certification in every direction of the table;
+    a filter that needs the five directions (``valero_cuevas_2003``) treats a missing one as failed.
+    """
+    if isinstance(sample_filter, CertifiedSamples):
+        return np.ones(table.num_rows, dtype=bool)
     sim = table.column("simulation").to_numpy(zero_copy_only=False).astype(np.int64)
-    posture_col = table.column("posture").to_numpy(zero_copy_only=False)
+    posture = table.column("posture").to_numpy(zero_copy_only=False).astype(str)
+    direction = table.column("direction").to_numpy(zero_copy_only=False).astype(str)
+    sample = table.column("sample").to_numpy(zero_copy_only=False).astype(np.int64)
+    force = table.column("force_N").to_numpy(zero_copy_only=False).astype(float)
+    certified = table.column("certified").to_numpy(zero_copy_only=False).astype(bool)
+    out = np.zeros(table.num_rows, dtype=bool)
+    for s_ in np.unique(sim):
+        for p in np.unique(posture[sim == s_]):
+            rows = np.flatnonzero((sim == s_) & (posture == p))
+            n = int(sample[rows].max()) + 1
+            forces = {d: np.full(n, np.nan) for d in ALL_FIVE}
+            cert = {d: np.zeros(n, dtype=bool) for d in ALL_FIVE}
+            for d in ALL_FIVE:
+                r = rows[direction[rows] == d]
+                forces[d][sample[r]] = force[r]
+                cert[d][sample[r]] = certified[r]
+            ok = sample_filter.valid(forces, cert, p)
+            out[rows] = ok[sample[rows]]
+    return out
+
+
+def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[str, ...], last_fraction: float,
+              tolerance: float, human: str = "valero_cuevas_2003", published: str = "wohlman_2013",
+              sample_filter: SampleFilter | None = None) -> Summary:
+    """Summaries of ``table`` (samples.parquet); ``sample_filter`` picks the samples averaged
+    (default every certified one; :func:`thumbopt.study.validity.sample_filter`)."""
+    sample_filter = sample_filter or CertifiedSamples()
+    sim_col = table.column("simulation").to_numpy(zero_copy_only=False).astype(np.int64)
+    posture_col = table.column("posture").to_numpy(zero_copy_only=False).astype(str)
     direction_col = table.column("direction").to_numpy(zero_copy_only=False)
     sample = table.column("sample").to_numpy(zero_copy_only=False).astype(np.int64)
     force = table.column("force_N").to_numpy(zero_copy_only=False)
     certified = table.column("certified").to_numpy(zero_copy_only=False).astype(bool)
-    p_names, p_code = np.unique(posture_col.astype(str), return_inverse=True)
+    counted = certified & sample_validity(table, sample_filter)
+    torque_mag = tip_torque_magnitude(table)
+    condition = _column(table, "jacobian_condition")
+    sample_set = sample_filter.label()
+    pub_forces = published_direction_forces(published)
+    p_names, p_code = np.unique(posture_col, return_inverse=True)
     d_names, d_code = np.unique(direction_col.astype(str), return_inverse=True)
-    key = (sim * len(p_names) + p_code) * len(d_names) + d_code
+    key = (sim_col * len(p_names) + p_code) * len(d_names) + d_code
     order = np.lexsort((sample, key))  # groups contiguous, each in draw order
     key_s = key[order]
     bounds = np.flatnonzero(np.diff(key_s)) + 1
@@ -123,7 +214,8 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
     rows = []
     for sim_n, posture, direction, idx in groups:
         cert = certified[idx]
-        vals = force[idx][cert]
+        use = counted[idx]
+        vals = force[idx][use]
         n = int(idx.size)
         mean = float(np.mean(vals)) if vals.size else float("nan")
         sd = float(np.std(vals, ddof=1)) if vals.size > 1 else float("nan")
@@ -136,6 +228,9 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
         else:
             run_dev = float("inf")
         hm, hs = hum.get((posture, direction), (float("nan"), float("nan")))
+        pm_, ps_ = pub_forces.get((posture, direction), (float("nan"), float("nan")))
+        cond = condition[idx]
+        cond_known = cond[~np.isnan(cond)]
         kin, ma, mf = sim_levels[sim_n]
         rows.append({
             "simulation": sim_n, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,
@@ -143,6 +238,11 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
             "force_mean_N": mean, "force_sd_N": sd, "human_mean_N": hm, "human_sd_N": hs, "ratio": mean / hm,
             "last_fraction_mean_N": last, "convergence_error": err, "converged": bool(err <= tolerance),
             "running_mean_max_deviation": run_dev, "running_mean_converged": bool(run_dev <= tolerance),
+            "n_valid": int(use.sum()), "sample_set": sample_set,
+            "tip_torque_magnitude_mean_Nm": float(np.mean(torque_mag[idx][use])) if use.any() else float("nan"),
+            "jacobian_condition_median": float(np.median(cond_known)) if cond_known.size else float("nan"),
+            "jacobian_condition_max": float(np.max(cond_known)) if cond_known.size else float("nan"),
+            "published_mean_N": pm_, "published_sd_N": ps_,
         })
     table3 = []
     for sim, posture in sorted({(r["simulation"], r["posture"]) for r in rows},
@@ -150,10 +250,29 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
         ratios = np.array([r["ratio"] for r in rows if r["simulation"] == sim and r["posture"] == posture])
         kin, ma, mf = sim_levels[sim]
         pm, ps = pub.get((sim, posture), (float("nan"), float("nan")))
+        here = (sim_col == sim) & (posture_col == posture)
+        n_rows = np.bincount(sample[here])  # rows (directions) per sample
+        n_counted = np.bincount(sample[here], weights=counted[here], minlength=n_rows.size)
         table3.append({"simulation": sim, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,
                        "mean_ratio": float(np.mean(ratios)), "sd_ratio": float(np.std(ratios, ddof=1)) if ratios.size > 1 else float("nan"),
-                       "published_mean_ratio": pm, "published_sd_ratio": ps})
-    return Summary(rows, table3, factor_effects(table3, postures))
+                       "published_mean_ratio": pm, "published_sd_ratio": ps, "n_samples": int((n_rows > 0).sum()),
+                       "n_valid": int(((n_rows > 0) & (n_counted == n_rows)).sum())})
+    return Summary(rows, table3, factor_effects(table3, postures), headline(rows), sample_filter.describe())
+
+
+def headline(rows: list[dict]) -> dict[str, float]:
+    """exp:model (human mean / model mean) and the tip torque means over ``rows``: mean and SD (ddof 1)."""
+    em = np.array([r["human_mean_N"] / r["force_mean_N"] for r in rows if r["force_mean_N"] and r["force_mean_N"] > 0])
+    em = em[np.isfinite(em)]
+    tq = np.array([r["tip_torque_magnitude_mean_Nm"] for r in rows], dtype=float)
+    tq = tq[np.isfinite(tq)]
+
+    def msd(x: np.ndarray) -> tuple[float, float]:
+        return (float(np.mean(x)) if x.size else float("nan"), float(np.std(x, ddof=1)) if x.size > 1 else float("nan"))
+
+    (em_m, em_s), (tq_m, tq_s) = msd(em), msd(tq)
+    return {"exp_model_mean": em_m, "exp_model_sd": em_s, "tip_torque_mean_Nm": tq_m, "tip_torque_sd_Nm": tq_s,
+            "n_means": int(em.size)}
 
 
 def factor_effects(table3: list[dict], postures: tuple[str, ...]) -> dict[str, dict[str, float]]:

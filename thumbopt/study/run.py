@@ -20,15 +20,17 @@ from typing import Any
 from thumbopt import __version__
 from thumbopt.assumptions import as_records
 from thumbopt.bench._machine import machine_info
-from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, summarize, write_csv
+from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize, write_csv
 from thumbopt.study.execute import execute
 from thumbopt.study.spec import StudySpec
 from thumbopt.study.store import ResultsStore, atomic_write_text
+from thumbopt.study.validity import filter_of_spec
 
 PACKAGES = ("numpy", "scipy", "cvxpy", "highspy", "clarabel", "osqp", "pyarrow", "matplotlib", "dask", "distributed")
 DATA_FILES = ("holzbaur2005_thumb.toml", "smutz_1998_moment_arms.csv", "muscle_parameters.csv",
               "valero_cuevas_2003_subject_forces.csv", "valero_cuevas_2003_kinematic_params.csv",
-              "wohlman_2013_table3.csv", "pearlman_2004_endpoint_forces.csv")
+              "wohlman_2013_table3.csv", "pearlman_2004_endpoint_forces.csv",
+              "valero_cuevas_2003_simulation_results.csv")
 
 
 class _Progress:
@@ -108,7 +110,8 @@ def run_study(
     wall = time.perf_counter() - t0
     table = store.assemble()
     summary = summarize(table, directions=spec.directions, postures=spec.postures, last_fraction=spec.last_fraction,
-                        tolerance=spec.tolerance, human=spec.human, published=spec.published)
+                        tolerance=spec.tolerance, human=spec.human, published=spec.published,
+                        sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)))
     d = Path(out_dir)
     atomic_write_text(d / "summary.csv", write_csv(summary.rows, SUMMARY_COLUMNS))
     atomic_write_text(d / "table3.csv", write_csv(summary.table3, TABLE3_COLUMNS))
@@ -147,6 +150,10 @@ def run_study(
                         "running_mean_failed": [f"sim{r['simulation']} {r['posture']} {r['direction']}"
                                                 for r in summary.rows if not r["running_mean_converged"]]},
         "factor_effects": summary.factor_effects,
+        "analysis": {"sample_set": summary.sample_set, "headline": summary.headline,
+                     "samples_averaged": {f"sim{r['simulation']}_{r['posture']}": {"n_samples": r["n_samples"],
+                                                                                  "n_valid": r["n_valid"]}
+                                          for r in summary.table3}},
         "outputs": ["samples.parquet", "summary.csv", "table3.csv", "manifest.json"],
     }
     atomic_write_text(d / "manifest.json", json.dumps(manifest, indent=2, default=float))
