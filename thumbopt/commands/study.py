@@ -1,5 +1,7 @@
 """``thumbopt study run SPEC.toml -o DIR [--samples N] [--solver NAME] [--resume]
-[--workers N | --executor dask --scheduler ADDRESS] [--no-report]``.
+[--workers N | --executor dask --scheduler ADDRESS] [--no-report]``;
+``thumbopt study vc2003-choices SIM1.toml SIM2.toml -o DIR [--samples N] [--workers N]``
+(:mod:`thumbopt.study.vc2003_choices`).
 
 Writes DIR/samples.parquet, summary.csv, table3.csv, manifest.json (docs/study.md) and prints
 the Table 3 analog beside the published values, then the factor effects.
@@ -33,6 +35,11 @@ def register(sub) -> None:
     p.add_argument("--no-report", action="store_true", help="do not write the HTML/Markdown report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+    from thumbopt.study.vc2003_choices import add_arguments, main_args
+
+    c = ssub.add_parser("vc2003-choices", help="score the choices Valero-Cuevas 2003 leave unstated (docs/study.md)")
+    add_arguments(c)
+    c.set_defaults(func=main_args)
 
 
 def _f(v: float, fmt: str = "{:.2f}") -> str:
