@@ -20,9 +20,10 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
                     "path, which gives forced wraps on forearm segments)."),
     ("A6", "model", "Orthogonal model: within the CMC and MP joints flexion comes before abduction; J_s keeps the "
                     "tip torques about the distal phalanx's x (palmar) and y (ulnar) axes, and the axial torque about "
-                    "z is assumed zero: the chain has no axis near the distal phalanx's long axis, so it can hardly "
-                    "make or resist an axial torque (keeping z instead of x leaves J_s nearly singular at the key "
-                    "posture). The pair is an option (studies: [orthogonal] torque_components)."),
+                    "z is assumed zero: the chain can hardly make or resist an axial torque separately from a medial "
+                    "force (at the key posture the two load the abduction joints almost alike, so keeping z instead "
+                    "of x leaves J_s nearly singular). The pair is an option (studies: [orthogonal] "
+                    "torque_components)."),
     ("A7", "model", "Thumb-tip point: the distal phalanx mesh vertex farthest along the IP-centre-to-centroid line, "
                     "(10.386, -18.086, -7.410) mm in the distal_thumb frame."),
     ("A8", "model", "In OpenSim 1.9 files a CustomJoint TransformAxis with a coordinate and no function is the "
