@@ -251,7 +251,7 @@ def to_csv(rows: list[dict[str, Any]]) -> str:
 
 
 def write(rows: list[dict[str, Any]], out_dir: Path, meta: dict[str, Any]) -> None:
-    from thumbopt.study.store import atomic_write_text
+    from thumbopt.files import atomic_write_text
 
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out_dir / "vc2003_choices.csv", to_csv(rows))
@@ -318,11 +318,15 @@ def print_report(rows: list[dict[str, Any]], out_dir: str) -> None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from thumbopt.commands._args import MAX_STUDY_SAMPLES, MAX_WORKERS, integer
+
     p.add_argument("sim1", metavar="SIM1.toml", help="VC2003 simulation 1 spec (studies/valero_cuevas2003.toml)")
     p.add_argument("sim2", metavar="SIM2.toml", help="VC2003 simulation 2 spec (studies/valero_cuevas2003_sim2.toml)")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory (new, or without results)")
-    p.add_argument("--samples", type=int, default=None, help="samples per posture (overrides the specs; 5000)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--samples", type=integer(10, MAX_STUDY_SAMPLES, why="memory: a task holds all its samples"),
+                   default=None, help=f"samples per posture, 10..{MAX_STUDY_SAMPLES} (overrides the specs' 5000)")
+    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=1,
+                   help=f"worker processes, 1..{MAX_WORKERS} (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
 
 
@@ -335,11 +339,12 @@ def main_args(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m thumbopt.study.vc2003_choices", description=__doc__.splitlines()[0])
+    from thumbopt.commands._args import ArgumentParser
+
+    p = ArgumentParser(prog="python -m thumbopt.study.vc2003_choices", description=__doc__.splitlines()[0])
     add_arguments(p)
-    args = p.parse_args(argv)
     try:
-        return main_args(args)
+        return main_args(p.parse_args(argv))
     except InputError as exc:
         print(f"thumbopt: error: {exc}", file=sys.stderr)
         return 2
