@@ -93,7 +93,7 @@ def print_samples_and_headline(summary, spec) -> None:
     if spec.analysis.validity != "none":
         print(f"means over {summary.sample_set}")
         print("valid samples: " + "; ".join(f"sim{r['simulation']} {r['posture']} {r['n_valid']} of {r['n_samples']} "
-                                             f"({r['n_valid'] / max(1, r['n_samples']):.0%})" for r in summary.table3))
+                                             f"({r['n_valid'] / max(1, r['n_samples']):.1%})" for r in summary.table3))
     sim = VC2003_SIMULATION.get(spec.published)
     if sim is None:
         return
