@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "thumbopt.commands.bench",
     "thumbopt.commands.solve",
     "thumbopt.commands.study",
+    "thumbopt.commands.sensitivity",
     "thumbopt.commands.report",
     "thumbopt.commands.pathfit",
 )

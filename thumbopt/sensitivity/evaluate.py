@@ -117,6 +117,18 @@ class ThumbEvaluator:
                 "distribution": s.study.distribution, "truncation": s.study.truncation, "vary": list(s.study.vary),
                 "extensor_hood_half_width": s.hood_half_width}
 
+    def manifest_extra(self) -> dict:
+        """The model and data-source records of a study manifest, for this cell's run."""
+        from thumbopt.model import load_spec
+        from thumbopt.study.run import _data_sources
+
+        model = self.spec.study.model
+        mspec = load_spec(None if model == "default" else model)
+        paths = {m.name: ("path" if m.has_path else f"table:{m.moment_arm_table}") for m in mspec.muscles}
+        return {"model": {"name": mspec.name, "source": mspec.source, "moment_arms_of_muscles": paths,
+                          "notes": list(mspec.notes)},
+                "data_sources": _data_sources(self.spec.study) | {"sensitivity": _sha(self.spec.path)}}
+
     def evaluate(self, context: str, unit: np.ndarray) -> Evaluation:
         from thumbopt.problems import TaskData, solve
         from thumbopt.study.execute import CERTIFY_EPS, _model, _problem
@@ -151,6 +163,14 @@ class ThumbEvaluator:
                           seconds={"sampling_and_C": t1 - t0, "solving": t2 - t1, "total": t2 - t0,
                                    "lps": n * len(self.outputs)},
                           notes=dict(s.notes) | {"fallbacks": int(sol.fallbacks)}, warnings=tuple(sol.warnings))
+
+
+def _sha(path: str) -> dict:
+    import hashlib
+    from pathlib import Path
+
+    p = Path(path)
+    return {"path": str(p), "sha256": hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "absent"}
 
 
 def _parameter_columns(s, dists, v) -> dict[str, np.ndarray]:

@@ -263,6 +263,8 @@ def write_outputs(plan: Plan, result: SensitivityResult, d: Path, store: Sensiti
                    "scheme": "SALib sample.sobol (scrambled Sobol', calc_second_order=False) or sample.morris, seed "
                              "SeedSequence(seed, spawn_key=(simulation, posture index, 0)); bootstrap seeds "
                              "spawn_key=(simulation, posture index, 1 + direction index, N)"},
+        "seeds": {"seed": s.seed, "streams": {c: plan.design_seed(i) for i, c in enumerate(ev.contexts)},
+                  "scheme": "SALib design seed = SeedSequence(seed, spawn_key=(simulation, posture index, 0)) + 1"},
         "evaluator": ev.describe(),
         "parameters": {c: [{"name": p.name, "group": p.group(s.grouping), "kind": p.kind, "distribution": p.distribution,
                             "lo": p.lo, "hi": p.hi, "truncation": p.truncation} for p in sp.parameters]
@@ -284,7 +286,7 @@ def write_outputs(plan: Plan, result: SensitivityResult, d: Path, store: Sensiti
         "sampling": {k: v["notes"] for k, v in meta.items()},
         "assumptions": as_records(),
         "outputs": outputs,
-    }
+    } | getattr(ev, "manifest_extra", dict)()
     atomic_write_text(d / "manifest.json", json.dumps(manifest, indent=2, default=float))
 
 
