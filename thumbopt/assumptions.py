@@ -58,6 +58,15 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
                      "valid when its certified maximal force exceeds 0.01 N in all five directions and its palmar, "
                      "dorsal, lateral and medial forces divided by its distal force lie in the subjects' range, taken "
                      "as interval arithmetic on each force's mean +- 1 SD (VC2003 Table 3); VC2003 state neither number."),
+    ("S11", "study", "Sensitivity designs only: the extensor-hood fractions of APB and ADPo (A4) vary independently, "
+                     "each uniformly over its nominal value x (1 +- 0.2). No source gives their variability (VC2003 "
+                     "measured the angles on one cadaver thumb); 0.2 is the largest half width that keeps ADPo's "
+                     "fraction below 1 (all of its tension). Studies keep the nominal fractions."),
+    ("S12", "study", "Sensitivity designs: every parameter independent with its study distribution; the design's unit "
+                     "values are mapped through the inverse CDF of that distribution truncated to its range (the "
+                     "distribution of truncation by resampling), Morris levels at the probability midpoints of equal "
+                     "bins; a Saltelli block or Morris trajectory with an uncertified or singular row is dropped whole, "
+                     "and more than max_dropped_fraction (1 %) dropped stops the analysis."),
     ("A12", "pathfit", "Each thumb bone (trapezium, first metacarpal, proximal and distal phalanx) is represented by the "
                        "smallest capsule about its mesh's principal axis that contains the whole mesh "
                        "(thumbopt/data/bone_proxies.toml); a fitted path must clear every capsule in the two seed "

@@ -316,13 +316,13 @@ class _SensitivityBuilder(_Builder):
             ok = bool(c.get("sum_S1_ok")) and bool(c.get("ST_ge_S1_ok"))
             bad += not ok
             mo = moments.get(k) or {}
-            low = min((dv + cv for dv, cv in zip(c.get("ST_minus_S1", []), c.get("ST_minus_S1_conf", []))), default=0.0)
+            low = min(c.get("interval_gap") or [float("nan")])
             rows.append((*k.split(" ", 1), _pm(c.get("sum_S1"), c.get("sum_S1_conf")), _f(low),
                          "yes" if ok else "NO", f"{cert.get(k, {}).get('kept', '?')}/{cert.get(k, {}).get('blocks', '?')}",
                          _pm(mo.get("mean"), mo.get("sd"), "{:.1f}"), _f(mo.get("cv"))))
-        out: list = [Text("ST ≥ S1 within the intervals (for every group, ST − S1 plus its bootstrap half-width is at "
-                          "least 0) and the S1 of a direction sum to at most 1 within the interval of the sum."),
-                     Table(("posture", "direction", "sum S1 ± CI", "min (ST − S1 + CI)", "consistent", "blocks kept",
+        out: list = [Text("ST ≥ S1 within the intervals (for every group, the upper end of ST’s interval is at least the "
+                          "lower end of S1’s) and the S1 of a direction sum to at most 1 within the interval of the sum."),
+                     Table(("posture", "direction", "sum S1 ± CI", "min interval gap", "consistent", "blocks kept",
                             "force mean ± SD (N)", "CV"), tuple(rows), caption="Consistency and the force's spread")]
         out.append(Text(f"{len(rows) - bad} of {len(rows)} (posture, direction) pass both checks.",
                         "note" if not bad else "warning"))

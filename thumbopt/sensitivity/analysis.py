@@ -9,8 +9,9 @@ than report indices of a censored sample. Morris trajectories are dropped the sa
 
 Consistency, per (context, output), from SALib's paired bootstrap resamples:
 
-- ``ST >= S1`` within the intervals: for every group ST - S1 >= -(its half-width);
-- the S1 of an output sum to at most 1 within the interval of the sum.
+- ``ST >= S1`` within the intervals: for every group the upper end of ST's interval is at least
+  the lower end of S1's (``interval_gap`` = (ST + ST_conf) - (S1 - S1_conf) >= 0);
+- the S1 of an output sum to at most 1 within the interval of the sum (from the resamples).
 """
 
 from __future__ import annotations
@@ -80,15 +81,15 @@ def sobol_output(groups: Sequence[str], y: np.ndarray, certified: np.ndarray, se
         S = sobol.analyze(_problem(groups), Y.ravel(), calc_second_order=False, num_resamples=settings.bootstrap,
                           conf_level=settings.confidence, keep_resamples=True, seed=seed)
     z = norm.ppf(0.5 + settings.confidence / 2)
-    s1_all, st_all = np.asarray(S["S1_conf_all"]), np.asarray(S["ST_conf_all"])
-    diff = st_all - s1_all
+    s1, st = np.asarray(S["S1"]), np.asarray(S["ST"])
+    s1c, stc = np.asarray(S["S1_conf"]), np.asarray(S["ST_conf"])
     checks = {
-        "sum_S1": float(np.sum(S["S1"])), "sum_S1_conf": float(z * np.std(s1_all.sum(axis=1), ddof=1)),
-        "ST_minus_S1": [float(v) for v in np.asarray(S["ST"]) - np.asarray(S["S1"])],
-        "ST_minus_S1_conf": [float(v) for v in z * np.std(diff, axis=0, ddof=1)],
+        "sum_S1": float(s1.sum()), "sum_S1_conf": float(z * np.std(np.asarray(S["S1_conf_all"]).sum(axis=1), ddof=1)),
+        "ST_minus_S1": [float(v) for v in st - s1],
+        "interval_gap": [float(v) for v in (st + stc) - (s1 - s1c)],
     }
     checks["sum_S1_ok"] = bool(checks["sum_S1"] - checks["sum_S1_conf"] <= 1.0)
-    checks["ST_ge_S1_ok"] = bool(all(d >= -c for d, c in zip(checks["ST_minus_S1"], checks["ST_minus_S1_conf"])))
+    checks["ST_ge_S1_ok"] = bool(min(checks["interval_gap"]) >= 0.0)
     out = tuple({"posture": context, "direction": output, "parameter": g, "S1": float(S["S1"][j]),
                  "S1_conf": float(S["S1_conf"][j]), "ST": float(S["ST"][j]), "ST_conf": float(S["ST_conf"][j])}
                 for j, g in enumerate(names))

@@ -157,7 +157,7 @@ class ThumbEvaluator:
             values[d] = np.where(ok, sol.objective[sl], np.nan)
             status[d] = np.where(ok, np.asarray(sol.status[sl]).astype(str), "singular")
             for name in ("primal_residual", "dual_residual", "gap"):
-                cols[f"{name}_{d}"] = np.where(ok, getattr(sol, name)[sl], np.nan)
+                cols[f"{d}_{name}"] = np.where(ok, getattr(sol, name)[sl], np.nan)
         t2 = time.perf_counter()
         return Evaluation(values, certified, status, cols,
                           seconds={"sampling_and_C": t1 - t0, "solving": t2 - t1, "total": t2 - t0,

@@ -189,32 +189,44 @@ def run_design(plan: Plan, out_dir: str | Path, *, resume: bool = False, workers
     wall = time.perf_counter() - t0
     table = store.assemble()
     t1 = time.perf_counter()
-    result = analyze_table(plan, table)
+    result = analyze_table(plan, table, workers=workers)
     t_analysis = time.perf_counter() - t1
     write_outputs(plan, result, Path(out_dir), store, wall=wall, analysis_s=t_analysis, tasks_run=len(todo),
                   workers=workers, resume=resume)
     return result
 
 
-def analyze_table(plan: Plan, table: pa.Table) -> SensitivityResult:
-    """The indices of every context and output from the stored rows (see :mod:`.analysis`)."""
-    ev, s = plan.evaluator, plan.settings
+def analyze_table(plan: Plan, table: pa.Table, *, workers: int = 1) -> SensitivityResult:
+    """The indices of every context and output from the stored rows (see :mod:`.analysis`);
+    contexts are analysed in ``workers`` processes when there are several."""
+    ev = plan.evaluator
     posture = np.asarray(table.column("posture").to_pylist())
-    indices, groups, kinds = {}, {}, {}
+    row = table.column("row").to_numpy()
+    parts = []
     for ci, context in enumerate(ev.contexts):
-        space = ev.space(context)
         sel = np.flatnonzero(posture == context)
-        order = sel[np.argsort(table.column("row").to_numpy()[sel])]
-        sub = table.take(pa.array(order))
-        unit = np.stack([sub.column(f"u_{n}").to_numpy() for n in space.names], axis=1)
-        values = {o: sub.column(f"{o}_{ev.value_label}").to_numpy(zero_copy_only=False) for o in ev.outputs}
-        cert = {o: sub.column(f"{o}_certified").to_numpy(zero_copy_only=False).astype(bool) for o in ev.outputs}
-        indices[context] = analyze_context(s.method, space.groups, unit, values, cert, s, context=context,
-                                           context_index=ci, stream=ev.stream, outputs=ev.outputs,
-                                           n_blocks=s.base_count)
-        groups[context] = space.group_names
-        kinds.update(space.group_kinds())
+        parts.append((ci, context, table.take(pa.array(sel[np.argsort(row[sel])]))))
+    if workers > 1 and len(parts) > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(parts))) as pool:
+            done = list(pool.map(_analyze_context, [plan] * len(parts), *zip(*parts)))
+    else:
+        done = [_analyze_context(plan, *p) for p in parts]
+    indices, groups, kinds = {}, {}, {}
+    for (_, context, _), (idx, names, k) in zip(parts, done):
+        indices[context], groups[context] = idx, names
+        kinds.update(k)
     return SensitivityResult(plan, indices, groups, kinds)
+
+
+def _analyze_context(plan: Plan, context_index: int, context: str, sub: pa.Table):
+    ev, s = plan.evaluator, plan.settings
+    space = ev.space(context)
+    unit = np.stack([sub.column(f"u_{n}").to_numpy() for n in space.names], axis=1)
+    values = {o: sub.column(f"{o}_{ev.value_label}").to_numpy(zero_copy_only=False) for o in ev.outputs}
+    cert = {o: sub.column(f"{o}_certified").to_numpy(zero_copy_only=False).astype(bool) for o in ev.outputs}
+    idx = analyze_context(s.method, space.groups, unit, values, cert, s, context=context, context_index=context_index,
+                          stream=ev.stream, outputs=ev.outputs, n_blocks=s.base_count)
+    return idx, space.group_names, space.group_kinds()
 
 
 def _columns(method: str) -> tuple[str, ...]:
