@@ -166,7 +166,7 @@ def convergence_figure(res: StoredSensitivity, posture: str, k: int = 3) -> Figu
     counts = sorted({int(r["samples"]) for r in res.convergence})
     colours = list(st.OKABE_ITO.values())[1:]
     with st.style():
-        fig = st.new_figure(2.3 * len(dirs) + 0.8, 3.4)
+        fig = st.new_figure(2.3 * len(dirs) + 0.8, 4.0)
         axes = fig.subplots(1, len(dirs), sharey=res.method == "sobol", squeeze=False)[0]
         for ax, d in zip(axes, dirs):
             top = sorted(res.select(posture, d), key=lambda r: -r[key])[:k]
@@ -179,7 +179,7 @@ def convergence_figure(res: StoredSensitivity, posture: str, k: int = 3) -> Figu
             ax.set_xticks(counts, [str(c) for c in counts])
             ax.set_title(d)
             ax.set_xlabel("base samples" if res.method == "sobol" else "trajectories")
-            ax.legend(fontsize=7, frameon=False, loc="best")
+            ax.legend(fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.22))
         axes[0].set_ylabel("ST" if res.method == "sobol" else "mu* (N)")
         fig.suptitle(f"Convergence, {posture} pinch: the top groups' indices at N/4, N/2, N")
     return fig
