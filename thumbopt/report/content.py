@@ -91,6 +91,15 @@ class _Builder:
             blocks = [self._failed(f"section “{title}”", exc)]
         return Section(sid, title, tuple(blocks), level)
 
+    def with_problems_first(self, sections: list[Section]) -> list[Section]:
+        """``sections`` with a warning naming every part that failed at the top of the first."""
+        if not self.problems:
+            return sections
+        first = sections[0]
+        note = Text(f"{len(self.problems)} part(s) of this report could not be made: " + "; ".join(self.problems) + ".",
+                    "warning")
+        return [Section(first.id, first.title, (note,) + first.blocks, first.level), *sections[1:]]
+
     # -- helpers --------------------------------------------------------------------------------
     @property
     def spec(self) -> dict:
@@ -552,10 +561,7 @@ def build_report(results: StoredResults | str | Path, *, cells: Sequence[int] | 
         b.section("pathfit", "Path-fit figures (Fig. 4 and Fig. 5 analogs)", b.pathfit),
         *b.manifest_sections(),
     ]
-    if b.problems:
-        sections[0] = Section(sections[0].id, sections[0].title, (Text(
-            f"{len(b.problems)} part(s) of this report could not be made: " + "; ".join(b.problems) + ".",
-            "warning"),) + sections[0].blocks)
+    sections = b.with_problems_first(sections)
     m = res.manifest
     v = (m.get("versions") or {}).get("thumbopt", "?")
     subtitle = (f"thumbopt {v} · {len(res.simulations)} cell(s) × {len(res.postures)} posture(s) × "

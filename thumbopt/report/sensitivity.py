@@ -29,7 +29,7 @@ from matplotlib.figure import Figure
 from thumbopt.errors import ResultsError
 from thumbopt.report import style as st
 from thumbopt.report.content import _Builder, _f, _pm
-from thumbopt.report.document import Bullets, Report, Section, Table, Text
+from thumbopt.report.document import Bullets, Report, Table, Text
 from thumbopt.report.results import _read_json
 
 KIND_LABELS = {"joint_angles": "joint angles", "moment_arms": "moment arms", "max_forces": "maximal forces",
@@ -357,10 +357,7 @@ def build_sensitivity_report(results: StoredSensitivity | str | Path, *, strict:
         b.section("checks", "Consistency and certification", b.checks),
         *b.manifest_sections(),
     ]
-    if b.problems:
-        sections[0] = Section(sections[0].id, sections[0].title, (Text(
-            f"{len(b.problems)} part(s) of this report could not be made: " + "; ".join(b.problems) + ".",
-            "warning"),) + sections[0].blocks)
+    sections = b.with_problems_first(sections)
     v = (res.manifest.get("versions") or {}).get("thumbopt", "?")
     subtitle = (f"thumbopt {v} · {res.method} · {len(res.postures)} posture(s) × {len(res.directions)} directions · "
                 f"results: `{res.directory}`")

@@ -19,7 +19,7 @@ import json
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,7 @@ class Plan:
     evaluator: Evaluator
     fingerprint_value: str
     path: str = ""
+    spec_record: dict = field(default_factory=dict, hash=False, compare=False)
 
     def fingerprint(self) -> str:
         return self.fingerprint_value
@@ -79,7 +80,7 @@ class Plan:
 
 
 def plan_of(spec: SensitivitySpec) -> Plan:
-    return Plan(spec.name, spec.design, ThumbEvaluator(spec), spec.fingerprint(), spec.path)
+    return Plan(spec.name, spec.design, ThumbEvaluator(spec), spec.fingerprint(), spec.path, spec.to_dict())
 
 
 @dataclass(frozen=True)
@@ -88,15 +89,6 @@ class ChunkResult:
     context: str
     table: pa.Table
     meta: dict
-
-    # the names ResultsStore.save/task_paths expect of a study's TaskResult
-    @property
-    def cell(self) -> Chunk:
-        return self.chunk
-
-    @property
-    def posture(self) -> str:
-        return self.context
 
 
 def run_chunk(plan: Plan, chunk: Chunk, context: str) -> ChunkResult:
@@ -262,7 +254,7 @@ def write_outputs(plan: Plan, result: SensitivityResult, d: Path, store: Sensiti
     manifest = {
         "format": "thumbopt-sensitivity-manifest-1",
         "study": plan.name,
-        "spec": getattr(getattr(ev, "spec", None), "to_dict", lambda: {"path": plan.path})(),
+        "spec": plan.spec_record or {"path": plan.path},
         "fingerprint": plan.fingerprint(),
         "method": s.method,
         "design": {"settings": {k: getattr(s, k) for k in ("method", "samples", "trajectories", "seed", "grouping",
