@@ -186,6 +186,31 @@ def test_mapping_matches_the_resampling_sampler(distribution):
         assert x.min() >= lo[j] and x.max() <= hi[j]
 
 
+def test_design_angles_match_the_study_samples(tmp_path):
+    """End to end through the thumb mapping: unit rows to sampled joint angles (lateral posture,
+    MP flexion mean on its limit) against the study's Monte Carlo samples (KS test, bounds)."""
+    spec = load_sensitivity(tiny_spec(tmp_path))
+    ev = ThumbEvaluator(spec)
+    model = _model(spec.study.model)
+    d = ev.distributions("lateral")
+    space = thumb_space(d, "parameter")
+    n = 3000
+    unit = np.random.default_rng(4).uniform(size=(n, len(space.parameters)))
+    s = samples_from_variates(d, space.to_variates(unit, BaseVariates.nominal(d, n)), model)
+    mc = sample_task(replace(spec.study, samples=n), spec.cell, "lateral", model)
+    for j, dof in enumerate(s.anatomical_dofs):
+        a, b = s.angles_anatomical_deg[:, j], mc.angles_anatomical_deg[:, j]
+        if np.ptp(b) == 0:  # CMC abduction: SD 0 at the key posture, not a parameter
+            assert np.all(a == b[0]), dof
+            continue
+        assert stats.ks_2samp(a, b).pvalue > 1e-3, dof
+        assert a.min() >= d.angle_lo_deg[j] and a.max() <= d.angle_hi_deg[j]
+    assert abs(s.pcsa_cm2.mean(axis=0) - mc.pcsa_cm2.mean(axis=0)).max() < 0.1 * d.pcsa_mean_cm2.max()
+    nothing = replace(spec.study, vary=("bone_lengths",))
+    with pytest.raises(SpecError, match="nothing varies"):
+        thumb_space(task_distributions(nothing, spec.cell, "lateral", model), "muscle").salib_problem()
+
+
 def test_sample_task_is_the_draw_then_the_mapping(tmp_path):
     spec = load_sensitivity(tiny_spec(tmp_path)).study
     model = _model(spec.model)
