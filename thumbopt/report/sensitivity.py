@@ -218,7 +218,7 @@ class _SensitivityBuilder(_Builder):
             ("problem, solver", f"`{Path(str(ev.get('problem', '?'))).name}`, `{ev.get('solver', '?')}`"),
             ("certification", f"{blocks - dropped} of {blocks} (posture, direction, block) sets kept; {dropped} dropped "
                               "for an uncertified or singular row"),
-            ("wall time", f"{_f((m.get('timings_s') or {}).get('this_run_wall'), '{:.1f}')} s for the LPs, "
+            ("wall time", f"{_f((m.get('timings_s') or {}).get('this_run_wall'), '{:.1f}')} s for the design rows (C matrices and LPs), "
                           f"{_f((m.get('timings_s') or {}).get('analysis'), '{:.1f}')} s for the indices"),
         ]
         out: list = [Table(("", ""), tuple(rows))]
