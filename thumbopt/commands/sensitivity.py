@@ -11,8 +11,14 @@ from __future__ import annotations
 
 import sys
 
+from thumbopt.commands._args import MAX_WORKERS, integer, seed
 from thumbopt.commands._table import format_table
 from thumbopt.errors import ThumboptError
+
+
+#: Most Sobol base samples (or Morris trajectories): the analysis holds every design row of a
+#: posture at once (N (D + 2) rows of about 130 columns: about 0.5 GB at this limit).
+MAX_BASE_SAMPLES = 16384
 
 
 def register(sub) -> None:
@@ -22,12 +28,14 @@ def register(sub) -> None:
     p = ssub.add_parser("run", help="run (or --resume) a sensitivity spec into a results directory")
     p.add_argument("spec", metavar="SPEC.toml")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="results directory (new, or --resume)")
-    p.add_argument("--seed", type=int, default=None, help="root seed of the design (overrides the spec)")
-    p.add_argument("--samples", type=int, default=None,
-                   help="Sobol base samples N (a power of 2) or Morris trajectories (overrides the spec)")
+    p.add_argument("--seed", type=seed, default=None, help="root seed of the design, 0..2**32-1 (overrides the spec)")
+    p.add_argument("--samples", type=integer(4, MAX_BASE_SAMPLES, why="memory: every design row is held at once"),
+                   default=None, help=f"Sobol base samples N (a power of 2, 16..{MAX_BASE_SAMPLES}) or Morris "
+                                      f"trajectories (4..{MAX_BASE_SAMPLES}) (overrides the spec)")
     p.add_argument("--method", choices=("sobol", "morris"), default=None, help="overrides the spec")
     p.add_argument("--grouping", choices=("parameter", "muscle", "kind"), default=None, help="overrides the spec")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=1,
+                   help=f"worker processes, 1..{MAX_WORKERS} (default 1: in this process)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in DIR")
     p.add_argument("--no-report", action="store_true", help="do not write the HTML/Markdown report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

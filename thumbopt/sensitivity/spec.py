@@ -197,9 +197,10 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
         raise err(f"unknown grouping {get['grouping']!r}", "design.grouping", accepted=GROUPINGS)
     _check_count("sobol", get["samples"], lambda m, a: err(m, "design.samples", a))
     _check_count("morris", get["trajectories"], lambda m, a: err(m, "design.trajectories", a))
-    for k, lo in (("seed", 0), ("chunk", 1), ("bootstrap", 10), ("levels", 2)):
-        if get[k] < lo:
-            raise err(f"{k} must be at least {lo}", f"design.{k}", accepted=f">= {lo}")
+    for k, lo, hi in (("seed", 0, 2**32 - 1), ("chunk", 1, None), ("bootstrap", 10, None), ("levels", 2, None)):
+        if get[k] < lo or (hi is not None and get[k] > hi):
+            raise err(f"{k} must lie in {lo}..{hi if hi is not None else ''}", f"design.{k}",
+                      accepted=f"{lo}..{hi}" if hi is not None else f">= {lo}")
     if get["levels"] % 2:
         raise err("Morris levels must be even (SALib's step of levels / (2 (levels - 1)))", "design.levels",
                   accepted="2, 4, 6, ...")
