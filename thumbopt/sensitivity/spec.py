@@ -23,7 +23,7 @@ from thumbopt.study.spec import POSTURES, SIMULATION_NUMBER, Cell, StudySpec, _l
 
 METHODS = ("sobol", "morris")
 GROUPINGS = ("parameter", "muscle", "kind")
-#: Half width of the varied extensor-hood fractions (assumption S10) when a spec does not say.
+#: Half width of the varied extensor-hood fractions (assumption S11) when a spec does not say.
 HOOD_HALF_WIDTH = 0.2
 
 
