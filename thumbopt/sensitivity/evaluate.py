@@ -190,6 +190,8 @@ def _parameter_columns(s, dists, v) -> dict[str, np.ndarray]:
     if s.bone_lengths_m is not None:
         for i, b in enumerate(("metacarpal", "proximal_phalanx", "distal_phalanx")):
             cols[f"bone_{b}_m"] = s.bone_lengths_m[:, i]
+    if s.jacobian_condition is not None:
+        cols["jacobian_condition"] = s.jacobian_condition
     return cols
 
 
