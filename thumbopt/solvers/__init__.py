@@ -1,9 +1,16 @@
 """Solver backends. Each lives in its own module and is registered only if its import works.
 
-See :mod:`thumbopt.solvers.base` for the contracts (StandardLP, SolutionBatch, the registry) and
-:mod:`thumbopt.solvers.qp` for the QP form and its certificate; ``docs/solvers.md`` describes how
-a backend plugs in. A backend module exposes ``register()``, which calls
-:func:`register_backend` for each name it offers; it is listed in :data:`BACKEND_MODULES`.
+- :mod:`thumbopt.solvers.contract`: the typed contract a backend implements (``solve_lp`` on a
+  :class:`StandardLP`, ``solve_qp`` on a :class:`StandardQP`, or ``solve_dpp`` on the compiled
+  CVXPY problem) and the answers it returns;
+- :mod:`thumbopt.solvers.base`: StandardLP, the LP certificate, SolutionBatch, the registry;
+- :mod:`thumbopt.solvers.qp`: the QP form and its certificate;
+- :mod:`thumbopt.solvers.certificate`: the one certificate construction behind both.
+
+``docs/solvers.md`` describes how a backend plugs in. A backend module exposes ``register()``,
+which calls :func:`register_backend` for each name it offers; it is listed in
+:data:`BACKEND_MODULES`. Backends never see a spec: :func:`thumbopt.problems.solve` lowers,
+calls, certifies and assembles.
 """
 
 import importlib
@@ -17,6 +24,17 @@ from thumbopt.solvers.base import (  # noqa: F401
     lp_certificate,
     register_backend,
 )
+from thumbopt.solvers.contract import (  # noqa: F401
+    ActivationAnswer,
+    Backend,
+    DPPBatch,
+    DPPSolver,
+    LPAnswer,
+    LPSolver,
+    ProblemInfo,
+    QPAnswer,
+    QPSolver,
+)
 from thumbopt.solvers.qp import StandardQP, qp_certificate, reconstruct_multipliers  # noqa: F401
 
 #: Backend modules tried in this order; one whose import fails (its solver package is not
@@ -25,7 +43,7 @@ BACKEND_MODULES = (
     "thumbopt.solvers.cvxpy_backend",
     "thumbopt.solvers.highspy_backend",
     "thumbopt.solvers.clarabel_backend",
-    "thumbopt.solvers.batched_simplex",
+    "thumbopt.solvers.batched_simplex_backend",
 )
 
 #: module name -> why it was not registered.

@@ -1,11 +1,14 @@
-"""Contracts shared by every solver backend.
+"""Standard LP form, the LP certificate, the result type and the registry of backends.
+
+(The typed contract a backend implements, ``solve_lp`` / ``solve_qp`` / ``solve_dpp``, is in
+:mod:`thumbopt.solvers.contract`.)
 
 - :class:`StandardLP`: a batch of N linear programs of identical shape in the one standard form
   every LP backend accepts (maximize c.x subject to G x <= h, lb <= x <= ub).
 - :func:`lp_certificate`: primal residual, dual residual and duality gap of a candidate primal
   point x and row multipliers y, recomputed from the original data in float64. It never trusts a
   solver's own status.
-- :class:`SolutionBatch`: the one result type every backend returns.
+- :class:`SolutionBatch`: the one result type of :func:`thumbopt.problems.solve`.
 - A registry of backends (:func:`register_backend`, :func:`get_backend`,
   :func:`available_backends`), filled by :mod:`thumbopt.solvers` with the backends whose imports
   work on this machine.
@@ -13,13 +16,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from thumbopt.errors import SolverError
+from thumbopt.solvers.certificate import certificate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from thumbopt.solvers.contract import Backend
 
 #: Status words a backend may report per sample.
 STATUSES = (
@@ -86,70 +93,39 @@ class StandardLP:
         return StandardLP(self.c[index], self.G[index], self.h[index], self.lb[index], self.ub[index])
 
 
-def bound_multipliers(r: np.ndarray, y: np.ndarray, lb: np.ndarray, ub: np.ndarray):
-    """The best bound multipliers for reduced costs ``r`` (N, n) and the dual violation they leave.
-
-    ``zu = max(r, 0)`` (on the upper bounds), ``zl = max(-r, 0)`` (on the lower ones); a
-    multiplier needed on an infinite bound, and a negative row multiplier in ``y`` (N, m), are
-    dual infeasibility. Returns ``(zu, zl, violation (N,), inf_ub, inf_lb)``, the last two the
-    masks of infinite bounds. Shared by :func:`lp_certificate` and the QP certificate.
-    """
-    zu = np.maximum(r, 0.0)
-    zl = np.maximum(-r, 0.0)
-    inf_ub = ~np.isfinite(ub)
-    inf_lb = ~np.isfinite(lb)
-    dual_inf = np.maximum(np.where(inf_ub, zu, 0.0), np.where(inf_lb, zl, 0.0)).max(axis=1, initial=0.0)
-    neg_y = np.maximum(-y, 0.0).max(axis=1, initial=0.0)
-    return zu, zl, np.maximum(dual_inf, neg_y), inf_ub, inf_lb
-
-
 def lp_certificate(lp: StandardLP, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Relative primal residual, dual residual and duality gap, per problem, in float64.
 
     The dual of ``max c.x s.t. G x <= h, lb <= x <= ub`` is
     ``min h.y + ub.zu - lb.zl  s.t.  G^T y + zu - zl = c,  y, zu, zl >= 0``.
-    Given the row multipliers ``y`` (N, m), the bound multipliers are the best ones for that y:
-    ``zu = max(c - G^T y, 0)``, ``zl = max(G^T y - c, 0)``. A multiplier needed on an infinite
-    bound is dual infeasibility and counts in the dual residual.
+    Given the row multipliers ``y`` (N, m) (negative entries count as 0), the bound multipliers
+    are the best ones for that y: ``zu = max(c - G^T y, 0)``, ``zl = max(G^T y - c, 0)``; one
+    needed on an infinite bound is dual infeasibility.
 
-    Returns ``(primal, dual, gap)``, each of shape (N,):
+    Returns ``(primal, dual, gap)``, each of shape (N,), every one relative to the magnitudes of
+    the data it involves (so multiplying c, a row, or all of the data by a positive constant
+    leaves them unchanged; :mod:`thumbopt.solvers.certificate` has the exact definitions):
 
-    - primal: ``max(G x - h, lb - x, x - ub, 0)`` over rows and bounds, divided by ``1 + max|h|``;
-    - dual: ``max(-y, |reduced cost on an infinite bound|, 0)`` divided by ``1 + max|c|``;
-    - gap: ``|c.x - dual objective|`` divided by ``1 + |c.x|``.
+    - primal: ``max(G_i x - h_i, 0) / (|G_i| u + |h_i|)`` over rows, bound violations over
+      ``max_j max(|x_j|, |bounds_j|)``;
+    - dual: the reduced cost left on an infinite bound over ``max_j (|c_j| + |G_j|^T y)``;
+    - gap: ``|c.x - dual objective|`` over the sum of the magnitudes of their terms.
 
-    Non-finite inputs give ``inf`` residuals (never a false certificate).
+    ``u_j = max(|x_j|, 0.01 |bound_j|)``. Non-finite inputs give ``inf`` residuals (never a false
+    certificate). This is the one LP certificate: every backend's answers (and the batched
+    engine's, internally) are certified with it.
     """
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    c, G, h, lb, ub = lp.c, lp.G, lp.h, lp.lb, lp.ub
-    with np.errstate(invalid="ignore", over="ignore"):
-        Gx = np.einsum("kmn,kn->km", G, x)
-        viol = np.maximum(Gx - h, 0.0).max(axis=1, initial=0.0)
-        viol = np.maximum(viol, np.maximum(lb - x, 0.0).max(axis=1, initial=0.0))
-        viol = np.maximum(viol, np.maximum(x - ub, 0.0).max(axis=1, initial=0.0))
-        scale_h = 1.0 + np.abs(h).max(axis=1, initial=0.0)
-        primal = viol / scale_h
+    return certificate(None, -lp.c, lp.G, lp.h, None, None, lp.lb, lp.ub, x, y, None)
 
-        r = c - np.einsum("kmn,km->kn", G, y)  # reduced costs
-        zu, zl, dual_viol, inf_ub, inf_lb = bound_multipliers(r, y, lb, ub)
-        scale_c = 1.0 + np.abs(c).max(axis=1, initial=0.0)
-        dual = dual_viol / scale_c
 
-        ubf = np.where(inf_ub, 0.0, ub)
-        lbf = np.where(inf_lb, 0.0, lb)
-        dual_obj = np.einsum("km,km->k", h, y) + np.einsum("kn,kn->k", ubf, zu) - np.einsum("kn,kn->k", lbf, zl)
-        primal_obj = np.einsum("kn,kn->k", c, x)
-        gap = np.abs(primal_obj - dual_obj) / (1.0 + np.abs(primal_obj))
-    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1))
-    for arr in (primal, dual, gap):
-        arr[bad | ~np.isfinite(arr)] = np.inf
-    return primal, dual, gap
+#: The per-sample fields of a SolutionBatch (each has the batch as its first axis).
+SAMPLE_FIELDS = ("status", "objective", "activations", "force_N", "torque_Nm", "primal_residual", "dual_residual",
+                 "gap", "seconds")
 
 
 @dataclass(frozen=True)
 class SolutionBatch:
-    """What every backend returns for a batch of N problems.
+    """What :func:`thumbopt.problems.solve` returns for a batch of N samples, whatever the backend.
 
     Attributes
     ----------
@@ -162,8 +138,11 @@ class SolutionBatch:
     primal_residual, dual_residual, gap : (N,) recomputed by thumbopt from the original data.
     seconds : (N,) wall time per sample (batched backends: the batch time divided by N).
     muscle_names, torque_names : labels of the activation and torque columns.
-    fallbacks : number of samples re-solved by a fallback solver.
+    fallbacks : number of samples re-solved by a fallback solver (a count for the whole batch).
     warnings : messages the backend wants a user to see (e.g. OSQP on an LP).
+
+    :meth:`take`, :meth:`where` and :meth:`concatenate` make sub-batches, fill and join batches;
+    :meth:`not_solved` is a batch of samples that were never attempted.
     """
 
     solver: str
@@ -198,17 +177,62 @@ class SolutionBatch:
             & (self.gap <= eps)
         )
 
+    # -- sub-batches, filling, joining ----------------------------------------------------------
+    @classmethod
+    def not_solved(cls, N: int, *, solver: str, muscle_names, torque_names, warnings=()) -> SolutionBatch:
+        """N samples that were never attempted: status ``not_solved``, NaN values, inf residuals."""
+        nan, inf = np.full(N, np.nan), np.full(N, np.inf)
+        return cls(solver=solver, status=np.full(N, "not_solved", dtype="<U16"), objective=nan,
+                   activations=np.full((N, len(muscle_names)), np.nan), force_N=np.full((N, 3), np.nan),
+                   torque_Nm=np.full((N, len(torque_names)), np.nan), primal_residual=inf, dual_residual=inf.copy(),
+                   gap=inf.copy(), seconds=np.zeros(N), muscle_names=tuple(muscle_names),
+                   torque_names=tuple(torque_names), warnings=tuple(warnings))
 
-class Backend(Protocol):
-    """A solver backend. Constructors store options and do nothing else."""
+    def take(self, index) -> SolutionBatch:
+        """The sub-batch ``index`` (index array, boolean mask or slice over N); ``fallbacks`` and
+        ``warnings`` stay those of the whole batch."""
+        return replace(self, **{f: getattr(self, f)[index] for f in SAMPLE_FIELDS})
 
-    name: str
+    def where(self, mask, other: SolutionBatch | None = None) -> SolutionBatch:
+        """A batch of ``len(mask)`` samples: this batch's rows where ``mask`` is true, ``other``'s
+        rows (or ``not_solved``) where it is false.
 
-    def unsupported_reason(self, problem: Any) -> str | None:
-        """None if this backend can solve ``problem``, else the reason in words."""
+        This batch has either ``len(mask)`` rows (those under a true entry are kept in place) or
+        ``mask.sum()`` rows (placed, in order, on the true entries: a sub-batch scattered back).
+        ``other`` has ``len(mask)`` rows and the same muscle and torque names; the result keeps
+        this batch's solver name, adds the fallbacks and joins the warnings of both.
+        """
+        mask = np.asarray(mask, dtype=bool)
+        N = mask.shape[0]
+        if self.N not in (N, int(mask.sum())):
+            raise ValueError(f"SolutionBatch.where: {self.N} rows for a mask of {N} with {int(mask.sum())} true")
+        base = other if other is not None else SolutionBatch.not_solved(
+            N, solver=self.solver, muscle_names=self.muscle_names, torque_names=self.torque_names)
+        if base.N != N or (base.muscle_names, base.torque_names) != (self.muscle_names, self.torque_names):
+            raise ValueError("SolutionBatch.where: the other batch differs in size, muscle or torque names")
+        fields = {}
+        for f in SAMPLE_FIELDS:
+            mine, theirs = getattr(self, f), getattr(base, f)
+            out = np.array(theirs, dtype=np.result_type(mine, theirs), copy=True)
+            out[mask] = mine[mask] if self.N == N else mine
+            fields[f] = out
+        return replace(self, fallbacks=self.fallbacks + base.fallbacks,
+                       warnings=tuple(dict.fromkeys(self.warnings + base.warnings)), **fields)
 
-    def solve_batch(self, problem: Any, data: Any) -> SolutionBatch:
-        """Solve the compiled ``problem`` for every sample in ``data``; never raise per sample."""
+    @classmethod
+    def concatenate(cls, parts: Sequence[SolutionBatch]) -> SolutionBatch:
+        """One batch of ``parts`` in order (same muscle and torque names). The solver name is the
+        parts' common one (or their names joined by ``+``); fallbacks add up; warnings join."""
+        if not parts:
+            raise ValueError("SolutionBatch.concatenate needs at least one part")
+        first = parts[0]
+        for p in parts[1:]:
+            if (p.muscle_names, p.torque_names) != (first.muscle_names, first.torque_names):
+                raise ValueError("SolutionBatch.concatenate: the parts differ in muscle or torque names")
+        return replace(first, solver="+".join(dict.fromkeys(p.solver for p in parts)),
+                       fallbacks=sum(p.fallbacks for p in parts),
+                       warnings=tuple(dict.fromkeys(w for p in parts for w in p.warnings)),
+                       **{f: np.concatenate([getattr(p, f) for p in parts]) for f in SAMPLE_FIELDS})
 
 
 _REGISTRY: dict[str, Callable[..., Backend]] = {}

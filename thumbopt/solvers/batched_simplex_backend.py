@@ -1,23 +1,21 @@
 """Backend ``batched-simplex``: LP specs solved by the batched exact LP engine.
 
-A thin plug-in over :func:`thumbopt.solvers.batched_simplex.solve_standard_lp`. It uses the
-problem layer's contract (``docs/solvers.md``): ``problem.is_lp``, ``problem.standard_lp(data)``
-(a :class:`~thumbopt.solvers.base.StandardLP`) and ``problem.solution_from_lp(data, x, y, *,
-solver, status, seconds, warnings, fallbacks, lp)`` (a :class:`~thumbopt.solvers.base.SolutionBatch`,
-with the certificate recomputed by thumbopt from the original data). A QP, a conic spec or
-anything else that is not an LP is refused with a :class:`~thumbopt.errors.SolverError` that
-names this backend and the reason.
+A thin :class:`~thumbopt.solvers.contract.LPSolver` over the engine's
+``solve_standard_lp(lp, ...) -> BatchedLPResult`` (:mod:`thumbopt.solvers.batched_simplex`):
+``solve_lp(lp: StandardLP) -> LPAnswer``, with the engine's certificate (computed with
+:func:`~thumbopt.solvers.base.lp_certificate` on exactly these arrays) passed along, so the problem
+layer does not recompute it. A QP, a conic spec or anything else that is not an LP is refused by
+:meth:`BatchedSimplexBackend.unsupported_reason`, which names this backend and the reason.
 """
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from thumbopt.errors import SolverError
-from thumbopt.solvers.base import SolutionBatch, register_backend
+from thumbopt.solvers.base import StandardLP, register_backend
 from thumbopt.solvers.batched_simplex import solve_standard_lp
+from thumbopt.solvers.contract import LPAnswer, ProblemInfo
 
 NAME = "batched-simplex"
 
@@ -27,7 +25,7 @@ class BatchedSimplexBackend:
 
     Parameters (stored, nothing else happens in the constructor)
     ----------
-    chunk_size, tol, fallback, workers, method : passed to :func:`solve_standard_lp`
+    chunk_size, tol, fallback, workers, method : passed to ``solve_standard_lp``
         (``None`` chunk size: the engine's default).
     """
 
@@ -47,24 +45,17 @@ class BatchedSimplexBackend:
         self.workers = workers
         self.method = method
 
-    def unsupported_reason(self, problem: Any) -> str | None:
-        """None for an LP spec; otherwise why this backend cannot solve ``problem``."""
-        label = _label(problem)
-        if not getattr(problem, "is_lp", False):
-            kind = getattr(problem, "kind", None) or type(problem).__name__
-            why = getattr(problem, "reason", None)
-            return f"{NAME} solves linear programs only; {label} is {kind}" + (f": {why}" if why else "")
-        missing = [m for m in ("standard_lp", "solution_from_lp") if not callable(getattr(problem, m, None))]
-        if missing:
-            return f"{label} does not provide {', '.join(missing)} (the problem layer's LP contract)"
+    def unsupported_reason(self, problem: ProblemInfo) -> str | None:
+        """None for an LP; otherwise why this backend cannot solve ``problem``."""
+        if problem.kind != "LP":
+            why = f": {problem.reason}" if problem.reason else ""
+            return f"{NAME} solves linear programs only; {problem.name!r} is {problem.kind}{why}"
         return None
 
-    def solve_batch(self, problem: Any, data: Any) -> SolutionBatch:
-        """Solve every sample of ``data``; per-sample trouble is a status, never an exception."""
-        reason = self.unsupported_reason(problem)
-        if reason is not None:
-            raise SolverError(f"{NAME}: {reason}")
-        lp = problem.standard_lp(data)
+    def solve_lp(self, lp: StandardLP) -> LPAnswer:
+        """Solve every problem of ``lp``; per-problem trouble is a status, never an exception."""
+        if not isinstance(lp, StandardLP):
+            raise SolverError(f"{NAME}: expected a StandardLP, got {type(lp).__name__}")
         res = solve_standard_lp(
             lp, chunk_size=self.chunk_size, tol=self.tol, fallback=self.fallback, workers=self.workers, method=self.method
         )
@@ -76,25 +67,15 @@ class BatchedSimplexBackend:
         n_uncert = int(np.sum(~res.certified))
         if n_uncert:
             warnings.append(f"{NAME}: {n_uncert} of {res.N} samples have no certified answer (see their status)")
-        seconds = res.seconds / max(res.N, 1)
-        return problem.solution_from_lp(
-            data,
-            res.x,
-            res.y,
-            solver=NAME,
+        return LPAnswer(
+            x=res.x,
+            y=res.y,
             status=res.status,
-            seconds=seconds,
+            seconds=res.seconds / max(res.N, 1),
+            fallbacks=int(res.fallbacks),
             warnings=tuple(warnings),
-            fallbacks=res.fallbacks,
-            lp=lp,
             certificate=(res.primal_residual, res.dual_residual, res.gap),  # lp_certificate on this lp, x, y
         )
-
-
-def _label(problem: Any) -> str:
-    spec = getattr(problem, "spec", None)
-    name = getattr(spec, "name", None)
-    return repr(name) if name else f"the {type(problem).__name__}"
 
 
 def register() -> None:

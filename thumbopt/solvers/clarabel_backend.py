@@ -1,6 +1,7 @@
 """Backend ``clarabel``: LPs and QPs solved directly by Clarabel, data updated in place.
 
-Uses :meth:`CompiledProblem.standard_qp` (no CVXPY). Clarabel's form is
+A :class:`~thumbopt.solvers.contract.QPSolver`: ``solve_qp(qp: StandardQP) -> QPAnswer`` (no
+CVXPY; an LP spec arrives with P = 0). Clarabel's form is
 ``min 1/2 x'Px + q.x  s.t.  A x + s = b, s in K``; thumbopt stacks, for every sample alike,
 
     rows [A_eq]                     in the zero cone      (p rows)
@@ -23,6 +24,8 @@ import numpy as np
 from scipy import sparse
 
 from thumbopt.solvers.base import register_backend
+from thumbopt.solvers.contract import ProblemInfo, QPAnswer
+from thumbopt.solvers.qp import StandardQP
 
 STATUS_MAP = {
     "Solved": "optimal",
@@ -59,17 +62,25 @@ def _triu_values(P: np.ndarray) -> np.ndarray:
     return np.concatenate([P[: j + 1, j] for j in range(P.shape[0])])
 
 
+#: Settings that differ from Clarabel's defaults. Clarabel stops when the duality gap is below
+#: 1e-8 in absolute terms, which for a task with a small optimum (a target of a few hundredths of
+#: a newton) is a relative accuracy of 1e-3 that thumbopt's certificate, relative to the data's
+#: scale, rightly refuses; with these the relative criteria decide.
+TIGHT_SETTINGS = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+
+
 class ClarabelBackend:
-    """Direct Clarabel for LP and QP specs; ``settings`` are Clarabel ``DefaultSettings`` fields."""
+    """Direct Clarabel for LP and QP specs; ``settings`` are Clarabel ``DefaultSettings`` fields
+    (over :data:`TIGHT_SETTINGS`)."""
 
     name = "clarabel"
 
     def __init__(self, **settings) -> None:
-        self.settings = settings
+        self.settings = {**TIGHT_SETTINGS, **settings}
 
-    def unsupported_reason(self, problem) -> str | None:
+    def unsupported_reason(self, problem: ProblemInfo) -> str | None:
         if problem.kind == "conic":
-            return f"the direct clarabel backend takes LPs and QPs; {problem.spec.name!r}: {problem.reason}"
+            return f"the direct clarabel backend takes LPs and QPs; {problem.name!r}: {problem.reason}"
         return None
 
     def _settings(self) -> clarabel.DefaultSettings:
@@ -81,9 +92,9 @@ class ClarabelBackend:
             setattr(s, k, v)
         return s
 
-    def solve_batch(self, problem, data):
-        t_lower = time.perf_counter()
-        qp = problem.standard_qp(data)
+    def solve_qp(self, qp: StandardQP) -> QPAnswer:
+        """Solve each problem of ``qp`` in turn, updating one solver's data in place."""
+        t_setup = time.perf_counter()
         N, n, m, p = qp.N, qp.n, qp.m, qp.p
         fin_u = np.flatnonzero(np.isfinite(qp.ub[0]))
         fin_l = np.flatnonzero(np.isfinite(qp.lb[0]))
@@ -99,7 +110,7 @@ class ClarabelBackend:
             cones.append(clarabel.ZeroConeT(p))
         if m + fin_u.size + fin_l.size:
             cones.append(clarabel.NonnegativeConeT(m + fin_u.size + fin_l.size))
-        t_lower = (time.perf_counter() - t_lower) / max(N, 1)
+        t_setup = (time.perf_counter() - t_setup) / max(N, 1)
 
         x = np.full((N, n), np.nan)
         y = np.full((N, m), np.nan)
@@ -130,13 +141,8 @@ class ClarabelBackend:
                 solver = None  # rebuild on the next sample
                 notes.append(f"clarabel: sample {i} raised {type(exc).__name__}: {exc}")
             status[i] = st
-            seconds[i] = time.perf_counter() - t0 + t_lower
-        if problem.is_lp:
-            y_lp = np.concatenate([y, np.maximum(nu, 0.0), np.maximum(-nu, 0.0)], axis=1)
-            return problem.solution_from_lp(data, x, y_lp, solver=self.name, status=status, seconds=seconds,
-                                            warnings=notes[:5])
-        return problem.solution_from_qp(data, x, y, nu, solver=self.name, status=status, seconds=seconds,
-                                        warnings=notes[:5], qp=qp)
+            seconds[i] = time.perf_counter() - t0 + t_setup
+        return QPAnswer(x=x, y=y, nu=nu, status=status, seconds=seconds, warnings=tuple(notes[:5]))
 
 
 def register() -> None:

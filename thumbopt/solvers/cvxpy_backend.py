@@ -1,9 +1,11 @@
 """Backend ``cvxpy:NAME``: the compiled DPP CVXPY problem solved by any installed CVXPY solver.
 
-This is the reference path. Per sample: assign parameters, ``problem.solve(solver=NAME)``, read
-the activations; thumbopt then recomputes objective and certificate itself from the activations
-(:meth:`CompiledProblem.solution_from_activations`). A solver exception on one sample is status
-``failed`` for that sample only.
+This is the reference path and the only one that takes conic specs. A
+:class:`~thumbopt.solvers.contract.DPPSolver`: ``solve_dpp(batch: DPPBatch) -> ActivationAnswer``.
+Per sample: ``batch.assign(i)`` (sets the ``cp.Parameter`` values), ``problem.solve(solver=NAME)``,
+read the activations; thumbopt then recomputes objective and certificate itself from the
+activations (:func:`thumbopt.problems.assemble.from_activations`). A solver exception on one
+sample is status ``failed`` for that sample only.
 
 OSQP on an LP is allowed but flagged: it is a first-order QP method and, measured elsewhere, hits
 its iteration limit on a large share of these LPs; the warning is in ``SolutionBatch.warnings``
@@ -19,6 +21,7 @@ import cvxpy as cp
 import numpy as np
 
 from thumbopt.solvers.base import register_backend
+from thumbopt.solvers.contract import ActivationAnswer, DPPBatch, ProblemInfo
 
 #: CVXPY status -> thumbopt status.
 STATUS_MAP = {
@@ -52,35 +55,37 @@ class CvxpyBackend:
         self.name = f"cvxpy:{self.solver}"
         self._support: dict[int, str | None] = {}
 
-    def unsupported_reason(self, problem) -> str | None:
-        key = id(problem.cvx.problem)
+    def unsupported_reason(self, problem: ProblemInfo) -> str | None:
+        if self.solver not in cp.installed_solvers():
+            return f"CVXPY solver {self.solver} is not installed"
+        prob = problem.cvxpy_problem
+        if prob is None:
+            return f"{self.name} solves the compiled CVXPY problem; {problem.name!r} has none"
+        key = id(prob)
         if key not in self._support:
-            if self.solver not in cp.installed_solvers():
-                self._support[key] = f"CVXPY solver {self.solver} is not installed"
-            else:
-                try:
-                    problem.cvx.problem.get_problem_data(self.solver)
-                    self._support[key] = None
-                except (cp.error.SolverError, cp.error.DCPError, ValueError) as exc:
-                    self._support[key] = f"CVXPY cannot hand this {problem.kind} to {self.solver}: {exc}"
+            try:
+                prob.get_problem_data(self.solver)
+                self._support[key] = None
+            except (cp.error.SolverError, cp.error.DCPError, ValueError) as exc:
+                self._support[key] = f"CVXPY cannot hand this {problem.kind} to {self.solver}: {exc}"
         return self._support[key]
 
-    def solve_batch(self, problem, data):
-        problem.check_data(data)
-        N, n = data.N, problem.shape.n_muscles
+    def solve_dpp(self, batch: DPPBatch) -> ActivationAnswer:
+        """Solve the compiled problem for each sample of ``batch`` (parameters assigned in turn)."""
+        N, n = batch.N, batch.activation.shape[0]
         status = np.full(N, "not_solved", dtype=object)
         acts = np.full((N, n), np.nan)
         seconds = np.zeros(N)
         notes: list[str] = []
-        if self.solver == "OSQP" and problem.is_lp:
+        if self.solver == "OSQP" and batch.kind == "LP":
             notes.append(OSQP_LP_WARNING)
             _warnings.warn(OSQP_LP_WARNING, UserWarning, stacklevel=2)
-        prob, a = problem.cvx.problem, problem.cvx.activation
+        prob, a = batch.problem, batch.activation
         failures = 0
         for i in range(N):
             t0 = time.perf_counter()
             try:
-                problem.set_parameters(data, i)
+                batch.assign(i)
                 prob.solve(solver=self.solver, **self.options)
                 st = STATUS_MAP.get(prob.status, "failed")
                 if a.value is not None:
@@ -94,8 +99,7 @@ class CvxpyBackend:
             status[i] = st
         if failures > 1:
             notes.append(f"{self.name}: {failures} samples raised in the solver")
-        return problem.solution_from_activations(data, acts, solver=self.name, status=status, seconds=seconds,
-                                                 warnings=notes)
+        return ActivationAnswer(activations=acts, status=status, seconds=seconds, warnings=tuple(notes))
 
 
 def register() -> None:

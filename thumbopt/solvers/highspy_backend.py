@@ -1,7 +1,7 @@
 """Backend ``highspy``: LPs solved directly by HiGHS (dual simplex, presolve off by default).
 
-Uses :meth:`CompiledProblem.standard_lp` (no CVXPY): one ``HighsLp`` is filled per sample and
-passed to a reused ``Highs`` object. HiGHS minimizes ``-c.x``; its row duals ``d`` satisfy
+An :class:`~thumbopt.solvers.contract.LPSolver`: ``solve_lp(lp: StandardLP) -> LPAnswer`` (no
+CVXPY): one ``HighsLp`` is filled per sample and passed to a reused ``Highs`` object. HiGHS minimizes ``-c.x``; its row duals ``d`` satisfy
 ``-c - G'd = reduced costs``, so the multipliers of the maximize form are ``y = -d`` (>= 0 on
 active upper rows). Presolve is off because these LPs are tiny (9 to 20 columns): presolve costs
 more than it saves; it can be turned back on with ``presolve=True``.
@@ -16,7 +16,8 @@ import time
 import highspy
 import numpy as np
 
-from thumbopt.solvers.base import register_backend
+from thumbopt.solvers.base import StandardLP, register_backend
+from thumbopt.solvers.contract import LPAnswer, ProblemInfo
 
 _MS = highspy.HighsModelStatus
 STATUS_MAP = {
@@ -60,9 +61,9 @@ class HighspyBackend:
         self.solver = solver
         self.time_limit = time_limit
 
-    def unsupported_reason(self, problem) -> str | None:
-        if not problem.is_lp:
-            return f"highspy here solves LPs only; {problem.spec.name!r} is {problem.kind}: {problem.reason}"
+    def unsupported_reason(self, problem: ProblemInfo) -> str | None:
+        if problem.kind != "LP":
+            return f"highspy here solves LPs only; {problem.name!r} is {problem.kind}: {problem.reason}"
         return None
 
     def _highs(self) -> highspy.Highs:
@@ -74,10 +75,8 @@ class HighspyBackend:
             h.setOptionValue("time_limit", float(self.time_limit))
         return h
 
-    def solve_batch(self, problem, data):
-        t_lower = time.perf_counter()
-        lp = problem.standard_lp(data)
-        t_lower = (time.perf_counter() - t_lower) / max(lp.N, 1)
+    def solve_lp(self, lp: StandardLP) -> LPAnswer:
+        """Solve each problem of ``lp`` in turn; a problem that fails is a status."""
         N, n, m = lp.N, lp.n, lp.m
         inf = highspy.kHighsInf
         h = self._highs()
@@ -122,9 +121,8 @@ class HighspyBackend:
                 st = "failed"
                 notes.append(f"highspy: sample {i} raised {type(exc).__name__}: {exc}")
             status[i] = st
-            seconds[i] = time.perf_counter() - t0 + t_lower
-        return problem.solution_from_lp(data, x, y, solver=self.name, status=status, seconds=seconds,
-                                        warnings=notes[:5], lp=lp)
+            seconds[i] = time.perf_counter() - t0
+        return LPAnswer(x=x, y=y, status=status, seconds=seconds, warnings=tuple(notes[:5]))
 
 
 def register() -> None:

@@ -6,9 +6,9 @@
   multipliers (y >= 0 for G, free nu for A), recomputed from the original data. It is the
   Lagrangian (Wolfe) bound: the bound multipliers are the ones that make the Lagrangian
   stationary at x, ``zu - zl = -(P x + q + G'y + A'nu)``, so ``L(x; y, nu, zu, zl) = min_x' L``
-  is a lower bound on the optimum whenever y, zu, zl >= 0, and the gap ``f(x) - L`` is the
-  complementarity ``-[y.(Gx - h) + nu.(Ax - b) + zu.(x - ub) + zl.(lb - x)]``. With P = 0 this is
-  exactly :func:`thumbopt.solvers.base.lp_certificate` on the maximize form.
+  is a lower bound on the optimum whenever y, zu, zl >= 0, and the gap is ``f(x) - L``. Every
+  measure is relative to the magnitudes of the data it involves. With P = 0 this is exactly
+  :func:`thumbopt.solvers.base.lp_certificate` on the maximize form.
 - :func:`reconstruct_multipliers`: multipliers for a primal point from a backend that returns
   none in thumbopt's row order (the CVXPY path): per sample, a bounded least-squares fit of the
   stationarity equation with a complementarity penalty (``|slack_i| * y_i``), so rows and bounds
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from thumbopt.solvers.base import bound_multipliers
+from thumbopt.solvers.certificate import certificate
 
 
 @dataclass(frozen=True)
@@ -75,46 +75,17 @@ def qp_certificate(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Relative primal residual, dual residual and gap, each (N,), in float64.
 
-    - primal: ``max(G x - h, |A x - b|, lb - x, x - ub, 0)`` divided by ``1 + max(|h|, |b|)``;
-    - dual: ``max(-y, |stationarity residual| on variables without the bound it would need)``
-      divided by ``1 + max|P x + q|``;
-    - gap: ``|f(x) - L(x; multipliers)|`` divided by ``1 + |f(x)|`` (see the module docstring).
+    - primal: row violations ``max(G x - h, 0)`` and ``|A x - b|`` each over the magnitude of its
+      row's terms (``|G_i| u + |h_i|``), bound violations over the magnitude of x;
+    - dual: the stationarity residual left on variables without the bound it would need, over
+      ``max_j (|P_j| u + |q_j| + |G_j|'y + |A_j|'|nu|)``;
+    - gap: ``|f(x) - L(x; multipliers)|`` (the Wolfe dual value, see the module docstring) over
+      the sum of the magnitudes of the terms of f and L.
 
-    Non-finite inputs give ``inf`` (never a false certificate).
+    The definitions are in :mod:`thumbopt.solvers.certificate` (shared with :func:`lp_certificate`,
+    which is this with P = 0). Non-finite inputs give ``inf`` (never a false certificate).
     """
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    nu = np.asarray(nu, dtype=float)
-    P, q, G, h, A, b, lb, ub = qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub
-    with np.errstate(invalid="ignore", over="ignore"):
-        Gx = np.einsum("kmn,kn->km", G, x)
-        Ax = np.einsum("kpn,kn->kp", A, x)
-        viol = np.maximum(Gx - h, 0.0).max(axis=1, initial=0.0)
-        viol = np.maximum(viol, np.abs(Ax - b).max(axis=1, initial=0.0))
-        viol = np.maximum(viol, np.maximum(lb - x, 0.0).max(axis=1, initial=0.0))
-        viol = np.maximum(viol, np.maximum(x - ub, 0.0).max(axis=1, initial=0.0))
-        scale_h = 1.0 + np.maximum(np.abs(h).max(axis=1, initial=0.0), np.abs(b).max(axis=1, initial=0.0))
-        primal = viol / scale_h
-
-        grad = np.einsum("kvw,kw->kv", P, x) + q
-        r = -(grad + np.einsum("kmn,km->kn", G, y) + np.einsum("kpn,kp->kn", A, nu))
-        zu, zl, dual_viol, inf_ub, inf_lb = bound_multipliers(r, y, lb, ub)
-        dual = dual_viol / (1.0 + np.abs(grad).max(axis=1, initial=0.0))
-
-        ubf = np.where(inf_ub, 0.0, ub)
-        lbf = np.where(inf_lb, 0.0, lb)
-        comp = (
-            np.einsum("km,km->k", y, Gx - h)
-            + np.einsum("kp,kp->k", nu, Ax - b)
-            + np.einsum("kn,kn->k", np.where(inf_ub, 0.0, zu), x - ubf)
-            + np.einsum("kn,kn->k", np.where(inf_lb, 0.0, zl), lbf - x)
-        )
-        f = qp.objective(x)
-        gap = np.abs(comp) / (1.0 + np.abs(f))
-    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) & np.isfinite(nu).all(axis=1))
-    for arr in (primal, dual, gap):
-        arr[bad | ~np.isfinite(arr)] = np.inf
-    return primal, dual, gap
+    return certificate(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub, x, y, nu)
 
 
 def reconstruct_multipliers(qp: StandardQP, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -158,7 +129,12 @@ def reconstruct_multipliers(qp: StandardQP, x: np.ndarray) -> tuple[np.ndarray, 
         if lo.size == 0:
             Y[k], NU[k] = np.zeros(m), np.zeros(p)
             continue
-        sol = lsq_linear(M, rhs, bounds=(lo, hi), method="bvls", tol=1e-12, lsmr_tol=None)
-        Y[k] = sol.x[:m]
-        NU[k] = sol.x[m : m + p]
+        # the same fit in any units: unit columns, right-hand side of unit size (scaled back below)
+        col = np.linalg.norm(M, axis=0)
+        col[col == 0.0] = 1.0
+        g_scale = float(np.abs(g).max()) or 1.0
+        sol = lsq_linear(M / col, rhs / g_scale, bounds=(lo, hi), method="bvls", tol=1e-12, lsmr_tol=None)
+        z = sol.x / col * g_scale
+        Y[k] = z[:m]
+        NU[k] = z[m : m + p]
     return Y, NU
