@@ -22,6 +22,7 @@ import numpy as np
 
 from thumbopt.errors import SpecError
 from thumbopt.problems.expr import Node, depends_on_activation
+from thumbopt.problems.functions import CONCAVE, FUNCTIONS, requirement
 from thumbopt.problems.shape import ProblemShape, check_lengths, component_index
 from thumbopt.problems.spec import ProblemSpec
 
@@ -48,6 +49,13 @@ def _curv(e) -> str:
 
 def _is_expr(e) -> bool:
     return isinstance(e, cp.Expression)
+
+
+def _sign(e) -> tuple[bool, bool]:
+    if _is_expr(e):
+        return (bool(e.is_nonneg()), bool(e.is_nonpos()))
+    v = np.asarray(e, dtype=float)
+    return (bool(np.all(v >= 0)), bool(np.all(v <= 0)))
 
 
 class _Builder:
@@ -130,6 +138,9 @@ class _Builder:
         else:
             args = [self.expr(a, memo) for a in node.args]
             out = self._apply(node, args)
+            if not _is_expr(out) and not np.all(np.isfinite(out)):
+                raise self.err(f"`{node}` is not a finite number (it overflows or divides by zero)",
+                               accepted="constants of magnitude below 1.7e308")
         memo[id(node)] = out
         return out
 
@@ -149,26 +160,10 @@ class _Builder:
         if k == "div":
             return args[0] / args[1]
         if k == "call":
-            fn = node.value
-            if not any(_is_expr(a) for a in args):  # pure numbers: evaluate with numpy
-                return _numeric_call(fn, [np.asarray(a, dtype=float) for a in args])
-            if fn == "dot":
-                u, v = args
-                return u @ v
-            if fn == "abs":
-                return cp.abs(args[0])
-            if fn == "sum":
-                return cp.sum(args[0])
-            if fn == "sum_squares":
-                return cp.sum_squares(args[0])
-            if fn == "norm1":
-                return cp.norm1(args[0])
-            if fn == "norm2":
-                return cp.norm2(args[0])
-            if fn == "max":
-                return cp.max(args[0]) if len(args) == 1 else cp.maximum(*args)
-            if fn == "min":
-                return cp.min(args[0]) if len(args) == 1 else cp.minimum(*args)
+            fn = FUNCTIONS[node.value]
+            if not any(_is_expr(a) for a in args):  # pure numbers: the table's numpy evaluation
+                return numeric_call(fn, args)
+            return fn.cvxpy(cp, args)
         raise self.err(f"cannot map `{node}` to CVXPY")  # pragma: no cover
 
     # -- diagnosis ----------------------------------------------------------------------------
@@ -210,17 +205,16 @@ class _Builder:
             ca, cb = _curv(args[0]), _curv(args[1])
             return f"`{node}` combines the {ca} `{node.args[0]}` and the {cb} `{node.args[1]}`: the result has no known curvature"
         if k == "call":
-            fn = node.value
-            bad = [(a, x) for a, x in zip(node.args, args) if _is_expr(x)]
-            if fn in ("abs", "sum_squares", "norm1", "norm2"):
-                a, x = next(((a, x) for a, x in bad if not x.is_affine()), bad[0])
-                return f"`{node}`: {fn} is convex and needs an affine argument here, but `{a}` is {_curv(x)}"
-            if fn == "max":
-                a, x = next(((a, x) for a, x in bad if not x.is_convex()), bad[0])
-                return f"`{node}`: max is convex and needs convex arguments, but `{a}` is {_curv(x)}"
-            if fn == "min":
-                a, x = next(((a, x) for a, x in bad if not x.is_concave()), bad[0])
-                return f"`{node}`: min is concave and needs concave arguments, but `{a}` is {_curv(x)}"
+            fn = FUNCTIONS[node.value]
+            signs = [_sign(x) for x in args]
+            for a, x, mono in zip(node.args, args, fn.monotonicity(signs)):
+                if not _is_expr(x):
+                    continue
+                incr, decr = mono
+                up, down = (x.is_concave(), x.is_convex()) if fn.curvature == CONCAVE else (x.is_convex(), x.is_concave())
+                if not (x.is_affine() or (up and incr) or (down and decr)):
+                    return (f"`{node}`: {fn.name} is {fn.curvature} and needs {requirement(fn, mono)}, "
+                            f"but `{a}` is {_curv(x)}")
         return f"`{node}` is {_curv(e)}, not DCP"
 
     # -- problem ------------------------------------------------------------------------------
@@ -289,24 +283,13 @@ class _Builder:
         return CvxBuild(problem, self.a, self.w, dict(self.cp_params), dict(self.target_params))
 
 
-def _numeric_call(fn: str, args: list[np.ndarray]):
-    if fn == "dot":
-        return float(args[0] @ args[1])
-    if fn == "abs":
-        return np.abs(args[0])
-    if fn == "sum":
-        return float(np.sum(args[0]))
-    if fn == "sum_squares":
-        return float(np.sum(args[0] ** 2))
-    if fn == "norm1":
-        return float(np.sum(np.abs(args[0])))
-    if fn == "norm2":
-        return float(np.linalg.norm(args[0]))
-    if fn == "max":
-        return float(np.max(args[0])) if len(args) == 1 else np.maximum.reduce(np.broadcast_arrays(*args))
-    if fn == "min":
-        return float(np.min(args[0])) if len(args) == 1 else np.minimum.reduce(np.broadcast_arrays(*args))
-    raise ValueError(fn)  # pragma: no cover
+def numeric_call(fn, args: list) -> Any:
+    """``fn`` on numbers (floats and 1-d arrays) through the table's numpy evaluation: a float for
+    a scalar result, a 1-d array for a vector."""
+    lens = [None if np.ndim(a) == 0 else int(np.size(a)) for a in args]
+    with np.errstate(all="ignore"):
+        out = fn.evaluate([np.atleast_1d(np.asarray(a, dtype=float))[None, :] for a in args])[0]
+    return float(out[0]) if fn.length(lens) is None else out
 
 
 def build_cvxpy(spec: ProblemSpec, shape: ProblemShape, values: dict[str, Any] | None = None) -> CvxBuild:

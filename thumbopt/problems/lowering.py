@@ -31,9 +31,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from thumbopt.errors import SolverError
+from thumbopt.problems.curvature import Analyzer
 from thumbopt.problems.expr import Node, depends_on_activation
+from thumbopt.problems.functions import CONVEX, FUNCTIONS, Cone, Linear, PiecewiseLinear, Product, Quadratic
 from thumbopt.problems.shape import ProblemShape, component_index
 from thumbopt.problems.spec import ProblemSpec
+from thumbopt.solvers.base import StandardLP
+from thumbopt.solvers.qp import StandardQP
 
 
 class NotLowerable(Exception):
@@ -162,22 +166,24 @@ class Lowered:
 
     def objective_value(self, x: np.ndarray) -> np.ndarray:
         """(N,) spec objective at x (N, n)."""
-        f = np.einsum("nv,nv->n", self.q, x) + self.r
-        if self.P is not None:
-            f = f + 0.5 * np.einsum("nv,nvw,nw->n", x, self.P, x)
+        with np.errstate(invalid="ignore", over="ignore"):
+            f = np.einsum("nv,nv->n", self.q, x) + self.r
+            if self.P is not None:
+                f = f + 0.5 * np.einsum("nv,nvw,nw->n", x, self.P, x)
         return self.sign * f
 
+    def standard_lp(self) -> StandardLP:
+        """maximize c.x s.t. G x <= h, lb <= x <= ub: the inequality rows, then each equality row
+        as ``a.x <= b`` and, after all of them, ``-a.x <= -b`` (LP specs only: P is None)."""
+        G = np.concatenate([self.G, self.A, -self.A], axis=1)
+        h = np.concatenate([self.h, self.b, -self.b], axis=1)
+        return StandardLP(c=-self.q, G=G, h=h, lb=self.lb, ub=self.ub)
 
-_NUMERIC = {
-    "abs": lambda a: np.abs(a[0]),
-    "sum": lambda a: a[0].sum(axis=1, keepdims=True),
-    "sum_squares": lambda a: (a[0] ** 2).sum(axis=1, keepdims=True),
-    "norm1": lambda a: np.abs(a[0]).sum(axis=1, keepdims=True),
-    "norm2": lambda a: np.sqrt((a[0] ** 2).sum(axis=1, keepdims=True)),
-    "dot": lambda a: (a[0] * a[1]).sum(axis=1, keepdims=True),
-    "max": lambda a: a[0].max(axis=1, keepdims=True) if len(a) == 1 else np.maximum.reduce(np.broadcast_arrays(*a)),
-    "min": lambda a: a[0].min(axis=1, keepdims=True) if len(a) == 1 else np.minimum.reduce(np.broadcast_arrays(*a)),
-}
+    def standard_qp(self) -> StandardQP:
+        """minimize 1/2 x'Px + q.x s.t. G x <= h, A x == b, lb <= x <= ub (P = 0 for an LP)."""
+        N, n = self.q.shape
+        P = self.P if self.P is not None else np.zeros((N, n, n))
+        return StandardQP(P=P, q=self.q, G=self.G, h=self.h, A=self.A, b=self.b, lb=self.lb, ub=self.ub)
 
 
 class _Lowerer:
@@ -189,6 +195,7 @@ class _Lowerer:
         self.epigraph: list[EpigraphVar] = []
         self.rows: list[Aff] = []
         self.eq_rows: list[Aff] = []
+        self.dcp = Analyzer(self.params)
 
     def err(self, message: str) -> SolverError:
         return SolverError(message)
@@ -251,18 +258,17 @@ class _Lowerer:
                 return x.scale(y.const)
             raise NotLowerable(f"`{node}` multiplies two expressions of the activations")
         if k == "call":
-            fn = node.value
+            fn = FUNCTIONS[node.value]
             if not depends_on_activation(node):
-                return Aff({}, _NUMERIC[fn]([self.affine(a).const for a in node.args]))
-            if fn == "dot":
-                x, y = self.affine(node.args[0]), self.affine(node.args[1])
-                if x.is_data:
-                    return y.scale(x.const).sum()
-                if y.is_data:
-                    return x.scale(y.const).sum()
-                raise NotLowerable(f"`{node}` multiplies two expressions of the activations")
-            if fn == "sum":
-                return self.affine(node.args[0]).sum()
+                with np.errstate(all="ignore"):
+                    return Aff({}, fn.evaluate([self.affine(a).const for a in node.args]))
+            rule = fn.lowering
+            if isinstance(rule, (Linear, Product)):
+                args = [self.affine(a) for a in node.args]
+                out = rule.apply(args)
+                if out is None:
+                    raise NotLowerable(f"`{node}` multiplies two expressions of the activations")
+                return out
             raise _NonAffine(node)
         raise NotLowerable(f"cannot lower `{node}`")  # pragma: no cover
 
@@ -300,7 +306,7 @@ class _Lowerer:
             return self.lower(node.args[0], s) + self.lower(node.args[1], s)
         if k == "sub":
             return self.lower(node.args[0], s) - self.lower(node.args[1], -s)
-        if k in ("mul", "div") or (k == "call" and node.value == "dot"):
+        if k in ("mul", "div") or (k == "call" and isinstance(FUNCTIONS[node.value].lowering, Product)):
             a, b = node.args
             w, other = (self.weight(a), b) if self.weight(a) is not None else (self.weight(b), a)
             if w is None:
@@ -313,25 +319,33 @@ class _Lowerer:
             out = self.lower(other, s * sg).scale(w)
             return out.sum() if k == "call" else out
         if k == "call":
-            fn = node.value
-            if fn == "sum":
-                return self.lower(node.args[0], s).sum()
-            if fn == "abs" and s == 1:
-                u = self.affine(node.args[0])
-                return self.epigraph_var("max", [u, -u], u.k)
-            if fn == "norm1" and s == 1:
-                u = self.affine(node.args[0])
-                return self.epigraph_var("max", [u, -u], u.k).sum()
-            if (fn == "max" and s == 1) or (fn == "min" and s == -1):
-                mode = "max" if fn == "max" else "min"
-                args = [self.lower(a, s) for a in node.args]
-                if len(args) == 1:
-                    return self.epigraph_var(mode, args[0].split(), 1)
-                k_out = max(a.k for a in args)
-                return self.epigraph_var(mode, [a.broadcast(k_out) for a in args], k_out)
-            if fn in ("norm2", "sum_squares"):
+            fn = FUNCTIONS[node.value]
+            simpler = self.signed(node)
+            if simpler is not None:
+                return self.lower(simpler, s)
+            rule = fn.lowering
+            if isinstance(rule, Linear):  # increasing in its arguments (sum)
+                return rule.apply([self.lower(a, s) for a in node.args])
+            if isinstance(rule, PiecewiseLinear) and s == (1 if fn.curvature == CONVEX else -1):
+                if rule.nested:
+                    args = [self.lower(a, s) for a in node.args]
+                else:
+                    args = [self.try_affine(a) for a in node.args]
+                    if any(a is None for a in args):
+                        raise NotLowerable(f"`{node}`: {fn.name} of a nonlinear argument of unknown sign")
+                pieces = rule.pieces([[a] for a in args])
+                t = self.epigraph_var("max" if s == 1 else "min", pieces, pieces[0].k)
+                return t.sum() if rule.total else t
+            if isinstance(rule, (Quadratic, Cone)):
                 raise NotLowerable(f"`{node}` needs a second-order cone here (not an LP or a linearly constrained QP)")
         raise NotLowerable(f"cannot lower `{node}` in a {'convex' if s == 1 else 'concave'} position")
+
+    def signed(self, node: Node) -> Node | None:
+        """An equivalent tree for a call whose nonlinear argument has a known sign (the table's
+        ``signed`` rule, e.g. ``abs(v) = v`` for v >= 0), or None."""
+        if len(node.args) != 1 or self.try_affine(node.args[0]) is not None:
+            return None
+        return FUNCTIONS[node.value].signed(node, self.dcp(node.args[0]).sign)
 
     def epigraph_var(self, mode: str, pieces: list[Aff], k: int) -> Aff:
         g, t = self.new_var(k)
@@ -367,19 +381,20 @@ class _Lowerer:
             inner = self.pieces(other, s * self.sign_of(w))
             return None if inner is None else [p.scale(np.abs(w)) for p in inner]
         if k == "call":
-            fn = node.value
-            if fn == "abs" and s == 1:
-                u = self.try_affine(node.args[0])
-                return None if u is None else [u, -u]
-            if (fn == "max" and s == 1) or (fn == "min" and s == -1):
-                args = [self.try_affine(a) for a in node.args]
-                if any(a is None for a in args):
-                    return None
-                sg = 1 if fn == "max" else -1
-                if len(args) == 1:
-                    return [p.scale(sg) for p in args[0].split()]
-                k_out = max(a.k for a in args)
-                return [a.broadcast(k_out).scale(sg) for a in args]
+            fn = FUNCTIONS[node.value]
+            simpler = self.signed(node)
+            if simpler is not None:
+                return self.pieces(simpler, s)
+            rule = fn.lowering
+            if isinstance(rule, PiecewiseLinear) and not rule.total and s == (1 if fn.curvature == CONVEX else -1):
+                lists = []
+                for a in node.args:
+                    aff = self.try_affine(a)
+                    ps = [aff.scale(s)] if aff is not None else (self.pieces(a, s) if rule.nested else None)
+                    if ps is None:
+                        return None
+                    lists.append(ps)
+                return rule.pieces(lists)
         return None
 
     # -- spec ---------------------------------------------------------------------------------
@@ -424,8 +439,14 @@ class _Lowerer:
             if c is not None and c.shape[1] == 1 and np.all(c == c[0, 0]):
                 scalar = float(c[0, 0])
                 return self._split(other, w * (1.0 / scalar if k == "div" else scalar), lin, quad)
-        if k == "call" and node.value == "sum_squares" and w > 0:
+        if k == "call" and w > 0 and isinstance(FUNCTIONS[node.value].lowering, Quadratic):
+            simpler = self.signed(node)
+            if simpler is not None:
+                return self._split(simpler, w, lin, quad)
             u = self.try_affine(node.args[0])
+            if u is None and self.dcp(node.args[0]).sign[0]:
+                # increasing for a nonnegative argument: its epigraph t >= v >= 0 is the same problem
+                u = self.lower(node.args[0], 1)
             if u is not None:
                 quad.append((w, u))
                 return

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 from thumbopt.errors import SpecError
 from thumbopt.problems.data import FORCE_NAMES
-from thumbopt.problems.expr import Node
+from thumbopt.problems.functions import FUNCTIONS
+from thumbopt.problems.node import Node
 
 
 @dataclass(frozen=True)
@@ -103,28 +104,16 @@ def check_lengths(
             raise err(f"`{node}`: lengths {a} and {b} do not match")
         if k == "div" and b is not None:
             raise err(f"`{node}`: a divisor must be a scalar")
+        den = node.args[1].args[0] if k == "div" and node.args[1].kind == "neg" else node.args[1]
+        if k == "div" and den.kind == "param" and parameters[den.value] == 0.0:
+            raise err(f"`{node}`: division by zero (parameter {den.value} is 0)")
         out = a if a is not None else b
     elif k == "call":
         lens = [sub(a) for a in node.args]
-        fn = node.value
-        if fn == "dot":
-            if lens[0] is None or lens[1] is None or lens[0] != lens[1]:
-                raise err(f"`{node}`: dot needs two vectors of one length, got lengths {lens[0]} and {lens[1]}")
-            out = None
-        elif fn == "abs":
-            out = lens[0]
-        elif fn in ("sum", "sum_squares", "norm1", "norm2"):
-            out = None
-        elif fn in ("max", "min"):
-            if len(lens) == 1:
-                out = None
-            else:
-                vec = {n for n in lens if n is not None}
-                if len(vec) > 1:
-                    raise err(f"`{node}`: elementwise {fn} needs arguments of one length, got {sorted(vec)}")
-                out = vec.pop() if vec else None
-        else:  # pragma: no cover - the parser allows only known functions
-            raise err(f"unknown function {fn!r}")
+        try:
+            out = FUNCTIONS[node.value].length(lens)
+        except ValueError as exc:
+            raise err(f"`{node}`: {exc}") from None
     else:  # pragma: no cover
         raise err(f"unknown node kind {k!r}")
     memo[id(node)] = out

@@ -24,7 +24,7 @@ TOML layout::
 
     [bounds]                           # optional; activations are always bounded by these
     activation_min = 0.0
-    activation_max = 1.0               # inf (a TOML float) lifts saturation
+    activation_max = 1.0               # 0 <= activation_min < activation_max <= 1
 """
 
 from __future__ import annotations
@@ -37,11 +37,14 @@ from pathlib import Path
 from typing import Any, Union
 
 from thumbopt.errors import SpecError
-from thumbopt.problems.expr import QUANTITIES, Node, parse_expression
+from thumbopt.problems.expr import QUANTITIES, Node, parse_expression, printable
+from thumbopt.problems.functions import FUNCTIONS
 
 SENSES = ("maximize", "minimize")
 TOP_KEYS = ("name", "description", "sense", "objective", "parameters", "targets", "constraints", "bounds")
 BOUND_KEYS = ("activation_min", "activation_max")
+BOUNDS_ACCEPTED = "0 <= activation_min < activation_max <= 1"
+TARGET_ACCEPTED = "a finite number, or { fraction_of_max = 0 < f <= 1, reference = \"spec.toml\" }"
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -113,16 +116,45 @@ class ProblemSpec:
         return tuple(n for n, _ in self.targets)
 
 
+#: Longest list parameter accepted.
+MAX_LIST_LENGTH = 1_000
+
+
+def _shown(v: Any) -> str:
+    """A value for a message: its TOML type and a short repr."""
+    text = repr(v)
+    text = text if len(text) <= 60 else text[:57] + "..."
+    kind = {str: "a string", list: "a list", tuple: "a list", dict: "a table", bool: "a boolean"}.get(type(v))
+    if kind is None and isinstance(v, Mapping):
+        kind = "a table"
+    return f"{kind} {text}" if kind else text
+
+
+def finite_number(v: Any) -> float | None:
+    """``float(v)`` for an int or float that is a finite float64, else None (bools are not numbers)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:  # an int beyond float64
+        return None
+    return x if math.isfinite(x) else None
+
+
 def _parameter_value(v: Any, *, file, key, line) -> Any:
-    if isinstance(v, bool):
-        raise SpecError(f"a parameter must be a number or a list of numbers, got {v!r}", file=file, key=key, line=line)
-    if isinstance(v, (int, float)):
-        if not math.isfinite(float(v)):
-            raise SpecError(f"a parameter must be finite, got {v!r}", file=file, key=key, line=line)
-        return float(v)
-    if isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-        return tuple(float(x) for x in v)
-    raise SpecError(f"a parameter must be a number or a list of numbers, got {v!r}", file=file, key=key, line=line)
+    accepted = "a finite number or a non-empty list of finite numbers"
+    x = finite_number(v)
+    if x is not None:
+        return x
+    if isinstance(v, (list, tuple)) and 0 < len(v) <= MAX_LIST_LENGTH:
+        xs = [finite_number(e) for e in v]
+        if all(e is not None for e in xs):
+            return tuple(xs)
+    if isinstance(v, (list, tuple)) and len(v) > MAX_LIST_LENGTH:
+        raise SpecError(f"a list parameter has {len(v)} entries", file=file, key=key, line=line,
+                        accepted=f"lists of at most {MAX_LIST_LENGTH} numbers")
+    raise SpecError(f"a parameter must be a number or a list of numbers, got {_shown(v)}", file=file, key=key,
+                    line=line, accepted=accepted)
 
 
 def _key_lines(text: str) -> dict[str, int]:
@@ -142,13 +174,21 @@ def _key_lines(text: str) -> dict[str, int]:
     return out
 
 
-def load_spec(path: str | Path, parameters: Mapping[str, Any] | None = None) -> ProblemSpec:
-    """Read a problem spec from a TOML file, optionally replacing parameter values."""
+def load_spec(path: str | Path, parameters: Mapping[str, Any] | None = None, *, _chain: tuple[Path, ...] = ()
+              ) -> ProblemSpec:
+    """Read a problem spec from a TOML file, optionally replacing parameter values.
+
+    Everything is checked here, before any work: unknown keys, value types, finite numbers,
+    ``0 <= activation_min < activation_max <= 1``, ``0 < fraction_of_max <= 1``, the expressions'
+    syntax and size limits, and the reference of a fraction target (which must exist, maximize,
+    use no fraction target itself, and not lead back to this file).
+    """
     from thumbopt.files import load_toml
 
     path = Path(path)
     mapping, text = load_toml(path, what="problem spec", error=SpecError)
-    spec = spec_from_mapping(mapping, file=str(path), lines=_key_lines(text), default_name=path.stem, base_dir=path.parent)
+    spec = spec_from_mapping(mapping, file=str(path), lines=_key_lines(text), default_name=path.stem,
+                             base_dir=path.parent, _chain=(*_chain, path))
     if parameters:
         spec = spec.with_parameters(**parameters)
     return spec
@@ -161,23 +201,25 @@ def spec_from_mapping(
     lines: Mapping[str, int] | None = None,
     default_name: str = "problem",
     base_dir: str | Path | None = None,
-    _depth: int = 0,
+    _chain: tuple[Path, ...] = (),
 ) -> ProblemSpec:
     """Build a spec from a mapping with the TOML layout (the Python route to the same specs).
 
     In Python, a ``FractionOfMax`` target's ``reference`` may be a :class:`ProblemSpec` instead
-    of a path.
+    of a path. Every check of :func:`load_spec` applies.
     """
     lines = dict(lines or {})
 
     def err(message: str, key: str | None = None, accepted=None) -> SpecError:
-        return SpecError(message, file=file, key=key, line=lines.get(key) if key else None, accepted=accepted)
+        line = lines.get(key) if key else None
+        return SpecError(printable(message, 400), file=file, key=printable(key, 80) if key else None, line=line,
+                         accepted=accepted)
 
     if not isinstance(mapping, Mapping):
         raise err(f"a problem spec is a table, got {type(mapping).__name__}")
     for k in mapping:
         if k not in TOP_KEYS:
-            raise err(f"unknown key {k!r}", key=k, accepted=TOP_KEYS)
+            raise err(f"unknown key {k!r}", key=str(k), accepted=TOP_KEYS)
     for k in ("sense", "objective"):
         if k not in mapping:
             raise err(f"missing key {k!r}", key=k)
@@ -188,13 +230,13 @@ def spec_from_mapping(
     if not isinstance(description, str):
         raise err("description must be a string", key="description")
     sense = mapping["sense"]
-    if sense not in SENSES:
-        raise err(f"unknown sense {sense!r}", key="sense", accepted=SENSES)
+    if not isinstance(sense, str) or sense not in SENSES:
+        raise err(f"unknown sense {_shown(sense)}", key="sense", accepted=SENSES)
 
     def table(key: str) -> Mapping[str, Any]:
         t = mapping.get(key, {})
         if not isinstance(t, Mapping):
-            raise err(f"{key} must be a table", key=key)
+            raise err(f"{key} must be a table, got {_shown(t)}", key=key, accepted=f"a table [{key}]")
         return t
 
     names: dict[str, str] = {q: "quantity" for q in QUANTITIES}
@@ -210,7 +252,7 @@ def spec_from_mapping(
     for k, v in table("targets").items():
         key = f"targets.{k}"
         _check_name(k, names, err, key)
-        targets[k] = _target(v, err=err, key=key, base_dir=base_dir, depth=_depth)
+        targets[k] = _target(v, err=err, key=key, base_dir=base_dir, chain=_chain)
         names[k] = "target"
 
     bounds = table("bounds")
@@ -220,19 +262,23 @@ def spec_from_mapping(
     lo = bounds.get("activation_min", 0.0)
     hi = bounds.get("activation_max", 1.0)
     for k, v in (("activation_min", lo), ("activation_max", hi)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-            raise err(f"{k} must be a number (inf allowed), got {v!r}", key=f"bounds.{k}")
+        if finite_number(v) is None:
+            raise err(f"{k} must be a finite number, got {_shown(v)}", key=f"bounds.{k}", accepted=BOUNDS_ACCEPTED)
     lo, hi = float(lo), float(hi)
-    if lo > hi:
-        raise err(f"activation_min {lo} exceeds activation_max {hi}", key="bounds.activation_min")
+    if not 0.0 <= lo < hi <= 1.0:
+        bad = "activation_min" if not 0.0 <= lo < min(hi, 1.0) else "activation_max"
+        raise err(f"activation bounds [{lo:g}, {hi:g}] are not within [0, 1] with min < max", key=f"bounds.{bad}",
+                  accepted=BOUNDS_ACCEPTED)
 
     obj_text = mapping["objective"]
-    (objective,) = parse_expression(obj_text, names, constraint=False, file=file, key="objective", line=lines.get("objective"))
+    (objective,) = parse_expression(obj_text, names, constraint=False, file=file, key="objective",
+                                    line=lines.get("objective"), parameters=parameters)
 
     constraints: list[tuple[str, Node]] = []
     for k, v in table("constraints").items():
-        key = f"constraints.{k}"
-        for node in parse_expression(v, names, constraint=True, file=file, key=key, line=lines.get(key)):
+        key = printable(f"constraints.{k}", 80)
+        for node in parse_expression(v, names, constraint=True, file=file, key=key, line=lines.get(key),
+                                     parameters=parameters):
             constraints.append((k, node))
 
     return ProblemSpec(
@@ -249,45 +295,75 @@ def spec_from_mapping(
     )
 
 
-def _check_name(k: str, names: Mapping[str, str], err, key: str) -> None:
-    if not _NAME_RE.match(k):
+def _check_name(k: Any, names: Mapping[str, str], err, key: str) -> None:
+    if not isinstance(k, str) or not _NAME_RE.match(k):
         raise err(f"{k!r} is not a valid name (letters, digits, underscore)", key=key)
     if k in names:
         raise err(f"name {k!r} is already taken by a {names[k]}", key=key)
+    if k in FUNCTIONS:
+        raise err(f"name {k!r} is a function of the task language", key=key, accepted="any other name")
 
 
-def _target(v: Any, *, err, key: str, base_dir, depth: int) -> Target:
+def _fraction(frac: Any, err, key: str) -> float:
+    f = finite_number(frac)
+    if f is None or not 0.0 < f <= 1.0:
+        raise err(f"fraction_of_max must be a number in (0, 1], got {_shown(frac)}", key=key,
+                  accepted="0 < fraction_of_max <= 1")
+    return f
+
+
+def _target(v: Any, *, err, key: str, base_dir, chain: tuple[Path, ...]) -> Target:
     if isinstance(v, (int, float)) and not isinstance(v, bool):
-        if not math.isfinite(float(v)):
-            raise err(f"a target must be finite, got {v!r}", key=key)
-        return FixedTarget(float(v))
-    if isinstance(v, FixedTarget | FractionOfMax):
+        x = finite_number(v)
+        if x is None:
+            raise err(f"a target must be a finite number, got {v!r}", key=key, accepted=TARGET_ACCEPTED)
+        return FixedTarget(x)
+    if isinstance(v, FixedTarget):
+        if finite_number(v.value) is None:
+            raise err(f"a target must be a finite number, got {v.value!r}", key=key, accepted=TARGET_ACCEPTED)
         return v
+    if isinstance(v, FractionOfMax):
+        v = {"fraction_of_max": v.fraction, "reference": v.reference}
     if not isinstance(v, Mapping):
-        raise err(f"a target is a number or a table {{ fraction_of_max = ..., reference = ... }}, got {v!r}", key=key)
+        raise err(f"a target is a number or a table, got {_shown(v)}", key=key, accepted=TARGET_ACCEPTED)
     allowed = ("fraction_of_max", "reference")
     for k in v:
         if k not in allowed:
             raise err(f"unknown key {k!r} in target", key=key, accepted=allowed)
     if "fraction_of_max" not in v or "reference" not in v:
-        raise err("a fraction target needs both fraction_of_max and reference", key=key)
-    frac = v["fraction_of_max"]
-    if isinstance(frac, bool) or not isinstance(frac, (int, float)) or not math.isfinite(frac):
-        raise err(f"fraction_of_max must be a finite number, got {frac!r}", key=key)
+        raise err("a fraction target needs both fraction_of_max and reference", key=key, accepted=TARGET_ACCEPTED)
+    frac = _fraction(v["fraction_of_max"], err, key)
     ref = v["reference"]
     if isinstance(ref, ProblemSpec):
         ref_spec = ref
-    elif isinstance(ref, (str, Path)):
-        if depth >= 2:
-            raise err("references nest too deep (a reference may not itself need a reference)", key=key)
+    elif isinstance(ref, (str, Path)) and str(ref):
         ref_path = Path(ref)
         if not ref_path.is_absolute() and base_dir is not None:
             ref_path = Path(base_dir) / ref_path
-        ref_spec = load_spec(ref_path)
+        here = [_resolved(p) for p in chain]
+        if _resolved(ref_path) in here:
+            start = here.index(_resolved(ref_path))
+            cycle = " -> ".join(str(p) for p in (*chain[start:], ref_path))
+            raise err(f"the reference leads back to a spec that needs it: {cycle}", key=key,
+                      accepted="a reference spec without fraction targets")
+        if len(chain) > 1:
+            raise err(f"a reference spec may not itself use a fraction target ({chain[-1]} is the reference of "
+                      f"{chain[-2]})", key=key, accepted="a fixed number in a reference spec")
+        if not ref_path.is_file():
+            raise err(f"the reference {ref!r} is not a file (looked for {ref_path})", key=key,
+                      accepted="a path to a problem spec, relative to this file")
+        ref_spec = load_spec(ref_path, _chain=chain)
     else:
-        raise err(f"reference must be a path to a spec file, got {ref!r}", key=key)
+        raise err(f"reference must be a path to a spec file, got {_shown(ref)}", key=key, accepted=TARGET_ACCEPTED)
     if ref_spec.sense != "maximize":
         raise err(f"the reference {ref_spec.name!r} must maximize (it defines the maximum)", key=key)
     if any(isinstance(t, FractionOfMax) for _, t in ref_spec.targets):
         raise err(f"the reference {ref_spec.name!r} may not itself use a fraction target", key=key)
-    return FractionOfMax(float(frac), ref_spec)
+    return FractionOfMax(frac, ref_spec)
+
+
+def _resolved(p: Path) -> Path:
+    try:
+        return p.resolve()
+    except (OSError, RuntimeError):  # a symlink loop: compare as written
+        return p
