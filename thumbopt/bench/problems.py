@@ -30,7 +30,7 @@ def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABE
             direction: str = "palmar", seed: int = 0) -> dict:
     """Per-solve seconds of the compiled and rebuild paths (and direct backends), as a dict."""
     # imported here, not at module level: `thumbopt --help` should not pay for CVXPY
-    from thumbopt.problems import compile_problem, load_spec, resolve_targets, solve
+    from thumbopt.problems import compile_problem, load_spec, resolve_targets, solve, unsupported_reason
     from thumbopt.problems.cvx import build_cvxpy, sample_values
     from thumbopt.problems.synthetic import synthetic_task_data
     from thumbopt.solvers import available_backends
@@ -66,9 +66,7 @@ def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABE
     direct = {}
     for name in ("highspy", "clarabel"):
         if name in available_backends():
-            from thumbopt.solvers import get_backend
-
-            if get_backend(name).unsupported_reason(compiled) is None:
+            if unsupported_reason(name, compiled) is None:
                 t0 = time.perf_counter()
                 sol = solve(compiled, data, solver=name)
                 direct[name] = {"seconds_per_solve": (time.perf_counter() - t0) / samples,

@@ -40,7 +40,7 @@ def _default_spec() -> Path:
 def run(args) -> int:
     from thumbopt.errors import InputError
     from thumbopt.model import load_model
-    from thumbopt.problems import TaskData
+    from thumbopt.problems import TaskData, solve
     from thumbopt.solvers import available_backends, get_backend
     from thumbopt.study import load_study, run_study
     from thumbopt.study.execute import _problem
@@ -88,7 +88,7 @@ def run(args) -> int:
             data = TaskData.build(s.C[:k], output_names=s.output_names, muscle_names=s.muscle_names,
                                   max_force_N=s.max_force_N[:k], pcsa_cm2=s.pcsa_cm2[:k], direction=d)
             t = time.perf_counter()
-            backend.solve_batch(problem, data)
+            solve(problem, data, solver=backend.name)
             seconds += time.perf_counter() - t
             solved += k
     cvx_per_lp = seconds / solved

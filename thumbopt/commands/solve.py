@@ -99,13 +99,14 @@ def solution_record(sol, i: int = 0) -> dict:
 def _solver_names(requested: str, compiled) -> tuple[list[str], list[str]]:
     if requested != "all":
         return [requested], []
-    from thumbopt.solvers import available_backends, get_backend
+    from thumbopt.problems import unsupported_reason
+    from thumbopt.solvers import available_backends
 
     names, skipped = [], []
     for name in available_backends():
         if name in ALIASES:
             continue
-        reason = get_backend(name).unsupported_reason(compiled)
+        reason = unsupported_reason(name, compiled)
         if reason is None:
             names.append(name)
         else:

@@ -1,11 +1,12 @@
-"""A spec compiled once for a model shape: the DPP CVXPY problem, its lowerings and certificates.
+"""A spec compiled once for a model shape: the DPP CVXPY problem, its class and its lowerings.
 
 :func:`compile_problem` is cached on ``(spec, shape)``: the CVXPY problem is built once with
 ``cp.Parameter`` values for C, the direction vectors, the muscle data and the targets; a batch is
-solved by assigning parameters (:meth:`CompiledProblem.set_parameters`). For LP and QP specs the
-numpy lowerings :meth:`CompiledProblem.standard_lp` / :meth:`CompiledProblem.standard_qp` feed
-the direct backends, and the ``solution_from_*`` methods turn any backend's answer into a
-:class:`~thumbopt.solvers.base.SolutionBatch` whose certificate thumbopt recomputes itself.
+handed to the CVXPY backend as a :class:`~thumbopt.solvers.contract.DPPBatch` whose ``assign(i)``
+sets the parameters of sample i (:meth:`CompiledProblem.set_parameters`). For LP and QP specs the
+numpy lowering :meth:`CompiledProblem.lowered` gives the standard arrays the direct backends take
+(:meth:`standard_lp`, :meth:`standard_qp`). Answers are certified and assembled by
+:mod:`thumbopt.problems.assemble`, called from :func:`thumbopt.problems.solve`.
 """
 
 from __future__ import annotations
@@ -15,18 +16,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from thumbopt.errors import SolverError
+from thumbopt.errors import SolverError, SpecError
 from thumbopt.problems.cvx import CvxBuild, build_cvxpy
 from thumbopt.problems.data import TaskData
-from thumbopt.problems.evaluate import constraint_violations, evaluate
 from thumbopt.problems.lowering import Lowered, NotLowerable, lower
 from thumbopt.problems.shape import ProblemShape
 from thumbopt.problems.spec import ProblemSpec
-from thumbopt.solvers.base import SolutionBatch, StandardLP, lp_certificate
-from thumbopt.solvers.qp import StandardQP, qp_certificate, reconstruct_multipliers
-
-#: Statuses whose primal point is reported (and certified); others get NaN rows.
-_HAS_POINT = ("optimal", "inaccurate", "iteration_limit")
+from thumbopt.solvers.base import StandardLP
+from thumbopt.solvers.contract import DPPBatch, ProblemInfo
+from thumbopt.solvers.qp import StandardQP
 
 
 @dataclass(frozen=True)
@@ -64,6 +62,15 @@ class CompiledProblem:
         return self.kind == "QP"
 
     @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def info(self) -> ProblemInfo:
+        """What a backend sees of the problem when asked whether it can take it."""
+        return ProblemInfo(self.spec.name, self.kind, self.reason, self.cvx.problem)
+
+    @property
     def muscle_names(self) -> tuple[str, ...]:
         return self.shape.muscle_names
 
@@ -99,6 +106,12 @@ class CompiledProblem:
         for name, par in self.cvx.target_parameters.items():
             par.value = float(data.targets[name][i])
 
+    def dpp_batch(self, data: TaskData) -> DPPBatch:
+        """The batch for a CVXPY (DPP) backend: the compiled problem and how to load sample i."""
+        self.check_data(data)
+        return DPPBatch(self.cvx.problem, self.cvx.activation, lambda i: self.set_parameters(data, i), data.N,
+                        self.kind)
+
     # -- lowerings (numpy, vectorized over the batch) -------------------------------------------
     def lowered(self, data: TaskData) -> Lowered:
         """The lowered batch (raises SolverError for a conic spec)."""
@@ -116,162 +129,14 @@ class CompiledProblem:
         """
         if not self.is_lp:
             raise SolverError(f"{self.spec.name!r} is not an LP: {self.reason}")
-        lw = self.lowered(data)
-        G = np.concatenate([lw.G, lw.A, -lw.A], axis=1)
-        h = np.concatenate([lw.h, lw.b, -lw.b], axis=1)
-        return StandardLP(c=-lw.q, G=G, h=h, lb=lw.lb, ub=lw.ub)
+        return self.lowered(data).standard_lp()
 
     def standard_qp(self, data: TaskData) -> StandardQP:
         """The batch as :class:`StandardQP` (minimize 1/2 x'Px + q.x s.t. G x <= h, A x == b, bounds).
 
         An LP spec gives P = 0 (and q = -c of :meth:`standard_lp` when it maximizes).
         """
-        lw = self.lowered(data)
-        P = lw.P if lw.P is not None else np.zeros((data.N, lw.n, lw.n))
-        return StandardQP(P=P, q=lw.q, G=lw.G, h=lw.h, A=lw.A, b=lw.b, lb=lw.lb, ub=lw.ub)
-
-    # -- results ------------------------------------------------------------------------------
-    def _batch(self, data, activations, objective, primal, dual, gap, *, solver, status, seconds, warnings, fallbacks):
-        status = np.asarray(status, dtype=object).astype(str)
-        has = np.isin(status, _HAS_POINT) & np.isfinite(activations).all(axis=1)
-        a = np.where(has[:, None], activations, np.nan)
-        wrench = np.einsum("nkm,nm->nk", data.C, a)
-        objective = np.where(has, objective, np.nan)
-        for arr in (primal, dual, gap):
-            arr[~has] = np.inf
-        seconds = np.broadcast_to(np.asarray(seconds, dtype=float), (data.N,)).copy()
-        return SolutionBatch(
-            solver=solver,
-            status=status,
-            objective=objective,
-            activations=a,
-            force_N=wrench[:, :3],
-            torque_Nm=wrench[:, 3:],
-            primal_residual=primal,
-            dual_residual=dual,
-            gap=gap,
-            seconds=seconds,
-            muscle_names=self.muscle_names,
-            torque_names=self.torque_names,
-            fallbacks=int(fallbacks),
-            warnings=tuple(warnings),
-        )
-
-    def solution_from_lp(
-        self,
-        data: TaskData,
-        x: np.ndarray,
-        y: np.ndarray | None,
-        *,
-        solver: str,
-        status,
-        seconds,
-        warnings=(),
-        fallbacks: int = 0,
-        lp: StandardLP | None = None,
-        certificate: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-    ) -> SolutionBatch:
-        """SolutionBatch from standard-form LP answers.
-
-        Parameters
-        ----------
-        x : (N, n) primal points of :meth:`standard_lp` (NaN rows where there is none).
-        y : (N, m + 2p) row multipliers (>= 0, maximize convention of
-            :func:`~thumbopt.solvers.base.lp_certificate`), or None to reconstruct them from x.
-        status : (N,) status words (:data:`thumbopt.solvers.base.STATUSES`).
-        seconds : (N,) per-sample wall time, or a scalar for every sample.
-        lp : the StandardLP already built for ``data`` (saves lowering it again).
-        certificate : ``(primal, dual, gap)`` already computed with :func:`lp_certificate` on
-            this ``lp`` and these ``x``, ``y`` (a backend that certifies its own answers passes
-            them to save recomputing them); None: computed here.
-
-        The certificate is :func:`lp_certificate` on the original data; the objective is
-        recomputed from x in the spec's sense.
-        """
-        lp = self.standard_lp(data) if lp is None else lp
-        x = np.asarray(x, dtype=float)
-        if certificate is not None:
-            primal, dual, gap = (np.array(c, dtype=float, copy=True) for c in certificate)
-        else:
-            if y is None:
-                qp = StandardQP(np.zeros((lp.N, lp.n, lp.n)), -lp.c, lp.G, lp.h, np.zeros((lp.N, 0, lp.n)),
-                                np.zeros((lp.N, 0)), lp.lb, lp.ub)
-                y, _ = reconstruct_multipliers(qp, x)
-            primal, dual, gap = lp_certificate(lp, x, y)
-        lw_sign = -1.0 if self.spec.sense == "maximize" else 1.0
-        with np.errstate(invalid="ignore"):
-            objective = -lw_sign * np.einsum("nv,nv->n", lp.c, x)
-        return self._batch(data, x[:, : self.shape.n_muscles], objective, primal, dual, gap, solver=solver,
-                           status=status, seconds=seconds, warnings=warnings, fallbacks=fallbacks)
-
-    def solution_from_qp(
-        self,
-        data: TaskData,
-        x: np.ndarray,
-        y: np.ndarray | None,
-        nu: np.ndarray | None,
-        *,
-        solver: str,
-        status,
-        seconds,
-        warnings=(),
-        fallbacks: int = 0,
-        qp: StandardQP | None = None,
-    ) -> SolutionBatch:
-        """SolutionBatch from standard-form QP answers (x (N, n); y (N, m) >= 0; nu (N, p)).
-
-        ``y``/``nu`` None: reconstructed from x (:func:`reconstruct_multipliers`). The certificate
-        is :func:`qp_certificate`; for an LP spec this equals the LP certificate.
-        """
-        qp = self.standard_qp(data) if qp is None else qp
-        x = np.asarray(x, dtype=float)
-        if y is None or nu is None:
-            y, nu = reconstruct_multipliers(qp, x)
-        primal, dual, gap = qp_certificate(qp, x, y, nu)
-        lw = self.lowered(data)
-        with np.errstate(invalid="ignore"):
-            objective = lw.objective_value(x)
-        return self._batch(data, x[:, : self.shape.n_muscles], objective, primal, dual, gap, solver=solver,
-                           status=status, seconds=seconds, warnings=warnings, fallbacks=fallbacks)
-
-    def solution_from_activations(
-        self,
-        data: TaskData,
-        activations: np.ndarray,
-        *,
-        solver: str,
-        status,
-        seconds,
-        warnings=(),
-        fallbacks: int = 0,
-    ) -> SolutionBatch:
-        """SolutionBatch from activations alone (N, n_muscles), e.g. from the CVXPY backend.
-
-        LP/QP specs: the epigraph variables are completed from the activations and the
-        multipliers reconstructed, then certified as above. Conic specs: the primal residual is
-        the spec's constraints evaluated in numpy; dual residual and gap are NaN (not certified,
-        so ``is_optimal`` is False).
-        """
-        a = np.asarray(activations, dtype=float)
-        status = np.asarray(status, dtype=object).astype(str)
-        if self.kind == "conic":
-            primal = constraint_violations(self.spec, self.shape, data, np.nan_to_num(a, nan=np.inf))
-            primal[~np.isfinite(a).all(axis=1)] = np.inf
-            with np.errstate(invalid="ignore"):
-                objective = evaluate(self.spec.objective, self.spec, self.shape, data, a)[:, 0]
-            nan = np.full(data.N, np.nan)
-            return self._batch(data, a, objective, primal, nan, nan.copy(), solver=solver, status=status,
-                               seconds=seconds, warnings=warnings, fallbacks=fallbacks)
-        lw = self.lowered(data)
-        has = np.isin(status, _HAS_POINT) & np.isfinite(a).all(axis=1)
-        x = np.full((data.N, lw.n), np.nan)
-        if has.any():
-            x[has] = lw.complete_x(a[has]) if lw.n > self.shape.n_muscles else a[has]
-        if self.is_lp:
-            return self.solution_from_lp(data, x, None, solver=solver, status=status, seconds=seconds,
-                                         warnings=warnings, fallbacks=fallbacks)
-        return self.solution_from_qp(data, x, None, None, solver=solver, status=status, seconds=seconds,
-                                     warnings=warnings, fallbacks=fallbacks)
+        return self.lowered(data).standard_qp()
 
 
 def _probe_data(shape: ProblemShape, spec: ProblemSpec) -> TaskData:
@@ -310,4 +175,8 @@ def compile_problem(spec: ProblemSpec, output_names, muscle_names) -> CompiledPr
     Raises :class:`~thumbopt.errors.SpecError` (naming file and key) for unknown components, shape
     mismatches, and expressions that are not DCP or not DPP.
     """
-    return _compile(spec, ProblemShape(tuple(output_names), tuple(muscle_names)))
+    try:
+        return _compile(spec, ProblemShape(tuple(output_names), tuple(muscle_names)))
+    except RecursionError:
+        raise SpecError(f"{spec.name!r}: the expressions nest too deeply to be compiled", file=spec.file,
+                        accepted="expressions of moderate depth (see docs/problems.md)") from None

@@ -1,26 +1,32 @@
-"""Solve a task on a batch with a named backend, resolving targets first.
+"""The one solve path: a task on a batch, with a named backend, for one sample and a study alike.
 
-:func:`solve` is the one entry point: it compiles the spec (cached), fills targets that have no
-value yet (a fixed number, or a fraction of the reference spec's maximum solved on the same
-samples), and hands the batch to the backend. Samples whose reference maximum is not certified
-optimal are not solved (status ``not_solved``, with a warning); the rest of the batch is.
+:func:`solve` compiles the spec (cached), checks that the backend can take it, fills targets that
+have no value yet (a fixed number, or a fraction of the reference spec's maximum solved on the
+same samples), lowers the batch to the standard arrays of the backend's form
+(:mod:`thumbopt.solvers.contract`), calls the backend, and certifies and assembles its answer
+(:mod:`thumbopt.problems.assemble`). Samples whose reference maximum is not certified optimal
+are not solved (status ``not_solved``, with a warning); the rest of the batch is.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from thumbopt.errors import SolverError
+from thumbopt.problems.assemble import from_activations, from_lp, from_qp
 from thumbopt.problems.compiled import CompiledProblem, compile_problem
 from thumbopt.problems.data import TaskData
 from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec
 from thumbopt.solvers.base import SolutionBatch, available_backends, get_backend
+from thumbopt.solvers.contract import Backend, form_for
 
 DEFAULT_SOLVER = "cvxpy:CLARABEL"
 #: Backends tried, in order, for the reference maximum of a fraction target (the first
 #: registered one that can solve the reference is used, whatever backend solves the task itself,
 #: so every solver compared on a task gets the same targets).
-REFERENCE_SOLVERS = ("highspy", "clarabel", DEFAULT_SOLVER)
+REFERENCE_SOLVERS = ("batched-simplex", "highspy", "clarabel", DEFAULT_SOLVER)
 #: Certificate tolerance a reference maximum must meet before a fraction of it is used.
 REFERENCE_EPS = 1e-6
 
@@ -34,12 +40,38 @@ def _as_compiled(problem, data: TaskData) -> CompiledProblem:
     return compile_problem(spec, data.output_names, data.muscle_names)
 
 
-def _reference_backend(ref: CompiledProblem):
+def unsupported_reason(backend: Backend | str, problem: CompiledProblem) -> str | None:
+    """None if ``backend`` (an object or a registry name) can solve ``problem``, else why not: the
+    backend's own reason, or that it has no entry point for the problem's kind."""
+    if isinstance(backend, str):
+        backend = get_backend(backend)
+    reason = backend.unsupported_reason(problem.info)
+    if reason is None and form_for(backend, problem.kind) is None:
+        reason = f"{backend.name} has no entry point for a {problem.kind} problem ({problem.spec.name!r})"
+    return reason
+
+
+def _solve_with(problem: CompiledProblem, data: TaskData, backend: Backend) -> SolutionBatch:
+    """Lower ``data`` to the backend's form, call it, certify and assemble (targets already set)."""
+    form = form_for(backend, problem.kind)
+    if form == "dpp":
+        return from_activations(problem, data, backend.solve_dpp(problem.dpp_batch(data)), solver=backend.name)
+    lowered = problem.lowered(data)
+    if form == "lp":
+        lp = lowered.standard_lp()
+        return from_lp(problem, data, lowered, lp, backend.solve_lp(lp), solver=backend.name)
+    if form == "qp":
+        qp = lowered.standard_qp()
+        return from_qp(problem, data, lowered, qp, backend.solve_qp(qp), solver=backend.name)
+    raise SolverError(f"backend {backend.name!r} cannot solve {problem.spec.name!r} ({problem.kind})")
+
+
+def _reference_backend(ref: CompiledProblem) -> Backend:
     registered = available_backends()
     for name in REFERENCE_SOLVERS:
         if name in registered:
             backend = get_backend(name)
-            if backend.unsupported_reason(ref) is None:
+            if unsupported_reason(backend, ref) is None:
                 return backend
     raise SolverError(f"no registered backend can solve the reference {ref.spec.name!r}")
 
@@ -47,9 +79,9 @@ def _reference_backend(ref: CompiledProblem):
 def resolve_targets(problem: CompiledProblem, data: TaskData):
     """``(data, warnings)`` with every target of ``problem`` given a value per sample.
 
-    A fraction target solves its reference spec with the first of :data:`REFERENCE_SOLVERS`
-    that can; samples whose reference is not certified optimal (``is_optimal(REFERENCE_EPS)``)
-    get NaN.
+    A fraction target solves its reference spec on the same samples (same C, same direction)
+    with the first of :data:`REFERENCE_SOLVERS` that can; samples whose reference is not certified
+    optimal (``is_optimal(REFERENCE_EPS)``) get NaN.
     """
     values: dict[str, np.ndarray] = {}
     warnings: list[str] = []
@@ -61,7 +93,7 @@ def resolve_targets(problem: CompiledProblem, data: TaskData):
         elif isinstance(target, FractionOfMax):
             ref = compile_problem(target.reference, data.output_names, data.muscle_names)
             backend = _reference_backend(ref)
-            ref_sol = backend.solve_batch(ref, data)
+            ref_sol = _solve_with(ref, data, backend)
             ok = ref_sol.is_optimal(REFERENCE_EPS)
             values[name] = np.where(ok, target.fraction * ref_sol.objective, np.nan)
             if not ok.all():
@@ -81,7 +113,7 @@ def solve(problem, data: TaskData, solver: str = DEFAULT_SOLVER, **options) -> S
     """
     compiled = _as_compiled(problem, data)
     backend = get_backend(solver, **options)
-    reason = backend.unsupported_reason(compiled)
+    reason = unsupported_reason(backend, compiled)
     if reason is not None:
         raise SolverError(f"backend {backend.name!r} cannot solve {compiled.spec.name!r}: {reason}")
     data, warnings = resolve_targets(compiled, data)
@@ -89,49 +121,10 @@ def solve(problem, data: TaskData, solver: str = DEFAULT_SOLVER, **options) -> S
     for name in compiled.spec.target_names:
         ok &= np.isfinite(data.targets[name])
     if ok.all():
-        sol = backend.solve_batch(compiled, data)
-        return _with_warnings(sol, warnings) if warnings else sol
-    if not ok.any():
-        return _empty(compiled, data, backend.name, warnings)
-    part = backend.solve_batch(compiled, data.take(ok))
-    return _scatter(part, ok, compiled, data, warnings)
-
-
-def _with_warnings(sol: SolutionBatch, warnings: list[str]) -> SolutionBatch:
-    from dataclasses import replace
-
-    return replace(sol, warnings=tuple(sol.warnings) + tuple(warnings))
-
-
-def _empty(compiled: CompiledProblem, data: TaskData, solver: str, warnings) -> SolutionBatch:
-    N, n_m, n_t = data.N, compiled.shape.n_muscles, compiled.shape.n_out - 3
-    nan = np.full(N, np.nan)
-    inf = np.full(N, np.inf)
-    return SolutionBatch(
-        solver=solver,
-        status=np.full(N, "not_solved", dtype=object).astype(str),
-        objective=nan,
-        activations=np.full((N, n_m), np.nan),
-        force_N=np.full((N, 3), np.nan),
-        torque_Nm=np.full((N, n_t), np.nan),
-        primal_residual=inf,
-        dual_residual=inf.copy(),
-        gap=inf.copy(),
-        seconds=np.zeros(N),
-        muscle_names=compiled.muscle_names,
-        torque_names=compiled.torque_names,
-        warnings=tuple(warnings),
-    )
-
-
-def _scatter(part: SolutionBatch, ok: np.ndarray, compiled, data, warnings) -> SolutionBatch:
-    from dataclasses import replace
-
-    full = _empty(compiled, data, part.solver, tuple(part.warnings) + tuple(warnings))
-    arrays = {}
-    for name in ("status", "objective", "activations", "force_N", "torque_Nm", "primal_residual",
-                 "dual_residual", "gap", "seconds"):
-        arr = getattr(full, name).astype(object if name == "status" else float)
-        arr[ok] = getattr(part, name)
-        arrays[name] = arr.astype(str) if name == "status" else arr
-    return replace(full, fallbacks=part.fallbacks, **arrays)
+        sol = _solve_with(compiled, data, backend)
+    elif ok.any():
+        sol = _solve_with(compiled, data.take(ok), backend).where(ok)
+    else:
+        sol = SolutionBatch.not_solved(data.N, solver=backend.name, muscle_names=compiled.muscle_names,
+                                       torque_names=compiled.torque_names)
+    return replace(sol, warnings=tuple(sol.warnings) + tuple(warnings)) if warnings else sol

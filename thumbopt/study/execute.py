@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from thumbopt.errors import InputError, SolverError
+from thumbopt.errors import InputError
 from thumbopt.study.sampling import TaskSamples, sample_task, task_seed
 from thumbopt.study.spec import Cell, StudySpec
 
@@ -73,18 +73,13 @@ CERTIFY_EPS = 1e-6
 
 def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     """Sample (cell, posture), build its C matrices and solve the problem in every direction."""
-    from thumbopt.problems import TaskData
-    from thumbopt.solvers import get_backend
+    from thumbopt.problems import TaskData, solve
 
     t0 = time.perf_counter()
     model = _model(spec.model)
     samples = sample_task(spec, cell, posture, model)
     t_sample = time.perf_counter() - t0
     problem = _problem(spec.problem, samples.output_names, samples.muscle_names)
-    backend = get_backend(spec.solver)
-    reason = backend.unsupported_reason(problem)
-    if reason:
-        raise SolverError(f"solver {spec.solver!r} cannot solve {spec.problem}: {reason}")
     N = spec.samples
     ok = ~samples.singular
     C = np.where(ok[:, None, None], samples.C, 0.0)
@@ -92,32 +87,31 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
                            "dual_residual", "gap", "certified")}
     warnings: list[str] = []
     t1 = time.perf_counter()
-    # All directions in one batch (per-sample direction vectors): one engine call per task.
+    # All directions in one batch (per-sample direction vectors): one solve per task, through the
+    # problem layer's one solve path (targets, e.g. fractions of each sample's maximum, included).
     data = TaskData.concatenate([
         TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
                        max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction=d)
         for d in spec.directions])
-    sol = backend.solve_batch(problem, data)
+    sol = solve(problem, data, solver=spec.solver)
     fallbacks = int(sol.fallbacks)
     warnings.extend(sol.warnings)
     torque_names = tuple(sol.torque_names)
-    cert_all = sol.is_optimal(CERTIFY_EPS)
     for i, d in enumerate(spec.directions):
-        sl = slice(i * N, (i + 1) * N)
-        status = np.asarray(sol.status[sl]).astype("<U16")
-        res["status"][d] = np.where(ok, status, "singular")
-        res["certified"][d] = cert_all[sl] & ok
-        res["objective"][d] = np.where(ok, sol.objective[sl], np.nan)
-        res["force_N"][d] = np.where(ok[:, None], sol.force_N[sl], np.nan)
-        res["torque_Nm"][d] = np.where(ok[:, None], sol.torque_Nm[sl], np.nan)
-        res["activations"][d] = np.where(ok[:, None], sol.activations[sl], np.nan)
-        res["primal_residual"][d] = np.where(ok, sol.primal_residual[sl], np.nan)
-        res["dual_residual"][d] = np.where(ok, sol.dual_residual[sl], np.nan)
-        res["gap"][d] = np.where(ok, sol.gap[sl], np.nan)
+        part = sol.take(slice(i * N, (i + 1) * N))
+        res["status"][d] = np.where(ok, part.status.astype("<U16"), "singular")
+        res["certified"][d] = part.is_optimal(CERTIFY_EPS) & ok
+        res["objective"][d] = np.where(ok, part.objective, np.nan)
+        res["force_N"][d] = np.where(ok[:, None], part.force_N, np.nan)
+        res["torque_Nm"][d] = np.where(ok[:, None], part.torque_Nm, np.nan)
+        res["activations"][d] = np.where(ok[:, None], part.activations, np.nan)
+        res["primal_residual"][d] = np.where(ok, part.primal_residual, np.nan)
+        res["dual_residual"][d] = np.where(ok, part.dual_residual, np.nan)
+        res["gap"][d] = np.where(ok, part.gap, np.nan)
     t_solve = time.perf_counter() - t1
     return TaskResult(
         cell=cell, posture=posture, samples=samples, directions=spec.directions, torque_names=torque_names,
-        solver=backend.name, fallbacks=fallbacks, warnings=tuple(warnings),
+        solver=sol.solver, fallbacks=fallbacks, warnings=tuple(warnings),
         seconds={"sampling_and_C": t_sample, "solving": t_solve, "total": time.perf_counter() - t0, "lps": N * len(spec.directions)},
         spawn_key=tuple(task_seed(spec, cell, posture).spawn_key), **res,
     )

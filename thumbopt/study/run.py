@@ -93,6 +93,9 @@ def run_study(
     from thumbopt.solvers import available_backends, get_backend
 
     get_backend(spec.solver)  # unknown solver: SolverError before any work
+    from thumbopt.problems import load_spec
+
+    load_spec(spec.problem)  # a bad problem spec: SpecError before any work (nothing written)
     store = ResultsStore(out_dir, spec)
     todo = store.open(resume)
     t0 = time.perf_counter()

@@ -1,0 +1,121 @@
+"""From a backend's answer to a :class:`~thumbopt.solvers.base.SolutionBatch`: certify, assemble.
+
+Whatever the backend, thumbopt recomputes the certificate itself from the original data (the
+standard arrays the backend received, or, for the CVXPY path, the lowering of the same batch),
+the objective in the spec's sense from the primal point, and the tip wrench from C:
+
+- :func:`from_lp`: an :class:`~thumbopt.solvers.contract.LPAnswer` to a
+  :class:`~thumbopt.solvers.base.StandardLP`, certified with ``lp_certificate`` (a certificate
+  the backend computed with it on the same arrays is used as it is);
+- :func:`from_qp`: a :class:`~thumbopt.solvers.contract.QPAnswer`, certified with
+  ``qp_certificate`` (an LP spec in QP form has P = 0, where it is the LP certificate);
+- :func:`from_activations`: an :class:`~thumbopt.solvers.contract.ActivationAnswer` (CVXPY):
+  the epigraph variables are completed from the activations and the multipliers reconstructed;
+  a conic spec gets its constraints evaluated in numpy and no dual residual or gap (NaN: never
+  ``is_optimal``).
+
+Samples whose status has no point (infeasible, unbounded, failed, not_solved) get NaN values and
+inf residuals; ``optimal``, ``inaccurate`` and ``iteration_limit`` points are reported and
+certified as they are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from thumbopt.errors import SolverError
+from thumbopt.problems.compiled import CompiledProblem
+from thumbopt.problems.data import TaskData
+from thumbopt.problems.evaluate import constraint_violations, evaluate
+from thumbopt.problems.lowering import Lowered
+from thumbopt.solvers.base import SolutionBatch, StandardLP, lp_certificate
+from thumbopt.solvers.contract import ActivationAnswer, LPAnswer, QPAnswer
+from thumbopt.solvers.qp import StandardQP, qp_certificate, reconstruct_multipliers
+
+#: Statuses whose primal point is reported (and certified); others get NaN rows.
+HAS_POINT = ("optimal", "inaccurate", "iteration_limit")
+
+
+def _shape(name: str, a, shape: tuple[int, ...], solver: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.shape != shape:
+        raise SolverError(f"backend {solver!r} returned {name} of shape {arr.shape}, expected {shape}")
+    return arr
+
+
+def _batch(problem: CompiledProblem, data: TaskData, activations, objective, certificate, *, solver: str, status,
+           seconds, warnings, fallbacks) -> SolutionBatch:
+    status = np.asarray(status, dtype=object).astype(str)
+    has = np.isin(status, HAS_POINT) & np.isfinite(activations).all(axis=1)
+    a = np.where(has[:, None], activations, np.nan)
+    with np.errstate(invalid="ignore", over="ignore"):
+        wrench = np.einsum("nkm,nm->nk", data.C, a)
+    primal, dual, gap = (np.array(c, dtype=float, copy=True) for c in certificate)
+    for arr in (primal, dual, gap):
+        arr[~has] = np.inf
+    return SolutionBatch(
+        solver=solver, status=status, objective=np.where(has, objective, np.nan), activations=a,
+        force_N=wrench[:, :3], torque_Nm=wrench[:, 3:], primal_residual=primal, dual_residual=dual, gap=gap,
+        seconds=np.broadcast_to(np.asarray(seconds, dtype=float), (data.N,)).copy(),
+        muscle_names=problem.muscle_names, torque_names=problem.torque_names, fallbacks=int(fallbacks),
+        warnings=tuple(warnings),
+    )
+
+
+def from_lp(problem: CompiledProblem, data: TaskData, lowered: Lowered, lp: StandardLP, answer: LPAnswer, *,
+            solver: str) -> SolutionBatch:
+    """The SolutionBatch of an LP answer (``lp``: the arrays the backend received)."""
+    x = _shape("x", answer.x, (lp.N, lp.n), solver)
+    if answer.certificate is not None:
+        certificate = tuple(_shape("a certificate", c, (lp.N,), solver) for c in answer.certificate)
+    else:
+        y = answer.y
+        if y is None:
+            y, _ = reconstruct_multipliers(_as_qp(lp), x)
+        certificate = lp_certificate(lp, x, _shape("y", y, (lp.N, lp.m), solver))
+    return _batch(problem, data, x[:, : problem.shape.n_muscles], lowered.objective_value(x), certificate,
+                  solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
+                  fallbacks=answer.fallbacks)
+
+
+def from_qp(problem: CompiledProblem, data: TaskData, lowered: Lowered, qp: StandardQP, answer: QPAnswer, *,
+            solver: str) -> SolutionBatch:
+    """The SolutionBatch of a QP answer (``qp``: the arrays the backend received)."""
+    x = _shape("x", answer.x, (qp.N, qp.n), solver)
+    if answer.certificate is not None:
+        certificate = tuple(_shape("a certificate", c, (qp.N,), solver) for c in answer.certificate)
+    else:
+        y, nu = answer.y, answer.nu
+        if y is None or nu is None:
+            y, nu = reconstruct_multipliers(qp, x)
+        certificate = qp_certificate(qp, x, _shape("y", y, (qp.N, qp.m), solver),
+                                     _shape("nu", nu, (qp.N, qp.p), solver))
+    return _batch(problem, data, x[:, : problem.shape.n_muscles], lowered.objective_value(x), certificate,
+                  solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
+                  fallbacks=answer.fallbacks)
+
+
+def from_activations(problem: CompiledProblem, data: TaskData, answer: ActivationAnswer, *,
+                     solver: str) -> SolutionBatch:
+    """The SolutionBatch of activations alone (N, n_muscles), e.g. from the CVXPY backend."""
+    a = _shape("activations", answer.activations, (data.N, problem.shape.n_muscles), solver)
+    common = dict(solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
+                  fallbacks=answer.fallbacks)
+    if problem.kind == "conic":
+        primal = constraint_violations(problem.spec, problem.shape, data, a)
+        objective = evaluate(problem.spec.objective, problem.spec, problem.shape, data, a)[:, 0]
+        nan = np.full(data.N, np.nan)
+        return _batch(problem, data, a, objective, (primal, nan, nan), **common)
+    lw = problem.lowered(data)
+    has = np.isin(answer.status, HAS_POINT) & np.isfinite(a).all(axis=1)
+    x = np.full((data.N, lw.n), np.nan)
+    if has.any():
+        x[has] = lw.complete_x(a[has]) if lw.n > problem.shape.n_muscles else a[has]
+    qp = lw.standard_qp()
+    y, nu = reconstruct_multipliers(qp, x)
+    return _batch(problem, data, a, lw.objective_value(x), qp_certificate(qp, x, y, nu), **common)
+
+
+def _as_qp(lp: StandardLP) -> StandardQP:
+    N, n = lp.N, lp.n
+    return StandardQP(np.zeros((N, n, n)), -lp.c, lp.G, lp.h, np.zeros((N, 0, n)), np.zeros((N, 0)), lp.lb, lp.ub)
