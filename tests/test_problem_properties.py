@@ -68,6 +68,7 @@ def test_stress_qp_meets_its_target_within_the_cone(seed, direction, fraction):
     stress = data.max_force_N / data.pcsa_cm2 * sol.activations
     np.testing.assert_allclose(sol.objective, (stress**2).sum(axis=1), rtol=1e-9)
     # scaling the max-force activations by the fraction is feasible, so it cannot beat the optimum
-    # by more than the certified gap (relative to 1 + |objective|, as the certificate defines it)
+    # by more than the certified gap (relative to the objective; a zero optimum, where the direction
+    # has no force, is certified to a fraction of the objective's magnitude over the box instead)
     scaled = ((data.max_force_N / data.pcsa_cm2 * fraction * ref.activations) ** 2).sum(axis=1)
     assert np.all(sol.objective <= scaled + 1e-6 * (1 + sol.objective))

@@ -9,8 +9,9 @@ import pytest
 
 from thumbopt.errors import SolverError, SpecError
 from thumbopt.problems import compile_problem, load_spec, solve, spec_from_mapping
+from thumbopt.problems.assemble import from_activations
 from thumbopt.problems.synthetic import MUSCLES, OUTPUTS, synthetic_task_data
-from thumbopt.solvers import available_backends, get_backend
+from thumbopt.solvers import ActivationAnswer, StandardLP, StandardQP, available_backends, get_backend
 
 REPO = Path(__file__).resolve().parents[1]
 PROBLEMS = REPO / "problems"
@@ -91,24 +92,40 @@ def test_fixed_target_in_newtons(data):
 
 INFEASIBLE = {"sense": "maximize", "objective": "dot(force, direction)",
               "constraints": {"too_much": "dot(force, direction) >= 1e6"}}
-UNBOUNDED = {"sense": "maximize", "objective": "dot(force, direction)",
-             "constraints": {"off_axis_1": "abs(dot(force, perp1)) <= 0.17 * dot(force, direction)",
-                             "off_axis_2": "abs(dot(force, perp2)) <= 0.17 * dot(force, direction)"},
-             "bounds": {"activation_max": float("inf")}}
+CONE = {"off_axis_1": "abs(dot(force, perp1)) <= 0.17 * dot(force, direction)",
+        "off_axis_2": "abs(dot(force, perp2)) <= 0.17 * dot(force, direction)"}
 
 
-@pytest.mark.parametrize("solver", ["cvxpy:CLARABEL", "cvxpy:HIGHS", "highspy", "clarabel"])
-def test_infeasible_and_unbounded_are_statuses(solver, data):
+@pytest.mark.parametrize("solver", ["cvxpy:CLARABEL", "cvxpy:HIGHS", "highspy", "clarabel", "batched-simplex"])
+def test_infeasible_is_a_status(solver, data):
     sol = solve(spec_from_mapping(INFEASIBLE), data, solver=solver)
     assert list(sol.status) == ["infeasible"] * data.N
     assert np.isnan(sol.objective).all() and np.isnan(sol.activations).all()
-    assert not sol.is_optimal(EPS).any()
-    # the bounded version has a positive optimum on these samples, so lifting saturation is unbounded
-    bounded = dict(UNBOUNDED, bounds={})
-    assert (solve(spec_from_mapping(bounded), data, solver="highspy").objective > 0).all()
-    sol = solve(spec_from_mapping(UNBOUNDED), data, solver=solver)
-    assert list(sol.status) == ["unbounded"] * data.N
-    assert not sol.is_optimal(EPS).any()
+    assert np.isinf(sol.primal_residual).all() and not sol.is_optimal(EPS).any()
+
+
+def _unbounded_lp(data) -> StandardLP:
+    """The seed cone without saturation (0 <= a, no upper bound): unbounded on these samples. A spec
+    cannot say this (activations are at most 1), so the backends get the arrays directly."""
+    lp = compile_problem(spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)",
+                                            "constraints": CONE}), OUTPUTS, MUSCLES).standard_lp(data)
+    return StandardLP(lp.c, lp.G, lp.h, lp.lb, np.full_like(lp.ub, np.inf))
+
+
+@pytest.mark.parametrize("solver", ["highspy", "clarabel", "batched-simplex"])
+def test_unbounded_is_a_status_of_the_backend(solver, data):
+    lp = _unbounded_lp(data)
+    backend = get_backend(solver)
+    if hasattr(backend, "solve_lp"):
+        answer = backend.solve_lp(lp)
+    else:
+        qp = StandardQP(np.zeros((lp.N, lp.n, lp.n)), -lp.c, lp.G, lp.h, np.zeros((lp.N, 0, lp.n)),
+                        np.zeros((lp.N, 0)), lp.lb, lp.ub)
+        answer = backend.solve_qp(qp)
+    assert list(answer.status) == ["unbounded"] * data.N
+    # the bounded problem has a positive optimum, so this is not a zero objective in disguise
+    assert (solve(spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)", "constraints": CONE}),
+                  data, solver="highspy").objective > 0).all()
 
 
 @pytest.mark.parametrize("solver", ["cvxpy:CLARABEL", "highspy", "clarabel"])
@@ -167,13 +184,13 @@ def test_certificate_is_not_fooled_by_a_wrong_point(data):
     compiled = compile_problem(spec("max_force"), OUTPUTS, MUSCLES)
     good = solve(compiled, data, solver="highspy")
     # a feasible but suboptimal point (half the optimum) claimed "optimal" must not certify
-    fake = compiled.solution_from_activations(data, 0.5 * good.activations, solver="fake",
-                                              status=["optimal"] * data.N, seconds=0.0)
+    claimed = ActivationAnswer(0.5 * good.activations, status=["optimal"] * data.N, seconds=0.0)
+    fake = from_activations(compiled, data, claimed, solver="fake")
     assert fake.primal_residual.max() < 1e-9
     assert not fake.is_optimal(EPS).any()
     # the true optimum from activations alone (reconstructed duals) certifies
-    again = compiled.solution_from_activations(data, good.activations, solver="again",
-                                               status=["optimal"] * data.N, seconds=0.0)
+    again = from_activations(compiled, data, ActivationAnswer(good.activations, status=["optimal"] * data.N,
+                                                              seconds=0.0), solver="again")
     assert again.is_optimal(EPS).all()
 
 
@@ -188,8 +205,7 @@ def test_five_dof_model_torques_are_generic():
     data = TaskData.build(C, output_names=outputs, muscle_names=MUSCLES, max_force_N=F, pcsa_cm2=np.ones(9),
                           direction="palmar")
     both = spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)",
-                              "constraints": {**{k: v for k, v in UNBOUNDED["constraints"].items()},
-                                              "t": "abs(torque) <= 0.05"}})
+                              "constraints": {**CONE, "t": "abs(torque) <= 0.05"}})
     compiled = compile_problem(both, outputs, MUSCLES)
     assert compiled.kind == "LP" and compiled.m == 8
     a = solve(compiled, data, solver="highspy")
@@ -225,5 +241,5 @@ def test_conic_spec_solves_with_cvxpy_but_is_not_certified(data):
 def test_highspy_with_presolve_tells_infeasible_from_unbounded(data):
     assert list(solve(spec_from_mapping(INFEASIBLE), data, solver="highspy", presolve=True).status) == [
         "infeasible"] * data.N
-    assert list(solve(spec_from_mapping(UNBOUNDED), data, solver="highspy", presolve=True).status) == [
-        "unbounded"] * data.N
+    answer = get_backend("highspy", presolve=True).solve_lp(_unbounded_lp(data))
+    assert list(answer.status) == ["unbounded"] * data.N
