@@ -15,29 +15,13 @@ import pytest
 
 from thumbopt import cli
 from thumbopt.commands import solve as solve_cmd
-from thumbopt.problems.synthetic import MUSCLES, OUTPUTS, synthetic_c_matrices
+from thumbopt.problems.synthetic import MUSCLES
+
+from support.fake_model import FakeModel
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 KEYS = {"solver", "status", "objective", "activations", "force_N", "torque_Nm", "primal_residual",
         "dual_residual", "gap", "seconds"}
-
-
-class FakeModel:
-    muscle_names = MUSCLES
-    output_names = OUTPUTS
-
-    def __init__(self) -> None:
-        C, F = synthetic_c_matrices(2, np.random.default_rng(7))
-        self._C = {"lateral": C[0], "opposition": C[1]}
-        self.max_force_N = F[0]
-        self.pcsa_cm2 = np.linspace(0.5, 4.0, 9)
-
-    def posture(self, name):
-        return np.array([0.1, 0.2, 0.3, 0.4]) if name == "lateral" else np.array([0.5, 0.6, 0.7, 0.8])
-
-    def c_matrix(self, q):
-        name = "lateral" if np.allclose(q[0], [0.1, 0.2, 0.3, 0.4]) else "opposition"
-        return self._C[name][None]
 
 
 @pytest.fixture
