@@ -27,7 +27,7 @@ _TARGET_ROWS = {
     "along": "dot(force, direction) == target_N",
     "off_axis_1": "abs(dot(force, perp1)) <= off_axis * target_N",
     "off_axis_2": "abs(dot(force, perp2)) <= off_axis * target_N",
-    "axial_torque": "abs(torque.z) <= torque_limit_Nm",
+    "tip_torques": "abs(torque) <= torque_limit_Nm",  # every output tip torque (tz on the 4-DOF thumb)
 }
 
 
@@ -82,6 +82,21 @@ def max_force_spec(off_axis: float = OFF_AXIS, torque_limit: float | None = TORQ
     )
 
 
+def max_force_tip_torques_spec(off_axis: float = OFF_AXIS, torque_limit: float = TORQUE_LIMIT_NM) -> ProblemSpec:
+    """The seed LP with every output tip torque limited (``problems/max_force_tip_torques.toml``):
+    on the 4-DOF thumb the same problem as :func:`max_force_spec`; the target tasks' reference."""
+    return spec_from_mapping(
+        {
+            "name": "max_force_tip_torques",
+            "description": "Maximal tip force along a direction; every output tip torque |torque_i| <= 0.05 N m",
+            "sense": "maximize",
+            "objective": "dot(force, direction)",
+            "parameters": {"off_axis": off_axis, "torque_limit_Nm": torque_limit},
+            "constraints": {**_OFF_AXIS_ROWS, "tip_torques": "abs(torque) <= torque_limit_Nm"},
+        }
+    )
+
+
 def MaxForce(direction=None, off_axis: float = OFF_AXIS, torque_limit: float = TORQUE_LIMIT_NM) -> Task:
     """Maximal tip force along ``direction``: the seed LP (``problems/max_force.toml``)."""
     return Task(max_force_spec(off_axis, torque_limit), direction)
@@ -97,7 +112,7 @@ def _target_task(name: str, sense: str, objective: str, direction, target_fracti
     if target_N is not None:
         target = FixedTarget(float(target_N))
     else:
-        target = FractionOfMax(float(target_fraction), max_force_spec(off_axis, torque_limit))
+        target = FractionOfMax(float(target_fraction), max_force_tip_torques_spec(off_axis, torque_limit))
     spec = spec_from_mapping(
         {
             "name": name,
@@ -114,8 +129,9 @@ def _target_task(name: str, sense: str, objective: str, direction, target_fracti
 def MinStressSquared(direction=None, target_fraction: float = 0.5, target_N: float | None = None,
                      off_axis: float = OFF_AXIS, torque_limit: float = TORQUE_LIMIT_NM) -> Task:
     """QP: least sum of squared muscle stress producing the target force along ``direction``
-    (``target_N`` newtons, or ``target_fraction`` of that direction's MaxForce maximum), within
-    the off-axis cone and the torque limit (``problems/min_stress_squared.toml``)."""
+    (``target_N`` newtons, or ``target_fraction`` of that direction's maximum with every tip
+    torque limited), within the off-axis cone and the torque limit on every output tip torque
+    (``problems/min_stress_squared.toml``)."""
     return _target_task("min_stress_squared", "minimize", "sum_squares(stress)", direction, target_fraction,
                         target_N, off_axis, torque_limit)
 
