@@ -17,22 +17,12 @@ from thumbopt import cli
 from thumbopt.commands import solve as solve_cmd
 from thumbopt.problems.synthetic import MUSCLES
 
-from support.fake_model import FakeModel
+from support.fake_model import fake_model  # noqa: F401 (a fixture)
+from support.fake_model import run_cli as run
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 KEYS = {"solver", "status", "objective", "activations", "force_N", "torque_Nm", "primal_residual",
         "dual_residual", "gap", "seconds"}
-
-
-@pytest.fixture
-def fake_model(monkeypatch):
-    monkeypatch.setattr(solve_cmd, "_load_model", lambda path: FakeModel())
-
-
-def run(capsys, *argv):
-    status = cli.main(list(argv))
-    out = capsys.readouterr()
-    return status, out.out, out.err
 
 
 def test_solve_json_all_solvers(fake_model, capsys):

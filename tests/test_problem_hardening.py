@@ -15,15 +15,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from thumbopt import cli
-from thumbopt.commands import solve as solve_cmd
 from thumbopt.errors import SpecError
 from thumbopt.problems import compile_problem, load_spec, spec_from_mapping
 from thumbopt.problems.expr import MAX_DEPTH, MAX_EXPRESSION_CHARS, MAX_NODES
 from thumbopt.problems.functions import FUNCTIONS
 from thumbopt.problems.synthetic import MUSCLES, OUTPUTS
 
-from support.fake_model import FakeModel
+from support.fake_model import fake_model  # noqa: F401 (a fixture)
+from support.fake_model import run_cli as run
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -112,17 +111,6 @@ CASES = [
     ("number_for_objective", HEAD + "objective = 5\n", "objective", "expected an expression in a string, got int 5"),
     ("number_for_sense", 'sense = 3\nobjective = "force.x"\n', "sense", "unknown sense 3"),
 ]
-
-
-@pytest.fixture
-def fake_model(monkeypatch):
-    monkeypatch.setattr(solve_cmd, "_load_model", lambda path: FakeModel())
-
-
-def run(capsys, *argv):
-    status = cli.main(list(argv))
-    out = capsys.readouterr()
-    return status, out.out, out.err
 
 
 @pytest.mark.parametrize("name, text, key, fragment", CASES, ids=[c[0] for c in CASES])

@@ -5,6 +5,7 @@ do not depend on the embedded model's numbers."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from thumbopt.problems.synthetic import MUSCLES, OUTPUTS, synthetic_c_matrices
 
@@ -25,3 +26,20 @@ class FakeModel:
     def c_matrix(self, q):
         name = "lateral" if np.allclose(q[0], [0.1, 0.2, 0.3, 0.4]) else "opposition"
         return self._C[name][None]
+
+
+@pytest.fixture
+def fake_model(monkeypatch):
+    """``thumbopt solve`` / ``compare`` on the FakeModel instead of the embedded thumb."""
+    from thumbopt.commands import solve as solve_cmd
+
+    monkeypatch.setattr(solve_cmd, "_load_model", lambda path: FakeModel())
+
+
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    """``(exit status, stdout, stderr)`` of ``thumbopt ARGV`` run in-process."""
+    from thumbopt import cli
+
+    status = cli.main(list(argv))
+    out = capsys.readouterr()
+    return status, out.out, out.err

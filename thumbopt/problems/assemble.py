@@ -4,11 +4,11 @@ Whatever the backend, thumbopt recomputes the certificate itself from the origin
 standard arrays the backend received, or, for the CVXPY path, the lowering of the same batch),
 the objective in the spec's sense from the primal point, and the tip wrench from C:
 
-- :func:`from_lp`: an :class:`~thumbopt.solvers.contract.LPAnswer` to a
-  :class:`~thumbopt.solvers.base.StandardLP`, certified with ``lp_certificate`` (a certificate
-  the backend computed with it on the same arrays is used as it is);
-- :func:`from_qp`: a :class:`~thumbopt.solvers.contract.QPAnswer`, certified with
-  ``qp_certificate`` (an LP spec in QP form has P = 0, where it is the LP certificate);
+- :func:`from_arrays`: an :class:`~thumbopt.solvers.contract.LPAnswer` to a
+  :class:`~thumbopt.solvers.base.StandardLP`, certified with ``lp_certificate``, or a
+  :class:`~thumbopt.solvers.contract.QPAnswer` to a :class:`~thumbopt.solvers.qp.StandardQP`,
+  certified with ``qp_certificate`` (an LP spec in QP form has P = 0, where it is the LP
+  certificate); a certificate the backend computed on the same arrays is used as it is;
 - :func:`from_activations`: an :class:`~thumbopt.solvers.contract.ActivationAnswer` (CVXPY):
   the epigraph variables are completed from the activations and the multipliers reconstructed;
   a conic spec gets its constraints evaluated in numpy and no dual residual or gap (NaN: never
@@ -62,34 +62,21 @@ def _batch(problem: CompiledProblem, data: TaskData, activations, objective, cer
     )
 
 
-def from_lp(problem: CompiledProblem, data: TaskData, lowered: Lowered, lp: StandardLP, answer: LPAnswer, *,
-            solver: str) -> SolutionBatch:
-    """The SolutionBatch of an LP answer (``lp``: the arrays the backend received)."""
-    x = _shape("x", answer.x, (lp.N, lp.n), solver)
+def from_arrays(problem: CompiledProblem, data: TaskData, lowered: Lowered, arrays: StandardLP | StandardQP,
+                answer: LPAnswer | QPAnswer, *, solver: str) -> SolutionBatch:
+    """The SolutionBatch of an LP or QP answer (``arrays``: what the backend received)."""
+    x = _shape("x", answer.x, (arrays.N, arrays.n), solver)
     if answer.certificate is not None:
-        certificate = tuple(_shape("a certificate", c, (lp.N,), solver) for c in answer.certificate)
-    else:
-        y = answer.y
-        if y is None:
-            y, _ = reconstruct_multipliers(_as_qp(lp), x)
-        certificate = lp_certificate(lp, x, _shape("y", y, (lp.N, lp.m), solver))
-    return _batch(problem, data, x[:, : problem.shape.n_muscles], lowered.objective_value(x), certificate,
-                  solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
-                  fallbacks=answer.fallbacks)
-
-
-def from_qp(problem: CompiledProblem, data: TaskData, lowered: Lowered, qp: StandardQP, answer: QPAnswer, *,
-            solver: str) -> SolutionBatch:
-    """The SolutionBatch of a QP answer (``qp``: the arrays the backend received)."""
-    x = _shape("x", answer.x, (qp.N, qp.n), solver)
-    if answer.certificate is not None:
-        certificate = tuple(_shape("a certificate", c, (qp.N,), solver) for c in answer.certificate)
+        certificate = tuple(_shape("a certificate", c, (arrays.N,), solver) for c in answer.certificate)
+    elif isinstance(arrays, StandardLP):
+        y = answer.y if answer.y is not None else reconstruct_multipliers(_as_qp(arrays), x)[0]
+        certificate = lp_certificate(arrays, x, _shape("y", y, (arrays.N, arrays.m), solver))
     else:
         y, nu = answer.y, answer.nu
         if y is None or nu is None:
-            y, nu = reconstruct_multipliers(qp, x)
-        certificate = qp_certificate(qp, x, _shape("y", y, (qp.N, qp.m), solver),
-                                     _shape("nu", nu, (qp.N, qp.p), solver))
+            y, nu = reconstruct_multipliers(arrays, x)
+        certificate = qp_certificate(arrays, x, _shape("y", y, (arrays.N, arrays.m), solver),
+                                     _shape("nu", nu, (arrays.N, arrays.p), solver))
     return _batch(problem, data, x[:, : problem.shape.n_muscles], lowered.objective_value(x), certificate,
                   solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
                   fallbacks=answer.fallbacks)

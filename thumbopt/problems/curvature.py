@@ -18,6 +18,7 @@ import numpy as np
 
 from thumbopt.problems.expr import DATA_QUANTITIES, VARIABLE_QUANTITIES
 from thumbopt.problems.functions import (
+    ARITHMETIC,
     CONCAVE,
     CONVEX,
     FUNCTIONS,
@@ -99,16 +100,8 @@ class Analyzer:
         if k == "param":
             return np.atleast_2d(np.asarray(self.parameters[node.value], dtype=float))
         args = [self.value(a) for a in node.args]
-        if k == "neg":
-            return -args[0]
-        if k == "add":
-            return args[0] + args[1]
-        if k == "sub":
-            return args[0] - args[1]
-        if k == "mul":
-            return args[0] * args[1]
-        if k == "div":
-            return args[0] / args[1]
+        if k in ARITHMETIC:
+            return ARITHMETIC[k](args)
         if k == "call":
             return FUNCTIONS[node.value].evaluate(args)
         raise ValueError(f"not a numeric node: {k!r}")  # pragma: no cover

@@ -22,7 +22,7 @@ import numpy as np
 
 from thumbopt.errors import SpecError
 from thumbopt.problems.expr import Node, depends_on_activation
-from thumbopt.problems.functions import CONCAVE, FUNCTIONS, requirement
+from thumbopt.problems.functions import ARITHMETIC, CONCAVE, FUNCTIONS, requirement
 from thumbopt.problems.shape import ProblemShape, check_lengths, component_index
 from thumbopt.problems.spec import ProblemSpec
 
@@ -146,19 +146,10 @@ class _Builder:
 
     def _apply(self, node: Node, args: list):
         k = node.kind
-        if k == "neg":
-            return -args[0]
-        if k == "add":
-            return args[0] + args[1]
-        if k == "sub":
-            return args[0] - args[1]
-        if k == "mul":
-            x, y = args
-            if np.ndim(x) == 0 or np.ndim(y) == 0 or not (_is_expr(x) or _is_expr(y)):
-                return x * y
-            return cp.multiply(x, y)
-        if k == "div":
-            return args[0] / args[1]
+        if k == "mul" and np.ndim(args[0]) and np.ndim(args[1]) and (_is_expr(args[0]) or _is_expr(args[1])):
+            return cp.multiply(*args)  # elementwise, with an expression on one side
+        if k in ARITHMETIC:
+            return ARITHMETIC[k](args)
         if k == "call":
             fn = FUNCTIONS[node.value]
             if not any(_is_expr(a) for a in args):  # pure numbers: the table's numpy evaluation

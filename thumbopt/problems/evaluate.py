@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from thumbopt.problems.expr import Node
-from thumbopt.problems.functions import FUNCTIONS
+from thumbopt.problems.functions import ARITHMETIC, FUNCTIONS
 from thumbopt.problems.shape import ProblemShape, component_index
 from thumbopt.problems.spec import ProblemSpec
 from thumbopt.solvers.certificate import MAGNITUDE_FLOOR
@@ -69,16 +69,10 @@ def evaluate(node: Node, spec: ProblemSpec, shape: ProblemShape, data, activatio
             i = component_index(n, shape, ValueError)
             return quantity(n.args[0].value)[:, i : i + 1]
         args = [ev(x) for x in n.args]
-        if k == "neg":
-            return args[0] if magnitude else -args[0]
-        if k == "add":
-            return args[0] + args[1]
-        if k == "sub":
-            return args[0] + args[1] if magnitude else args[0] - args[1]
-        if k == "mul":
-            return args[0] * args[1]
-        if k == "div":
-            return args[0] / args[1]
+        if magnitude and k in ("neg", "sub"):  # |-a| = |a|, |a - b| <= |a| + |b|
+            return args[0] if k == "neg" else args[0] + args[1]
+        if k in ARITHMETIC:
+            return ARITHMETIC[k](args)
         if k == "call":
             fn = FUNCTIONS[n.value]
             return fn.result_magnitude(args) if magnitude else fn.evaluate(args)

@@ -228,6 +228,17 @@ def _of_negated(node: Node, s: Sign) -> Node | None:  # f(v) = f(-v) for the eve
     return None
 
 
+#: The arithmetic of the language on numbers and numpy arrays, node kind -> value of the
+#: arguments (the numpy evaluator, constant folding and the CVXPY mapping read it; CVXPY's
+#: elementwise product of two expressions is ``cp.multiply``, which cvx.py builds itself).
+ARITHMETIC: dict[str, Callable[[Sequence[Any]], Any]] = {
+    "neg": lambda a: -a[0],
+    "add": lambda a: a[0] + a[1],
+    "sub": lambda a: a[0] - a[1],
+    "mul": lambda a: a[0] * a[1],
+    "div": lambda a: a[0] / a[1],
+}
+
 FUNCTIONS: dict[str, Function] = {
     f.name: f
     for f in (

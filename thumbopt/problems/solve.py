@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from thumbopt.errors import SolverError
-from thumbopt.problems.assemble import from_activations, from_lp, from_qp
+from thumbopt.problems.assemble import from_activations, from_arrays
 from thumbopt.problems.compiled import CompiledProblem, compile_problem
 from thumbopt.problems.data import TaskData
 from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec
@@ -59,10 +59,10 @@ def _solve_with(problem: CompiledProblem, data: TaskData, backend: Backend) -> S
     lowered = problem.lowered(data)
     if form == "lp":
         lp = lowered.standard_lp()
-        return from_lp(problem, data, lowered, lp, backend.solve_lp(lp), solver=backend.name)
+        return from_arrays(problem, data, lowered, lp, backend.solve_lp(lp), solver=backend.name)
     if form == "qp":
         qp = lowered.standard_qp()
-        return from_qp(problem, data, lowered, qp, backend.solve_qp(qp), solver=backend.name)
+        return from_arrays(problem, data, lowered, qp, backend.solve_qp(qp), solver=backend.name)
     raise SolverError(f"backend {backend.name!r} cannot solve {problem.spec.name!r} ({problem.kind})")
 
 

@@ -64,6 +64,17 @@ def _batch_array(a, N: int, what: str, dtype=float) -> np.ndarray:
     return arr
 
 
+def _normalize(answer, first: str) -> None:
+    """Arrays of an answer as float arrays; status (N,) words and seconds (N,) (a scalar is
+    broadcast) over the N rows of its first field; warnings a tuple."""
+    lead = np.asarray(getattr(answer, first), dtype=float)
+    object.__setattr__(answer, first, lead)
+    N, name = lead.shape[0], type(answer).__name__
+    object.__setattr__(answer, "status", _batch_array(answer.status, N, f"{name}.status", object).astype(str))
+    object.__setattr__(answer, "seconds", _batch_array(answer.seconds, N, f"{name}.seconds"))
+    object.__setattr__(answer, "warnings", tuple(answer.warnings))
+
+
 @dataclass(frozen=True)
 class LPAnswer:
     """A backend's answer to a :class:`StandardLP` batch of N problems (n variables, m rows).
@@ -87,12 +98,7 @@ class LPAnswer:
     certificate: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
-        x = np.asarray(self.x, dtype=float)
-        object.__setattr__(self, "x", x)
-        N = x.shape[0]
-        object.__setattr__(self, "status", _batch_array(self.status, N, "LPAnswer.status", object).astype(str))
-        object.__setattr__(self, "seconds", _batch_array(self.seconds, N, "LPAnswer.seconds"))
-        object.__setattr__(self, "warnings", tuple(self.warnings))
+        _normalize(self, "x")
 
 
 @dataclass(frozen=True)
@@ -111,12 +117,7 @@ class QPAnswer:
     certificate: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
-        x = np.asarray(self.x, dtype=float)
-        object.__setattr__(self, "x", x)
-        N = x.shape[0]
-        object.__setattr__(self, "status", _batch_array(self.status, N, "QPAnswer.status", object).astype(str))
-        object.__setattr__(self, "seconds", _batch_array(self.seconds, N, "QPAnswer.seconds"))
-        object.__setattr__(self, "warnings", tuple(self.warnings))
+        _normalize(self, "x")
 
 
 @dataclass(frozen=True)
@@ -147,12 +148,7 @@ class ActivationAnswer:
     fallbacks: int = 0
 
     def __post_init__(self) -> None:
-        a = np.asarray(self.activations, dtype=float)
-        object.__setattr__(self, "activations", a)
-        N = a.shape[0]
-        object.__setattr__(self, "status", _batch_array(self.status, N, "ActivationAnswer.status", object).astype(str))
-        object.__setattr__(self, "seconds", _batch_array(self.seconds, N, "ActivationAnswer.seconds"))
-        object.__setattr__(self, "warnings", tuple(self.warnings))
+        _normalize(self, "activations")
 
 
 @runtime_checkable
