@@ -87,7 +87,7 @@ def constraint_violations(spec: ProblemSpec, shape: ProblemShape, data, activati
 
     Each constraint ``lhs <= rhs`` contributes ``max(lhs - rhs, 0)`` (``>=`` mirrored, ``==`` the
     absolute difference) divided by the magnitude of its terms (:func:`evaluate` with
-    ``magnitude=True`` on both sides, each activation counted as at least 1 % of its bound, as in
+    ``magnitude=True`` on both sides, each activation counted as at least 1e-4 of its bound, as in
     the LP/QP certificate); bounds contribute their excess over the largest bound magnitude.
     """
     a = np.asarray(activations, dtype=float)

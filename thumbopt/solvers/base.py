@@ -109,11 +109,12 @@ def lp_certificate(lp: StandardLP, x: np.ndarray, y: np.ndarray) -> tuple[np.nda
     - primal: ``max(G_i x - h_i, 0) / (|G_i| u + |h_i|)`` over rows, bound violations over
       ``max_j max(|x_j|, |bounds_j|)``;
     - dual: the reduced cost left on an infinite bound over ``max_j (|c_j| + |G_j|^T y)``;
-    - gap: ``|c.x - dual objective|`` over the sum of the magnitudes of their terms.
+    - gap: ``|c.x - dual objective|`` over the larger of the two (a relative objective error).
 
-    ``u_j = max(|x_j|, 0.01 |bound_j|)``. Non-finite inputs give ``inf`` residuals (never a false
-    certificate). This is the one LP certificate: every backend's answers (and the batched
-    engine's, internally) are certified with it.
+    ``u_j = max(|x_j|, 1e-4 |bound_j|)``; the gap's denominator is at least 1e-4 of what the
+    objective's terms can reach over the box (for a zero optimum). Non-finite inputs give
+    ``inf`` residuals (never a false certificate). This is the one LP certificate: every
+    backend's answers (and the batched engine's, internally) are certified with it.
     """
     return certificate(None, -lp.c, lp.G, lp.h, None, None, lp.lb, lp.ub, x, y, None)
 

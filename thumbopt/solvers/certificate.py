@@ -9,7 +9,8 @@ and a candidate ``x`` with row multipliers ``y`` (G rows) and ``nu`` (A rows), t
 was needed for shows up below), takes the best bound multipliers for those row multipliers
 (``zu - zl = -(P x + q + G'y+ + A'nu)``, each part on its own side) and measures three things,
 each divided by the magnitude of the terms it is made of, so that the numbers do not change when
-the objective, a row or the whole data set is multiplied by a positive constant (new units):
+the objective, a row or the whole data set is multiplied by a positive constant (new units).
+The floors below only matter for optima of a few 1e-4 of the box or less:
 
 - **primal residual**: the worst of ``max(G_i x - h_i, 0) / (|G_i| u + |h_i|)`` over rows,
   ``|A_i x - b_i| / (|A_i| u + |b_i|)`` over equality rows and the bound violations divided by
@@ -17,18 +18,21 @@ the objective, a row or the whole data set is multiplied by a positive constant 
 - **dual residual**: the bound multipliers needed on an infinite bound (dual infeasibility),
   divided by ``max_j (|P_j| u + |q_j| + |G_j|'y+ + |A_j|'|nu|)``;
 - **gap**: ``|f(x) - D|`` between the objective and the Lagrangian (Wolfe) dual value
-  ``D = -1/2 x'Px - h.y+ - b.nu - ub.zu + lb.zl`` (finite bounds), divided by the sum of the
-  magnitudes of their terms ``u'|P|u + |q|.u + |h|.y+ + |b|.|nu| + |ub|.zu + |lb|.zl``.
+  ``D = -1/2 x'Px - h.y+ - b.nu - ub.zu + lb.zl`` (finite bounds), divided by
+  ``max(|f(x)|, |D|)``, but at least ``MAGNITUDE_FLOOR`` times the magnitude the terms of f and
+  D can have over the box (``ub'|P|ub + |q|.ub + |h|.y+ + |b|.|nu| + |ub|.zu + |lb|.zl`` with
+  ``ub_j = max(|x_j|, box_j)``): a gap of eps is a relative error of at most eps in the objective.
 
 Here ``box_j`` is the largest finite bound of x_j in absolute value (1 for an activation in
 [0, 1]); for a variable without one (an epigraph variable) it is the magnitude its rows give it
 from the bounded variables (``(|h_i| + |G_i| box) / |G_ij|``, largest over its rows: 1 for
 ``t >= a_i``). ``u_j = max(|x_j|, MAGNITUDE_FLOOR * box_j)`` is the magnitude of x_j: its value,
-but at least 1 % of its box, so that a point that is zero up to round-off (a task whose optimum
-is zero) is not judged against its own round-off. The floor is itself relative (to the box); there is no
-absolute ``1 +`` anywhere (only entries below float64's underflow scale, about 1e-154, count as
-0). Each ratio is at most about 1 (a numerator never exceeds its
-denominator by more than a factor 2), and is 0 where numerator and denominator are both 0.
+but at least 1e-4 of its box, so that a point that is zero up to round-off (a task whose optimum
+is zero: a direction in which the thumb pushes no force) is not judged against its own round-off.
+The floors are themselves relative (to the box); there is no absolute ``1 +`` anywhere (only
+entries below float64's underflow scale, about 1e-154, count as 0). Each ratio is at most about
+1 (a numerator never exceeds its denominator by more than a factor 2), and is 0 where numerator
+and denominator are both 0.
 
 Weak duality makes the gap a proof: with y+, zu, zl >= 0 and the Lagrangian stationary on every
 variable (dual residual 0), ``D`` is a lower bound on the optimum, so ``f(x) - D`` bounds how far

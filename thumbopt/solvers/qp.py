@@ -80,7 +80,8 @@ def qp_certificate(
     - dual: the stationarity residual left on variables without the bound it would need, over
       ``max_j (|P_j| u + |q_j| + |G_j|'y + |A_j|'|nu|)``;
     - gap: ``|f(x) - L(x; multipliers)|`` (the Wolfe dual value, see the module docstring) over
-      the sum of the magnitudes of the terms of f and L.
+      the larger of ``|f(x)|`` and ``|L|`` (at least a fraction of what their terms reach over
+      the box).
 
     The definitions are in :mod:`thumbopt.solvers.certificate` (shared with :func:`lp_certificate`,
     which is this with P = 0). Non-finite inputs give ``inf`` (never a false certificate).
