@@ -44,6 +44,7 @@ BACKEND_MODULES = (
     "thumbopt.solvers.highspy_backend",
     "thumbopt.solvers.clarabel_backend",
     "thumbopt.solvers.batched_simplex_backend",
+    "thumbopt.solvers.batched_qp_backend",
 )
 
 #: module name -> why it was not registered.

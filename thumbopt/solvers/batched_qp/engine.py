@@ -1,0 +1,276 @@
+"""The batched QP engine's driver: checks, the kernel chunk by chunk, certificates, fallback.
+
+:func:`solve_standard_qp` solves the N QPs of a :class:`~thumbopt.solvers.qp.StandardQP` with the
+numba kernel (:mod:`._kernel`, a dual active-set method per QP), certifies every answer from the
+original data (:mod:`.certify`) and re-solves the QPs that do not certify one by one with
+Clarabel (:mod:`.fallback`), certifying Clarabel's answers the same way. Only a certified answer
+is reported ``optimal``; ``docs/solvers.md`` ("The batched QP engine") has the full account.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from thumbopt.errors import SolverError
+from thumbopt.solvers.batched_qp import _kernel
+from thumbopt.solvers.batched_qp.certify import farkas_rows, optimality, take
+from thumbopt.solvers.qp import StandardQP
+
+NAME = "batched-qp"
+
+#: Default certification tolerance (relative primal residual, dual residual and gap).
+DEFAULT_TOL = 1e-9
+#: Default QPs per chunk: solved by the kernel, then certified, before the next chunk.
+DEFAULT_CHUNK = 8192
+#: A Cholesky pivot at most this times the largest diagonal entry of P: P is treated as singular
+#: (proximal-point iterations instead of a direct solve).
+CHOL_TOL = 1e-10
+#: Proximal weight rho, relative to ``max(max diag P, max|q| / bound scale)``, for singular P.
+REGULARIZATION = 1e-6
+#: Proximal iterations at most, per QP.
+MAX_PROX = 50
+
+#: Test hook (tests only, never set in library code): ``f(x, y, nu, code) -> (x, y, nu, code)``
+#: applied to the kernel's raw answer of each chunk before it is certified (``code``: the
+#: kernel's int8 codes, :data:`CODE_WORDS`), so that the certificate-failure path and the
+#: Clarabel fallback can be exercised on purpose.
+_TEST_HOOK: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple] | None = None
+
+#: Status word of each kernel code (index = code; 3 is unused).
+CODE_WORDS = np.array(["not_solved", "optimal", "infeasible", "failed", "iteration_limit", "failed"])
+
+
+@dataclass(frozen=True)
+class BatchedQPResult:
+    """Result of :func:`solve_standard_qp` for N QPs with n variables, m rows, p equality rows.
+
+    Attributes
+    ----------
+    status : (N,) str: ``optimal`` (always certified), ``infeasible`` (certified unless
+        ``certified`` says otherwise), ``inaccurate`` (an answer said optimal that failed the
+        certificate: the kernel's with ``fallback=False``, or Clarabel's), ``iteration_limit``,
+        ``unbounded`` (Clarabel's word after a fallback, not certified), ``failed``.
+    x : (N, n) primal points where status is optimal, inaccurate or iteration_limit (with a
+        point), NaN rows otherwise.
+    y : (N, m) multipliers of ``G x <= h`` (>= 0); nu : (N, p) of ``A x == b``; NaN where x is.
+    objective : (N,) ``1/2 x'Px + q.x`` where x is finite, NaN otherwise.
+    certified : (N,) bool: the status is backed by thumbopt's check from the original data to
+        relative tolerance ``tol`` (:func:`qp_certificate` for optimal, a Farkas vector for
+        infeasible).
+    fallback : (N,) bool: re-solved by Clarabel.
+    primal_residual, dual_residual, gap : (N,) from :func:`qp_certificate` (inf without a point).
+    farkas : (N, m + p) row weights on ``[G; A]`` proving infeasibility, NaN elsewhere.
+    iterations : (N,) int: the kernel's active-set steps, or Clarabel's iterations after a
+        fallback.
+    tol : the certification tolerance; seconds : wall time of the whole call.
+    """
+
+    status: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    nu: np.ndarray
+    objective: np.ndarray
+    certified: np.ndarray
+    fallback: np.ndarray
+    primal_residual: np.ndarray
+    dual_residual: np.ndarray
+    gap: np.ndarray
+    farkas: np.ndarray
+    iterations: np.ndarray
+    tol: float
+    seconds: float
+
+    @property
+    def N(self) -> int:
+        return int(self.status.shape[0])
+
+    @property
+    def fallbacks(self) -> int:
+        """Number of QPs re-solved by Clarabel."""
+        return int(self.fallback.sum())
+
+
+def solve_standard_qp(
+    qp: StandardQP,
+    *,
+    tol: float = DEFAULT_TOL,
+    fallback: bool = True,
+    workers: int = 1,
+    chunk_size: int = DEFAULT_CHUNK,
+    max_iter: int | None = None,
+    max_prox: int = MAX_PROX,
+    regularization: float = REGULARIZATION,
+) -> BatchedQPResult:
+    """Solve the N QPs of ``qp``; certify each answer; re-solve uncertified ones by Clarabel.
+
+    Parameters
+    ----------
+    qp : the batch (minimize ``1/2 x'Px + q.x`` s.t. ``G x <= h``, ``A x == b``,
+        ``lb <= x <= ub``), P symmetric positive semidefinite; P, q, G, h, A, b finite.
+    tol : certification tolerance: relative primal residual, dual residual and gap of
+        :func:`qp_certificate` each at most ``tol``; a Farkas margin above ``tol`` with residual
+        at most ``tol``.
+    fallback : re-solve every QP that does not certify (or that the kernel gives up on) by
+        Clarabel, alone, with its tolerances set to ``min(1e-8, tol / 10)``, and certify its
+        answer the same way. False: such QPs keep the kernel's word, an uncertified ``optimal``
+        becoming ``inaccurate``.
+    workers : threads over which the chunks are spread (the kernel releases the GIL; the
+        certificates are numpy); 1: this thread only. Results do not depend on it.
+    chunk_size : QPs solved and certified together. Results do not depend on it.
+    max_iter : active-set steps per QP at most (default ``20 (n + m + p) + 100``); then
+        ``iteration_limit`` and the fallback.
+    max_prox : proximal iterations per QP at most (singular P only).
+    regularization : relative proximal weight for singular P (see :mod:`._kernel`).
+
+    QPs with non-finite data are not attempted (status ``failed``); QPs whose bounds cross
+    (``lb > ub``) are ``infeasible``, certified by the bounds themselves.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(qp, StandardQP):
+        raise SolverError(f"{NAME}: expected a StandardQP, got {type(qp).__name__}")
+    if not (isinstance(tol, (int, float)) and tol > 0.0 and math.isfinite(tol)):
+        raise SolverError(f"{NAME}: tol must be a positive finite number, got {tol!r}")
+    workers, chunk_size, max_prox = int(workers), int(chunk_size), int(max_prox)
+    if workers < 1:
+        raise SolverError(f"{NAME}: workers must be >= 1, got {workers}")
+    if chunk_size < 1:
+        raise SolverError(f"{NAME}: chunk_size must be >= 1, got {chunk_size}")
+    if not (regularization > 0.0 and math.isfinite(regularization)):
+        raise SolverError(f"{NAME}: regularization must be a positive finite number, got {regularization!r}")
+    N, n, m, p = qp.N, qp.n, qp.m, qp.p
+    if max_iter is None:
+        max_iter = 20 * (n + m + p) + 100
+    out = _empty(N, n, m, p)
+
+    finite = np.ones(N, dtype=bool)
+    for arr in (qp.P, qp.q, qp.G, qp.h, qp.A, qp.b):
+        if not np.isfinite(arr).all():
+            finite &= np.isfinite(arr.reshape(N, -1)).all(axis=1)
+    finite &= ~(np.isnan(qp.lb).any(axis=1) | np.isnan(qp.ub).any(axis=1))
+    with np.errstate(invalid="ignore"):
+        crossed = finite & ((qp.lb > qp.ub) | (qp.lb == np.inf) | (qp.ub == -np.inf)).any(axis=1)
+    out["status"][~finite] = "failed"
+    out["status"][crossed] = "infeasible"
+    out["certified"][crossed] = True  # lb_j > ub_j is its own proof
+    ok = np.flatnonzero(finite & ~crossed)
+    work = qp if ok.size == N else take(qp, ok)
+
+    params = np.array([CHOL_TOL, 1e-3 * tol, 1e-4 * tol, float(regularization), float(max_iter), float(max_prox)])
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in (work.P, work.q, work.G, work.h, work.A, work.b,
+                                                              work.lb, work.ub)]
+    work = StandardQP(*arrays)
+    chunks = [(a, min(work.N, a + chunk_size)) for a in range(0, work.N, chunk_size)]
+    if workers == 1 or len(chunks) <= 1:
+        for a, b in chunks:
+            _solve_chunk(work, a, b, ok[a:b], params, tol, out)
+    else:
+        import concurrent.futures as cf
+
+        with cf.ThreadPoolExecutor(max_workers=min(workers, len(chunks))) as ex:
+            for f in [ex.submit(_solve_chunk, work, a, b, ok[a:b], params, tol, out) for a, b in chunks]:
+                f.result()
+
+    bad = np.flatnonzero(~out["certified"] & finite & ~crossed)
+    if bad.size and fallback:
+        _fallback_into(out, qp, bad, tol)
+    elif bad.size:
+        said_optimal = bad[out["status"][bad] == "optimal"]
+        out["status"][said_optimal] = "inaccurate"
+    return BatchedQPResult(tol=tol, seconds=time.perf_counter() - t0, **out)
+
+
+def _empty(N: int, n: int, m: int, p: int) -> dict[str, np.ndarray]:
+    return dict(
+        status=np.full(N, "not_solved", dtype="<U16"),
+        x=np.full((N, n), np.nan),
+        y=np.full((N, m), np.nan),
+        nu=np.full((N, p), np.nan),
+        objective=np.full(N, np.nan),
+        certified=np.zeros(N, dtype=bool),
+        fallback=np.zeros(N, dtype=bool),
+        primal_residual=np.full(N, np.inf),
+        dual_residual=np.full(N, np.inf),
+        gap=np.full(N, np.inf),
+        farkas=np.full((N, m + p), np.nan),
+        iterations=np.zeros(N, dtype=np.int64),
+    )
+
+
+def _solve_chunk(work: StandardQP, a: int, b: int, rows: np.ndarray, params: np.ndarray, tol: float, out) -> None:
+    """Kernel, certificate and bookkeeping for QPs ``a:b`` of ``work`` (rows ``rows`` of ``out``).
+
+    Chunks write disjoint rows of ``out``, so that several run at once on threads.
+    """
+    sub = take(work, slice(a, b))
+    k, n, m, p = sub.N, sub.n, sub.m, sub.p
+    x, y, nu = np.empty((k, n)), np.empty((k, m)), np.empty((k, p))
+    wrow, obj = np.empty((k, m + p)), np.empty(k)
+    code = np.zeros(k, dtype=np.int8)
+    iters = np.zeros(k, dtype=np.int64)
+    _kernel.solve_block(sub.P, sub.q, sub.G, sub.h, sub.A, sub.b, sub.lb, sub.ub, 0, k, params, x, y, nu, wrow, obj,
+                        code, iters)
+    if _TEST_HOOK is not None:
+        x, y, nu, code = _TEST_HOOK(x.copy(), y.copy(), nu.copy(), code.copy())
+    out["iterations"][rows] = iters
+    out["status"][rows] = CODE_WORDS[np.clip(code, 0, CODE_WORDS.size - 1)]
+    opt = code == _kernel.OPTIMAL
+    if opt.any():
+        pr, du, gp = optimality(sub, x, y, nu)
+        pr, du, gp = (np.where(opt, v, np.inf) for v in (pr, du, gp))
+        cert = opt & (pr <= tol) & (du <= tol) & (gp <= tol)
+        out["primal_residual"][rows] = pr
+        out["dual_residual"][rows] = du
+        out["gap"][rows] = gp
+        out["certified"][rows] = cert
+        keep = opt  # an uncertified optimal keeps its point (status decided after the fallback)
+        out["x"][rows[keep]] = x[keep]
+        out["y"][rows[keep]] = y[keep]
+        out["nu"][rows[keep]] = nu[keep]
+        out["objective"][rows[keep]] = obj[keep]
+    inf_ = np.flatnonzero(code == _kernel.INFEASIBLE)
+    if inf_.size:
+        marg, res = farkas_rows(take(sub, inf_), wrow[inf_])
+        cert = (marg > tol) & (res <= tol)
+        out["certified"][rows[inf_]] = cert
+        out["farkas"][rows[inf_[cert]]] = wrow[inf_[cert]]
+
+
+def _fallback_into(out, qp: StandardQP, bad: np.ndarray, tol: float) -> None:
+    """Re-solve QPs ``bad`` one by one with Clarabel and certify its answers."""
+    from thumbopt.solvers.batched_qp.fallback import ClarabelSingle
+
+    t = min(1e-8, 0.1 * tol)
+    solver = ClarabelSingle(tol_gap_abs=t, tol_gap_rel=t, tol_feas=t, tol_ktratio=min(1e-6, t))
+    n, m, p = qp.n, qp.m, qp.p
+    for i in bad:
+        i = int(i)
+        ans = solver.solve(qp.P[i], qp.q[i], qp.G[i], qp.h[i], qp.A[i], qp.b[i], qp.lb[i], qp.ub[i])
+        one = take(qp, slice(i, i + 1))
+        out["fallback"][i] = True
+        out["iterations"][i] = ans.iterations
+        out["certified"][i] = False
+        out["x"][i], out["y"][i], out["nu"][i] = np.full(n, np.nan), np.full(m, np.nan), np.full(p, np.nan)
+        out["primal_residual"][i] = out["dual_residual"][i] = out["gap"][i] = np.inf
+        out["farkas"][i] = np.nan
+        out["objective"][i] = np.nan
+        status = ans.status
+        if ans.x is not None:
+            pr, du, gp = optimality(one, ans.x[None], ans.y[None], ans.nu[None])
+            out["primal_residual"][i], out["dual_residual"][i], out["gap"][i] = pr[0], du[0], gp[0]
+            out["x"][i], out["y"][i], out["nu"][i] = ans.x, ans.y, ans.nu
+            out["objective"][i] = one.objective(ans.x[None])[0]
+            cert = bool(pr[0] <= tol and du[0] <= tol and gp[0] <= tol)
+            if status == "optimal" and not cert:
+                status = "inaccurate"
+            out["certified"][i] = cert and status == "optimal"
+        elif status == "infeasible" and ans.farkas is not None:
+            marg, res = farkas_rows(one, ans.farkas[None])
+            if marg[0] > tol and res[0] <= tol:
+                out["certified"][i] = True
+                out["farkas"][i] = ans.farkas
+        out["status"][i] = status
