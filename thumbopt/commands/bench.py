@@ -13,6 +13,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "thumbopt.bench.lp",
     "thumbopt.bench.model",
     "thumbopt.bench.problems",
+    "thumbopt.bench.qp",
     "thumbopt.bench.study",
 )
 
