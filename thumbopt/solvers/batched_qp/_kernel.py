@@ -4,21 +4,23 @@ For ``minimize 1/2 x'Px + q.x  s.t.  G x <= h,  A x == b,  lb <= x <= ub`` with 
 definite (Goldfarb & Idnani 1983, Math. Programming 27:1-33; the factorization updates of
 Powell's and Turlach's ``quadprog``). Internally every constraint is written ``n_i.x >= d_i``:
 
-=============  ===========  ===========  =================
-constraint     index i      n_i          d_i
-=============  ===========  ===========  =================
-``A x == b``   ``0 .. p-1``  ``A_e``      ``b_e`` (always active)
-``G x <= h``   ``p .. p+m-1``  ``-G_k``   ``-h_k``
-``x >= lb``    then n more  ``e_j``      ``lb_j`` (finite only)
-``x <= ub``    then n more  ``-e_j``     ``-ub_j`` (finite only)
-=============  ===========  ===========  =================
+==============  ====================  ==========  ==========================
+constraint      index i               n_i         d_i
+==============  ====================  ==========  ==========================
+``A x == b``    ``0 .. p-1``          ``A_e``     ``b_e`` (always active)
+``G x <= h``    ``p .. p+m-1``        ``-G_k``    ``-h_k``
+``x >= lb``     ``p+m .. p+m+n-1``    ``e_j``     ``lb_j`` (finite ones only)
+``x <= ub``     ``p+m+n .. p+m+2n-1`` ``-e_j``    ``-ub_j`` (finite ones only)
+==============  ====================  ==========  ==========================
 
 The method starts at the unconstrained minimum ``x = -P^-1 q``, adds the equalities, then
 repeatedly adds the most violated inequality (violation divided by the norm of its row),
 dropping active constraints whose multiplier would turn negative on the way. It keeps
 ``J = L^-T Q`` (``P = L L'``) and the upper triangle R with ``J' N_active = [R; 0]``, updated by
 Givens rotations. Every iterate is dual feasible; the dual objective rises monotonically; the
-primal point is optimal once nothing is violated.
+primal point is optimal once nothing is violated. The answer is then polished: x and the
+multipliers are solved again from the data for the final active set with the factorization,
+plus one step of iterative refinement (the steps accumulate rounding).
 
 - **Infeasible**: a violated constraint p whose normal lies in the span of the active ones
   (``z = 0``) with no active inequality to drop: then ``n_p = sum_k r_k n_k`` with ``r_k <= 0``
@@ -51,15 +53,21 @@ RUNNING, OPTIMAL, INFEASIBLE, ITERLIMIT, FAILED = 0, 1, 2, 4, 5
 
 #: ``(||z|| / ||J'n_p||)^2`` at most this: the new normal is dependent on the active ones.
 _DEPENDENT = 1e-22
+#: Rounding per step, relative to the step (a few units of float64 roundoff).
+_EPS = 1e-15
 
-_OPTS = dict(cache=True, error_model="numpy", nogil=True, fastmath={"contract", "reassoc", "nsz", "arcp"})
+#: Compiled once and cached on disk (``cache=True``); IEEE arithmetic (fastmath was tried: no
+#: faster here).
+_OPTS = dict(cache=True, error_model="numpy", nogil=True)
 #: Functions that allocate nothing run without numba's reference counting (``_nrt=False``):
 #: passing arrays to small helpers in the inner loops would otherwise cost atomic
 #: increments and decrements per call, which numba's pruning pass does not always remove
 #: (measured: 40x slower constraint scans).
 _NOALLOC = dict(_OPTS, _nrt=False)
-#: Small helpers are also inlined at numba IR level (an array argument is passed as a struct of
-#: seven words, so a call with ten arrays costs more than the work of a helper).
+#: The small helpers of the inner loops are also inlined at numba IR level: an array argument is
+#: passed as a struct of seven words, so a call with eight arrays costs more than the work of
+#: the helper. The larger steps (factor, rotations, polish) stay calls: inlining them too was no
+#: faster here and doubled the compile time (about 20 s to 45 s).
 _HELPER = dict(_NOALLOC, inline="always")
 
 #: Work arrays of one QP (made once per block of QPs by :func:`_work`).
@@ -69,7 +77,7 @@ Work = namedtuple("Work", "J Jsave R L d z r u xk qk rownorm act asg isact s a d
 PARAMS = ("chol_tol", "viol_rel", "prox_rel", "rho_rel", "max_iter", "max_prox")
 
 
-@njit(**_HELPER)
+@njit(**_NOALLOC)
 def _factor(P, rho, chol_tol, J, L):
     """J = L^-T for ``P + rho I = L L'``; False if a pivot is at most chol_tol * max diag."""
     n = P.shape[0]
@@ -155,27 +163,7 @@ def _jt_normal(i, sg, J, G, A, p, m, n, d):
     return dd
 
 
-@njit(**_HELPER)
-def _normal_dot(i, sg, v, G, A, p, m, n):
-    """``sg n_i . v``."""
-    if i < p:
-        s = 0.0
-        for j in range(n):
-            s += A[i, j] * v[j]
-        return sg * s
-    if i < p + m:
-        k = i - p
-        s = 0.0
-        for j in range(n):
-            s -= G[k, j] * v[j]
-        return sg * s
-    j = i - p - m
-    if j < n:
-        return sg * v[j]
-    return -sg * v[j - n]
-
-
-@njit(**_HELPER)
+@njit(**_NOALLOC)
 def _add_column(nact, J, R, d, n):
     """Rotate columns nact.. of J so that ``J' n_p`` has zeros below nact; append it to R."""
     for j in range(n - 1, nact, -1):
@@ -197,7 +185,7 @@ def _add_column(nact, J, R, d, n):
         R[i, nact] = d[i]
 
 
-@njit(**_HELPER)
+@njit(**_NOALLOC)
 def _drop(l, nact, J, R, act, asg, u, n):
     """Remove active position l; restore R to upper triangular by rotations (also on J)."""
     for k in range(l, nact - 1):
@@ -242,7 +230,7 @@ def _rhs(i, b, h, lb, ub, p, m, n):
     return -ub[i - p - m - n]
 
 
-@njit(**_HELPER)
+@njit(**_NOALLOC)
 def _kkt(nact, J, R, s, a, dx, du, c, w, n):
     """Solve the KKT system of the active set with the factorization ``J' N_A = [R; 0]``.
 
@@ -273,7 +261,7 @@ def _kkt(nact, J, R, s, a, dx, du, c, w, n):
         du[i] = t / R[i, i]
 
 
-@njit(**_HELPER)
+@njit(**_NOALLOC)
 def _polish(P, rho, q, G, h, A, b, lb, ub, x, J, R, act, asg, u, nact, W):
     """Recompute x and the multipliers of the final active set from the data, then refine once.
 
@@ -325,8 +313,13 @@ def _add_normal(i, coef, v, G, A, p, m, n):
 
 
 @njit(**_NOALLOC)
-def _gi(P, q, G, h, A, b, lb, ub, rownorm, viol_tol, x, J, R, d, z, r, u, act, asg, isact, wrow, max_iter, it0):
-    """One strictly convex QP from J = L^-T (already factored). Returns (code, nact, iterations).
+def _gi(P, rho, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, it0):
+    """One strictly convex QP, ``P + rho I`` factored into ``W.J`` = L^-T. Returns (code, nact,
+    iterations).
+
+    When the steps so far were long enough for their rounding to pass for a violation (an
+    unconstrained minimum far away, as in proximal subproblems), x and the multipliers are
+    solved again from the data after the next added constraint (:func:`_polish`).
 
     On OPTIMAL: x, and ``act[:nact]``, ``asg[:nact]``, ``u[:nact]`` hold the active set and its
     multipliers. On INFEASIBLE: ``wrow`` (m + p) holds the Farkas weights of the rows ``[G; A]`` in the
@@ -336,6 +329,7 @@ def _gi(P, q, G, h, A, b, lb, ub, rownorm, viol_tol, x, J, R, d, z, r, u, act, a
     m = h.shape[0]
     p = b.shape[0]
     nc = p + m + 2 * n
+    J, R, d, z, r, u, act, asg, isact, rownorm = W.J, W.R, W.d, W.z, W.r, W.u, W.act, W.asg, W.isact, W.rownorm
     for i in range(nc):
         isact[i] = False
     # x = -J J' q
@@ -351,6 +345,12 @@ def _gi(P, q, G, h, A, b, lb, ub, rownorm, viol_tol, x, J, R, d, z, r, u, act, a
         x[i] = -t
     nact = 0
     it = it0
+    # rounding the steps may have put into x (bounded by eps * step length), against the
+    # violation tolerance: when it could pass for a violation, x is solved again from the data
+    drift = 0.0
+    nmax = 1.0
+    for i in range(p + m):
+        nmax = max(nmax, rownorm[i])
     nxt = 0  # next equality to add; then the most violated inequality
     while True:
         if nxt < p:
@@ -433,7 +433,9 @@ def _gi(P, q, G, h, A, b, lb, ub, rownorm, viol_tol, x, J, R, d, z, r, u, act, a
             t2 = max(-sp / zn, 0.0)
             tstep = min(t1, t2)
             for i in range(n):
-                x[i] += tstep * z[i]
+                dxi = tstep * z[i]
+                x[i] += dxi
+                drift += _EPS * abs(dxi)
             for k in range(nact):
                 u[k] -= tstep * r[k]
             up += tstep
@@ -444,6 +446,9 @@ def _gi(P, q, G, h, A, b, lb, ub, rownorm, viol_tol, x, J, R, d, z, r, u, act, a
                 u[nact] = up
                 isact[ip] = True
                 nact += 1
+                if drift * nmax > 0.1 * viol_tol:
+                    _polish(P, rho, q, G, h, A, b, lb, ub, x, J, R, act, asg, u, nact, W)
+                    drift = 0.0
                 break
             isact[act[drop]] = False
             nact = _drop(drop, nact, J, R, act, asg, u, n)
@@ -499,8 +504,7 @@ def _solve_one(P, q, G, h, A, b, lb, ub, x, y, nu, wrow, W, params):
     it = 0
     nact = 0
     if _factor(P, 0.0, chol_tol, J, L):
-        code, nact, it = _gi(P, q, G, h, A, b, lb, ub, rownorm, viol_tol, x, J, R, d, z, r, u, act, asg, isact,
-                             wrow, max_iter, 0)
+        code, nact, it = _gi(P, 0.0, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, 0)
         if code == OPTIMAL:
             _polish(P, 0.0, q, G, h, A, b, lb, ub, x, J, R, act, asg, u, nact, W)
     else:
@@ -535,8 +539,7 @@ def _solve_one(P, q, G, h, A, b, lb, ub, x, y, nu, wrow, W, params):
                 qk[j] = q[j] - rho * xk[j]
                 for i in range(n):
                     J[i, j] = Jsave[i, j]
-            code, nact, it = _gi(P, qk, G, h, A, b, lb, ub, rownorm, viol_tol, x, J, R, d, z, r, u, act, asg,
-                                 isact, wrow, max_iter + it, it)
+            code, nact, it = _gi(P, rho, qk, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter + it, it)
             if code != OPTIMAL:
                 break
             _polish(P, rho, qk, G, h, A, b, lb, ub, x, J, R, act, asg, u, nact, W)
