@@ -282,6 +282,9 @@ def test_certificate_failure_falls_back_to_clarabel(monkeypatch, model_qps):
     res = solve_standard_qp(qp, chunk_size=50, fallback=False)
     assert res.fallbacks == 0 and not res.certified[bad].any()
     assert (res.status[halved & ~claimed] == "inaccurate").all()
+    inacc = halved & ~claimed
+    np.testing.assert_allclose(res.objective[inacc], take(qp, inacc).objective(res.x[inacc]), rtol=1e-12)
+    assert (res.objective[inacc] < clean.objective[inacc]).all()  # half the target force: lower, infeasible, not certified
     assert (res.status[claimed] == "infeasible").all() and np.isnan(res.farkas[claimed]).all()
     assert (res.status[~bad] == "optimal").all() and res.certified[~bad].all()
 

@@ -161,19 +161,14 @@ def solve_standard_qp(
     work = qp if ok.size == N else take(qp, ok)
 
     params = np.array([CHOL_TOL, 1e-3 * tol, 1e-4 * tol, float(regularization), float(max_iter), float(max_prox)])
-    arrays = [np.ascontiguousarray(a, dtype=float) for a in (work.P, work.q, work.G, work.h, work.A, work.b,
-                                                              work.lb, work.ub)]
-    work = StandardQP(*arrays)
-    chunks = [(a, min(work.N, a + chunk_size)) for a in range(0, work.N, chunk_size)]
-    if workers == 1 or len(chunks) <= 1:
-        for a, b in chunks:
-            _solve_chunk(work, a, b, ok[a:b], params, tol, out)
+    work = StandardQP(*(np.ascontiguousarray(a, dtype=float) for a in (work.P, work.q, work.G, work.h, work.A,
+                                                                        work.b, work.lb, work.ub)))
+    res = _solve_all(work, params, tol, chunk_size, workers)
+    if ok.size == N:
+        out.update(res)
     else:
-        import concurrent.futures as cf
-
-        with cf.ThreadPoolExecutor(max_workers=min(workers, len(chunks))) as ex:
-            for f in [ex.submit(_solve_chunk, work, a, b, ok[a:b], params, tol, out) for a, b in chunks]:
-                f.result()
+        for k, v in res.items():
+            out[k][ok] = v
 
     bad = np.flatnonzero(~out["certified"] & finite & ~crossed)
     if bad.size and fallback:
@@ -201,43 +196,68 @@ def _empty(N: int, n: int, m: int, p: int) -> dict[str, np.ndarray]:
     )
 
 
-def _solve_chunk(work: StandardQP, a: int, b: int, rows: np.ndarray, params: np.ndarray, tol: float, out) -> None:
-    """Kernel, certificate and bookkeeping for QPs ``a:b`` of ``work`` (rows ``rows`` of ``out``).
+def _solve_all(work: StandardQP, params: np.ndarray, tol: float, chunk_size: int, workers: int) -> dict:
+    """Kernel and certificates for every QP of ``work`` (finite, uncrossed), chunk by chunk.
 
-    Chunks write disjoint rows of ``out``, so that several run at once on threads.
+    Each chunk writes its own rows of the arrays, so that several chunks run at once on threads
+    (the kernel releases the GIL). Returns the result arrays (the keys of :func:`_empty` but
+    ``fallback``).
     """
-    sub = take(work, slice(a, b))
-    k, n, m, p = sub.N, sub.n, sub.m, sub.p
-    x, y, nu = np.empty((k, n)), np.empty((k, m)), np.empty((k, p))
-    wrow, obj = np.empty((k, m + p)), np.empty(k)
-    code = np.zeros(k, dtype=np.int8)
-    iters = np.zeros(k, dtype=np.int64)
-    _kernel.solve_block(sub.P, sub.q, sub.G, sub.h, sub.A, sub.b, sub.lb, sub.ub, 0, k, params, x, y, nu, wrow, obj,
-                        code, iters)
+    N, n, m, p = work.N, work.n, work.m, work.p
+    k = dict(x=np.empty((N, n)), y=np.empty((N, m)), nu=np.empty((N, p)), wrow=np.empty((N, m + p)),
+             obj=np.empty(N), code=np.zeros(N, dtype=np.int8), iters=np.zeros(N, dtype=np.int64),
+             primal=np.full(N, np.inf), dual=np.full(N, np.inf), gap=np.full(N, np.inf),
+             certified=np.zeros(N, dtype=bool))
+    chunks = [(a, min(N, a + chunk_size)) for a in range(0, N, chunk_size)]
+    if workers == 1 or len(chunks) <= 1:
+        for a, b in chunks:
+            _solve_chunk(work, a, b, params, tol, k)
+    else:
+        import concurrent.futures as cf
+
+        with cf.ThreadPoolExecutor(max_workers=min(workers, len(chunks))) as ex:
+            for f in [ex.submit(_solve_chunk, work, a, b, params, tol, k) for a, b in chunks]:
+                f.result()
+    code = k["code"]
+    opt = (code == _kernel.OPTIMAL)[:, None]  # an uncertified optimal keeps its point until the fallback
+    inf_cert = ((code == _kernel.INFEASIBLE) & k["certified"])[:, None]
+    return dict(
+        status=CODE_WORDS[np.clip(code, 0, CODE_WORDS.size - 1)].astype("<U16"),
+        x=np.where(opt, k["x"], np.nan),
+        y=np.where(opt, k["y"], np.nan),
+        nu=np.where(opt, k["nu"], np.nan),
+        objective=np.where(opt[:, 0], k["obj"], np.nan),
+        certified=k["certified"],
+        primal_residual=k["primal"],
+        dual_residual=k["dual"],
+        gap=k["gap"],
+        farkas=np.where(inf_cert, k["wrow"], np.nan),
+        iterations=k["iters"],
+    )
+
+
+def _solve_chunk(work: StandardQP, a: int, b: int, params: np.ndarray, tol: float, k: dict) -> None:
+    """Kernel, test hook and certificates for QPs ``a:b`` of ``work``, into rows ``a:b`` of ``k``."""
+    _kernel.solve_block(work.P, work.q, work.G, work.h, work.A, work.b, work.lb, work.ub, a, b, params, k["x"],
+                        k["y"], k["nu"], k["wrow"], k["obj"], k["code"], k["iters"])
+    s = slice(a, b)
+    x, y, nu, code = k["x"][s], k["y"][s], k["nu"][s], k["code"][s]
+    sub = take(work, s)
     if _TEST_HOOK is not None:
-        x, y, nu, code = _TEST_HOOK(x.copy(), y.copy(), nu.copy(), code.copy())
-    out["iterations"][rows] = iters
-    out["status"][rows] = CODE_WORDS[np.clip(code, 0, CODE_WORDS.size - 1)]
+        x[:], y[:], nu[:], code[:] = _TEST_HOOK(x.copy(), y.copy(), nu.copy(), code.copy())
+        with np.errstate(invalid="ignore", over="ignore"):
+            k["obj"][s] = sub.objective(x)  # of the point as it now is
     opt = code == _kernel.OPTIMAL
     if opt.any():
         pr, du, gp = optimality(sub, x, y, nu)
-        pr, du, gp = (np.where(opt, v, np.inf) for v in (pr, du, gp))
-        cert = opt & (pr <= tol) & (du <= tol) & (gp <= tol)
-        out["primal_residual"][rows] = pr
-        out["dual_residual"][rows] = du
-        out["gap"][rows] = gp
-        out["certified"][rows] = cert
-        keep = opt  # an uncertified optimal keeps its point (status decided after the fallback)
-        out["x"][rows[keep]] = x[keep]
-        out["y"][rows[keep]] = y[keep]
-        out["nu"][rows[keep]] = nu[keep]
-        out["objective"][rows[keep]] = obj[keep]
+        k["primal"][s] = np.where(opt, pr, np.inf)
+        k["dual"][s] = np.where(opt, du, np.inf)
+        k["gap"][s] = np.where(opt, gp, np.inf)
+        k["certified"][s] = opt & (k["primal"][s] <= tol) & (k["dual"][s] <= tol) & (k["gap"][s] <= tol)
     inf_ = np.flatnonzero(code == _kernel.INFEASIBLE)
     if inf_.size:
-        marg, res = farkas_rows(take(sub, inf_), wrow[inf_])
-        cert = (marg > tol) & (res <= tol)
-        out["certified"][rows[inf_]] = cert
-        out["farkas"][rows[inf_[cert]]] = wrow[inf_[cert]]
+        marg, res = farkas_rows(take(sub, inf_), k["wrow"][s][inf_])
+        k["certified"][a + inf_] = (marg > tol) & (res <= tol)
 
 
 def _fallback_into(out, qp: StandardQP, bad: np.ndarray, tol: float) -> None:
