@@ -171,6 +171,15 @@ def _add_column(nact, J, R, d, n):
         bb = d[j]
         if bb == 0.0:
             continue
+        if a == 0.0:  # a swap (with a sign): no arithmetic on J
+            d[j - 1] = abs(bb)
+            d[j] = 0.0
+            sg = 1.0 if bb > 0.0 else -1.0
+            for i in range(n):
+                t1 = J[i, j - 1]
+                J[i, j - 1] = sg * J[i, j]
+                J[i, j] = -sg * t1
+            continue
         rr = math.hypot(a, bb)
         c = a / rr
         s = bb / rr
