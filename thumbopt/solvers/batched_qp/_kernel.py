@@ -341,17 +341,10 @@ def _gi(P, rho, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, it0):
     J, R, d, z, r, u, act, asg, isact, rownorm = W.J, W.R, W.d, W.z, W.r, W.u, W.act, W.asg, W.isact, W.rownorm
     for i in range(nc):
         isact[i] = False
-    # x = -J J' q
-    for l in range(n):
-        t = 0.0
-        for j in range(n):
-            t += J[j, l] * q[j]
-        d[l] = t
-    for i in range(n):
-        t = 0.0
-        for l in range(n):
-            t += J[i, l] * d[l]
-        x[i] = -t
+    # x = -J J' q: the KKT solution with no active constraint
+    for j in range(n):
+        W.s[j] = -q[j]
+    _kkt(0, J, R, W.s, W.a, x, u, W.c, W.w, n)
     nact = 0
     it = it0
     # rounding the steps may have put into x (bounded by eps * step length), against the
