@@ -17,8 +17,8 @@ from thumbopt.problems import compile_problem, load_spec, solve
 from thumbopt.solvers.batched_qp import engine as bqp
 from thumbopt.solvers.batched_qp import solve_standard_qp
 from thumbopt.solvers.batched_qp.certify import farkas_rows, take
-from thumbopt.solvers.batched_qp.fallback import ClarabelSingle
 from thumbopt.solvers.batched_simplex import solve_standard_lp
+from thumbopt.solvers.clarabel_backend import ClarabelBackend
 from thumbopt.solvers.qp import StandardQP, qp_certificate
 
 TOL = 1e-9
@@ -29,21 +29,20 @@ CLARABEL_EPS = 1e-6
 
 
 def clarabel_reference(qp: StandardQP):
-    """Clarabel per QP: (status (N,), objective (N,), certified (N,))."""
-    cs = ClarabelSingle()
-    status, obj, cert = [], np.full(qp.N, np.nan), np.zeros(qp.N, dtype=bool)
-    for i in range(qp.N):
-        a = cs.solve(qp.P[i], qp.q[i], qp.G[i], qp.h[i], qp.A[i], qp.b[i], qp.lb[i], qp.ub[i])
-        status.append(a.status)
-        if a.x is not None:
-            obj[i] = 0.5 * a.x @ qp.P[i] @ a.x + qp.q[i] @ a.x
-            pr, du, gp = qp_certificate(take(qp, slice(i, i + 1)), a.x[None], a.y[None], a.nu[None])
-            cert[i] = a.status == "optimal" and max(pr[0], du[0], gp[0]) <= CLARABEL_EPS
-    return np.array(status), obj, cert
+    """The ``clarabel`` backend per QP: (status (N,), objective (N,), certified (N,))."""
+    ans = ClarabelBackend().solve_qp(qp)
+    pr, du, gp = qp_certificate(qp, ans.x, ans.y, ans.nu)
+    cert = (ans.status == "optimal") & (pr <= CLARABEL_EPS) & (du <= CLARABEL_EPS) & (gp <= CLARABEL_EPS)
+    with np.errstate(invalid="ignore"):
+        obj = qp.objective(ans.x)
+    return ans.status, obj, cert
 
 
-def rel_diff(a, b):
-    return np.abs(a - b) / np.maximum(1.0, np.abs(b))
+def rel_diff(a, b, floor: float = 1.0):
+    """``|a - b| / max(floor, |a|, |b|)``: floor 1 for random QPs of unit scale whose optima can be
+    0; floor 0 (purely relative) for model QPs, whose optima are positive."""
+    den = np.maximum(floor, np.maximum(np.abs(a), np.abs(b)))
+    return np.abs(a - b) / np.where(den > 0, den, 1.0)
 
 
 def assert_certified_optimal(qp: StandardQP, res) -> None:
@@ -77,7 +76,7 @@ def test_model_qps_are_certified_and_agree_with_clarabel(model_qps):
     assert (res.x >= -1e-12).all() and (res.x <= 1 + 1e-12).all()
     status, obj, cert = clarabel_reference(qp)
     assert cert.sum() >= 0.95 * qp.N
-    assert rel_diff(res.objective[cert], obj[cert]).max() <= AGREE
+    assert (obj[cert] > 0).all() and rel_diff(res.objective[cert], obj[cert], floor=0.0).max() <= AGREE
     assert (res.iterations >= 1).all()
 
 
@@ -88,7 +87,7 @@ def test_model_qps_agree_with_the_cvxpy_path(model_qps):
     res = solve_standard_qp(qp)
     ok = ref.is_optimal(CLARABEL_EPS)
     assert ok.sum() >= 10
-    assert rel_diff(res.objective[:12][ok], ref.objective[ok]).max() <= AGREE
+    assert rel_diff(res.objective[:12][ok], ref.objective[ok], floor=0.0).max() <= AGREE
 
 
 def test_targets_above_the_maximum_are_certified_infeasible(repo_dir):
@@ -119,7 +118,27 @@ def test_lp_spec_as_a_qp_has_singular_p_and_matches_the_lp_engine(repo_dir):
     assert (res.status == "optimal").all() and res.certified.all()
     assert_certified_optimal(qp, res)
     lp = solve_standard_lp(lp_prob.standard_lp(data))
-    assert rel_diff(-res.objective, lp.objective).max() <= AGREE
+    assert rel_diff(-res.objective, lp.objective, floor=0.0).max() <= AGREE
+
+
+@pytest.mark.parametrize("what", ["objective", "rows", "units of x"])
+@pytest.mark.parametrize("scale", [1e-9, 1e-3, 1e6, 1e9])
+def test_answers_do_not_depend_on_units(what, scale, model_qps):
+    """The certificate is relative to the data's magnitudes, and so are the kernel's tolerances:
+    the same QPs in other units are certified without fallback, with the same point."""
+    qp, _, _ = model_qps
+    base = solve_standard_qp(qp)
+    s = scale
+    if what == "objective":
+        scaled = StandardQP(qp.P * s, qp.q * s, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+    elif what == "rows":
+        scaled = StandardQP(qp.P, qp.q, qp.G * s, qp.h * s, qp.A * s, qp.b * s, qp.lb, qp.ub)
+    else:  # x' = x / s
+        scaled = StandardQP(qp.P * s * s, qp.q * s, qp.G * s, qp.h, qp.A * s, qp.b, qp.lb / s, qp.ub / s)
+    res = solve_standard_qp(scaled, fallback=False)
+    assert (res.status == "optimal").all() and res.certified.all()
+    x = res.x * (s if what == "units of x" else 1.0)
+    np.testing.assert_allclose(x, base.x, rtol=0, atol=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -275,7 +294,7 @@ def test_certificate_failure_falls_back_to_clarabel(monkeypatch, model_qps):
     np.testing.assert_array_equal(res.fallback, bad)
     assert res.fallbacks == bad.sum()
     assert (res.status == "optimal").all() and res.certified.all()
-    assert rel_diff(res.objective, clean.objective).max() <= AGREE
+    assert rel_diff(res.objective, clean.objective, floor=0.0).max() <= AGREE
     assert_certified_optimal(qp, res)
 
     # without the fallback the corrupted answers are never reported optimal

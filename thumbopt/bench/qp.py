@@ -97,28 +97,20 @@ def _bench_engine(qp: StandardQP, repeat: int, workers: int):
 
 
 def _bench_clarabel(qp: StandardQP, n: int):
-    """Direct Clarabel per QP (one solver, data updated in place, Clarabel's default settings);
-    answers certified at :data:`COMPARE_EPS`. Returns (objectives, certified, seconds)."""
-    from thumbopt.solvers.batched_qp.certify import optimality
-    from thumbopt.solvers.batched_qp.fallback import ClarabelSingle
-    from thumbopt.solvers.qp import StandardQP
+    """The ``clarabel`` backend (direct Clarabel, one QP at a time, data updated in place) on the
+    first ``n`` QPs; answers certified at :data:`COMPARE_EPS`. Returns (objectives, certified,
+    seconds)."""
+    from thumbopt.solvers.batched_qp.certify import optimality, take
+    from thumbopt.solvers.clarabel_backend import ClarabelBackend
 
-    cs = ClarabelSingle()
-    x = np.full((n, qp.n), np.nan)
-    y = np.full((n, qp.m), np.nan)
-    nu = np.full((n, qp.p), np.nan)
-    said = np.zeros(n, dtype=bool)
+    sub = take(qp, slice(0, n))
     t = time.perf_counter()
-    for k in range(n):
-        a = cs.solve(qp.P[k], qp.q[k], qp.G[k], qp.h[k], qp.A[k], qp.b[k], qp.lb[k], qp.ub[k])
-        if a.x is not None:
-            x[k], y[k], nu[k], said[k] = a.x, a.y, a.nu, a.status == "optimal"
+    ans = ClarabelBackend().solve_qp(sub)
     seconds = time.perf_counter() - t
-    sub = StandardQP(*(getattr(qp, f)[:n] for f in ("P", "q", "G", "h", "A", "b", "lb", "ub")))
-    pr, du, gp = optimality(sub, np.nan_to_num(x), np.nan_to_num(y), np.nan_to_num(nu))
-    cert = said & (pr <= COMPARE_EPS) & (du <= COMPARE_EPS) & (gp <= COMPARE_EPS)
+    pr, du, gp = optimality(sub, ans.x, ans.y, ans.nu)
+    cert = (ans.status == "optimal") & (pr <= COMPARE_EPS) & (du <= COMPARE_EPS) & (gp <= COMPARE_EPS)
     with np.errstate(invalid="ignore"):
-        obj = 0.5 * np.einsum("kv,kvw,kw->k", x, sub.P, x) + np.einsum("kv,kv->k", sub.q, x)
+        obj = sub.objective(ans.x)
     return obj, cert, seconds
 
 
@@ -171,7 +163,7 @@ def run_benchmark(
     one QP at a time; the two CVXPY loops (a new ``cp.Problem`` per QP; the compiled DPP problem
     with its Parameters assigned per QP) each the first ``cvxpy_n``, their rates extrapolated
     from that subsample. Objectives are compared where the engine's answer and Clarabel's are
-    both certified (:data:`COMPARE_EPS`): ``|f - f_Clarabel| / max(1, |f_Clarabel|)``.
+    both certified (:data:`COMPARE_EPS`): ``|f - f_Clarabel| / max(|f|, |f_Clarabel|)``.
     Returns a dict with the JSON keys and the details under ``_details``.
     """
     t_build = time.perf_counter()
@@ -188,9 +180,8 @@ def run_benchmark(
 
     eng_cert = res.certified & (res.status == "optimal")
     both = eng_cert[:nc] & c_cert
-    with np.errstate(invalid="ignore"):
-        rel = np.abs(res.objective[:nc] - c_obj) / np.maximum(1.0, np.abs(c_obj))
-        rel_v = np.abs(res.objective[:nv] - np.stack([v_obj, p_obj])) / np.maximum(1.0, np.abs(v_obj))
+    rel = _rel_diff(res.objective[:nc], c_obj)
+    rel_v = np.maximum(_rel_diff(res.objective[:nv], v_obj), _rel_diff(res.objective[:nv], p_obj))
     rate = N / t_med
     return {
         "engine_qps_per_s": rate,
@@ -227,6 +218,14 @@ def run_benchmark(
     }
 
 
+def _rel_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``|a - b| / max(|a|, |b|)``: 0 where both are 0, NaN where either is NaN."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.abs(a - b) / np.maximum(np.abs(a), np.abs(b))
+    out[(a == 0.0) & (b == 0.0)] = 0.0
+    return out
+
+
 def _row(label: str, rate: float, engine: float | None) -> str:
     ratio = "" if engine is None else f"{engine / rate:.1f}x"
     return f"{label:<72} {rate:>10,.0f} {1e6 / rate:>9.2f} {ratio:>10}"
@@ -245,8 +244,8 @@ def format_report(r: dict) -> str:
         "",
         f"{'method':<72} {'QPs/s':>10} {'us/QP':>9} {'engine is':>10}",
         _row(f"batched QP engine, certified (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
-        _row(f"Clarabel direct, data updated in place ({d['clarabel_n']} QPs, one by one)", r["clarabel_qps_per_s"],
-             eng),
+        _row(f"clarabel backend: direct, data updated in place ({d['clarabel_n']} QPs, one by one)",
+             r["clarabel_qps_per_s"], eng),
         _row(f"CVXPY loop, new Problem per QP, {d['cvxpy_solver']} ({d['cvxpy_n']} QPs, extrapolated)",
              r["cvxpy_qps_per_s"], eng),
         _row(f"CVXPY Parameter (DPP) loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} QPs, extrapolated)",
@@ -255,7 +254,7 @@ def format_report(r: dict) -> str:
         f"engine runs (s): {times}; certified share {r['certified_share']:.6f}; statuses {d['engine_status_counts']}; "
         f"iterations mean {r['mean_iterations']:.2f}, max {r['max_iterations']}",
         f"fallbacks to Clarabel: {r['fallbacks']}",
-        f"largest relative objective difference to Clarabel (|f - f_C| / max(1, |f_C|), {d['compared']} QPs certified "
+        f"largest relative objective difference to Clarabel (|f - f_C| / max(|f|, |f_C|), {d['compared']} QPs certified "
         f"by both at {COMPARE_EPS:g}; Clarabel certified {d['clarabel_certified']} of {d['clarabel_n']}): "
         f"{r['max_rel_diff_vs_clarabel']:.2e}",
         f"largest relative objective difference to the CVXPY loops ({d['cvxpy_n']} QPs): {d['cvxpy_max_rel_diff']:.2e}",

@@ -1,24 +1,24 @@
 """Backend ``batched-qp``: QP specs solved by the batched QP engine.
 
-A thin plug-in over :func:`thumbopt.solvers.batched_qp.solve_standard_qp`: all logic is in the
-engine, which takes the standard arrays. It uses the problem layer's contract
-(``docs/solvers.md``): ``problem.is_qp``, ``problem.standard_qp(data)`` (a
-:class:`~thumbopt.solvers.qp.StandardQP`) and ``problem.solution_from_qp(data, x, y, nu, *,
-solver, status, seconds, warnings, fallbacks, qp)`` (the certificate is recomputed there from
-the original data). An LP, a conic spec or anything else that is not a QP is refused with a
-:class:`~thumbopt.errors.SolverError` that names this backend and the reason.
+A thin :class:`~thumbopt.solvers.contract.QPSolver` over the engine's
+``solve_standard_qp(qp, ...) -> BatchedQPResult`` (:mod:`thumbopt.solvers.batched_qp`), where all
+the logic is: ``solve_qp(qp: StandardQP) -> QPAnswer``, with the engine's certificate (computed
+with :func:`~thumbopt.solvers.qp.qp_certificate` on exactly these arrays) passed along, so the
+problem layer does not recompute it. An LP (which the contract would hand over with P = 0), a
+conic spec or anything else that is not a QP is refused by
+:meth:`BatchedQPBackend.unsupported_reason`, which names this backend and the reason.
 """
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from thumbopt.errors import SolverError
-from thumbopt.solvers.base import SolutionBatch, register_backend
+from thumbopt.solvers.base import register_backend
 from thumbopt.solvers.batched_qp import DEFAULT_TOL, solve_standard_qp
-from thumbopt.solvers.batched_qp.engine import NAME
+from thumbopt.solvers.batched_qp.engine import DEFAULT_CHUNK, NAME
+from thumbopt.solvers.contract import ProblemInfo, QPAnswer
+from thumbopt.solvers.qp import StandardQP
 
 
 class BatchedQPBackend:
@@ -26,39 +26,31 @@ class BatchedQPBackend:
 
     Parameters (stored, nothing else happens in the constructor)
     ----------
-    tol, fallback, workers, chunk_size : passed to :func:`solve_standard_qp`.
+    tol, fallback, workers, chunk_size : passed to ``solve_standard_qp``.
     """
 
     name = NAME
 
     def __init__(self, tol: float = DEFAULT_TOL, fallback: bool = True, workers: int = 1,
-                 chunk_size: int | None = None) -> None:
+                 chunk_size: int = DEFAULT_CHUNK) -> None:
         self.tol = tol
         self.fallback = fallback
         self.workers = workers
         self.chunk_size = chunk_size
 
-    def unsupported_reason(self, problem: Any) -> str | None:
-        """None for a QP spec; otherwise why this backend cannot solve ``problem``."""
-        spec = getattr(problem, "spec", None)
-        label = repr(spec.name) if getattr(spec, "name", None) else f"the {type(problem).__name__}"
-        if not getattr(problem, "is_qp", False):
-            kind = getattr(problem, "kind", None) or type(problem).__name__
-            why = getattr(problem, "reason", None)
-            return f"{NAME} solves quadratic programs only; {label} is {kind}" + (f": {why}" if why else "")
-        missing = [m for m in ("standard_qp", "solution_from_qp") if not callable(getattr(problem, m, None))]
-        if missing:
-            return f"{label} does not provide {', '.join(missing)} (the problem layer's QP contract)"
+    def unsupported_reason(self, problem: ProblemInfo) -> str | None:
+        """None for a QP; otherwise why this backend cannot solve ``problem``."""
+        if problem.kind != "QP":
+            why = f": {problem.reason}" if problem.reason and problem.kind != "LP" else ""
+            return f"{NAME} solves quadratic programs only; {problem.name!r} is {problem.kind}{why}"
         return None
 
-    def solve_batch(self, problem: Any, data: Any) -> SolutionBatch:
-        """Solve every sample of ``data``; per-sample trouble is a status, never an exception."""
-        reason = self.unsupported_reason(problem)
-        if reason is not None:
-            raise SolverError(f"{NAME}: {reason}")
-        qp = problem.standard_qp(data)
-        options = {} if self.chunk_size is None else {"chunk_size": self.chunk_size}
-        res = solve_standard_qp(qp, tol=self.tol, fallback=self.fallback, workers=self.workers, **options)
+    def solve_qp(self, qp: StandardQP) -> QPAnswer:
+        """Solve every problem of ``qp``; per-problem trouble is a status, never an exception."""
+        if not isinstance(qp, StandardQP):
+            raise SolverError(f"{NAME}: expected a StandardQP, got {type(qp).__name__}")
+        res = solve_standard_qp(qp, tol=self.tol, fallback=self.fallback, workers=self.workers,
+                                chunk_size=self.chunk_size)
         warnings = []
         if res.fallbacks:
             warnings.append(f"{NAME}: {res.fallbacks} of {res.N} samples did not certify from the engine and were "
@@ -66,9 +58,16 @@ class BatchedQPBackend:
         n_uncert = int(np.sum(~res.certified))
         if n_uncert:
             warnings.append(f"{NAME}: {n_uncert} of {res.N} samples have no certified answer (see their status)")
-        return problem.solution_from_qp(data, res.x, res.y, res.nu, solver=NAME, status=res.status,
-                                        seconds=res.seconds / max(res.N, 1), warnings=tuple(warnings),
-                                        fallbacks=res.fallbacks, qp=qp)
+        return QPAnswer(
+            x=res.x,
+            y=res.y,
+            nu=res.nu,
+            status=res.status,
+            seconds=res.seconds / max(res.N, 1),
+            fallbacks=res.fallbacks,
+            warnings=tuple(warnings),
+            certificate=(res.primal_residual, res.dual_residual, res.gap),  # qp_certificate on this qp, x, y, nu
+        )
 
 
 def register() -> None:

@@ -31,8 +31,11 @@ plus one step of iterative refinement (the steps accumulate rounding).
   the largest diagonal entry, the kernel runs proximal-point iterations instead:
   ``x_{k+1} = argmin 1/2 x'Px + q.x + rho/2 |x - x_k|^2`` (strictly convex; each solved by the
   same method from scratch) until ``rho |x_{k+1} - x_k|`` is at most ``prox_tol`` relative to
-  ``1 + max|P x + q|``. The multipliers of the last subproblem certify x on the original data
+  ``max|P x + q|`` (or, where that is 0, to ``rho`` times the scale of x). The multipliers of the last subproblem certify x on the original data
   up to that residual; for an LP this terminates finitely.
+- **Tolerances** are relative, as the certificate's are: a row counts as violated beyond
+  ``viol_rel`` times the magnitude of its terms, a bound beyond ``viol_rel`` times the scale of
+  x (its values and boxes), so that the kernel behaves the same in any units.
 - **Iteration cap**: ``max_iter`` add/drop steps per QP (and per proximal subproblem),
   ``max_prox`` proximal iterations: then ``ITERLIMIT``.
 
@@ -71,7 +74,7 @@ _NOALLOC = dict(_OPTS, _nrt=False)
 _HELPER = dict(_NOALLOC, inline="always")
 
 #: Work arrays of one QP (made once per block of QPs by :func:`_work`).
-Work = namedtuple("Work", "J Jsave R L d z r u xk qk rownorm act asg isact s a dx du c w")
+Work = namedtuple("Work", "J Jsave R L d z r u xk qk rownorm act asg isact s a dx du c w box")
 
 #: Layout of the ``params`` array of :func:`solve_block`.
 PARAMS = ("chol_tol", "viol_rel", "prox_rel", "rho_rel", "max_iter", "max_prox")
@@ -131,6 +134,33 @@ def _slack(i, x, G, h, A, b, lb, ub, p, m, n):
         return x[j] - lb[j]
     j = i - p - m - n
     return ub[j] - x[j]
+
+
+@njit(**_HELPER)
+def _absmax(v, n):
+    t = 0.0
+    for j in range(n):
+        t = max(t, abs(v[j]))
+    return t
+
+
+@njit(**_HELPER)
+def _tolerance(i, x, box, xmax, viol_rel, G, h, A, b, p, m, n):
+    """How far constraint i may be violated before it counts, relative to its own magnitude (as
+    the certificate measures it): a row, ``viol_rel (|d_i| + sum_j |n_ij| max(|x_j|, 1e-4
+    box_j))``; a bound, ``viol_rel`` times ``xmax`` (the largest of |x| and the boxes)."""
+    if i < p + m:
+        if i < p:
+            t = abs(b[i])
+            for j in range(n):
+                t += abs(A[i, j]) * max(abs(x[j]), 1e-4 * box[j])
+        else:
+            k = i - p
+            t = abs(h[k])
+            for j in range(n):
+                t += abs(G[k, j]) * max(abs(x[j]), 1e-4 * box[j])
+        return viol_rel * t
+    return viol_rel * xmax
 
 
 @njit(**_HELPER)
@@ -322,7 +352,7 @@ def _add_normal(i, coef, v, G, A, p, m, n):
 
 
 @njit(**_NOALLOC)
-def _gi(P, rho, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, it0):
+def _gi(P, rho, q, G, h, A, b, lb, ub, viol_rel, x, wrow, W, max_iter, it0):
     """One strictly convex QP, ``P + rho I`` factored into ``W.J`` = L^-T. Returns (code, nact,
     iterations).
 
@@ -350,9 +380,10 @@ def _gi(P, rho, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, it0):
     # rounding the steps may have put into x (bounded by eps * step length), against the
     # violation tolerance: when it could pass for a violation, x is solved again from the data
     drift = 0.0
-    nmax = 1.0
-    for i in range(p + m):
-        nmax = max(nmax, rownorm[i])
+    box = W.box
+    bmax = 0.0
+    for j in range(n):
+        bmax = max(bmax, box[j])
     nxt = 0  # next equality to add; then the most violated inequality
     while True:
         if nxt < p:
@@ -366,6 +397,9 @@ def _gi(P, rho, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, it0):
         else:
             ip = -1
             best = 0.0
+            xmax = bmax
+            for j in range(n):
+                xmax = max(xmax, abs(x[j]))
             for i in range(p, nc):
                 if isact[i]:
                     continue
@@ -377,7 +411,7 @@ def _gi(P, rho, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, it0):
                     elif not (ub[j - n] < np.inf):
                         continue
                 s = _slack(i, x, G, h, A, b, lb, ub, p, m, n)
-                if s < -viol_tol:
+                if s < 0.0 and -s > _tolerance(i, x, box, xmax, viol_rel, G, h, A, b, p, m, n):
                     sc = -s / rownorm[i]
                     if sc > best:
                         best = sc
@@ -411,7 +445,7 @@ def _gi(P, rho, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, it0):
                         drop = k
             dependent = not (zn > _DEPENDENT * dd)
             if dependent:
-                if ip < p and sp >= -viol_tol:
+                if ip < p and -sp <= _tolerance(ip, x, box, bmax, viol_rel, G, h, A, b, p, m, n):
                     break  # a consistent, redundant equality: nothing to add
                 if drop < 0:
                     for i in range(p + m):
@@ -448,7 +482,7 @@ def _gi(P, rho, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, it0):
                 u[nact] = up
                 isact[ip] = True
                 nact += 1
-                if drift * nmax > 0.1 * viol_tol:
+                if drift > 0.1 * viol_rel * max(bmax, _absmax(x, n)):
                     _polish(P, rho, q, G, h, A, b, lb, ub, x, J, R, act, asg, u, nact, W)
                     drift = 0.0
                 break
@@ -484,29 +518,32 @@ def _solve_one(P, q, G, h, A, b, lb, ub, x, y, nu, wrow, W, params):
     J, R, L = W.J, W.R, W.L
     d, z, r, u, xk, qk, rownorm = W.d, W.z, W.r, W.u, W.xk, W.qk, W.rownorm
     act, asg, isact = W.act, W.asg, W.isact
-    # row norms (for choosing the most violated row) and the violation tolerance
-    scale = 0.0
+    # row norms (for choosing the most violated row) and the boxes (for the violation tolerance)
     for e in range(p):
         t = 0.0
         for j in range(n):
             t += A[e, j] * A[e, j]
         rownorm[e] = math.sqrt(t) if t > 0.0 else 1.0
-        scale = max(scale, abs(b[e]))
     for k in range(m):
         t = 0.0
         for j in range(n):
             t += G[k, j] * G[k, j]
         rownorm[p + k] = math.sqrt(t) if t > 0.0 else 1.0
-        scale = max(scale, abs(h[k]))
     for j in range(2 * n):
         rownorm[p + m + j] = 1.0
-    viol_tol = viol_rel * (1.0 + scale)
+    for j in range(n):
+        bj = 0.0
+        if lb[j] > -np.inf:
+            bj = abs(lb[j])
+        if ub[j] < np.inf:
+            bj = max(bj, abs(ub[j]))
+        W.box[j] = bj
     for i in range(p + m):
         wrow[i] = np.nan
     it = 0
     nact = 0
     if _factor(P, 0.0, chol_tol, J, L):
-        code, nact, it = _gi(P, 0.0, q, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter, 0)
+        code, nact, it = _gi(P, 0.0, q, G, h, A, b, lb, ub, viol_rel, x, wrow, W, max_iter, 0)
         if code == OPTIMAL:
             _polish(P, 0.0, q, G, h, A, b, lb, ub, x, J, R, act, asg, u, nact, W)
     else:
@@ -523,7 +560,8 @@ def _solve_one(P, q, G, h, A, b, lb, ub, x, y, nu, wrow, W, params):
                 xs = max(xs, abs(ub[j]))
         if xs == 0.0:
             xs = 1.0
-        rho = rho_rel * max(dmax, qmax / xs, 1e-300)
+        scale = max(dmax, qmax / xs)
+        rho = rho_rel * (scale if scale > 0.0 else 1.0)  # P = 0, q = 0: any rho (the objective is 0)
         if not _factor(P, rho, 0.0, J, L):
             return FAILED, 0
         for j in range(n):
@@ -541,7 +579,7 @@ def _solve_one(P, q, G, h, A, b, lb, ub, x, y, nu, wrow, W, params):
                 qk[j] = q[j] - rho * xk[j]
                 for i in range(n):
                     J[i, j] = Jsave[i, j]
-            code, nact, it = _gi(P, rho, qk, G, h, A, b, lb, ub, viol_tol, x, wrow, W, max_iter + it, it)
+            code, nact, it = _gi(P, rho, qk, G, h, A, b, lb, ub, viol_rel, x, wrow, W, max_iter + it, it)
             if code != OPTIMAL:
                 break
             _polish(P, rho, qk, G, h, A, b, lb, ub, x, J, R, act, asg, u, nact, W)
@@ -554,7 +592,7 @@ def _solve_one(P, q, G, h, A, b, lb, ub, x, y, nu, wrow, W, params):
                     t += P[i, j] * x[j]
                 gmax = max(gmax, abs(t))
                 xk[i] = x[i]
-            if rho * step <= prox_rel * (1.0 + gmax):
+            if rho * step <= prox_rel * max(gmax, rho * max(xs, _absmax(x, n))):
                 converged = True
                 break
         if code == OPTIMAL and not converged:
@@ -586,7 +624,7 @@ def _work(n, m, p):
     return Work(np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n),
                 np.zeros(n + 1), np.zeros(n + 1), np.zeros(n), np.zeros(n), np.ones(nc),
                 np.zeros(n + 1, dtype=np.int64), np.ones(n + 1), np.zeros(nc, dtype=np.bool_), np.zeros(n),
-                np.zeros(n + 1), np.zeros(n), np.zeros(n + 1), np.zeros(n), np.zeros(n + 1))
+                np.zeros(n + 1), np.zeros(n), np.zeros(n + 1), np.zeros(n), np.zeros(n + 1), np.zeros(n))
 
 
 @njit(**_OPTS)

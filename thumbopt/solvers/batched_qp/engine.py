@@ -2,8 +2,9 @@
 
 :func:`solve_standard_qp` solves the N QPs of a :class:`~thumbopt.solvers.qp.StandardQP` with the
 numba kernel (:mod:`._kernel`, a dual active-set method per QP), certifies every answer from the
-original data (:mod:`.certify`) and re-solves the QPs that do not certify one by one with
-Clarabel (:mod:`.fallback`), certifying Clarabel's answers the same way. Only a certified answer
+original data (:mod:`.certify`) and re-solves the QPs that do not certify one by one with the
+``clarabel`` backend (:mod:`thumbopt.solvers.clarabel_backend`), certifying Clarabel's answers the
+same way. Only a certified answer
 is reported ``optimal``; ``docs/solvers.md`` ("The batched QP engine") has the full account.
 """
 
@@ -64,9 +65,9 @@ class BatchedQPResult:
         infeasible).
     fallback : (N,) bool: re-solved by Clarabel.
     primal_residual, dual_residual, gap : (N,) from :func:`qp_certificate` (inf without a point).
-    farkas : (N, m + p) row weights on ``[G; A]`` proving infeasibility, NaN elsewhere.
-    iterations : (N,) int: the kernel's active-set steps, or Clarabel's iterations after a
-        fallback.
+    farkas : (N, m + p) row weights on ``[G; A]`` proving infeasibility (the kernel's), NaN
+        elsewhere; an infeasibility only Clarabel found is its word, not certified.
+    iterations : (N,) int: the kernel's active-set steps; 0 after a fallback.
     tol : the certification tolerance; seconds : wall time of the whole call.
     """
 
@@ -115,9 +116,9 @@ def solve_standard_qp(
     tol : certification tolerance: relative primal residual, dual residual and gap of
         :func:`qp_certificate` each at most ``tol``; a Farkas margin above ``tol`` with residual
         at most ``tol``.
-    fallback : re-solve every QP that does not certify (or that the kernel gives up on) by
-        Clarabel, alone, with its tolerances set to ``min(1e-8, tol / 10)``, and certify its
-        answer the same way. False: such QPs keep the kernel's word, an uncertified ``optimal``
+    fallback : re-solve every QP that does not certify (or that the kernel gives up on) by the
+        ``clarabel`` backend (one QP at a time, gap and feasibility tolerances at
+        ``min(1e-10, tol / 1000)``), and certify its answer the same way. False: such QPs keep the kernel's word, an uncertified ``optimal``
         becoming ``inaccurate``.
     workers : threads over which the chunks are spread (the kernel releases the GIL; the
         certificates are numpy); 1: this thread only. Results do not depend on it.
@@ -261,36 +262,26 @@ def _solve_chunk(work: StandardQP, a: int, b: int, params: np.ndarray, tol: floa
 
 
 def _fallback_into(out, qp: StandardQP, bad: np.ndarray, tol: float) -> None:
-    """Re-solve QPs ``bad`` one by one with Clarabel and certify its answers."""
-    from thumbopt.solvers.batched_qp.fallback import ClarabelSingle
+    """Re-solve QPs ``bad`` one by one with the ``clarabel`` backend and certify its answers."""
+    from thumbopt.solvers.clarabel_backend import ClarabelBackend
 
-    t = min(1e-8, 0.1 * tol)
-    solver = ClarabelSingle(tol_gap_abs=t, tol_gap_rel=t, tol_feas=t, tol_ktratio=min(1e-6, t))
-    n, m, p = qp.n, qp.m, qp.p
-    for i in bad:
-        i = int(i)
-        ans = solver.solve(qp.P[i], qp.q[i], qp.G[i], qp.h[i], qp.A[i], qp.b[i], qp.lb[i], qp.ub[i])
-        one = take(qp, slice(i, i + 1))
-        out["fallback"][i] = True
-        out["iterations"][i] = ans.iterations
-        out["certified"][i] = False
-        out["x"][i], out["y"][i], out["nu"][i] = np.full(n, np.nan), np.full(m, np.nan), np.full(p, np.nan)
-        out["primal_residual"][i] = out["dual_residual"][i] = out["gap"][i] = np.inf
-        out["farkas"][i] = np.nan
-        out["objective"][i] = np.nan
-        status = ans.status
-        if ans.x is not None:
-            pr, du, gp = optimality(one, ans.x[None], ans.y[None], ans.nu[None])
-            out["primal_residual"][i], out["dual_residual"][i], out["gap"][i] = pr[0], du[0], gp[0]
-            out["x"][i], out["y"][i], out["nu"][i] = ans.x, ans.y, ans.nu
-            out["objective"][i] = one.objective(ans.x[None])[0]
-            cert = bool(pr[0] <= tol and du[0] <= tol and gp[0] <= tol)
-            if status == "optimal" and not cert:
-                status = "inaccurate"
-            out["certified"][i] = cert and status == "optimal"
-        elif status == "infeasible" and ans.farkas is not None:
-            marg, res = farkas_rows(one, ans.farkas[None])
-            if marg[0] > tol and res[0] <= tol:
-                out["certified"][i] = True
-                out["farkas"][i] = ans.farkas
-        out["status"][i] = status
+    sub = take(qp, bad)
+    t = min(1e-10, 1e-3 * tol)  # Clarabel's stopping rules are not the certificate: well below tol
+    ans = ClarabelBackend(tol_gap_rel=t, tol_feas=t, tol_gap_abs=1e-2 * t).solve_qp(sub)
+    has = np.isfinite(ans.x).all(axis=1) & np.isfinite(ans.y).all(axis=1) & np.isfinite(ans.nu).all(axis=1)
+    pr, du, gp = optimality(sub, np.where(has[:, None], ans.x, np.nan), ans.y, ans.nu)
+    cert = has & (ans.status == "optimal") & (pr <= tol) & (du <= tol) & (gp <= tol)
+    status = np.where((ans.status == "optimal") & ~cert, "inaccurate", ans.status)
+    with np.errstate(invalid="ignore", over="ignore"):
+        obj = sub.objective(np.where(has[:, None], ans.x, 0.0))
+    out["fallback"][bad] = True
+    out["iterations"][bad] = 0  # the clarabel backend does not report its iteration count
+    out["certified"][bad] = cert
+    out["status"][bad] = status
+    for key, value in (("x", ans.x), ("y", ans.y), ("nu", ans.nu)):
+        out[key][bad] = np.where(has[:, None], value, np.nan)
+    out["objective"][bad] = np.where(has, obj, np.nan)
+    out["primal_residual"][bad] = np.where(has, pr, np.inf)
+    out["dual_residual"][bad] = np.where(has, du, np.inf)
+    out["gap"][bad] = np.where(has, gp, np.inf)
+    out["farkas"][bad] = np.nan  # Clarabel's infeasibility is its word (its backend returns no Farkas vector)
