@@ -7,7 +7,8 @@
   box ``lb <= x <= ub`` (margin above ``tol``, residual at most ``tol``): :func:`farkas_rows`.
 
 Both functions only call the project's certificates; the QPs are certified in blocks of
-:data:`CERT_BLOCK` (cache-sized temporaries, about twice as fast as one call on 100,000 QPs).
+:data:`CERT_BLOCK` (cache-sized temporaries: 2.0 us per QP against 2.4 us in blocks of 8192 and
+3.8-7.8 us in one call on 100,000 QPs, measured in one run).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from thumbopt.solvers.batched_simplex import farkas_margin
 from thumbopt.solvers.qp import StandardQP, qp_certificate
 
 #: QPs certified per call of :func:`qp_certificate`.
-CERT_BLOCK = 8192
+CERT_BLOCK = 4096
 
 
 def take(qp: StandardQP, index) -> StandardQP:
