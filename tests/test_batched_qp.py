@@ -11,14 +11,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from thumbopt.bench.qp import model_qp_batch
+from thumbopt.bench.qp import clarabel_reference as _clarabel, model_qp_batch
 from thumbopt.errors import SolverError
 from thumbopt.problems import compile_problem, load_spec, solve
 from thumbopt.solvers.batched_qp import engine as bqp
 from thumbopt.solvers.batched_qp import solve_standard_qp
 from thumbopt.solvers.batched_qp.certify import farkas_rows, take
 from thumbopt.solvers.batched_simplex import solve_standard_lp
-from thumbopt.solvers.clarabel_backend import ClarabelBackend
 from thumbopt.solvers.qp import StandardQP, qp_certificate
 
 TOL = 1e-9
@@ -29,13 +28,8 @@ CLARABEL_EPS = 1e-6
 
 
 def clarabel_reference(qp: StandardQP):
-    """The ``clarabel`` backend per QP: (status (N,), objective (N,), certified (N,))."""
-    ans = ClarabelBackend().solve_qp(qp)
-    pr, du, gp = qp_certificate(qp, ans.x, ans.y, ans.nu)
-    cert = (ans.status == "optimal") & (pr <= CLARABEL_EPS) & (du <= CLARABEL_EPS) & (gp <= CLARABEL_EPS)
-    with np.errstate(invalid="ignore"):
-        obj = qp.objective(ans.x)
-    return ans.status, obj, cert
+    """The ``clarabel`` backend per QP: (status, objective, certified at CLARABEL_EPS), each (N,)."""
+    return _clarabel(qp, CLARABEL_EPS)[:3]
 
 
 def rel_diff(a, b, floor: float = 1.0):

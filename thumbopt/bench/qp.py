@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from thumbopt.bench._machine import machine_info
-from thumbopt.bench.lp import model_c_matrices
+from thumbopt.bench.lp import _row, model_c_matrices  # _row: the table row of both benchmarks
 from thumbopt.errors import InputError
 
 if TYPE_CHECKING:  # the problem and solver layers (and CVXPY) are imported when a benchmark runs
@@ -96,22 +96,21 @@ def _bench_engine(qp: StandardQP, repeat: int, workers: int):
     return res, times
 
 
-def _bench_clarabel(qp: StandardQP, n: int):
-    """The ``clarabel`` backend (direct Clarabel, one QP at a time, data updated in place) on the
-    first ``n`` QPs; answers certified at :data:`COMPARE_EPS`. Returns (objectives, certified,
-    seconds)."""
-    from thumbopt.solvers.batched_qp.certify import optimality, take
+def clarabel_reference(qp: StandardQP, eps: float = COMPARE_EPS):
+    """The ``clarabel`` backend (direct Clarabel, one QP at a time, data updated in place) on
+    ``qp``, its answers certified by thumbopt at ``eps``: (status (N,), objective (N,),
+    certified (N,), seconds of the solve)."""
+    from thumbopt.solvers.batched_qp.certify import optimality
     from thumbopt.solvers.clarabel_backend import ClarabelBackend
 
-    sub = take(qp, slice(0, n))
     t = time.perf_counter()
-    ans = ClarabelBackend().solve_qp(sub)
+    ans = ClarabelBackend().solve_qp(qp)
     seconds = time.perf_counter() - t
-    pr, du, gp = optimality(sub, ans.x, ans.y, ans.nu)
-    cert = (ans.status == "optimal") & (pr <= COMPARE_EPS) & (du <= COMPARE_EPS) & (gp <= COMPARE_EPS)
+    pr, du, gp = optimality(qp, ans.x, ans.y, ans.nu)
+    cert = (ans.status == "optimal") & (pr <= eps) & (du <= eps) & (gp <= eps)
     with np.errstate(invalid="ignore"):
-        obj = sub.objective(ans.x)
-    return obj, cert, seconds
+        obj = qp.objective(ans.x)
+    return ans.status, obj, cert, seconds
 
 
 def _bench_cvxpy_problem(compiled: CompiledProblem, data: TaskData, n: int):
@@ -173,7 +172,9 @@ def run_benchmark(
     res, times = _bench_engine(qp, repeat, workers)
     t_med = float(np.median(times))
     nc = max(1, min(N, clarabel_n))
-    c_obj, c_cert, t_c = _bench_clarabel(qp, nc)
+    from thumbopt.solvers.batched_qp.certify import take
+
+    _, c_obj, c_cert, t_c = clarabel_reference(take(qp, slice(0, nc)))
     nv = max(1, min(N, cvxpy_n))
     v_obj, t_v, v_solver = _bench_cvxpy_problem(compiled, data, nv)
     p_obj, t_p, p_solver = _bench_cvxpy_param(compiled, data, nv)
@@ -226,11 +227,6 @@ def _rel_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _row(label: str, rate: float, engine: float | None) -> str:
-    ratio = "" if engine is None else f"{engine / rate:.1f}x"
-    return f"{label:<72} {rate:>10,.0f} {1e6 / rate:>9.2f} {ratio:>10}"
-
-
 def format_report(r: dict) -> str:
     d = r["_details"]
     eng = r["engine_qps_per_s"]
@@ -242,10 +238,9 @@ def format_report(r: dict) -> str:
         f"machine: {m['nproc']} CPUs ({m['cpu']}), load average {m['loadavg_1_5_15']} (1/5/15 min), "
         f"Python {m['python']}, numpy {m['numpy']}; engine on {d['engine_workers']} thread(s)",
         "",
-        f"{'method':<72} {'QPs/s':>10} {'us/QP':>9} {'engine is':>10}",
+        f"{'method':<68} {'QPs/s':>10} {'us/QP':>9} {'engine is':>10}",
         _row(f"batched QP engine, certified (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
-        _row(f"clarabel backend: direct, data updated in place ({d['clarabel_n']} QPs, one by one)",
-             r["clarabel_qps_per_s"], eng),
+        _row(f"clarabel backend, direct, in place ({d['clarabel_n']} QPs, one by one)", r["clarabel_qps_per_s"], eng),
         _row(f"CVXPY loop, new Problem per QP, {d['cvxpy_solver']} ({d['cvxpy_n']} QPs, extrapolated)",
              r["cvxpy_qps_per_s"], eng),
         _row(f"CVXPY Parameter (DPP) loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} QPs, extrapolated)",
