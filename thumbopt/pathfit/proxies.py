@@ -21,6 +21,13 @@ its ends, and the capsule's radius is set by the widest part.
 The end nearer the body frame's origin is ``axis_start_m``. :func:`derive_proxies` re-derives the
 file's numbers from the meshes (a test compares them when ``../shared`` is present).
 
+The file carries every length at a resolution of 1e-12 m (:data:`DECIMALS_M`): the axis ends
+rounded to it, then the radius recomputed for the rounded ends and rounded *up* to it, so the
+written capsule still contains every vertex. The meshes give their vertices to 1e-6 m; the float
+noise of the derivation is below 1e-16 m (measured with the vertices in other orders and other
+OpenBLAS/numpy kernels), so the file comes out the same on any machine except when a number falls
+within that noise of a rounding boundary (odds of order 1e-5 per number).
+
 Geometry helpers (vectorized over leading axes): :func:`segment_segment_distance`,
 :func:`closest_point_on_capsule`, :func:`segment_hits_triangles` (exact segment-triangle
 intersection, used to check fitted paths against the meshes themselves).
@@ -29,6 +36,7 @@ intersection, used to check fitted paths against the meshes themselves).
 from __future__ import annotations
 
 import hashlib
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from importlib import resources
@@ -40,6 +48,10 @@ from thumbopt.errors import InputError, SpecError
 
 PROXY_FILE = "bone_proxies.toml"
 PROXY_FORMAT = "thumbopt-bone-proxies-1"
+#: Decimals of the lengths (m) written to the proxy file: a resolution of 1e-12 m (module docstring).
+DECIMALS_M = 12
+#: Decimals of the rotation entries written to the proxy file.
+DECIMALS_ROTATION = 12
 #: Mesh file and model body of each thumb bone (Stanford_VA_upper_limb_model_0.osim geometry_files).
 BONE_MESHES = (
     ("trapezium", "trapezium", "trapezium.vtp"),
@@ -191,19 +203,34 @@ def derive_capsule(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]
     return a, b, r
 
 
+def _rounded(v, decimals: int = DECIMALS_M) -> tuple[float, ...]:
+    return tuple(round(float(x), decimals) + 0.0 for x in v)
+
+
+def written_capsule(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[tuple, tuple, float]:
+    """The capsule a-b as the file carries it: ends rounded to :data:`DECIMALS_M`, the radius the
+    largest vertex distance from the rounded segment, rounded up (so every vertex stays inside)."""
+    a_w, b_w = _rounded(a), _rounded(b)
+    r = float(point_segment_distance(np.asarray(vertices, dtype=float), np.array(a_w), np.array(b_w)).max())
+    scale = 10.0 ** DECIMALS_M
+    return a_w, b_w, math.ceil(r * scale) / scale
+
+
 def derive_proxies(geometry_dir: str | Path) -> tuple[CapsuleProxy, ...]:
-    """Capsule proxies of the thumb bones from the meshes in ``geometry_dir`` (:data:`BONE_MESHES`)."""
+    """Capsule proxies of the thumb bones from the meshes in ``geometry_dir`` (:data:`BONE_MESHES`),
+    at the file's resolution (:func:`written_capsule`)."""
     out = []
     for bone, body, fname in BONE_MESHES:
         mesh = read_vtp(Path(geometry_dir) / fname)
-        a, b, r = derive_capsule(mesh.vertices)
+        a, b, r = written_capsule(mesh.vertices, *derive_capsule(mesh.vertices)[:2])
         out.append(CapsuleProxy(
-            bone=bone, body=body, axis_start_m=tuple(float(x) for x in a), axis_end_m=tuple(float(x) for x in b),
-            radius_m=float(r), mesh=fname, mesh_sha256=mesh.sha256, n_vertices=len(mesh.vertices),
+            bone=bone, body=body, axis_start_m=a, axis_end_m=b,
+            radius_m=r, mesh=fname, mesh_sha256=mesh.sha256, n_vertices=len(mesh.vertices),
             source=(f"derived by thumbopt.pathfit.proxies.derive_capsule from geometry/{fname} (Holzbaur 2005 mesh, "
                     f"sha256 {mesh.sha256[:12]}, {len(mesh.vertices)} vertices, {body} frame): principal axis of the "
                     "vertices through their centroid; radius = the largest vertex distance from that line; the segment "
-                    "ends as close together as keeps every vertex inside (smallest enclosing capsule about that axis)"),
+                    "ends as close together as keeps every vertex inside (smallest enclosing capsule about that axis); "
+                    "ends rounded to 1e-12 m, radius rounded up to it"),
         ))
     return tuple(out)
 
@@ -297,21 +324,21 @@ def derive_fixed_bodies(osim_path: str | Path) -> tuple[tuple[FixedBody, ...], t
         Rb, pb = j.child_offset
         Rc = R @ Rb.T
         pc = p - Rc @ pb
-        bodies.append(FixedBody(child, parent, tuple(float(x) for x in pc),
+        bodies.append(FixedBody(child, parent, _rounded(pc),
                                 f"{name} (sha256 {doc.sha256[:12]}): {j.kind} {j.name!r} ({parent} -> {child}); verbatim",
-                                tuple(tuple(float(x) for x in r) for r in Rc)))
+                                tuple(_rounded(r, DECIMALS_ROTATION) for r in Rc)))
     marks = []
     for lname, body, child in LANDMARKS:
         j = doc.joints.get(child)
         if j is None or j.parent != body:
             raise InputError(f"expected a joint from {body!r} to {child!r}", file=str(osim_path), key=f"joint of {child!r}")
-        marks.append(Landmark(lname, body, tuple(float(x) for x in j.parent_offset[1]),
+        marks.append(Landmark(lname, body, _rounded(j.parent_offset[1]),
                               f"{name} (sha256 {doc.sha256[:12]}): centre of joint {j.name!r} ({body} -> {child}); verbatim"))
     for lname, muscle, k, body in POINT_LANDMARKS:
         mu = doc.muscles.get(muscle)
         if mu is None or len(mu.points) <= k or mu.points[k].body != body:
             raise InputError(f"expected point {k + 1} of {muscle} on {body!r}", file=str(osim_path), key=f"muscle {muscle!r}")
-        marks.append(Landmark(lname, body, tuple(float(x) for x in mu.points[k].location),
+        marks.append(Landmark(lname, body, _rounded(mu.points[k].location),
                               f"{name} (sha256 {doc.sha256[:12]}): path point {k + 1} of {muscle} ({body}); verbatim"))
     return tuple(bodies), tuple(marks)
 
@@ -357,7 +384,8 @@ DERIVATION = (
     "names the mesh in Stanford_VA_upper_limb_model_0.osim, scale factors 1); axis = principal axis (largest "
     "eigenvalue of the vertex covariance) through the vertex centroid; radius = the largest vertex distance from "
     "that line; segment ends as close together as keeps every vertex inside: the smallest capsule about that axis "
-    "that contains the mesh, so a path clear of the capsule cannot cut the bone mesh (conservative at the shaft)"
+    "that contains the mesh, so a path clear of the capsule cannot cut the bone mesh (conservative at the shaft); "
+    "lengths written at 1e-12 m: the ends rounded to it, the radius for the rounded ends rounded up to it"
 )
 
 
