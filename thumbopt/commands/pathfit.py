@@ -1,8 +1,11 @@
-"""``thumbopt pathfit ...``: intrinsic muscle paths fitted to cadaveric endpoint forces (issue 5).
+"""``thumbopt pathfit ...``: intrinsic muscle paths fitted to cadaveric endpoint forces (the seed's
+section 2.1 method, Pearlman et al. 2004 targets).
 
 - ``thumbopt pathfit run [--model PATH] [-o FILE] [--muscles ...] [--starts N] [--seed S]``: fit the
   intrinsic paths (seed section 2.1) and write the model (default ``pathfit.toml``) with its fit
-  record beside it (``<stem>.pathfit.json``).
+  record beside it (``<stem>.pathfit.json``). With ``--from-record RECORD.json`` it does not fit:
+  it rebuilds the model from the record's solution (against the current bone proxies) and writes
+  it with its record, the record's starts kept.
 - ``thumbopt pathfit report [--model PATH] [-o DIR] [--arms PATH|auto|none] [--no-figures]``: the
   table, CSV, figures and checks of a model's intrinsic muscles (it never refits).
 - ``thumbopt pathfit proxies GEOMETRY_DIR OSIM -o FILE``: re-derive ``bone_proxies.toml`` from the
@@ -40,6 +43,8 @@ def register(sub) -> None:
     p.add_argument("--starts", type=integer(1, 1024, why="each start is a least-squares fit"), default=None,
                    help="starts per muscle, 1..1024 (default 16)")
     p.add_argument("--seed", type=seed, default=None, help="seed of the Sobol starts, 0..2**32-1 (default 0)")
+    p.add_argument("--from-record", default=None, metavar="RECORD.json",
+                   help="do not fit: rebuild the model from this fit record's solution (all its muscles)")
     p.set_defaults(func=cmd_run)
 
     p = psub.add_parser("report", help="fitted vs Pearlman forces, moment arms vs Smutz, figures (no refit)")
@@ -71,8 +76,11 @@ def _muscles(text: str) -> tuple[str, ...]:
 def cmd_run(args) -> int:
     from thumbopt.model import load_spec
     from thumbopt.pathfit.fit import FitOptions
-    from thumbopt.pathfit.fitted import run_fit, write_fitted_model
+    from thumbopt.pathfit.fitted import load_record, rebuild_from_record, run_fit, write_fitted_model
 
+    if args.from_record is not None and (args.starts is not None or args.seed is not None):
+        raise InputError("--from-record rebuilds a recorded solution: --starts and --seed do not apply",
+                         key="--from-record")
     muscles = _muscles(args.muscles)
     opts = FitOptions()
     if args.starts is not None:
@@ -82,7 +90,10 @@ def cmd_run(args) -> int:
     if args.seed is not None:
         opts = replace(opts, seed=args.seed)
     spec = load_spec(args.model)
-    run = run_fit(spec, muscles, options=opts)
+    if args.from_record is not None:
+        run = rebuild_from_record(spec, load_record(args.from_record))
+    else:
+        run = run_fit(spec, muscles, options=opts)
     rec = write_fitted_model(run, args.output)
     rows = []
     for m, f in run.fits.items():

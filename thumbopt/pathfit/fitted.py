@@ -22,7 +22,7 @@ import numpy as np
 from thumbopt.errors import InputError
 from thumbopt.model.default_model import with_literature_intrinsics
 from thumbopt.model.spec import INTRINSIC, ModelSpec, Muscle, PathPoint, write_spec
-from thumbopt.pathfit.fit import POSTURES, FitOptions, MuscleFit, fit_muscle, with_fit_bodies
+from thumbopt.pathfit.fit import POSTURES, FitOptions, MuscleFit, StartResult, fit_muscle, muscle_fit_at, with_fit_bodies
 from thumbopt.pathfit.proxies import ProxySet, default_proxy_path, load_proxies
 
 RECORD_FORMAT = "thumbopt-pathfit-record-1"
@@ -31,8 +31,25 @@ FIT_NOTE = ("Intrinsic paths (APB, ADPt, ADPo, FPB, OPP) fitted by thumbopt.path
             "forces (Wohlman & Murray 2013 section 2.1; docs/pathfit.md).")
 
 
+# The source strings print each number at a precision it has on any machine: numpy and OpenBLAS
+# pick SIMD kernels per CPU, so a derived float differs between machines in its last bits. Forces
+# and points at 1e-3 (N, mm), clearances at 1e-4 mm; a residual below RESIDUAL_FLOOR_N is float
+# noise (forces of 1-5 N carry ~1e-15 N of it) and prints as "< 1e-9 N", larger ones with four
+# significant digits (a resolution of 1e-12 N or coarser, three orders above that noise).
+RESIDUAL_FLOOR_N = 1e-9
+
+
+def _fixed(x: float, decimals: int) -> str:
+    """``x`` with ``decimals`` decimals, "-0.000" written "0.000" (a sign that is float noise)."""
+    return f"{round(float(x), decimals) + 0.0:.{decimals}f}"
+
+
 def _fmt(v) -> str:
-    return "(" + ", ".join(f"{x:.3f}" for x in v) + ")"
+    return "(" + ", ".join(_fixed(x, 3) for x in v) + ")"
+
+
+def _residual(x: float) -> str:
+    return f"< {RESIDUAL_FLOOR_N:g}" if x < RESIDUAL_FLOOR_N else f"{x:.4g}"
 
 
 def _proxy_id(proxies: ProxySet) -> str:
@@ -56,11 +73,12 @@ def muscle_source(fit: MuscleFit, proxies: ProxySet) -> str:
         f"targets: Pearlman et al. 2004 Table 1 mean tip force, key {_fmt(fit.target_force_N[0])} N, opposition "
         f"{_fmt(fit.target_force_N[1])} N (palmar, ulnar, proximal) at FMAX {fit.fmax_N:g} N; "
         f"fitted {_fmt(fit.fitted_force_N[0])} N and {_fmt(fit.fitted_force_N[1])} N; residual "
-        f"{fit.residual_N:.4g} N (lateral {err[0]:.4g}, opposition {err[1]:.4g}); fitted points: origin side on "
-        f"{s.origin.body} at {_fmt(fit.x_mm[:3])} mm, insertion side on {s.insertion.body} at {_fmt(fit.x_mm[3:])} mm "
+        f"{_residual(fit.residual_N)} N (lateral {_residual(err[0])}, opposition {_residual(err[1])}); fitted points: "
+        f"origin side on {s.origin.body} at {_fmt(fit.x_mm[:3])} mm, insertion side on {s.insertion.body} at "
+        f"{_fmt(fit.x_mm[3:])} mm "
         f"(palmar, radial, distal; thumbopt/pathfit/regions.py frames); {anchor}; insertion joined to the nearest point "
         f"of the {s.insertion.body} bone proxy; every segment clears the bone proxies of {_proxy_id(proxies)} in both "
-        f"postures (smallest clearance {1e3 * float(np.min(fit.clearance_m)):.4f} mm)"
+        f"postures (smallest clearance {_fixed(1e3 * float(np.min(fit.clearance_m)), 4)} mm)"
     )
 
 
@@ -98,9 +116,13 @@ def fitted_spec(spec: ModelSpec, fits: dict[str, MuscleFit], proxies: ProxySet |
 
 @dataclass(frozen=True)
 class FitRun:
+    """A fitted model with its fits. ``solution_from`` is empty for a fit that ran; for a model
+    rebuilt from a recorded solution (:func:`rebuild_from_record`) it says which fit run found it."""
+
     spec: ModelSpec
     fits: dict[str, MuscleFit]
     proxies: ProxySet
+    solution_from: str = ""
 
 
 def run_fit(spec: ModelSpec, muscles: tuple[str, ...] = INTRINSIC, *, options: FitOptions | None = None,
@@ -112,10 +134,32 @@ def run_fit(spec: ModelSpec, muscles: tuple[str, ...] = INTRINSIC, *, options: F
     return FitRun(fitted_spec(spec, fits, proxies), fits, proxies)
 
 
+def rebuild_from_record(spec: ModelSpec, record: dict, *, proxies: ProxySet | None = None) -> FitRun:
+    """The fitted model from a fit record's solution (the six fitted numbers per muscle) without
+    optimizing: each muscle's fit at its recorded point, against ``proxies`` (default: the shipped
+    bone proxies), with the record's starts and spread. For rewriting a model whose fit has not
+    changed (a new text format, bone proxies written at another resolution): a refit would be free
+    to end elsewhere where the solution is not unique (OPP's points form a family)."""
+    proxies = proxies or load_proxies()
+    options = FitOptions(**record["options"])
+    fits = {}
+    for m, d in record["muscles"].items():
+        starts = tuple(StartResult(**{k: tuple(v) if isinstance(v, list) else v for k, v in st.items()})
+                       for st in d["starts"])
+        fits[m] = muscle_fit_at(spec, m, d["x_mm"], proxies=proxies, options=options, starts=starts,
+                                spread=d["spread"])
+    found = record.get("solution_from") or f"the fit run against {record['proxies']}"
+    return FitRun(fitted_spec(spec, fits, proxies), fits, proxies, solution_from=found)
+
+
 # ============================================================================ record
 def fit_record(run: FitRun) -> dict:
-    """A JSON-able record of the fit: options, and per muscle the result, every start and the spread."""
-    out = {"format": RECORD_FORMAT, "proxies": _proxy_id(run.proxies), "options": None, "muscles": {}}
+    """A JSON-able record of the fit: options, and per muscle the result, every start and the spread
+    (and ``solution_from`` for a rebuilt model: the starts and spread are that fit run's)."""
+    out = {"format": RECORD_FORMAT, "proxies": _proxy_id(run.proxies)}
+    if run.solution_from:
+        out["solution_from"] = run.solution_from
+    out.update(options=None, muscles={})
     for name, f in run.fits.items():
         out["options"] = asdict(f.options)
         out["muscles"][name] = {
@@ -145,10 +189,16 @@ def record_path(model_path: str | Path) -> Path:
 def read_record(model_path: str | Path) -> dict | None:
     """The fit record beside ``model_path``, or None if there is none."""
     p = record_path(model_path)
-    if not p.is_file():
-        return None
+    return load_record(p) if p.is_file() else None
+
+
+def load_record(path: str | Path) -> dict:
+    """A fit record (``<stem>.pathfit.json``); InputError names the file and what is wrong."""
+    from thumbopt.files import read_text
+
+    p = Path(path)
     try:
-        d = json.loads(p.read_text(encoding="utf-8"))
+        d = json.loads(read_text(p, what="fit record"))
     except json.JSONDecodeError as exc:
         raise InputError(f"invalid JSON: {exc}", file=str(p)) from None
     if d.get("format") != RECORD_FORMAT:
@@ -161,6 +211,9 @@ MODEL_HEADER = (
     "Generated; do not edit by hand. Rebuild with (from the repository root):\n"
     "  thumbopt model build-default ../shared/reference/model/Stanford_VA_upper_limb_model_0.osim -o prefit.toml\n"
     "  thumbopt pathfit run --model prefit.toml -o thumbopt/data/holzbaur2005_thumb.toml\n"
+    "or, to rewrite it from its fit record without refitting (a refit may pick another of OPP's equivalent paths):\n"
+    "  thumbopt pathfit run --model prefit.toml --from-record thumbopt/data/holzbaur2005_thumb.pathfit.json \\\n"
+    "      -o thumbopt/data/holzbaur2005_thumb.toml\n"
     "Every value carries its source (the `source` keys); docs/model.md explains the changes from the file,\n"
     "docs/pathfit.md the intrinsic path fit."
 )
