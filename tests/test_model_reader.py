@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from support.minimal_osim import LINEAR, make_osim
+from support.numeric import assert_same_numbers
 from thumbopt.errors import ModelFormatError, UnsupportedElementError
 from thumbopt.model import load_model, load_osim, load_spec, read_spec, write_spec
 from thumbopt.model.spec import INTRINSIC
@@ -35,16 +36,22 @@ def test_toml_round_trip_keeps_everything(tmp_path, reference_dir):
     spec = load_osim(reference_dir / "model" / "Stanford_VA_upper_limb_model_0.osim")
     write_spec(spec, tmp_path / "h.toml")
     again = read_spec(tmp_path / "h.toml")
+    # Exact on purpose: written and read back on the same machine, no arithmetic in between (TOML
+    # floats round-trip exactly), and the same code on equal specs computes the same bits.
     assert again == spec
     q = np.radians([[20.0, -25.0, -45.0, -10.0]])
     assert np.array_equal(ThumbModel(again).moment_arms(q), ThumbModel(spec).moment_arms(q))
 
 
+@pytest.mark.numerics
 def test_embedded_default_is_reproducible_from_the_osim(reference_dir):
     # The embedded default is build_default_spec (this test) followed by `thumbopt pathfit run`, which
     # replaces the five intrinsic muscles' table moment arms by fitted paths, adds the body they use
-    # (thirdmc) and a note. Everything else must equal the build exactly; the fitted part is checked in
-    # tests/test_pathfit_default.py (exactly, from the fit record; and by a slow refit).
+    # (thirdmc) and a note. Everything else must equal the build; the fitted part is checked in
+    # tests/test_pathfit_default.py (from the fit record; and by a slow refit). The embedded file was
+    # built on another machine: derived numbers (rotations from Euler angles, degrees from radians)
+    # differ in their last bits between CPUs, so they are compared with tests/support/numeric.py's
+    # tolerances (relative 1e-12), never bit for bit.
     from dataclasses import replace
 
     from thumbopt.model.default_model import build_default_spec
@@ -60,13 +67,13 @@ def test_embedded_default_is_reproducible_from_the_osim(reference_dir):
             assert not mb.has_path and me.has_path and me.moment_arm_table is None
             assert me.max_isometric_force_N == mb.max_isometric_force_N
         else:
-            assert me == mb
+            assert_same_numbers(me, mb, what=mb.name)
 
     def strip(s):
         return replace(s, muscles=tuple(m for m in s.muscles if m.name not in INTRINSIC),
                        bodies=tuple(b for b in s.bodies if b.name in names), notes=s.notes[: len(built.notes)])
 
-    assert strip(embedded) == strip(built)
+    assert_same_numbers(strip(embedded), strip(built), what="spec")
 
 
 def test_default_model_needs_no_reference_files():

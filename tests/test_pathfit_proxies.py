@@ -1,14 +1,18 @@
 """Bone proxies: re-derived from the meshes, containing them; the geometry helpers."""
 
+import tomllib
+
 import numpy as np
 import pytest
 
+from support.numeric import assert_same_numbers
 from thumbopt.errors import SpecError
 from thumbopt.model import load_spec
 from thumbopt.model.osim import coordinate_values, ground_transform, parse_osim
 from thumbopt.model.thumb import ThumbModel
 from thumbopt.pathfit.fit import with_fit_bodies
 from thumbopt.pathfit.proxies import (
+    DECIMALS_M,
     closest_point_on_capsule,
     default_proxy_path,
     derive_proxies,
@@ -21,22 +25,38 @@ from thumbopt.pathfit.proxies import (
 )
 
 
+#: The file's resolution: a rederived number may sit one unit of it away from the shipped one when
+#: the float noise of another machine (< 1e-16 m) straddles a rounding boundary.
+RESOLUTION_M = 10.0 ** -DECIMALS_M
+
+
+def _header(text):
+    return [ln for ln in text.splitlines() if ln.startswith("#")]
+
+
+@pytest.mark.numerics
 def test_shipped_proxy_file_is_rederived_from_the_meshes_and_the_osim(reference_dir):
     text = proxy_file_text(reference_dir / "model" / "geometry",
                            reference_dir / "model" / "Stanford_VA_upper_limb_model_0.osim")
-    assert default_proxy_path().read_text(encoding="utf-8") == text
+    shipped_text = default_proxy_path().read_text(encoding="utf-8")
+    # parsed, then compared number by number (never as text: a rounded number can flip a digit)
+    assert_same_numbers(tomllib.loads(text), tomllib.loads(shipped_text), rtol=0, atol=1.01 * RESOLUTION_M, what="file")
+    assert_same_numbers(_header(text), _header(shipped_text), what="header")
     shipped = load_proxies()
-    assert shipped.proxies == derive_proxies(reference_dir / "model" / "geometry")
+    assert_same_numbers(derive_proxies(reference_dir / "model" / "geometry"), shipped.proxies, rtol=0,
+                        atol=1.01 * RESOLUTION_M, what="proxies")
     assert [p.bone for p in shipped.proxies] == ["trapezium", "first_metacarpal", "proximal_phalanx", "distal_phalanx"]
 
 
+@pytest.mark.numerics
 def test_each_capsule_is_the_smallest_about_its_axis_that_contains_its_mesh(reference_dir):
     for p in load_proxies().proxies:
         mesh = read_vtp(reference_dir / "model" / "geometry" / p.mesh)
         assert mesh.sha256 == p.mesh_sha256 and len(mesh.vertices) == p.n_vertices
         d = point_segment_distance(mesh.vertices, np.array(p.axis_start_m), np.array(p.axis_end_m))
-        assert d.max() <= p.radius_m + 1e-15  # every vertex (hence every triangle) inside
-        assert d.max() == pytest.approx(p.radius_m, abs=1e-12)  # and the radius is attained
+        assert d.max() <= p.radius_m + 1e-15  # every vertex (hence every triangle) inside, to float noise
+        # and the radius is attained: it was rounded up to the file's resolution
+        assert p.radius_m - RESOLUTION_M - 1e-15 <= d.max()
         # shortening the axis at either end would leave a vertex outside
         u = (np.array(p.axis_end_m) - np.array(p.axis_start_m)) / p.length_m
         for a, b in ((np.array(p.axis_start_m) + 1e-6 * u, np.array(p.axis_end_m)),
@@ -44,6 +64,7 @@ def test_each_capsule_is_the_smallest_about_its_axis_that_contains_its_mesh(refe
             assert point_segment_distance(mesh.vertices, a, b).max() > p.radius_m
 
 
+@pytest.mark.numerics
 def test_third_metacarpal_pose_is_the_osim_one(reference_dir):
     osim = reference_dir / "model" / "Stanford_VA_upper_limb_model_0.osim"
     doc = parse_osim(osim)
