@@ -153,7 +153,7 @@ def test_zero_optimum():
     G = rng.standard_normal((N, m, n))
     c = -np.abs(rng.standard_normal((N, n)))  # every activation costs: the optimum is a = 0
     lp = StandardLP(c, G, np.abs(rng.standard_normal((N, m))), np.zeros((N, n)), np.ones((N, n)))
-    for res in _check(lp).values():
+    for res in _check(lp).values():  # exact by construction: the optimum is the all-at-bound start, no pivots
         np.testing.assert_array_equal(res.objective, 0.0)
     # the seed LP with C = 0: nothing can push, every bound and row is degenerate
     zero = max_force_lp(np.zeros((5, 4, 9)), np.array([1.0, 0.0, 0.0]))
@@ -209,7 +209,7 @@ def test_bounds_that_coincide():
     for res in out.values():  # holding a muscle at 30 % can make the force cone unreachable
         ok = res.status == "optimal"
         assert ok[::3].all() and ok.sum() > 20 and set(res.status) <= {"optimal", "infeasible"}
-        np.testing.assert_array_equal(res.x[ok, 2], 0.0)
+        np.testing.assert_array_equal(res.x[ok, 2], 0.0)  # exact: a fixed variable sits at its bound
         np.testing.assert_allclose(res.x[ok & held, 5], 0.3, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(res.x[::3], 0.0)
 
@@ -339,10 +339,12 @@ def test_bad_data_is_a_status_not_an_exception():
     assert res.status[3] == "infeasible" and res.certified[3]
     good = np.array([0, 2, 4, 5])
     ref = solve_standard_lp(lp0.take(good))
+    # exact on purpose: the same samples on the same machine (a bad sample must not perturb the others)
     np.testing.assert_array_equal(res.objective[good], ref.objective)
 
 
 def test_results_identical_for_any_chunk_size():
+    # Exact on purpose: the same LPs on the same machine; chunking must not change one bit.
     rng = np.random.default_rng(10)
     lps = [seed_lp_batch(300, seed=12), random_lp(rng, 200, 5, 7, kind="general"), random_lp(rng, 150, 4, 4, kind="integer")]
     for lp in lps:
@@ -354,6 +356,7 @@ def test_results_identical_for_any_chunk_size():
 
 
 def test_results_identical_with_workers():
+    # Exact on purpose: worker processes on the same machine run the same kernels.
     lp = seed_lp_batch(500, seed=13)
     ref = solve_standard_lp(lp, chunk_size=64)
     res = solve_standard_lp(lp, chunk_size=64, workers=2)

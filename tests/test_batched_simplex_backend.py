@@ -27,7 +27,7 @@ def test_solves_an_lp_through_the_contract():
     assert answer.fallbacks == 0 and answer.warnings == ()
     assert np.all(answer.seconds > 0)
     ref = bsx.solve_standard_lp(lp)
-    np.testing.assert_array_equal(answer.x, ref.x)
+    np.testing.assert_array_equal(answer.x, ref.x)  # exact: the backend passes the engine's x through
     # the certificate handed back is lp_certificate on exactly these arrays
     mine = lp_certificate(lp, answer.x, answer.y)
     for theirs, ours in zip(answer.certificate, mine):

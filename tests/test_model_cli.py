@@ -60,7 +60,7 @@ def test_import_osim_to_toml(capsys, tmp_path, reference_dir):
     code, out, _ = run(capsys, "model", "moment-arms", "--model", str(out_file), "--posture", "lateral", "--format", "csv")
     assert code == 0
     code, out2, _ = run(capsys, "model", "moment-arms", "--model", str(src), "--posture", "lateral", "--format", "csv")
-    assert out == out2
+    assert out == out2  # exact on purpose: equal specs (TOML floats round-trip), same machine, same text
 
 
 def test_console_script_entry_point():

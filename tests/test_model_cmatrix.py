@@ -11,6 +11,9 @@ from thumbopt.model.spec import INTRINSIC
 from thumbopt.model.thumb import ThumbModel, hood_fractions
 
 
+pytestmark = pytest.mark.numerics  # identities of the C matrix at 1e-12
+
+
 @pytest.fixture(scope="module")
 def model():
     return load_model()
@@ -56,7 +59,7 @@ def test_literature_moment_arms_follow_the_anatomical_signs(model):
     # Smutz: FPL flexes (+14.3 mm CMC, +10.9 MP, +8.0 IP); Holzbaur flexion coordinates are extension-positive
     assert mean[:, k] * 1000 == pytest.approx([-14.3, 0.2, -10.9, -8.0])
     assert sd[:, k] * 1000 == pytest.approx([4.0, 4.9, 1.74, 1.52])
-    # ADD maps to both adductor heads
+    # ADD maps to both adductor heads (exact: one table entry copied to both)
     assert np.array_equal(mean[:, model.muscle_names.index("ADPt")], mean[:, model.muscle_names.index("ADPo")])
 
 
@@ -74,7 +77,7 @@ def test_intrinsic_muscles_without_paths_use_the_table(model):
     mean, _ = prefit.literature_moment_arms("opposition")
     for m in ("APB", "ADPt", "ADPo", "FPB", "OPP"):
         k = prefit.muscle_names.index(m)
-        assert np.array_equal(R[:, k], mean[:, k])
+        assert np.array_equal(R[:, k], mean[:, k])  # exact: the table's values through the same sign conversion
 
 
 def test_extensor_hood_fractions_and_effect(model):

@@ -15,6 +15,9 @@ from thumbopt.pathfit.proxies import load_proxies, read_vtp, segment_hits_triang
 from thumbopt.pathfit.regions import PointRegion, anatomical_frame, setup
 
 
+pytestmark = pytest.mark.numerics  # the shipped model and proxies against bounds at float-noise level
+
+
 @pytest.fixture(scope="module")
 def spec():
     return load_spec(None)
@@ -50,7 +53,7 @@ def test_segment_forces_and_moment_arms_equal_the_model_core(spec, proxies):
             dq[j] = h
             fd = -(model.path_lengths(Q + dq)["TEST"] - model.path_lengths(Q - dq)["TEST"]) / (2 * h)
             assert np.allclose(R[k][:, j], fd, atol=1e-9)
-    assert np.array_equal(seg.forces_per_N(A[0], B[0]), F[0])  # single points give (2, 3)
+    assert np.array_equal(seg.forces_per_N(A[0], B[0]), F[0])  # single points give (2, 3); same arithmetic, exact
 
 
 def test_fit_recovers_a_known_path_from_a_perturbed_start(spec, proxies):

@@ -24,6 +24,7 @@ def report():
     return build_report(load_spec(None))
 
 
+@pytest.mark.numerics
 def test_csv_has_exactly_the_columns_and_the_model_forces(report, tmp_path):
     paths = write_report(report, tmp_path, figures=False)
     with open(tmp_path / "pathfit.csv", newline="") as fh:
@@ -69,6 +70,7 @@ def test_moment_arms_signs_and_the_seed_list(report):
     assert {(r.muscle, r.dof, r.posture) for r in report.moment_arms} >= set(SEED_SIGN_MISMATCHES)
 
 
+@pytest.mark.numerics
 def test_smutz_check_is_the_literature_moment_arms_through_the_same_map(report):
     model = ThumbModel(load_spec(None))
     for c in report.smutz.comparisons:
@@ -122,7 +124,7 @@ def test_run_fits_the_chosen_muscles_and_writes_model_and_record(capsys, tmp_pat
     assert (tmp_path / "fit.pathfit.json").is_file()
     for m in default.muscles:
         if m.name != "ADPo":
-            assert fitted.muscle(m.name) == m
+            assert fitted.muscle(m.name) == m  # exact on purpose: copied through, TOML floats round-trip
     assert fitted.muscle("ADPo").has_path and "Pearlman" in fitted.muscle("ADPo").source
 
 

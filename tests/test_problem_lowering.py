@@ -80,7 +80,7 @@ def test_python_tasks_equal_toml_specs():
         assert a is b  # one compiled problem for equal specs
         d = data if toml.targets else synthetic_task_data(3, seed=5)
         qa, qb = task.compile(OUTPUTS, MUSCLES).standard_qp(d), b.standard_qp(d)
-        for f in ("P", "q", "G", "h", "A", "b", "lb", "ub"):
+        for f in ("P", "q", "G", "h", "A", "b", "lb", "ub"):  # exact: one compiled problem, same data, same machine
             np.testing.assert_array_equal(getattr(qa, f), getattr(qb, f))
     assert MaxForce(off_axis=0.2).spec != load_spec(PROBLEMS / "max_force.toml")
     assert MinStressSquared(target_N=20.0).spec != load_spec(PROBLEMS / "min_stress_squared.toml")
@@ -153,7 +153,8 @@ def test_concatenated_task_data_lowers_to_the_stacked_parts():
     parts = [synthetic_task_data(3, direction=d, seed=5) for d in ("palmar", "distal", "ulnar")]
     data = TaskData.concatenate(parts)
     assert data.N == 9 and data.direction_name is None
-    lp, lps = compiled.standard_lp(data), [compiled.standard_lp(p) for p in parts]
+    lp, lps = compiled.standard_lp(data), [compiled.standard_lp(p) for p in parts]  # compared exactly: per-sample
+    # arithmetic on the same machine does not depend on what else is in the batch
     for field in ("c", "G", "h", "lb", "ub"):
         np.testing.assert_array_equal(getattr(lp, field), np.concatenate([getattr(p, field) for p in lps]))
     np.testing.assert_array_equal(data.perp2, np.concatenate([p.perp2 for p in parts]))

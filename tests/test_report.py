@@ -221,7 +221,7 @@ def test_solver_comparison_on_the_same_samples(study, tmp_path, fast_render):
     assert "solver_agreement" in rep.figures
     md_blocks = [b for s in rep.sections if s.id == "solvers" for b in s.blocks]
     table = next(b for b in md_blocks if getattr(b, "caption", "").startswith("Per-sample force differences"))
-    assert all(r[3] == "0.00e+00" for r in table.rows)  # the same answers
+    assert all(r[3] == "0.00e+00" for r in table.rows)  # the same answers (the study compared with itself)
     other = tmp_path / "other"
     other.mkdir()
     for f in REQUIRED_FILES:

@@ -22,7 +22,8 @@ SOLVER = "highspy"  # exact, registered everywhere; the batched engine has its o
 
 
 def same_table(a, b) -> bool:
-    """Bitwise-equal columns (NaN equal to NaN), same names and order."""
+    """Bitwise-equal columns (NaN equal to NaN), same names and order. Exact on purpose: it compares
+    runs on the same machine (executors, worker counts, a resumed run), which compute the same bits."""
     if a.column_names != b.column_names or a.num_rows != b.num_rows:
         return False
     for name in a.column_names:
@@ -93,7 +94,7 @@ def test_summary_is_recomputable_from_samples(reference_run):
     spec, out, summary = reference_run
     again = summarize(pq.read_table(out / "samples.parquet"), directions=spec.directions, postures=spec.postures,
                       last_fraction=spec.last_fraction, tolerance=spec.tolerance)
-    assert json.dumps(again.table3) == json.dumps(summary.table3)  # NaN-safe equality
+    assert json.dumps(again.table3) == json.dumps(summary.table3)  # NaN-safe equality; same samples, same machine
 
 
 def test_table3_ratio_convention(reference_run):
@@ -191,7 +192,7 @@ def test_sampling_is_reproducible_and_streams_differ(tmp_path):
     cell = Cell("experimental", "model", "imaging")
     a = sample_task(spec, cell, "lateral", model)
     b = sample_task(spec, cell, "lateral", model)
-    assert np.array_equal(a.C, b.C) and np.array_equal(a.q_rad, b.q_rad)
+    assert np.array_equal(a.C, b.C) and np.array_equal(a.q_rad, b.q_rad)  # exact: same seed, same machine
     c = sample_task(spec, Cell("experimental", "model", "cadaveric"), "lateral", model)
     assert not np.array_equal(a.q_rad, c.q_rad)
     # joint angles respect the coordinate ranges
