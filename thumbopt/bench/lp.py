@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from thumbopt.bench._machine import machine_info
 from thumbopt.commands._args import integer, seed
 from thumbopt.errors import InputError
+from thumbopt.machine import machine_info
 from thumbopt.model import DIRECTIONS, load_model  # DIRECTIONS: the seed's five, in the tip frame
 
 #: Largest --n and --highs-n: the C matrices and the engine's tableaux of all N are held at once.

@@ -14,13 +14,15 @@ import time
 
 import numpy as np
 
-from thumbopt.bench._machine import machine_info
 from thumbopt.commands._args import integer
+from thumbopt.machine import machine_info
 
 #: Largest --n: every posture's path and wrap arrays are held at once.
 MAX_POSTURES = 200_000
 
-TARGET_S = 0.25  # issue 2: N = 5000 postures with wrapping in under 0.25 s on the 2-core machine
+#: The model core's speed target: C matrices of N = 5000 postures, wrapping included, in under
+#: 0.25 s on the 2-core development machine (docs/model.md, docs/benchmarks.md).
+TARGET_S = 0.25
 
 
 def register(sub) -> None:

@@ -15,15 +15,15 @@ thumb produced the numbers. Reported: mean wall time per solve over the samples 
 
 from __future__ import annotations
 
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
 
 from thumbopt.commands._args import integer
+from thumbopt.machine import machine_info
 
-DEFAULT_PROBLEM = Path(__file__).resolve().parents[2] / "problems" / "max_force.toml"
+DEFAULT_PROBLEM = "max_force"  # a shipped name (thumbopt.specs.resolve_spec)
 
 
 def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABEL", rounds: int = 2,
@@ -35,7 +35,9 @@ def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABE
     from thumbopt.problems.synthetic import synthetic_task_data
     from thumbopt.solvers import available_backends
 
-    spec = load_spec(problem_path)
+    from thumbopt.specs import resolve_spec
+
+    spec = load_spec(resolve_spec(problem_path, "problem", key="--problem"))
     data = synthetic_task_data(samples, direction=direction, seed=seed)
     compiled = compile_problem(spec, data.output_names, data.muscle_names)
     data, _ = resolve_targets(compiled, data)
@@ -89,17 +91,8 @@ def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABE
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import os
-
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    m = machine_info()
+    return f"{m['cpu']}, {m['cores']} cores, Python {m['python']}"
 
 
 def run(args) -> int:
@@ -119,7 +112,7 @@ def run(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("problems", help="compiled DPP path against a new CVXPY Problem per sample")
-    p.add_argument("--problem", default=str(DEFAULT_PROBLEM), help="problem spec (default problems/max_force.toml)")
+    p.add_argument("--problem", default=DEFAULT_PROBLEM, help="problem spec: a .toml path or a shipped name (default max_force)")
     p.add_argument("--samples", type=integer(1, 100_000, why="each sample is a CVXPY solve"), default=200,
                    help="samples per round, 1..100000 (default 200)")
     p.add_argument("--rounds", type=integer(1, 100), default=2, help="rounds, 1..100; the best is reported (default 2)")

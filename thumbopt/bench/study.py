@@ -14,15 +14,17 @@ import tempfile
 import time
 from pathlib import Path
 
-from thumbopt.bench._machine import machine_info
 from thumbopt.commands._args import MAX_WORKERS, integer
+from thumbopt.machine import machine_info
 
-TARGET_S = 10.0  # issue 6: the full wohlman2013 study in at most 10 s wall with the batched engine
+#: The study's speed target: the full wohlman2013 study (400,000 certified LPs) in at most 10 s wall
+#: with the batched LP engine on the 2-core development machine (docs/benchmarks.md).
+TARGET_S = 10.0
 
 
 def register(sub) -> None:
     p = sub.add_parser("study", help="a full study with the batched LP engine vs the CVXPY loop")
-    p.add_argument("--spec", default=None, help="study spec (default studies/wohlman2013.toml of the source tree)")
+    p.add_argument("--spec", default="wohlman2013", help="study spec: a .toml path or a shipped name (default wohlman2013)")
     p.add_argument("--solver", default="batched-simplex")
     p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=None,
                    help="worker processes for the second run (default: the machine's cores); a one-process run is always measured")
@@ -32,24 +34,16 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _default_spec() -> Path:
-    here = Path(__file__).resolve().parents[2] / "studies" / "wohlman2013.toml"
-    return here
-
-
 def run(args) -> int:
-    from thumbopt.errors import InputError
     from thumbopt.model import load_model
     from thumbopt.problems import TaskData, solve
     from thumbopt.solvers import available_backends, get_backend
+    from thumbopt.specs import resolve_spec
     from thumbopt.study import load_study, run_study
     from thumbopt.study.execute import _problem
     from thumbopt.study.sampling import sample_task
 
-    spec_path = Path(args.spec) if args.spec else _default_spec()
-    if not spec_path.exists():
-        raise InputError("study spec not found (run from a source checkout or give --spec)", file=str(spec_path),
-                         key="--spec")
+    spec_path = resolve_spec(args.spec, "study", key="--spec")
     spec = load_study(spec_path).with_overrides(solver=args.solver)
     n_lps = len(spec.tasks()) * spec.samples * len(spec.directions)
     import os

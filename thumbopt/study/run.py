@@ -19,7 +19,7 @@ from typing import Any
 
 from thumbopt import __version__
 from thumbopt.assumptions import as_records
-from thumbopt.bench._machine import machine_info
+from thumbopt.machine import machine_info
 from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize, write_csv
 from thumbopt.study.execute import execute
 from thumbopt.study.spec import StudySpec

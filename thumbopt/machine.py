@@ -1,4 +1,8 @@
-"""What machine a benchmark or a study ran on (for reports, manifests and JSON output)."""
+"""What machine a benchmark or a study ran on (for reports, manifests and JSON output).
+
+A neutral module: the study layer (run manifests) and the benchmarks both use it, and neither
+imports the other.
+"""
 
 from __future__ import annotations
 
