@@ -36,7 +36,6 @@ POSTURES = tuple(POSTURES_ANATOMICAL_DEG)  # the model's named postures (seed Ta
 CERTIFY_EPS = 1e-6
 #: Registry names that are aliases of another entry (left out of ``--solver all``).
 ALIASES = ("cvxpy",)
-SHIPPED_DIR = Path(__file__).resolve().parents[2] / "problems"
 #: What `--help` says the default is (a test keeps it equal to thumbopt.problems.DEFAULT_SOLVER).
 _DEFAULT_SOLVER_HELP = "cvxpy:CLARABEL"
 
@@ -46,15 +45,10 @@ def _load_model(path: str | None):
 
 
 def problem_path(name: str) -> Path:
-    """A spec path as given, or a shipped problem by name (``max_force`` -> problems/max_force.toml)."""
-    p = Path(name)
-    if p.exists():
-        return p
-    shipped = SHIPPED_DIR / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
-    if shipped.exists():
-        return shipped
-    accepted = sorted(x.stem for x in SHIPPED_DIR.glob("*.toml")) if SHIPPED_DIR.is_dir() else None
-    raise InputError(f"no such problem spec: {name}", key="PROBLEM", accepted=accepted)
+    """A spec path as given, or a shipped problem by name (``max_force``, ``max_force.toml``)."""
+    from thumbopt.specs import resolve_spec
+
+    return resolve_spec(name, "problem", key="PROBLEM")
 
 
 def model_task_data(model, posture: str, direction: str):

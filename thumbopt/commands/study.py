@@ -1,10 +1,12 @@
-"""``thumbopt study run SPEC.toml -o DIR [--samples N] [--solver NAME] [--resume]
+"""``thumbopt study run SPEC -o DIR [--samples N] [--solver NAME] [--resume]
 [--workers N | --executor dask --scheduler ADDRESS] [--no-report]``;
 ``thumbopt study vc2003-choices SIM1.toml SIM2.toml -o DIR [--samples N] [--workers N]``
 (:mod:`thumbopt.study.vc2003_choices`).
 
-Writes DIR/samples.parquet, summary.csv, table3.csv, manifest.json (docs/study.md) and prints
-the Table 3 analog beside the published values, then the factor effects.
+SPEC is a study spec file or the name of a shipped one (``wohlman2013``, ``quick``, ...;
+:func:`thumbopt.specs.resolve_spec`). Writes DIR/samples.parquet, summary.csv, table3.csv,
+manifest.json (docs/study.md) and prints the Table 3 analog beside the published values, then the
+factor effects.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import sys
 from thumbopt.commands._args import MAX_STUDY_SAMPLES, MAX_WORKERS, integer
 from thumbopt.commands._table import format_table
 from thumbopt.errors import ThumboptError
+from thumbopt.specs import shipped_names
 
 
 def register(sub) -> None:
@@ -22,7 +25,8 @@ def register(sub) -> None:
     ssub = parser.add_subparsers(dest="study_command", metavar="SUBCOMMAND")
     ssub.required = True
     p = ssub.add_parser("run", help="run (or --resume) a study spec into a results directory")
-    p.add_argument("spec", metavar="SPEC.toml")
+    p.add_argument("spec", metavar="SPEC", help="study spec: a .toml path or a shipped name ("
+                   + ", ".join(shipped_names("study")) + ")")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="results directory (new, or --resume)")
     p.add_argument("--samples", type=integer(10, MAX_STUDY_SAMPLES, why="memory: a task holds all its samples"),
                    default=None, help=f"samples per cell and posture, 10..{MAX_STUDY_SAMPLES} (overrides the spec)")
@@ -110,9 +114,11 @@ def print_samples_and_headline(summary, spec) -> None:
 
 
 def cmd_run(args) -> int:
+    from thumbopt.specs import resolve_spec
     from thumbopt.study import load_study, run_study
 
-    spec = load_study(args.spec).with_overrides(samples=args.samples, solver=args.solver)
+    spec = load_study(resolve_spec(args.spec, "study", key="SPEC")).with_overrides(samples=args.samples,
+                                                                                   solver=args.solver)
     executor = args.executor or ("process" if args.workers > 1 else "inprocess")
     try:
         summary = run_study(spec, args.output, resume=args.resume, executor=executor, workers=args.workers,
