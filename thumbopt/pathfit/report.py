@@ -43,8 +43,9 @@ DOF_LABEL = {"CMC_flexion": "CMC flexion (+) / extension", "CMC_abduction": "CMC
 SEED_SIGN_MISMATCHES = (("FPB", "CMC_abduction", "lateral"), ("FPB", "CMC_abduction", "opposition"),
                         ("OPP", "CMC_abduction", "lateral"), ("ADPt", "MP_flexion", "lateral"))
 SEED_SMUTZ_RATIO = "nearly 4"
-#: "At the mean" (the issue: "say within 5 % of magnitude"): the whole vector error within this
-#: percentage of Pearlman's magnitude, which bounds the magnitude error and the direction error.
+#: "At the mean" (the seed says ADPo, ADPt and APB "matched the mean"; read here as within 5 % of
+#: the magnitude): the whole vector error within this percentage of Pearlman's magnitude, which
+#: bounds the magnitude error and the direction error.
 AT_MEAN_PCT = 5.0
 #: Okabe-Ito colour-blind-safe palette.
 COLOURS = {"fit": "#0072B2", "target": "#000000", "sd": "#E69F00", "smutz": "#999999", "arms": "#009E73",
