@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from support.numeric import assert_same_numbers
 from thumbopt.cli import main
 from thumbopt.model import literature, load_spec, read_spec, write_spec
 from thumbopt.model.spec import INTRINSIC
@@ -128,7 +129,24 @@ def test_run_fits_the_chosen_muscles_and_writes_model_and_record(capsys, tmp_pat
     assert fitted.muscle("ADPo").has_path and "Pearlman" in fitted.muscle("ADPo").source
 
 
+def test_run_from_a_record_rewrites_the_model_without_fitting(capsys, tmp_path):
+    from thumbopt.model.default_model import default_model_path
+    from thumbopt.pathfit.fitted import read_record, record_path
+
+    out_file = tmp_path / "again.toml"
+    code, out, _ = run(capsys, "pathfit", "run", "--from-record", str(record_path(default_model_path())),
+                       "-o", str(out_file))
+    assert code == 0 and "OPP" in out
+    # the embedded model was rewritten this way: rewriting it again changes nothing beyond float noise
+    assert_same_numbers(read_spec(out_file), load_spec(None), what="spec")
+    again, shipped = read_record(out_file), read_record(default_model_path())
+    assert again["solution_from"] == shipped["solution_from"] and again["proxies"] == shipped["proxies"]
+    assert {m: d["x_mm"] for m, d in again["muscles"].items()} == {m: d["x_mm"] for m, d in shipped["muscles"].items()}
+
+
 @pytest.mark.parametrize("argv, words", [
+    (("pathfit", "run", "--from-record", "x.pathfit.json", "--starts", "2"), ["--from-record", "--starts"]),
+    (("pathfit", "run", "--from-record", "nowhere.pathfit.json"), ["nowhere.pathfit.json", "not found"]),
     (("pathfit", "run", "--muscles", "FPL"), ["--muscles", "APB"]),
     (("pathfit", "run", "--starts", "0"), ["--starts"]),
     (("pathfit", "report", "--model", "nowhere.toml"), ["nowhere.toml", "file not found"]),
