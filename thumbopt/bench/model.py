@@ -98,5 +98,5 @@ def run(args) -> int:
           f"batched is {out['speedup_vs_loop']:.0f}x faster")
     print("  postures with a wrap in use: " + ", ".join(f"{m} {v:.0%}" for m, v in wrapped.items()))
     m = out["machine"]
-    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['load_average']}")
+    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min)")
     return 0

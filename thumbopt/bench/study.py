@@ -106,5 +106,5 @@ def run(args) -> int:
     print(f"  CVXPY loop ({backend.name}): {cvx_per_lp * 1e3:.2f} ms per LP measured on {solved} LPs; the study would take "
           f"about {cvx_study:,.0f} s (extrapolated, plus the same sampling) -> {out['ratio_cvxpy_to_engine']:.0f}x the batched run")
     m = out["machine"]
-    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['load_average']}")
+    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min)")
     return 0
