@@ -46,9 +46,16 @@ def test_an_unknown_name_is_one_line_that_lists_the_shipped_names(tmp_path, monk
 
 
 def test_a_shipped_study_resolves_its_problem_beside_it(tmp_path, monkeypatch):
+    from thumbopt.sensitivity import load_sensitivity
+
     monkeypatch.chdir(tmp_path)
     for name in shipped_names("study"):
-        spec = load_study(resolve_spec(name, "study"))
+        path = resolve_spec(name, "study")
+        if "study" in tomllib.loads(path.read_text()):  # a sensitivity spec: it names a study beside it
+            spec = load_sensitivity(path).study
+            assert Path(spec.path).parent == shipped_dir("study"), name
+        else:
+            spec = load_study(path)
         assert Path(spec.problem).parent == shipped_dir("problem"), name
 
 

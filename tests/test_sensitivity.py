@@ -35,7 +35,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def same_table(a, b) -> bool:
-    """Equal columns (floats bitwise, NaN equal to NaN), same names and order."""
+    """Equal columns (floats bitwise, NaN equal to NaN), same names and order. Exact on purpose: it
+    compares runs on the same machine (worker counts, a resumed run), which compute the same bits."""
     if a.column_names != b.column_names or a.num_rows != b.num_rows:
         return False
     for name in a.column_names:

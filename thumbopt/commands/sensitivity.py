@@ -65,8 +65,9 @@ def print_result(result) -> None:
 def cmd_run(args) -> int:
     from thumbopt.files import output_dir
     from thumbopt.sensitivity import load_sensitivity, run_sensitivity
+    from thumbopt.specs import resolve_spec
 
-    spec = load_sensitivity(args.spec).with_overrides(seed=args.seed, samples=args.samples, method=args.method,
+    spec = load_sensitivity(resolve_spec(args.spec, "study", key="SPEC")).with_overrides(seed=args.seed, samples=args.samples, method=args.method,
                                                       grouping=args.grouping)
     output_dir(args.output, what="results directory", key="-o")
     bar = _bar(spec, args.quiet)
