@@ -66,7 +66,8 @@ def test_every_package_directory_is_in_the_package_list():
 
 
 def test_no_study_module_imports_the_benchmarks():
-    for path in (REPO / "thumbopt" / "study").glob("*.py"):
+    # the study layer and the studies beside it (sensitivity) use thumbopt.machine, as bench does
+    for path in [*(REPO / "thumbopt" / "study").glob("*.py"), *(REPO / "thumbopt" / "sensitivity").glob("*.py")]:
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
                 [node.module or ""] if isinstance(node, ast.ImportFrom) else []

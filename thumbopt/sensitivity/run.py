@@ -228,7 +228,7 @@ def _columns(method: str) -> tuple[str, ...]:
 def write_outputs(plan: Plan, result: SensitivityResult, d: Path, store: SensitivityStore, *, wall: float,
                   analysis_s: float, tasks_run: int, workers: int, resume: bool) -> None:
     from thumbopt.assumptions import as_records
-    from thumbopt.bench._machine import machine_info
+    from thumbopt.machine import machine_info
     from thumbopt.study.run import _versions
 
     s = plan.settings
