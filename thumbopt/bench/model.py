@@ -14,13 +14,15 @@ import time
 
 import numpy as np
 
-from thumbopt.bench._machine import machine_info
 from thumbopt.commands._args import integer
+from thumbopt.machine import machine_info
 
 #: Largest --n: every posture's path and wrap arrays are held at once.
 MAX_POSTURES = 200_000
 
-TARGET_S = 0.25  # issue 2: N = 5000 postures with wrapping in under 0.25 s on the 2-core machine
+#: The model core's speed target: C matrices of N = 5000 postures, wrapping included, in under
+#: 0.25 s on the 2-core development machine (docs/model.md, docs/benchmarks.md).
+TARGET_S = 0.25
 
 
 def register(sub) -> None:
@@ -96,5 +98,5 @@ def run(args) -> int:
           f"batched is {out['speedup_vs_loop']:.0f}x faster")
     print("  postures with a wrap in use: " + ", ".join(f"{m} {v:.0%}" for m, v in wrapped.items()))
     m = out["machine"]
-    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['load_average']}")
+    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min)")
     return 0
