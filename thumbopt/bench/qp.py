@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from thumbopt.bench._machine import machine_info
+from thumbopt.machine import machine_info
 from thumbopt.bench.lp import _row, model_c_matrices  # _row: the table row of both benchmarks
 from thumbopt.errors import InputError
 
