@@ -1,10 +1,12 @@
 """Reading input files and choosing output paths, with one-line errors for every way they fail.
 
 Every reader of a user's file (model TOML and .osim, problem, study, path-fit and proxy specs)
-goes through :func:`read_text` / :func:`load_toml`, and every command that writes a file or a
-results directory checks it first with :func:`output_file` / :func:`output_dir`. What each one
-refuses, always as an :class:`~thumbopt.errors.InputError` (or the subclass the caller names)
-that says which file and what is accepted:
+goes through :func:`read_text` / :func:`load_toml` (a directory it reads, such as a study's
+results, through :func:`input_dir`), and every command that writes a file or a results
+directory checks it first with :func:`output_file` / :func:`output_dir` (``parents=True``: the
+missing parents are created later, as ``mkdir -p``). What each one refuses, always as an
+:class:`~thumbopt.errors.InputError` (or the subclass the caller names) that says which file and
+what is accepted:
 
 - a path that does not exist, is a directory where a file is expected (or a file where a
   directory is expected), cannot be read or written (permissions, a read-only file system), is a
@@ -23,6 +25,7 @@ from __future__ import annotations
 import errno
 import os
 import re
+import stat
 import tempfile
 import tomllib
 from collections.abc import Callable, Iterable
@@ -122,23 +125,30 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def _check_parent(p: Path, what: str, key: str | None, error: type[InputError]) -> None:
-    parent = p.parent if str(p.parent) else Path(".")
-    try:
-        if not parent.exists():
-            raise _error(error, f"cannot write the {what}: its directory {parent} does not exist", p, key)
-        if not parent.is_dir():
-            raise _error(error, f"cannot write the {what}: {parent} is not a directory", p, key)
-    except OSError as exc:
-        raise _error(error, f"cannot write the {what} in its directory: {os_error_words(exc)}", p, key) from None
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise _error(error, f"cannot write the {what}: its directory {parent} is not writable", p, key)
+def _check_name(p: Path, parent: Path, what: str, key: str | None, error: type[InputError],
+                shown: Path | None = None) -> None:
     try:
         max_name = os.pathconf(parent, "PC_NAME_MAX")
     except (OSError, ValueError):
         max_name = 255
     if len(os.fsencode(p.name)) > max_name:
-        raise _error(error, f"cannot write the {what}: the name is longer than {max_name} bytes", p, key)
+        raise _error(error, f"cannot write the {what}: the name is longer than {max_name} bytes", shown or p, key)
+
+
+def _check_parent(p: Path, what: str, key: str | None, error: type[InputError], shown: Path | None = None) -> None:
+    """``p``'s directory exists and is writable, and ``p``'s name fits; errors name ``shown`` (default ``p``)."""
+    parent = p.parent if str(p.parent) else Path(".")
+    shown = shown or p
+    try:
+        if not parent.exists():
+            raise _error(error, f"cannot write the {what}: its directory {parent} does not exist", shown, key)
+        if not parent.is_dir():
+            raise _error(error, f"cannot write the {what}: {parent} is not a directory", shown, key)
+    except OSError as exc:
+        raise _error(error, f"cannot write the {what} in its directory: {os_error_words(exc)}", shown, key) from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _error(error, f"cannot write the {what}: its directory {parent} is not writable", shown, key)
+    _check_name(p, parent, what, key, error, shown)
 
 
 def output_file(path: str | os.PathLike, *, what: str, key: str | None = None, overwrite: bool = True,
@@ -170,9 +180,10 @@ def output_file(path: str | os.PathLike, *, what: str, key: str | None = None, o
 
 
 def output_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
-               error: type[InputError] = InputError) -> Path:
-    """Check that the directory ``path`` exists as a writable directory or can be created (its
-    parent exists and is writable). Nothing is created here."""
+               error: type[InputError] = InputError, parents: bool = False) -> Path:
+    """Check that the directory ``path`` exists as a writable directory or can be created: its
+    parent exists and is writable, or with ``parents=True`` (``mkdir -p``) its nearest existing
+    ancestor is a writable directory and no missing name is too long. Nothing is created here."""
     p = Path(path)
     try:
         if p.is_symlink() and not p.exists():
@@ -183,9 +194,41 @@ def output_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
             if not os.access(p, os.W_OK | os.X_OK):
                 raise _error(error, f"the {what} is not writable", p, key)
             return p
+        if parents:
+            missing, ancestor = [p], p.parent
+            while not ancestor.exists() and ancestor != ancestor.parent:
+                if ancestor.is_symlink():
+                    raise _error(error, f"cannot use the {what}: {ancestor} is a dangling symlink or a symlink loop",
+                                 p, key)
+                missing.append(ancestor)
+                ancestor = ancestor.parent
+            for m in missing:
+                _check_name(m, ancestor, what, key, error, shown=p)
+            _check_parent(missing[-1], what, key, error, shown=p)
+            return p
     except OSError as exc:
         raise _error(error, f"cannot use the {what}: {os_error_words(exc)}", p, key) from None
     _check_parent(p, what, key, error)
+    return p
+
+
+def input_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
+              error: type[InputError] = InputError) -> Path:
+    """Check that ``path`` is an existing, readable directory (a ``what``, e.g. ``"results
+    directory"``); raises ``error`` naming it when it is missing, a file, a symlink loop or
+    unreadable, or its name is too long."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError as exc:
+        words = "no such directory" if exc.errno == errno.ENOENT else os_error_words(exc)
+        raise _error(error, f"cannot read the {what}: {words}", p, key) from None
+    except ValueError as exc:  # embedded NUL in the path
+        raise _error(error, f"cannot read the {what}: invalid path ({exc})", repr(str(path)), key) from None
+    if not stat.S_ISDIR(st.st_mode):
+        raise _error(error, f"the {what} is a file, not a directory", p, key)
+    if not os.access(p, os.R_OK | os.X_OK):
+        raise _error(error, f"cannot read the {what}: permission denied", p, key)
     return p
 
 

@@ -19,16 +19,11 @@ import math
 from collections.abc import Callable
 
 from thumbopt.errors import InputError
+# The limits of seeds, workers and study samples are shared with the spec readers (and say why).
+from thumbopt.limits import MAX_SEED, MAX_STUDY_SAMPLES, MAX_WORKERS  # noqa: F401
 
 #: Largest accepted angle magnitude in degrees (a joint angle beyond a full turn is not a posture).
 MAX_ANGLE_DEG = 360.0
-#: Seeds are unsigned 32-bit integers (what every random source in thumbopt accepts).
-MAX_SEED = 2**32 - 1
-#: Most worker processes a command starts (each is a Python process with its own copy of the model).
-MAX_WORKERS = 256
-#: Most samples per (cell, posture) of a study run: a task holds all its samples' C matrices and
-#: solutions in memory (about 2 kB per sample with five directions, so 2 GB at this limit).
-MAX_STUDY_SAMPLES = 1_000_000
 
 
 class UsageError(InputError):
