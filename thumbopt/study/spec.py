@@ -2,14 +2,21 @@
 
 A spec names the model, the problem spec, the solver, the sample count, the seed, the postures
 and directions, the factors and their levels, the sampling distributions and the reference data.
-:func:`load_study` validates everything before any work starts: a bad spec raises
-:class:`~thumbopt.errors.SpecError` naming the file and key (and the line when it can).
+:func:`load_study` checks the type and range of every key before any work starts: a bad spec
+raises :class:`~thumbopt.errors.SpecError` naming the file and key (and the line when it can),
+never another exception. The limits (``samples`` at most :data:`~thumbopt.limits.MAX_STUDY_SAMPLES`,
+``seed`` an unsigned 32-bit integer) and why are in :mod:`thumbopt.limits` and docs/study.md.
+
+:meth:`StudySpec.fingerprint_inputs` lists everything that changes a study's answers (spec
+values, the content of the problem spec and every spec it references, of the model file and of
+thumbopt's data files, the thumbopt version); the results store keys every task by it.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 from dataclasses import asdict, dataclass, field, replace
 from itertools import product
@@ -17,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from thumbopt.errors import SpecError
+from thumbopt.limits import MAX_SEED, MAX_STUDY_SAMPLES, STUDY_BYTES_PER_SAMPLE
 from thumbopt.model.orthogonal import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS, TORQUE_PAIRS
 from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS, POSTURES_ANATOMICAL_DEG
 
@@ -35,6 +43,9 @@ VALIDITY = ("none", "valero_cuevas_2003")
 NINE = ("APL", "EPB", "EPL", "FPL", "APB", "ADPt", "ADPo", "FPB", "OPP")
 EIGHT = ("APL", "EPB", "EPL", "FPL", "APB", "ADD", "FPB", "OPP")
 KNOWN_MUSCLES = NINE + ("ADD",)
+#: Spec values that choose how the LPs are solved, not what is sampled: the samples fingerprint
+#: (the same draws of the same problem, what ``thumbopt report --compare`` needs) leaves them out.
+SOLVE_KEYS = ("solver", "methods")
 #: The seed's Table 3 numbering of the 2 x 2 x 2 cells.
 SIMULATION_NUMBER = {
     ("experimental", "model", "imaging"): 1,
@@ -136,12 +147,16 @@ class StudySpec:
         return tuple((c, p) for c in self.cells for p in self.postures)
 
     def with_overrides(self, *, samples: int | None = None, solver: str | None = None) -> StudySpec:
+        """The spec with ``--samples`` / ``--solver`` given on the command line (checked as the spec's keys)."""
         out = self
         if samples is not None:
-            if samples < 10:
-                raise SpecError("the sample count must be at least 10", key="--samples", accepted=">= 10")
+            problem = _sample_count_problem(samples)
+            if problem:
+                raise SpecError(problem, key="--samples", accepted=f"10..{MAX_STUDY_SAMPLES}")
             out = replace(out, samples=int(samples))
         if solver is not None:
+            if not isinstance(solver, str) or not solver.strip():
+                raise SpecError(f"expected a solver name, got {solver!r}", key="--solver")
             out = replace(out, solver=solver)
         return out
 
@@ -153,15 +168,90 @@ class StudySpec:
         d["orthogonal"]["torque_components"] = list(self.orthogonal.torque_components)
         return d
 
-    def fingerprint(self) -> str:
-        """Hash of everything that determines the numbers (not the solver choice)."""
+    def fingerprint_inputs(self) -> dict[str, Any]:
+        """What the answers of this study depend on, as JSON-ready values.
+
+        ``spec``: every spec value but the labels (``path``, ``description``), with the problem
+        and model paths replaced by the sha256 of their content (a moved file is the same
+        input); ``problem_files``: sha256 of the problem spec and every spec it references
+        (fraction targets); ``data``: sha256 of each of thumbopt's data files; ``thumbopt``: the
+        version. SpecError if a file cannot be read.
+        """
+        from thumbopt import __version__
+
         d = self.to_dict()
-        d.pop("path")
-        d.pop("description")
-        d.pop("solver")
-        problem_text = Path(self.problem).read_text(encoding="utf-8") if Path(self.problem).exists() else ""
-        d["problem_text"] = problem_text
-        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+        for k in ("path", "description"):
+            d.pop(k)
+        problems = _problem_files(self)
+        d["problem"] = problems[str(self.problem)]
+        d["model"] = "default" if self.model == "default" else _sha256(self.model, "model file", "model")
+        return {"spec": d, "problem_files": problems, "data": _data_hashes(), "thumbopt": __version__}
+
+    def fingerprint(self, inputs: dict[str, Any] | None = None) -> str:
+        """Hash of :meth:`fingerprint_inputs` (or of ``inputs``, computed before): the results
+        fingerprint; equal fingerprints give equal answers."""
+        return _digest(self.fingerprint_inputs() if inputs is None else inputs)
+
+    def samples_fingerprint(self, inputs: dict[str, Any] | None = None) -> str:
+        """Hash of :meth:`fingerprint_inputs` without the solver choice (:data:`SOLVE_KEYS`): equal
+        fingerprints mean the same draws of the same problem, whatever solved them."""
+        inputs = self.fingerprint_inputs() if inputs is None else inputs
+        return _digest(dict(inputs, spec={k: v for k, v in inputs["spec"].items() if k not in SOLVE_KEYS}))
+
+
+def _digest(inputs: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _sha256(path: str | Path, what: str, key: str) -> str:
+    from thumbopt.files import read_bytes
+
+    return hashlib.sha256(read_bytes(path, what=what, error=SpecError, key=key)).hexdigest()
+
+
+def _problem_files(spec: StudySpec) -> dict[str, str]:
+    """{path: sha256} of the spec's problem, of every method's problem (multi-method studies) and
+    of every problem spec they reference."""
+    from thumbopt.problems import FractionOfMax, load_spec
+
+    paths = [str(spec.problem)] + [str(m.problem) for m in getattr(spec, "methods", ()) or ()
+                                   if getattr(m, "problem", None)]
+    out: dict[str, str] = {}
+    while paths:
+        path = paths.pop()
+        if path in out:
+            continue
+        out[path] = _sha256(path, "problem spec", "problem")
+        for _, target in load_spec(path).targets:
+            if isinstance(target, FractionOfMax) and target.reference.file:
+                paths.append(str(target.reference.file))
+    return out
+
+
+def _data_hashes() -> dict[str, str]:
+    """{name: sha256} of every file shipped in ``thumbopt/data`` (model, literature tables)."""
+    from importlib import resources
+
+    root = resources.files("thumbopt.data")
+    return {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted(root.iterdir(), key=lambda f: f.name)
+            if f.is_file() and not f.name.endswith((".py", ".pyc"))}
+
+
+def _sample_count_problem(n: Any) -> str | None:
+    """Why ``n`` is not an accepted sample count (None if it is)."""
+    if isinstance(n, bool) or not isinstance(n, int):
+        return f"expected an integer, got {_type_name(n)}"
+    if n < 10:
+        return f"{n} samples is below 10 (the convergence check needs a last fraction of several samples)"
+    if n > MAX_STUDY_SAMPLES:
+        return (f"{n} samples is above the limit of {MAX_STUDY_SAMPLES} (memory: a task holds all its samples, "
+                f"about {STUDY_BYTES_PER_SAMPLE // 1000} kB each at its peak)")
+    return None
+
+
+def _type_name(v: Any) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
+            dict: "a table"}.get(type(v), type(v).__name__)
 
 
 def _line_of(text: str, key: str) -> int | None:
@@ -182,49 +272,81 @@ def load_study(path: str | Path) -> StudySpec:
         leaf = key.split(".")[-1]
         return SpecError(msg, file=file, key=key, line=_line_of(text, leaf), accepted=accepted)
 
-    known = {"name", "description", "model", "problem", "solver", "samples", "seed", "postures", "directions",
-             "muscles", "factors", "sampling", "reference", "convergence", "orthogonal", "analysis"}
-    for k in d:
-        if k not in known:
-            raise err(f"unknown key {k!r}", k, accepted=sorted(known))
+    def known_keys(table: dict, where: str, allowed) -> None:
+        for k in table:
+            if k not in allowed:
+                raise err(f"unknown key {k!r}", f"{where}.{k}" if where else k, accepted=sorted(allowed))
 
-    def get(key: str, kind, default=...):
-        if key not in d:
+    known_keys(d, "", {"name", "description", "model", "problem", "solver", "samples", "seed", "postures",
+                       "directions", "muscles", "factors", "sampling", "reference", "convergence", "orthogonal",
+                       "analysis"})
+    kinds = {str: "a string", int: "an integer", list: "a list", dict: "a table"}
+
+    def get(key: str, kind, default=..., table: dict | None = None, where: str = ""):
+        table = d if table is None else table
+        full = f"{where}.{key}" if where else key
+        if key not in table:
             if default is ...:
-                raise err("missing key", key)
+                raise err("missing key", full)
             return default
-        v = d[key]
+        v = table[key]
         if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
-            raise err(f"expected {getattr(kind, '__name__', kind)}, got {type(v).__name__}", key)
+            raise err(f"expected {kinds[kind]}, got {_type_name(v)}", full)
         return v
 
+    def choice(table: dict, where: str, key: str, accepted, default: str) -> str:
+        v = get(key, str, default, table, where)
+        if v not in accepted:
+            raise err(f"unknown {key} {v!r}", f"{where}.{key}", accepted=accepted)
+        return v
+
+    def fraction(table: dict, where: str, key: str, default: float, upper_open: bool) -> float:
+        full = f"{where}.{key}"
+        v = table.get(key, default)
+        accepted = "a number 0 < x < 1" if upper_open else "a number 0 < x <= 1"
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise err(f"expected a number, got {_type_name(v)}", full, accepted=accepted)
+        if not math.isfinite(v) or not (0 < v < 1 if upper_open else 0 < v <= 1):
+            raise err(f"{key} = {v!r} is outside (0, {'1)' if upper_open else '1]'}", full, accepted=accepted)
+        return float(v)
+
     name = get("name", str, p.stem)
-    samples = get("samples", int)
-    if samples < 10:
-        raise err(f"samples must be at least 10, got {samples}", "samples", accepted=">= 10")
+    if not name.strip() or not name.isprintable() or len(name) > 200:
+        raise err(f"the name must be one printable line of at most 200 characters, got {name[:40]!r}", "name")
+    if "samples" not in d:
+        raise err("missing key", "samples", accepted=f"10..{MAX_STUDY_SAMPLES}")
+    samples = d["samples"]
+    problem = _sample_count_problem(samples)
+    if problem:
+        raise err(problem, "samples", accepted=f"10..{MAX_STUDY_SAMPLES}")
     seed = get("seed", int)
-    if seed < 0:
-        raise err("seed must be >= 0", "seed")
+    if not 0 <= seed <= MAX_SEED:
+        raise err(f"seed {seed} is outside 0..{MAX_SEED} (an unsigned 32-bit integer)", "seed",
+                  accepted=f"0..{MAX_SEED}")
     problem_rel = get("problem", str)
-    problem = (p.parent / problem_rel).resolve() if not Path(problem_rel).is_absolute() else Path(problem_rel)
-    if not problem.exists():
-        raise err(f"problem spec not found: {problem_rel} (resolved to {problem})", "problem")
+    problem_path = _input_file(p, problem_rel)
+    if not _is_file(problem_path):
+        raise err(f"problem spec not found: {problem_rel} (resolved to {problem_path})", "problem",
+                  accepted="a problem spec file, relative to the study spec")
     model = get("model", str, "default")
     if model != "default":
-        mp = (p.parent / model).resolve() if not Path(model).is_absolute() else Path(model)
-        if not mp.exists():
-            raise err(f"model file not found: {model}", "model", accepted="default, a .toml or .osim path")
+        mp = _input_file(p, model)
+        if not _is_file(mp):
+            raise err(f"model file not found: {model} (resolved to {mp})", "model",
+                      accepted="default, a .toml or .osim path")
         model = str(mp)
     solver = get("solver", str, "batched-simplex")
+    if not solver.strip():
+        raise err("the solver name is empty", "solver", accepted="a registered backend (thumbopt solve --solver all)")
 
     def names(key: str, allowed, aliases=None):
         v = get(key, list)
         if not v:
-            raise err("must not be empty", key)
+            raise err("must not be empty", key, accepted=allowed)
         out = []
         for x in v:
             if not isinstance(x, str):
-                raise err(f"expected names, got {x!r}", key, accepted=allowed)
+                raise err(f"expected names, got {_type_name(x)} {x!r}", key, accepted=allowed)
             x = (aliases or {}).get(x, x)
             if x not in allowed:
                 raise err(f"unknown {key[:-1] if key.endswith('s') else key} {x!r}", key, accepted=allowed)
@@ -240,61 +362,68 @@ def load_study(path: str | Path) -> StudySpec:
         raise err("ADD (the whole adductor) cannot be listed with ADPt or ADPo", "muscles")
     fd = get("factors", dict)
     factors: dict[str, tuple[str, ...]] = {}
+    for fname in fd:
+        if fname not in FACTORS:
+            raise err(f"unknown factor {fname!r}", f"factors.{fname}", accepted=list(FACTORS))
     for fname, levels in FACTORS.items():
         if fname not in fd:
             raise err("missing factor", f"factors.{fname}", accepted=levels)
         v = fd[fname]
         if not isinstance(v, list) or not v:
-            raise err("expected a non-empty list of levels", f"factors.{fname}", accepted=levels)
+            raise err(f"expected a non-empty list of levels, got {_type_name(v)}", f"factors.{fname}",
+                      accepted=levels)
         for lv in v:
-            if lv not in levels:
+            if not isinstance(lv, str) or lv not in levels:
                 raise err(f"unknown level {lv!r} of factor {fname!r}", f"factors.{fname}", accepted=levels)
         if len(set(v)) != len(v):
             raise err("a level is listed twice", f"factors.{fname}")
         factors[fname] = tuple(v)
-    for fname in fd:
-        if fname not in FACTORS:
-            raise err(f"unknown factor {fname!r}", f"factors.{fname}", accepted=list(FACTORS))
     if "ADD" in muscles and "model" in factors["moment_arms"]:
         raise err("ADD has no muscle path: use moment_arms = ['literature'] with the eight-muscle set",
                   "factors.moment_arms", accepted="literature")
     if "ADD" in muscles and "imaging" in factors["max_forces"]:
         raise err("ADD has no imaging-based maximal force", "factors.max_forces", accepted="cadaveric")
     sd = get("sampling", dict, {})
-    for k in sd:
-        if k not in ("distribution", "truncation", "vary"):
-            raise err(f"unknown key {k!r}", f"sampling.{k}", accepted="distribution, truncation, vary")
-    distribution = sd.get("distribution", "normal")
-    if distribution not in DISTRIBUTIONS:
-        raise err(f"unknown distribution {distribution!r}", "sampling.distribution", accepted=DISTRIBUTIONS)
-    truncation = sd.get("truncation", "resample")
-    if truncation not in TRUNCATIONS:
-        raise err(f"unknown truncation {truncation!r}", "sampling.truncation", accepted=TRUNCATIONS)
-    vary = sd.get("vary", list(VARIED))
-    if not isinstance(vary, list) or any(v not in VARIED for v in vary):
-        raise err(f"unknown parameter group in {vary!r}", "sampling.vary", accepted=VARIED)
+    known_keys(sd, "sampling", ("distribution", "truncation", "vary"))
+    distribution = choice(sd, "sampling", "distribution", DISTRIBUTIONS, "normal")
+    truncation = choice(sd, "sampling", "truncation", TRUNCATIONS, "resample")
+    vary = get("vary", list, list(VARIED), sd, "sampling")
+    for v in vary:
+        if not isinstance(v, str) or v not in VARIED:
+            raise err(f"unknown parameter group {v!r}", "sampling.vary", accepted=VARIED)
+    if len(set(vary)) != len(vary):
+        raise err("a parameter group is listed twice", "sampling.vary", accepted=VARIED)
     rd = get("reference", dict, {})
-    human = rd.get("human", "valero_cuevas_2003")
-    if human not in HUMAN_REFERENCES:
-        raise err(f"unknown human reference {human!r}", "reference.human", accepted=HUMAN_REFERENCES)
-    published = rd.get("published", "wohlman_2013")
-    if published not in PUBLISHED:
-        raise err(f"unknown published reference {published!r}", "reference.published", accepted=PUBLISHED)
+    known_keys(rd, "reference", ("human", "published"))
+    human = choice(rd, "reference", "human", HUMAN_REFERENCES, "valero_cuevas_2003")
+    published = choice(rd, "reference", "published", PUBLISHED, "wohlman_2013")
     cd = get("convergence", dict, {})
-    last_fraction = float(cd.get("last_fraction", 0.10))
-    tolerance = float(cd.get("tolerance", 0.02))
-    if not 0 < last_fraction < 1:
-        raise err("last_fraction must lie in (0, 1)", "convergence.last_fraction")
-    if not tolerance > 0:
-        raise err("tolerance must be > 0", "convergence.tolerance")
+    known_keys(cd, "convergence", ("last_fraction", "tolerance"))
+    last_fraction = fraction(cd, "convergence", "last_fraction", 0.10, upper_open=True)
+    tolerance = fraction(cd, "convergence", "tolerance", 0.02, upper_open=False)
     orthogonal = _orthogonal_options(get("orthogonal", dict, {}), err)
     analysis = _analysis_options(get("analysis", dict, {}), err, directions)
     return StudySpec(
-        name=name, path=file, model=model, problem=str(problem), solver=solver, samples=samples, seed=seed,
+        name=name, path=file, model=model, problem=str(problem_path), solver=solver, samples=samples, seed=seed,
         postures=postures, directions=directions, factors=factors, muscles=muscles, distribution=distribution,
         truncation=truncation, vary=tuple(vary), human=human, published=published, last_fraction=last_fraction,
         tolerance=tolerance, orthogonal=orthogonal, analysis=analysis, description=get("description", str, ""),
     )
+
+
+def _is_file(p: Path) -> bool:
+    try:
+        return p.is_file()
+    except (OSError, ValueError):  # a name too long, an embedded NUL
+        return False
+
+
+def _input_file(spec_path: Path, value: str) -> Path:
+    """A path named in the spec: absolute, or relative to the spec's directory (resolved)."""
+    try:
+        return Path(value) if Path(value).is_absolute() else (spec_path.parent / value).resolve()
+    except (OSError, RuntimeError, ValueError):  # a symlink loop, an embedded NUL
+        return Path(value)
 
 
 def _orthogonal_options(od: dict, err) -> OrthogonalOptions:
@@ -331,8 +460,8 @@ def _analysis_options(ad: dict, err, directions: tuple[str, ...]) -> AnalysisOpt
     for k, lo in (("validity_range_sd", 0.0), ("validity_nonzero_N", 0.0)):
         if k in ad:
             v = ad[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > lo:
-                raise err(f"expected a number > {lo:g}, got {v!r}", f"analysis.{k}", accepted=f"> {lo:g}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo < v < math.inf:
+                raise err(f"expected a finite number > {lo:g}, got {v!r}", f"analysis.{k}", accepted=f"> {lo:g}")
             out[k] = float(v)
     if validity != "none":
         missing = [d for d in DIRECTIONS if d not in directions]
