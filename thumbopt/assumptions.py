@@ -67,6 +67,10 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
                      "distribution of truncation by resampling), Morris levels at the probability midpoints of equal "
                      "bins; a Saltelli block or Morris trajectory with an uncertified or singular row is dropped whole, "
                      "and more than max_dropped_fraction (1 %) dropped stops the analysis."),
+    ("S13", "study", "Convergence of a mean that is the same in every counted sample (0 N where the muscles cannot push "
+                     "the tip that way, as in a one-muscle study) has error 0 and counts as converged; with no counted "
+                     "sample, or a final mean of 0 from samples that differ, the relative criterion is undefined (NaN, "
+                     "not converged)."),
     ("A12", "pathfit", "Each thumb bone (trapezium, first metacarpal, proximal and distal phalanx) is represented by the "
                        "smallest capsule about its mesh's principal axis that contains the whole mesh "
                        "(thumbopt/data/bone_proxies.toml); a fitted path must clear every capsule in the two seed "

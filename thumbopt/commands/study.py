@@ -73,20 +73,35 @@ def print_summary(summary, spec) -> None:
             rows.append([f"{a}/{b}"] + [_f(eff.get(p, float("nan"))) for p in spec.postures] + [_f(eff["both"]),
                          _f(SEED_FACTOR_EFFECTS[f], "{:.1f}")])
         print(format_table(["factor"] + list(spec.postures) + ["both", "seed"], rows))
+    from thumbopt.study.analysis import constant_mean
+
     bad = [r for r in summary.rows if not r["converged"]]
     bad_run = [r for r in summary.rows if not r["running_mean_converged"]]
+    measured = [r for r in bad if not math.isnan(r["convergence_error"])]
     n = len(summary.rows)
     print()
     if bad:
-        worst = max(bad, key=lambda r: r["convergence_error"])
-        print(f"convergence (mean of the last {spec.last_fraction:.0%} of samples within {spec.tolerance:.0%} of the final "
-              f"mean): {len(bad)} of {n} (cell, posture, direction) means did NOT converge; worst sim{worst['simulation']} "
-              f"{worst['posture']} {worst['direction']}: {worst['convergence_error']:.1%}")
+        line = (f"convergence (mean of the last {spec.last_fraction:.0%} of samples within {spec.tolerance:.0%} of the "
+                f"final mean): {len(bad)} of {n} (cell, posture, direction) means did NOT converge")
+        if measured:
+            worst = max(measured, key=lambda r: r["convergence_error"])
+            line += (f"; worst sim{worst['simulation']} {worst['posture']} {worst['direction']}: "
+                     f"{worst['convergence_error']:.1%}")
+        if len(measured) < len(bad):
+            line += (f"; {len(bad) - len(measured)} undefined (no certified sample, or a final mean of 0 from samples "
+                     "that differ: the criterion is relative to the mean)")
+        print(line)
     else:
         print(f"convergence (mean of the last {spec.last_fraction:.0%} within {spec.tolerance:.0%} of the final mean): "
               f"all {n} means converged")
     print(f"running mean within {spec.tolerance:.0%} of the final mean over the last {spec.last_fraction:.0%} of samples "
           f"(Valero-Cuevas 2003's wording): {n - len(bad_run)} of {n}")
+    same = [r for r in summary.rows if constant_mean(r)]
+    if same:
+        zero = sum(r["force_mean_N"] == 0 for r in same)
+        print(f"note: {len(same)} of {n} means are the same in every certified sample"
+              + (f" ({zero} of them 0 N: the muscles cannot push the tip that way at all)" if zero else "")
+              + "; they converge trivially (error 0)")
 
 
 def print_samples_and_headline(summary, spec) -> None:

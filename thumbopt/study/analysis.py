@@ -28,7 +28,10 @@ Conventions:
   10 % of valid runs"): the running mean stays within 2 % of the final mean over the last 10 %
   of samples (``running_mean_converged``, with its largest deviation). The first is a far
   stricter test: the mean of the last 500 of 5000 samples has a standard error of
-  SD / sqrt(500), about 3-5 % of the mean for these heavy-tailed forces.
+  SD / sqrt(500), about 3-5 % of the mean for these heavy-tailed forces. A mean that is the
+  same in every sample (0 N where the muscles cannot push at all) converges with error 0; with
+  no counted sample, or a final mean of 0 from samples that differ, the error is NaN (not
+  converged): :func:`convergence`.
 - Factor effects: for each pair of cells that differ only in one factor, the ratio of their
   Table-3 mean ratios (e.g. experimental / orthogonal), averaged over the pairs; per posture and
   over both postures.
@@ -219,14 +222,7 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
         n = int(idx.size)
         mean = float(np.mean(vals)) if vals.size else float("nan")
         sd = float(np.std(vals, ddof=1)) if vals.size > 1 else float("nan")
-        k = max(1, int(round(last_fraction * vals.size)))
-        last = float(np.mean(vals[-k:])) if vals.size else float("nan")
-        err = abs(last - mean) / abs(mean) if vals.size and mean != 0 else float("inf")
-        if vals.size and mean != 0:
-            running = np.cumsum(vals) / np.arange(1, vals.size + 1)
-            run_dev = float(np.max(np.abs(running[-k:] - mean)) / abs(mean))
-        else:
-            run_dev = float("inf")
+        last, err, run_dev = convergence(vals, last_fraction)
         hm, hs = hum.get((posture, direction), (float("nan"), float("nan")))
         pm_, ps_ = pub_forces.get((posture, direction), (float("nan"), float("nan")))
         cond = condition[idx]
@@ -273,6 +269,34 @@ def headline(rows: list[dict]) -> dict[str, float]:
     (em_m, em_s), (tq_m, tq_s) = msd(em), msd(tq)
     return {"exp_model_mean": em_m, "exp_model_sd": em_s, "tip_torque_mean_Nm": tq_m, "tip_torque_sd_Nm": tq_s,
             "n_means": int(em.size)}
+
+
+def convergence(vals: np.ndarray, last_fraction: float) -> tuple[float, float, float]:
+    """``(last_mean, error, running_deviation)`` of the counted values ``vals`` (n,), in draw order.
+
+    ``last_mean``: mean of the last ``last_fraction`` of the values; ``error``: its distance from
+    the final mean relative to |final mean|; ``running_deviation``: the largest distance of the
+    running mean from the final mean over the last fraction, relative likewise. Values that are
+    all the same (a direction a single muscle cannot push in gives 0 N in every sample) have a
+    mean that never moves: both are 0 (converged). No values, or a final mean of 0 from values
+    that differ, leave the relative criterion undefined: NaN (not converged).
+    """
+    if not vals.size:
+        return float("nan"), float("nan"), float("nan")
+    k = max(1, int(round(last_fraction * vals.size)))
+    mean = float(np.mean(vals))
+    last = float(np.mean(vals[-k:]))
+    if np.all(vals == vals[0]):
+        return last, 0.0, 0.0
+    if mean == 0:
+        return last, float("nan"), float("nan")
+    running = np.cumsum(vals) / np.arange(1, vals.size + 1)
+    return last, abs(last - mean) / abs(mean), float(np.max(np.abs(running[-k:] - mean)) / abs(mean))
+
+
+def constant_mean(row: dict) -> bool:
+    """Is a summary row's mean the same in every counted sample (its convergence is trivial)?"""
+    return row["convergence_error"] == 0 and row["running_mean_max_deviation"] == 0
 
 
 def factor_effects(table3: list[dict], postures: tuple[str, ...]) -> dict[str, dict[str, float]]:
