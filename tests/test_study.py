@@ -149,7 +149,7 @@ def test_resume_after_interruption_loses_and_repeats_nothing(reference_run, tmp_
 def test_resume_refuses_a_different_spec(reference_run, tmp_path):
     spec, out, _ = reference_run
     shutil.copytree(out, tmp_path / "x")
-    with pytest.raises(ResultsError, match="different spec"):
+    with pytest.raises(ResultsError, match=r"different run \(samples 20 -> 21\)"):
         run_study(spec.with_overrides(samples=21), tmp_path / "x", resume=True, progress=False)
 
 
@@ -179,9 +179,8 @@ def test_bad_specs_stop_before_any_work(tmp_path, old, new, key):
 
 def test_unknown_solver_fails_before_work(tmp_path):
     spec = small_spec(tmp_path).with_overrides(solver="nonesuch")
-    from thumbopt.errors import SolverError
 
-    with pytest.raises(SolverError, match="nonesuch"):
+    with pytest.raises(SpecError, match=r"spec.toml \[solver\]: unknown or unavailable solver backend 'nonesuch'"):
         run_study(spec, tmp_path / "o", progress=False)
     assert not (tmp_path / "o").exists()
 

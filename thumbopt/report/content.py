@@ -341,9 +341,10 @@ class _Builder:
                                + " To compare solvers on the same samples, run the same spec with `--solver OTHER` into "
                                  "another directory and pass it with `thumbopt report DIR --compare OTHER_DIR`."))
         else:
-            blocks.append(Text(f"{len(names)} solvers solved the tasks of this study (a resumed run may change the "
-                               "solver: the spec's fingerprint excludes it). Different tasks are different cells or "
-                               "postures, so the rows below compare speed and certification, not answers."))
+            blocks.append(Text(f"{len(names)} solvers solved the tasks of this study (results of an older thumbopt, "
+                               "whose fingerprint left the solver out, could mix solvers on resume). Different tasks "
+                               "are different cells or postures, so the rows below compare speed and certification, "
+                               "not answers."))
         blocks.append(table)
         warnings = (m.get("solver") or {}).get("warnings") or []
         if warnings:

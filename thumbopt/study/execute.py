@@ -8,16 +8,23 @@ else, which is what makes results identical across executors and worker counts. 
 - ``dask``: an existing dask.distributed cluster (``--executor dask --scheduler ADDRESS``).
 
 Each finished task is handed to a callback in the parent process (which stores it at once), so
-an interrupted study keeps every completed task.
+an interrupted study keeps every completed task. Worker processes die with the process that
+started them, even a SIGKILLed one (:func:`_worker_init`). :func:`check_executor` and
+:func:`preflight` refuse bad options and a model, problem or solver that cannot work before
+anything is written.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
+import signal
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -117,9 +124,90 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     )
 
 
-def _worker_init() -> None:
-    # one process per core: keep each process's model evaluation single-threaded
+def preflight(spec: StudySpec) -> None:
+    """Everything a task needs, checked on one sample of each cell before any work: the model
+    loads, the problem spec loads and compiles for the cell's outputs, and the solver can solve it
+    (the tasks' own code path, so what fails here would fail in every task). Raises the typed
+    error of the layer that refuses (ModelFormatError, SpecError, SolverError)."""
+    one = replace(spec, samples=1)
+    for cell in spec.cells:
+        _dry_run(one, cell, spec.postures[0])
+
+
+_dry_run = run_task  # preflight's reference to the task function (tests may wrap run_task)
+
+#: Seconds between a worker's checks that its parent is still alive (the portable fallback).
+PARENT_POLL_S = 0.5
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(parent_pid: int | None = None) -> None:
+    """Initializer of every study worker process.
+
+    - one process per core: each process's model evaluation stays single-threaded;
+    - a worker dies with the process that started it, even when that one is SIGKILLed (which
+      runs no clean-up): on Linux the kernel sends SIGTERM (``prctl(PR_SET_PDEATHSIG)``);
+      everywhere a daemon thread exits the worker once its parent process id changes.
+    """
     os.environ.setdefault("THUMBOPT_THREADS", "1")
+    first_parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if parent_pid is not None and first_parent != parent_pid:  # the parent died before prctl
+        os._exit(1)
+    threading.Thread(target=_exit_when_orphaned, args=(first_parent,), name="thumbopt-parent-watch",
+                     daemon=True).start()
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    while True:
+        time.sleep(PARENT_POLL_S)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _pool_context():
+    """fork where the platform has it (the model and the compiled problem are inherited), else spawn."""
+    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+
+
+def check_executor(executor: str, workers: int, scheduler: str | None) -> str:
+    """The executor that will run (``inprocess`` with ``workers > 1`` is ``process``); InputError
+    naming the option for an unknown executor, a worker count below 1, a dask run without
+    ``--scheduler`` or without dask installed. Call before any work."""
+    if executor not in EXECUTORS:
+        raise InputError(f"unknown executor {executor!r}", key="--executor", accepted=EXECUTORS)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"the worker count must be an integer >= 1, got {workers!r}", key="--workers",
+                         accepted=">= 1")
+    if executor == "inprocess" and workers > 1:
+        executor = "process"
+    if executor == "dask":
+        if not scheduler:
+            raise InputError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)",
+                             key="--scheduler")
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError as exc:
+            raise InputError(f"dask.distributed is not installed ({exc}); pip install 'thumbopt[dask]'",
+                             key="--executor") from None
+    return executor
+
+
+def connect(scheduler: str):
+    """A dask.distributed Client of ``scheduler``; InputError naming ``--scheduler`` if it fails."""
+    from dask.distributed import Client
+
+    try:
+        return Client(scheduler, timeout="10s")
+    except Exception as exc:  # noqa: BLE001 - any connection failure is bad input here
+        raise InputError(f"cannot connect to the dask scheduler at {scheduler}: {exc}", key="--scheduler") from None
 
 
 def execute(
@@ -130,21 +218,19 @@ def execute(
     executor: str = "inprocess",
     workers: int = 1,
     scheduler: str | None = None,
+    client=None,
 ) -> None:
-    """Run ``tasks`` and call ``on_result`` in this process as each one finishes."""
+    """Run ``tasks`` and call ``on_result`` in this process as each one finishes (``client``: a
+    connected dask Client, else :func:`connect` is called for ``executor="dask"``)."""
     tasks = list(tasks)
-    if executor not in EXECUTORS:
-        raise InputError(f"unknown executor {executor!r}", key="--executor", accepted=EXECUTORS)
-    if workers < 1:
-        raise InputError("--workers must be >= 1", key="--workers")
-    if executor == "inprocess" and workers > 1:
-        executor = "process"
+    executor = check_executor(executor, workers, scheduler)
     if executor == "inprocess":
         for cell, posture in tasks:
             on_result(run_task(spec, cell, posture))
         return
     if executor == "process":
-        with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=_worker_init,
+                                 initargs=(os.getpid(),)) as pool:
             pending = {pool.submit(run_task, spec, c, p) for c, p in tasks}
             try:
                 while pending:
@@ -156,21 +242,14 @@ def execute(
                     f.cancel()
                 raise
         return
-    # dask
-    if not scheduler:
-        raise InputError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)", key="--scheduler")
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError as exc:
-        raise InputError(f"dask.distributed is not installed ({exc}); pip install 'thumbopt[dask]'",
-                         key="--executor") from None
-    try:
-        client = Client(scheduler, timeout="10s")
-    except Exception as exc:  # noqa: BLE001 - any connection failure is bad input here
-        raise InputError(f"cannot connect to the dask scheduler at {scheduler}: {exc}", key="--scheduler") from None
+    from dask.distributed import as_completed
+
+    own = client is None
+    client = connect(scheduler) if own else client
     try:
         futures = [client.submit(run_task, spec, c, p, pure=False) for c, p in tasks]
         for f in as_completed(futures):
             on_result(f.result())
     finally:
-        client.close()
+        if own:
+            client.close()

@@ -10,18 +10,23 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import platform
 import sys
 import time
+import warnings
 from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
 
-from thumbopt import __version__
+from thumbopt import __version__, limits
 from thumbopt.assumptions import as_records
 from thumbopt.machine import machine_info
-from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize, write_csv
-from thumbopt.study.execute import execute
+from thumbopt.errors import InputError, ResultsError, SpecError
+from thumbopt.files import os_error_words
+from thumbopt.study.analysis import (SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, constant_mean, human_forces, summarize,
+                                     write_csv)
+from thumbopt.study.execute import check_executor, connect, execute, preflight
 from thumbopt.study.spec import StudySpec
 from thumbopt.study.store import ResultsStore, atomic_write_text
 from thumbopt.study.validity import filter_of_spec
@@ -89,33 +94,102 @@ def run_study(
     scheduler: str | None = None,
     progress: bool | None = None,
 ) -> Summary:
-    """Run (or continue) ``spec`` into ``out_dir`` and return its summary."""
-    from thumbopt.solvers import available_backends, get_backend
+    """Run (or continue) ``spec`` into ``out_dir`` and return its summary.
 
-    get_backend(spec.solver)  # unknown solver: SolverError before any work
-    from thumbopt.problems import load_spec
+    Everything is checked before the results directory is created (docs/study.md, "Bad input
+    and resume"): the executor options, the solver, the output path, the directory's state (a
+    new run needs a new or empty directory; ``resume`` a thumbopt results directory of the same
+    results fingerprint, whose tasks are verified), the memory the tasks need, and one sample of
+    each cell through the tasks' own code (:func:`~thumbopt.study.execute.preflight`). A run that
+    fails before its first task is stored leaves nothing behind; a failed write keeps every
+    stored task. Why tasks are re-run on ``resume`` is issued as a :class:`ResultsWarning`.
+    """
+    from thumbopt.files import output_dir
 
-    load_spec(spec.problem)  # a bad problem spec: SpecError before any work (nothing written)
+    executor = check_executor(executor, workers, scheduler)
+    _check_solver(spec)
+    output_dir(out_dir, what="results directory", key="-o", error=ResultsError, parents=True)
     store = ResultsStore(out_dir, spec)
-    todo = store.open(resume)
-    t0 = time.perf_counter()
-    per_task = spec.samples * len(spec.directions)
-    bar = _Progress(per_task * len(todo), progress)
+    plan = store.check(resume)
+    check_memory(spec, executor, workers, len(plan.todo))
+    client = None
+    if plan.todo:
+        preflight(spec)
+        if executor == "dask":
+            client = connect(scheduler)
+    try:
+        todo = store.open(plan)
+        for note in plan.notes:  # once the directory is ours: a refused run prints one line only
+            warnings.warn(note, ResultsWarning, stacklevel=2)
+        t0 = time.perf_counter()
+        per_task = spec.samples * len(spec.directions)
+        bar = _Progress(per_task * len(todo), progress)
 
-    def on_result(res) -> None:
-        store.save(res)
-        bar.update(per_task, f"{res.cell.key} {res.posture}")
+        def on_result(res) -> None:
+            store.save(res)
+            bar.update(per_task, f"{res.cell.key} {res.posture}")
+
+        try:
+            execute(spec, todo, on_result, executor=executor, workers=workers, scheduler=scheduler, client=client)
+        except BaseException:
+            store.rollback()  # removes the directory's files only when no task was stored
+            raise
+        finally:
+            bar.close()
+        wall = time.perf_counter() - t0
+        try:
+            return _finish(spec, store, wall=wall, tasks_run=len(todo), executor=executor, workers=workers,
+                           scheduler=scheduler, resume=resume)
+        except OSError as exc:
+            raise ResultsError(f"cannot write the study's outputs: {os_error_words(exc)}; every task is stored: free "
+                               "space and run the same command with --resume to write them",
+                               file=str(exc.filename or out_dir), key="--resume") from None
+    finally:
+        store.close()
+        if client is not None:
+            client.close()
+
+
+class ResultsWarning(UserWarning):
+    """A stored task could not be used on --resume and is run again (the message says why)."""
+
+
+def _check_solver(spec: StudySpec) -> None:
+    from thumbopt.errors import SolverError
+    from thumbopt.solvers import get_backend
 
     try:
-        execute(spec, todo, on_result, executor=executor, workers=workers, scheduler=scheduler)
-    finally:
-        bar.close()
-    wall = time.perf_counter() - t0
+        get_backend(spec.solver)
+    except SolverError as exc:
+        raise SpecError(str(exc), file=spec.path, key="solver") from None
+
+
+def check_memory(spec: StudySpec, executor: str, workers: int, tasks: int) -> None:
+    """Refuse a run whose tasks held at once would need more memory than the machine has
+    available (:func:`thumbopt.limits.study_memory_bytes`); dask workers are the cluster's."""
+    if executor == "dask" or not tasks:
+        return
+    at_once = min(workers, tasks) if executor == "process" else 1
+    need = limits.study_memory_bytes(spec.samples, at_once)
+    have = limits.available_memory_bytes()
+    if have is not None and need > have:
+        per = f"{at_once} tasks at once (--workers {workers})" if at_once > 1 else "one task at a time"
+        raise InputError(
+            f"{spec.samples} samples per task need about {need / 2**30:.1f} GiB ({per}, about "
+            f"{limits.STUDY_BYTES_PER_SAMPLE // 1000} kB per sample at a task's peak); this machine has "
+            f"{have / 2**30:.1f} GiB available", key="--samples", accepted="fewer samples or fewer --workers")
+
+
+def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int, executor: str, workers: int,
+            scheduler: str | None, resume: bool) -> Summary:
+    """samples.parquet, summary.csv, table3.csv and manifest.json from the stored tasks."""
+    from thumbopt.solvers import available_backends
+
     table = store.assemble()
     summary = summarize(table, directions=spec.directions, postures=spec.postures, last_fraction=spec.last_fraction,
                         tolerance=spec.tolerance, human=spec.human, published=spec.published,
                         sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)))
-    d = Path(out_dir)
+    d = store.dir
     atomic_write_text(d / "summary.csv", write_csv(summary.rows, SUMMARY_COLUMNS))
     atomic_write_text(d / "table3.csv", write_csv(summary.table3, TABLE3_COLUMNS))
     meta = store.load_task_metadata()
@@ -127,22 +201,25 @@ def run_study(
         "format": "thumbopt-study-manifest-1",
         "study": spec.name,
         "spec": spec.to_dict(),
-        "fingerprint": store.fingerprint,
+        "fingerprint": store.samples_fingerprint,
+        "results_fingerprint": store.fingerprint,
         "versions": _versions(),
         "machine": machine_info(),
         "seeds": {"seed": spec.seed, "streams": {k: v["spawn_key"] for k, v in meta.items()},
                   "scheme": "numpy SeedSequence(seed, spawn_key=(simulation, posture index)), PCG64"},
-        "solver": {"name": spec.solver, "registered": list(available_backends()),
+        "solver": {"name": spec.solver, "solved_by": sorted({str(v.get("solver")) for v in meta.values()}),
+                   "registered": list(available_backends()),
                    "fallbacks": sum(v["fallbacks"] for v in meta.values()),
                    "fallbacks_per_task": {k: v["fallbacks"] for k, v in meta.items()},
                    "warnings": sorted({w for v in meta.values() for w in v["warnings"]})},
-        "timings_s": {"this_run_wall": wall, "tasks_run_now": len(todo),
+        "timings_s": {"this_run_wall": wall, "tasks_run_now": tasks_run,
                       "per_task": {k: v["seconds"] for k, v in meta.items()}},
-        "executor": {"kind": executor, "workers": workers, "scheduler": scheduler, "resumed": resume},
+        "executor": {"kind": executor, "workers": workers, "scheduler": scheduler, "resumed": resume,
+                     "rerun_on_resume": store.notes},
         "sampling": {k: v["notes"] for k, v in meta.items()},
         "model": {"name": mspec.name, "source": mspec.source, "moment_arms_of_muscles": intrinsic_paths,
                   "notes": list(mspec.notes)},
-        "data_sources": _data_sources(spec),
+        "data_sources": dict(_data_sources(spec), problem_files=store.inputs.get("problem_files", {})),
         "assumptions": as_records(),
         "convergence": {"criterion": f"mean of the last {spec.last_fraction:.0%} of certified samples within "
                                      f"{spec.tolerance:.0%} of the final mean", "all_converged": summary.all_converged(),
@@ -151,7 +228,11 @@ def run_study(
                         "running_mean_criterion": "the running mean within the tolerance of the final mean over the "
                                                   "last fraction of samples (Valero-Cuevas 2003's wording)",
                         "running_mean_failed": [f"sim{r['simulation']} {r['posture']} {r['direction']}"
-                                                for r in summary.rows if not r["running_mean_converged"]]},
+                                                for r in summary.rows if not r["running_mean_converged"]],
+                        "same_in_every_sample": [f"sim{r['simulation']} {r['posture']} {r['direction']}"
+                                                 for r in summary.rows if constant_mean(r)],
+                        "undefined": [f"sim{r['simulation']} {r['posture']} {r['direction']}" for r in summary.rows
+                                      if math.isnan(r["convergence_error"])]},
         "factor_effects": summary.factor_effects,
         "analysis": {"sample_set": summary.sample_set, "headline": summary.headline,
                      "samples_averaged": {f"sim{r['simulation']}_{r['posture']}": {"n_samples": r["n_samples"],

@@ -3,15 +3,31 @@
 Layout of ``DIR``:
 
 - ``tasks/<cell>_<posture>.parquet`` and ``.json``: each finished (cell, posture), written to a
-  temporary name and renamed (a crash never leaves a half-written file under the real name);
-- ``progress.json``: the spec fingerprint and the finished tasks (``--resume`` checks it);
+  temporary name and renamed (a crash never leaves a half-written file under the real name). The
+  table carries the run's results fingerprint in its schema metadata; the record (``.json``,
+  written second) carries it too, with the table's row count and sha256;
+- ``progress.json``: the format tag :data:`FORMAT`, the results fingerprint and what it was made
+  of (:meth:`~thumbopt.study.spec.StudySpec.fingerprint_inputs`), the finished tasks;
 - at the end: ``samples.parquet`` (every task, in the spec's order), ``summary.csv``,
   ``table3.csv``, ``manifest.json`` (see :mod:`thumbopt.study.run`).
+
+:meth:`ResultsStore.check` decides, without writing anything, whether a run may use ``DIR``: a
+new run needs a new or empty directory; ``resume`` needs an empty one or a thumbopt results
+directory of the same results fingerprint, whose every task is verified (record readable, same
+fingerprint, the table's sha256 and row count as recorded) and re-run, saying why, when it fails.
+:meth:`ResultsStore.open` then creates the directory (when work starts, never before), locks it
+against a second run, removes the failed tasks' files and stale temporary files, and writes
+``progress.json``; :meth:`ResultsStore.rollback` removes all of it again when a run ends before
+its first task is stored, so a refused or failed run leaves nothing behind.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,22 +37,37 @@ import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
 # The atomic writers live in thumbopt.files (every layer writes through them); re-exported here.
-from thumbopt.files import atomic_write, atomic_write_bytes, atomic_write_text  # noqa: F401
+from thumbopt.files import atomic_write, atomic_write_bytes, atomic_write_text, os_error_words  # noqa: F401
 from thumbopt.model.orthogonal import ANATOMICAL_DOFS
 from thumbopt.study.execute import TaskResult
 from thumbopt.study.spec import Cell, StudySpec
 
-FORMAT = "thumbopt-study-1"
+#: Format tag of ``progress.json``: version 2 records fingerprints and checksums per task.
+FORMAT = "thumbopt-study-2"
+#: Schema-metadata key of a task table that holds the results fingerprint it was made under.
+FINGERPRINT_KEY = b"thumbopt.results_fingerprint"
+#: Files the store writes at the top of ``DIR`` (their stale temporary files are removed on resume).
+TOP_FILES = ("progress.json", "samples.parquet", "summary.csv", "table3.csv", "manifest.json")
+#: What :func:`thumbopt.files.atomic_write` names a temporary file: ``.<name>.<random>.tmp``.
+_TMP = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
 
 
 def task_name(cell: Cell, posture: str) -> str:
     return f"{cell.key}_{posture}"
 
 
-def atomic_write_table(path: Path, table: pa.Table) -> None:
+def atomic_write_table(path: Path, table: pa.Table, check=None) -> None:
     strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
     # dictionary-encode only the label columns: trying it on the float columns costs time
-    atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=strings))
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=strings), check)
+
+
+def _file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _anatomical_angles_deg(res: TaskResult) -> dict[str, np.ndarray]:
@@ -102,13 +133,64 @@ def task_metadata(res: TaskResult) -> dict[str, Any]:
     }
 
 
+@dataclass
+class Plan:
+    """What :meth:`ResultsStore.check` found: the tasks to run and what to clean first."""
+
+    todo: list[tuple[Cell, str]]
+    done: list[str]
+    notes: list[str] = field(default_factory=list)
+    remove: list[Path] = field(default_factory=list)
+    #: the directory holds no results yet (new, empty, or a stub progress.json)
+    fresh: bool = True
+
+
+def _inputs_differ(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """What differs between two fingerprint inputs, in words (``seed 1 -> 2``)."""
+    out = []
+    a, b = old.get("spec") or {}, new.get("spec") or {}
+    for k in sorted(set(a) | set(b)):
+        if a.get(k) != b.get(k):
+            if k == "problem":
+                out.append("the problem spec's content")
+            elif k == "model":
+                out.append("the model file's content")
+            else:
+                out.append(f"{k} {json.dumps(a.get(k))} -> {json.dumps(b.get(k))}")
+    if old.get("problem_files") != new.get("problem_files") and "the problem spec's content" not in out:
+        out.append("a referenced problem spec's content")
+    if old.get("data") != new.get("data"):
+        out.append("thumbopt's data files")
+    if old.get("thumbopt") != new.get("thumbopt"):
+        out.append(f"thumbopt {old.get('thumbopt')} -> {new.get('thumbopt')}")
+    return out
+
+
 class ResultsStore:
-    """A study's results directory (see the module docstring)."""
+    """A study's results directory (see the module docstring).
+
+    ``fingerprint``: the results fingerprint (solver included) that every task is stored and
+    verified under; ``samples_fingerprint``: the same without the solver choice (the manifest's
+    ``fingerprint``, what ``thumbopt report --compare`` checks).
+    """
 
     def __init__(self, directory: str | Path, spec: StudySpec) -> None:
         self.dir = Path(directory)
         self.spec = spec
-        self.fingerprint = spec.fingerprint()
+        if hasattr(spec, "fingerprint_inputs"):
+            self.inputs = spec.fingerprint_inputs()
+            self.fingerprint = spec.fingerprint(self.inputs)
+            self.samples_fingerprint = spec.samples_fingerprint(self.inputs)
+            self.rows_per_task: int | None = spec.samples * len(spec.directions)
+        else:  # another kind of run stored like a study (tasks, fingerprint, name)
+            self.fingerprint = self.samples_fingerprint = spec.fingerprint()
+            self.inputs = {"fingerprint": self.fingerprint}
+            self.rows_per_task = None
+        self._lock_fd: int | None = None
+        self._created: list[Path] = []
+        self._opened = False  # a fresh directory is locked for this run: rollback may remove its files
+        self._stored = 0
+        self.notes: list[str] = []  # why tasks are re-run (set by open)
 
     @property
     def tasks_dir(self) -> Path:
@@ -118,29 +200,208 @@ class ResultsStore:
         n = task_name(cell, posture)
         return self.tasks_dir / f"{n}.parquet", self.tasks_dir / f"{n}.json"
 
-    def open(self, resume: bool) -> list[tuple[Cell, str]]:
-        """Prepare the directory; return the tasks still to run. Refuses to overwrite results."""
+    # ------------------------------------------------------------------ deciding (no writes)
+    def _stale_tmp(self) -> list[Path]:
+        """Temporary files of the store's own writers (a run killed while writing leaves them)."""
+        ours = {"": set(TOP_FILES), "tasks": {f"{task_name(c, p)}.{ext}" for c, p in self.spec.tasks()
+                                              for ext in ("parquet", "json")}}
+        out = []
+        for sub, names in ours.items():
+            d = self.dir / sub if sub else self.dir
+            if d.is_dir():
+                for f in d.iterdir():
+                    m = _TMP.match(f.name)
+                    if m and m.group("name") in names and f.is_file():
+                        out.append(f)
+        return out
+
+    def _entries(self) -> list[str]:
+        stale = {p.name for p in self._stale_tmp() if p.parent == self.dir}
+        return sorted(f.name for f in self.dir.iterdir() if f.name not in stale)
+
+    def _is_stub(self, entries: list[str]) -> bool:
+        """Only a progress.json and an empty tasks/: a run that stopped before its first task."""
+        if not set(entries) <= {"progress.json", "tasks"}:
+            return False
+        return not self.tasks_dir.exists() or (self.tasks_dir.is_dir() and not any(
+            f for f in self.tasks_dir.iterdir() if not _TMP.match(f.name)))
+
+    def check(self, resume: bool) -> Plan:
+        """May this run use the directory, and which tasks remain? Writes nothing (see the module
+        docstring); ResultsError (one line, naming the file and option) when it may not."""
+        all_tasks = list(self.spec.tasks())
+        try:
+            exists = self.dir.is_dir()
+            entries = self._entries() if exists else []
+        except OSError as exc:
+            raise ResultsError(f"cannot read the results directory: {os_error_words(exc)}", file=str(self.dir),
+                               key="-o") from None
+        if not entries:
+            return Plan(all_tasks, [])
         prog = self.dir / "progress.json"
-        if prog.exists():
-            try:
-                old = json.loads(prog.read_text())
-            except json.JSONDecodeError:
-                raise ResultsError("progress.json is not valid JSON", file=str(prog)) from None
-            if not resume:
-                raise ResultsError("this directory already holds study results; use --resume to continue them or "
-                                   "choose a new directory", file=str(self.dir), key="-o")
-            if old.get("fingerprint") != self.fingerprint:
-                raise ResultsError(
-                    f"the results here come from a different spec (fingerprint {old.get('fingerprint')}, this spec "
-                    f"{self.fingerprint}: samples, seed, factors, sampling, model or problem differ); use a new directory",
-                    file=str(prog), key="--resume")
-        elif self.dir.exists() and any(self.dir.iterdir()) and not resume:
+        if "progress.json" not in entries:
+            if resume:
+                raise ResultsError("not a thumbopt results directory (it has no progress.json), so --resume would "
+                                   "write among files it did not make", file=str(self.dir), key="--resume",
+                                   accepted="a directory written by thumbopt study run, or a new or empty directory")
             raise ResultsError("the output directory exists and is not empty", file=str(self.dir), key="-o",
-                               accepted="a new or empty directory, or --resume")
-        self.dir.mkdir(parents=True, exist_ok=True)
-        todo = [(c, p) for c, p in self.spec.tasks() if not self.is_done(c, p)]
-        self._write_progress()
-        return todo
+                               accepted="a new or empty directory, or --resume into a thumbopt results directory")
+        old = self._read_progress(prog, "--resume" if resume else "-o")
+        if self._is_stub(entries):
+            return Plan(all_tasks, [], notes=[f"{prog} lists no finished task (a run that stopped before its first "
+                                               "task): starting over"])
+        if not resume:
+            raise ResultsError("this directory already holds study results; use --resume to continue them or "
+                               "choose a new directory", file=str(self.dir), key="-o")
+        if old.get("results_fingerprint") != self.fingerprint:
+            what = _inputs_differ(old.get("fingerprint_inputs") or {}, self.inputs) or ["the run's inputs"]
+            raise ResultsError(
+                f"the results here were made by a different run ({'; '.join(what)}): resuming would mix their "
+                "answers with this run's; use a new directory, or resume with the spec and options they were made "
+                "with", file=str(prog), key="--resume")
+        return self._verify_tasks(old)
+
+    def _read_progress(self, prog: Path, key: str) -> dict[str, Any]:
+        try:
+            old = json.loads(prog.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            why = os_error_words(exc) if isinstance(exc, OSError) else "not valid JSON"
+            raise ResultsError(f"cannot read progress.json ({why}), so this directory cannot be trusted as thumbopt "
+                               "results", file=str(prog), key=key,
+                               accepted="a directory written by thumbopt study run, or a new or empty directory") from None
+        fmt = old.get("format") if isinstance(old, dict) else None
+        if fmt == FORMAT:
+            return old
+        if isinstance(fmt, str) and fmt.startswith("thumbopt-study-"):
+            raise ResultsError(f"these results have the format {fmt!r} of another thumbopt version (this one writes "
+                               f"{FORMAT!r}, with a fingerprint and checksum per task); they cannot be resumed: run "
+                               "into a new directory", file=str(prog), key="--resume")
+        raise ResultsError("progress.json has no thumbopt format tag: not a thumbopt results directory",
+                           file=str(prog), key=key,
+                           accepted="a directory written by thumbopt study run, or a new or empty directory")
+
+    def _verify_tasks(self, old: dict[str, Any]) -> Plan:
+        listed = set(old.get("done") or []) if isinstance(old.get("done"), list) else set()
+        plan = Plan([], [], fresh=False)
+        for cell, posture in self.spec.tasks():
+            name = task_name(cell, posture)
+            pq_path, js_path = self.task_paths(cell, posture)
+            why = self._task_problem(name, pq_path, js_path)
+            if why is None:
+                plan.done.append(name)
+                continue
+            plan.todo.append((cell, posture))
+            if why:
+                plan.notes.append(f"re-running task {name}: {why}")
+                plan.remove += [p for p in (pq_path, js_path) if p.exists()]
+            elif name in listed:
+                plan.notes.append(f"re-running task {name}: progress.json lists it as finished but its files are "
+                                  "missing")
+        return plan
+
+    def _task_problem(self, name: str, pq_path: Path, js_path: Path) -> str | None:
+        """None if the task verifies, "" if it has no files, else why it cannot be used."""
+        has_pq, has_js = pq_path.is_file(), js_path.is_file()
+        if not has_pq and not has_js:
+            return ""
+        if not has_js:
+            return f"{pq_path.name} has no record {js_path.name} (the run stopped between the two writes)"
+        if not has_pq:
+            return f"{js_path.name} has no table {pq_path.name}"
+        try:
+            rec = json.loads(js_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            return f"{js_path.name} is not valid JSON"
+        if not isinstance(rec, dict) or not isinstance(rec.get("results_fingerprint"), str):
+            return f"{js_path.name} is not a task record of this thumbopt version"
+        if rec["results_fingerprint"] != self.fingerprint:
+            raise ResultsError(
+                f"task {name} was made by a different run (results fingerprint {rec['results_fingerprint']}, this run "
+                f"{self.fingerprint}, as progress.json says): the directory mixes results of different runs and cannot "
+                "be resumed; use a new directory", file=str(js_path), key="--resume")
+        try:
+            if _file_sha256(pq_path) != rec.get("parquet_sha256"):
+                return f"{pq_path.name} differs from what was stored (sha256 checksum: truncated or changed)"
+            meta = pq.read_metadata(pq_path)
+        except (OSError, pa.ArrowException) as exc:
+            return f"{pq_path.name} cannot be read as a Parquet table ({' '.join(str(exc).split()[:12])})"
+        expected = rec.get("rows") if self.rows_per_task is None else self.rows_per_task
+        if meta.num_rows != rec.get("rows") or meta.num_rows != expected:
+            return f"{pq_path.name} has {meta.num_rows} rows, not {expected}"
+        if (meta.metadata or {}).get(FINGERPRINT_KEY, b"").decode(errors="replace") != self.fingerprint:
+            return f"{pq_path.name} does not carry this run's results fingerprint"
+        return None
+
+    # ------------------------------------------------------------------ writing
+    def open(self, plan: Plan | bool) -> list[tuple[Cell, str]]:
+        """Create and lock the directory, apply ``plan`` (remove failed tasks' files and stale
+        temporary files), write progress.json; return the tasks to run. Call when work starts.
+        ``plan`` may be the ``resume`` flag: then :meth:`check` decides here."""
+        if not isinstance(plan, Plan):
+            plan = self.check(bool(plan))
+        self.notes = list(plan.notes)
+        try:
+            missing = []
+            d = self.dir
+            while not d.exists() and d != d.parent:
+                missing.append(d)
+                d = d.parent
+            for m in reversed(missing):
+                m.mkdir()
+                self._created.append(m)
+            self._lock()
+            self._opened = plan.fresh
+            for f in plan.remove + self._stale_tmp():
+                f.unlink(missing_ok=True)
+            self._stored = len(plan.done)
+            self._write_progress()
+        except OSError as exc:
+            self.rollback()
+            raise ResultsError(f"cannot prepare the results directory: {os_error_words(exc)}",
+                               file=str(exc.filename or self.dir), key="-o") from None
+        except BaseException:
+            self.rollback()
+            raise
+        return plan.todo
+
+    def _lock(self) -> None:
+        """An exclusive lock on the directory for this run (released by close or at exit)."""
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            return
+        fd = os.open(self.dir, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise ResultsError("another thumbopt run is writing into this directory now", file=str(self.dir),
+                               key="-o", accepted="a directory no other run uses") from None
+        self._lock_fd = fd
+
+    def close(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def rollback(self) -> None:
+        """Remove what :meth:`open` made when no task has been stored: progress.json, an empty
+        tasks/, the directories it created. Results of earlier runs are never touched."""
+        try:
+            if self._opened and self._stored == 0:
+                (self.dir / "progress.json").unlink(missing_ok=True)
+                for f in self._stale_tmp():
+                    f.unlink(missing_ok=True)
+                if self.tasks_dir.is_dir() and not any(self.tasks_dir.iterdir()):
+                    self.tasks_dir.rmdir()
+            for d in reversed(self._created):
+                if d.is_dir() and not any(d.iterdir()):
+                    d.rmdir()
+        except OSError:
+            pass
+        finally:
+            self._opened = False
+            self.close()
 
     def is_done(self, cell: Cell, posture: str) -> bool:
         pq_path, js_path = self.task_paths(cell, posture)
@@ -149,14 +410,38 @@ class ResultsStore:
     def _write_progress(self) -> None:
         done = [task_name(c, p) for c, p in self.spec.tasks() if self.is_done(c, p)]
         atomic_write_text(self.dir / "progress.json", json.dumps(
-            {"format": FORMAT, "study": self.spec.name, "fingerprint": self.fingerprint, "done": done,
-             "total": len(self.spec.tasks())}, indent=2))
+            {"format": FORMAT, "study": self.spec.name, "results_fingerprint": self.fingerprint,
+             "fingerprint_inputs": self.inputs, "done": done, "total": len(self.spec.tasks())}, indent=2))
 
     def save(self, res: TaskResult) -> None:
-        pq_path, js_path = self.task_paths(res.cell, res.posture)
-        atomic_write_table(pq_path, task_table(res))
-        atomic_write_text(js_path, json.dumps(task_metadata(res), indent=2, default=float))
-        self._write_progress()
+        """Store one finished study task (see :meth:`store_task`)."""
+        self.store_task(res.cell, res.posture, task_table(res), task_metadata(res))
+
+    def store_task(self, cell: Cell, posture: str, table: pa.Table, record: dict[str, Any]) -> None:
+        """Store one finished task: its table (with the results fingerprint in its metadata), then
+        its record with the fingerprint, row count and the table's sha256 (the task counts once both
+        are in place), then progress.json. A failed write (a full disk) is a ResultsError naming
+        the file; every task stored before it is kept."""
+        name = task_name(cell, posture)
+        pq_path, js_path = self.task_paths(cell, posture)
+        table = table.replace_schema_metadata({FINGERPRINT_KEY: self.fingerprint.encode(),
+                                               b"thumbopt.task": name.encode()})
+        digest: dict[str, str] = {}
+        try:
+            self.tasks_dir.mkdir(exist_ok=True)
+            atomic_write_table(pq_path, table, check=lambda tmp: digest.setdefault("sha256", _file_sha256(tmp)))
+            record = dict(record, results_fingerprint=self.fingerprint, rows=table.num_rows,
+                          parquet_sha256=digest["sha256"])
+            atomic_write_text(js_path, json.dumps(record, indent=2, default=float))
+            self._stored += 1
+            self._write_progress()
+        except OSError as exc:
+            kept = self._stored
+            raise ResultsError(
+                f"cannot store task {name}: {os_error_words(exc)}; "
+                + (f"the {kept} tasks finished before it are kept in {self.dir}: free space and continue with --resume"
+                   if kept else "no task had finished before it"),
+                file=str(exc.filename or pq_path)) from None
 
     def load_task_metadata(self) -> dict[str, dict[str, Any]]:
         out = {}
@@ -172,6 +457,7 @@ class ResultsStore:
             raise ResultsError(f"{len(missing)} tasks have no results yet ({missing[0]}, ...)", file=str(self.dir),
                                key="--resume")
         tables = [pq.read_table(self.task_paths(c, p)[0]) for c, p in self.spec.tasks()]
-        table = pa.concat_tables(tables, promote_options="default")
+        table = pa.concat_tables(tables, promote_options="default").replace_schema_metadata(
+            {FINGERPRINT_KEY: self.fingerprint.encode()})
         atomic_write_table(self.dir / "samples.parquet", table)
         return table
