@@ -1,11 +1,13 @@
 """``thumbopt pathfit ...``: intrinsic muscle paths fitted to cadaveric endpoint forces (the seed's
 section 2.1 method, Pearlman et al. 2004 targets).
 
-- ``thumbopt pathfit run [--model PATH] [-o FILE] [--muscles ...] [--starts N] [--seed S]``: fit the
-  intrinsic paths (seed section 2.1) and write the model (default ``pathfit.toml``) with its fit
-  record beside it (``<stem>.pathfit.json``). With ``--from-record RECORD.json`` it does not fit:
-  it rebuilds the model from the record's solution (against the current bone proxies) and writes
-  it with its record, the record's starts kept.
+- ``thumbopt pathfit run [--model PATH] [-o FILE] [--muscles ...] [--starts N] [--seed S] [--force]``:
+  fit the intrinsic paths (seed section 2.1) and write the model (default ``pathfit.toml``) with
+  its fit record beside it (``<stem>.pathfit.json``). With ``--from-record RECORD.json`` it does
+  not fit: it rebuilds the model from the record's solution (against the current bone proxies)
+  and writes it with its record, the record's starts kept. The paths are checked before the fit,
+  and an existing file is replaced only if it is a fitted model with its record (or with
+  ``--force``).
 - ``thumbopt pathfit report [--model PATH] [-o DIR] [--arms PATH|auto|none] [--no-figures]``: the
   table, CSV, figures and checks of a model's intrinsic muscles (it never refits).
 - ``thumbopt pathfit proxies GEOMETRY_DIR OSIM -o FILE``: re-derive ``bone_proxies.toml`` from the
@@ -45,6 +47,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=seed, default=None, help="seed of the Sobol starts, 0..2**32-1 (default 0)")
     p.add_argument("--from-record", default=None, metavar="RECORD.json",
                    help="do not fit: rebuild the model from this fit record's solution (all its muscles)")
+    p.add_argument("--force", action="store_true",
+                   help="replace FILE.toml and its record even if they are not a fitted model and its record")
     p.set_defaults(func=cmd_run)
 
     p = psub.add_parser("report", help="fitted vs Pearlman forces, moment arms vs Smutz, figures (no refit)")
@@ -60,6 +64,7 @@ def register(sub) -> None:
     p.add_argument("geometry", metavar="GEOMETRY_DIR", help="folder with trapezium.vtp, 1mc.vtp, thumbprox.vtp, thumbdist.vtp")
     p.add_argument("osim", metavar="Stanford_VA_upper_limb_model_0.osim")
     p.add_argument("-o", "--output", required=True, metavar="FILE.toml")
+    p.add_argument("--force", action="store_true", help="replace FILE.toml if it exists")
     p.set_defaults(func=cmd_proxies)
 
 
@@ -82,6 +87,7 @@ def cmd_run(args) -> int:
         raise InputError("--from-record rebuilds a recorded solution: --starts and --seed do not apply",
                          key="--from-record")
     muscles = _muscles(args.muscles)
+    _check_fit_outputs(args.output, args.model, args.force)
     opts = FitOptions()
     if args.starts is not None:
         if args.starts < 1:
@@ -110,6 +116,43 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _check_fit_outputs(output: str, model: str | None, force: bool) -> None:
+    """The fitted model and its record beside it can be written (checked before the fit, which
+    takes minutes): not a directory, not the model being fitted, directory writable. An existing
+    file is replaced only when it is a fitted model with its fit record beside it (what a
+    ``pathfit run`` wrote, such as the embedded default that docs/pathfit.md rebuilds) or with
+    ``--force``."""
+    from thumbopt.files import output_file
+    from thumbopt.pathfit.fitted import read_record, record_path
+
+    if not str(output).lower().endswith(".toml"):
+        raise InputError("the fitted model must be a .toml file", file=str(output), key="-o", accepted="FILE.toml")
+    inputs = [model] if model not in (None, "default", "embedded") else []
+    try:
+        ours = read_record(output) is not None
+    except (InputError, OSError, UnicodeDecodeError):
+        ours = False
+    output_file(output, what="fitted model", key="-o", overwrite=force or ours, inputs=inputs, force_option="--force")
+    output_file(record_path(output), what="fit record", key="-o", overwrite=force or ours, inputs=inputs,
+                force_option="--force")
+
+
+def _check_report_dir(output: str) -> None:
+    """``pathfit report -o DIR``: creatable or writable, and when not empty a pathfit report's
+    own directory (it holds pathfit.csv): the report never replaces files it did not make."""
+    from thumbopt.files import output_dir
+
+    out = output_dir(output, what="report directory", key="-o", parents=True)
+    try:
+        foreign = out.is_dir() and any(out.iterdir()) and not (out / "pathfit.csv").is_file()
+    except OSError as exc:
+        raise InputError(f"cannot read the report directory: {exc.strerror}", file=str(out), key="-o") from None
+    if foreign:
+        raise InputError("the report directory is not empty and holds no pathfit report (no pathfit.csv); writing "
+                         "there could replace your files", file=str(out), key="-o",
+                         accepted="a new or empty directory, or one pathfit report wrote")
+
+
 def find_arms(arg: str) -> Path | None:
     """The ARMS .osim for ``--arms`` (a path, 'auto' or 'none'); InputError if a given path is missing."""
     if arg == "none":
@@ -133,6 +176,7 @@ def cmd_report(args) -> int:
     from thumbopt.pathfit.fitted import read_record
     from thumbopt.pathfit.report import build_report, force_table, write_report
 
+    _check_report_dir(args.output)
     spec = load_spec(args.model)
     model_path = None
     if args.model in (None, "default", "embedded"):
@@ -165,9 +209,12 @@ def cmd_report(args) -> int:
 
 
 def cmd_proxies(args) -> int:
+    from thumbopt.files import atomic_write_text, output_file
     from thumbopt.pathfit.proxies import proxy_file_text
 
+    output_file(args.output, what="bone proxy file", key="-o", overwrite=args.force, inputs=[args.osim],
+                force_option="--force")
     text = proxy_file_text(args.geometry, args.osim)
-    Path(args.output).write_text(text, encoding="utf-8")
+    atomic_write_text(args.output, text)
     print(f"wrote {args.output}")
     return 0

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from thumbopt.commands._args import cell
-from thumbopt.errors import InputError
+from thumbopt.errors import InputError, ResultsError
 
 
 def register(sub) -> None:
@@ -41,13 +41,40 @@ def _cells(values: list[str] | None):
     return out
 
 
+def check_paths(results: str, compare: list[str], output: str | None) -> Path:
+    """The report directory, after checking every path of the command before any work: ``DIR``
+    and each ``--compare`` are readable directories; ``OUT`` (default ``DIR/report``) is a
+    directory that can be created or written (its missing parents are created), and, when it
+    exists and is not empty, holds a report thumbopt wrote (its figure list): a report never
+    replaces files it did not make. ResultsError naming the path and option otherwise."""
+    from thumbopt.files import input_dir, output_dir
+    from thumbopt.report import FIGURE_LIST
+
+    input_dir(results, what="results directory", key="DIR", error=ResultsError)
+    for c in compare:
+        input_dir(c, what="results directory to compare", key="--compare", error=ResultsError)
+    out = Path(results) / "report" if output is None else Path(output)
+    key = "-o" if output is not None else "DIR"
+    output_dir(out, what="report directory", key=key, error=ResultsError, parents=True)
+    try:
+        foreign = out.is_dir() and any(out.iterdir()) and not (out / "figures" / FIGURE_LIST).is_file()
+    except OSError as exc:
+        raise ResultsError(f"cannot read the report directory: {exc.strerror}", file=str(out), key=key) from None
+    if foreign:
+        raise ResultsError("the report directory is not empty and holds no thumbopt report (no figures/"
+                           f"{FIGURE_LIST}); writing report.html, report.md and figures/ there could replace your "
+                           "files", file=str(out), key=key, accepted="a new or empty directory, or one thumbopt "
+                                                                     "report wrote")
+    return out
+
+
 def cmd_report(args) -> int:
     from thumbopt.report import build_report
     from thumbopt.report import write_files
 
     cells = _cells(args.cell)
+    out = check_paths(args.results, args.compare, args.output)
     report = build_report(args.results, cells=cells, compare=args.compare, strict=bool(getattr(args, "debug", False)))
-    out = Path(args.results) / "report" if args.output is None else Path(args.output)
     path = write_files(report, out)
     print(f"report: {path} (and report.md, figures/ beside it)")
     if report.problems:

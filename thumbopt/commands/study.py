@@ -16,7 +16,7 @@ import sys
 
 from thumbopt.commands._args import MAX_STUDY_SAMPLES, MAX_WORKERS, integer
 from thumbopt.commands._table import format_table
-from thumbopt.errors import ThumboptError
+from thumbopt.errors import InputError, ThumboptError
 from thumbopt.specs import shipped_names
 
 
@@ -128,13 +128,28 @@ def print_samples_and_headline(summary, spec) -> None:
     print(line)
 
 
+def _executor(args) -> str:
+    """The executor the options ask for; contradictory options are refused, naming them."""
+    if args.executor == "inprocess" and args.workers > 1:
+        raise InputError(f"--executor inprocess runs one task at a time; --workers {args.workers} needs "
+                         "--executor process (or no --executor)", key="--executor", accepted="process with --workers")
+    if args.executor == "dask" and args.workers > 1:
+        raise InputError("with --executor dask the cluster's workers run the tasks; --workers is for --executor "
+                         "process", key="--workers", accepted="1 with --executor dask")
+    if args.scheduler and args.executor != "dask":
+        raise InputError("--scheduler names a dask scheduler and needs --executor dask", key="--scheduler")
+    return args.executor or ("process" if args.workers > 1 else "inprocess")
+
+
 def cmd_run(args) -> int:
     from thumbopt.specs import resolve_spec
     from thumbopt.study import load_study, run_study
 
+    executor = _executor(args)
+    if args.solver is not None:
+        _known_solver(args.solver)
     spec = load_study(resolve_spec(args.spec, "study", key="SPEC")).with_overrides(samples=args.samples,
                                                                                    solver=args.solver)
-    executor = args.executor or ("process" if args.workers > 1 else "inprocess")
     try:
         summary = run_study(spec, args.output, resume=args.resume, executor=executor, workers=args.workers,
                             scheduler=args.scheduler, progress=False if args.quiet else None)
@@ -154,6 +169,16 @@ def cmd_run(args) -> int:
             return 1
         print(f"report: {path}")
     return 0
+
+
+def _known_solver(name: str) -> None:
+    from thumbopt.errors import SolverError
+    from thumbopt.solvers import get_backend
+
+    try:
+        get_backend(name)
+    except SolverError as exc:
+        raise InputError(str(exc), key="--solver") from None
 
 
 def _report_writer():

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from thumbopt.errors import InputError
+from thumbopt.files import atomic_write_text
 from thumbopt.model.default_model import with_literature_intrinsics
 from thumbopt.model.spec import INTRINSIC, ModelSpec, Muscle, PathPoint, write_spec
 from thumbopt.pathfit.fit import POSTURES, FitOptions, MuscleFit, StartResult, fit_muscle, muscle_fit_at, with_fit_bodies
@@ -223,5 +224,5 @@ def write_fitted_model(run: FitRun, path: str | Path, header: str = MODEL_HEADER
     """Write the fitted model and its record (``<stem>.pathfit.json``); returns the record path."""
     write_spec(run.spec, path, header=header)
     rp = record_path(path)
-    rp.write_text(json.dumps(fit_record(run), indent=1) + "\n", encoding="utf-8")
+    atomic_write_text(rp, json.dumps(fit_record(run), indent=1) + "\n")
     return rp
