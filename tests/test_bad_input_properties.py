@@ -8,15 +8,15 @@ input once, so a reader that refused everything would fail.
 from __future__ import annotations
 
 import copy
-import math
 import tomllib
 import xml.etree.ElementTree as ET
 
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from support.garbage import VALUES, dump, mutate, mutations_of
 from support.minimal_osim import make_osim
 from thumbopt.cli import main
 from thumbopt.errors import InputError
@@ -42,52 +42,7 @@ def loads_or_input_error(load, path) -> bool:
 
 
 # ---------------------------------------------------------------------- values and documents
-SCALARS = st.one_of(
-    st.booleans(),
-    st.integers(min_value=-(2**63), max_value=2**63 - 1),
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.sampled_from([math.nan, math.inf, -math.inf, 1e300, -1e300, 0, -1, 0.0, 1e-300]),
-    st.text(max_size=12),
-)
-VALUES = st.recursive(SCALARS, lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
-                                                                                           max_size=4), max_leaves=12)
-
-
-def _paths(d, prefix=()):
-    """Every key path into the TOML mapping ``d`` (tuples of keys and list indices)."""
-    items = d.items() if isinstance(d, dict) else enumerate(d) if isinstance(d, list) else ()
-    for k, v in items:
-        yield prefix + (k,)
-        yield from _paths(v, prefix + (k,))
-
-
-PATHS = tuple(_paths(DEFAULT))
-MUTATIONS = st.lists(st.tuples(st.sampled_from(PATHS), st.sampled_from(["delete", "replace"]), VALUES),
-                     min_size=1, max_size=3)
-
-
-def mutate(d: dict, mutations) -> dict:
-    d = copy.deepcopy(d)
-    for path, action, value in mutations:
-        parent = d
-        try:
-            for k in path[:-1]:
-                parent = parent[k]
-            parent[path[-1]]
-        except (KeyError, IndexError, TypeError):
-            continue  # an earlier mutation removed or replaced this path
-        if action == "delete":
-            del parent[path[-1]]
-        else:
-            parent[path[-1]] = value
-    return d
-
-
-def dump(d) -> str:
-    try:
-        return tomli_w.dumps(d)
-    except (TypeError, ValueError):
-        assume(False)  # not representable as TOML
+MUTATIONS = mutations_of(DEFAULT)
 
 
 # ---------------------------------------------------------------------- thumbopt TOML model reader
