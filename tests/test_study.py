@@ -180,7 +180,7 @@ def test_bad_specs_stop_before_any_work(tmp_path, old, new, key):
 def test_unknown_solver_fails_before_work(tmp_path):
     spec = small_spec(tmp_path).with_overrides(solver="nonesuch")
 
-    with pytest.raises(SpecError, match=r"spec.toml \[solver\]: unknown or unavailable solver backend 'nonesuch'"):
+    with pytest.raises(SpecError, match=r"^\[--solver\]: unknown or unavailable solver backend 'nonesuch'"):
         run_study(spec, tmp_path / "o", progress=False)
     assert not (tmp_path / "o").exists()
 

@@ -146,8 +146,6 @@ def cmd_run(args) -> int:
     from thumbopt.study import load_study, run_study
 
     executor = _executor(args)
-    if args.solver is not None:
-        _known_solver(args.solver)
     spec = load_study(resolve_spec(args.spec, "study", key="SPEC")).with_overrides(samples=args.samples,
                                                                                    solver=args.solver)
     try:
@@ -169,16 +167,6 @@ def cmd_run(args) -> int:
             return 1
         print(f"report: {path}")
     return 0
-
-
-def _known_solver(name: str) -> None:
-    from thumbopt.errors import SolverError
-    from thumbopt.solvers import get_backend
-
-    try:
-        get_backend(name)
-    except SolverError as exc:
-        raise InputError(str(exc), key="--solver") from None
 
 
 def _report_writer():

@@ -21,9 +21,9 @@ from typing import Any
 
 from thumbopt import __version__, limits
 from thumbopt.assumptions import as_records
-from thumbopt.machine import machine_info
-from thumbopt.errors import InputError, ResultsError, SpecError
+from thumbopt.errors import InputError, ResultsError, SolverError, SpecError
 from thumbopt.files import os_error_words
+from thumbopt.machine import machine_info
 from thumbopt.study.analysis import (SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, constant_mean, human_forces, summarize,
                                      write_csv)
 from thumbopt.study.execute import check_executor, connect, execute, preflight
@@ -114,7 +114,11 @@ def run_study(
     check_memory(spec, executor, workers, len(plan.todo))
     client = None
     if plan.todo:
-        preflight(spec)
+        try:
+            preflight(spec)
+        except SolverError as exc:  # the solver cannot solve this problem
+            file, key = spec.key_of("solver")
+            raise SpecError(str(exc), file=file, key=key) from None
         if executor == "dask":
             client = connect(scheduler)
     try:
@@ -155,13 +159,13 @@ class ResultsWarning(UserWarning):
 
 
 def _check_solver(spec: StudySpec) -> None:
-    from thumbopt.errors import SolverError
     from thumbopt.solvers import get_backend
 
     try:
         get_backend(spec.solver)
     except SolverError as exc:
-        raise SpecError(str(exc), file=spec.path, key="solver") from None
+        file, key = spec.key_of("solver")
+        raise SpecError(str(exc), file=file, key=key) from None
 
 
 def check_memory(spec: StudySpec, executor: str, workers: int, tasks: int) -> None:
@@ -177,7 +181,8 @@ def check_memory(spec: StudySpec, executor: str, workers: int, tasks: int) -> No
         raise InputError(
             f"{spec.samples} samples per task need about {need / 2**30:.1f} GiB ({per}, about "
             f"{limits.STUDY_BYTES_PER_SAMPLE // 1000} kB per sample at a task's peak); this machine has "
-            f"{have / 2**30:.1f} GiB available", key="--samples", accepted="fewer samples or fewer --workers")
+            f"{have / 2**30:.1f} GiB available", file=spec.key_of("samples")[0], key=spec.key_of("samples")[1],
+            accepted="fewer samples or fewer --workers")
 
 
 def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int, executor: str, workers: int,

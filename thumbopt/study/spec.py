@@ -136,6 +136,13 @@ class StudySpec:
     analysis: AnalysisOptions = AnalysisOptions()
     description: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    #: keys given on the command line instead of the spec (``--samples``, ``--solver``): errors
+    #: about them name the option, not the spec's key; no part of the spec's values
+    overridden: tuple[str, ...] = field(default=(), compare=False)
+
+    def key_of(self, key: str) -> tuple[str | None, str]:
+        """``(file, key)`` an error about ``key`` names: the option if it was overridden."""
+        return (None, f"--{key}") if key in self.overridden else (self.path, key)
 
     @property
     def cells(self) -> tuple[Cell, ...]:
@@ -153,11 +160,11 @@ class StudySpec:
             problem = _sample_count_problem(samples)
             if problem:
                 raise SpecError(problem, key="--samples", accepted=f"10..{MAX_STUDY_SAMPLES}")
-            out = replace(out, samples=int(samples))
+            out = replace(out, samples=int(samples), overridden=out.overridden + ("samples",))
         if solver is not None:
             if not isinstance(solver, str) or not solver.strip():
                 raise SpecError(f"expected a solver name, got {solver!r}", key="--solver")
-            out = replace(out, solver=solver)
+            out = replace(out, solver=solver, overridden=out.overridden + ("solver",))
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -166,6 +173,7 @@ class StudySpec:
         for k in ("postures", "directions", "muscles", "vary"):
             d[k] = list(d[k])
         d["orthogonal"]["torque_components"] = list(self.orthogonal.torque_components)
+        d.pop("overridden")
         return d
 
     def fingerprint_inputs(self) -> dict[str, Any]:
