@@ -248,7 +248,7 @@ CASES = [
     spec_case("solver-unknown", "s.toml [solver]: unknown or unavailable solver backend 'nonesuch'",
               ("solver", "nonesuch")),
     spec_case("solver-empty", "[solver]: the solver name is empty", ("solver", " ")),
-    spec_case("solver-cannot-solve", "s.toml [solver]: solver 'batched-simplex' cannot solve",
+    spec_case("solver-cannot-solve", "s.toml [solver]: backend 'batched-simplex' cannot solve 'min_activation_squared'",
               ("problem", str(REPO / "problems" / "min_activation_squared.toml")), ("solver", "batched-simplex")),
     spec_case("problem-missing", "[problem]: problem spec not found: nowhere.toml", ("problem", "nowhere.toml")),
     spec_case("problem-is-a-directory", "[problem]: problem spec not found", ("problem", str(REPO / "problems"))),

@@ -344,7 +344,7 @@ def test_resume_after_interruption(reference, tmp_path, monkeypatch):
     assert same_table(pq.read_table(out / "samples.parquet"), pq.read_table(tmp_path / "r" / "samples.parquet"))
     assert (out / "sobol.csv").read_text() == (tmp_path / "r" / "sobol.csv").read_text()
     other = spec.with_overrides(seed=5)
-    with pytest.raises(ResultsError, match="different spec"):
+    with pytest.raises(ResultsError, match="different run"):
         run_sensitivity(other, tmp_path / "r", resume=True)
 
 

@@ -109,7 +109,7 @@ def test_the_fingerprint_covers_the_problem_text_the_model_and_the_solver(refere
 
 
 def test_the_fingerprint_covers_referenced_problem_specs(tmp_path):
-    for name in ("min_activation_squared.toml", "max_force.toml"):
+    for name in ("min_activation_squared.toml", "max_force_tip_torques.toml"):
         shutil.copy(REPO / "problems" / name, tmp_path / name)
     spec_file = write_spec(tmp_path / "spec.toml")
     spec_file.write_text(spec_file.read_text().replace(f"{REPO}/problems/max_force_tip_torques.toml",
@@ -117,8 +117,8 @@ def test_the_fingerprint_covers_referenced_problem_specs(tmp_path):
     spec = load_study(spec_file)
     a = ResultsStore(tmp_path / "x", spec)
     assert set(a.inputs["problem_files"]) == {str(tmp_path / "min_activation_squared.toml"),
-                                              str(tmp_path / "max_force.toml")}
-    ref = tmp_path / "max_force.toml"
+                                              str(tmp_path / "max_force_tip_torques.toml")}
+    ref = tmp_path / "max_force_tip_torques.toml"
     ref.write_text(ref.read_text() + "\n# changed\n")
     assert ResultsStore(tmp_path / "x", spec).fingerprint != a.fingerprint
 
@@ -354,7 +354,7 @@ def test_sigkill_leaves_no_workers_and_resume_equals_an_uninterrupted_run(refere
     for w in left:
         os.kill(w, signal.SIGKILL)
     assert not left, "workers outlived their SIGKILLed parent"
-    stored = len(json.loads((out / "progress.json").read_text())["done"])
+    stored = len(list(out.glob("tasks/*.json")))  # progress.json is written after a task's record: it may lag
     assert 1 <= stored < 8
     assert main(["study", "run", str(spec_file), "-o", str(out), "--resume", "--solver", SOLVER, "--quiet",
                  "--no-report"]) == 0

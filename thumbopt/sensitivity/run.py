@@ -31,7 +31,7 @@ from thumbopt.sensitivity.analysis import (MORRIS_COLUMNS, SOBOL_COLUMNS, Output
 from thumbopt.sensitivity.design import make_design, morris_unit, stream_seed
 from thumbopt.sensitivity.evaluate import Evaluator, ThumbEvaluator
 from thumbopt.sensitivity.spec import DesignSettings, SensitivitySpec
-from thumbopt.study.store import ResultsStore, atomic_write_table, atomic_write_text
+from thumbopt.study.store import ResultsStore, atomic_write_text
 
 FORMAT = "thumbopt-sensitivity-1"
 
@@ -120,10 +120,7 @@ class SensitivityStore(ResultsStore):
     """The study store (atomic per-task files, progress.json, fingerprint, resume) for chunks."""
 
     def save(self, res: ChunkResult) -> None:
-        pq_path, js_path = self.task_paths(res.chunk, res.context)
-        atomic_write_table(pq_path, res.table)
-        atomic_write_text(js_path, json.dumps(res.meta, indent=2, default=float))
-        self._write_progress()
+        self.store_task(res.chunk, res.context, res.table, res.meta)
 
 
 def execute_chunks(plan: Plan, tasks, on_result: Callable[[ChunkResult], None], *, workers: int = 1) -> None:
@@ -177,7 +174,13 @@ def run_design(plan: Plan, out_dir: str | Path, *, resume: bool = False, workers
         if on_progress is not None:
             on_progress(res)
 
-    execute_chunks(plan, todo, on_result, workers=workers)
+    try:
+        execute_chunks(plan, todo, on_result, workers=workers)
+    except BaseException:
+        store.rollback()  # removes the directory's files only when no chunk was stored
+        raise
+    finally:
+        store.close()
     wall = time.perf_counter() - t0
     table = store.assemble()
     t1 = time.perf_counter()

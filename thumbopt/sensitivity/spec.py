@@ -104,7 +104,8 @@ class SensitivitySpec:
                 "problem": self.study.problem, "model": self.study.model}
 
     def fingerprint(self) -> str:
-        """Hash of everything that determines the LP answers (not the solver, not the analysis)."""
+        """Hash of everything that determines the LP answers (the study's results fingerprint, its
+        solver included; not the analysis)."""
         d = {"study": self.study.fingerprint(), "cell": asdict(self.cell), "postures": list(self.postures),
              "directions": list(self.directions), "design": self.design.answers_key(),
              "hood_half_width": self.hood_half_width, "SALib": _salib_version()}

@@ -254,7 +254,8 @@ class ResultsStore:
             raise ResultsError("this directory already holds study results; use --resume to continue them or "
                                "choose a new directory", file=str(self.dir), key="-o")
         if old.get("results_fingerprint") != self.fingerprint:
-            what = _inputs_differ(old.get("fingerprint_inputs") or {}, self.inputs) or ["the run's inputs"]
+            what = _inputs_differ(old.get("fingerprint_inputs") or {}, self.inputs) or [
+                f"fingerprint {old.get('results_fingerprint')} -> {self.fingerprint}"]
             raise ResultsError(
                 f"the results here were made by a different run ({'; '.join(what)}): resuming would mix their "
                 "answers with this run's; use a new directory, or resume with the spec and options they were made "
