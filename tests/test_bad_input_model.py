@@ -12,11 +12,11 @@ import errno
 import math
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import pytest
 import tomli_w
 
+from support.cases import Case
 from support.minimal_osim import JOINT, LINEAR, make_osim
 from thumbopt.cli import main
 from thumbopt.model.default_model import default_model_path
@@ -105,14 +105,6 @@ def tabled(table: str) -> Callable[[dict], None]:
 
 def rename(old: str, new: str) -> Callable[[dict], None]:
     return lambda d: muscle(d, old).__setitem__("name", new)
-
-
-@dataclass(frozen=True)
-class Case:
-    id: str
-    argv: tuple[str, ...]
-    fragment: str
-    files: dict[str, Callable[[], str | bytes]] = field(default_factory=dict)
 
 
 def model_case(id: str, make, fragment: str, name: str = "m.toml", cmd: str = "show") -> Case:

@@ -16,13 +16,13 @@ import os
 import re
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from support.cases import Case
 from support.garbage import VALUES, dump, mutate, mutations_of
 from thumbopt.cli import main
 from thumbopt.errors import SpecError
@@ -107,15 +107,6 @@ def little_memory(tmp: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from thumbopt import limits
 
     monkeypatch.setattr(limits, "available_memory_bytes", lambda: 2**30)
-
-
-@dataclass(frozen=True)
-class Case:
-    id: str
-    argv: tuple[str, ...]
-    fragment: str
-    files: dict[str, Callable[[], str | bytes]] = field(default_factory=dict)
-    setup: Callable | None = None  # (tmp) or (tmp, monkeypatch)
 
 
 def run_case(id: str, fragment: str, *extra: str, spec=None, out: str = "{tmp}/out", setup=None) -> Case:
@@ -343,6 +334,25 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(tmp_path, capsys, monk
     assert lines[0].startswith("thumbopt: error: ")
     assert case.fragment.replace("{tmp}", str(tmp_path)) in lines[0], lines[0]
     assert listing(tmp_path) == before  # nothing created, changed or removed
+
+
+def test_the_memory_check_counts_tasks_at_once_and_workers(tmp_path, monkeypatch):
+    from thumbopt import limits
+    from thumbopt.errors import InputError
+    from thumbopt.study.run import check_memory
+
+    (tmp_path / "s.toml").write_text(study()())
+    spec = load_study(tmp_path / "s.toml")  # 300 samples: 6 MB per task
+    monkeypatch.setattr(limits, "available_memory_bytes", lambda: 200 * 2**20)
+    check_memory(spec, "inprocess", 1, 16)
+    check_memory(spec, "process", 2, 16)  # 2 tasks and 2 forked workers: about 112 MB
+    with pytest.raises(InputError, match=r"s.toml \[samples\]: 300 samples per task need about 223 MiB \(4 tasks "
+                                         r"at once \(--workers 4\).*this machine has 200 MiB available"):
+        check_memory(spec, "process", 4, 16)
+    check_memory(spec, "process", 4, 1)  # one task left: one worker busy
+    check_memory(spec.with_overrides(samples=10**6), "dask", 1, 16)  # the cluster's memory, not ours
+    monkeypatch.setattr(limits, "available_memory_bytes", lambda: None)  # unknown: no refusal
+    check_memory(spec.with_overrides(samples=10**6), "process", 8, 16)
 
 
 def test_spec_errors_name_the_line(tmp_path):

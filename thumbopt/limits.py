@@ -26,8 +26,11 @@ MAX_SEED = 2**32 - 1
 #: resident-set growth measured on 50,000-sample tasks of studies/wohlman2013.toml (12-17 kB per
 #: sample with batched-simplex, experimental and orthogonal cells; tracemalloc peak 10-14 kB).
 STUDY_BYTES_PER_SAMPLE = 20_000
-#: Memory of a worker process beyond its task (Python, numpy, the model, CVXPY), bytes.
-STUDY_BYTES_PER_PROCESS = 400 * 2**20
+#: Memory of a worker process beyond its task, bytes: a forked worker shares the parent's
+#: Python, numpy, model and CVXPY pages (13-15 MiB private measured per worker of a --workers 2
+#: study); a spawned one (no fork on the platform) imports them again, about 200 MiB.
+STUDY_BYTES_PER_WORKER = 50 * 2**20
+STUDY_BYTES_PER_SPAWNED_WORKER = 250 * 2**20
 
 
 def available_memory_bytes() -> int | None:
@@ -45,6 +48,8 @@ def available_memory_bytes() -> int | None:
         return None
 
 
-def study_memory_bytes(samples: int, tasks_at_once: int) -> int:
-    """Estimated peak memory of a study holding ``tasks_at_once`` tasks of ``samples`` samples."""
-    return tasks_at_once * (samples * STUDY_BYTES_PER_SAMPLE + STUDY_BYTES_PER_PROCESS)
+def study_memory_bytes(samples: int, tasks_at_once: int, workers: int = 0, forked: bool = True) -> int:
+    """Estimated peak memory a study still needs: ``tasks_at_once`` tasks of ``samples`` samples,
+    and ``workers`` worker processes (0: the tasks run in this process, already running)."""
+    per_worker = STUDY_BYTES_PER_WORKER if forked else STUDY_BYTES_PER_SPAWNED_WORKER
+    return tasks_at_once * samples * STUDY_BYTES_PER_SAMPLE + workers * per_worker

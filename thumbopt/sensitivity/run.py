@@ -174,13 +174,8 @@ def run_design(plan: Plan, out_dir: str | Path, *, resume: bool = False, workers
         if on_progress is not None:
             on_progress(res)
 
-    try:
+    with store:  # releases the directory's lock; leaves nothing when no chunk was stored
         execute_chunks(plan, todo, on_result, workers=workers)
-    except BaseException:
-        store.rollback()  # removes the directory's files only when no chunk was stored
-        raise
-    finally:
-        store.close()
     wall = time.perf_counter() - t0
     table = store.assemble()
     t1 = time.perf_counter()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import multiprocessing
 import platform
 import sys
 import time
@@ -123,33 +124,30 @@ def run_study(
             client = connect(scheduler)
     try:
         todo = store.open(plan)
-        for note in plan.notes:  # once the directory is ours: a refused run prints one line only
-            warnings.warn(note, ResultsWarning, stacklevel=2)
-        t0 = time.perf_counter()
-        per_task = spec.samples * len(spec.directions)
-        bar = _Progress(per_task * len(todo), progress)
+        with store:  # the lock is held until the outputs are written; nothing is left if no task is stored
+            for note in plan.notes:  # once the directory is ours: a refused run prints one line only
+                warnings.warn(note, ResultsWarning, stacklevel=2)
+            t0 = time.perf_counter()
+            per_task = spec.samples * len(spec.directions)
+            bar = _Progress(per_task * len(todo), progress)
 
-        def on_result(res) -> None:
-            store.save(res)
-            bar.update(per_task, f"{res.cell.key} {res.posture}")
+            def on_result(res) -> None:
+                store.save(res)
+                bar.update(per_task, f"{res.cell.key} {res.posture}")
 
-        try:
-            execute(spec, todo, on_result, executor=executor, workers=workers, scheduler=scheduler, client=client)
-        except BaseException:
-            store.rollback()  # removes the directory's files only when no task was stored
-            raise
-        finally:
-            bar.close()
-        wall = time.perf_counter() - t0
-        try:
-            return _finish(spec, store, wall=wall, tasks_run=len(todo), executor=executor, workers=workers,
-                           scheduler=scheduler, resume=resume)
-        except OSError as exc:
-            raise ResultsError(f"cannot write the study's outputs: {os_error_words(exc)}; every task is stored: free "
-                               "space and run the same command with --resume to write them",
-                               file=str(exc.filename or out_dir), key="--resume") from None
+            try:
+                execute(spec, todo, on_result, executor=executor, workers=workers, scheduler=scheduler, client=client)
+            finally:
+                bar.close()
+            wall = time.perf_counter() - t0
+            try:
+                return _finish(spec, store, wall=wall, tasks_run=len(todo), executor=executor, workers=workers,
+                               scheduler=scheduler, resume=resume)
+            except OSError as exc:
+                raise ResultsError(f"cannot write the study's outputs: {os_error_words(exc)}; every task is stored: "
+                                   "free space and run the same command with --resume to write them",
+                                   file=str(exc.filename or out_dir), key="--resume") from None
     finally:
-        store.close()
         if client is not None:
             client.close()
 
@@ -174,15 +172,21 @@ def check_memory(spec: StudySpec, executor: str, workers: int, tasks: int) -> No
     if executor == "dask" or not tasks:
         return
     at_once = min(workers, tasks) if executor == "process" else 1
-    need = limits.study_memory_bytes(spec.samples, at_once)
+    forked = "fork" in multiprocessing.get_all_start_methods()
+    need = limits.study_memory_bytes(spec.samples, at_once, workers=at_once if executor == "process" else 0,
+                                     forked=forked)
     have = limits.available_memory_bytes()
     if have is not None and need > have:
         per = f"{at_once} tasks at once (--workers {workers})" if at_once > 1 else "one task at a time"
         raise InputError(
-            f"{spec.samples} samples per task need about {need / 2**30:.1f} GiB ({per}, about "
+            f"{spec.samples} samples per task need about {_size(need)} ({per}, about "
             f"{limits.STUDY_BYTES_PER_SAMPLE // 1000} kB per sample at a task's peak); this machine has "
-            f"{have / 2**30:.1f} GiB available", file=spec.key_of("samples")[0], key=spec.key_of("samples")[1],
+            f"{_size(have)} available", file=spec.key_of("samples")[0], key=spec.key_of("samples")[1],
             accepted="fewer samples or fewer --workers")
+
+
+def _size(n: int) -> str:
+    return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
 
 
 def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int, executor: str, workers: int,

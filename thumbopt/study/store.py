@@ -385,6 +385,16 @@ class ResultsStore:
             os.close(self._lock_fd)
             self._lock_fd = None
 
+    def __enter__(self) -> ResultsStore:
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        """Around the run after :meth:`open`: release the lock; after an error, :meth:`rollback`
+        (which removes what open made only when no task was stored)."""
+        if exc is not None:
+            self.rollback()
+        self.close()
+
     def rollback(self) -> None:
         """Remove what :meth:`open` made when no task has been stored: progress.json, an empty
         tasks/, the directories it created. Results of earlier runs are never touched."""
