@@ -368,3 +368,28 @@ def test_fresh_results_are_verified_and_readable(reference):
     plan = store.check(True)
     assert plan.todo == [] and len(plan.done) == 8 and plan.notes == []
     assert isinstance(pq.read_table(out / "tasks" / f"{TASK}.parquet"), pa.Table)
+
+
+def test_ctrl_c_says_what_was_kept(tmp_path, capsys, monkeypatch):
+    spec_file = write_spec(tmp_path / "s.toml")
+    real = execute_mod.run_task
+    calls = []
+
+    def interrupted_at(n):
+        def run(spec_, cell, posture):
+            calls.append(1)
+            if len(calls) == n:
+                raise KeyboardInterrupt
+            return real(spec_, cell, posture)
+        return run
+
+    argv = ["study", "run", str(spec_file), "-o", str(tmp_path / "out"), "--solver", SOLVER, "--quiet", "--no-report"]
+    monkeypatch.setattr(execute_mod, "run_task", interrupted_at(1))
+    assert main(argv) == 130
+    assert capsys.readouterr().err == "thumbopt: interrupted before the first task finished; nothing was kept\n"
+    assert not (tmp_path / "out").exists()
+    calls.clear()
+    monkeypatch.setattr(execute_mod, "run_task", interrupted_at(3))
+    assert main(argv) == 130
+    assert capsys.readouterr().err == (f"thumbopt: interrupted; 2 finished tasks are kept in {tmp_path / 'out'}: "
+                                       "continue with --resume\n")

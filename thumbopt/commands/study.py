@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 from thumbopt.commands._args import MAX_STUDY_SAMPLES, MAX_WORKERS, integer
 from thumbopt.commands._table import format_table
@@ -152,8 +153,9 @@ def cmd_run(args) -> int:
         summary = run_study(spec, args.output, resume=args.resume, executor=executor, workers=args.workers,
                             scheduler=args.scheduler, progress=False if args.quiet else None)
     except KeyboardInterrupt:
-        print(f"thumbopt: interrupted; finished tasks are kept in {args.output}: continue with --resume",
-              file=sys.stderr)
+        kept = len(list(Path(args.output).glob("tasks/*.json")))
+        print(f"thumbopt: interrupted; {kept} finished tasks are kept in {args.output}: continue with --resume"
+              if kept else "thumbopt: interrupted before the first task finished; nothing was kept", file=sys.stderr)
         return 130
     print_summary(summary, spec)
     print(f"\nresults: {args.output}/samples.parquet, summary.csv, table3.csv, manifest.json")
