@@ -200,6 +200,19 @@ def test_progress_json_that_is_not_json_is_refused_in_one_line(reference, tmp_pa
     assert listing(out) == before
 
 
+def test_resume_into_a_directory_of_other_files_is_refused_and_keeps_them(tmp_path):
+    spec = spec_of(tmp_path)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "summary.csv").write_text("my,own\n1,2\n")
+    with pytest.raises(ResultsError, match=r"mine \[--resume\]: not a thumbopt results directory"):
+        run_study(spec, mine, resume=True, progress=False)
+    assert listing(mine) == {"summary.csv": b"my,own\n1,2\n"}
+    (tmp_path / "empty").mkdir()
+    run_study(spec, tmp_path / "empty", resume=True, progress=False)  # an empty directory is a fresh start
+    assert (tmp_path / "empty" / "manifest.json").is_file()
+
+
 # ---------------------------------------------------------------------- a full disk
 def test_a_full_disk_keeps_every_finished_task_and_resume_continues(reference, tmp_path, capsys, monkeypatch):
     spec, ref_out = reference
