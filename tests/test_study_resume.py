@@ -166,7 +166,8 @@ DAMAGE = {
     "record-without-table": (lambda t: (t / f"{TASK}.parquet").unlink(), "has no table"),
     "record-not-json": (lambda t: (t / f"{TASK}.json").write_text("{"), "is not valid JSON"),
     "record-of-old-thumbopt": (lambda t: (t / f"{TASK}.json").write_text("{}"), "not a task record"),
-    "fewer-rows": (lambda t: _fewer_rows(t / f"{TASK}.parquet"), "has 10 rows, not 100"),
+    "fewer-rows": (lambda t: _fewer_rows(t / f"{TASK}.parquet"), "has 10 rows, not a whole number of 100 (samples "
+                                                                  "x directions)"),
     "files-missing": (lambda t: [(t / f"{TASK}.{e}").unlink() for e in ("json", "parquet")],
                       "progress.json lists it as finished but its files are missing"),
 }

@@ -14,7 +14,8 @@ Layout of ``DIR``:
 :meth:`ResultsStore.check` decides, without writing anything, whether a run may use ``DIR``: a
 new run needs a new or empty directory; ``resume`` needs an empty one or a thumbopt results
 directory of the same results fingerprint, whose every task is verified (record readable, same
-fingerprint, the table's sha256 and row count as recorded) and re-run, saying why, when it fails.
+fingerprint, the table's sha256 and row count as recorded, whole blocks of samples x directions)
+and re-run, saying why, when it fails.
 :meth:`ResultsStore.open` then creates the directory (when work starts, never before), locks it
 against a second run, removes the failed tasks' files and stale temporary files, and writes
 ``progress.json``; :meth:`ResultsStore.rollback` removes all of it again when a run ends before
@@ -181,6 +182,7 @@ class ResultsStore:
             self.inputs = spec.fingerprint_inputs()
             self.fingerprint = spec.fingerprint(self.inputs)
             self.samples_fingerprint = spec.samples_fingerprint(self.inputs)
+            #: a task table holds whole blocks of samples x directions (one block per method solved)
             self.rows_per_task: int | None = spec.samples * len(spec.directions)
         else:  # another kind of run stored like a study (tasks, fingerprint, name)
             self.fingerprint = self.samples_fingerprint = spec.fingerprint()
@@ -326,9 +328,11 @@ class ResultsStore:
             meta = pq.read_metadata(pq_path)
         except (OSError, pa.ArrowException) as exc:
             return f"{pq_path.name} cannot be read as a Parquet table ({' '.join(str(exc).split()[:12])})"
-        expected = rec.get("rows") if self.rows_per_task is None else self.rows_per_task
-        if meta.num_rows != rec.get("rows") or meta.num_rows != expected:
-            return f"{pq_path.name} has {meta.num_rows} rows, not {expected}"
+        if meta.num_rows != rec.get("rows"):
+            return f"{pq_path.name} has {meta.num_rows} rows, its record says {rec.get('rows')}"
+        block = self.rows_per_task
+        if block is not None and (meta.num_rows == 0 or meta.num_rows % block):
+            return f"{pq_path.name} has {meta.num_rows} rows, not a whole number of {block} (samples x directions)"
         if (meta.metadata or {}).get(FINGERPRINT_KEY, b"").decode(errors="replace") != self.fingerprint:
             return f"{pq_path.name} does not carry this run's results fingerprint"
         return None
