@@ -125,8 +125,8 @@ CASES = [
     # ------------------------------------------------------------------ the spec file itself
     Case("spec-is-a-directory", ("study", "run", "{tmp}/studies", "-o", "{tmp}/out"),
          "the study spec is a directory, not a file", setup=mkdir("studies")),
-    Case("spec-missing", ("study", "run", "{tmp}/none.toml", "-o", "{tmp}/out"), "none.toml: cannot read the study "
-         "spec: file not found"),
+    Case("spec-missing", ("study", "run", "{tmp}/none.toml", "-o", "{tmp}/out"), "[SPEC]: no such file: "
+         "{tmp}/none.toml"),
     Case("spec-binary", ("study", "run", "{tmp}/s.toml", "-o", "{tmp}/out"), "binary file", {"s.toml": text(b"\0\1")}),
     Case("spec-not-toml", ("study", "run", "{tmp}/s.toml", "-o", "{tmp}/out"), "not valid TOML",
          {"s.toml": text("samples = = 3\n")}),
