@@ -139,16 +139,56 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
-def _bench_engine(lp: StandardLP, repeat: int, chunk_size: int | None):
+def _bench_engine(lp: StandardLP, repeat: int, chunk_size: int | None, workers: int = 1):
     from thumbopt.solvers.batched_simplex import solve_standard_lp
 
-    solve_standard_lp(lp.take(slice(0, min(lp.N, 4096))), chunk_size=chunk_size)  # warm up
+    solve_standard_lp(lp.take(slice(0, min(lp.N, 4096))), chunk_size=chunk_size, workers=workers)  # warm up
     times, res = [], None
     for _ in range(max(1, repeat)):
         t = time.perf_counter()
-        res = solve_standard_lp(lp, chunk_size=chunk_size)
+        res = solve_standard_lp(lp, chunk_size=chunk_size, workers=workers)
         times.append(time.perf_counter() - t)
     return res, times
+
+
+#: Run in a fresh interpreter with an empty numba cache: the kernel's first call compiles it.
+_JIT_PROBE = """
+import json, sys, time
+from thumbopt.bench.lp import seed_lp_batch
+from thumbopt.solvers.batched_simplex import solve_standard_lp
+lp = seed_lp_batch(64, seed=0)
+t = time.perf_counter(); solve_standard_lp(lp); first = time.perf_counter() - t
+t = time.perf_counter(); solve_standard_lp(lp); second = time.perf_counter() - t
+json.dump({"first": first, "second": second}, sys.stdout)
+"""
+
+
+def _jit_probe(cache_dir: str) -> dict:
+    import os
+    import subprocess
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run([sys.executable, "-c", _JIT_PROBE], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def measure_jit() -> dict:
+    """Cold compile and cached load of the LP kernel, each in a fresh interpreter.
+
+    ``jit_compile_seconds``: the first call with an empty numba cache directory (it compiles
+    the kernel and writes the cache) minus a second, warm call; ``jit_cache_load_seconds``: the
+    same in a second fresh interpreter that finds that cache (what every later process pays).
+    Imports are not included. Returns both, in seconds.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="thumbopt-numba-") as d:
+        cold = _jit_probe(d)
+        warm = _jit_probe(d)
+    return {
+        "jit_compile_seconds": max(0.0, cold["first"] - cold["second"]),
+        "jit_cache_load_seconds": max(0.0, warm["first"] - warm["second"]),
+    }
 
 
 def _bench_highspy(lp: StandardLP, n: int):
@@ -217,24 +257,37 @@ def run_benchmark(
     highs_n: int | None = None,
     cvxpy_n: int = 500,
     chunk_size: int | None = None,
+    jit: bool = True,
 ) -> dict:
     """Solve ``n`` seed LPs with the engine, direct highspy and two CVXPY loops; one run.
 
-    The engine solves all ``n`` ``repeat`` times, one process (its rate is the median of those
-    runs, after a warm-up on a few thousand LPs); highspy solves the first ``highs_n`` (default
-    all ``n``) once, one LP at a time, presolve off, HiGHS's default tolerances. Two CVXPY loops,
-    CVXPY's default solver, each on the first ``cvxpy_n`` LPs with its rate extrapolated from that
-    subsample: *the CVXPY loop* (``cvxpy_lps_per_s``), a new ``cp.Problem`` per LP, as the seed's
-    study would be written; and the *Parameter loop* (``cvxpy_param_lps_per_s``), one Problem with
-    Parameters for c, G, h and the bounds, first (compiling) solve not timed.
-    Returns a dict with the JSON keys and the details under ``_details``.
+    The engine solves all ``n`` ``repeat`` times on one core (``workers=1``; its rate is the
+    median of those runs, after a warm-up on a few thousand LPs), then ``repeat`` times on all
+    cores (``workers`` = the cores numba found; ``engine_lps_per_s_all_cores``). highspy solves
+    the first ``highs_n`` (default all ``n``) once, one LP at a time, presolve off, HiGHS's
+    default tolerances. Two CVXPY loops, CVXPY's default solver, each on the first ``cvxpy_n``
+    LPs with its rate extrapolated from that subsample: *the CVXPY loop* (``cvxpy_lps_per_s``), a
+    new ``cp.Problem`` per LP, as the seed's study would be written; and the *Parameter loop*
+    (``cvxpy_param_lps_per_s``), one Problem with Parameters for c, G, h and the bounds, first
+    (compiling) solve not timed. With ``jit``, :func:`measure_jit` measures the kernel's cold
+    compile (``jit_compile_seconds``) in a fresh interpreter with an empty cache; the rates
+    above are warm. Returns a dict with the JSON keys and the details under ``_details``.
     """
+    from thumbopt.solvers.batched_simplex._jit import max_threads
+
     if n < 1:
         raise InputError("the number of LPs must be at least 1", key="--n")
     lp = seed_lp_batch(n, seed=seed, source=source)
     res, times = _bench_engine(lp, repeat, chunk_size)
     t_med = float(np.median(times))
+    cores = max_threads()
+    res_all, times_all = _bench_engine(lp, repeat, chunk_size, workers=cores)
+    identical = all(
+        np.array_equal(getattr(res, k), getattr(res_all, k), equal_nan=k not in ("status", "certified", "fallback"))
+        for k in ("status", "x", "y", "objective", "iterations", "certified", "fallback")
+    )
     peak_mb = _peak_rss_mb()
+    jit_times = measure_jit() if jit else {"jit_compile_seconds": float("nan"), "jit_cache_load_seconds": float("nan")}
     nh = n if highs_n is None else max(1, min(n, highs_n))
     h_obj, h_status, t_h = _bench_highspy(lp, nh)
     nc = max(1, min(n, cvxpy_n))
@@ -254,6 +307,8 @@ def run_benchmark(
     par = nc / t_p
     return {
         "engine_lps_per_s": eng,
+        "engine_lps_per_s_all_cores": n / float(np.median(times_all)),
+        "jit_compile_seconds": jit_times["jit_compile_seconds"],
         "highspy_lps_per_s": hsp,
         "cvxpy_lps_per_s": cvx,
         "cvxpy_param_lps_per_s": par,
@@ -262,6 +317,10 @@ def run_benchmark(
         "n": int(n),
         "_details": {
             "engine_times_s": times,
+            "engine_all_cores_times_s": times_all,
+            "engine_all_cores_workers": cores,
+            "engine_all_cores_identical": bool(identical),
+            "jit_cache_load_seconds": jit_times["jit_cache_load_seconds"],
             "engine_certified": int(res.certified.sum()),
             "engine_status_counts": {str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True), strict=True)},
             "engine_mean_iterations": float(res.iterations.mean()),
@@ -283,21 +342,25 @@ def run_benchmark(
     }
 
 
-#: Targets of the batched-engine issue on its machine, one core: (what, JSON key of the rate, bound).
+#: Targets of the compiled-kernel issue, one core, warm: (what, JSON key, JSON key of the
+#: baseline rate or None, bound, ">=" or "<="). The measured value is ``r[key]``, or
+#: ``r[key] / r[baseline]`` for a ratio against a baseline measured in the same run.
 TARGETS = (
-    ("engine at least 100,000 LPs/s", None, 100_000.0),
-    ("engine at least 5x direct highspy", "highspy_lps_per_s", 5.0),
-    ("engine at least 300x the CVXPY loop (new Problem per LP)", "cvxpy_lps_per_s", 300.0),
+    ("engine at least 1,000,000 LPs/s (one core, warm)", "engine_lps_per_s", None, 1_000_000.0, ">="),
+    ("engine at least 150x direct highspy", "engine_lps_per_s", "highspy_lps_per_s", 150.0, ">="),
+    ("engine at least 300x the CVXPY loop (new Problem per LP)", "engine_lps_per_s", "cvxpy_lps_per_s", 300.0, ">="),
+    ("largest relative difference to HiGHS at most 1e-9", "max_rel_diff_vs_highs", None, 1e-9, "<="),
+    ("no fallbacks to highspy", "fallbacks", None, 0.0, "<="),
 )
 
 
 def target_verdicts(r: dict) -> list[tuple[str, float, bool]]:
     """(target, measured value, met) for each of :data:`TARGETS` on a :func:`run_benchmark` result."""
-    eng = r["engine_lps_per_s"]
     out = []
-    for what, key, bound in TARGETS:
-        value = eng if key is None else eng / r[key]
-        out.append((what, value, bool(value >= bound)))
+    for what, key, base, bound, sense in TARGETS:
+        value = float(r[key]) if base is None else r[key] / r[base]
+        met = value >= bound if sense == ">=" else value <= bound  # (NaN: not met)
+        out.append((what, value, bool(met)))
     return out
 
 
@@ -317,7 +380,9 @@ def format_report(r: dict) -> str:
         f"Python {m['python']}, numpy {m['numpy']}; engine on one core (workers=1)",
         "",
         f"{'method':<68} {'LPs/s':>10} {'us/LP':>9} {'engine is':>10}",
-        _row(f"batched engine (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
+        _row(f"batched engine, one core (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
+        _row(f"batched engine, all {d['engine_all_cores_workers']} cores (median of {len(d['engine_all_cores_times_s'])} runs)",
+             r["engine_lps_per_s_all_cores"], eng),
         _row(f"highspy direct, presolve off ({d['highspy_n']} LPs, one by one)", hsp, eng),
         _row(f"CVXPY loop, new Problem per LP, {d['cvxpy_solver']} ({d['cvxpy_n']} LPs, extrapolated)", cvx, eng),
         _row(f"CVXPY Parameter loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} LPs, extrapolated)",
@@ -325,6 +390,10 @@ def format_report(r: dict) -> str:
         "",
         f"engine runs (s): {times}; certified {d['engine_certified']} of {r['n']}; statuses {d['engine_status_counts']}; "
         f"iterations mean {d['engine_mean_iterations']:.2f}, max {d['engine_max_iterations']}",
+        f"engine on all cores: runs (s) {', '.join(f'{t:.3f}' for t in d['engine_all_cores_times_s'])}; "
+        f"results identical to one core: {'yes' if d['engine_all_cores_identical'] else 'NO'}",
+        f"LP kernel JIT: cold compile {_seconds(r['jit_compile_seconds'])} (fresh interpreter, empty cache), "
+        f"cached load {_seconds(d['jit_cache_load_seconds'])} (fresh interpreter); the rates above are warm",
         f"fallbacks to highspy: {r['fallbacks']}",
         f"largest relative objective difference to HiGHS (|f - f_HiGHS| / max(1, |f_HiGHS|), {d['highspy_n']} LPs): "
         f"{r['max_rel_diff_vs_highs']:.2e}; status mismatches: {d['status_mismatches_vs_highs']}",
@@ -333,23 +402,35 @@ def format_report(r: dict) -> str:
         f"to {r['n']}: {r['n'] / cvx:.0f} s and {r['n'] / r['cvxpy_param_lps_per_s']:.0f} s for the whole batch",
         f"peak resident memory of this process: {d['peak_rss_mb']:.0f} MB",
         "",
-        "targets of the batched-engine issue (one core, this run):",
+        "targets of the compiled-kernel issue (one core, this run; the machine's load moves the rates, "
+        "not the ratios):",
     ]
-    for what, value, met in target_verdicts(r):
-        shown = f"{value:,.0f} LPs/s" if what.endswith("LPs/s") else f"{value:.0f}x" if value >= 10 else f"{value:.1f}x"
+    for (what, key, base, _, _), (_, value, met) in zip(TARGETS, target_verdicts(r), strict=True):
+        if key == "engine_lps_per_s" and base is None:
+            shown = f"{value:,.0f} LPs/s"
+        elif base is not None:
+            shown = f"{value:.0f}x" if value >= 10 else f"{value:.1f}x"
+        elif key == "fallbacks":
+            shown = f"{value:.0f}"
+        else:
+            shown = f"{value:.1e}"
         lines.append(f"  {what:<58} {shown:>14}  {'met' if met else 'NOT met'}")
     return "\n".join(lines)
+
+
+def _seconds(v: float | None) -> str:
+    return "not measured" if v is None or not np.isfinite(v) else f"{v:.1f} s"
 
 
 def _command(args: argparse.Namespace) -> int:
     r = run_benchmark(
         args.n, seed=args.seed, source=args.source, repeat=args.repeat, highs_n=args.highs_n, cvxpy_n=args.cvxpy_n,
-        chunk_size=args.chunk_size,
+        chunk_size=args.chunk_size, jit=not args.no_jit,
     )
     if args.json:
-        keys = ("engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s", "cvxpy_param_lps_per_s",
-                "max_rel_diff_vs_highs", "fallbacks", "n")
-        json.dump({k: r[k] for k in keys}, sys.stdout)
+        keys = ("engine_lps_per_s", "engine_lps_per_s_all_cores", "jit_compile_seconds", "highspy_lps_per_s",
+                "cvxpy_lps_per_s", "cvxpy_param_lps_per_s", "max_rel_diff_vs_highs", "fallbacks", "n")
+        json.dump({k: (None if isinstance(r[k], float) and not np.isfinite(r[k]) else r[k]) for k in keys}, sys.stdout)
         sys.stdout.write("\n")
     else:
         print(format_report(r))
@@ -360,10 +441,11 @@ def register(sub) -> None:
     p = sub.add_parser(
         "lp",
         help="batched LP engine vs direct highspy vs CVXPY loops on seed LPs (one run)",
-        description="Solve N seed max-force LPs with the batched engine, direct highspy and two CVXPY "
-        "loops (a new Problem per LP, and one Problem with Parameters; each on a subsample, "
-        "extrapolated) in one run; print LPs/s, us/LP, ratios, the fallback count, the largest "
-        "relative objective difference to HiGHS and the issue's targets met or not.",
+        description="Solve N seed max-force LPs with the batched engine (one core and all cores), direct "
+        "highspy and two CVXPY loops (a new Problem per LP, and one Problem with Parameters; each on a "
+        "subsample, extrapolated) in one run; measure the LP kernel's cold compile in a fresh interpreter; "
+        "print LPs/s, us/LP, ratios, the fallback count, the largest relative objective difference to "
+        "HiGHS and the issue's targets met or not.",
     )
     p.add_argument("--n", type=integer(1, MAX_LPS, why="memory"), default=100_000,
                    help=f"number of LPs, 1..{MAX_LPS} (default 100000)")
@@ -379,4 +461,7 @@ def register(sub) -> None:
                    help="LPs for each CVXPY loop, 1..10000 (default 500, extrapolated)")
     p.add_argument("--chunk-size", type=integer(1, MAX_LPS), default=None,
                    help=f"engine chunk size, 1..{MAX_LPS} (default: the engine's)")
+    p.add_argument("--no-jit", action="store_true",
+                   help="skip the cold-compile measurement (jit_compile_seconds: null), which takes a fresh "
+                   "interpreter and tens of seconds")
     p.set_defaults(func=_command)

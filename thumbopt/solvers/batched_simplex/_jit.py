@@ -1,0 +1,171 @@
+"""numba for the LP kernel: where compiled code is cached, the first-compile notice, threads.
+
+- **Cache.** The kernel is compiled with ``cache=True``: the machine code is written once and
+  loaded by every later process. numba puts it in ``__pycache__`` beside the kernel's source
+  when that directory is writable. Where it is not (a read-only install), and the user has not
+  set ``NUMBA_CACHE_DIR`` themselves, this module sets ``NUMBA_CACHE_DIR`` to
+  :data:`USER_CACHE_DIR` (``$XDG_CACHE_HOME/thumbopt/numba``, default
+  ``~/.cache/thumbopt/numba``) before numba compiles anything. It must therefore be imported
+  before the kernel module is (the package's ``__init__`` does).
+- **Notice.** :func:`first_call` runs the first call of a compiled function of this process; if
+  that call compiles (a cache miss) and stderr is a terminal, one line says so on stderr.
+  Nothing is printed when stderr is not a terminal or when the code comes from the cache.
+- **Threads.** :func:`threads` sets numba's thread count for the calling thread for the
+  duration of a block (``numba.set_num_threads`` is thread-local), clamped to the threads numba
+  started with (``NUMBA_NUM_THREADS``, by default the number of cores).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TextIO
+
+#: The line printed (on a terminal) when the kernel is compiled rather than loaded from the cache.
+COMPILE_NOTICE = "thumbopt: compiling the LP kernel, once (later runs load it from the cache)"
+
+
+def _user_cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "thumbopt" / "numba"
+
+
+#: Where compiled kernels go when the package directory is read-only (and NUMBA_CACHE_DIR is unset).
+USER_CACHE_DIR = _user_cache_dir()
+
+
+def _package_dir_writable() -> bool:
+    here = Path(__file__).resolve().parent
+    pycache = here / "__pycache__"
+    return os.access(pycache if pycache.is_dir() else here, os.W_OK)
+
+
+def _choose_cache_dir() -> str | None:
+    """Set NUMBA_CACHE_DIR to the user cache directory where the package directory is read-only;
+    returns the directory numba will use (None: numba's default, ``__pycache__`` in the package)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return os.environ["NUMBA_CACHE_DIR"]
+    if _package_dir_writable():
+        return None
+    os.environ["NUMBA_CACHE_DIR"] = str(USER_CACHE_DIR)
+    return str(USER_CACHE_DIR)
+
+
+CACHE_DIR = _choose_cache_dir()
+
+import numba  # noqa: E402  (after NUMBA_CACHE_DIR is settled)
+from llvmlite import ir as llvm_ir  # noqa: E402
+from numba.core import config as _numba_config  # noqa: E402
+from numba.core import event as _numba_event  # noqa: E402
+from numba.core import types  # noqa: E402
+from numba.extending import intrinsic  # noqa: E402
+
+if CACHE_DIR is not None and _numba_config.CACHE_DIR != CACHE_DIR:  # numba was imported earlier
+    _numba_config.CACHE_DIR = CACHE_DIR
+
+
+
+def _no_refcount_option() -> dict[str, bool]:
+    """``{"_nrt": False}`` where this numba accepts it (it compiles a function without reference
+    counting: no incref/decref of every array argument on each call), else ``{}``."""
+    from numba.core.cpu import CPUTargetOptions
+
+    return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
+
+
+#: Decorator of the kernel's entry point: compiled once and cached, GIL released, no reference
+#: counting (nothing in the kernel allocates). Without the last, the atomic reference-count
+#: updates of the ~30 array arguments of one call cost about 0.4 us per LP, more than the
+#: simplex itself on the seed LP.
+kernel_jit = numba.njit(cache=True, nogil=True, error_model="numpy", **_no_refcount_option())
+#: Decorator of the kernel's inner functions: as :data:`kernel_jit`, and inlined into their
+#: caller by numba (no call and no argument passing per LP or per pivot; about 10 % faster).
+kernel_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always", **_no_refcount_option())
+
+
+@intrinsic
+def float_bits(typingctx, x):
+    """The IEEE-754 bit pattern of a float64, as an int64 (compiled code only)."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvm_ir.IntType(64))
+
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def bits_float(typingctx, x):
+    """The float64 whose IEEE-754 bit pattern is the int64 ``x`` (compiled code only)."""
+    if x != types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvm_ir.DoubleType())
+
+    return types.float64(types.int64), codegen
+
+
+class _CompileNotice(_numba_event.Listener):
+    """Prints :data:`COMPILE_NOTICE` once, when the first compilation starts."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.printed = False
+
+    def on_start(self, event: Any) -> None:
+        if not self.printed:
+            self.printed = True
+            print(COMPILE_NOTICE, file=self.stream, flush=True)
+
+    def on_end(self, event: Any) -> None:
+        pass
+
+
+def _is_tty(stream: TextIO) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+_first_done: set[str] = set()
+
+
+def first_call(name: str, fn: Callable[..., Any], *args: Any, stream: TextIO | None = None) -> Any:
+    """``fn(*args)``; the first time ``name`` is called in this process, with the compile notice.
+
+    The notice goes to ``stream`` (default ``sys.stderr``) only if it is a terminal and only if
+    numba actually compiles (not when it loads the cached code).
+    """
+    if name in _first_done:
+        return fn(*args)
+    stream = sys.stderr if stream is None else stream
+    try:
+        if not _is_tty(stream):
+            return fn(*args)
+        with _numba_event.install_listener("numba:compile", _CompileNotice(stream)):
+            return fn(*args)
+    finally:
+        _first_done.add(name)
+
+
+def max_threads() -> int:
+    """Threads numba can use in this process (``NUMBA_NUM_THREADS``, by default the core count)."""
+    return int(_numba_config.NUMBA_NUM_THREADS)
+
+
+@contextmanager
+def threads(n: int) -> Iterator[int]:
+    """numba's thread count for the calling thread set to ``min(n, max_threads())`` inside the block."""
+    k = max(1, min(int(n), max_threads()))
+    before = numba.get_num_threads()
+    numba.set_num_threads(k)
+    try:
+        yield k
+    finally:
+        numba.set_num_threads(before)

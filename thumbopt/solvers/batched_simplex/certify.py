@@ -1,0 +1,222 @@
+"""Certificates of the kernel's answers, recomputed from the original data in float64.
+
+- optimal: :func:`~thumbopt.solvers.base.lp_certificate` (primal residual, dual residual, gap),
+  each at most ``tol``. It is called on problem-last copies of each chunk (:class:`ChunkCopies`),
+  where its reductions over the few rows and columns run along contiguous memory, about twice
+  as fast as on the batch's problem-first arrays, and in a fixed order per LP, so that the
+  residuals do not depend on the chunk size.
+- infeasible: a Farkas vector, :func:`farkas_margin`; crossed bounds are their own proof.
+- unbounded: a feasible point and an improving ray, :func:`ray_check`.
+
+:func:`certify_chunk` applies them to the kernel's raw answers of one chunk and masks what is
+not certified; :func:`certify_highs` does the same for one HiGHS answer (the fallback).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from thumbopt.solvers.base import StandardLP, lp_certificate
+from thumbopt.solvers.batched_simplex import kernel
+from thumbopt.solvers.batched_simplex.result import Answers
+
+def farkas_margin(lp: StandardLP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Relative Farkas margin and residual of row multipliers ``w`` (N, m), each (N,).
+
+    Infeasibility is proven, to relative tolerance ``tol``, where ``margin > tol`` and
+    ``residual <= tol``. With ``w+ = max(w, 0)`` and ``g = G^T w+``, every x in the box satisfies
+    ``g.x >= L = sum_j min(g_j lb_j, g_j ub_j)``, while ``G x <= h`` would imply ``g.x <= w+.h``;
+    so ``L > w+.h`` proves infeasibility. A component ``g_j`` that would multiply an infinite
+    bound (``g_j > 0`` with ``lb_j = -inf``, or ``g_j < 0`` with ``ub_j = +inf``) must be zero: it
+    is left out of L and counted in the residual, as are negative entries of w. (A residual at
+    most tol means the problem is provably infeasible after a relative perturbation of G of
+    that size, the same sense in which :func:`lp_certificate` accepts residuals.)
+
+    - margin: ``(L - w+.h) / (sum_i w+_i (1 + |h_i|) + sum_j |g_j| max(|lb_j|, |ub_j|))`` over
+      finite bounds; ``-inf`` where w is 0 or not finite;
+    - residual: ``max(|g_j| on infinite bounds, max(-w_i)) / (sum_i |w_i| (1 + max|G|))``.
+    """
+    w = np.asarray(w, dtype=float)
+    G, h, lb, ub = lp.G, lp.h, lp.lb, lp.ub
+    with np.errstate(invalid="ignore", over="ignore"):
+        wp = np.maximum(w, 0.0)
+        g = np.einsum("kmn,km->kn", G, wp)
+        on_inf = ((g > 0.0) & ~np.isfinite(lb)) | ((g < 0.0) & ~np.isfinite(ub))
+        gg = np.where(on_inf, 0.0, g)
+        low = np.minimum(np.where(gg == 0.0, 0.0, gg * lb), np.where(gg == 0.0, 0.0, gg * ub)).sum(axis=1)
+        wh = np.einsum("km,km->k", wp, h)
+        bmax = np.maximum(np.where(np.isfinite(lb), np.abs(lb), 0.0), np.where(np.isfinite(ub), np.abs(ub), 0.0))
+        scale = (wp * (1.0 + np.abs(h))).sum(axis=1) + (np.abs(gg) * bmax).sum(axis=1)
+        margin = (low - wh) / scale
+        wscale = np.abs(w).sum(axis=1) * (1.0 + np.abs(G).max(axis=(1, 2), initial=0.0))
+        resid = np.maximum(np.where(on_inf, np.abs(g), 0.0).max(axis=1, initial=0.0),
+                           np.maximum(-w, 0.0).max(axis=1, initial=0.0)) / wscale
+    bad = ~np.isfinite(margin) | ~np.isfinite(w).all(axis=1) | (scale <= 0.0) | ~(wscale > 0.0)
+    margin[bad] = -np.inf
+    resid = np.where(bad | ~np.isfinite(resid), np.inf, resid)
+    return margin, resid
+
+
+def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Relative violation and gain of candidate improving rays ``r`` (N, n), each (N,).
+
+    Together with a feasible point, a ray proves the problem unbounded, to relative tolerance
+    ``tol``, where ``violation <= tol`` and ``gain > tol``. With ``r`` scaled to ``max|r_j| = 1``:
+
+    - violation: the largest of ``max(G r)_+ / (1 + max|G|)`` (moving along r must keep
+      ``G x <= h``), ``r_j`` where ``ub_j`` is finite and ``-r_j`` where ``lb_j`` is finite (it
+      must stay in the box); ``inf`` for a zero or non-finite r;
+    - gain: ``c.r / (1 + max|c|)``, the objective's relative increase per unit step.
+    """
+    r = np.asarray(r, dtype=float)
+    G, c, lb, ub = lp.G, lp.c, lp.lb, lp.ub
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        rmax = np.abs(r).max(axis=1, initial=0.0)
+        rn = r / rmax[:, None]
+        Gr = np.einsum("kmn,kn->km", G, rn)
+        v = np.maximum(Gr, 0.0).max(axis=1, initial=0.0) / (1.0 + np.abs(G).max(axis=(1, 2), initial=0.0))
+        v = np.maximum(v, np.where(np.isfinite(ub), np.maximum(rn, 0.0), 0.0).max(axis=1, initial=0.0))
+        v = np.maximum(v, np.where(np.isfinite(lb), np.maximum(-rn, 0.0), 0.0).max(axis=1, initial=0.0))
+        gain = np.einsum("kn,kn->k", c, rn) / (1.0 + np.abs(c).max(axis=1, initial=0.0))
+    bad = ~np.isfinite(v) | ~np.isfinite(gain) | ~(rmax > 0.0) | ~np.isfinite(r).all(axis=1)
+    return np.where(bad, np.inf, v), np.where(bad, -np.inf, gain)
+
+
+class ChunkCopies:
+    """Problem-last copies of one chunk's data and answers, reused from chunk to chunk.
+
+    Buffers for up to ``size`` LPs of n variables and m rows: cT, lbT, ubT, xT (n, size),
+    GT (m, n, size), hT, yT (m, size). The kernel fills them
+    (:func:`~thumbopt.solvers.batched_simplex.kernel.solve_block`) while each LP's data are
+    in cache; :meth:`views` gives them back as a problem-first LP, x and y.
+    """
+
+    def __init__(self, n: int, m: int, size: int) -> None:
+        self.size = size
+        self.cT, self.lbT, self.ubT, self.xT = (np.empty((n, size)) for _ in range(4))
+        self.GT = np.empty((m, n, size))
+        self.hT, self.yT = np.empty((m, size)), np.empty((m, size))
+
+    @property
+    def buffers(self) -> tuple[np.ndarray, ...]:
+        """(cT, GT, hT, lbT, ubT, xT, yT), in the kernel's argument order."""
+        return self.cT, self.GT, self.hT, self.lbT, self.ubT, self.xT, self.yT
+
+    def views(self, P: int):
+        """``(lp, x, y)`` of the first P columns, as problem-first views."""
+        lpv = StandardLP(self.cT[:, :P].T, self.GT[:, :, :P].transpose(2, 0, 1), self.hT[:, :P].T,
+                         self.lbT[:, :P].T, self.ubT[:, :P].T)
+        return lpv, self.xT[:, :P].T, self.yT[:, :P].T
+
+    def answers_from(self, ans: Answers, a: int, b: int) -> None:
+        """Copy x and y of LPs ``a:b`` again (after a test hook changed them)."""
+        self.xT[:, : b - a] = ans.x[a:b].T
+        self.yT[:, : b - a] = ans.y[a:b].T
+
+
+def _certificate(lpv: StandardLP, x: np.ndarray, y: np.ndarray):
+    """lp_certificate on problem-last views; a 1-LP chunk is computed as 2 copies of itself, so
+    that numpy sums each LP in the same order whatever the chunk size."""
+    if lpv.N != 1:
+        return lp_certificate(lpv, x, y)
+
+    def two(a):  # (1, ...) problem-first view -> 2 copies, problem axis last, viewed back
+        return np.ascontiguousarray(np.repeat(np.moveaxis(a, 0, -1), 2, axis=-1)).transpose(-1, *range(a.ndim - 1))
+
+    pr, du, gp = lp_certificate(StandardLP(two(lpv.c), two(lpv.G), two(lpv.h), two(lpv.lb), two(lpv.ub)), two(x), two(y))
+    return pr[:1], du[:1], gp[:1]
+
+
+def certify_chunk(lp: StandardLP, ans: Answers, a: int, b: int, copies: ChunkCopies, tol: float) -> None:
+    """Certify the kernel's answers of LPs ``a:b`` of ``lp`` in ``ans`` and mask what fails.
+
+    Sets ``certified``, the residuals and the objective of those rows; x, y, farkas and ray stay
+    only where they back a certified status. ``copies``: the chunk's problem-last copies, as the
+    kernel wrote them.
+    """
+    sl = slice(a, b)
+    code = ans.code[sl]
+    opt = code == kernel.OPTIMAL
+    lpv, xv, yv = copies.views(b - a)
+    # (NaN in x or y, as in the rows that are not optimal, gives inf residuals: no false certificate)
+    pr, du, gp = _certificate(lpv, xv, yv)
+    all_opt = bool(opt.all())
+    if not all_opt:
+        pr, du, gp = (np.where(opt, v, np.inf) for v in (pr, du, gp))
+    cert = opt & (pr <= tol) & (du <= tol) & (gp <= tol)
+    ans.primal_residual[sl], ans.dual_residual[sl], ans.gap[sl] = pr, du, gp
+    if all_opt and cert.all():  # the common case: nothing to mask
+        ans.certified[sl] = True
+        return
+    inf_ = code == kernel.INFEASIBLE
+    if inf_.any():
+        ii = np.flatnonzero(inf_)
+        sub = lp.take(a + ii)
+        w = ans.farkas[a + ii]
+        marg, fres = farkas_margin(sub, np.where(np.isnan(w), 0.0, w))
+        cert[ii] = (marg > tol) & (fres <= tol)
+    cert |= code == kernel.CROSSED  # lb_j > ub_j is its own proof
+    unb = code == kernel.UNBOUNDED
+    if unb.any():
+        ii = np.flatnonzero(unb)
+        sub = lp.take(a + ii)
+        xu = ans.x[a + ii]
+        prx, _, _ = lp_certificate(sub, np.where(np.isnan(xu), 0.0, xu), np.zeros((ii.size, lp.m)))
+        ru = ans.ray[a + ii]
+        viol, gain = ray_check(sub, np.where(np.isnan(ru), 0.0, ru))
+        cert[ii] = (prx <= tol) & (viol <= tol) & (gain > tol) & np.isfinite(xu).all(axis=1)
+    ans.certified[sl] = cert
+    bad = ~cert
+    if bad.any():
+        ii = a + np.flatnonzero(bad)
+        ans.objective[ii] = np.nan
+        ans.x[ii] = np.nan
+        ans.y[ii] = np.nan
+        ans.farkas[ii] = np.nan
+        ans.ray[ii] = np.nan
+    keep_y = ~(opt & cert)
+    if keep_y.any():  # a certified unbounded LP keeps its point x, but has no multipliers
+        ans.y[a + np.flatnonzero(keep_y)] = np.nan
+
+
+def certify_highs(one: StandardLP, ans_h, tol: float):
+    """Certify HiGHS's answer ``ans_h`` (a :class:`~thumbopt.solvers._highs_single.HighsAnswer`)
+    to the single LP ``one``, as :func:`certify_chunk` does the kernel's.
+
+    Returns ``(status, certified, x, y, objective, farkas, ray, (primal, dual, gap))``; an answer
+    HiGHS called optimal that fails the certificate is ``inaccurate``.
+    """
+    n, m = one.n, one.m
+    x = np.full(n, np.nan)
+    y = np.full(m, np.nan)
+    w = np.full(m, np.nan)
+    r = np.full(n, np.nan)
+    res = (np.inf, np.inf, np.inf)
+    status, cert, objective = ans_h.status, False, np.nan
+    if ans_h.status == "optimal":
+        pr, du, gp = lp_certificate(one, ans_h.x[None, :], ans_h.y[None, :])
+        res = (pr[0], du[0], gp[0])
+        cert = bool(pr[0] <= tol and du[0] <= tol and gp[0] <= tol)
+        if cert:
+            x, y = ans_h.x, ans_h.y
+            objective = float(one.c[0] @ ans_h.x)
+        else:
+            status = "inaccurate"
+    elif ans_h.status == "infeasible":
+        if ans_h.farkas is not None:  # HiGHS's dual ray, either sign (its convention varies)
+            for cand in (ans_h.farkas, -ans_h.farkas):
+                marg, fres = farkas_margin(one, cand[None, :])
+                if marg[0] > tol and fres[0] <= tol:
+                    cert = True
+                    w = cand
+                    break
+    elif ans_h.status == "unbounded":
+        objective = np.inf
+        if ans_h.x is not None and ans_h.ray is not None:
+            prx, _, _ = lp_certificate(one, ans_h.x[None, :], np.zeros((1, m)))
+            viol, gain = ray_check(one, ans_h.ray[None, :])
+            cert = bool(prx[0] <= tol and viol[0] <= tol and gain[0] > tol)
+            if cert:
+                x = ans_h.x
+                r = ans_h.ray
+    return status, cert, x, y, objective, w, r, res

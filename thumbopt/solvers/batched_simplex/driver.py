@@ -1,0 +1,159 @@
+"""The batch driver: options, chunks, threads, certification per chunk, the HiGHS fallback.
+
+:func:`solve_standard_lp` runs the compiled kernel (:mod:`.kernel`) over the batch chunk by
+chunk; each chunk's LPs are split over numba's threads (``workers``); each chunk is certified
+(:mod:`.certify`) right after it is solved, while its data are in cache. LPs whose answers do
+not certify are re-solved one by one by highspy at the end (``fallback``) and certified the
+same way.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+
+from thumbopt.errors import SolverError
+from thumbopt.solvers.base import StandardLP
+from thumbopt.solvers.batched_simplex import _jit, kernel
+from thumbopt.solvers.batched_simplex.certify import ChunkCopies, certify_chunk, certify_highs
+from thumbopt.solvers.batched_simplex.result import Answers, BatchedLPResult, default_chunk_size
+
+METHODS = ("auto", "primal")
+
+
+def _test_hook():
+    """The package's ``_TEST_HOOK`` (tests set it to exercise the certificate-failure path)."""
+    return getattr(sys.modules[__package__], "_TEST_HOOK", None)
+
+
+def solve_standard_lp(
+    lp: StandardLP,
+    *,
+    chunk_size: int | None = None,
+    tol: float = 1e-9,
+    fallback: bool = True,
+    workers: int = 1,
+    method: str = "auto",
+    max_iter: int | None = None,
+    bland_after: int = 10,
+    refine: bool = True,
+) -> BatchedLPResult:
+    """Solve the N LPs of ``lp``; certify each answer; re-solve uncertified ones by HiGHS.
+
+    Parameters
+    ----------
+    lp : the batch (maximize ``c.x`` s.t. ``G x <= h``, ``lb <= x <= ub``), N LPs of n
+        variables and m rows. c, G and h must be finite; lb/ub may be infinite.
+    chunk_size : LPs solved and certified together (default :func:`default_chunk_size`).
+        Results do not depend on it, bit for bit.
+    tol : certification tolerance: each of the relative primal residual, dual residual and
+        duality gap of :func:`~thumbopt.solvers.base.lp_certificate` at most ``tol``; Farkas
+        margin above ``tol`` with residual at most ``tol``; ray violation at most ``tol`` and
+        gain above ``tol``.
+    fallback : re-solve every LP that does not certify (or that the kernel gives up on) by
+        highspy, alone, and certify HiGHS's answer the same way. If False, such LPs keep the
+        kernel's status word, except that an uncertified ``optimal`` becomes ``failed``.
+    workers : threads the kernel splits each chunk over (numba threads; clamped to the cores
+        numba found). Results are identical for any number.
+    method : ``"auto"`` (dual simplex where the start is dual feasible, primal simplex
+        elsewhere) or ``"primal"`` (primal simplex for every LP).
+    max_iter : iteration cap per LP (default ``50 * (n + m) + 100``).
+    bland_after : consecutive degenerate steps after which an LP uses Bland's rule.
+    refine : refine x and y from the final basis and the original data (one step of iterative
+        refinement, in float64); False reports the tableau's values.
+
+    LPs whose data are not finite (NaN anywhere, or infinite c, G, h) are not attempted:
+    status ``failed``. LPs whose bounds cross (``lb > ub``, ``lb = +inf`` or ``ub = -inf``)
+    are ``infeasible``, certified by the bounds themselves.
+
+    The first call of a process loads the compiled kernel from numba's cache, or compiles it
+    (tens of seconds, once; one line on stderr when it is a terminal).
+
+    Returns
+    -------
+    :class:`~thumbopt.solvers.batched_simplex.BatchedLPResult`.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(lp, StandardLP):
+        raise SolverError(f"batched-simplex: expected a StandardLP, got {type(lp).__name__}")
+    N, n, m = lp.N, lp.n, lp.m
+    if not (tol > 0.0 and math.isfinite(tol)):
+        raise SolverError(f"batched-simplex: tol must be a positive finite number, got {tol!r}")
+    chunk_size = default_chunk_size(n, m) if chunk_size is None else int(chunk_size)
+    if chunk_size < 1:
+        raise SolverError(f"batched-simplex: chunk_size must be >= 1, got {chunk_size}")
+    max_iter = 50 * (n + m) + 100 if max_iter is None else int(max_iter)
+    workers = int(workers)
+    if workers < 1:
+        raise SolverError(f"batched-simplex: workers must be >= 1, got {workers}")
+    if method not in METHODS:
+        raise SolverError(f"batched-simplex: method must be 'auto' or 'primal', got {method!r}")
+
+    data = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (lp.c, lp.G, lp.h, lp.lb, lp.ub))
+    ans = Answers(N, n, m)
+    opts = (method == "primal", max_iter, int(bland_after), bool(refine))
+    chunks = [(a, min(N, a + chunk_size)) for a in range(0, N, chunk_size)]
+    k = max(1, min(workers, _jit.max_threads(), len(chunks)))
+    if k == 1:
+        _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol)
+    else:  # the kernel releases the GIL, and numpy does in the certificate's array operations
+        from concurrent.futures import ThreadPoolExecutor
+
+        _jit.first_call("lp-kernel", _solve_chunks, lp, ans, data, opts, chunks[:1], chunk_size, tol)
+        per = -(-(len(chunks) - 1) // k)
+        parts = [chunks[1 + i * per : 1 + (i + 1) * per] for i in range(k)]
+        with ThreadPoolExecutor(max_workers=k) as pool:
+            for f in [pool.submit(_solve_chunks, lp, ans, data, opts, part, chunk_size, tol) for part in parts]:
+                f.result()
+    ans.words()
+    bad = np.flatnonzero(~ans.certified & (ans.code != kernel.BAD_DATA))  # (bad data is not attempted)
+    if bad.size and fallback:
+        _fallback(lp, ans, bad, tol)
+    elif bad.size:
+        said_optimal = ans.status[bad] == "optimal"
+        ans.status[bad[said_optimal]] = "failed"
+    return ans.result(tol, time.perf_counter() - t0)
+
+
+def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: int, tol: float) -> None:
+    """Solve and certify the chunks ``[(a, b), ...]`` of the batch, one after the other (the
+    certificate reads each chunk's data while they are still in cache)."""
+    n, m = lp.n, lp.m
+    nf, ni = kernel.scratch_sizes(n, m)
+    scratch = (np.empty(nf), np.empty(ni, dtype=np.int64))
+    outs = (ans.code, ans.iterations, ans.objective, ans.x, ans.y, ans.farkas, ans.ray)
+    copies = ChunkCopies(n, m, max(1, min(chunk_size, lp.N)))
+    hook = _test_hook()
+    for a, b in chunks:
+        _jit.first_call("lp-kernel", kernel.solve_block, a, b, *data, *opts, *scratch, *outs, *copies.buffers)
+        if hook is not None:
+            _apply_hook(hook, ans, data[0], a, b)
+            copies.answers_from(ans, a, b)
+        certify_chunk(lp, ans, a, b, copies, tol)
+
+
+def _apply_hook(hook, ans: Answers, c: np.ndarray, a: int, b: int) -> None:
+    """``hook(x, y, code) -> (x, y, code)`` on the raw answers of LPs ``a:b`` (tests only)."""
+    x, y, code = hook(ans.x[a:b].copy(), ans.y[a:b].copy(), ans.code[a:b].copy())
+    ans.x[a:b], ans.y[a:b], ans.code[a:b] = x, y, code
+    ans.objective[a:b] = np.einsum("kn,kn->k", c[a:b], ans.x[a:b])
+
+
+def _fallback(lp: StandardLP, ans: Answers, bad: np.ndarray, tol: float) -> None:
+    """Re-solve LPs ``bad`` one by one with highspy and certify HiGHS's answers."""
+    from thumbopt.solvers._highs_single import HighsSingle
+
+    solver = HighsSingle(feasibility_tol=min(1e-7, 0.1 * tol))
+    for k in bad:
+        k = int(k)
+        answer = solver.solve(lp.c[k], lp.G[k], lp.h[k], lp.lb[k], lp.ub[k])
+        status, cert, x, y, objective, w, r, (pr, du, gp) = certify_highs(lp.take(slice(k, k + 1)), answer, tol)
+        ans.fallback[k] = True
+        ans.iterations[k] = answer.iterations
+        ans.status[k] = status
+        ans.certified[k] = cert
+        ans.x[k], ans.y[k], ans.objective[k], ans.farkas[k], ans.ray[k] = x, y, objective, w, r
+        ans.primal_residual[k], ans.dual_residual[k], ans.gap[k] = pr, du, gp
