@@ -20,38 +20,50 @@ from thumbopt.solvers.base import StandardLP, lp_certificate
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.result import Answers
 
+def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """num / den, 0 where both are 0, inf where only den is 0."""
+    out = np.zeros(np.broadcast(num, den).shape)
+    pos = den > 0.0
+    np.divide(num, den, out=out, where=pos)
+    out[~pos & (num > 0.0)] = np.inf
+    return out
+
+
 def farkas_margin(lp: StandardLP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Relative Farkas margin and residual of row multipliers ``w`` (N, m), each (N,).
 
     Infeasibility is proven, to relative tolerance ``tol``, where ``margin > tol`` and
     ``residual <= tol``. With ``w+ = max(w, 0)`` and ``g = G^T w+``, every x in the box satisfies
     ``g.x >= L = sum_j min(g_j lb_j, g_j ub_j)``, while ``G x <= h`` would imply ``g.x <= w+.h``;
-    so ``L > w+.h`` proves infeasibility. A component ``g_j`` that would multiply an infinite
-    bound (``g_j > 0`` with ``lb_j = -inf``, or ``g_j < 0`` with ``ub_j = +inf``) must be zero: it
-    is left out of L and counted in the residual, as are negative entries of w. (A residual at
-    most tol means the problem is provably infeasible after a relative perturbation of G of
-    that size, the same sense in which :func:`lp_certificate` accepts residuals.)
+    so ``L > w+.h`` proves infeasibility (negative entries of w play no part). A component
+    ``g_j`` that would multiply an infinite bound (``g_j > 0`` with ``lb_j = -inf``, or
+    ``g_j < 0`` with ``ub_j = +inf``) must be zero: it is left out of L and measured by the
+    residual (a residual at most tol means the LP is provably infeasible after a relative
+    perturbation of G of that size, the sense in which :func:`lp_certificate` accepts residuals).
 
-    - margin: ``(L - w+.h) / (sum_i w+_i (1 + |h_i|) + sum_j |g_j| max(|lb_j|, |ub_j|))`` over
-      finite bounds; ``-inf`` where w is 0 or not finite;
-    - residual: ``max(|g_j| on infinite bounds, max(-w_i)) / (sum_i |w_i| (1 + max|G|))``.
+    Both are relative to the magnitude of the terms they are made of, so that multiplying the
+    objective, a row, or all of the data by a positive constant (w scaling inversely) leaves
+    them unchanged:
+
+    - margin: ``(L - w+.h) / (sum_i w+_i |h_i| + sum_j (|G|^T w+)_j max(|lb_j|, |ub_j|))``, finite
+      bounds only; ``-inf`` where w is not finite or the denominator is 0;
+    - residual: the largest ``|g_j| / (|G|^T w+)_j`` over the components on an infinite bound.
     """
     w = np.asarray(w, dtype=float)
     G, h, lb, ub = lp.G, lp.h, lp.lb, lp.ub
     with np.errstate(invalid="ignore", over="ignore"):
         wp = np.maximum(w, 0.0)
         g = np.einsum("kmn,km->kn", G, wp)
+        gmag = np.einsum("kmn,km->kn", np.abs(G), wp)  # the magnitude of the terms of each g_j
         on_inf = ((g > 0.0) & ~np.isfinite(lb)) | ((g < 0.0) & ~np.isfinite(ub))
         gg = np.where(on_inf, 0.0, g)
         low = np.minimum(np.where(gg == 0.0, 0.0, gg * lb), np.where(gg == 0.0, 0.0, gg * ub)).sum(axis=1)
         wh = np.einsum("km,km->k", wp, h)
         bmax = np.maximum(np.where(np.isfinite(lb), np.abs(lb), 0.0), np.where(np.isfinite(ub), np.abs(ub), 0.0))
-        scale = (wp * (1.0 + np.abs(h))).sum(axis=1) + (np.abs(gg) * bmax).sum(axis=1)
+        scale = np.einsum("km,km->k", wp, np.abs(h)) + np.einsum("kn,kn->k", np.where(on_inf, 0.0, gmag), bmax)
         margin = (low - wh) / scale
-        wscale = np.abs(w).sum(axis=1) * (1.0 + np.abs(G).max(axis=(1, 2), initial=0.0))
-        resid = np.maximum(np.where(on_inf, np.abs(g), 0.0).max(axis=1, initial=0.0),
-                           np.maximum(-w, 0.0).max(axis=1, initial=0.0)) / wscale
-    bad = ~np.isfinite(margin) | ~np.isfinite(w).all(axis=1) | (scale <= 0.0) | ~(wscale > 0.0)
+        resid = np.where(on_inf, _ratio(np.abs(g), gmag), 0.0).max(axis=1, initial=0.0)
+    bad = ~np.isfinite(margin) | ~np.isfinite(w).all(axis=1) | ~(scale > 0.0)
     margin[bad] = -np.inf
     resid = np.where(bad | ~np.isfinite(resid), np.inf, resid)
     return margin, resid
@@ -60,24 +72,26 @@ def farkas_margin(lp: StandardLP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray
 def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Relative violation and gain of candidate improving rays ``r`` (N, n), each (N,).
 
-    Together with a feasible point, a ray proves the problem unbounded, to relative tolerance
-    ``tol``, where ``violation <= tol`` and ``gain > tol``. With ``r`` scaled to ``max|r_j| = 1``:
+    Together with a feasible point, a ray proves the LP unbounded, to relative tolerance ``tol``,
+    where ``violation <= tol`` and ``gain > tol``. Each is relative to the magnitude of its terms
+    (unchanged when the objective, a row, or the ray is multiplied by a positive constant):
 
-    - violation: the largest of ``max(G r)_+ / (1 + max|G|)`` (moving along r must keep
-      ``G x <= h``), ``r_j`` where ``ub_j`` is finite and ``-r_j`` where ``lb_j`` is finite (it
-      must stay in the box); ``inf`` for a zero or non-finite r;
-    - gain: ``c.r / (1 + max|c|)``, the objective's relative increase per unit step.
+    - violation: the largest of ``max(G_i r, 0) / (|G_i| |r|)`` over rows (moving along r must
+      keep ``G x <= h``), and ``r_j / max|r|`` where ``ub_j`` is finite, ``-r_j / max|r|`` where
+      ``lb_j`` is finite (it must stay in the box); ``inf`` for a zero or non-finite r;
+    - gain: ``c.r / (|c|.|r|)``, the cosine-like rate at which the objective grows along r.
     """
     r = np.asarray(r, dtype=float)
     G, c, lb, ub = lp.G, lp.c, lp.lb, lp.ub
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         rmax = np.abs(r).max(axis=1, initial=0.0)
         rn = r / rmax[:, None]
-        Gr = np.einsum("kmn,kn->km", G, rn)
-        v = np.maximum(Gr, 0.0).max(axis=1, initial=0.0) / (1.0 + np.abs(G).max(axis=(1, 2), initial=0.0))
+        ra = np.abs(rn)
+        v = _ratio(np.maximum(np.einsum("kmn,kn->km", G, rn), 0.0), np.einsum("kmn,kn->km", np.abs(G), ra))
+        v = v.max(axis=1, initial=0.0)
         v = np.maximum(v, np.where(np.isfinite(ub), np.maximum(rn, 0.0), 0.0).max(axis=1, initial=0.0))
         v = np.maximum(v, np.where(np.isfinite(lb), np.maximum(-rn, 0.0), 0.0).max(axis=1, initial=0.0))
-        gain = np.einsum("kn,kn->k", c, rn) / (1.0 + np.abs(c).max(axis=1, initial=0.0))
+        gain = np.einsum("kn,kn->k", c, rn) / np.einsum("kn,kn->k", np.abs(c), ra)
     bad = ~np.isfinite(v) | ~np.isfinite(gain) | ~(rmax > 0.0) | ~np.isfinite(r).all(axis=1)
     return np.where(bad, np.inf, v), np.where(bad, -np.inf, gain)
 

@@ -1,0 +1,250 @@
+"""The compiled LP kernel: model and synthetic LPs against HiGHS, scale invariance, threads and
+chunks, bad data, and the JIT plumbing (cache directory, first-compile notice).
+
+The kernel is compiled (or loaded from numba's cache) once per test session, by the first test
+that solves an LP; the notice tests use a small function of their own.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+from thumbopt.bench.lp import DIRECTIONS, max_force_lp, seed_lp_batch
+from thumbopt.problems.synthetic import synthetic_c_matrices
+from thumbopt.solvers._highs_single import HighsSingle
+from thumbopt.solvers.base import StandardLP, lp_certificate
+from thumbopt.solvers.batched_simplex import _jit, solve_standard_lp
+from thumbopt.solvers.batched_simplex.result import default_chunk_size
+
+RESULT_ARRAYS = (
+    "status", "x", "y", "objective", "iterations", "certified", "fallback",
+    "primal_residual", "dual_residual", "gap", "farkas", "ray",
+)
+
+
+def highs(lp: StandardLP):
+    hs = HighsSingle(feasibility_tol=1e-10)
+    status = np.empty(lp.N, dtype=object)
+    obj = np.full(lp.N, np.nan)
+    for k in range(lp.N):
+        a = hs.solve(lp.c[k], lp.G[k], lp.h[k], lp.lb[k], lp.ub[k])
+        status[k], obj[k] = a.status, a.objective
+    return status.astype(str), obj
+
+
+def rel(a, b):
+    return np.abs(a - b) / np.maximum(1.0, np.abs(b))
+
+
+def general_lps(rng, N, n, m):
+    """Random LPs of every status, some bounds infinite on either side."""
+    G = rng.standard_normal((N, m, n))
+    lb = np.where(rng.random((N, n)) < 0.2, -np.inf, -rng.random((N, n)))
+    ub = np.where(rng.random((N, n)) < 0.2, np.inf, rng.random((N, n)))
+    return StandardLP(rng.standard_normal((N, n)), G, rng.standard_normal((N, m)), lb, ub)
+
+
+# ---------------------------------------------------------------------------------------------
+# model and synthetic LPs against HiGHS
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["auto", "primal"])
+def test_model_lps_match_highs(method):
+    # C of the default model near lateral pinch: near-singular postures give entries up to ~1e5 N
+    lp = seed_lp_batch(300, seed=21, source="model")
+    res = solve_standard_lp(lp, fallback=False, method=method)
+    hs_status, hs_obj = highs(lp)
+    np.testing.assert_array_equal(res.status, hs_status)
+    assert (res.status == "optimal").all() and res.certified.all() and res.fallbacks == 0
+    assert rel(res.objective, hs_obj).max() <= 1e-9
+
+
+def test_problem_layer_synthetic_lps_match_highs():
+    C, _ = synthetic_c_matrices(250, np.random.default_rng(22))
+    dirs = np.array(list(DIRECTIONS.values()))
+    lp = max_force_lp(C, dirs[np.arange(250) % 5])
+    res = solve_standard_lp(lp, fallback=False)
+    hs_status, hs_obj = highs(lp)
+    np.testing.assert_array_equal(res.status, hs_status)
+    assert res.certified.all()
+    assert rel(res.objective, hs_obj).max() <= 1e-9
+
+
+def test_iterations_of_the_dual_simplex_on_seed_lps():
+    # the dual simplex with bound flipping needs about half the pivots of the primal on these LPs
+    lp = seed_lp_batch(500, seed=23, source="model")
+    dual = solve_standard_lp(lp, fallback=False)
+    primal = solve_standard_lp(lp, fallback=False, method="primal")
+    assert dual.iterations.mean() < 0.7 * primal.iterations.mean()
+    assert rel(dual.objective, primal.objective).max() <= 1e-9
+
+
+# ---------------------------------------------------------------------------------------------
+# scale invariance: the kernel's tolerances are relative
+# ---------------------------------------------------------------------------------------------
+
+
+def _scaled(lp: StandardLP, s_obj: float, s_rows: np.ndarray) -> StandardLP:
+    return StandardLP(lp.c * s_obj, lp.G * s_rows[None, :, None], lp.h * s_rows[None, :], lp.lb, lp.ub)
+
+
+@pytest.mark.parametrize("s_obj", [1e-12, 1e9])
+@pytest.mark.parametrize("rows", ["same", "each"])
+def test_scaled_objective_and_rows_give_the_same_answer(s_obj, rows):
+    lp = seed_lp_batch(200, seed=24, source="model")
+    s_rows = np.full(lp.m, s_obj) if rows == "same" else np.geomspace(1e-12, 1e9, lp.m)
+    ref = solve_standard_lp(lp, fallback=False)
+    res = solve_standard_lp(_scaled(lp, s_obj, s_rows), fallback=False)
+    np.testing.assert_array_equal(res.status, ref.status)
+    assert res.certified.all() and res.fallbacks == 0
+    assert rel(res.objective / s_obj, ref.objective).max() <= 1e-9
+    np.testing.assert_allclose(res.x, ref.x, rtol=0, atol=1e-9)
+    # row multipliers in the scaled LP's units: y_i s_rows_i / s_obj is the original y_i
+    scale = np.maximum(1.0, np.abs(ref.y).max(axis=1, keepdims=True))
+    assert (np.abs(res.y * s_rows[None, :] / s_obj - ref.y) / scale).max() <= 1e-9
+
+
+def test_power_of_two_scaling_gives_identical_pivots():
+    # scaling by powers of two is exact, so the kernel takes the very same steps
+    rng = np.random.default_rng(25)
+    for lp in (seed_lp_batch(100, seed=26, source="model"), general_lps(rng, 150, 5, 7)):
+        s_rows = 2.0 ** rng.integers(-40, 30, size=lp.m).astype(float)
+        ref = solve_standard_lp(lp, fallback=False)
+        res = solve_standard_lp(_scaled(lp, 2.0**-37, s_rows), fallback=False)
+        np.testing.assert_array_equal(res.status, ref.status)
+        np.testing.assert_array_equal(res.iterations, ref.iterations)
+        np.testing.assert_array_equal(res.x, ref.x)
+        np.testing.assert_array_equal(res.objective, ref.objective * 2.0**-37)
+
+
+def test_scaled_general_lps_keep_their_statuses():
+    rng = np.random.default_rng(27)
+    lp = general_lps(rng, 300, 5, 8)
+    ref = solve_standard_lp(lp, fallback=False)
+    assert set(ref.status) == {"optimal", "infeasible", "unbounded"}
+    for s_obj, s_rows in ((1e-12, np.full(8, 1e9)), (1e9, np.geomspace(1e-12, 1e9, 8))):
+        res = solve_standard_lp(_scaled(lp, s_obj, s_rows), fallback=False)
+        np.testing.assert_array_equal(res.status, ref.status)
+        assert res.certified.all()
+        opt = ref.status == "optimal"
+        assert rel(res.objective[opt] / s_obj, ref.objective[opt]).max() <= 1e-9
+
+
+# ---------------------------------------------------------------------------------------------
+# threads and chunks
+# ---------------------------------------------------------------------------------------------
+
+
+def test_results_identical_for_any_thread_count_and_chunk_size():
+    rng = np.random.default_rng(28)
+    for lp in (seed_lp_batch(700, seed=29, source="model"), general_lps(rng, 400, 4, 6)):
+        ref = solve_standard_lp(lp)
+        for workers, chunk in ((2, None), (2, 7), (4, 100), (1, 1), (3, 333)):
+            res = solve_standard_lp(lp, workers=workers, chunk_size=chunk)
+            for name in RESULT_ARRAYS:
+                np.testing.assert_array_equal(getattr(res, name), getattr(ref, name),
+                                              err_msg=f"{name}, workers {workers}, chunk {chunk}")
+
+
+def test_threads_are_clamped_and_restored():
+    before = _jit.numba.get_num_threads()
+    with _jit.threads(10_000) as k:
+        assert k == _jit.max_threads() and _jit.numba.get_num_threads() == k
+    assert _jit.numba.get_num_threads() == before
+
+
+def test_default_chunk_size_targets_the_cache():
+    assert 1000 <= default_chunk_size(9, 6) <= 2000  # about 1 MiB of problem-last copies
+    assert default_chunk_size(200, 200) == 256 and default_chunk_size(1, 1) == 2**20 // 56
+
+
+# ---------------------------------------------------------------------------------------------
+# bad data, answers of every status
+# ---------------------------------------------------------------------------------------------
+
+
+def test_bad_data_is_not_sent_to_highs(monkeypatch):
+    lp0 = seed_lp_batch(5, seed=30)
+    G, c = lp0.G.copy(), lp0.c.copy()
+    G[1, 2, 3] = np.inf
+    c[3, 0] = np.nan
+    calls = []
+    orig = HighsSingle.solve
+    monkeypatch.setattr(HighsSingle, "solve", lambda self, *a, **k: calls.append(1) or orig(self, *a, **k))
+    res = solve_standard_lp(StandardLP(c, G, lp0.h, lp0.lb, lp0.ub))
+    assert list(res.status) == ["optimal", "failed", "optimal", "failed", "optimal"]
+    assert not res.fallback.any() and calls == []
+    assert np.isnan(res.x[[1, 3]]).all() and np.isnan(res.objective[[1, 3]]).all()
+
+
+def test_answers_carry_what_their_status_needs():
+    rng = np.random.default_rng(31)
+    lp = general_lps(rng, 200, 4, 6)
+    res = solve_standard_lp(lp, fallback=False)
+    opt, inf_, unb = (res.status == s for s in ("optimal", "infeasible", "unbounded"))
+    assert opt.any() and inf_.any() and unb.any()
+    p, d, g = lp_certificate(lp.take(opt), res.x[opt], res.y[opt])
+    assert max(p.max(), d.max(), g.max()) <= 1e-9
+    assert np.isfinite(res.farkas[inf_]).all() and np.isnan(res.farkas[~inf_]).all()
+    assert np.isfinite(res.ray[unb]).all() and np.isnan(res.ray[~unb]).all()
+    assert np.isfinite(res.x[unb]).all() and np.isnan(res.y[unb]).all() and (res.objective[unb] == np.inf).all()
+    assert np.isnan(res.x[inf_]).all() and np.isnan(res.objective[inf_]).all()
+
+
+# ---------------------------------------------------------------------------------------------
+# the JIT plumbing
+# ---------------------------------------------------------------------------------------------
+
+
+class _Stream(io.StringIO):
+    def __init__(self, tty: bool) -> None:
+        super().__init__()
+        self.tty = tty
+
+    def isatty(self) -> bool:
+        return self.tty
+
+
+def _fresh_function():
+    @_jit.numba.njit(cache=False)
+    def add(a, b):
+        return a + b
+
+    return add
+
+
+def test_first_compile_prints_one_line_on_a_terminal(monkeypatch):
+    monkeypatch.setattr(_jit, "_first_done", set())
+    tty = _Stream(True)
+    add = _fresh_function()
+    assert _jit.first_call("add", add, 1, 2, stream=tty) == 3
+    assert tty.getvalue() == _jit.COMPILE_NOTICE + "\n"
+    assert _jit.first_call("add", add, 3, 4, stream=tty) == 7  # not the first call any more
+    assert _jit.first_call("add again", add, 5, 6, stream=tty) == 11  # compiled already: nothing to say
+    assert tty.getvalue() == _jit.COMPILE_NOTICE + "\n"
+
+
+def test_first_compile_is_silent_off_a_terminal(monkeypatch):
+    monkeypatch.setattr(_jit, "_first_done", set())
+    pipe = _Stream(False)
+    assert _jit.first_call("add", _fresh_function(), 1, 2, stream=pipe) == 3
+    assert pipe.getvalue() == ""
+
+
+def test_cache_directory_of_a_read_only_install(monkeypatch, tmp_path):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setattr(_jit, "_package_dir_writable", lambda: True)
+    assert _jit._choose_cache_dir() is None  # numba's own __pycache__ beside the kernel
+    monkeypatch.setattr(_jit, "_package_dir_writable", lambda: False)
+    assert _jit._choose_cache_dir() == str(_jit.USER_CACHE_DIR)
+    import os
+
+    assert os.environ["NUMBA_CACHE_DIR"] == str(_jit.USER_CACHE_DIR)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # the user's choice wins
+    assert _jit._choose_cache_dir() == str(tmp_path)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert _jit._user_cache_dir() == tmp_path / "xdg" / "thumbopt" / "numba"
