@@ -286,6 +286,11 @@ def run_benchmark(
         np.array_equal(getattr(res, k), getattr(res_all, k), equal_nan=k not in ("status", "certified", "fallback"))
         for k in ("status", "x", "y", "objective", "iterations", "certified", "fallback")
     )
+    from thumbopt.solvers.batched_simplex.driver import time_parts
+
+    parts = [time_parts(lp, chunk_size=chunk_size) for _ in range(max(1, repeat))]
+    t_kernel = float(np.median([p["kernel"] for p in parts]))
+    t_cert = float(np.median([p["certificate"] for p in parts]))
     peak_mb = _peak_rss_mb()
     jit_times = measure_jit() if jit else {"jit_compile_seconds": float("nan"), "jit_cache_load_seconds": float("nan")}
     nh = n if highs_n is None else max(1, min(n, highs_n))
@@ -321,6 +326,8 @@ def run_benchmark(
             "engine_all_cores_workers": cores,
             "engine_all_cores_identical": bool(identical),
             "jit_cache_load_seconds": jit_times["jit_cache_load_seconds"],
+            "kernel_lps_per_s": n / t_kernel,
+            "certificate_lps_per_s": n / t_cert,
             "engine_certified": int(res.certified.sum()),
             "engine_status_counts": {str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True), strict=True)},
             "engine_mean_iterations": float(res.iterations.mean()),
@@ -390,6 +397,9 @@ def format_report(r: dict) -> str:
         "",
         f"engine runs (s): {times}; certified {d['engine_certified']} of {r['n']}; statuses {d['engine_status_counts']}; "
         f"iterations mean {d['engine_mean_iterations']:.2f}, max {d['engine_max_iterations']}",
+        f"where one core's time goes (median of {len(d['engine_times_s'])} runs): the compiled kernel "
+        f"{1e6 / d['kernel_lps_per_s']:.2f} us/LP ({d['kernel_lps_per_s']:,.0f} LPs/s), lp_certificate and the "
+        f"other checks {1e6 / d['certificate_lps_per_s']:.2f} us/LP ({d['certificate_lps_per_s']:,.0f} LPs/s)",
         f"engine on all cores: runs (s) {', '.join(f'{t:.3f}' for t in d['engine_all_cores_times_s'])}; "
         f"results identical to one core: {'yes' if d['engine_all_cores_identical'] else 'NO'}",
         f"LP kernel JIT: cold compile {_seconds(r['jit_compile_seconds'])} (fresh interpreter, empty cache), "

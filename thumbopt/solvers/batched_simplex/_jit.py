@@ -76,14 +76,22 @@ def _no_refcount_option() -> dict[str, bool]:
     return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
 
 
+#: Floating-point liberties the kernel takes: fused multiply-adds (``contract``), reciprocal
+#: multiplication (``arcp``), no signed zeros (``nsz``); about 13 % faster, and no change to the
+#: certificates of the bench's LPs. Not ``nnan`` / ``ninf``: the kernel computes with infinite
+#: bounds and ratios, and not ``reassoc`` (no gain). Scaling by a power of two still commutes
+#: with every operation, so such a scaling still gives the very same pivots.
+FASTMATH = frozenset({"contract", "arcp", "nsz"})
+
+_OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=set(FASTMATH), **_no_refcount_option())
 #: Decorator of the kernel's entry point: compiled once and cached, GIL released, no reference
 #: counting (nothing in the kernel allocates). Without the last, the atomic reference-count
 #: updates of the ~30 array arguments of one call cost about 0.4 us per LP, more than the
 #: simplex itself on the seed LP.
-kernel_jit = numba.njit(cache=True, nogil=True, error_model="numpy", **_no_refcount_option())
+kernel_jit = numba.njit(**_OPTIONS)
 #: Decorator of the kernel's inner functions: as :data:`kernel_jit`, and inlined into their
 #: caller by numba (no call and no argument passing per LP or per pivot; about 10 % faster).
-kernel_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always", **_no_refcount_option())
+kernel_inline = numba.njit(inline="always", **_OPTIONS)
 
 
 @intrinsic

@@ -118,9 +118,12 @@ def solve_standard_lp(
     return ans.result(tol, time.perf_counter() - t0)
 
 
-def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: int, tol: float) -> None:
+def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: int, tol: float,
+                  timings: dict[str, float] | None = None) -> None:
     """Solve and certify the chunks ``[(a, b), ...]`` of the batch, one after the other (the
-    certificate reads each chunk's data while they are still in cache)."""
+    certificate reads each chunk's data while they are still in cache). With ``timings``, the
+    seconds spent in the kernel and in the certificate are added to its ``"kernel"`` and
+    ``"certificate"`` entries."""
     n, m = lp.n, lp.m
     nf, ni = kernel.scratch_sizes(n, m)
     scratch = (np.empty(nf), np.empty(ni, dtype=np.int64))
@@ -128,11 +131,29 @@ def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: 
     copies = ChunkCopies(n, m, max(1, min(chunk_size, lp.N)))
     hook = _test_hook()
     for a, b in chunks:
+        t0 = time.perf_counter()
         _jit.first_call("lp-kernel", kernel.solve_block, a, b, *data, *opts, *scratch, *outs, *copies.buffers)
+        t1 = time.perf_counter()
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b)
             copies.answers_from(ans, a, b)
         certify_chunk(lp, ans, a, b, copies, tol)
+        if timings is not None:
+            timings["kernel"] = timings.get("kernel", 0.0) + t1 - t0
+            timings["certificate"] = timings.get("certificate", 0.0) + time.perf_counter() - t1
+
+
+def time_parts(lp: StandardLP, *, chunk_size: int | None = None, tol: float = 1e-9) -> dict[str, float]:
+    """Seconds of the kernel and of the certificate when :func:`solve_standard_lp` solves ``lp``
+    on one thread (for ``thumbopt bench lp``; no fallback). Keys ``kernel``, ``certificate``."""
+    chunk_size = default_chunk_size(lp.n, lp.m) if chunk_size is None else int(chunk_size)
+    data = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (lp.c, lp.G, lp.h, lp.lb, lp.ub))
+    ans = Answers(lp.N, lp.n, lp.m)
+    opts = (False, 50 * (lp.n + lp.m) + 100, 10, True)
+    chunks = [(a, min(lp.N, a + chunk_size)) for a in range(0, lp.N, chunk_size)]
+    timings: dict[str, float] = {}
+    _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol, timings)
+    return timings
 
 
 def _apply_hook(hook, ans: Answers, c: np.ndarray, a: int, b: int) -> None:
