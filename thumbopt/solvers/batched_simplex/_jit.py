@@ -89,8 +89,9 @@ _OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=set(FASTMA
 #: updates of the ~30 array arguments of one call cost about 0.4 us per LP, more than the
 #: simplex itself on the seed LP.
 kernel_jit = numba.njit(**_OPTIONS)
-#: Decorator of the kernel's inner functions: as :data:`kernel_jit`, and inlined into their
-#: caller by numba (no call and no argument passing per LP or per pivot; about 10 % faster).
+#: Decorator of the per-LP function: as :data:`kernel_jit`, and inlined into the loop over the
+#: LPs by numba (no call and no argument passing per LP: about 10 % faster). Inlining the
+#: helpers as well gained nothing measurable and doubled the cold compile (13 s -> 26 s CPU).
 kernel_inline = numba.njit(inline="always", **_OPTIONS)
 
 

@@ -86,7 +86,7 @@ def _pow2_above(v):
     return bits_float(min(max(e, 1023 - 1000), 1023 + 1000) << 52)
 
 
-@kernel_inline
+@kernel_jit
 def _pivot(T, prow, r, q):
     """Condensed pivot on (r, q) of the (m + 1, n) tableau: nonbasic position q and basic row r
     swap their variables. Row r becomes ``T[r] / p`` (``1 / p`` at q); every other row i becomes
@@ -109,7 +109,7 @@ def _pivot(T, prow, r, q):
             T[i, q] = -f * ip
 
 
-@kernel_inline
+@kernel_jit
 def _values(z, xn, xb, vn, vb):
     """Every variable's value into z (n + m,): nonbasic ones from xn, basic ones from xb."""
     for j in range(vn.shape[0]):
@@ -118,7 +118,7 @@ def _values(z, xn, xb, vn, vb):
         z[vb[i]] = xb[i]
 
 
-@kernel_inline
+@kernel_jit
 def _bsolve_add(T, vn, vb, n, rho, out):
     """``out += B^-1 rho`` for a row-space vector rho (m,)."""
     m = vb.shape[0]
@@ -134,7 +134,7 @@ def _bsolve_add(T, vn, vb, n, rho, out):
             out[r] += rho[k - n]
 
 
-@kernel_inline
+@kernel_jit
 def _btsolve(T, vn, vb, n, v, out):
     """``out = B^-T v`` (m,) for v (m,) over the basic rows: entry i is column i of B^-1 dotted with v."""
     m = vb.shape[0]
@@ -151,7 +151,7 @@ def _btsolve(T, vn, vb, n, v, out):
             out[k - n] = v[r]
 
 
-@kernel_inline
+@kernel_jit
 def _row_residual(Gs, hs, z, n, rho):
     """``rho = hs - Gs x - s`` (m,) for the values z = (x, s) of the scaled rows."""
     m = hs.shape[0]
@@ -162,7 +162,7 @@ def _row_residual(Gs, hs, z, n, rho):
         rho[i] = s - z[n + i]
 
 
-@kernel_inline
+@kernel_jit
 def _refresh(T, Gs, hs, xn, xb, vn, vb, n, z, rho):
     """Basic values recomputed from the (scaled) data: one step of iterative refinement with the
     tableau's B^-1, ``xb += B^-1 (h - G x - s)``."""
@@ -171,7 +171,7 @@ def _refresh(T, Gs, hs, xn, xb, vn, vb, n, z, rho):
     _bsolve_add(T, vn, vb, n, rho, xb)
 
 
-@kernel_inline
+@kernel_jit
 def _dual_infeasibility(T, sn, freen):
     """Largest improving rate of a nonbasic variable (> 0: the basis is not dual feasible)."""
     m = T.shape[0] - 1
