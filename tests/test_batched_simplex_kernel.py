@@ -19,6 +19,9 @@ from thumbopt.solvers.base import StandardLP, lp_certificate
 from thumbopt.solvers.batched_simplex import _jit, solve_standard_lp
 from thumbopt.solvers.batched_simplex.result import default_chunk_size
 
+from test_batched_simplex import highs as _highs  # noqa: E402  (tests/ is on sys.path: its conftest)
+from test_batched_simplex import rel_diff as rel  # noqa: E402
+
 RESULT_ARRAYS = (
     "status", "x", "y", "objective", "iterations", "certified", "fallback",
     "primal_residual", "dual_residual", "gap", "farkas", "ray",
@@ -26,17 +29,9 @@ RESULT_ARRAYS = (
 
 
 def highs(lp: StandardLP):
-    hs = HighsSingle(feasibility_tol=1e-10)
-    status = np.empty(lp.N, dtype=object)
-    obj = np.full(lp.N, np.nan)
-    for k in range(lp.N):
-        a = hs.solve(lp.c[k], lp.G[k], lp.h[k], lp.lb[k], lp.ub[k])
-        status[k], obj[k] = a.status, a.objective
+    """(status (N,) str, objective (N,)) from HiGHS, one LP at a time."""
+    status, obj = _highs(lp)
     return status.astype(str), obj
-
-
-def rel(a, b):
-    return np.abs(a - b) / np.maximum(1.0, np.abs(b))
 
 
 def general_lps(rng, N, n, m):

@@ -143,12 +143,13 @@ def _bench_engine(lp: StandardLP, repeat: int, chunk_size: int | None, workers: 
     from thumbopt.solvers.batched_simplex import solve_standard_lp
 
     solve_standard_lp(lp.take(slice(0, min(lp.N, 4096))), chunk_size=chunk_size, workers=workers)  # warm up
-    times, res = [], None
+    times, cpu, res = [], [], None
     for _ in range(max(1, repeat)):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         res = solve_standard_lp(lp, chunk_size=chunk_size, workers=workers)
         times.append(time.perf_counter() - t)
-    return res, times
+        cpu.append(time.process_time() - c)
+    return res, times, cpu
 
 
 #: Run in a fresh interpreter with an empty numba cache: the kernel's first call compiles it.
@@ -197,12 +198,12 @@ def _bench_highspy(lp: StandardLP, n: int):
     hs = HighsSingle(presolve=False)
     obj = np.full(n, np.nan)
     status = np.empty(n, dtype=object)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     for k in range(n):
         a = hs.solve(lp.c[k], lp.G[k], lp.h[k], lp.lb[k], lp.ub[k])
         obj[k] = a.objective
         status[k] = a.status
-    return obj, status, time.perf_counter() - t
+    return obj, status, time.perf_counter() - t, time.process_time() - c
 
 
 def _bench_cvxpy_problem(lp: StandardLP, n: int):
@@ -278,10 +279,10 @@ def run_benchmark(
     if n < 1:
         raise InputError("the number of LPs must be at least 1", key="--n")
     lp = seed_lp_batch(n, seed=seed, source=source)
-    res, times = _bench_engine(lp, repeat, chunk_size)
+    res, times, cpu = _bench_engine(lp, repeat, chunk_size)
     t_med = float(np.median(times))
     cores = max_threads()
-    res_all, times_all = _bench_engine(lp, repeat, chunk_size, workers=cores)
+    res_all, times_all, _ = _bench_engine(lp, repeat, chunk_size, workers=cores)
     identical = all(
         np.array_equal(getattr(res, k), getattr(res_all, k), equal_nan=k not in ("status", "certified", "fallback"))
         for k in ("status", "x", "y", "objective", "iterations", "certified", "fallback")
@@ -294,7 +295,7 @@ def run_benchmark(
     peak_mb = _peak_rss_mb()
     jit_times = measure_jit() if jit else {"jit_compile_seconds": float("nan"), "jit_cache_load_seconds": float("nan")}
     nh = n if highs_n is None else max(1, min(n, highs_n))
-    h_obj, h_status, t_h = _bench_highspy(lp, nh)
+    h_obj, h_status, t_h, cpu_h = _bench_highspy(lp, nh)
     nc = max(1, min(n, cvxpy_n))
     c_obj, t_c, cvx_solver = _bench_cvxpy_problem(lp, nc)
     p_obj, t_p, par_solver = _bench_cvxpy(lp, nc)
@@ -326,6 +327,8 @@ def run_benchmark(
             "engine_all_cores_workers": cores,
             "engine_all_cores_identical": bool(identical),
             "jit_cache_load_seconds": jit_times["jit_cache_load_seconds"],
+            "engine_cpu_us_per_lp": 1e6 * float(np.median(cpu)) / n,
+            "highspy_cpu_us_per_lp": 1e6 * cpu_h / nh,
             "kernel_lps_per_s": n / t_kernel,
             "certificate_lps_per_s": n / t_cert,
             "engine_certified": int(res.certified.sum()),
@@ -389,7 +392,7 @@ def format_report(r: dict) -> str:
         f"{'method':<68} {'LPs/s':>10} {'us/LP':>9} {'engine is':>10}",
         _row(f"batched engine, one core (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
         _row(f"batched engine, all {d['engine_all_cores_workers']} cores (median of {len(d['engine_all_cores_times_s'])} runs)",
-             r["engine_lps_per_s_all_cores"], eng),
+             r["engine_lps_per_s_all_cores"], None),
         _row(f"highspy direct, presolve off ({d['highspy_n']} LPs, one by one)", hsp, eng),
         _row(f"CVXPY loop, new Problem per LP, {d['cvxpy_solver']} ({d['cvxpy_n']} LPs, extrapolated)", cvx, eng),
         _row(f"CVXPY Parameter loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} LPs, extrapolated)",
@@ -401,7 +404,11 @@ def format_report(r: dict) -> str:
         f"{1e6 / d['kernel_lps_per_s']:.2f} us/LP ({d['kernel_lps_per_s']:,.0f} LPs/s), lp_certificate and the "
         f"other checks {1e6 / d['certificate_lps_per_s']:.2f} us/LP ({d['certificate_lps_per_s']:,.0f} LPs/s)",
         f"engine on all cores: runs (s) {', '.join(f'{t:.3f}' for t in d['engine_all_cores_times_s'])}; "
+        f"{r['engine_lps_per_s_all_cores'] / eng:.2f}x one core; "
         f"results identical to one core: {'yes' if d['engine_all_cores_identical'] else 'NO'}",
+        f"CPU time of this process per LP (less sensitive than wall time to other work on the machine): engine "
+        f"{d['engine_cpu_us_per_lp']:.2f} us, highspy {d['highspy_cpu_us_per_lp']:.1f} us "
+        f"(engine {d['highspy_cpu_us_per_lp'] / d['engine_cpu_us_per_lp']:.0f}x highspy)",
         f"LP kernel JIT: cold compile {_seconds(r['jit_compile_seconds'])} (fresh interpreter, empty cache), "
         f"cached load {_seconds(d['jit_cache_load_seconds'])} (fresh interpreter); the rates above are warm",
         f"fallbacks to highspy: {r['fallbacks']}",

@@ -89,9 +89,10 @@ _OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=set(FASTMA
 #: updates of the ~30 array arguments of one call cost about 0.4 us per LP, more than the
 #: simplex itself on the seed LP.
 kernel_jit = numba.njit(**_OPTIONS)
-#: Decorator of the per-LP function: as :data:`kernel_jit`, and inlined into the loop over the
-#: LPs by numba (no call and no argument passing per LP: about 10 % faster). Inlining the
-#: helpers as well gained nothing measurable and doubled the cold compile (13 s -> 26 s CPU).
+#: Decorator of the per-LP function and of the two helpers of every iteration (the choice among
+#: ties, the basis exchange): as :data:`kernel_jit`, and inlined into their caller by numba (no
+#: call and no argument passing per LP or per iteration: about 10 % faster each). Inlining the
+#: other helpers as well gained nothing measurable and made the cold compile half as long again.
 kernel_inline = numba.njit(inline="always", **_OPTIONS)
 
 

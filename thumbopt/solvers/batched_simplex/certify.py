@@ -17,17 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from thumbopt.solvers.base import StandardLP, lp_certificate
+from thumbopt.solvers.certificate import _ratio  # num / den; 0 where both are 0, inf where only den is
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.result import Answers
-
-def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
-    """num / den, 0 where both are 0, inf where only den is 0."""
-    out = np.zeros(np.broadcast(num, den).shape)
-    pos = den > 0.0
-    np.divide(num, den, out=out, where=pos)
-    out[~pos & (num > 0.0)] = np.inf
-    return out
-
 
 def farkas_margin(lp: StandardLP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Relative Farkas margin and residual of row multipliers ``w`` (N, m), each (N,).

@@ -183,6 +183,46 @@ def _dual_infeasibility(T, sn, freen):
 
 
 @kernel_inline
+def _among_ties(ratio, pivot, var, lim, best, bland):
+    """Among the entries with ``ratio <= lim``, the one with the largest ``|pivot|`` (Bland: the
+    smallest variable index ``var``), starting from ``best``; ratio, pivot (k,), var (k,) int."""
+    ab = abs(pivot[best])
+    vq = var[best]
+    for j in range(ratio.shape[0]):
+        aj = abs(pivot[j])
+        if bland:
+            better = (ratio[j] <= lim) & (var[j] < vq)
+        else:
+            better = (ratio[j] <= lim) & (aj > ab)
+        ab = aj if better else ab
+        vq = var[j] if better else vq
+        best = j if better else best
+    return best
+
+
+@kernel_inline
+def _exchange(T, prow, r, q, dz, to_lower, xb, lob, upb, tolb, xn, lon, upn, toln, sn, rngn, freen, vn, vb):
+    """The basis change of one iteration: the entering variable (nonbasic position q) moves by
+    ``dz``, the basic values follow, and it takes row r; the leaving variable of row r goes to
+    position q, exactly at its lower bound (``to_lower``) or its upper one; then the pivot."""
+    m = xb.shape[0]
+    for i in range(m):
+        xb[i] -= T[i, q] * dz
+    xb[r] = xn[q] + dz
+    lo_r, up_r, tol_r = lob[r], upb[r], tolb[r]
+    lob[r], upb[r], tolb[r] = lon[q], upn[q], toln[q]
+    lon[q], upn[q], toln[q] = lo_r, up_r, tol_r
+    rngn[q] = up_r - lo_r
+    freen[q] = 0.0  # (a free variable never leaves the basis)
+    xn[q] = lo_r if to_lower else up_r
+    sn[q] = 0.0 if lo_r == up_r else (-1.0 if to_lower else 1.0)
+    kr = vb[r]
+    vb[r] = vn[q]
+    vn[q] = kr
+    _pivot(T, prow, r, q)
+
+
+@kernel_inline
 def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS, IS, x, y, farkas, ray):
     """Solve LP ``k`` of the batch; returns ``(code, iterations, objective)`` and writes its answer.
 
@@ -386,21 +426,11 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                     rmin = v if better else rmin
                     q = j if better else q
                 lim = rmin * (1.0 + TIE_TOL)
-                ab = abs(T[r, q])
                 if rsec <= lim:  # ties: the larger pivot (Bland: the smaller index)
-                    vq = vn[q]
-                    for j in range(n):
-                        aj = abs(T[r, j])
-                        if bland:
-                            better = (wn[j] <= lim) & (vn[j] < vq)
-                        else:
-                            better = (wn[j] <= lim) & (aj > ab)
-                        ab = aj if better else ab
-                        vq = vn[j] if better else vq
-                        q = j if better else q
+                    q = _among_ties(wn, T[r], vn, lim, q, bland)
                 if bland or left == 1:
                     break
-                w = ab * rngn[q]  # slope lost by passing q (inf if q is not boxed)
+                w = abs(T[r, q]) * rngn[q]  # slope lost by passing q (inf if q is not boxed)
                 if not (slope - w > 0.0):
                     break
                 slope -= w
@@ -422,22 +452,8 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                 for i in range(m):
                     xb[i] -= T[i, j] * dz
             # the leaving variable goes exactly to its violated bound; the entering one takes its row
-            target = lob[r] if below else upb[r]
-            dzq = (xb[r] - target) / T[r, q]
-            for i in range(m):
-                xb[i] -= T[i, q] * dzq
-            xb[r] = xn[q] + dzq
-            lo_r, up_r, tol_r = lob[r], upb[r], tolb[r]
-            lob[r], upb[r], tolb[r] = lon[q], upn[q], toln[q]
-            lon[q], upn[q], toln[q] = lo_r, up_r, tol_r
-            rngn[q] = up_r - lo_r
-            freen[q] = 0.0  # (a free variable never leaves the basis)
-            xn[q] = target
-            sn[q] = 0.0 if lo_r == up_r else (-1.0 if below else 1.0)
-            kr = vb[r]
-            vb[r] = vn[q]
-            vn[q] = kr
-            _pivot(T, prow, r, q)
+            dzq = (xb[r] - (lob[r] if below else upb[r])) / T[r, q]
+            _exchange(T, prow, r, q, dzq, below, xb, lob, upb, tolb, xn, lon, upn, toln, sn, rngn, freen, vn, vb)
             it += 1
             fresh = False
             deg = deg + 1 if step <= DEGENERATE_STEP else 0
@@ -511,18 +527,10 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                 tmin = min(tmin, ratio)
             r = -1
             if tmin < _INF:  # among the ties, the larger pivot (Bland: the smaller index)
-                lim = tmin * (1.0 + TIE_TOL)
-                ab = -1.0
-                vr = n + m
-                for i in range(m):
-                    ai = abs(T[i, q])
-                    if bland:
-                        better = (wm2[i] <= lim) & (vb[i] < vr)
-                    else:
-                        better = (wm2[i] <= lim) & (ai > ab)
-                    ab = ai if better else ab
-                    vr = vb[i] if better else vr
-                    r = i if better else r
+                r = 0
+                while not (wm2[r] <= tmin):
+                    r += 1
+                r = _among_ties(wm2, T[:m, q], vb, tmin * (1.0 + TIE_TOL), r, bland)
             rng = rngn[q]
             if rng <= tmin and rng < _INF:  # the entering variable reaches its other bound first: a flip
                 new = upn[q] if delta > 0.0 else lon[q]
@@ -558,22 +566,7 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                 at_lo = wm[r] > 0.0
             else:
                 at_lo = T[r, q] * delta > 0.0
-            target = lob[r] if at_lo else upb[r]
-            dz = delta * tmin
-            for i in range(m):
-                xb[i] -= T[i, q] * dz
-            xb[r] = xn[q] + dz
-            lo_r, up_r, tol_r = lob[r], upb[r], tolb[r]
-            lob[r], upb[r], tolb[r] = lon[q], upn[q], toln[q]
-            lon[q], upn[q], toln[q] = lo_r, up_r, tol_r
-            rngn[q] = up_r - lo_r
-            freen[q] = 0.0
-            xn[q] = target
-            sn[q] = 0.0 if lo_r == up_r else (-1.0 if at_lo else 1.0)
-            kr = vb[r]
-            vb[r] = vn[q]
-            vn[q] = kr
-            _pivot(T, prow, r, q)
+            _exchange(T, prow, r, q, delta * tmin, at_lo, xb, lob, upb, tolb, xn, lon, upn, toln, sn, rngn, freen, vn, vb)
             it += 1
             fresh = False
             deg = deg + 1 if tmin <= DEGENERATE_STEP else 0
