@@ -38,9 +38,17 @@ USER_CACHE_DIR = _user_cache_dir()
 
 
 def _package_dir_writable() -> bool:
-    here = Path(__file__).resolve().parent
-    pycache = here / "__pycache__"
-    return os.access(pycache if pycache.is_dir() else here, os.W_OK)
+    """Whether numba can write its cache beside the kernel (tried as numba tries it: a temporary
+    file in ``__pycache__``; permission bits alone say nothing for root or a read-only mount)."""
+    import tempfile
+
+    pycache = Path(__file__).resolve().parent / "__pycache__"
+    try:
+        pycache.mkdir(exist_ok=True)
+        tempfile.TemporaryFile(dir=pycache).close()
+    except OSError:
+        return False
+    return True
 
 
 def _choose_cache_dir() -> str | None:
