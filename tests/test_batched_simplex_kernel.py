@@ -145,13 +145,6 @@ def test_results_identical_for_any_thread_count_and_chunk_size():
                                               err_msg=f"{name}, workers {workers}, chunk {chunk}")
 
 
-def test_threads_are_clamped_and_restored():
-    before = _jit.numba.get_num_threads()
-    with _jit.threads(10_000) as k:
-        assert k == _jit.max_threads() and _jit.numba.get_num_threads() == k
-    assert _jit.numba.get_num_threads() == before
-
-
 def test_default_chunk_size_targets_the_cache():
     assert 1000 <= default_chunk_size(9, 6) <= 2000  # about 1 MiB of problem-last copies
     assert default_chunk_size(200, 200) == 256 and default_chunk_size(1, 1) == 2**20 // 56

@@ -10,17 +10,16 @@
 - **Notice.** :func:`first_call` runs the first call of a compiled function of this process; if
   that call compiles (a cache miss) and stderr is a terminal, one line says so on stderr.
   Nothing is printed when stderr is not a terminal or when the code comes from the cache.
-- **Threads.** :func:`threads` sets numba's thread count for the calling thread for the
-  duration of a block (``numba.set_num_threads`` is thread-local), clamped to the threads numba
-  started with (``NUMBA_NUM_THREADS``, by default the number of cores).
+- **Threads.** :func:`max_threads`: the most threads a solve uses (``NUMBA_NUM_THREADS``, by
+  default the number of cores); the driver runs the kernel on its own threads (it releases the
+  GIL), not in numba's thread pool.
 """
 
 from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -175,15 +174,3 @@ def first_call(name: str, fn: Callable[..., Any], *args: Any, stream: TextIO | N
 def max_threads() -> int:
     """Threads numba can use in this process (``NUMBA_NUM_THREADS``, by default the core count)."""
     return int(_numba_config.NUMBA_NUM_THREADS)
-
-
-@contextmanager
-def threads(n: int) -> Iterator[int]:
-    """numba's thread count for the calling thread set to ``min(n, max_threads())`` inside the block."""
-    k = max(1, min(int(n), max_threads()))
-    before = numba.get_num_threads()
-    numba.set_num_threads(k)
-    try:
-        yield k
-    finally:
-        numba.set_num_threads(before)

@@ -92,17 +92,15 @@ def solve_standard_lp(
     if method not in METHODS:
         raise SolverError(f"batched-simplex: method must be 'auto' or 'primal', got {method!r}")
 
-    data = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (lp.c, lp.G, lp.h, lp.lb, lp.ub))
-    ans = Answers(N, n, m)
+    data, ans, chunks = _setup(lp, chunk_size)
     opts = (method == "primal", max_iter, int(bland_after), bool(refine))
-    chunks = [(a, min(N, a + chunk_size)) for a in range(0, N, chunk_size)]
     k = max(1, min(workers, _jit.max_threads(), len(chunks)))
     if k == 1:
         _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol)
     else:  # the kernel releases the GIL, and numpy does in the certificate's array operations
         from concurrent.futures import ThreadPoolExecutor
 
-        _jit.first_call("lp-kernel", _solve_chunks, lp, ans, data, opts, chunks[:1], chunk_size, tol)
+        _solve_chunks(lp, ans, data, opts, chunks[:1], chunk_size, tol)  # (loads or compiles the kernel once)
         per = -(-(len(chunks) - 1) // k)
         parts = [chunks[1 + i * per : 1 + (i + 1) * per] for i in range(k)]
         with ThreadPoolExecutor(max_workers=k) as pool:
@@ -116,6 +114,13 @@ def solve_standard_lp(
         said_optimal = ans.status[bad] == "optimal"
         ans.status[bad[said_optimal]] = "failed"
     return ans.result(tol, time.perf_counter() - t0)
+
+
+def _setup(lp: StandardLP, chunk_size: int):
+    """``(data, answers, chunks)``: the batch's arrays as the kernel reads them (C-contiguous
+    float64 c, G, h, lb, ub), the empty :class:`Answers`, and the chunks ``[(a, b), ...]``."""
+    data = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (lp.c, lp.G, lp.h, lp.lb, lp.ub))
+    return data, Answers(lp.N, lp.n, lp.m), [(a, min(lp.N, a + chunk_size)) for a in range(0, lp.N, chunk_size)]
 
 
 def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: int, tol: float,
@@ -147,10 +152,8 @@ def time_parts(lp: StandardLP, *, chunk_size: int | None = None, tol: float = 1e
     """Seconds of the kernel and of the certificate when :func:`solve_standard_lp` solves ``lp``
     on one thread (for ``thumbopt bench lp``; no fallback). Keys ``kernel``, ``certificate``."""
     chunk_size = default_chunk_size(lp.n, lp.m) if chunk_size is None else int(chunk_size)
-    data = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (lp.c, lp.G, lp.h, lp.lb, lp.ub))
-    ans = Answers(lp.N, lp.n, lp.m)
+    data, ans, chunks = _setup(lp, chunk_size)
     opts = (False, 50 * (lp.n + lp.m) + 100, 10, True)
-    chunks = [(a, min(lp.N, a + chunk_size)) for a in range(0, lp.N, chunk_size)]
     timings: dict[str, float] = {}
     _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol, timings)
     return timings
