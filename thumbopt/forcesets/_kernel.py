@@ -1,0 +1,931 @@
+"""Numba kernels of the exact feasible-force-set method (the method and its proof: docs/forcesets.md).
+
+One sample: force columns ``f_i`` (3,), limited torque columns ``tau_i`` (k,) with k = 0, 1 or 2
+and limits ``t_j >= 0``; the set is ``F = {sum_i a_i f_i : a in [0, 1]^n, |sum_i a_i tau_ij| <= t_j}``.
+
+1. Candidate facet normals ``d`` (unit), each with torque multipliers ``nu`` (k,):
+   pairs ``a < b``: ``d = f_a x f_b``, ``nu = 0``; triples ``a < b < c`` per torque row ``j``:
+   ``(d, -nu_j)`` normal to the three ``(f_i, tau_ij)`` in R^4; for k = 2, quadruples: ``(d, -nu)``
+   normal to the four ``(f_i, tau_i)`` in R^5; each with its negative. Every facet normal of F is
+   among them.
+2. For each candidate, the face of F that maximizes ``d.F``, by complementary slackness with
+   ``nu``: ``r_i = f_i.d - nu.tau_i``; activations with ``r_i > 0`` are 1, with ``r_i < 0`` are 0,
+   the others (the set E) are free in [0, 1]; torque row j sits at ``sign(nu_j) t_j`` where
+   ``nu_j != 0`` and within ``[-t_j, t_j]`` otherwise. The vertices of that small polytope are
+   enumerated (at most k activations strictly between their bounds). No point: ``nu`` is not
+   optimal for ``d``, and this candidate gives no facet. Any point: it is a maximizer (primal
+   feasible and complementary to a dual feasible point), so the points span the face.
+3. The face's convex hull in its plane; a facet when its area is positive.
+4. Facets deduplicated (same normal and centroid); vertices = the corners of the facet polygons,
+   deduplicated; volume = sum over facets of offset * area / 3.
+
+Tolerances are relative to the data's scale (``REL_TOL``). A sample whose set is lower
+dimensional comes back ``STATUS_DEGENERATE`` (the caller handles it); non-finite data
+``STATUS_INVALID``; a buffer limit exceeded ``STATUS_FAILED`` (never a silent truncation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+STATUS_OK = 0
+STATUS_DEGENERATE = 1
+STATUS_INVALID = 2
+STATUS_FAILED = 3
+
+#: Relative tolerance of every decision (reduced cost zero, torque on its limit, collinear, duplicate).
+REL_TOL = 1e-9
+#: Most activations free on one face (more: STATUS_FAILED).
+MAX_FREE = 12
+#: Most points enumerated on one face.
+FACE_POINTS = 1024
+#: Most corners of one facet polygon.
+POLY_MAX = 32
+
+
+def candidate_count(n: int, k: int) -> int:
+    """Number of candidate normals (with signs) for n columns and k limited torque rows."""
+    from math import comb
+
+    return 2 * (comb(n, 2) + k * comb(n, 3) + (comb(n, 4) if k == 2 else 0))
+
+
+@njit(cache=True)
+def _det3(M, r0, r1, r2, c0, c1, c2):
+    return (M[r0, c0] * (M[r1, c1] * M[r2, c2] - M[r1, c2] * M[r2, c1])
+            - M[r0, c1] * (M[r1, c0] * M[r2, c2] - M[r1, c2] * M[r2, c0])
+            + M[r0, c2] * (M[r1, c0] * M[r2, c1] - M[r1, c1] * M[r2, c0]))
+
+
+@njit(cache=True)
+def _det4(M, c0, c1, c2, c3):
+    """Determinant of rows 0..3 of M, columns c0..c3."""
+    return (M[0, c0] * _det3(M, 1, 2, 3, c1, c2, c3) - M[0, c1] * _det3(M, 1, 2, 3, c0, c2, c3)
+            + M[0, c2] * _det3(M, 1, 2, 3, c0, c1, c3) - M[0, c3] * _det3(M, 1, 2, 3, c0, c1, c2))
+
+
+@njit(cache=True)
+def _normal4(M, out):
+    """out (4,) orthogonal to rows 0..2 of M (3, 4): the generalized cross product."""
+    out[0] = _det3(M, 0, 1, 2, 1, 2, 3)
+    out[1] = -_det3(M, 0, 1, 2, 0, 2, 3)
+    out[2] = _det3(M, 0, 1, 2, 0, 1, 3)
+    out[3] = -_det3(M, 0, 1, 2, 0, 1, 2)
+
+
+@njit(cache=True)
+def _normal5(M, out):
+    """out (5,) orthogonal to rows 0..3 of M (4, 5)."""
+    out[0] = _det4(M, 1, 2, 3, 4)
+    out[1] = -_det4(M, 0, 2, 3, 4)
+    out[2] = _det4(M, 0, 1, 3, 4)
+    out[3] = -_det4(M, 0, 1, 2, 4)
+    out[4] = _det4(M, 0, 1, 2, 3)
+
+
+@njit(cache=True)
+def _row_ok(T, j, mode, t, tolT):
+    """Torque row j at value T satisfies its face condition (on its limit, or within it)."""
+    if mode[j] != 0:
+        return abs(T - mode[j] * t[j]) <= tolT[j]
+    return abs(T) <= t[j] + tolT[j]
+
+
+@njit(cache=True)
+def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, mode, Tw, pts):
+    """Points spanning the face of F maximizing d.F, by complementary slackness with nu.
+
+    Returns the number of points written to ``pts`` (FACE_POINTS, 3): 0 when ``nu`` is not
+    optimal for ``d`` (no feasible complementary point), -1 when E is too large or the points
+    overflow. ``fscale`` = sum of the force column norms, ``tabs`` (k,) = sum of |tau_ij| per
+    row; ``E`` (n,) int, ``mode`` (2,) int and ``Tw`` (2,) are work arrays.
+    """
+    bF0 = 0.0
+    bF1 = 0.0
+    bF2 = 0.0
+    bT0 = 0.0
+    bT1 = 0.0
+    m = 0
+    for i in range(n):
+        r = GF[0, i] * d[0] + GF[1, i] * d[1] + GF[2, i] * d[2]
+        tol = fnorm[i]
+        for j in range(k):
+            r -= nu[j] * GT[j, i]
+            tol += abs(nu[j] * GT[j, i])
+        tol *= REL_TOL
+        if r > tol:
+            bF0 += GF[0, i]
+            bF1 += GF[1, i]
+            bF2 += GF[2, i]
+            if k > 0:
+                bT0 += GT[0, i]
+            if k > 1:
+                bT1 += GT[1, i]
+        elif r >= -tol:
+            E[m] = i
+            m += 1
+    if m > MAX_FREE:
+        return -1
+    # torque rows: on a limit (nu_j significant) or within the limits
+    for j in range(k):
+        if abs(nu[j]) * tabs[j] > 1e-12 * fscale:
+            mode[j] = 1 if nu[j] > 0 else -1
+        else:
+            mode[j] = 0
+    # quick test: can each row reach its condition at all?
+    for j in range(k):
+        lo = bT0 if j == 0 else bT1
+        hi = lo
+        for e in range(m):
+            v = GT[j, E[e]]
+            if v > 0:
+                hi += v
+            else:
+                lo += v
+        if mode[j] != 0:
+            target = mode[j] * t[j]
+            if target < lo - tolT[j] or target > hi + tolT[j]:
+                return 0
+        elif hi < -t[j] - tolT[j] or lo > t[j] + tolT[j]:
+            return 0
+    # levels with fewer free activations than rows on a limit only add points in degenerate
+    # cases: a corner that meets the rows is also found at the level m_a (its solve lands on
+    # the bounds) whenever those rows have full rank on E, so skip them then
+    m_a = 0
+    for j in range(k):
+        if mode[j] != 0:
+            m_a += 1
+    smin = 0
+    if m_a == 1:
+        for j in range(k):
+            if mode[j] != 0:
+                for e in range(m):
+                    if abs(GT[j, E[e]]) > REL_TOL * tabs[j]:
+                        smin = 1
+    elif m_a == 2:
+        for e1 in range(m):
+            for e2 in range(e1 + 1, m):
+                i1 = E[e1]
+                i2 = E[e2]
+                det = GT[0, i1] * GT[1, i2] - GT[0, i2] * GT[1, i1]
+                if abs(det) > REL_TOL * tabs[0] * tabs[1]:
+                    smin = 2
+    npts = 0
+    # s = 0 free activations: corners of the box on E
+    for mask in range(1 << m if smin == 0 else 0):
+        Tw[0] = bT0
+        Tw[1] = bT1
+        for e in range(m):
+            if (mask >> e) & 1:
+                for j in range(k):
+                    Tw[j] += GT[j, E[e]]
+        ok = True
+        for j in range(k):
+            if not _row_ok(Tw[j], j, mode, t, tolT):
+                ok = False
+        if not ok:
+            continue
+        if npts >= FACE_POINTS:
+            return -1
+        p0 = bF0
+        p1 = bF1
+        p2 = bF2
+        for e in range(m):
+            if (mask >> e) & 1:
+                p0 += GF[0, E[e]]
+                p1 += GF[1, E[e]]
+                p2 += GF[2, E[e]]
+        pts[npts, 0] = p0
+        pts[npts, 1] = p1
+        pts[npts, 2] = p2
+        npts += 1
+    if k == 0 or m == 0:
+        return npts
+    # s = 1 free activation, one torque row on a limit
+    for ef in range(m if smin <= 1 else 0):
+        i_free = E[ef]
+        for mask in range(1 << (m - 1)):
+            Tw[0] = bT0
+            Tw[1] = bT1
+            for e in range(m - 1):
+                if (mask >> e) & 1:
+                    ee = e if e < ef else e + 1
+                    for j in range(k):
+                        Tw[j] += GT[j, E[ee]]
+            for ja in range(k):
+                a = GT[ja, i_free]
+                if abs(a) <= 1e-300:
+                    continue
+                for sg in (-1, 1):
+                    if mode[ja] != 0 and sg != mode[ja]:
+                        continue
+                    if mode[ja] == 0 and sg == 1 and t[ja] == 0.0:
+                        continue
+                    x = (sg * t[ja] - Tw[ja]) / a
+                    if x < -REL_TOL or x > 1.0 + REL_TOL:
+                        continue
+                    x = min(max(x, 0.0), 1.0)
+                    ok = True
+                    for j in range(k):
+                        if j != ja and not _row_ok(Tw[j] + GT[j, i_free] * x, j, mode, t, tolT):
+                            ok = False
+                    if not ok:
+                        continue
+                    if npts >= FACE_POINTS:
+                        return -1
+                    p0 = bF0 + GF[0, i_free] * x
+                    p1 = bF1 + GF[1, i_free] * x
+                    p2 = bF2 + GF[2, i_free] * x
+                    for e in range(m - 1):
+                        if (mask >> e) & 1:
+                            ee = e if e < ef else e + 1
+                            p0 += GF[0, E[ee]]
+                            p1 += GF[1, E[ee]]
+                            p2 += GF[2, E[ee]]
+                    pts[npts, 0] = p0
+                    pts[npts, 1] = p1
+                    pts[npts, 2] = p2
+                    npts += 1
+    if k < 2 or m < 2:
+        return npts
+    # s = 2 free activations, both torque rows on a limit
+    for e1 in range(m):
+        for e2 in range(e1 + 1, m):
+            i1 = E[e1]
+            i2 = E[e2]
+            a11 = GT[0, i1]
+            a12 = GT[0, i2]
+            a21 = GT[1, i1]
+            a22 = GT[1, i2]
+            det = a11 * a22 - a12 * a21
+            if abs(det) <= 1e-14 * (abs(a11) + abs(a12)) * (abs(a21) + abs(a22)) or det == 0.0:
+                continue
+            for mask in range(1 << (m - 2)):
+                Tw[0] = bT0
+                Tw[1] = bT1
+                for e in range(m - 2):
+                    if (mask >> e) & 1:
+                        ee = e
+                        if ee >= e1:
+                            ee += 1
+                        if ee >= e2:
+                            ee += 1
+                        Tw[0] += GT[0, E[ee]]
+                        Tw[1] += GT[1, E[ee]]
+                for s0 in (-1, 1):
+                    if mode[0] != 0 and s0 != mode[0]:
+                        continue
+                    if mode[0] == 0 and s0 == 1 and t[0] == 0.0:
+                        continue
+                    for s1 in (-1, 1):
+                        if mode[1] != 0 and s1 != mode[1]:
+                            continue
+                        if mode[1] == 0 and s1 == 1 and t[1] == 0.0:
+                            continue
+                        b1 = s0 * t[0] - Tw[0]
+                        b2 = s1 * t[1] - Tw[1]
+                        x1 = (b1 * a22 - a12 * b2) / det
+                        x2 = (a11 * b2 - a21 * b1) / det
+                        if x1 < -REL_TOL or x1 > 1.0 + REL_TOL or x2 < -REL_TOL or x2 > 1.0 + REL_TOL:
+                            continue
+                        x1 = min(max(x1, 0.0), 1.0)
+                        x2 = min(max(x2, 0.0), 1.0)
+                        if npts >= FACE_POINTS:
+                            return -1
+                        p0 = bF0 + GF[0, i1] * x1 + GF[0, i2] * x2
+                        p1 = bF1 + GF[1, i1] * x1 + GF[1, i2] * x2
+                        p2 = bF2 + GF[2, i1] * x1 + GF[2, i2] * x2
+                        for e in range(m - 2):
+                            if (mask >> e) & 1:
+                                ee = e
+                                if ee >= e1:
+                                    ee += 1
+                                if ee >= e2:
+                                    ee += 1
+                                p0 += GF[0, E[ee]]
+                                p1 += GF[1, E[ee]]
+                                p2 += GF[2, E[ee]]
+                        pts[npts, 0] = p0
+                        pts[npts, 1] = p1
+                        pts[npts, 2] = p2
+                        npts += 1
+    return npts
+
+
+@njit(cache=True)
+def _plane_basis(d, u, v):
+    """u, v (3,) orthonormal with u x v = d (d unit)."""
+    a0 = abs(d[0])
+    a1 = abs(d[1])
+    a2 = abs(d[2])
+    e = 0
+    if a1 < a0 and a1 <= a2:
+        e = 1
+    elif a2 < a0 and a2 < a1:
+        e = 2
+    u[0] = -d[e] * d[0]
+    u[1] = -d[e] * d[1]
+    u[2] = -d[e] * d[2]
+    u[e] += 1.0
+    nu_ = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    u[0] /= nu_
+    u[1] /= nu_
+    u[2] /= nu_
+    v[0] = d[1] * u[2] - d[2] * u[1]
+    v[1] = d[2] * u[0] - d[0] * u[2]
+    v[2] = d[0] * u[1] - d[1] * u[0]
+
+
+@njit(cache=True)
+def _hull2(xs, ys, npts, order, hull, tol_len):
+    """Counter-clockwise convex hull (Andrew's monotone chain) of points (xs, ys)[:npts].
+
+    Writes point indices to ``hull`` and returns their count. A point within ``tol_len`` of the
+    line through its neighbours (or on its wrong side) is dropped: collinear and duplicate
+    points do not become corners.
+    """
+    for i in range(npts):
+        order[i] = i
+    for i in range(1, npts):  # insertion sort by (x, y)
+        key = order[i]
+        j = i - 1
+        while j >= 0 and (xs[order[j]] > xs[key] or (xs[order[j]] == xs[key] and ys[order[j]] > ys[key])):
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = key
+    h = 0
+    for ii in range(npts):  # lower hull
+        i = order[ii]
+        while h >= 2 and _not_left(xs, ys, hull[h - 2], hull[h - 1], i, tol_len):
+            h -= 1
+        hull[h] = i
+        h += 1
+    lower = h + 1
+    for ii in range(npts - 2, -1, -1):  # upper hull
+        i = order[ii]
+        while h >= lower and _not_left(xs, ys, hull[h - 2], hull[h - 1], i, tol_len):
+            h -= 1
+        hull[h] = i
+        h += 1
+    h = max(h - 1, 1) if npts > 0 else 0
+    # the chain always keeps its first point; near-ties in x can make it (or another point) sit
+    # on an edge: drop corners within tol_len of the line through their neighbours
+    changed = True
+    while changed and h > 3:
+        changed = False
+        for q in range(h):
+            a = hull[(q - 1) % h]
+            b = hull[q]
+            c = hull[(q + 1) % h]
+            if _not_left(xs, ys, a, b, c, tol_len):
+                for r in range(q, h - 1):
+                    hull[r] = hull[r + 1]
+                h -= 1
+                changed = True
+                break
+    return h
+
+
+@njit(cache=True)
+def _not_left(xs, ys, a, b, i, tol_len):
+    """b is not a strict left turn from a to i: within tol_len of the line a-i, or right of it."""
+    cr = (xs[b] - xs[a]) * (ys[i] - ys[a]) - (ys[b] - ys[a]) * (xs[i] - xs[a])
+    return cr <= tol_len * np.hypot(xs[i] - xs[a], ys[i] - ys[a])
+
+
+@njit(cache=True)
+def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, volume, scale):
+    """Exact sets of a chunk of samples (see the module docstring).
+
+    C (N, 3 + k, n): force rows, then the k limited torque rows; t (k,) limits (finite, >= 0).
+    Outputs per sample s: ``status[s]``; ``nfac[s]`` facets with unit ``normals[s, f]`` and
+    ``offsets[s, f]`` (n.F <= offset); facet f's corners (counter-clockwise seen from outside,
+    indices into ``verts[s, :nvert[s]]``) are ``pflat[s, :]`` in facet order, ``pn[s, f]`` each;
+    ``volume[s]``; ``scale[s]`` = sum of the force column norms (the tolerance scale, N).
+    """
+    N = C.shape[0]
+    k = C.shape[1] - 3
+    n = C.shape[2]
+    FMAX = normals.shape[1]
+    VMAX = verts.shape[1]
+    GF = np.empty((3, n))
+    GT = np.empty((max(k, 1), n))
+    fnorm = np.empty(n)
+    tolT = np.empty(2)
+    E = np.empty(n, np.int64)
+    tabs = np.zeros(2)
+    mode = np.zeros(2, np.int64)
+    Tw = np.zeros(2)
+    d = np.empty(3)
+    nu = np.zeros(2)
+    u = np.empty(3)
+    v = np.empty(3)
+    M4 = np.empty((3, 4))
+    M5 = np.empty((4, 5))
+    n4 = np.empty(4)
+    n5 = np.empty(5)
+    pts = np.empty((FACE_POINTS, 3))
+    xs = np.empty(FACE_POINTS)
+    ys = np.empty(FACE_POINTS)
+    order = np.empty(FACE_POINTS, np.int64)
+    hull = np.empty(FACE_POINTS + 1, np.int64)
+    cents = np.empty((FMAX, 3))
+    areas = np.empty(FMAX)
+    ppts = np.empty((FMAX, POLY_MAX, 3))
+    allp = np.empty((FMAX * POLY_MAX, 3))
+    allx = np.empty(FMAX * POLY_MAX)
+    uniq_of = np.empty(FMAX * POLY_MAX, np.int64)
+    for s in range(N):
+        nfac[s] = 0
+        nvert[s] = 0
+        volume[s] = 0.0
+        finite = True
+        for r in range(3 + k):
+            for i in range(n):
+                if not np.isfinite(C[s, r, i]):
+                    finite = False
+        if not finite:
+            status[s] = STATUS_INVALID
+            scale[s] = np.nan
+            continue
+        # drop columns that are zero in force and torque
+        fmax = 0.0
+        tmax = 0.0
+        for i in range(n):
+            fmax = max(fmax, np.sqrt(C[s, 0, i] ** 2 + C[s, 1, i] ** 2 + C[s, 2, i] ** 2))
+            for j in range(k):
+                tmax = max(tmax, abs(C[s, 3 + j, i]))
+        nn = 0
+        for i in range(n):
+            fi = np.sqrt(C[s, 0, i] ** 2 + C[s, 1, i] ** 2 + C[s, 2, i] ** 2)
+            ti = 0.0
+            for j in range(k):
+                ti = max(ti, abs(C[s, 3 + j, i]))
+            if fi <= 1e-13 * fmax and ti <= 1e-13 * tmax:
+                continue
+            for r in range(3):
+                GF[r, nn] = C[s, r, i]
+            for j in range(k):
+                GT[j, nn] = C[s, 3 + j, i]
+            fnorm[nn] = fi
+            nn += 1
+        sc = 0.0
+        for i in range(nn):
+            sc += fnorm[i]
+        scale[s] = sc
+        if nn < 3 or sc <= 0.0:
+            status[s] = STATUS_DEGENERATE
+            continue
+        for j in range(k):
+            ts = 0.0
+            for i in range(nn):
+                ts += abs(GT[j, i])
+            tabs[j] = ts
+            tolT[j] = REL_TOL * (ts + t[j])
+        tol_len = REL_TOL * sc
+        failed = False
+        nf = 0
+        used = 0
+        # ------------------------------------------------------------ candidates
+        ntypes = 1 + (k if k > 0 else 0) + (1 if k == 2 else 0)
+        for typ in range(ntypes):
+            if failed:
+                break
+            # typ 0: pairs; 1..k: triples on torque row typ - 1; k + 1 (k == 2): quadruples
+            size = 2 if typ == 0 else (3 if typ <= k else 4)
+            if nn < size:
+                continue
+            idx = np.zeros(4, np.int64)
+            for q in range(size):
+                idx[q] = q
+            while True:
+                # candidate normal of the subset idx[:size]
+                good = True
+                if size == 2:
+                    a = idx[0]
+                    b = idx[1]
+                    d[0] = GF[1, a] * GF[2, b] - GF[2, a] * GF[1, b]
+                    d[1] = GF[2, a] * GF[0, b] - GF[0, a] * GF[2, b]
+                    d[2] = GF[0, a] * GF[1, b] - GF[1, a] * GF[0, b]
+                    nd = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+                    if nd <= 1e-12 * fnorm[a] * fnorm[b] or nd == 0.0:
+                        good = False
+                    else:
+                        for r in range(3):
+                            d[r] /= nd
+                        nu[0] = 0.0
+                        nu[1] = 0.0
+                elif size == 3:
+                    jrow = typ - 1
+                    prod = 1.0
+                    for q in range(3):
+                        i = idx[q]
+                        M4[q, 0] = GF[0, i]
+                        M4[q, 1] = GF[1, i]
+                        M4[q, 2] = GF[2, i]
+                        M4[q, 3] = GT[jrow, i]
+                        prod *= np.sqrt(fnorm[i] ** 2 + GT[jrow, i] ** 2)
+                    _normal4(M4, n4)
+                    nn4 = np.sqrt(n4[0] ** 2 + n4[1] ** 2 + n4[2] ** 2 + n4[3] ** 2)
+                    nd = np.sqrt(n4[0] ** 2 + n4[1] ** 2 + n4[2] ** 2)
+                    if nn4 <= 1e-12 * prod or nd <= 1e-12 * nn4 or nd == 0.0:
+                        good = False
+                    else:
+                        for r in range(3):
+                            d[r] = n4[r] / nd
+                        nu[0] = 0.0
+                        nu[1] = 0.0
+                        nu[jrow] = -n4[3] / nd
+                else:
+                    prod = 1.0
+                    for q in range(4):
+                        i = idx[q]
+                        M5[q, 0] = GF[0, i]
+                        M5[q, 1] = GF[1, i]
+                        M5[q, 2] = GF[2, i]
+                        M5[q, 3] = GT[0, i]
+                        M5[q, 4] = GT[1, i]
+                        prod *= np.sqrt(fnorm[i] ** 2 + GT[0, i] ** 2 + GT[1, i] ** 2)
+                    _normal5(M5, n5)
+                    nn5 = 0.0
+                    for r in range(5):
+                        nn5 += n5[r] ** 2
+                    nn5 = np.sqrt(nn5)
+                    nd = np.sqrt(n5[0] ** 2 + n5[1] ** 2 + n5[2] ** 2)
+                    if nn5 <= 1e-12 * prod or nd <= 1e-12 * nn5 or nd == 0.0:
+                        good = False
+                    else:
+                        for r in range(3):
+                            d[r] = n5[r] / nd
+                        nu[0] = -n5[3] / nd
+                        nu[1] = -n5[4] / nd
+                if good:
+                    for sign in (1.0, -1.0):
+                        if sign < 0:
+                            for r in range(3):
+                                d[r] = -d[r]
+                            nu[0] = -nu[0]
+                            nu[1] = -nu[1]
+                        npts = _face(GF, GT, t, k, nn, fnorm, sc, tabs, tolT, d, nu, E, mode, Tw, pts)
+                        if npts < 0:
+                            failed = True
+                            break
+                        if npts < 3:
+                            continue
+                        _plane_basis(d, u, v)
+                        for p in range(npts):
+                            xs[p] = pts[p, 0] * u[0] + pts[p, 1] * u[1] + pts[p, 2] * u[2]
+                            ys[p] = pts[p, 0] * v[0] + pts[p, 1] * v[1] + pts[p, 2] * v[2]
+                        h = _hull2(xs, ys, npts, order, hull, tol_len)
+                        if h < 3:
+                            continue
+                        area = 0.0
+                        perim = 0.0
+                        cx = 0.0
+                        cy = 0.0
+                        for q in range(h):
+                            a_ = hull[q]
+                            b_ = hull[(q + 1) % h]
+                            cr = xs[a_] * ys[b_] - xs[b_] * ys[a_]
+                            area += cr
+                            cx += (xs[a_] + xs[b_]) * cr
+                            cy += (ys[a_] + ys[b_]) * cr
+                            perim += np.hypot(xs[b_] - xs[a_], ys[b_] - ys[a_])
+                        area *= 0.5
+                        if area <= 5.0 * tol_len * perim:  # thinner than 10 tol_len: an edge or a vertex
+                            continue
+                        if h > POLY_MAX or nf >= FMAX or used + h > pflat.shape[1]:
+                            failed = True
+                            break
+                        off = 0.0
+                        for q in range(h):
+                            p = hull[q]
+                            off += pts[p, 0] * d[0] + pts[p, 1] * d[1] + pts[p, 2] * d[2]
+                        off /= h
+                        # area centroid (unchanged by collinear corners), back in 3-D
+                        cx /= 6.0 * area
+                        cy /= 6.0 * area
+                        c0 = cx * u[0] + cy * v[0] + off * d[0]
+                        c1 = cx * u[1] + cy * v[1] + off * d[1]
+                        c2 = cx * u[2] + cy * v[2] + off * d[2]
+                        dup = False
+                        for g in range(nf):
+                            dot = normals[s, g, 0] * d[0] + normals[s, g, 1] * d[1] + normals[s, g, 2] * d[2]
+                            if dot > 1.0 - 1e-10:
+                                dc = np.sqrt((cents[g, 0] - c0) ** 2 + (cents[g, 1] - c1) ** 2 + (cents[g, 2] - c2) ** 2)
+                                if dc <= 10.0 * tol_len and abs(offsets[s, g] - off) <= 10.0 * tol_len:
+                                    dup = True
+                                    break
+                        if dup:
+                            continue
+                        normals[s, nf, 0] = d[0]
+                        normals[s, nf, 1] = d[1]
+                        normals[s, nf, 2] = d[2]
+                        offsets[s, nf] = off
+                        areas[nf] = area
+                        cents[nf, 0] = c0
+                        cents[nf, 1] = c1
+                        cents[nf, 2] = c2
+                        pn[s, nf] = h
+                        used += h
+                        for q in range(h):
+                            p = hull[q]
+                            ppts[nf, q, 0] = pts[p, 0]
+                            ppts[nf, q, 1] = pts[p, 1]
+                            ppts[nf, q, 2] = pts[p, 2]
+                        nf += 1
+                    if failed:
+                        break
+                # next subset (lexicographic combinations of size `size` from nn)
+                q = size - 1
+                while q >= 0 and idx[q] == nn - size + q:
+                    q -= 1
+                if q < 0:
+                    break
+                idx[q] += 1
+                for r in range(q + 1, size):
+                    idx[r] = idx[r - 1] + 1
+        if failed:
+            status[s] = STATUS_FAILED
+            nfac[s] = 0
+            continue
+        nfac[s] = nf
+        # ------------------------------------------------------------ vertices
+        tot = 0
+        for g in range(nf):
+            for q in range(pn[s, g]):
+                allp[tot, 0] = ppts[g, q, 0]
+                allp[tot, 1] = ppts[g, q, 1]
+                allp[tot, 2] = ppts[g, q, 2]
+                allx[tot] = ppts[g, q, 0]
+                tot += 1
+        srt = np.argsort(allx[:tot])
+        nv = 0
+        for ii in range(tot):
+            p = srt[ii]
+            found = -1
+            j = nv - 1
+            while j >= 0 and verts[s, j, 0] >= allp[p, 0] - tol_len:
+                if (abs(verts[s, j, 1] - allp[p, 1]) <= tol_len and abs(verts[s, j, 2] - allp[p, 2]) <= tol_len
+                        and abs(verts[s, j, 0] - allp[p, 0]) <= tol_len):
+                    found = j
+                    break
+                j -= 1
+            if found < 0:
+                if nv >= VMAX:
+                    failed = True
+                    break
+                verts[s, nv, 0] = allp[p, 0]
+                verts[s, nv, 1] = allp[p, 1]
+                verts[s, nv, 2] = allp[p, 2]
+                found = nv
+                nv += 1
+            uniq_of[p] = found
+        if failed:
+            status[s] = STATUS_FAILED
+            nfac[s] = 0
+            continue
+        nvert[s] = nv
+        tot = 0
+        vol = 0.0
+        for g in range(nf):
+            for q in range(pn[s, g]):
+                pflat[s, tot] = uniq_of[tot]
+                tot += 1
+            vol += offsets[s, g] * areas[g] / 3.0
+        volume[s] = vol
+        total_area = 0.0
+        for g in range(nf):
+            total_area += areas[g]
+        if nf < 4 or vol <= 10.0 * tol_len * total_area:  # thinner than ~30 tol_len: flat
+            status[s] = STATUS_DEGENERATE
+        else:
+            status[s] = STATUS_OK
+
+
+@njit(cache=True)
+def pack_chunk(nfac, normals, offsets, pn, pflat, nvert, verts):
+    """Compact the padded outputs of :func:`sets_chunk`; also every sample's edges.
+
+    Returns ``(vertices (V, 3), normals (F, 3), offsets (F,), polygon corners (FV,) with their
+    counts per facet (F,), edges (E, 2) local vertex indices, edge counts per sample (N,))``.
+    """
+    N = nfac.shape[0]
+    V = 0
+    F = 0
+    FV = 0
+    for s in range(N):
+        V += nvert[s]
+        F += nfac[s]
+        for f in range(nfac[s]):
+            FV += pn[s, f]
+    vo = np.empty((V, 3))
+    no = np.empty((F, 3))
+    oo = np.empty(F)
+    fvo = np.empty(FV, np.int64)
+    pno = np.empty(F, np.int64)
+    eo = np.empty((FV, 2), np.int64)
+    ne = np.zeros(N, np.int64)
+    iv = 0
+    jf = 0
+    jv = 0
+    je = 0
+    keys = np.empty(pflat.shape[1], np.int64)
+    for s in range(N):
+        for i in range(nvert[s]):
+            vo[iv, 0] = verts[s, i, 0]
+            vo[iv, 1] = verts[s, i, 1]
+            vo[iv, 2] = verts[s, i, 2]
+            iv += 1
+        nv = nvert[s]
+        tot = 0
+        nk = 0
+        for f in range(nfac[s]):
+            no[jf, 0] = normals[s, f, 0]
+            no[jf, 1] = normals[s, f, 1]
+            no[jf, 2] = normals[s, f, 2]
+            oo[jf] = offsets[s, f]
+            m = pn[s, f]
+            pno[jf] = m
+            for q in range(m):
+                a = pflat[s, tot + q]
+                b = pflat[s, tot + (q + 1) % m]
+                fvo[jv] = a
+                jv += 1
+                if a != b:
+                    keys[nk] = min(a, b) * nv + max(a, b)
+                    nk += 1
+            tot += m
+            jf += 1
+        ks = np.sort(keys[:nk])
+        for q in range(nk):
+            if q == 0 or ks[q] != ks[q - 1]:
+                eo[je, 0] = ks[q] // nv
+                eo[je, 1] = ks[q] % nv
+                je += 1
+                ne[s] += 1
+    return vo, no, oo, fvo, pno, eo[:je].copy(), ne
+
+
+@njit(cache=True)
+def support_dual(C, t, D, out):
+    """Exact support function by LP duality, without the set: out[s, q] = max d_q.C_F a over
+    a in [0, 1]^n with |C_T a| <= t, = min over mu of sum_i max(0, f_i.d - mu.tau_i) + t.|mu|.
+
+    The minimum of this convex piecewise-linear function is attained at a vertex of the
+    arrangement of its break lines and the axes (k = 2), or at a breakpoint or 0 (k = 1), all of
+    which are evaluated. C (N, 3 + k, n), t (k,), D (M, 3) unit directions, out (N, M).
+    """
+    N = C.shape[0]
+    k = C.shape[1] - 3
+    n = C.shape[2]
+    M = D.shape[0]
+    r0 = np.empty(n)
+    la = np.empty((n + 2, 3))
+    for s in range(N):
+        for q in range(M):
+            for i in range(n):
+                r0[i] = C[s, 0, i] * D[q, 0] + C[s, 1, i] * D[q, 1] + C[s, 2, i] * D[q, 2]
+            if k == 0:
+                h = 0.0
+                for i in range(n):
+                    h += max(r0[i], 0.0)
+                out[s, q] = h
+                continue
+            if k == 1:
+                best = np.inf
+                for b in range(n + 1):
+                    if b == n:
+                        mu = 0.0
+                    else:
+                        tau = C[s, 3, b]
+                        if tau == 0.0:
+                            continue
+                        mu = r0[b] / tau
+                    val = t[0] * abs(mu)
+                    for i in range(n):
+                        val += max(0.0, r0[i] - mu * C[s, 3, i])
+                    best = min(best, val)
+                out[s, q] = best
+                continue
+            nl = 0
+            for i in range(n):
+                if C[s, 3, i] != 0.0 or C[s, 4, i] != 0.0:
+                    la[nl, 0] = C[s, 3, i]
+                    la[nl, 1] = C[s, 4, i]
+                    la[nl, 2] = r0[i]
+                    nl += 1
+            la[nl, 0] = 1.0
+            la[nl, 1] = 0.0
+            la[nl, 2] = 0.0
+            la[nl + 1, 0] = 0.0
+            la[nl + 1, 1] = 1.0
+            la[nl + 1, 2] = 0.0
+            nl += 2
+            best = np.inf
+            for p in range(nl):
+                for p2 in range(p + 1, nl):
+                    det = la[p, 0] * la[p2, 1] - la[p, 1] * la[p2, 0]
+                    if det == 0.0:
+                        continue
+                    m0 = (la[p, 2] * la[p2, 1] - la[p, 1] * la[p2, 2]) / det
+                    m1 = (la[p, 0] * la[p2, 2] - la[p, 2] * la[p2, 0]) / det
+                    val = t[0] * abs(m0) + t[1] * abs(m1)
+                    for i in range(n):
+                        val += max(0.0, r0[i] - m0 * C[s, 3, i] - m1 * C[s, 4, i])
+                    best = min(best, val)
+            out[s, q] = best
+
+
+@njit(cache=True)
+def support_vertices(vstart, V, D, out):
+    """out[s, q] = max over the sample's vertices V[vstart[s]:vstart[s+1]] of D[q].v (NaN if none)."""
+    N = vstart.shape[0] - 1
+    M = D.shape[0]
+    for s in range(N):
+        for q in range(M):
+            best = -np.inf
+            for i in range(vstart[s], vstart[s + 1]):
+                best = max(best, V[i, 0] * D[q, 0] + V[i, 1] * D[q, 1] + V[i, 2] * D[q, 2])
+            out[s, q] = best if vstart[s + 1] > vstart[s] else np.nan
+
+
+@njit(cache=True)
+def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, D, P1, P2, alpha, out):
+    """Largest d.F over F within the cone |p1.F| <= alpha d.F, |p2.F| <= alpha d.F.
+
+    The maximum sits at a vertex of (F cut by the cone): the origin (value 0, always feasible),
+    a vertex of F inside the cone, a crossing of an edge of F with a face plane of the cone,
+    or the exit point of an edge ray of the cone through a facet of F; all are evaluated.
+    vstart/fstart/estart (N + 1,) index V (vertices), Nrm/Off (facets), Ed (edges, as vertex
+    indices local to each sample); D, P1, P2 (M, 3); out (N, M).
+    """
+    N = vstart.shape[0] - 1
+    M = D.shape[0]
+    g = np.empty(V.shape[0] + 1)
+    for s in range(N):
+        v0 = vstart[s]
+        v1 = vstart[s + 1]
+        if v1 == v0:
+            for q in range(M):
+                out[s, q] = np.nan
+            continue
+        tol = REL_TOL * scale[s]
+        for q in range(M):
+            d0 = D[q, 0]
+            d1 = D[q, 1]
+            d2 = D[q, 2]
+            best = 0.0
+            for i in range(v0, v1):
+                a = V[i, 0] * d0 + V[i, 1] * d1 + V[i, 2] * d2
+                if a <= best:
+                    continue
+                b1 = V[i, 0] * P1[q, 0] + V[i, 1] * P1[q, 1] + V[i, 2] * P1[q, 2]
+                b2 = V[i, 0] * P2[q, 0] + V[i, 1] * P2[q, 1] + V[i, 2] * P2[q, 2]
+                if abs(b1) <= alpha * a + tol and abs(b2) <= alpha * a + tol:
+                    best = a
+            for s1 in (-1.0, 1.0):
+                for s2 in (-1.0, 1.0):
+                    r0 = d0 + alpha * (s1 * P1[q, 0] + s2 * P2[q, 0])
+                    r1 = d1 + alpha * (s1 * P1[q, 1] + s2 * P2[q, 1])
+                    r2 = d2 + alpha * (s1 * P1[q, 2] + s2 * P2[q, 2])
+                    step = np.inf
+                    for f in range(fstart[s], fstart[s + 1]):
+                        dn = Nrm[f, 0] * r0 + Nrm[f, 1] * r1 + Nrm[f, 2] * r2
+                        if dn > 0.0:
+                            step = min(step, max(Off[f], 0.0) / dn)
+                    if np.isfinite(step):
+                        best = max(best, step)  # d.r = 1
+            for face in range(4):
+                if face < 2:
+                    sg = 1.0 if face == 0 else -1.0
+                    n0 = sg * P1[q, 0] - alpha * d0
+                    n1 = sg * P1[q, 1] - alpha * d1
+                    n2 = sg * P1[q, 2] - alpha * d2
+                else:
+                    sg = 1.0 if face == 2 else -1.0
+                    n0 = sg * P2[q, 0] - alpha * d0
+                    n1 = sg * P2[q, 1] - alpha * d1
+                    n2 = sg * P2[q, 2] - alpha * d2
+                for i in range(v0, v1):
+                    g[i - v0] = V[i, 0] * n0 + V[i, 1] * n1 + V[i, 2] * n2
+                for e in range(estart[s], estart[s + 1]):
+                    ia = Ed[e, 0]
+                    ib = Ed[e, 1]
+                    ga = g[ia]
+                    gb = g[ib]
+                    if ga * gb >= 0.0:
+                        continue
+                    lam = ga / (ga - gb)
+                    x0 = V[v0 + ia, 0] + lam * (V[v0 + ib, 0] - V[v0 + ia, 0])
+                    x1 = V[v0 + ia, 1] + lam * (V[v0 + ib, 1] - V[v0 + ia, 1])
+                    x2 = V[v0 + ia, 2] + lam * (V[v0 + ib, 2] - V[v0 + ia, 2])
+                    a = x0 * d0 + x1 * d1 + x2 * d2
+                    if a <= best:
+                        continue
+                    b1 = x0 * P1[q, 0] + x1 * P1[q, 1] + x2 * P1[q, 2]
+                    b2 = x0 * P2[q, 0] + x1 * P2[q, 1] + x2 * P2[q, 2]
+                    if abs(b1) <= alpha * a + tol and abs(b2) <= alpha * a + tol:
+                        best = a
+            out[s, q] = best
