@@ -327,3 +327,43 @@ def test_one_set_as_json(model_C):
     assert {"vertices_N", "facets", "volume_N3", "chebyshev_center_N", "chebyshev_radius_N", "torque_limit_Nm"} <= set(d)
     assert set(d["facets"]) >= {"normals", "offsets"} and d["torque_limit_Nm"] == 0.05
     assert feasible_sets(model_C[0], np.inf)[0].to_dict()["torque_limit_Nm"] is None
+
+
+# ------------------------------------------------------------------ certificate and fallback
+def test_watertight_certificate():
+    """The facets of a cube close up; without one facet, or with one edge reversed, they do not."""
+    from thumbopt.forcesets._kernel import _watertight
+
+    faces = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [2, 3, 7, 6], [1, 2, 6, 5], [0, 4, 7, 3]]
+
+    def check(fs):
+        flat = np.array([v for f in fs for v in f], dtype=np.int64)
+        pn = np.array([len(f) for f in fs], dtype=np.int64)
+        return _watertight(flat, pn, len(fs), 8, np.empty(flat.size, np.int64))
+
+    assert check(faces)
+    assert not check(faces[:-1])
+    assert not check(faces[:-1] + [faces[-1][::-1]])
+
+
+def test_a_set_that_fails_its_certificate_is_rebuilt_by_brute_force(model_C, monkeypatch):
+    from thumbopt.forcesets import _kernel as K
+    from thumbopt.forcesets import sets as sets_mod
+
+    rng = np.random.default_rng(14)
+    D = unit(rng, 12)
+    ref = feasible_sets(model_C, 0.05)
+    real = sets_mod._chunk
+
+    def failing(C, t, FMAX, VMAX):
+        out = real(C, t, FMAX, VMAX)
+        out["status"][0] = K.STATUS_FAILED
+        return out
+
+    monkeypatch.setattr(sets_mod, "_chunk", failing)
+    got = feasible_sets(model_C, 0.05)
+    assert list(got.status) == ["ok", "ok"]
+    assert got.volume_N3 == pytest.approx(ref.volume_N3, rel=GEOM_TOL)
+    assert np.abs(got.support(D) - ref.support(D)).max() <= GEOM_TOL * ref.scale_N.max()
+    assert np.abs(got.cone_max(D) - ref.cone_max(D)).max() <= GEOM_TOL * ref.scale_N.max()
+    assert got.chebyshev_radius_N == pytest.approx(ref.chebyshev_radius_N, rel=1e-7)

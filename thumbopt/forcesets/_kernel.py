@@ -16,8 +16,11 @@ and limits ``t_j >= 0``; the set is ``F = {sum_i a_i f_i : a in [0, 1]^n, |sum_i
    optimal for ``d``, and this candidate gives no facet. Any point: it is a maximizer (primal
    feasible and complementary to a dual feasible point), so the points span the face.
 3. The face's convex hull in its plane; a facet when its area is positive.
-4. Facets deduplicated (same normal and centroid); vertices = the corners of the facet polygons,
+4. Facets found twice (same plane) are merged: the hull of both copies; vertices = the corners of the facet polygons,
    deduplicated; volume = sum over facets of offset * area / 3.
+5. Certificate: every directed edge of the facet polygons has exactly one reverse. The facets are
+   faces of F by construction, so a closed surface of them is F's whole boundary. A sample that
+   fails it comes back ``STATUS_FAILED`` (the caller rebuilds it by brute force).
 
 Tolerances are relative to the data's scale (``REL_TOL``). A sample whose set is lower
 dimensional comes back ``STATUS_DEGENERATE`` (the caller handles it); non-finite data
@@ -36,6 +39,11 @@ STATUS_FAILED = 3
 
 #: Relative tolerance of every decision (reduced cost zero, torque on its limit, collinear, duplicate).
 REL_TOL = 1e-9
+#: A reduced cost f_i.d - nu.tau_i is zero within this times |f_i| + |nu||tau_i| (rounding of the
+#: candidate normal and of the product; looser lets near-optimal points onto a face).
+ZERO_REL = 1e-11
+#: A face thinner than this times the scale (width = 2 area / perimeter) is an edge or a vertex.
+THIN_REL = 1e-10
 #: Most activations free on one face (more: STATUS_FAILED).
 MAX_FREE = 12
 #: Most points enumerated on one face.
@@ -113,7 +121,7 @@ def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, mode, Tw, pts):
         for j in range(k):
             r -= nu[j] * GT[j, i]
             tol += abs(nu[j] * GT[j, i])
-        tol *= REL_TOL
+        tol *= ZERO_REL
         if r > tol:
             bF0 += GF[0, i]
             bF1 += GF[1, i]
@@ -388,6 +396,19 @@ def _hull2(xs, ys, npts, order, hull, tol_len):
 
 
 @njit(cache=True)
+def _area_perimeter(xs, ys, hull, h):
+    """(area, perimeter) of the polygon with corners hull[:h] (counter-clockwise)."""
+    area = 0.0
+    perim = 0.0
+    for q in range(h):
+        a = hull[q]
+        b = hull[(q + 1) % h]
+        area += xs[a] * ys[b] - xs[b] * ys[a]
+        perim += np.hypot(xs[b] - xs[a], ys[b] - ys[a])
+    return 0.5 * area, perim
+
+
+@njit(cache=True)
 def _not_left(xs, ys, a, b, i, tol_len):
     """b is not a strict left turn from a to i: within tol_len of the line a-i, or right of it."""
     cr = (xs[b] - xs[a]) * (ys[i] - ys[a]) - (ys[b] - ys[a]) * (xs[i] - xs[a])
@@ -430,12 +451,13 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
     ys = np.empty(FACE_POINTS)
     order = np.empty(FACE_POINTS, np.int64)
     hull = np.empty(FACE_POINTS + 1, np.int64)
-    cents = np.empty((FMAX, 3))
     areas = np.empty(FMAX)
+    mp = np.empty((2 * POLY_MAX, 3))
     ppts = np.empty((FMAX, POLY_MAX, 3))
     allp = np.empty((FMAX * POLY_MAX, 3))
     allx = np.empty(FMAX * POLY_MAX)
     uniq_of = np.empty(FMAX * POLY_MAX, np.int64)
+    ekeys = np.empty(pflat.shape[1], np.int64)
     for s in range(N):
         nfac[s] = 0
         nvert[s] = 0
@@ -580,53 +602,67 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
                         h = _hull2(xs, ys, npts, order, hull, tol_len)
                         if h < 3:
                             continue
-                        area = 0.0
-                        perim = 0.0
-                        cx = 0.0
-                        cy = 0.0
-                        for q in range(h):
-                            a_ = hull[q]
-                            b_ = hull[(q + 1) % h]
-                            cr = xs[a_] * ys[b_] - xs[b_] * ys[a_]
-                            area += cr
-                            cx += (xs[a_] + xs[b_]) * cr
-                            cy += (ys[a_] + ys[b_]) * cr
-                            perim += np.hypot(xs[b_] - xs[a_], ys[b_] - ys[a_])
-                        area *= 0.5
-                        if area <= 5.0 * tol_len * perim:  # thinner than 10 tol_len: an edge or a vertex
+                        area, perim = _area_perimeter(xs, ys, hull, h)
+                        if area <= 0.5 * THIN_REL * sc * perim:  # thinner than THIN_REL * sc: an edge or a vertex
                             continue
-                        if h > POLY_MAX or nf >= FMAX or used + h > pflat.shape[1]:
-                            failed = True
-                            break
                         off = 0.0
                         for q in range(h):
                             p = hull[q]
                             off += pts[p, 0] * d[0] + pts[p, 1] * d[1] + pts[p, 2] * d[2]
                         off /= h
-                        # area centroid (unchanged by collinear corners), back in 3-D
-                        cx /= 6.0 * area
-                        cy /= 6.0 * area
-                        c0 = cx * u[0] + cy * v[0] + off * d[0]
-                        c1 = cx * u[1] + cy * v[1] + off * d[1]
-                        c2 = cx * u[2] + cy * v[2] + off * d[2]
-                        dup = False
+                        # a plane found before: the same face (a supporting plane touches F in one face);
+                        # with tolerances a candidate may see part of it, so keep the hull of both
+                        # (the same plane: every corner of each copy within tol_len of the other's plane;
+                        # distinct facets can be parallel to 1e-6 rad, so normals alone do not tell)
+                        g_dup = -1
                         for g in range(nf):
                             dot = normals[s, g, 0] * d[0] + normals[s, g, 1] * d[1] + normals[s, g, 2] * d[2]
-                            if dot > 1.0 - 1e-10:
-                                dc = np.sqrt((cents[g, 0] - c0) ** 2 + (cents[g, 1] - c1) ** 2 + (cents[g, 2] - c2) ** 2)
-                                if dc <= 10.0 * tol_len and abs(offsets[s, g] - off) <= 10.0 * tol_len:
-                                    dup = True
-                                    break
-                        if dup:
+                            if dot < 1.0 - 1e-10 or abs(offsets[s, g] - off) > 10.0 * tol_len:
+                                continue
+                            same = True
+                            for q in range(h):
+                                p = hull[q]
+                                if abs(pts[p, 0] * normals[s, g, 0] + pts[p, 1] * normals[s, g, 1]
+                                       + pts[p, 2] * normals[s, g, 2] - offsets[s, g]) > tol_len:
+                                    same = False
+                            for q in range(pn[s, g]):
+                                if abs(ppts[g, q, 0] * d[0] + ppts[g, q, 1] * d[1] + ppts[g, q, 2] * d[2] - off) > tol_len:
+                                    same = False
+                            if same:
+                                g_dup = g
+                                break
+                        if g_dup >= 0:
+                            npm = 0
+                            for q in range(pn[s, g_dup]):
+                                for r in range(3):
+                                    mp[npm, r] = ppts[g_dup, q, r]
+                                npm += 1
+                            for q in range(h):
+                                for r in range(3):
+                                    mp[npm, r] = pts[hull[q], r]
+                                npm += 1
+                            for q in range(npm):
+                                xs[q] = mp[q, 0] * u[0] + mp[q, 1] * u[1] + mp[q, 2] * u[2]
+                                ys[q] = mp[q, 0] * v[0] + mp[q, 1] * v[1] + mp[q, 2] * v[2]
+                            h2 = _hull2(xs, ys, npm, order, hull, tol_len)
+                            if h2 > POLY_MAX or used - pn[s, g_dup] + h2 > pflat.shape[1]:
+                                failed = True
+                                break
+                            areas[g_dup], _ = _area_perimeter(xs, ys, hull, h2)
+                            used += h2 - pn[s, g_dup]
+                            pn[s, g_dup] = h2
+                            for q in range(h2):
+                                for r in range(3):
+                                    ppts[g_dup, q, r] = mp[hull[q], r]
                             continue
+                        if h > POLY_MAX or nf >= FMAX or used + h > pflat.shape[1]:
+                            failed = True
+                            break
                         normals[s, nf, 0] = d[0]
                         normals[s, nf, 1] = d[1]
                         normals[s, nf, 2] = d[2]
                         offsets[s, nf] = off
                         areas[nf] = area
-                        cents[nf, 0] = c0
-                        cents[nf, 1] = c1
-                        cents[nf, 2] = c2
                         pn[s, nf] = h
                         used += h
                         for q in range(h):
@@ -700,8 +736,52 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
             total_area += areas[g]
         if nf < 4 or vol <= 10.0 * tol_len * total_area:  # thinner than ~30 tol_len: flat
             status[s] = STATUS_DEGENERATE
+        elif not _watertight(pflat[s], pn[s], nf, nv, ekeys):
+            status[s] = STATUS_FAILED  # a facet is missing or malformed: the caller's brute force rebuilds it
         else:
             status[s] = STATUS_OK
+
+
+@njit(cache=True)
+def _watertight(flat, pn, nf, nv, keys):
+    """Every directed edge a->b of the facet polygons has exactly one reverse b->a, and none is
+    repeated: the facets close up into the boundary of a polytope. Since each facet is a face of
+    F (by construction), a closed surface of them is F's whole boundary: this certifies the set."""
+    nk = 0
+    tot = 0
+    for f in range(nf):
+        m = pn[f]
+        for q in range(m):
+            a = flat[tot + q]
+            b = flat[tot + (q + 1) % m]
+            if a == b:
+                return False
+            keys[nk] = a * nv + b
+            nk += 1
+        tot += m
+    ks = np.sort(keys[:nk])
+    for q in range(1, nk):
+        if ks[q] == ks[q - 1]:
+            return False
+    for q in range(nk):
+        a = ks[q] // nv
+        b = ks[q] % nv
+        rev = b * nv + a
+        lo = 0
+        hi = nk - 1
+        found = False
+        while lo <= hi:
+            mid = (lo + hi) // 2
+            if ks[mid] == rev:
+                found = True
+                break
+            if ks[mid] < rev:
+                lo = mid + 1
+            else:
+                hi = mid - 1
+        if not found:
+            return False
+    return True
 
 
 @njit(cache=True)
