@@ -35,6 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "thumbopt.commands.sensitivity",
     "thumbopt.commands.report",
     "thumbopt.commands.pathfit",
+    "thumbopt.commands.forceset",
 )
 
 

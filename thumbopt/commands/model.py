@@ -6,6 +6,10 @@
 - ``thumbopt model endpoint-forces [--model PATH] (--posture lateral|opposition | --coords ...)
   [--map auto|3x3|4x4] [--format table|csv]`` (CSV columns
   ``muscle,palmar_N_per_N,ulnar_N_per_N,proximal_N_per_N``, tip frame, per newton of tension).
+- ``thumbopt model c-matrix [--model PATH] (--posture P | --coords ...) [--format table|csv|json]``:
+  C = (J_s^T)^-1 R diag(F_max) at the posture, rows ``force_x, force_y, force_z`` (N per unit
+  activation, tip frame) and the tip torque rows (``torque_z``, N m), one column per muscle (CSV
+  header ``output,<muscle>...``; values at full precision, so others can check them).
 - ``thumbopt model import FILE.osim -o FILE.toml [--wrist flexion=DEG,...] [--force]``: convert to
   the project's model format (an existing FILE.toml is replaced only with ``--force``; the file is
   loaded back before it is moved into place).
@@ -67,6 +71,16 @@ def register(sub) -> None:
                    help="auto: IP joint rigid (3x3) for muscles that do not cross it, 4x4 otherwise")
     p.add_argument("--format", choices=("table", "csv"), default="table")
     p.set_defaults(func=cmd_endpoint_forces)
+
+    p = msub.add_parser("c-matrix", help="C at a posture: tip force (N) and torque (N m) per unit activation")
+    _add_model_arg(p)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
+    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
+                   help="posture in model coordinates, degrees: every coordinate once, within its range")
+    p.add_argument("--allow-out-of-range", action="store_true", help=_ALLOW_HELP)
+    p.add_argument("--format", choices=("table", "csv", "json"), default="table")
+    p.set_defaults(func=cmd_c_matrix)
 
     p = msub.add_parser("pearlman", help="endpoint force directions against Pearlman et al. 2004")
     _add_model_arg(p)
@@ -284,4 +298,33 @@ def cmd_build_default(args) -> int:
     )
     write_spec(spec, out, header=header)
     print(f"wrote {out}")
+    return 0
+
+
+def cmd_c_matrix(args) -> int:
+    import json
+
+    model = _model(args.model)
+    q, _ = _posture_q(model, args)
+    C = model.c_matrix(q[None])[0]
+    if not np.isfinite(C).all():
+        raise InputError("the tip Jacobian is near singular at this posture: no C matrix", key="--coords")
+    _tabled_note(model, q)
+    outputs, muscles = model.output_names, model.muscle_names
+    if args.format == "csv":
+        sys.stdout.write(format_csv(["output", *muscles], [[o, *(float(v) for v in C[i])] for i, o in enumerate(outputs)]))
+    elif args.format == "json":
+        print(json.dumps({
+            "model": model.name, "posture": args.posture or "coords",
+            "coordinates_deg": {c: math.degrees(float(v)) for c, v in zip(model.coordinate_names, q)},
+            "outputs": list(outputs), "muscles": list(muscles),
+            "units": {o: ("N" if o.startswith("force") else "N m") + " per unit activation" for o in outputs},
+            "frame": "tip: +x palmar, +y ulnar, +z proximal",
+            "definition": "C = (J_s^T)^-1 R diag(F_max) (Wohlman & Murray 2013 eq. 4); wrench = C a, 0 <= a <= 1",
+            "max_force_N": [float(v) for v in model.max_force_N],
+            "C": [[float(v) for v in row] for row in C]}, indent=1))
+    else:
+        print(f"C at posture {args.posture or 'coords'}: tip wrench per unit activation (force N, torque N m; "
+              "tip frame +x palmar, +y ulnar, +z proximal)")
+        print(format_table(["output", *muscles], [[o, *(float(v) for v in C[i])] for i, o in enumerate(outputs)]))
     return 0
