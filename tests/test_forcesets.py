@@ -362,7 +362,7 @@ def test_a_set_that_fails_its_certificate_is_rebuilt_by_brute_force(model_C, mon
 
     monkeypatch.setattr(sets_mod, "_chunk", failing)
     got = feasible_sets(model_C, 0.05)
-    assert list(got.status) == ["ok", "ok"]
+    assert list(got.status) == ["ok", "ok"] and list(got.rebuilt) == [True, False] and not ref.rebuilt.any()
     assert got.volume_N3 == pytest.approx(ref.volume_N3, rel=GEOM_TOL)
     assert np.abs(got.support(D) - ref.support(D)).max() <= GEOM_TOL * ref.scale_N.max()
     assert np.abs(got.cone_max(D) - ref.cone_max(D)).max() <= GEOM_TOL * ref.scale_N.max()

@@ -15,6 +15,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "thumbopt.bench.problems",
     "thumbopt.bench.qp",
     "thumbopt.bench.study",
+    "thumbopt.bench.forcesets",
 )
 
 

@@ -937,13 +937,14 @@ def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, D, P1, P2, alpha, o
 
     The maximum sits at a vertex of (F cut by the cone): the origin (value 0, always feasible),
     a vertex of F inside the cone, a crossing of an edge of F with a face plane of the cone,
-    or the exit point of an edge ray of the cone through a facet of F; all are evaluated.
+    or the exit point of an edge ray of the cone through a facet of F; all are evaluated (an
+    edge whose two ends are below the best value so far cannot cross higher, and is skipped).
     vstart/fstart/estart (N + 1,) index V (vertices), Nrm/Off (facets), Ed (edges, as vertex
     indices local to each sample); D, P1, P2 (M, 3); out (N, M).
     """
     N = vstart.shape[0] - 1
     M = D.shape[0]
-    g = np.empty(V.shape[0] + 1)
+    a = np.empty(V.shape[0] + 1)
     for s in range(N):
         v0 = vstart[s]
         v1 = vstart[s + 1]
@@ -958,13 +959,14 @@ def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, D, P1, P2, alpha, o
             d2 = D[q, 2]
             best = 0.0
             for i in range(v0, v1):
-                a = V[i, 0] * d0 + V[i, 1] * d1 + V[i, 2] * d2
-                if a <= best:
+                ai = V[i, 0] * d0 + V[i, 1] * d1 + V[i, 2] * d2
+                a[i - v0] = ai
+                if ai <= best:
                     continue
                 b1 = V[i, 0] * P1[q, 0] + V[i, 1] * P1[q, 1] + V[i, 2] * P1[q, 2]
                 b2 = V[i, 0] * P2[q, 0] + V[i, 1] * P2[q, 1] + V[i, 2] * P2[q, 2]
-                if abs(b1) <= alpha * a + tol and abs(b2) <= alpha * a + tol:
-                    best = a
+                if abs(b1) <= alpha * ai + tol and abs(b2) <= alpha * ai + tol:
+                    best = ai
             for s1 in (-1.0, 1.0):
                 for s2 in (-1.0, 1.0):
                     r0 = d0 + alpha * (s1 * P1[q, 0] + s2 * P2[q, 0])
@@ -975,37 +977,41 @@ def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, D, P1, P2, alpha, o
                         dn = Nrm[f, 0] * r0 + Nrm[f, 1] * r1 + Nrm[f, 2] * r2
                         if dn > 0.0:
                             step = min(step, max(Off[f], 0.0) / dn)
+                            if step <= best:  # the exit only comes earlier: no gain from this ray
+                                break
                     if np.isfinite(step):
                         best = max(best, step)  # d.r = 1
-            for face in range(4):
-                if face < 2:
-                    sg = 1.0 if face == 0 else -1.0
-                    n0 = sg * P1[q, 0] - alpha * d0
-                    n1 = sg * P1[q, 1] - alpha * d1
-                    n2 = sg * P1[q, 2] - alpha * d2
-                else:
-                    sg = 1.0 if face == 2 else -1.0
-                    n0 = sg * P2[q, 0] - alpha * d0
-                    n1 = sg * P2[q, 1] - alpha * d1
-                    n2 = sg * P2[q, 2] - alpha * d2
-                for i in range(v0, v1):
-                    g[i - v0] = V[i, 0] * n0 + V[i, 1] * n1 + V[i, 2] * n2
-                for e in range(estart[s], estart[s + 1]):
-                    ia = Ed[e, 0]
-                    ib = Ed[e, 1]
-                    ga = g[ia]
-                    gb = g[ib]
+            for e in range(estart[s], estart[s + 1]):
+                ia = Ed[e, 0]
+                ib = Ed[e, 1]
+                if a[ia] <= best and a[ib] <= best:
+                    continue
+                xa0 = V[v0 + ia, 0]
+                xa1 = V[v0 + ia, 1]
+                xa2 = V[v0 + ia, 2]
+                xb0 = V[v0 + ib, 0]
+                xb1 = V[v0 + ib, 1]
+                xb2 = V[v0 + ib, 2]
+                pa1 = xa0 * P1[q, 0] + xa1 * P1[q, 1] + xa2 * P1[q, 2]
+                pb1 = xb0 * P1[q, 0] + xb1 * P1[q, 1] + xb2 * P1[q, 2]
+                pa2 = xa0 * P2[q, 0] + xa1 * P2[q, 1] + xa2 * P2[q, 2]
+                pb2 = xb0 * P2[q, 0] + xb1 * P2[q, 1] + xb2 * P2[q, 2]
+                for face in range(4):
+                    sg = 1.0 if face % 2 == 0 else -1.0
+                    if face < 2:  # the plane sg p1.x = alpha d.x
+                        ga = sg * pa1 - alpha * a[ia]
+                        gb = sg * pb1 - alpha * a[ib]
+                    else:
+                        ga = sg * pa2 - alpha * a[ia]
+                        gb = sg * pb2 - alpha * a[ib]
                     if ga * gb >= 0.0:
                         continue
                     lam = ga / (ga - gb)
-                    x0 = V[v0 + ia, 0] + lam * (V[v0 + ib, 0] - V[v0 + ia, 0])
-                    x1 = V[v0 + ia, 1] + lam * (V[v0 + ib, 1] - V[v0 + ia, 1])
-                    x2 = V[v0 + ia, 2] + lam * (V[v0 + ib, 2] - V[v0 + ia, 2])
-                    a = x0 * d0 + x1 * d1 + x2 * d2
-                    if a <= best:
+                    ax = a[ia] + lam * (a[ib] - a[ia])
+                    if ax <= best:
                         continue
-                    b1 = x0 * P1[q, 0] + x1 * P1[q, 1] + x2 * P1[q, 2]
-                    b2 = x0 * P2[q, 0] + x1 * P2[q, 1] + x2 * P2[q, 2]
-                    if abs(b1) <= alpha * a + tol and abs(b2) <= alpha * a + tol:
-                        best = a
+                    b1 = pa1 + lam * (pb1 - pa1)
+                    b2 = pa2 + lam * (pb2 - pa2)
+                    if abs(b1) <= alpha * ax + tol and abs(b2) <= alpha * ax + tol:
+                        best = ax
             out[s, q] = best

@@ -97,6 +97,8 @@ class ForceSets:
     with facet_start (N + 1,). facet_vertices (FV,) vertex indices local to the sample, with
     facet_vertex_start (F + 1,). edges (E, 2) local vertex indices with edge_start (N + 1,).
     scale_N : (N,) sum of the force column norms (tolerances are relative to it).
+    rebuilt : (N,) bool, built by the brute-force path (a lower-dimensional set, or one that
+    failed the closed-surface certificate or outgrew the kernel's buffers).
     torque_limit_Nm : per torque row of C (inf = free).
     """
 
@@ -116,6 +118,7 @@ class ForceSets:
     edges: np.ndarray
     edge_start: np.ndarray
     scale_N: np.ndarray
+    rebuilt: np.ndarray
     torque_limit_Nm: tuple[float, ...]
 
     @property
@@ -236,10 +239,12 @@ def feasible_sets(C, torque_limit=TORQUE_LIMIT_NM, *, chebyshev: bool = True, ch
     for s0 in range(0, N, max(1, int(chunk_size))):
         parts.append(_chunk(CL[s0:s0 + chunk_size], t, FMAX, VMAX))
     packed = _concatenate(parts)
-    # lower-dimensional sets, and the rare faces too large for the kernel's buffers: brute force
+    # lower-dimensional sets, failed certificates, faces too large for the kernel's buffers: brute force
+    rebuilt = np.zeros(N, dtype=bool)
     for i in np.flatnonzero((packed["status"] == K.STATUS_DEGENERATE) | (packed["status"] == K.STATUS_FAILED)):
         if n <= BRUTE_FORCE_MAX_COLUMNS:
             _replace_sample(packed, int(i), lowdim_set(CL[i], t))
+            rebuilt[i] = True
     status = np.asarray(STATUS_WORDS, dtype=object)[packed["status"]].astype(str)
     center = np.full((N, 3), np.nan)
     radius = np.full(N, np.nan)
@@ -261,7 +266,8 @@ def feasible_sets(C, torque_limit=TORQUE_LIMIT_NM, *, chebyshev: bool = True, ch
         chebyshev_radius_N=radius, chebyshev_certified=certified, vertices_N=packed["vertices"],
         vertex_start=packed["vstart"], facet_normals=packed["normals"], facet_offsets_N=packed["offsets"],
         facet_start=packed["fstart"], facet_vertices=packed["fv"], facet_vertex_start=packed["fvstart"],
-        edges=packed["edges"], edge_start=packed["estart"], scale_N=packed["scale"], torque_limit_Nm=limits)
+        edges=packed["edges"], edge_start=packed["estart"], scale_N=packed["scale"], rebuilt=rebuilt,
+        torque_limit_Nm=limits)
 
 
 def _chunk(C: np.ndarray, t: np.ndarray, FMAX: int, VMAX: int) -> dict:
