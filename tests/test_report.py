@@ -30,12 +30,14 @@ from thumbopt.report.results import REQUIRED_FILES
 from support.browser import assert_images_decoded, check_in_chromium
 
 REPO = Path(__file__).resolve().parents[1]
-SECTION_IDS = ("overview", "fig3", "table3", "factors", "convergence", "activations", "solvers", "pathfit", "manifest",
+SECTION_IDS = ("overview", "fig3", "table3", "factors", "convergence", "activations", "forcesets", "solvers", "pathfit",
+               "manifest",
                "versions", "machine", "timings", "sampling", "model", "data-sources", "assumptions", "manifest-json")
 
 
 def tiny_spec(tmp: Path) -> Path:
-    """quick.toml cut to two cells (sim 1 and sim 3: kinematics varies) and 12 samples, solved by highspy."""
+    """quick.toml cut to two cells (sim 1 and sim 3: kinematics varies) and 12 samples, solved by highspy, with
+    the feasible-force-set option (a coarse map)."""
     text = (REPO / "studies" / "quick.toml").read_text()
     text = text.replace('problem = "../problems/', f'problem = "{REPO}/problems/')
     for old, new in (("samples = 300", "samples = 12"), ('solver = "batched-simplex"', 'solver = "highspy"')):
@@ -43,6 +45,7 @@ def tiny_spec(tmp: Path) -> Path:
         text = text.replace(old, new)
     text = re.sub(r"(?m)^moment_arms = \[.*\]", 'moment_arms = ["model"]', text)
     text = re.sub(r"(?m)^max_forces = \[.*\]", 'max_forces = ["imaging"]', text)
+    text += "\n[forcesets]\nmap_step_deg = 30\n"
     p = tmp / "tiny.toml"
     p.write_text(text)
     return p
@@ -119,7 +122,8 @@ def test_report_files(study):
     assert html_path.exists() and (study / "report" / "report.md").exists()
     names = figure_names(study / "report")
     assert {"fig3_sim1", "fig3_all_cells", "table3", "factor_effects", "convergence_lateral",
-            "convergence_opposition", "activations_sim1"} <= names
+            "convergence_opposition", "activations_sim1", "forceset_mean_sim1", "forceset_volumes",
+            "forceset_map_sim1_lateral", "forceset_map_sim1_opposition"} <= names
     for n in names:
         assert (study / "report" / "figures" / f"{n}.svg").read_bytes().lstrip().startswith((b"<?xml", b"<svg"))
         assert (study / "report" / "figures" / f"{n}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -71,6 +71,16 @@ ASSUMPTIONS: tuple[tuple[str, str, str], ...] = (
                      "the tip that way, as in a one-muscle study) has error 0 and counts as converged; with no counted "
                      "sample, or a final mean of 0 from samples that differ, the relative criterion is undefined (NaN, "
                      "not converged)."),
+    ("F1", "forcesets", "A feasible force set limits every output tip torque by the same limit (default 0.05 N m): the "
+                        "axial torque of the 4-DOF thumb, both tip torques J_s keeps for the 5-DOF thumb (x and y by "
+                        "default, A6), as the shipped studies' problem (S7); `inf` leaves them free."),
+    ("F2", "forcesets", "The set at the mean parameters of a cell and posture is the study's sampling with nothing "
+                        "varied (every parameter at the mean of its distribution: the seed's Table 1 or VC2003 posture, "
+                        "path or Smutz mean moment arms, mean PCSAs and bone lengths), not the mean of the sampled values "
+                        "(which differs where joint angles are redrawn at a limit, S2)."),
+    ("F3", "forcesets", "The share of a set's volume that the five directions reach is that of the hull of the origin and "
+                        "the five LP optimal forces the solver returned; where an LP optimum is not unique, another "
+                        "optimal force along the same direction gives another share."),
     ("A12", "pathfit", "Each thumb bone (trapezium, first metacarpal, proximal and distal phalanx) is represented by the "
                        "smallest capsule about its mesh's principal axis that contains the whole mesh "
                        "(thumbopt/data/bone_proxies.toml); a fitted path must clear every capsule in the two seed "

@@ -1,5 +1,5 @@
 """``thumbopt study run SPEC -o DIR [--samples N] [--solver NAME] [--resume]
-[--workers N | --executor dask --scheduler ADDRESS] [--no-report]``;
+[--workers N | --executor dask --scheduler ADDRESS] [--no-report] [--forcesets]``;
 ``thumbopt study vc2003-choices SIM1.toml SIM2.toml -o DIR [--samples N] [--workers N]``
 (:mod:`thumbopt.study.vc2003_choices`).
 
@@ -38,6 +38,8 @@ def register(sub) -> None:
     p.add_argument("--executor", choices=("inprocess", "process", "dask"), default=None)
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask.distributed scheduler address")
     p.add_argument("--no-report", action="store_true", help="do not write the HTML/Markdown report")
+    p.add_argument("--forcesets", action="store_true",
+                   help="also store per-sample feasible force sets (the spec's [forcesets] table, or its defaults)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
     from thumbopt.study.vc2003_choices import add_arguments, main_args
@@ -148,7 +150,8 @@ def cmd_run(args) -> int:
 
     executor = _executor(args)
     spec = load_study(resolve_spec(args.spec, "study", key="SPEC")).with_overrides(samples=args.samples,
-                                                                                   solver=args.solver)
+                                                                                   solver=args.solver,
+                                                                                   forcesets=args.forcesets)
     try:
         summary = run_study(spec, args.output, resume=args.resume, executor=executor, workers=args.workers,
                             scheduler=args.scheduler, progress=False if args.quiet else None)

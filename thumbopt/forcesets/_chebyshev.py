@@ -13,12 +13,13 @@ import numpy as np
 
 
 def chebyshev_balls(normals: np.ndarray, offsets: np.ndarray, fstart: np.ndarray, samples: np.ndarray,
-                    scale: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    reach: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(centres (S, 3), radii (S,), certified (S,))`` for the listed samples.
 
-    normals (F, 3) and offsets (F,) packed with fstart (N + 1,); samples (S,) indices; scale (N,)
-    the sets' size (N), used as a finite upper bound of the radius (so the engine starts dual
-    feasible).
+    normals (F, 3) and offsets (F,) packed with fstart (N + 1,); samples (S,) indices; reach (N,)
+    the largest vertex norm of each set (N): a ball inside the set lies inside the ball of that
+    radius about the origin, so it bounds the radius (finite, so the engine starts dual feasible,
+    and of the set's own size, so the certificate is relative to it).
     """
     from thumbopt.solvers.base import StandardLP
     from thumbopt.solvers.batched_simplex import solve_standard_lp
@@ -37,7 +38,7 @@ def chebyshev_balls(normals: np.ndarray, offsets: np.ndarray, fstart: np.ndarray
     c = np.zeros((S, 4))
     c[:, 3] = 1.0
     lb = np.array([-np.inf, -np.inf, -np.inf, 0.0])
-    ub = np.concatenate([np.full((S, 3), np.inf), scale[samples, None]], axis=1)
+    ub = np.concatenate([np.full((S, 3), np.inf), np.maximum(reach[samples], 1e-300)[:, None]], axis=1)
     res = solve_standard_lp(StandardLP(c, G, h, np.broadcast_to(lb, (S, 4)), ub), tol=tol)
     ok = res.certified & (res.status == "optimal")
     centre = np.where(ok[:, None], res.x[:, :3], np.nan)

@@ -919,20 +919,21 @@ def support_dual(C, t, D, out):
 
 
 @njit(cache=True)
-def support_vertices(vstart, V, D, out):
-    """out[s, q] = max over the sample's vertices V[vstart[s]:vstart[s+1]] of D[q].v (NaN if none)."""
-    N = vstart.shape[0] - 1
+def support_vertices(vstart, V, sel, D, out):
+    """out[k, q] = max over the vertices V[vstart[s]:vstart[s+1]] of sample s = sel[k] of D[q].v
+    (NaN if it has none)."""
     M = D.shape[0]
-    for s in range(N):
+    for k in range(sel.shape[0]):
+        s = sel[k]
         for q in range(M):
             best = -np.inf
             for i in range(vstart[s], vstart[s + 1]):
                 best = max(best, V[i, 0] * D[q, 0] + V[i, 1] * D[q, 1] + V[i, 2] * D[q, 2])
-            out[s, q] = best if vstart[s + 1] > vstart[s] else np.nan
+            out[k, q] = best if vstart[s + 1] > vstart[s] else np.nan
 
 
 @njit(cache=True)
-def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, D, P1, P2, alpha, out):
+def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, sel, D, P1, P2, alpha, out):
     """Largest d.F over F within the cone |p1.F| <= alpha d.F, |p2.F| <= alpha d.F.
 
     The maximum sits at a vertex of (F cut by the cone): the origin (value 0, always feasible),
@@ -940,17 +941,17 @@ def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, D, P1, P2, alpha, o
     or the exit point of an edge ray of the cone through a facet of F; all are evaluated (an
     edge whose two ends are below the best value so far cannot cross higher, and is skipped).
     vstart/fstart/estart (N + 1,) index V (vertices), Nrm/Off (facets), Ed (edges, as vertex
-    indices local to each sample); D, P1, P2 (M, 3); out (N, M).
+    indices local to each sample); sel (K,) the samples to evaluate; D, P1, P2 (M, 3); out (K, M).
     """
-    N = vstart.shape[0] - 1
     M = D.shape[0]
     a = np.empty(V.shape[0] + 1)
-    for s in range(N):
+    for k in range(sel.shape[0]):
+        s = sel[k]
         v0 = vstart[s]
         v1 = vstart[s + 1]
         if v1 == v0:
             for q in range(M):
-                out[s, q] = np.nan
+                out[k, q] = np.nan
             continue
         tol = REL_TOL * scale[s]
         for q in range(M):
@@ -1014,4 +1015,4 @@ def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, D, P1, P2, alpha, o
                     b2 = pa2 + lam * (pb2 - pa2)
                     if abs(b1) <= alpha * ax + tol and abs(b2) <= alpha * ax + tol:
                         best = ax
-            out[s, q] = best
+            out[k, q] = best

@@ -151,9 +151,25 @@ def lowdim_set(C: np.ndarray, t: np.ndarray) -> dict:
         hull = ConvexHull(P)
         verts = P[hull.vertices]
         remap = {int(j): i for i, j in enumerate(hull.vertices)}
+        # qhull triangulates: merge the triangles of one plane into its facet polygon
+        groups: list[tuple[np.ndarray, float, set[int]]] = []
+        flat = REL_TOL * float(np.abs(P).max())  # of the set's own size: C may be far larger
         for eq, simplex in zip(hull.equations, hull.simplices):
-            normals.append(eq[:3])
-            offsets.append(float(-eq[3]))
-            polys.append([remap[int(j)] for j in simplex])
+            for n_g, h_g, members in groups:
+                if n_g @ eq[:3] > 1 - 1e-12 and abs(h_g + eq[3]) <= flat and (np.abs(P[simplex] @ n_g - h_g) <= flat).all():
+                    members.update(remap[int(j)] for j in simplex)
+                    break
+            else:
+                groups.append((eq[:3], float(-eq[3]), {remap[int(j)] for j in simplex}))
+        for n_g, h_g, members in groups:
+            idx = np.array(sorted(members))
+            e = np.eye(3)[int(np.argmin(np.abs(n_g)))]
+            u = e - (e @ n_g) * n_g
+            u /= np.linalg.norm(u)
+            v = np.cross(n_g, u)
+            ring = _hull2d(np.stack([verts[idx] @ u, verts[idx] @ v], axis=1), flat * float(np.abs(P).max()))
+            normals.append(n_g)
+            offsets.append(h_g)
+            polys.append([int(i) for i in idx[ring]])
     return {"vertices": np.asarray(verts, dtype=float).reshape(-1, 3), "normals": np.asarray(normals).reshape(-1, 3),
             "offsets": np.asarray(offsets, dtype=float), "polygons": polys, "dimension": dim}

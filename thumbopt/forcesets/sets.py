@@ -151,29 +151,39 @@ class ForceSets:
             chebyshev_center_N=self.chebyshev_center_N[i].copy(), chebyshev_radius_N=float(self.chebyshev_radius_N[i]),
             dimension=int(self.dimension[i]), torque_limit_Nm=self.torque_limit_Nm, status=str(self.status[i]))
 
-    def support(self, directions) -> np.ndarray:
-        """(N, M) support function max over the set of d.F for directions (M, 3) (normalized here)."""
+    def _selection(self, samples) -> np.ndarray:
+        sel = np.arange(self.N) if samples is None else np.asarray(samples, dtype=np.int64).reshape(-1)
+        if sel.size and (sel.min() < 0 or sel.max() >= self.N):
+            raise IndexError(f"samples must be in 0..{self.N - 1}")
+        return np.ascontiguousarray(sel, dtype=np.int64)
+
+    def support(self, directions, samples=None) -> np.ndarray:
+        """(N, M) support function max over the set of d.F for directions (M, 3) (normalized
+        here); ``samples`` (K,) indices: only those rows, (K, M)."""
         D = unit_directions(directions)
-        out = np.empty((self.N, D.shape[0]))
-        K.support_vertices(self.vertex_start.astype(np.int64), np.ascontiguousarray(self.vertices_N), D, out)
+        sel = self._selection(samples)
+        out = np.empty((sel.size, D.shape[0]))
+        K.support_vertices(self.vertex_start.astype(np.int64), np.ascontiguousarray(self.vertices_N), sel, D, out)
         return out
 
-    def cone_max(self, directions, off_axis: float = 0.17) -> np.ndarray:
+    def cone_max(self, directions, off_axis: float = 0.17, samples=None) -> np.ndarray:
         """(N, M) largest d.F over the set with each perpendicular component at most
         ``off_axis`` times it: the seed's LP in every direction (perpendiculars as
-        :func:`thumbopt.forcesets.directions.cone_axes`)."""
+        :func:`thumbopt.forcesets.directions.cone_axes`); ``samples`` as for :meth:`support`."""
         from thumbopt.forcesets.directions import cone_axes
 
         if not (math.isfinite(off_axis) and off_axis >= 0):
             raise InputError(f"off_axis must be a finite number >= 0, got {off_axis!r}", key="off_axis")
         D = unit_directions(directions)
         P1, P2 = cone_axes(D)
-        out = np.empty((self.N, D.shape[0]))
+        sel = self._selection(samples)
+        out = np.empty((sel.size, D.shape[0]))
         K.cone_max(self.vertex_start.astype(np.int64), np.ascontiguousarray(self.vertices_N),
                    self.facet_start.astype(np.int64), np.ascontiguousarray(self.facet_normals),
                    np.ascontiguousarray(self.facet_offsets_N), self.edge_start.astype(np.int64),
-                   np.ascontiguousarray(self.edges, dtype=np.int64), self.scale_N, D, P1, P2, float(off_axis), out)
-        out[self.status == "invalid"] = np.nan
+                   np.ascontiguousarray(self.edges, dtype=np.int64), self.scale_N, sel, D, P1, P2, float(off_axis),
+                   out)
+        out[self.status[sel] == "invalid"] = np.nan
         return out
 
 
@@ -258,8 +268,12 @@ def feasible_sets(C, torque_limit=TORQUE_LIMIT_NM, *, chebyshev: bool = True, ch
     if chebyshev and full.any():
         from thumbopt.forcesets._chebyshev import chebyshev_balls
 
-        c, r, ok = chebyshev_balls(packed["normals"], packed["offsets"], packed["fstart"], np.flatnonzero(full),
-                                   packed["scale"])
+        norms = np.linalg.norm(packed["vertices"], axis=1)
+        reach = np.zeros(N)
+        nv = np.diff(packed["vstart"])
+        starts = packed["vstart"][:-1][nv > 0]
+        reach[nv > 0] = np.maximum.reduceat(norms, starts)
+        c, r, ok = chebyshev_balls(packed["normals"], packed["offsets"], packed["fstart"], np.flatnonzero(full), reach)
         center[full], radius[full], certified[full] = c, r, ok
     return ForceSets(
         status=status, dimension=packed["dimension"], volume_N3=packed["volume"], chebyshev_center_N=center,

@@ -23,6 +23,7 @@ from thumbopt.errors import ResultsError
 from thumbopt.report import figures as figs
 from thumbopt.report import style as st
 from thumbopt.report.document import Bullets, Details, FigureRef, RenderedFigure, Report, Section, Table, Text
+from thumbopt.report.forcesets_section import forcesets_blocks
 from thumbopt.report.pathfit_hook import PROVIDER_FUNCTION, PROVIDER_MODULE, pathfit_figures
 from thumbopt.report.results import StoredResults, cell_label, load_results
 from thumbopt.study.analysis import FACTOR_PAIRS, SEED_FACTOR_EFFECTS, factor_effects, published_table3
@@ -558,6 +559,7 @@ def build_report(results: StoredResults | str | Path, *, cells: Sequence[int] | 
         b.section("factors", "Factor effects", b.factors),
         b.section("convergence", "Convergence", b.convergence),
         b.section("activations", "Muscle activation patterns", b.activations),
+        b.section("forcesets", "Feasible force sets", lambda: forcesets_blocks(b)),
         b.section("solvers", "Solvers", b.solvers),
         b.section("pathfit", "Path-fit figures (Fig. 4 and Fig. 5 analogs)", b.pathfit),
         *b.manifest_sections(),

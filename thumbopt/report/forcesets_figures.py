@@ -151,8 +151,9 @@ def force_map_figure(lon: np.ndarray, lat: np.ndarray, panels: Sequence[MapPanel
                 lons = [-180.0, 180.0] if at_seam else [m.lon_deg]
                 ax.scatter(lons, [m.lat_deg] * len(lons), s=36, facecolor="none", edgecolor=m.colour, lw=1.4,
                            zorder=3, clip_on=False)
-                ax.annotate(m.label, (lons[0], m.lat_deg), xytext=(5, 4), textcoords="offset points", fontsize=8,
-                            color=m.colour, zorder=4, annotation_clip=False)
+                right = lons[0] > 120  # labels near the right edge go to the left of their mark
+                ax.annotate(m.label, (lons[0], m.lat_deg), xytext=(-5 if right else 5, 4), textcoords="offset points",
+                            fontsize=8, color=m.colour, zorder=4, annotation_clip=False, ha="right" if right else "left")
             ax.set_xlim(-180, 180)
             ax.set_ylim(-90, 90)
             ax.set_xticks(np.arange(-180, 181, 45))
@@ -174,9 +175,12 @@ def volume_distribution_figure(groups: dict[str, np.ndarray], title: str = "", u
         ax = fig.subplots()
         data = [np.asarray(groups[n], dtype=float)[np.isfinite(groups[n]) & (np.asarray(groups[n]) > 0)]
                 for n in names]
-        ax.boxplot(data, vert=False, whis=(5, 95), showfliers=False, widths=0.6,
-                   medianprops={"color": st.OKABE_ITO["vermillion"]}, boxprops={"color": st.OURS},
-                   whiskerprops={"color": st.OURS}, capprops={"color": st.OURS})
+        style = dict(whis=(5, 95), showfliers=False, widths=0.6, medianprops={"color": st.OKABE_ITO["vermillion"]},
+                     boxprops={"color": st.OURS}, whiskerprops={"color": st.OURS}, capprops={"color": st.OURS})
+        try:  # matplotlib >= 3.10
+            ax.boxplot(data, orientation="horizontal", **style)
+        except TypeError:
+            ax.boxplot(data, vert=False, **style)
         ax.set_yticks(np.arange(1, len(names) + 1), names)
         ax.invert_yaxis()
         ax.set_xscale("log")

@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -59,6 +60,7 @@ class TaskResult:
     seconds: dict[str, float] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     spawn_key: tuple[int, ...] = ()
+    forcesets: Any = None  # thumbopt.forcesets.study.ForceSetTask with the [forcesets] option
 
 
 @lru_cache(maxsize=4)
@@ -116,7 +118,14 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
         res["dual_residual"][d] = np.where(ok, part.dual_residual, np.nan)
         res["gap"][d] = np.where(ok, part.gap, np.nan)
     t_solve = time.perf_counter() - t1
+    fsets = None
+    if spec.forcesets is not None:  # the study option: feasible-set summaries of the same samples
+        from thumbopt.forcesets.study import task_forcesets
+
+        lp_force = {d: np.where(res["certified"][d][:, None], res["force_N"][d], np.nan) for d in spec.directions}
+        fsets = task_forcesets(spec, cell, posture, samples, lp_force, model)
     return TaskResult(
+        forcesets=fsets,
         cell=cell, posture=posture, samples=samples, directions=spec.directions, torque_names=torque_names,
         solver=sol.solver, fallbacks=fallbacks, warnings=tuple(warnings),
         seconds={"sampling_and_C": t_sample, "solving": t_solve, "total": time.perf_counter() - t0, "lps": N * len(spec.directions)},

@@ -195,6 +195,7 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
     from thumbopt.solvers import available_backends
 
     table = store.assemble()
+    forcesets = store.assemble_forcesets()
     summary = summarize(table, directions=spec.directions, postures=spec.postures, last_fraction=spec.last_fraction,
                         tolerance=spec.tolerance, human=spec.human, published=spec.published,
                         sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)))
@@ -249,5 +250,8 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
                                           for r in summary.table3}},
         "outputs": ["samples.parquet", "summary.csv", "table3.csv", "manifest.json"],
     }
+    if forcesets is not None:
+        manifest["forcesets"] = forcesets
+        manifest["outputs"] += forcesets["outputs"]
     atomic_write_text(d / "manifest.json", json.dumps(manifest, indent=2, default=float))
     return summary

@@ -143,6 +143,9 @@ class StudySpec:
     def key_of(self, key: str) -> tuple[str | None, str]:
         """``(file, key)`` an error about ``key`` names: the option if it was overridden."""
         return (None, f"--{key}") if key in self.overridden else (self.path, key)
+    #: thumbopt.forcesets.study.ForceSetOptions when the spec has a [forcesets] table (or
+    #: ``--forcesets``): per-sample feasible-set summaries are stored beside the LPs.
+    forcesets: Any = None
 
     @property
     def cells(self) -> tuple[Cell, ...]:
@@ -153,9 +156,15 @@ class StudySpec:
         """(cell, posture) pairs: the unit of work, of random streams and of stored results."""
         return tuple((c, p) for c in self.cells for p in self.postures)
 
-    def with_overrides(self, *, samples: int | None = None, solver: str | None = None) -> StudySpec:
-        """The spec with ``--samples`` / ``--solver`` given on the command line (checked as the spec's keys)."""
+    def with_overrides(self, *, samples: int | None = None, solver: str | None = None,
+                       forcesets: bool = False) -> StudySpec:
+        """The spec with ``--samples`` / ``--solver`` given on the command line (checked as the spec's keys)
+        and, with ``forcesets``, the [forcesets] option (its defaults) when the spec has none."""
         out = self
+        if forcesets and out.forcesets is None:
+            from thumbopt.forcesets.study import ForceSetOptions
+
+            out = replace(out, forcesets=ForceSetOptions())
         if samples is not None:
             problem = _sample_count_problem(samples)
             if problem:
@@ -174,6 +183,12 @@ class StudySpec:
             d[k] = list(d[k])
         d["orthogonal"]["torque_components"] = list(self.orthogonal.torque_components)
         d.pop("overridden")
+        if self.forcesets is None:  # absent, so that specs without the option keep their fingerprint
+            d.pop("forcesets")
+        else:
+            from thumbopt.forcesets.study import options_dict
+
+            d["forcesets"] = options_dict(self.forcesets)
         return d
 
     def fingerprint_inputs(self) -> dict[str, Any]:
@@ -287,7 +302,7 @@ def load_study(path: str | Path) -> StudySpec:
 
     known_keys(d, "", {"name", "description", "model", "problem", "solver", "samples", "seed", "postures",
                        "directions", "muscles", "factors", "sampling", "reference", "convergence", "orthogonal",
-                       "analysis"})
+                       "analysis", "forcesets"})
     kinds = {str: "a string", int: "an integer", list: "a list", dict: "a table"}
 
     def get(key: str, kind, default=..., table: dict | None = None, where: str = ""):
@@ -411,7 +426,13 @@ def load_study(path: str | Path) -> StudySpec:
     tolerance = fraction(cd, "convergence", "tolerance", 0.02, upper_open=False)
     orthogonal = _orthogonal_options(get("orthogonal", dict, {}), err)
     analysis = _analysis_options(get("analysis", dict, {}), err, directions)
+    forcesets = None
+    if "forcesets" in d:
+        from thumbopt.forcesets.study import parse_options
+
+        forcesets = parse_options(d["forcesets"], err)
     return StudySpec(
+        forcesets=forcesets,
         name=name, path=file, model=model, problem=str(problem_path), solver=solver, samples=samples, seed=seed,
         postures=postures, directions=directions, factors=factors, muscles=muscles, distribution=distribution,
         truncation=truncation, vary=tuple(vary), human=human, published=published, last_fraction=last_fraction,

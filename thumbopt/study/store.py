@@ -420,7 +420,12 @@ class ResultsStore:
 
     def is_done(self, cell: Cell, posture: str) -> bool:
         pq_path, js_path = self.task_paths(cell, posture)
-        return pq_path.exists() and js_path.exists()
+        done = pq_path.exists() and js_path.exists()
+        if done and self.spec.forcesets is not None:
+            from thumbopt.forcesets.study import task_done
+
+            done = task_done(self.tasks_dir, task_name(cell, posture))
+        return done
 
     def _write_progress(self) -> None:
         done = [task_name(c, p) for c, p in self.spec.tasks() if self.is_done(c, p)]
@@ -429,7 +434,12 @@ class ResultsStore:
              "fingerprint_inputs": self.inputs, "done": done, "total": len(self.spec.tasks())}, indent=2))
 
     def save(self, res: TaskResult) -> None:
-        """Store one finished study task (see :meth:`store_task`)."""
+        """Store one finished study task (see :meth:`store_task`); with the [forcesets] option its
+        files first (the task's own files mark it done)."""
+        if res.forcesets is not None:
+            from thumbopt.forcesets.study import save_task
+
+            save_task(self.tasks_dir, task_name(res.cell, res.posture), res.forcesets)
         self.store_task(res.cell, res.posture, task_table(res), task_metadata(res))
 
     def store_task(self, cell: Cell, posture: str, table: pa.Table, record: dict[str, Any]) -> None:
@@ -476,3 +486,12 @@ class ResultsStore:
             {FINGERPRINT_KEY: self.fingerprint.encode()})
         atomic_write_table(self.dir / "samples.parquet", table)
         return table
+
+    def assemble_forcesets(self) -> dict[str, Any] | None:
+        """With the [forcesets] option: forcesets.parquet, forcesets_map.parquet, forcesets_sets.json
+        from the task files (thumbopt.forcesets.study); the manifest entry, or None without it."""
+        if self.spec.forcesets is None:
+            return None
+        from thumbopt.forcesets.study import assemble
+
+        return assemble(self.dir, self.tasks_dir, [task_name(c, p) for c, p in self.spec.tasks()], self.spec)
