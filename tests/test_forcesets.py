@@ -128,14 +128,14 @@ def test_support_of_the_orthogonal_thumb_limits_both_torques(orthogonal_C):
     D = unit(rng, 20)
     fs = feasible_sets(orthogonal_C, 0.05)
     got = fs.support(D)
-    only_z = feasible_sets(orthogonal_C, [np.inf, 0.05]).support(D)
+    only_second = feasible_sets(orthogonal_C, [np.inf, 0.05]).support(D)
     for i in range(2):
         lp = np.array([lp_support(orthogonal_C[i], d, np.array([0.05, 0.05])) for d in D])
-        lp_z = np.array([lp_support(orthogonal_C[i][[0, 1, 2, 4]], d, np.array([0.05])) for d in D])
+        lp_second = np.array([lp_support(orthogonal_C[i][[0, 1, 2, 4]], d, np.array([0.05])) for d in D])
         scale = np.abs(orthogonal_C[i, :3]).sum()
         assert np.abs(got[i] - lp).max() <= HIGHS_TOL * scale
-        assert np.abs(only_z[i] - lp_z).max() <= HIGHS_TOL * scale
-    assert (only_z >= got - 1e-9).all()  # freeing a torque row can only enlarge the set
+        assert np.abs(only_second[i] - lp_second).max() <= HIGHS_TOL * scale
+    assert (only_second >= got - 1e-9).all()  # freeing a torque row can only enlarge the set
 
 
 # ----------------------------------------------------------------------- H-rep, V-rep, volume

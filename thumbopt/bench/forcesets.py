@@ -36,15 +36,22 @@ TARGET_S = 5.0  # 5000 samples' exact sets at one posture in at most 5 s on one 
 def register(sub) -> None:
     p = sub.add_parser("forcesets", help="exact feasible force sets vs pycapacity and a per-direction LP loop")
     p.add_argument("--spec", default=None, help="study spec for the samples (default studies/wohlman2013.toml)")
-    p.add_argument("--samples", type=int, default=5000, help="samples (default 5000)")
-    p.add_argument("--simulation", type=int, default=1, help="the cell, by the seed's Table 3 number (default 1)")
+    from thumbopt.commands._args import MAX_STUDY_SAMPLES, integer
+    from thumbopt.commands.forceset import _nonnegative
+
+    p.add_argument("--samples", type=integer(10, MAX_STUDY_SAMPLES), default=5000, help="samples (default 5000)")
+    p.add_argument("--simulation", type=integer(1, 8), default=1, help="the cell, by the seed's Table 3 number (default 1)")
     p.add_argument("--posture", default="lateral", choices=("lateral", "opposition"))
-    p.add_argument("--torque-limit", type=float, default=0.05, help="N m on every output torque (default 0.05)")
-    p.add_argument("--repeat", type=int, default=3, help="timed runs; the best is reported (default 3)")
-    p.add_argument("--pycapacity-subsample", type=int, default=20, help="sets built by pycapacity (default 20)")
-    p.add_argument("--pycapacity-tol", type=float, default=1e-6, help="pycapacity's tolerance, N (default 1e-6)")
-    p.add_argument("--lp-subsample", type=int, default=5, help="samples for the per-direction LP loop (default 5)")
-    p.add_argument("--lp-step-deg", type=float, default=10.0, help="grid step of the LP loop, deg (default 10)")
+    p.add_argument("--torque-limit", type=_nonnegative(True), default=0.05,
+                   help="N m on every output torque (default 0.05; inf: none)")
+    p.add_argument("--repeat", type=integer(1, 100), default=3, help="timed runs; the best is reported (default 3)")
+    p.add_argument("--pycapacity-subsample", type=integer(1, 10_000), default=20,
+                   help="sets built by pycapacity (default 20)")
+    p.add_argument("--pycapacity-tol", type=_nonnegative(False), default=1e-6,
+                   help="pycapacity's tolerance, N (default 1e-6)")
+    p.add_argument("--lp-subsample", type=integer(1, 10_000), default=5,
+                   help="samples for the per-direction LP loop (default 5)")
+    p.add_argument("--lp-step-deg", type=_nonnegative(False), default=10.0, help="grid step of the LP loop, deg (default 10)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 
@@ -142,11 +149,6 @@ def run(args) -> int:
     from thumbopt.errors import InputError
     from thumbopt.forcesets import feasible_sets, grid_directions, lonlat_grid
 
-    for name in ("samples", "repeat", "pycapacity_subsample", "lp_subsample"):
-        if getattr(args, name) < 1:
-            raise InputError(f"--{name.replace('_', '-')} must be >= 1", key=f"--{name.replace('_', '-')}")
-    if math.isnan(args.torque_limit) or args.torque_limit < 0:
-        raise InputError("must be >= 0 or inf", key="--torque-limit")
     spec_path = Path(args.spec) if args.spec else Path(__file__).resolve().parents[2] / "studies" / "wohlman2013.toml"
     if not spec_path.exists():
         raise InputError("study spec not found (run from a source checkout or give --spec)", file=str(spec_path),

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -42,9 +43,9 @@ def _common(p) -> None:
                    help="posture in model coordinates, degrees: every coordinate once, within its range")
     p.add_argument("--allow-out-of-range", action="store_true",
                    help="accept joint angles outside the model's coordinate ranges (a note names them)")
-    p.add_argument("--torque-limit", default="0.05", metavar="NM",
+    p.add_argument("--torque-limit", default=0.05, type=_nonnegative(True), metavar="NM",
                    help="limit of every output tip torque, N m (default 0.05, the seed's; inf: none)")
-    p.add_argument("--off-axis", default=str(OFF_AXIS), metavar="A",
+    p.add_argument("--off-axis", default=OFF_AXIS, type=_nonnegative(False), metavar="A",
                    help="cone of the seed's LP: perpendicular force <= A x force along the direction (default 0.17)")
     p.add_argument("--plot", default=None, metavar="FILE", help="write a figure (.png or .svg)")
 
@@ -57,20 +58,27 @@ def register(sub) -> None:
     fsub = parser.add_subparsers(dest="forceset_command", metavar="SUBCOMMAND")
     p = fsub.add_parser("map", help="maximal force over a sphere of directions (latitude/longitude heat map)")
     _common(p)
-    p.add_argument("--step-deg", default="5", metavar="S", help="grid cell size in degrees, dividing 180 (default 5)")
+    p.add_argument("--step-deg", default=5.0, type=_nonnegative(False), metavar="S",
+                   help="grid cell size in degrees, dividing 180 (default 5)")
     p.add_argument("--format", choices=("table", "json", "csv"), default="table")
     p.set_defaults(func=cmd_map)
 
 
-def _number(text: str, key: str, *, allow_inf: bool = False) -> float:
-    try:
-        v = float(text)
-    except (TypeError, ValueError):
-        raise InputError(f"not a number: {text!r}", key=key) from None
-    if math.isnan(v) or v < 0 or (math.isinf(v) and not allow_inf):
-        raise InputError(f"must be a number >= 0{' or inf' if allow_inf else ''}, got {text!r}", key=key,
-                         accepted="a number >= 0" + (", or inf for no limit" if allow_inf else ""))
-    return v
+def _nonnegative(allow_inf: bool):
+    """argparse type: a number >= 0 (and ``inf`` when ``allow_inf``); NaN is refused."""
+    accepted = "a number >= 0" + (", or inf for no limit" if allow_inf else "")
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r} (accepted: {accepted})") from None
+        if math.isnan(v) or v < 0 or (math.isinf(v) and not allow_inf):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {accepted}")
+        return v
+
+    parse.__name__ = "number"
+    return parse
 
 
 def _plot_path(args) -> Path | None:
@@ -90,8 +98,7 @@ def _setup(args):
 
     if not args.posture and not args.coords:
         raise InputError("give the posture", key="--posture", accepted="--posture lateral|opposition or --coords C=DEG,...")
-    limit = _number(args.torque_limit, "--torque-limit", allow_inf=True)
-    off_axis = _number(args.off_axis, "--off-axis")
+    limit, off_axis = args.torque_limit, args.off_axis
     model = _model(args.model)
     q, label = _posture_q(model, args)
     posture = args.posture or str(model.nearest_posture(q[None])[0])
@@ -184,7 +191,7 @@ def cmd_map(args) -> int:
     from thumbopt.forcesets.directions import vectors_to_lonlat
 
     plot = _plot_path(args)
-    step = _number(args.step_deg, "--step-deg")
+    step = args.step_deg
     lon, lat = lonlat_grid(step)
     model, q, label, posture, C, limit, off_axis = _setup(args)
     fs = feasible_sets(C, limit, chebyshev=False)

@@ -421,7 +421,7 @@ class ResultsStore:
     def is_done(self, cell: Cell, posture: str) -> bool:
         pq_path, js_path = self.task_paths(cell, posture)
         done = pq_path.exists() and js_path.exists()
-        if done and self.spec.forcesets is not None:
+        if done and getattr(self.spec, "forcesets", None) is not None:  # (stores of other runs have no option)
             from thumbopt.forcesets.study import task_done
 
             done = task_done(self.tasks_dir, task_name(cell, posture))
@@ -490,7 +490,7 @@ class ResultsStore:
     def assemble_forcesets(self) -> dict[str, Any] | None:
         """With the [forcesets] option: forcesets.parquet, forcesets_map.parquet, forcesets_sets.json
         from the task files (thumbopt.forcesets.study); the manifest entry, or None without it."""
-        if self.spec.forcesets is None:
+        if getattr(self.spec, "forcesets", None) is None:
             return None
         from thumbopt.forcesets.study import assemble
 
