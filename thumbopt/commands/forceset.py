@@ -25,10 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from thumbopt.commands._args import angles_deg
 from thumbopt.commands._table import format_csv, format_table
+from thumbopt.commands.model import add_posture_args
 from thumbopt.errors import InputError
-from thumbopt.model.thumb import POSTURES_ANATOMICAL_DEG
 
 PLOT_SUFFIXES = (".png", ".svg")
 OFF_AXIS = 0.17  # the seed's cone (Valero-Cuevas et al. 2003)
@@ -37,12 +36,7 @@ OFF_AXIS = 0.17  # the seed's cone (Valero-Cuevas et al. 2003)
 def _common(p) -> None:
     p.add_argument("--model", default=None, metavar="PATH",
                    help="model: 'default' (embedded), a thumbopt .toml or an OpenSim .osim file")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
-    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
-                   help="posture in model coordinates, degrees: every coordinate once, within its range")
-    p.add_argument("--allow-out-of-range", action="store_true",
-                   help="accept joint angles outside the model's coordinate ranges (a note names them)")
+    add_posture_args(p, required=False)  # required, but not of the parent parser when `map` follows
     p.add_argument("--torque-limit", default=0.05, type=_nonnegative(True), metavar="NM",
                    help="limit of every output tip torque, N m (default 0.05, the seed's; inf: none)")
     p.add_argument("--off-axis", default=OFF_AXIS, type=_nonnegative(False), metavar="A",

@@ -36,6 +36,15 @@ from thumbopt.model.thumb import POSTURES_ANATOMICAL_DEG
 _ALLOW_HELP = "accept joint angles outside the model's coordinate ranges (a note names them); default: refuse them"
 
 
+def add_posture_args(p, required: bool = True) -> None:
+    """``--posture`` or ``--coords`` (one of them; ``required``), and ``--allow-out-of-range``."""
+    g = p.add_mutually_exclusive_group(required=required)
+    g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
+    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
+                   help="posture in model coordinates, degrees: every coordinate once, within its range")
+    p.add_argument("--allow-out-of-range", action="store_true", help=_ALLOW_HELP)
+
+
 def _add_model_arg(p) -> None:
     p.add_argument("--model", default=None, metavar="PATH",
                    help="model: 'default' (embedded), a thumbopt .toml or an OpenSim .osim file")
@@ -52,21 +61,13 @@ def register(sub) -> None:
 
     p = msub.add_parser("moment-arms", help="moment arms (mm) at a posture")
     _add_model_arg(p)
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
-                   help="posture in model coordinates, degrees: every coordinate once, within its range")
-    g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
-    p.add_argument("--allow-out-of-range", action="store_true", help=_ALLOW_HELP)
+    add_posture_args(p)
     p.add_argument("--format", choices=("table", "csv"), default="table")
     p.set_defaults(func=cmd_moment_arms)
 
     p = msub.add_parser("endpoint-forces", help="tip force per newton of muscle tension")
     _add_model_arg(p)
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
-    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
-                   help="posture in model coordinates, degrees: every coordinate once, within its range")
-    p.add_argument("--allow-out-of-range", action="store_true", help=_ALLOW_HELP)
+    add_posture_args(p)
     p.add_argument("--map", choices=("auto", "3x3", "4x4"), default="auto",
                    help="auto: IP joint rigid (3x3) for muscles that do not cross it, 4x4 otherwise")
     p.add_argument("--format", choices=("table", "csv"), default="table")
@@ -74,11 +75,7 @@ def register(sub) -> None:
 
     p = msub.add_parser("c-matrix", help="C at a posture: tip force (N) and torque (N m) per unit activation")
     _add_model_arg(p)
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
-    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
-                   help="posture in model coordinates, degrees: every coordinate once, within its range")
-    p.add_argument("--allow-out-of-range", action="store_true", help=_ALLOW_HELP)
+    add_posture_args(p)
     p.add_argument("--format", choices=("table", "csv", "json"), default="table")
     p.set_defaults(func=cmd_c_matrix)
 

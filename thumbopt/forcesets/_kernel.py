@@ -101,13 +101,13 @@ def _row_ok(T, j, mode, t, tolT):
 
 
 @njit(cache=True)
-def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, mode, Tw, pts):
+def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, rest, mode, Tw, pts):
     """Points spanning the face of F maximizing d.F, by complementary slackness with nu.
 
     Returns the number of points written to ``pts`` (FACE_POINTS, 3): 0 when ``nu`` is not
     optimal for ``d`` (no feasible complementary point), -1 when E is too large or the points
     overflow. ``fscale`` = sum of the force column norms, ``tabs`` (k,) = sum of |tau_ij| per
-    row; ``E`` (n,) int, ``mode`` (2,) int and ``Tw`` (2,) are work arrays.
+    row; ``E``, ``rest`` (n,) int, ``mode`` (2,) int and ``Tw`` (2,) are work arrays.
     """
     bF0 = 0.0
     bF1 = 0.0
@@ -181,54 +181,32 @@ def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, mode, Tw, pts):
                     smin = 2
     npts = 0
     # s = 0 free activations: corners of the box on E
-    for mask in range(1 << m if smin == 0 else 0):
-        Tw[0] = bT0
-        Tw[1] = bT1
-        for e in range(m):
-            if (mask >> e) & 1:
-                for j in range(k):
-                    Tw[j] += GT[j, E[e]]
-        ok = True
-        for j in range(k):
-            if not _row_ok(Tw[j], j, mode, t, tolT):
-                ok = False
-        if not ok:
-            continue
-        if npts >= FACE_POINTS:
-            return -1
-        p0 = bF0
-        p1 = bF1
-        p2 = bF2
-        for e in range(m):
-            if (mask >> e) & 1:
-                p0 += GF[0, E[e]]
-                p1 += GF[1, E[e]]
-                p2 += GF[2, E[e]]
-        pts[npts, 0] = p0
-        pts[npts, 1] = p1
-        pts[npts, 2] = p2
-        npts += 1
+    if smin == 0:
+        for mask in range(1 << m):
+            _torques(GT, k, E, m, mask, bT0, bT1, Tw)
+            ok = True
+            for j in range(k):
+                if not _row_ok(Tw[j], j, mode, t, tolT):
+                    ok = False
+            if ok:
+                if npts >= FACE_POINTS:
+                    return -1
+                _emit(pts, npts, GF, E, m, mask, bF0, bF1, bF2, -1, 0.0, -1, 0.0)
+                npts += 1
     if k == 0 or m == 0:
         return npts
     # s = 1 free activation, one torque row on a limit
     for ef in range(m if smin <= 1 else 0):
         i_free = E[ef]
-        for mask in range(1 << (m - 1)):
-            Tw[0] = bT0
-            Tw[1] = bT1
-            for e in range(m - 1):
-                if (mask >> e) & 1:
-                    ee = e if e < ef else e + 1
-                    for j in range(k):
-                        Tw[j] += GT[j, E[ee]]
+        nr = _rest(E, m, ef, -1, rest)
+        for mask in range(1 << nr):
+            _torques(GT, k, rest, nr, mask, bT0, bT1, Tw)
             for ja in range(k):
                 a = GT[ja, i_free]
                 if abs(a) <= 1e-300:
                     continue
                 for sg in (-1, 1):
-                    if mode[ja] != 0 and sg != mode[ja]:
-                        continue
-                    if mode[ja] == 0 and sg == 1 and t[ja] == 0.0:
+                    if not _sign_ok(mode, t, ja, sg):
                         continue
                     x = (sg * t[ja] - Tw[ja]) / a
                     if x < -REL_TOL or x > 1.0 + REL_TOL:
@@ -242,18 +220,7 @@ def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, mode, Tw, pts):
                         continue
                     if npts >= FACE_POINTS:
                         return -1
-                    p0 = bF0 + GF[0, i_free] * x
-                    p1 = bF1 + GF[1, i_free] * x
-                    p2 = bF2 + GF[2, i_free] * x
-                    for e in range(m - 1):
-                        if (mask >> e) & 1:
-                            ee = e if e < ef else e + 1
-                            p0 += GF[0, E[ee]]
-                            p1 += GF[1, E[ee]]
-                            p2 += GF[2, E[ee]]
-                    pts[npts, 0] = p0
-                    pts[npts, 1] = p1
-                    pts[npts, 2] = p2
+                    _emit(pts, npts, GF, rest, nr, mask, bF0, bF1, bF2, i_free, x, -1, 0.0)
                     npts += 1
     if k < 2 or m < 2:
         return npts
@@ -269,27 +236,14 @@ def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, mode, Tw, pts):
             det = a11 * a22 - a12 * a21
             if abs(det) <= 1e-14 * (abs(a11) + abs(a12)) * (abs(a21) + abs(a22)) or det == 0.0:
                 continue
-            for mask in range(1 << (m - 2)):
-                Tw[0] = bT0
-                Tw[1] = bT1
-                for e in range(m - 2):
-                    if (mask >> e) & 1:
-                        ee = e
-                        if ee >= e1:
-                            ee += 1
-                        if ee >= e2:
-                            ee += 1
-                        Tw[0] += GT[0, E[ee]]
-                        Tw[1] += GT[1, E[ee]]
+            nr = _rest(E, m, e1, e2, rest)
+            for mask in range(1 << nr):
+                _torques(GT, k, rest, nr, mask, bT0, bT1, Tw)
                 for s0 in (-1, 1):
-                    if mode[0] != 0 and s0 != mode[0]:
-                        continue
-                    if mode[0] == 0 and s0 == 1 and t[0] == 0.0:
+                    if not _sign_ok(mode, t, 0, s0):
                         continue
                     for s1 in (-1, 1):
-                        if mode[1] != 0 and s1 != mode[1]:
-                            continue
-                        if mode[1] == 0 and s1 == 1 and t[1] == 0.0:
+                        if not _sign_ok(mode, t, 1, s1):
                             continue
                         b1 = s0 * t[0] - Tw[0]
                         b2 = s1 * t[1] - Tw[1]
@@ -297,28 +251,64 @@ def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, mode, Tw, pts):
                         x2 = (a11 * b2 - a21 * b1) / det
                         if x1 < -REL_TOL or x1 > 1.0 + REL_TOL or x2 < -REL_TOL or x2 > 1.0 + REL_TOL:
                             continue
-                        x1 = min(max(x1, 0.0), 1.0)
-                        x2 = min(max(x2, 0.0), 1.0)
                         if npts >= FACE_POINTS:
                             return -1
-                        p0 = bF0 + GF[0, i1] * x1 + GF[0, i2] * x2
-                        p1 = bF1 + GF[1, i1] * x1 + GF[1, i2] * x2
-                        p2 = bF2 + GF[2, i1] * x1 + GF[2, i2] * x2
-                        for e in range(m - 2):
-                            if (mask >> e) & 1:
-                                ee = e
-                                if ee >= e1:
-                                    ee += 1
-                                if ee >= e2:
-                                    ee += 1
-                                p0 += GF[0, E[ee]]
-                                p1 += GF[1, E[ee]]
-                                p2 += GF[2, E[ee]]
-                        pts[npts, 0] = p0
-                        pts[npts, 1] = p1
-                        pts[npts, 2] = p2
+                        _emit(pts, npts, GF, rest, nr, mask, bF0, bF1, bF2, i1, min(max(x1, 0.0), 1.0),
+                              i2, min(max(x2, 0.0), 1.0))
                         npts += 1
     return npts
+
+
+@njit(cache=True)
+def _rest(E, m, skip1, skip2, rest):
+    """rest[:nr] = E[:m] without the entries at positions skip1, skip2 (-1: none); returns nr."""
+    nr = 0
+    for e in range(m):
+        if e != skip1 and e != skip2:
+            rest[nr] = E[e]
+            nr += 1
+    return nr
+
+
+@njit(cache=True)
+def _torques(GT, k, idx, nidx, mask, bT0, bT1, Tw):
+    """Tw[:k] = base torques + the columns idx[e] whose bit e is set in mask."""
+    Tw[0] = bT0
+    Tw[1] = bT1
+    for e in range(nidx):
+        if (mask >> e) & 1:
+            for j in range(k):
+                Tw[j] += GT[j, idx[e]]
+
+
+@njit(cache=True)
+def _sign_ok(mode, t, j, sg):
+    """Row j may sit on its limit of sign sg: its own sign when on a limit by complementary
+    slackness; either sign otherwise, but only once for a zero limit."""
+    if mode[j] != 0:
+        return sg == mode[j]
+    return not (sg == 1 and t[j] == 0.0)
+
+
+@njit(cache=True)
+def _emit(pts, q, GF, idx, nidx, mask, b0, b1, b2, f1, x1, f2, x2):
+    """pts[q] = base force + the columns idx[e] set in mask + x1 f_{f1} + x2 f_{f2} (f = -1: none)."""
+    for e in range(nidx):
+        if (mask >> e) & 1:
+            b0 += GF[0, idx[e]]
+            b1 += GF[1, idx[e]]
+            b2 += GF[2, idx[e]]
+    if f1 >= 0:
+        b0 += GF[0, f1] * x1
+        b1 += GF[1, f1] * x1
+        b2 += GF[2, f1] * x1
+    if f2 >= 0:
+        b0 += GF[0, f2] * x2
+        b1 += GF[1, f2] * x2
+        b2 += GF[2, f2] * x2
+    pts[q, 0] = b0
+    pts[q, 1] = b1
+    pts[q, 2] = b2
 
 
 @njit(cache=True)
@@ -435,6 +425,7 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
     fnorm = np.empty(n)
     tolT = np.empty(2)
     E = np.empty(n, np.int64)
+    rest = np.empty(n, np.int64)
     tabs = np.zeros(2)
     mode = np.zeros(2, np.int64)
     Tw = np.zeros(2)
@@ -523,65 +514,7 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
                 idx[q] = q
             while True:
                 # candidate normal of the subset idx[:size]
-                good = True
-                if size == 2:
-                    a = idx[0]
-                    b = idx[1]
-                    d[0] = GF[1, a] * GF[2, b] - GF[2, a] * GF[1, b]
-                    d[1] = GF[2, a] * GF[0, b] - GF[0, a] * GF[2, b]
-                    d[2] = GF[0, a] * GF[1, b] - GF[1, a] * GF[0, b]
-                    nd = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
-                    if nd <= 1e-12 * fnorm[a] * fnorm[b] or nd == 0.0:
-                        good = False
-                    else:
-                        for r in range(3):
-                            d[r] /= nd
-                        nu[0] = 0.0
-                        nu[1] = 0.0
-                elif size == 3:
-                    jrow = typ - 1
-                    prod = 1.0
-                    for q in range(3):
-                        i = idx[q]
-                        M4[q, 0] = GF[0, i]
-                        M4[q, 1] = GF[1, i]
-                        M4[q, 2] = GF[2, i]
-                        M4[q, 3] = GT[jrow, i]
-                        prod *= np.sqrt(fnorm[i] ** 2 + GT[jrow, i] ** 2)
-                    _normal4(M4, n4)
-                    nn4 = np.sqrt(n4[0] ** 2 + n4[1] ** 2 + n4[2] ** 2 + n4[3] ** 2)
-                    nd = np.sqrt(n4[0] ** 2 + n4[1] ** 2 + n4[2] ** 2)
-                    if nn4 <= 1e-12 * prod or nd <= 1e-12 * nn4 or nd == 0.0:
-                        good = False
-                    else:
-                        for r in range(3):
-                            d[r] = n4[r] / nd
-                        nu[0] = 0.0
-                        nu[1] = 0.0
-                        nu[jrow] = -n4[3] / nd
-                else:
-                    prod = 1.0
-                    for q in range(4):
-                        i = idx[q]
-                        M5[q, 0] = GF[0, i]
-                        M5[q, 1] = GF[1, i]
-                        M5[q, 2] = GF[2, i]
-                        M5[q, 3] = GT[0, i]
-                        M5[q, 4] = GT[1, i]
-                        prod *= np.sqrt(fnorm[i] ** 2 + GT[0, i] ** 2 + GT[1, i] ** 2)
-                    _normal5(M5, n5)
-                    nn5 = 0.0
-                    for r in range(5):
-                        nn5 += n5[r] ** 2
-                    nn5 = np.sqrt(nn5)
-                    nd = np.sqrt(n5[0] ** 2 + n5[1] ** 2 + n5[2] ** 2)
-                    if nn5 <= 1e-12 * prod or nd <= 1e-12 * nn5 or nd == 0.0:
-                        good = False
-                    else:
-                        for r in range(3):
-                            d[r] = n5[r] / nd
-                        nu[0] = -n5[3] / nd
-                        nu[1] = -n5[4] / nd
+                good = _candidate(GF, GT, fnorm, typ, size, idx, d, nu, M4, M5, n4, n5)
                 if good:
                     for sign in (1.0, -1.0):
                         if sign < 0:
@@ -589,7 +522,7 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
                                 d[r] = -d[r]
                             nu[0] = -nu[0]
                             nu[1] = -nu[1]
-                        npts = _face(GF, GT, t, k, nn, fnorm, sc, tabs, tolT, d, nu, E, mode, Tw, pts)
+                        npts = _face(GF, GT, t, k, nn, fnorm, sc, tabs, tolT, d, nu, E, rest, mode, Tw, pts)
                         if npts < 0:
                             failed = True
                             break
@@ -688,37 +621,8 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
             continue
         nfac[s] = nf
         # ------------------------------------------------------------ vertices
-        tot = 0
-        for g in range(nf):
-            for q in range(pn[s, g]):
-                allp[tot, 0] = ppts[g, q, 0]
-                allp[tot, 1] = ppts[g, q, 1]
-                allp[tot, 2] = ppts[g, q, 2]
-                allx[tot] = ppts[g, q, 0]
-                tot += 1
-        srt = np.argsort(allx[:tot])
-        nv = 0
-        for ii in range(tot):
-            p = srt[ii]
-            found = -1
-            j = nv - 1
-            while j >= 0 and verts[s, j, 0] >= allp[p, 0] - tol_len:
-                if (abs(verts[s, j, 1] - allp[p, 1]) <= tol_len and abs(verts[s, j, 2] - allp[p, 2]) <= tol_len
-                        and abs(verts[s, j, 0] - allp[p, 0]) <= tol_len):
-                    found = j
-                    break
-                j -= 1
-            if found < 0:
-                if nv >= VMAX:
-                    failed = True
-                    break
-                verts[s, nv, 0] = allp[p, 0]
-                verts[s, nv, 1] = allp[p, 1]
-                verts[s, nv, 2] = allp[p, 2]
-                found = nv
-                nv += 1
-            uniq_of[p] = found
-        if failed:
+        nv = _vertices(ppts, pn[s], nf, tol_len, allp, allx, uniq_of, verts[s])
+        if nv < 0:
             status[s] = STATUS_FAILED
             nfac[s] = 0
             continue
@@ -740,6 +644,93 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
             status[s] = STATUS_FAILED  # a facet is missing or malformed: the caller's brute force rebuilds it
         else:
             status[s] = STATUS_OK
+
+
+@njit(cache=True)
+def _candidate(GF, GT, fnorm, typ, size, idx, d, nu, M4, M5, n4, n5):
+    """The candidate (d, nu) of the columns idx[:size]: a pair (size 2, nu = 0), a triple on torque
+    row typ - 1 (size 3) or a quadruple on both rows (size 4); (d, -nu) is orthogonal to the
+    columns (force, the torque rows used). False when the columns are dependent or d vanishes."""
+    if size == 2:
+        a = idx[0]
+        b = idx[1]
+        d[0] = GF[1, a] * GF[2, b] - GF[2, a] * GF[1, b]
+        d[1] = GF[2, a] * GF[0, b] - GF[0, a] * GF[2, b]
+        d[2] = GF[0, a] * GF[1, b] - GF[1, a] * GF[0, b]
+        nd = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+        if nd <= 1e-12 * fnorm[a] * fnorm[b] or nd == 0.0:
+            return False
+        for r in range(3):
+            d[r] /= nd
+        nu[0] = 0.0
+        nu[1] = 0.0
+        return True
+    M = M4 if size == 3 else M5
+    n = n4 if size == 3 else n5
+    rows = size - 2  # torque rows in the normal: typ - 1 alone (triples) or 0 and 1 (quadruples)
+    prod = 1.0
+    for q in range(size):
+        i = idx[q]
+        norm2 = fnorm[i] ** 2
+        for r in range(3):
+            M[q, r] = GF[r, i]
+        for c in range(rows):
+            j = typ - 1 if size == 3 else c
+            M[q, 3 + c] = GT[j, i]
+            norm2 += GT[j, i] ** 2
+        prod *= np.sqrt(norm2)
+    if size == 3:
+        _normal4(M, n)
+    else:
+        _normal5(M, n)
+    nn = 0.0
+    for r in range(size + 1):
+        nn += n[r] ** 2
+    nn = np.sqrt(nn)
+    nd = np.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2)
+    if nn <= 1e-12 * prod or nd <= 1e-12 * nn or nd == 0.0:
+        return False
+    for r in range(3):
+        d[r] = n[r] / nd
+    nu[0] = 0.0
+    nu[1] = 0.0
+    for c in range(rows):
+        nu[typ - 1 if size == 3 else c] = -n[3 + c] / nd
+    return True
+
+
+@njit(cache=True)
+def _vertices(ppts, pn, nf, tol_len, allp, allx, uniq_of, verts):
+    """The distinct corners of the nf facet polygons ppts[f, :pn[f]] (within tol_len) into verts;
+    uniq_of maps each polygon corner, in order, to its vertex. Returns the count, -1 if verts is full."""
+    tot = 0
+    for g in range(nf):
+        for q in range(pn[g]):
+            for r in range(3):
+                allp[tot, r] = ppts[g, q, r]
+            allx[tot] = ppts[g, q, 0]
+            tot += 1
+    srt = np.argsort(allx[:tot])
+    nv = 0
+    for ii in range(tot):  # in order of x: a duplicate is among the last vertices within tol_len in x
+        p = srt[ii]
+        found = -1
+        j = nv - 1
+        while j >= 0 and verts[j, 0] >= allp[p, 0] - tol_len:
+            if (abs(verts[j, 1] - allp[p, 1]) <= tol_len and abs(verts[j, 2] - allp[p, 2]) <= tol_len
+                    and abs(verts[j, 0] - allp[p, 0]) <= tol_len):
+                found = j
+                break
+            j -= 1
+        if found < 0:
+            if nv >= verts.shape[0]:
+                return -1
+            for r in range(3):
+                verts[nv, r] = allp[p, r]
+            found = nv
+            nv += 1
+        uniq_of[p] = found
+    return nv
 
 
 @njit(cache=True)
