@@ -2,8 +2,8 @@
 beside pycapacity's force polytope on the same C (when pycapacity is installed) and a
 per-direction LP loop (vectormap's method), all in one run.
 
-C comes from the study sampling of ``studies/wohlman2013.toml`` (default: simulation 1, lateral
-pinch, 5000 samples). The timed call is :func:`thumbopt.forcesets.feasible_sets` (vertices,
+C comes from the study sampling of the shipped ``wohlman2013`` spec (or ``--spec``; default:
+simulation 1, lateral pinch, 5000 samples). The timed call is :func:`thumbopt.forcesets.feasible_sets` (vertices,
 facets, volume and Chebyshev ball of every sample), pinned to one core where the OS allows, best
 of ``--repeat``; the first call (loading or compiling the kernels) is reported apart.
 
@@ -28,14 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from thumbopt.bench._machine import machine_info
+from thumbopt.machine import machine_info
 
 TARGET_S = 5.0  # 5000 samples' exact sets at one posture in at most 5 s on one core
 
 
 def register(sub) -> None:
     p = sub.add_parser("forcesets", help="exact feasible force sets vs pycapacity and a per-direction LP loop")
-    p.add_argument("--spec", default=None, help="study spec for the samples (default studies/wohlman2013.toml)")
+    p.add_argument("--spec", default="wohlman2013",
+                   help="study spec for the samples: a .toml path or a shipped name (default wohlman2013)")
     from thumbopt.commands._args import MAX_STUDY_SAMPLES, integer
     from thumbopt.commands.forceset import _nonnegative
 
@@ -149,10 +150,9 @@ def run(args) -> int:
     from thumbopt.errors import InputError
     from thumbopt.forcesets import feasible_sets, grid_directions, lonlat_grid
 
-    spec_path = Path(args.spec) if args.spec else Path(__file__).resolve().parents[2] / "studies" / "wohlman2013.toml"
-    if not spec_path.exists():
-        raise InputError("study spec not found (run from a source checkout or give --spec)", file=str(spec_path),
-                         key="--spec")
+    from thumbopt.specs import resolve_spec
+
+    spec_path = Path(resolve_spec(args.spec, "study", key="--spec"))
     C = samples_C(spec_path, args.simulation, args.posture, args.samples)
     N = C.shape[0]
     t = args.torque_limit

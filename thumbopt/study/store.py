@@ -290,6 +290,8 @@ class ResultsStore:
             name = task_name(cell, posture)
             pq_path, js_path = self.task_paths(cell, posture)
             why = self._task_problem(name, pq_path, js_path)
+            if why is None and not self.is_done(cell, posture):  # the [forcesets] option's files
+                why = "its feasible-set files (tasks/forcesets/) are missing"
             if why is None:
                 plan.done.append(name)
                 continue
