@@ -20,7 +20,7 @@ def test_json_report(capsys):
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["samples"] == 30 and out["status"] == {"ok": 30} and out["chebyshev_certified"] == 30
-    assert out["seconds"] > 0 and out["target_seconds"] == 5.0 and isinstance(out["meets_target"], bool)
+    assert out["seconds"] > 0 and out["target_seconds"] == 5.0 and out["meets_target"] is None  # judged at 5000
     assert out["lp_loop"]["max_abs_support_difference_N"] <= 1e-6
     if isinstance(out["pycapacity"], dict):
         assert out["pycapacity"]["max_relative_volume_difference"] <= 1e-6

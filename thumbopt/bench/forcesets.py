@@ -31,6 +31,7 @@ import numpy as np
 from thumbopt.machine import machine_info
 
 TARGET_S = 5.0  # 5000 samples' exact sets at one posture in at most 5 s on one core
+TARGET_SAMPLES = 5000
 
 
 def register(sub) -> None:
@@ -170,7 +171,8 @@ def run(args) -> int:
         "spec": str(spec_path), "simulation": args.simulation, "posture": args.posture, "samples": N,
         "torque_limit_Nm": None if math.isinf(t) else t, "torque_rows": C.shape[1] - 3, "pinned_core": core,
         "first_call_seconds": first, "seconds": wall, "cpu_seconds": cpu, "seconds_without_chebyshev": wall_sets,
-        "microseconds_per_set": 1e6 * wall / N, "target_seconds": TARGET_S, "meets_target": wall <= TARGET_S,
+        "microseconds_per_set": 1e6 * wall / N, "target_seconds": TARGET_S,
+        "meets_target": (wall <= TARGET_S) if N >= TARGET_SAMPLES else None,
         "status": status, "mean_vertices": float(fs.n_vertices.mean()), "mean_facets": float(fs.n_facets.mean()),
         "chebyshev_certified": int(fs.chebyshev_certified.sum()), "rebuilt_by_brute_force": int(fs.rebuilt.sum()),
         "map_directions": int(D.shape[0]), "map_seconds_support_and_cone": wall_map,
@@ -203,7 +205,8 @@ def run(args) -> int:
     print(f"  exact sets (vertices, facets, volume, Chebyshev ball): {wall:.3f} s wall ({cpu:.3f} s CPU) = "
           f"{out['microseconds_per_set']:.0f} us per set; without the Chebyshev LPs {wall_sets:.3f} s; "
           f"best of {args.repeat}; first call {first:.2f} s (kernel load or compile)")
-    print(f"  target <= {TARGET_S:.0f} s: {'met' if out['meets_target'] else 'NOT met'}; status {status}; "
+    verdict = {True: "met", False: "NOT met", None: f"not judged (it is for {TARGET_SAMPLES} samples)"}[out["meets_target"]]
+    print(f"  target <= {TARGET_S:.0f} s for {TARGET_SAMPLES} sets: {verdict}; status {status}; "
           f"{out['mean_vertices']:.1f} vertices and {out['mean_facets']:.1f} facets per set on average; "
           f"{out['rebuilt_by_brute_force']} rebuilt by brute force (failed the closed-surface certificate)")
     print(f"  maps: support and cone maximum in {D.shape[0]} directions for all {N} sets: {wall_map:.3f} s")
