@@ -43,6 +43,7 @@ BACKEND_MODULES = (
     "thumbopt.solvers.cvxpy_backend",
     "thumbopt.solvers.highspy_backend",
     "thumbopt.solvers.clarabel_backend",
+    "thumbopt.solvers.osqp_backend",
     "thumbopt.solvers.batched_simplex_backend",
     "thumbopt.solvers.batched_qp_backend",
 )
