@@ -19,7 +19,7 @@ from thumbopt.problems.data import DIRECTION_NAMES, TaskData, direction_vectors
 from thumbopt.problems.expr import QUANTITIES, Node, parse_expression
 from thumbopt.problems.functions import FUNCTIONS, Function
 from thumbopt.problems.shape import ProblemShape
-from thumbopt.problems.solve import DEFAULT_SOLVER, resolve_targets, solve, unsupported_reason
+from thumbopt.problems.solve import DEFAULT_SOLVER, reference_solver, resolve_targets, solve, unsupported_reason
 from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec, load_spec, spec_from_mapping
 from thumbopt.problems.tasks import (
     MaxForce,
@@ -44,6 +44,7 @@ __all__ = [
     "parse_expression",
     "ProblemShape",
     "DEFAULT_SOLVER",
+    "reference_solver",
     "resolve_targets",
     "solve",
     "unsupported_reason",

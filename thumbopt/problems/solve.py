@@ -10,6 +10,7 @@ are not solved (status ``not_solved``, with a warning); the rest of the batch is
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import replace
 
 import numpy as np
@@ -76,12 +77,21 @@ def _reference_backend(ref: CompiledProblem) -> Backend:
     raise SolverError(f"no registered backend can solve the reference {ref.spec.name!r}")
 
 
-def resolve_targets(problem: CompiledProblem, data: TaskData):
+def reference_solver(ref: CompiledProblem) -> str:
+    """The backend that solves ``ref`` as the reference of fraction targets: the first of
+    :data:`REFERENCE_SOLVERS` that is registered and can solve it (SolverError if none)."""
+    return _reference_backend(ref).name
+
+
+def resolve_targets(problem: CompiledProblem, data: TaskData,
+                    references: Mapping[ProblemSpec, SolutionBatch] | None = None):
     """``(data, warnings)`` with every target of ``problem`` given a value per sample.
 
     A fraction target solves its reference spec on the same samples (same C, same direction)
-    with the first of :data:`REFERENCE_SOLVERS` that can; samples whose reference is not certified
-    optimal (``is_optimal(REFERENCE_EPS)``) get NaN.
+    with the first of :data:`REFERENCE_SOLVERS` that can, unless ``references`` holds that spec's
+    answer on exactly these samples already (a study solves each reference once per task and
+    hands it to every problem that needs it); samples whose reference is not certified optimal
+    (``is_optimal(REFERENCE_EPS)``) get NaN.
     """
     values: dict[str, np.ndarray] = {}
     warnings: list[str] = []
@@ -91,15 +101,19 @@ def resolve_targets(problem: CompiledProblem, data: TaskData):
         if isinstance(target, FixedTarget):
             values[name] = np.full(data.N, target.value)
         elif isinstance(target, FractionOfMax):
-            ref = compile_problem(target.reference, data.output_names, data.muscle_names)
-            backend = _reference_backend(ref)
-            ref_sol = _solve_with(ref, data, backend)
+            ref_sol = (references or {}).get(target.reference)
+            if ref_sol is None:
+                ref = compile_problem(target.reference, data.output_names, data.muscle_names)
+                ref_sol = _solve_with(ref, data, _reference_backend(ref))
+            elif ref_sol.N != data.N:
+                raise SolverError(f"the reference answer of {target.reference.name!r} has {ref_sol.N} samples, "
+                                  f"the batch {data.N}")
             ok = ref_sol.is_optimal(REFERENCE_EPS)
             values[name] = np.where(ok, target.fraction * ref_sol.objective, np.nan)
             if not ok.all():
                 warnings.append(
                     f"{int((~ok).sum())} of {data.N} samples: the reference {target.reference.name!r} for target "
-                    f"{name!r} was not certified optimal ({backend.name}); those samples were not solved"
+                    f"{name!r} was not certified optimal ({ref_sol.solver}); those samples were not solved"
                 )
     return (data.with_targets(**values) if values else data), warnings
 
