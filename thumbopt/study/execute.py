@@ -38,29 +38,66 @@ EXECUTORS = ("inprocess", "process", "dask")
 
 
 @dataclass
+class MethodResult:
+    """One method's answers in one task: arrays over the N x D rows (direction-major: all samples
+    of the first direction, then the next), singular postures included (status ``singular``).
+
+    objective : (rows,) in the problem's sense; force_along_N : (rows,) the tip force along the
+    row's direction; force_N : (rows, 3); torque_Nm : (rows, n_torques); activations : (rows, n_m);
+    target_N : (rows,) the problem's first target (NaN when it has none, or where its reference was
+    not certified); status, certified, primal/dual residual, gap : (rows,).
+    seconds : wall time of this method's solve in this task; problems : rows solved.
+    """
+
+    label: str
+    problem: str  # the problem spec's name
+    solver: str
+    role: str
+    kind: str
+    objective: np.ndarray
+    force_along_N: np.ndarray
+    force_N: np.ndarray
+    torque_Nm: np.ndarray
+    activations: np.ndarray
+    target_N: np.ndarray
+    status: np.ndarray
+    certified: np.ndarray
+    primal_residual: np.ndarray
+    dual_residual: np.ndarray
+    gap: np.ndarray
+    seconds: float
+    problems: int
+    fallbacks: int = 0
+    warnings: tuple[str, ...] = ()
+
+
+@dataclass
 class TaskResult:
-    """Everything one (cell, posture) produced. Arrays are (N,) or (N, k), per direction."""
+    """Everything one (cell, posture) produced: its samples and every method's answers on them."""
 
     cell: Cell
     posture: str
     samples: TaskSamples
     directions: tuple[str, ...]
-    objective: dict[str, np.ndarray]
-    force_N: dict[str, np.ndarray]
-    torque_Nm: dict[str, np.ndarray]
-    activations: dict[str, np.ndarray]
-    status: dict[str, np.ndarray]
-    primal_residual: dict[str, np.ndarray]
-    dual_residual: dict[str, np.ndarray]
-    gap: dict[str, np.ndarray]
-    certified: dict[str, np.ndarray]
+    methods: tuple[MethodResult, ...]
+    primary: str
     torque_names: tuple[str, ...]
-    solver: str
-    fallbacks: int
     seconds: dict[str, float] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     spawn_key: tuple[int, ...] = ()
     forcesets: Any = None  # thumbopt.forcesets.study.ForceSetTask with the [forcesets] option
+
+    def method(self, label: str) -> MethodResult:
+        return next(m for m in self.methods if m.label == label)
+
+    @property
+    def solver(self) -> str:
+        """The solver of the method Table 3 is about."""
+        return self.method(self.primary).solver
+
+    @property
+    def fallbacks(self) -> int:
+        return sum(m.fallbacks for m in self.methods)
 
 
 @lru_cache(maxsize=4)
@@ -70,66 +107,107 @@ def _model(path: str):
     return load_model(None if path == "default" else path)
 
 
-@lru_cache(maxsize=8)
-def _problem(problem_path: str, output_names: tuple[str, ...], muscle_names: tuple[str, ...]):
-    from thumbopt.problems import compile_problem, load_spec
-
-    return compile_problem(load_spec(problem_path), output_names, muscle_names)
-
-
 CERTIFY_EPS = 1e-6
 
 
+def task_shapes(spec: StudySpec) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
+    """The distinct (output names, muscle names) of the study's cells (what its problems are
+    compiled for): the Holzbaur thumb's outputs for experimental kinematics, the orthogonal
+    thumb's (with the spec's tip torques) for orthogonal kinematics."""
+    from thumbopt.model.orthogonal import OrthogonalThumbModel
+
+    out = []
+    for kin in spec.factors["kinematics"]:
+        if kin == "experimental":
+            names = tuple(_model(spec.model).output_names)
+        else:
+            names = tuple(OrthogonalThumbModel(muscles=spec.muscles, **spec.orthogonal.model_options()).output_names)
+        if (names, spec.muscles) not in out:
+            out.append((names, spec.muscles))
+    return out
+
+
+def check_study_methods(spec: StudySpec) -> None:
+    """SpecError, before any work, for a method that cannot run on every cell of ``spec``
+    (:func:`thumbopt.study.methods.check_methods`)."""
+    from thumbopt.study.methods import check_methods
+
+    check_methods(spec.study_methods(), task_shapes(spec), file=spec.path)
+
+
+def study_plan(spec: StudySpec):
+    """The :class:`~thumbopt.study.methods.MethodPlan` of the study's first cell shape (which
+    methods run, which are references, which one Table 3 is about)."""
+    from thumbopt.study.methods import method_plan
+
+    outputs, muscles = task_shapes(spec)[0]
+    return method_plan(spec.study_methods(), outputs, muscles)
+
+
 def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
-    """Sample (cell, posture), build its C matrices and solve the problem in every direction."""
-    from thumbopt.problems import TaskData, solve
+    """Sample (cell, posture) once, build its C matrices and solve every method of the study on
+    them, in every direction (references first: a fraction target is a fraction of that sample's
+    reference answer in that direction)."""
+    from thumbopt.problems import TaskData, resolve_targets, solve
+    from thumbopt.study.methods import method_plan
 
     t0 = time.perf_counter()
     model = _model(spec.model)
     samples = sample_task(spec, cell, posture, model)
     t_sample = time.perf_counter() - t0
-    problem = _problem(spec.problem, samples.output_names, samples.muscle_names)
-    N = spec.samples
-    ok = ~samples.singular
-    C = np.where(ok[:, None, None], samples.C, 0.0)
-    res = {k: {} for k in ("objective", "force_N", "torque_Nm", "activations", "status", "primal_residual",
-                           "dual_residual", "gap", "certified")}
-    warnings: list[str] = []
-    t1 = time.perf_counter()
-    # All directions in one batch (per-sample direction vectors): one solve per task, through the
-    # problem layer's one solve path (targets, e.g. fractions of each sample's maximum, included).
+    plan = method_plan(spec.study_methods(), samples.output_names, samples.muscle_names)
+    N, D = spec.samples, len(spec.directions)
+    ok = np.tile(~samples.singular, D)
+    C = np.where(~samples.singular[:, None, None], samples.C, 0.0)
+    # All directions in one batch (per-sample direction vectors), through the problem layer's one
+    # solve path: targets resolved by resolve_targets, then solve (lowering, backend, certificate).
     data = TaskData.concatenate([
         TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
                        max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction=d)
         for d in spec.directions])
-    sol = solve(problem, data, solver=spec.solver)
-    fallbacks = int(sol.fallbacks)
-    warnings.extend(sol.warnings)
-    torque_names = tuple(sol.torque_names)
-    for i, d in enumerate(spec.directions):
-        part = sol.take(slice(i * N, (i + 1) * N))
-        res["status"][d] = np.where(ok, part.status.astype("<U16"), "singular")
-        res["certified"][d] = part.is_optimal(CERTIFY_EPS) & ok
-        res["objective"][d] = np.where(ok, part.objective, np.nan)
-        res["force_N"][d] = np.where(ok[:, None], part.force_N, np.nan)
-        res["torque_Nm"][d] = np.where(ok[:, None], part.torque_Nm, np.nan)
-        res["activations"][d] = np.where(ok[:, None], part.activations, np.nan)
-        res["primal_residual"][d] = np.where(ok, part.primal_residual, np.nan)
-        res["dual_residual"][d] = np.where(ok, part.dual_residual, np.nan)
-        res["gap"][d] = np.where(ok, part.gap, np.nan)
+    solutions = {}
+    results = {}
+    warnings: list[str] = []
+    t1 = time.perf_counter()
+    for pm in plan.methods:
+        t = time.perf_counter()
+        targets = dict(pm.compiled.spec.targets)
+        refs = {targets[name].reference: solutions[label] for name, label in pm.references}
+        data_m, notes = resolve_targets(pm.compiled, data, references=refs)
+        sol = solve(pm.compiled, data_m, solver=pm.method.solver, **pm.method.options_dict)
+        seconds = time.perf_counter() - t
+        solutions[pm.label] = sol
+        names = pm.compiled.spec.target_names
+        target = data_m.targets[names[0]] if names else np.full(data.N, np.nan)
+        method_warnings = tuple(dict.fromkeys(tuple(notes) + tuple(sol.warnings)))
+        warnings.extend(f"{pm.label}: {w}" for w in method_warnings)
+        nan1 = np.where(ok, 1.0, np.nan)
+        results[pm.label] = MethodResult(
+            label=pm.label, problem=pm.compiled.spec.name, solver=sol.solver, role=pm.method.role, kind=pm.kind,
+            objective=sol.objective * nan1,
+            force_along_N=np.einsum("nk,nk->n", sol.force_N, data.direction) * nan1,
+            force_N=sol.force_N * nan1[:, None], torque_Nm=sol.torque_Nm * nan1[:, None],
+            activations=sol.activations * nan1[:, None], target_N=np.where(ok, target, np.nan),
+            status=np.where(ok, sol.status.astype("<U16"), "singular"), certified=sol.is_optimal(CERTIFY_EPS) & ok,
+            primal_residual=sol.primal_residual * nan1, dual_residual=sol.dual_residual * nan1, gap=sol.gap * nan1,
+            seconds=seconds, problems=data.N, fallbacks=int(sol.fallbacks), warnings=method_warnings)
     t_solve = time.perf_counter() - t1
+    ordered = tuple(results[label] for label in plan.labels)
     fsets = None
     if spec.forcesets is not None:  # the study option: feasible-set summaries of the same samples
         from thumbopt.forcesets.study import task_forcesets
 
-        lp_force = {d: np.where(res["certified"][d][:, None], res["force_N"][d], np.nan) for d in spec.directions}
+        lp = results[plan.primary]  # the maximal-force LP the summaries are about
+        lp_force = {d: np.where(lp.certified[i * N:(i + 1) * N, None], lp.force_N[i * N:(i + 1) * N], np.nan)
+                    for i, d in enumerate(spec.directions)}
         fsets = task_forcesets(spec, cell, posture, samples, lp_force, model)
     return TaskResult(
         forcesets=fsets,
-        cell=cell, posture=posture, samples=samples, directions=spec.directions, torque_names=torque_names,
-        solver=sol.solver, fallbacks=fallbacks, warnings=tuple(warnings),
-        seconds={"sampling_and_C": t_sample, "solving": t_solve, "total": time.perf_counter() - t0, "lps": N * len(spec.directions)},
-        spawn_key=tuple(task_seed(spec, cell, posture).spawn_key), **res,
+        cell=cell, posture=posture, samples=samples, directions=spec.directions, methods=ordered,
+        primary=plan.primary, torque_names=tuple(solutions[plan.primary].torque_names), warnings=tuple(warnings),
+        seconds={"sampling_and_C": t_sample, "solving": t_solve, "total": time.perf_counter() - t0,
+                 "lps": N * D * len(ordered)},
+        spawn_key=tuple(task_seed(spec, cell, posture).spawn_key),
     )
 
 

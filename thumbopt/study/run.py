@@ -27,7 +27,8 @@ from thumbopt.files import os_error_words
 from thumbopt.machine import machine_info
 from thumbopt.study.analysis import (SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, constant_mean, human_forces, summarize,
                                      write_csv)
-from thumbopt.study.execute import check_executor, connect, execute, preflight
+from thumbopt.study.compare import METHODS_SUMMARY_COLUMNS, method_rows, methods_summary
+from thumbopt.study.execute import check_executor, check_study_methods, connect, execute, preflight, study_plan
 from thumbopt.study.spec import StudySpec
 from thumbopt.study.store import ResultsStore, atomic_write_text
 from thumbopt.study.validity import filter_of_spec
@@ -85,6 +86,35 @@ def _data_sources(spec: StudySpec) -> dict[str, Any]:
     return out
 
 
+#: How a study with several methods picks the one its summaries, Table 3 and factor effects are about.
+PRIMARY_RULE = ("the first method (listed order, then added references) whose problem maximizes and has no "
+                "targets (a maximal-force problem, as the seed's LP); else the first listed method")
+
+
+def _methods_record(plan, meta: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """The manifest's ``methods``: every method with its role, problem, solver and options, what it
+    references, and its problems, solve time, fallbacks, warnings and status counts over the tasks."""
+    out = []
+    for label in plan.labels:
+        pm = plan[label]
+        rec = [v["methods"][label] for v in meta.values() if label in (v.get("methods") or {})]
+        statuses: dict[str, int] = {}
+        for r in rec:
+            for k, n in r["statuses"].items():
+                statuses[k] = statuses.get(k, 0) + int(n)
+        problems = sum(int(r["problems"]) for r in rec)
+        seconds = sum(float(r["seconds"]) for r in rec)
+        out.append(dict(pm.method.to_dict(), problem_name=pm.compiled.spec.name, kind=pm.kind,
+                        first_order=pm.method.first_order, primary=label == plan.primary,
+                        references={name: ref for name, ref in pm.references},
+                        problems=problems, seconds_solving=seconds,
+                        seconds_per_problem=seconds / problems if problems else float("nan"),
+                        n_certified=sum(int(r["n_certified"]) for r in rec), statuses=statuses,
+                        fallbacks=sum(int(r["fallbacks"]) for r in rec),
+                        warnings=sorted({w for r in rec for w in r["warnings"]})))
+    return out
+
+
 def run_study(
     spec: StudySpec,
     out_dir: str | Path,
@@ -104,11 +134,16 @@ def run_study(
     each cell through the tasks' own code (:func:`~thumbopt.study.execute.preflight`). A run that
     fails before its first task is stored leaves nothing behind; a failed write keeps every
     stored task. Why tasks are re-run on ``resume`` is issued as a :class:`ResultsWarning`.
+    Every method of the spec is checked with the rest (:func:`~thumbopt.study.execute.check_study_methods`),
+    and the summary is that of the method Table 3 is about (:func:`thumbopt.study.methods.primary_method`).
     """
     from thumbopt.files import output_dir
 
     executor = check_executor(executor, workers, scheduler)
-    _check_solver(spec)
+    if not spec.methods:
+        _check_solver(spec)
+    check_study_methods(spec)  # unknown solver, options, a solver that cannot solve its problem: SpecError
+    n_methods = len(study_plan(spec).methods)
     output_dir(out_dir, what="results directory", key="-o", error=ResultsError, parents=True)
     store = ResultsStore(out_dir, spec)
     plan = store.check(resume)
@@ -128,7 +163,7 @@ def run_study(
             for note in plan.notes:  # once the directory is ours: a refused run prints one line only
                 warnings.warn(note, ResultsWarning, stacklevel=2)
             t0 = time.perf_counter()
-            per_task = spec.samples * len(spec.directions)
+            per_task = spec.samples * len(spec.directions) * n_methods
             bar = _Progress(per_task * len(todo), progress)
 
             def on_result(res) -> None:
@@ -191,17 +226,20 @@ def _size(n: int) -> str:
 
 def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int, executor: str, workers: int,
             scheduler: str | None, resume: bool) -> Summary:
-    """samples.parquet, summary.csv, table3.csv and manifest.json from the stored tasks."""
+    """samples.parquet, summary.csv, table3.csv, methods_summary.csv and manifest.json from the
+    stored tasks (the summaries of the method Table 3 is about)."""
     from thumbopt.solvers import available_backends
 
+    plan = study_plan(spec)
     table = store.assemble()
     forcesets = store.assemble_forcesets()
-    summary = summarize(table, directions=spec.directions, postures=spec.postures, last_fraction=spec.last_fraction,
-                        tolerance=spec.tolerance, human=spec.human, published=spec.published,
-                        sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)))
+    summary = summarize(method_rows(table, plan.primary), directions=spec.directions, postures=spec.postures,
+                        last_fraction=spec.last_fraction, tolerance=spec.tolerance, human=spec.human,
+                        published=spec.published, sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)))
     d = store.dir
     atomic_write_text(d / "summary.csv", write_csv(summary.rows, SUMMARY_COLUMNS))
     atomic_write_text(d / "table3.csv", write_csv(summary.table3, TABLE3_COLUMNS))
+    atomic_write_text(d / "methods_summary.csv", write_csv(methods_summary(table), METHODS_SUMMARY_COLUMNS))
     meta = store.load_task_metadata()
     from thumbopt.model import load_spec
 
@@ -213,12 +251,15 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
         "spec": spec.to_dict(),
         "fingerprint": store.samples_fingerprint,
         "results_fingerprint": store.fingerprint,
+        "sampling_fingerprint": spec.sampling_fingerprint(store.inputs),
+        "methods": _methods_record(plan, meta),
         "versions": _versions(),
         "machine": machine_info(),
         "seeds": {"seed": spec.seed, "streams": {k: v["spawn_key"] for k, v in meta.items()},
                   "scheme": "numpy SeedSequence(seed, spawn_key=(simulation, posture index)), PCG64"},
-        "solver": {"name": spec.solver, "solved_by": sorted({str(v.get("solver")) for v in meta.values()}),
-                   "registered": list(available_backends()),
+        "solver": {"name": plan[plan.primary].method.solver,
+                   "solved_by": sorted({str(v.get("solver")) for v in meta.values()}),
+                   "registered": list(available_backends()), "reference_solvers": plan.reference_solvers,
                    "fallbacks": sum(v["fallbacks"] for v in meta.values()),
                    "fallbacks_per_task": {k: v["fallbacks"] for k, v in meta.items()},
                    "warnings": sorted({w for v in meta.values() for w in v["warnings"]})},
@@ -244,11 +285,12 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
                         "undefined": [f"sim{r['simulation']} {r['posture']} {r['direction']}" for r in summary.rows
                                       if math.isnan(r["convergence_error"])]},
         "factor_effects": summary.factor_effects,
-        "analysis": {"sample_set": summary.sample_set, "headline": summary.headline,
+        "analysis": {"method": plan.primary, "method_rule": PRIMARY_RULE,
+                     "sample_set": summary.sample_set, "headline": summary.headline,
                      "samples_averaged": {f"sim{r['simulation']}_{r['posture']}": {"n_samples": r["n_samples"],
                                                                                   "n_valid": r["n_valid"]}
                                           for r in summary.table3}},
-        "outputs": ["samples.parquet", "summary.csv", "table3.csv", "manifest.json"],
+        "outputs": ["samples.parquet", "summary.csv", "table3.csv", "methods_summary.csv", "manifest.json"],
     }
     if forcesets is not None:
         manifest["forcesets"] = forcesets

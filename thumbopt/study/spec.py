@@ -25,6 +25,7 @@ from typing import Any
 
 from thumbopt.errors import SpecError
 from thumbopt.limits import MAX_SEED, MAX_STUDY_SAMPLES, STUDY_BYTES_PER_SAMPLE
+from thumbopt.study.methods import DEFAULT_SOLVER, Method, default_label, parse_methods
 from thumbopt.model.orthogonal import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS, TORQUE_PAIRS
 from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS, POSTURES_ANATOMICAL_DEG
 
@@ -140,12 +141,25 @@ class StudySpec:
     #: about them name the option, not the spec's key; no part of the spec's values
     overridden: tuple[str, ...] = field(default=(), compare=False)
 
+    #: the ``[[methods]]`` of the spec; empty for a one-method spec (``problem`` and ``solver``)
+    methods: tuple[Method, ...] = ()
+
     def key_of(self, key: str) -> tuple[str | None, str]:
         """``(file, key)`` an error about ``key`` names: the option if it was overridden."""
         return (None, f"--{key}") if key in self.overridden else (self.path, key)
     #: thumbopt.forcesets.study.ForceSetOptions when the spec has a [forcesets] table (or
     #: ``--forcesets``): per-sample feasible-set summaries are stored beside the LPs.
     forcesets: Any = None
+
+    def study_methods(self) -> tuple[Method, ...]:
+        """The methods the spec lists: its ``[[methods]]``, or the one of ``problem`` and ``solver``
+        (``problem`` and ``solver`` are the first method's in a ``[[methods]]`` spec)."""
+        if self.methods:
+            return self.methods
+        from thumbopt.problems import load_spec
+
+        return (Method(default_label(load_spec(self.problem).name, self.solver), self.problem, self.solver,
+                       key="--solver" if "solver" in self.overridden else ""),)
 
     @property
     def cells(self) -> tuple[Cell, ...]:
@@ -173,6 +187,10 @@ class StudySpec:
         if solver is not None:
             if not isinstance(solver, str) or not solver.strip():
                 raise SpecError(f"expected a solver name, got {solver!r}", key="--solver")
+            if self.methods:
+                raise SpecError(f"--solver overrides the solver of a one-method spec; {self.path} lists its methods "
+                                f"({len(self.methods)} in [[methods]]), each with its solver", key="--solver",
+                                accepted="a spec with problem and solver keys, or edit [[methods]]")
             out = replace(out, solver=solver, overridden=out.overridden + ("solver",))
         return out
 
@@ -189,6 +207,7 @@ class StudySpec:
             from thumbopt.forcesets.study import options_dict
 
             d["forcesets"] = options_dict(self.forcesets)
+        d["methods"] = [m.to_dict() for m in self.methods]
         return d
 
     def fingerprint_inputs(self) -> dict[str, Any]:
@@ -196,7 +215,8 @@ class StudySpec:
 
         ``spec``: every spec value but the labels (``path``, ``description``), with the problem
         and model paths replaced by the sha256 of their content (a moved file is the same
-        input); ``problem_files``: sha256 of the problem spec and every spec it references
+        input), the methods (label, solver, options, role) included with their problems' sha256;
+        ``problem_files``: sha256 of every method's problem spec and every spec they reference
         (fraction targets); ``data``: sha256 of each of thumbopt's data files; ``thumbopt``: the
         version. SpecError if a file cannot be read.
         """
@@ -207,6 +227,7 @@ class StudySpec:
             d.pop(k)
         problems = _problem_files(self)
         d["problem"] = problems[str(self.problem)]
+        d["methods"] = [dict(m, problem=problems[m["problem"]]) for m in d["methods"]]
         d["model"] = "default" if self.model == "default" else _sha256(self.model, "model file", "model")
         return {"spec": d, "problem_files": problems, "data": _data_hashes(), "thumbopt": __version__}
 
@@ -220,6 +241,20 @@ class StudySpec:
         fingerprints mean the same draws of the same problem, whatever solved them."""
         inputs = self.fingerprint_inputs() if inputs is None else inputs
         return _digest(dict(inputs, spec={k: v for k, v in inputs["spec"].items() if k not in SOLVE_KEYS}))
+
+    def sampling_fingerprint(self, inputs: dict[str, Any] | None = None) -> str:
+        """Hash of what the sampled parameters (the draws) depend on: :data:`SAMPLING_KEYS` of the
+        spec (the model by its content), thumbopt's data files and version. Equal sampling
+        fingerprints mean the same samples, whatever problems and solvers solved them
+        (``thumbopt study compare`` checks it)."""
+        inputs = self.fingerprint_inputs() if inputs is None else inputs
+        return _digest({"spec": {k: v for k, v in inputs["spec"].items() if k in SAMPLING_KEYS},
+                        "data": inputs["data"], "thumbopt": inputs["thumbopt"]})
+
+
+#: The spec values the sampled parameters depend on (:meth:`StudySpec.sampling_fingerprint`).
+SAMPLING_KEYS = ("model", "muscles", "samples", "seed", "postures", "factors", "distribution", "truncation", "vary",
+                 "orthogonal")
 
 
 def _digest(inputs: dict[str, Any]) -> str:
@@ -300,7 +335,7 @@ def load_study(path: str | Path) -> StudySpec:
             if k not in allowed:
                 raise err(f"unknown key {k!r}", f"{where}.{k}" if where else k, accepted=sorted(allowed))
 
-    known_keys(d, "", {"name", "description", "model", "problem", "solver", "samples", "seed", "postures",
+    known_keys(d, "", {"name", "description", "model", "problem", "solver", "methods", "samples", "seed", "postures",
                        "directions", "muscles", "factors", "sampling", "reference", "convergence", "orthogonal",
                        "analysis", "forcesets"})
     kinds = {str: "a string", int: "an integer", list: "a list", dict: "a table"}
@@ -346,11 +381,20 @@ def load_study(path: str | Path) -> StudySpec:
     if not 0 <= seed <= MAX_SEED:
         raise err(f"seed {seed} is outside 0..{MAX_SEED} (an unsigned 32-bit integer)", "seed",
                   accepted=f"0..{MAX_SEED}")
-    problem_rel = get("problem", str)
-    problem_path = _input_file(p, problem_rel)
-    if not _is_file(problem_path):
-        raise err(f"problem spec not found: {problem_rel} (resolved to {problem_path})", "problem",
-                  accepted="a problem spec file, relative to the study spec")
+    methods: tuple[Method, ...] = ()
+    if "methods" in d:
+        if "problem" in d:
+            raise err("a spec names its problem either with problem (one method) or in [[methods]], not both",
+                      "problem", accepted="problem and solver, or [[methods]] tables")
+        methods = parse_methods(d["methods"], file=file, text=text, base=p.parent,
+                                default_solver=get("solver", str, DEFAULT_SOLVER))
+        problem_path = Path(methods[0].problem)
+    else:
+        problem_rel = get("problem", str)
+        problem_path = _input_file(p, problem_rel)
+        if not _is_file(problem_path):
+            raise err(f"problem spec not found: {problem_rel} (resolved to {problem_path})", "problem",
+                      accepted="a problem spec file, relative to the study spec")
     model = get("model", str, "default")
     if model != "default":
         mp = _input_file(p, model)
@@ -358,7 +402,7 @@ def load_study(path: str | Path) -> StudySpec:
             raise err(f"model file not found: {model} (resolved to {mp})", "model",
                       accepted="default, a .toml or .osim path")
         model = str(mp)
-    solver = get("solver", str, "batched-simplex")
+    solver = methods[0].solver if methods else get("solver", str, DEFAULT_SOLVER)
     if not solver.strip():
         raise err("the solver name is empty", "solver", accepted="a registered backend (thumbopt solve --solver all)")
 
@@ -437,6 +481,7 @@ def load_study(path: str | Path) -> StudySpec:
         postures=postures, directions=directions, factors=factors, muscles=muscles, distribution=distribution,
         truncation=truncation, vary=tuple(vary), human=human, published=published, last_fraction=last_fraction,
         tolerance=tolerance, orthogonal=orthogonal, analysis=analysis, description=get("description", str, ""),
+        methods=methods,
     )
 
 

@@ -81,35 +81,45 @@ def _anatomical_angles_deg(res: TaskResult) -> dict[str, np.ndarray]:
 
 
 def task_table(res: TaskResult) -> pa.Table:
-    """One row per sample and direction (the layout of ``samples.parquet``)."""
+    """One row per method, direction and sample (the layout of ``samples.parquet``): the methods in
+    the study's order, each with its directions in the spec's order, each with its samples."""
     s = res.samples
     N = s.q_rad.shape[0]
     D = len(res.directions)
-    rep = lambda a: np.tile(np.asarray(a), D)  # noqa: E731 - sample-major within each direction block
+    M = len(res.methods)
+    R = N * D * M
+    rep = lambda a: np.tile(np.asarray(a), D * M)  # noqa: E731 - per-sample values, every block alike
+    per = lambda field: np.concatenate([getattr(m, field) for m in res.methods])  # noqa: E731
+    each = lambda value: [getattr(m, value) for m in res.methods for _ in range(N * D)]  # noqa: E731
     cols: dict[str, Any] = {
-        "simulation": np.full(N * D, s.cell.simulation, dtype=np.int8),
-        "kinematics": [s.cell.kinematics] * (N * D),
-        "moment_arms": [s.cell.moment_arms] * (N * D),
-        "max_forces": [s.cell.max_forces] * (N * D),
-        "posture": [s.posture] * (N * D),
-        "direction": [d for d in res.directions for _ in range(N)],
+        "simulation": np.full(R, s.cell.simulation, dtype=np.int8),
+        "kinematics": [s.cell.kinematics] * R,
+        "moment_arms": [s.cell.moment_arms] * R,
+        "max_forces": [s.cell.max_forces] * R,
+        "posture": [s.posture] * R,
+        "direction": [d for _ in res.methods for d in res.directions for _ in range(N)],
         "sample": rep(np.arange(N, dtype=np.int32)),
-        "force_N": np.concatenate([res.objective[d] for d in res.directions]),
-        "status": np.concatenate([res.status[d] for d in res.directions]).tolist(),
-        "certified": np.concatenate([res.certified[d] for d in res.directions]),
-        "primal_residual": np.concatenate([res.primal_residual[d] for d in res.directions]),
-        "dual_residual": np.concatenate([res.dual_residual[d] for d in res.directions]),
-        "gap": np.concatenate([res.gap[d] for d in res.directions]),
+        "method": each("label"),
+        "problem": each("problem"),
+        "solver": each("solver"),
+        "target_N": per("target_N"),
+        "force_N": per("force_along_N"),
+        "objective": per("objective"),
+        "status": per("status").tolist(),
+        "certified": per("certified"),
+        "primal_residual": per("primal_residual"),
+        "dual_residual": per("dual_residual"),
+        "gap": per("gap"),
     }
-    F = np.concatenate([res.force_N[d] for d in res.directions])
+    F = per("force_N")
     for i, a in enumerate("xyz"):
         cols[f"force_{a}_N"] = F[:, i]
-    T = np.concatenate([res.torque_Nm[d] for d in res.directions])
+    T = per("torque_Nm")
     for i, name in enumerate(res.torque_names):
         cols[f"{name}_Nm"] = T[:, i]
     for c in ("torque_x", "torque_y", "torque_z"):
-        cols.setdefault(f"{c}_Nm", np.full(N * D, np.nan))
-    A = np.concatenate([res.activations[d] for d in res.directions])
+        cols.setdefault(f"{c}_Nm", np.full(R, np.nan))
+    A = per("activations")
     for k, m in enumerate(s.muscle_names):
         cols[f"activation_{m}"] = A[:, k]
     for d, v in _anatomical_angles_deg(res).items():
@@ -125,12 +135,25 @@ def task_table(res: TaskResult) -> pa.Table:
 
 
 def task_metadata(res: TaskResult) -> dict[str, Any]:
+    """The task's record: top-level ``solver``, ``n_certified`` are those of the method Table 3 is
+    about (``primary``); ``methods`` has every method's solver, time, problems, fallbacks, warnings
+    and status counts; ``fallbacks`` adds up over the methods."""
+    N = res.samples.q_rad.shape[0]
+    primary = res.method(res.primary)
+    methods = {}
+    for m in res.methods:
+        names, counts = np.unique(m.status, return_counts=True)
+        methods[m.label] = {"problem": m.problem, "solver": m.solver, "role": m.role, "kind": m.kind,
+                            "seconds": m.seconds, "problems": m.problems, "fallbacks": m.fallbacks,
+                            "warnings": list(m.warnings), "n_certified": int(m.certified.sum()),
+                            "statuses": {str(k): int(v) for k, v in zip(names, counts)}}
     return {
         "cell": res.cell.key, "simulation": res.cell.simulation, "posture": res.posture,
-        "solver": res.solver, "fallbacks": res.fallbacks, "seconds": res.seconds, "warnings": list(res.warnings),
+        "solver": primary.solver, "fallbacks": res.fallbacks, "seconds": res.seconds, "warnings": list(res.warnings),
         "spawn_key": list(res.spawn_key), "notes": res.samples.notes,
         "n_singular": int(res.samples.singular.sum()),
-        "n_certified": {d: int(res.certified[d].sum()) for d in res.directions},
+        "n_certified": {d: int(primary.certified[i * N:(i + 1) * N].sum()) for i, d in enumerate(res.directions)},
+        "primary": res.primary, "methods": methods,
     }
 
 
