@@ -30,7 +30,8 @@ from thumbopt.report.results import REQUIRED_FILES
 from support.browser import assert_images_decoded, check_in_chromium
 
 REPO = Path(__file__).resolve().parents[1]
-SECTION_IDS = ("overview", "fig3", "table3", "factors", "convergence", "activations", "forcesets", "solvers", "pathfit",
+SECTION_IDS = ("overview", "fig3", "table3", "factors", "convergence", "activations", "forcesets", "solvers", "methods",
+               "pathfit",
                "manifest",
                "versions", "machine", "timings", "sampling", "model", "data-sources", "assumptions", "manifest-json")
 
@@ -231,7 +232,7 @@ def test_solver_comparison_on_the_same_samples(study, tmp_path, fast_render):
     for f in REQUIRED_FILES:
         shutil.copy(study / f, other / f)
     m = json.loads((other / "manifest.json").read_text())
-    m["fingerprint"] = "0000000000000000"
+    m["sampling_fingerprint"] = "0000000000000000"
     (other / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(ResultsError, match="different spec"):
         build_report(study, compare=[other])

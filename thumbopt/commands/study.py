@@ -1,12 +1,14 @@
 """``thumbopt study run SPEC -o DIR [--samples N] [--solver NAME] [--resume]
 [--workers N | --executor dask --scheduler ADDRESS] [--no-report] [--forcesets]``;
+``thumbopt study compare DIR [DIR...] -o OUT`` (the methods of one or several results directories,
+on the same samples: :mod:`thumbopt.study.compare`, :mod:`thumbopt.report.methods`);
 ``thumbopt study vc2003-choices SIM1.toml SIM2.toml -o DIR [--samples N] [--workers N]``
 (:mod:`thumbopt.study.vc2003_choices`).
 
-SPEC is a study spec file or the name of a shipped one (``wohlman2013``, ``quick``, ...;
-:func:`thumbopt.specs.resolve_spec`). Writes DIR/samples.parquet, summary.csv, table3.csv,
-manifest.json (docs/study.md) and prints the Table 3 analog beside the published values, then the
-factor effects.
+SPEC is a study spec file or the name of a shipped one (``wohlman2013``, ``quick``, ``methods``,
+...; :func:`thumbopt.specs.resolve_spec`). ``run`` writes DIR/samples.parquet, summary.csv,
+table3.csv, methods_summary.csv, manifest.json (docs/study.md) and prints the Table 3 analog
+beside the published values, the factor effects and, with several methods, one line per method.
 """
 
 from __future__ import annotations
@@ -42,6 +44,12 @@ def register(sub) -> None:
                    help="also store per-sample feasible force sets (the spec's [forcesets] table, or its defaults)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+    c = ssub.add_parser("compare", help="compare the solution methods of results directories on the same samples")
+    c.add_argument("results", nargs="+", metavar="DIR", help="results directories of thumbopt study run (several: their "
+                                                            "samples must share a sampling fingerprint)")
+    c.add_argument("-o", "--output", required=True, metavar="OUT",
+                   help="output directory (new, empty, or an earlier comparison): compare.csv, methods.csv, figures/")
+    c.set_defaults(func=cmd_compare)
     from thumbopt.study.vc2003_choices import add_arguments, main_args
 
     c = ssub.add_parser("vc2003-choices", help="score the choices Valero-Cuevas 2003 leave unstated (docs/study.md)")
@@ -53,12 +61,16 @@ def _f(v: float, fmt: str = "{:.2f}") -> str:
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
 
 
-def print_summary(summary, spec) -> None:
+def print_summary(summary, spec, methods: list[dict] | None = None) -> None:
+    """The Table 3 analog, factor effects and convergence of ``summary``; with several ``methods``
+    (the manifest's records), which one they are about and one line per method."""
     rows = []
     for r in summary.table3:
         rows.append([r["simulation"], r["kinematics"], r["moment_arms"], r["max_forces"], r["posture"],
                      _f(r["mean_ratio"]), _f(r["sd_ratio"]), _f(r["published_mean_ratio"]), _f(r["published_sd_ratio"])])
-    print(f"Table 3 analog ({spec.name}): Monte Carlo mean force / human mean force (Valero-Cuevas 2003), "
+    primary = next((m["label"] for m in methods or [] if m.get("primary")), None)
+    about = f", method {primary}" if primary and len(methods) > 1 else ""
+    print(f"Table 3 analog ({spec.name}{about}): Monte Carlo mean force / human mean force (Valero-Cuevas 2003), "
           "mean and SD over the five directions")
     print(format_table(["sim", "kinematics", "moment_arms", "max_forces", "posture", "mean_ratio", "sd_ratio",
                         "published_mean", "published_sd"], rows))
@@ -105,6 +117,30 @@ def print_summary(summary, spec) -> None:
         print(f"note: {len(same)} of {n} means are the same in every certified sample"
               + (f" ({zero} of them 0 N: the muscles cannot push the tip that way at all)" if zero else "")
               + "; they converge trivially (error 0)")
+    if methods and len(methods) > 1:
+        print_methods(methods)
+
+
+def print_methods(methods: list[dict]) -> None:
+    """One line per method: kind, problems, certified share, what was not certified, time per problem."""
+    print()
+    print("methods (every one on the same samples; per direction in methods_summary.csv; compare them with "
+          "`thumbopt study compare DIR -o OUT`)")
+    rows = []
+    for m in methods:
+        singular = int(m["statuses"].get("singular", 0))
+        solvable = max(1, m["problems"] - singular)
+        failed = {k: v for k, v in m["statuses"].items() if k != "singular"}
+        not_cert = m["problems"] - singular - m["n_certified"]
+        note = [x for x in ("Table 3" if m.get("primary") else "", "first-order method" if m.get("first_order") else "",
+                            "reference" if m.get("role") == "reference" else "",
+                            "target: " + ", ".join(f"{k} of {v}" for k, v in m["references"].items())
+                            if m.get("references") else "") if x]
+        rows.append([m["label"], m["kind"], m["problems"], f"{100 * m['n_certified'] / solvable:.2f} %",
+                     f"{not_cert}" + (f" ({', '.join(f'{k} {v}' for k, v in failed.items() if k != 'optimal')})"
+                                      if not_cert and len(failed) > 1 else ""),
+                     _f(1e6 * m["seconds_per_problem"], "{:.0f}"), "; ".join(note) or "-"])
+    print(format_table(["method", "kind", "problems", "certified", "not certified", "us/problem", "note"], rows))
 
 
 def print_samples_and_headline(summary, spec) -> None:
@@ -160,8 +196,9 @@ def cmd_run(args) -> int:
         print(f"thumbopt: interrupted; {kept} finished tasks are kept in {args.output}: continue with --resume"
               if kept else "thumbopt: interrupted before the first task finished; nothing was kept", file=sys.stderr)
         return 130
-    print_summary(summary, spec)
-    print(f"\nresults: {args.output}/samples.parquet, summary.csv, table3.csv, manifest.json")
+    methods = _manifest_methods(args.output)
+    print_summary(summary, spec, methods)
+    print(f"\nresults: {args.output}/samples.parquet, summary.csv, table3.csv, methods_summary.csv, manifest.json")
     if not args.no_report:
         write_report = _report_writer()
         try:
@@ -171,6 +208,52 @@ def cmd_run(args) -> int:
                   f"retry with `thumbopt report {args.output}`", file=sys.stderr)
             return 1
         print(f"report: {path}")
+    return 0
+
+
+def _manifest_methods(out_dir) -> list[dict]:
+    import json
+    from pathlib import Path
+
+    try:
+        return json.loads((Path(out_dir) / "manifest.json").read_text(encoding="utf-8")).get("methods") or []
+    except (OSError, ValueError):
+        return []
+
+
+def check_compare_output(out: str):
+    """OUT of ``study compare``: a new or empty directory, or one that holds an earlier comparison
+    (its comparison.json); ResultsError naming ``-o`` otherwise."""
+    from pathlib import Path
+
+    from thumbopt.errors import ResultsError
+    from thumbopt.files import output_dir
+
+    p = output_dir(out, what="comparison directory", key="-o", error=ResultsError)
+    if p.is_dir() and any(p.iterdir()) and not (p / "comparison.json").is_file():
+        raise ResultsError("the directory is not empty and holds no earlier comparison (comparison.json): writing "
+                           "compare.csv, methods.csv and figures/ there could replace your files", file=str(p), key="-o",
+                           accepted="a new or empty directory, or one thumbopt study compare wrote")
+    return Path(p)
+
+
+def cmd_compare(args) -> int:
+    from thumbopt.report.methods import pair_rows, timing_rows, write_comparison
+    from thumbopt.study.compare import load_comparison
+
+    out = check_compare_output(args.output)
+    cmp = load_comparison(args.results)
+    written = write_comparison(cmp, out)
+    print(f"{len(cmp.labels)} methods on the same samples (sampling fingerprint {cmp.sampling_fingerprint}); "
+          f"Table 3 of {cmp.directories[0]} is about {cmp.primary}")
+    strip = lambda rows: [[c.replace("`", "") for c in r] for r in rows]  # noqa: E731
+    print(format_table(["method", "kind", "problems", "us/problem", "problems/s", "certified", "not certified",
+                        "statuses", "target miss", "note"], strip(timing_rows(cmp))))
+    print()
+    print("pairs, over the samples both certify (per cell, posture and direction in compare.csv):")
+    print(format_table(["method a", "method b", "both certified", "objective max rel", "force max rel",
+                        "activation rms"], strip(pair_rows(cmp))))
+    print(f"\nwritten: {out}/compare.csv, methods.csv, comparison.json, figures/ ({len(written)} files)")
     return 0
 
 

@@ -24,9 +24,11 @@ from thumbopt.report import figures as figs
 from thumbopt.report import style as st
 from thumbopt.report.document import Bullets, Details, FigureRef, RenderedFigure, Report, Section, Table, Text
 from thumbopt.report.forcesets_section import forcesets_blocks
+from thumbopt.report.methods import methods_blocks
 from thumbopt.report.pathfit_hook import PROVIDER_FUNCTION, PROVIDER_MODULE, pathfit_figures
 from thumbopt.report.results import StoredResults, cell_label, load_results
 from thumbopt.study.analysis import FACTOR_PAIRS, SEED_FACTOR_EFFECTS, factor_effects, published_table3
+from thumbopt.study.compare import Comparison, comparison_of, sampling_fingerprint_of
 from thumbopt.study.spec import SIMULATION_NUMBER
 
 PUBLISHED_LABEL = {"wohlman_2013": "Wohlman & Murray 2013", "valero_cuevas_2003": "Valero-Cuevas 2003"}
@@ -63,6 +65,7 @@ class _Builder:
         self.strict = strict
         self.figures: dict[str, RenderedFigure] = {}
         self.problems: list[str] = []
+        self._methods_cmp: Comparison | None = None
 
     # -- isolation ------------------------------------------------------------------------------
     def _failed(self, what: str, exc: BaseException) -> Text:
@@ -103,6 +106,14 @@ class _Builder:
 
     # -- helpers --------------------------------------------------------------------------------
     @property
+    def comparison(self) -> Comparison:
+        """Every method of the study on its samples (:mod:`thumbopt.study.compare`), made once."""
+        if self._methods_cmp is None:
+            table = self.res.all_methods if self.res.all_methods is not None else self.res.table
+            self._methods_cmp = comparison_of([(str(self.res.directory), table, self.res.manifest)])
+        return self._methods_cmp
+
+    @property
     def spec(self) -> dict:
         return self.res.spec
 
@@ -137,6 +148,8 @@ class _Builder:
             ("postures, directions", f"{', '.join(r.postures)}; {', '.join(r.directions)}"),
             ("problem", f"`{Path(str(spec.get('problem', '?'))).name}`"),
             ("solver", ", ".join(f"`{s}`" for s in solvers)),
+            *((("methods", f"{len(self.comparison.labels)} on the same samples (section “Solution methods”); the "
+                           f"sections before it are about `{r.method}`"),) if len(self.comparison.labels) > 1 else ()),
             ("model", f"{(m.get('model') or {}).get('name', spec.get('model', '?'))}"),
             ("sampling", f"{spec.get('distribution', '?')} distributions, joint angles out of range: "
                          f"{spec.get('truncation', '?')}; varied: {', '.join(spec.get('vary', []))}"),
@@ -335,7 +348,21 @@ class _Builder:
         table = Table(("solver", "tasks", "LPs", "solving (s)", "µs per LP", "certified", "fallbacks"), tuple(rows),
                       caption="Solvers used by this study (timings as recorded on the machine in the manifest)")
         blocks: list = []
-        if len(names) == 1:
+        records = [x for x in m.get("methods") or [] if isinstance(x, dict)]
+        primary = next((x for x in records if x.get("label") == self.res.method), None)
+        if len(records) > 1 and primary is not None:
+            n, sec = int(primary.get("problems", 0)), float(primary.get("seconds_solving", 0.0))
+            cert = self.res.column("certified").astype(bool)
+            table = Table(("method", "solver", "problems", "solving (s)", "µs per problem", "certified", "fallbacks"),
+                          ((f"`{primary['label']}`", f"`{primary.get('solver', '?')}`", str(n), f"{sec:.2f}",
+                            f"{1e6 * sec / n:.0f}" if n else "-", _pct(float(cert.mean())),
+                            str(primary.get("fallbacks", 0))),),
+                          caption="The solver of the method the sections above are about (timings as recorded on the "
+                                  "machine in the manifest)")
+            blocks.append(Text(f"This study solved {len(records)} methods on the same samples; the sections above are "
+                               f"about `{self.res.method}`. Every method's solver, speed and certification, and how "
+                               "their answers differ, are in the next section, “Solution methods”."))
+        elif len(names) == 1:
             fb = int((m.get("solver") or {}).get("fallbacks", 0))
             blocks.append(Text(f"One solver: `{names[0]}` solved every task of this study, so there is no solver "
                                "comparison" + (f" ({fb} LPs were handed to its fallback solver)." if fb else ".")
@@ -400,6 +427,9 @@ class _Builder:
                         "coloured by direction; dashed = identity.", "Scatter of per-sample forces of two solvers"),
         ]
         return blocks
+
+    def methods(self) -> list:
+        return methods_blocks(self.comparison, self.figure, self.cells)
 
     def pathfit(self) -> list:
         out = pathfit_figures(self.res.manifest)
@@ -502,11 +532,19 @@ class _Builder:
 
 
 def _check_same_spec(a: StoredResults, b: StoredResults) -> None:
-    fa, fb = a.manifest.get("fingerprint"), b.manifest.get("fingerprint")
+    """The same draws (sampling fingerprint) and the same problem behind both Table 3 methods."""
+    fa, fb = sampling_fingerprint_of(a.manifest), sampling_fingerprint_of(b.manifest)
     if not fa or fa != fb:
-        raise ResultsError(f"the results to compare come from a different spec (fingerprint {fb}, this study {fa}): "
-                           "the samples are not the same draws", file=str(b.directory / "manifest.json"),
+        raise ResultsError(f"the results to compare come from a different spec (sampling fingerprint {fb}, this study "
+                           f"{fa}): the samples are not the same draws", file=str(b.directory / "manifest.json"),
                            key="--compare", accepted="a results directory of the same spec with another --solver")
+    pa_, pb = (str(r.column("problem")[0]) if "problem" in r.table.column_names else Path(str(r.spec.get("problem"))).stem
+               for r in (a, b))
+    if pa_ != pb:
+        raise ResultsError(f"the results to compare solve a different problem ({pb}, this study {pa_}): compare "
+                           "different problems with `thumbopt study compare DIR DIR2 -o OUT`",
+                           file=str(b.directory / "manifest.json"), key="--compare",
+                           accepted="a results directory of the same spec with another --solver")
 
 
 def _joined_forces(a: StoredResults, b: StoredResults) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -561,6 +599,7 @@ def build_report(results: StoredResults | str | Path, *, cells: Sequence[int] | 
         b.section("activations", "Muscle activation patterns", b.activations),
         b.section("forcesets", "Feasible force sets", lambda: forcesets_blocks(b)),
         b.section("solvers", "Solvers", b.solvers),
+        b.section("methods", "Solution methods", b.methods),
         b.section("pathfit", "Path-fit figures (Fig. 4 and Fig. 5 analogs)", b.pathfit),
         *b.manifest_sections(),
     ]

@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
 from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize
+from thumbopt.study.compare import method_labels, method_rows
 from thumbopt.study.spec import SIMULATION_NUMBER
 from thumbopt.study.validity import filter_of_spec
 
@@ -34,6 +35,8 @@ REQUIRED_FILES = ("samples.parquet", "summary.csv", "table3.csv", "manifest.json
 #: Columns of samples.parquet that the report reads (besides ``activation_<muscle>``).
 REQUIRED_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "sample",
                     "force_N", "status", "certified")
+#: Columns read when present (studies with several methods; docs/study.md).
+METHOD_COLUMNS = ("method", "problem", "solver", "target_N", "objective")
 #: Manifest keys the report reads.
 REQUIRED_MANIFEST_KEYS = ("spec",)
 REQUIRED_SPEC_KEYS = ("name", "postures", "directions", "last_fraction", "tolerance")
@@ -46,10 +49,12 @@ CONSISTENCY_RTOL = 1e-9
 class StoredResults:
     """What a results directory holds, plus the summaries recomputed from its samples.
 
-    ``table``: samples.parquet (one row per sample and direction); ``summary``: recomputed
-    :class:`~thumbopt.study.analysis.Summary`; ``tasks``: ``{task name: tasks/<name>.json}``
-    (empty when the per-task files are gone); ``inconsistencies``: sentences naming each
-    disagreement of summary.csv / table3.csv with the recomputed values.
+    ``table``: the rows of samples.parquet (one per sample and direction) of the method Table 3
+    is about (``method``; every row in a one-method study); ``all_methods``: every row of every
+    method; ``summary``: recomputed :class:`~thumbopt.study.analysis.Summary` of ``table``;
+    ``tasks``: ``{task name: tasks/<name>.json}`` (empty when the per-task files are gone);
+    ``inconsistencies``: sentences naming each disagreement of summary.csv / table3.csv with the
+    recomputed values.
     """
 
     directory: Path
@@ -58,6 +63,8 @@ class StoredResults:
     summary: Summary
     tasks: dict[str, dict[str, Any]] = field(default_factory=dict)
     inconsistencies: tuple[str, ...] = ()
+    all_methods: pa.Table | None = None
+    method: str = ""
     _columns: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     # --- the spec, as stored -------------------------------------------------------------------
@@ -194,7 +201,7 @@ def load_results(directory: str | Path) -> StoredResults:
         names = pq.read_schema(d / "samples.parquet").names
         # only what the report reads: the factor levels, keys, force, status and activations
         table = pq.read_table(d / "samples.parquet", columns=[c for c in names if c in REQUIRED_COLUMNS
-                                                              or c.startswith("activation_")])
+                                                              or c in METHOD_COLUMNS or c.startswith("activation_")])
     except (OSError, pa.ArrowException) as exc:
         raise ResultsError(f"cannot read the Parquet table ({exc})", file=str(d / "samples.parquet")) from None
     missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]
@@ -203,6 +210,13 @@ def load_results(directory: str | Path) -> StoredResults:
                            accepted=", ".join(REQUIRED_COLUMNS))
     if table.num_rows == 0:
         raise ResultsError("the samples table has no rows", file=str(d / "samples.parquet"))
+    all_methods = table
+    labels = method_labels(table)
+    method = str((manifest.get("analysis") or {}).get("method") or labels[0])
+    if method not in labels:
+        raise ResultsError(f"the manifest's method {method!r} has no rows", file=str(d / "samples.parquet"),
+                           key="analysis.method", accepted=", ".join(labels))
+    table = method_rows(table, method)
     spec = manifest["spec"]
     postures, directions = tuple(spec["postures"]), tuple(spec["directions"])
     sims = {int(s) for s in np.unique(table.column("simulation").to_numpy())}
@@ -228,4 +242,4 @@ def load_results(directory: str | Path) -> StoredResults:
             if isinstance(meta, dict):
                 tasks[p.stem] = meta
     return StoredResults(directory=d, table=table, manifest=manifest, summary=summary, tasks=tasks,
-                         inconsistencies=tuple(issues))
+                         inconsistencies=tuple(issues), all_methods=all_methods, method=method)
