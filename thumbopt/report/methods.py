@@ -24,6 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -37,6 +38,9 @@ METHOD_COLOURS = tuple(v for k, v in st.OKABE_ITO.items() if k != "black")
 HATCHES = ("", "//", "..", "xx")
 #: The agreement line of the objective differences (the certificate's tolerance).
 AGREEMENT = 1e-6
+#: Horizontal box plots: ``orientation`` from matplotlib 3.10 (``vert`` is deprecated there), ``vert`` before.
+HORIZONTAL = ({"orientation": "horizontal"} if tuple(int(x) for x in matplotlib.__version__.split(".")[:2]) >= (3, 10)
+              else {"vert": False})
 #: Files of a comparison directory (a directory holding ``comparison.json`` may be rewritten).
 COMPARE_FILES = ("compare.csv", "methods.csv", "comparison.json")
 
@@ -57,7 +61,12 @@ def activation_patterns_figure(cmp: Comparison, simulation: int) -> Figure:
     labels = cmp.labels
     n_m = len(cmp.muscles)
     with st.style():
-        fig = st.new_figure(6.2 * max(1, len(postures)), 1.9 * max(1, len(directions)) + 1.0 + 0.18 * len(labels))
+        legend_rows = -(-len(labels) // 3)
+        height = 1.9 * max(1, len(directions)) + 0.6 + 0.22 * legend_rows
+        # fixed placement: constrained layout costs seconds on a grid of bar charts
+        fig = st.new_figure(6.2 * max(1, len(postures)), height, layout=None)
+        fig.subplots_adjust(left=0.07, right=0.99, top=1 - 0.3 / height, bottom=(0.45 + 0.22 * legend_rows) / height,
+                            hspace=0.45, wspace=0.06)
         axes = fig.subplots(max(1, len(directions)), max(1, len(postures)), squeeze=False, sharex=True, sharey=True)
         x = np.arange(n_m)
         w = 0.84 / max(1, len(labels))
@@ -73,7 +82,7 @@ def activation_patterns_figure(cmp: Comparison, simulation: int) -> Figure:
                     ax.set_ylabel("mean activation")
                 ax.set_xticks(x, cmp.muscles)
         handles, names = axes[0, 0].get_legend_handles_labels()
-        fig.legend(handles, names, loc="outside lower center", ncol=min(3, len(labels)), frameon=False)
+        fig.legend(handles, names, loc="lower center", ncol=min(3, len(labels)), frameon=False)
     return fig
 
 
@@ -116,7 +125,7 @@ def _boxes(ax, data: list[np.ndarray], names: list[str]) -> None:
     """Horizontal boxes (quartiles, whiskers at the 1st and 99th percentiles) with each maximum as a dot."""
     pos = np.arange(len(data))[::-1]
     shown = [d if d.size else np.array([np.nan]) for d in data]
-    ax.boxplot(shown, positions=pos, vert=False, whis=(1, 99), showfliers=False, widths=0.6,
+    ax.boxplot(shown, positions=pos, **HORIZONTAL, whis=(1, 99), showfliers=False, widths=0.6,
                medianprops={"color": st.OURS}, boxprops={"color": "#333333"})
     for y, d in zip(pos, data):
         if d.size:

@@ -15,7 +15,7 @@ rows, so ``nu`` = y of the equality rows and ``y`` = y of the G rows (negative e
 ADMM iterate, count as 0 in thumbopt's certificate).
 
 OSQP is an ADMM (first-order) method: it stops at eps_abs = eps_rel = 1e-3 or at max_iter, then
-tries to polish the answer (``polish=True`` here: the active set is guessed and its KKT system
+tries to polish the answer (``polishing=True`` here: the active set is guessed and its KKT system
 solved). Polished answers often pass thumbopt's certificate at 1e-6; the others keep their status
 (``optimal`` as OSQP says it, ``inaccurate``, ``iteration_limit``) and their certificate shows how
 far off they are. :data:`FIRST_ORDER` is True: studies flag it as such.
@@ -48,7 +48,7 @@ STATUS_MAP = {
     "unsolved": "failed",
 }
 #: Settings that differ from OSQP's defaults (polishing on; its defaults otherwise).
-DEFAULT_SETTINGS = {"polish": True}
+DEFAULT_SETTINGS = {"polishing": True}
 #: OSQP is a first-order method (ADMM): accuracy is limited, iteration limits are expected.
 FIRST_ORDER = True
 
@@ -110,7 +110,7 @@ class OsqpBackend:
                                  **self.settings)
                 else:
                     solver.update(q=np.ascontiguousarray(qp.q[i]), l=lower[i], u=upper[i], Px=P_vals[i], Ax=A_vals[i])
-                res = solver.solve()
+                res = solver.solve(raise_error=False)
                 st = STATUS_MAP.get(str(res.info.status), "failed")
                 if st in ("optimal", "inaccurate", "iteration_limit") and res.x is not None:
                     x[i] = np.asarray(res.x)

@@ -378,16 +378,28 @@ def sampling_fingerprint_of(manifest: dict[str, Any]) -> str | None:
     return manifest.get("sampling_fingerprint") or manifest.get("fingerprint")
 
 
-def _methods_of(manifest: dict[str, Any], table: pa.Table, directory: str) -> list[MethodInfo]:
+def _columns(table: pa.Table) -> dict[str, np.ndarray]:
+    """Every column of ``table`` as a numpy array (text as str), converted once."""
+    return {name: _col(table, name) for name in table.column_names}
+
+
+def _labels_of(cols: dict[str, np.ndarray], n: int) -> np.ndarray:
+    return cols["method"] if "method" in cols else np.full(n, "")
+
+
+def _methods_of(manifest: dict[str, Any], cols: dict[str, np.ndarray], labels: tuple[str, ...],
+                directory: str) -> list[MethodInfo]:
     """The methods of one directory: the manifest's ``methods`` records (older one-method results:
     the spec's problem and solver, the tasks' solving times)."""
     recorded = {m.get("label"): m for m in manifest.get("methods") or [] if isinstance(m, dict)}
     spec = manifest["spec"]
+    n = len(cols["sample"])
+    label_col = _labels_of(cols, n)
     out = []
-    for label in method_labels(table):
-        rows = method_rows(table, label)
-        problem = str(_col(rows, "problem")[0]) if "problem" in rows.column_names else Path(str(spec.get("problem", "?"))).stem
-        solver = str(_col(rows, "solver")[0]) if "solver" in rows.column_names else str(spec.get("solver", "?"))
+    for label in labels:
+        first = int(np.argmax(label_col == label))
+        problem = str(cols["problem"][first]) if "problem" in cols else Path(str(spec.get("problem", "?"))).stem
+        solver = str(cols["solver"][first]) if "solver" in cols else str(spec.get("solver", "?"))
         rec = recorded.get(label)
         if rec is None:
             per_task = ((manifest.get("timings_s") or {}).get("per_task") or {}).values()
@@ -402,24 +414,30 @@ def _methods_of(manifest: dict[str, Any], table: pa.Table, directory: str) -> li
     return out
 
 
-def _rows_of(table: pa.Table, label: str, muscles: tuple[str, ...], postures, directions) -> _Rows:
-    t = method_rows(table, label)
-    sim = _col(t, "simulation").astype(np.int64)
-    posture, direction = _col(t, "posture").astype(str), _col(t, "direction").astype(str)
-    sample = _col(t, "sample").astype(np.int64)
-    p_code = np.array([postures.index(p) for p in posture], dtype=np.int64) if posture.size else np.zeros(0, np.int64)
-    d_code = np.array([directions.index(d) for d in direction], dtype=np.int64) if direction.size else np.zeros(0, np.int64)
+def _rows_of(cols: dict[str, np.ndarray], label: str, muscles: tuple[str, ...], postures: list[str],
+             directions: list[str]) -> _Rows:
+    n = len(cols["sample"])
+    m = _labels_of(cols, n) == label
+    sim = cols["simulation"][m].astype(np.int64)
+    posture, direction = cols["posture"][m].astype(str), cols["direction"][m].astype(str)
+    sample = cols["sample"][m].astype(np.int64)
+    p_index = {p: i for i, p in enumerate(postures)}
+    d_index = {d: i for i, d in enumerate(directions)}
+    p_names, p_inv = np.unique(posture, return_inverse=True)
+    d_names, d_inv = np.unique(direction, return_inverse=True)
+    p_code = np.array([p_index[p] for p in p_names], dtype=np.int64)[p_inv]
+    d_code = np.array([d_index[d] for d in d_names], dtype=np.int64)[d_inv]
     key = ((sim * 16 + p_code) * 16 + d_code) * (1 << 32) + sample
-    order = np.argsort(key, kind="stable")
-    force = _col(t, "force_N").astype(float)
-    objective = _col(t, "objective").astype(float) if "objective" in t.column_names else force
-    target = _col(t, "target_N").astype(float) if "target_N" in t.column_names else np.full(force.size, np.nan)
-    acts = np.stack([_col(t, f"activation_{m}").astype(float) for m in muscles], axis=1) if muscles \
-        else np.zeros((force.size, 0))
     if np.unique(key).size != key.size:
         raise ResultsError(f"method {label!r} has two rows for the same sample", key="method")
+    order = np.argsort(key, kind="stable")
+    force = cols["force_N"][m].astype(float)
+    objective = cols["objective"][m].astype(float) if "objective" in cols else force
+    target = cols["target_N"][m].astype(float) if "target_N" in cols else np.full(force.size, np.nan)
+    acts = np.stack([cols[f"activation_{x}"][m].astype(float) for x in muscles], axis=1) if muscles \
+        else np.zeros((force.size, 0))
     return _Rows(key[order], sim[order], posture[order], direction[order], objective[order], force[order],
-                 target[order], _col(t, "certified").astype(bool)[order], _col(t, "status").astype(str)[order],
+                 target[order], cols["certified"][m].astype(bool)[order], cols["status"][m].astype(str)[order],
                  acts[order])
 
 
@@ -452,15 +470,17 @@ def comparison_of(tables: list[tuple[str, pa.Table, dict[str, Any]]]) -> Compari
             postures.append(p) if p not in postures else None
         for x in manifest["spec"].get("directions", []):
             directions.append(x) if x not in directions else None
-        for p in np.unique(_col(table, "posture").astype(str)):
+        cols = _columns(table)
+        for p in np.unique(cols["posture"].astype(str)):
             postures.append(str(p)) if p not in postures else None
-        for x in np.unique(_col(table, "direction").astype(str)):
+        for x in np.unique(cols["direction"].astype(str)):
             directions.append(str(x)) if x not in directions else None
-        for info, label in zip(_methods_of(manifest, table, d), method_labels(table)):
+        labels = method_labels(table)
+        for info, label in zip(_methods_of(manifest, cols, labels, d), labels):
             name = info.label
             if name in rows:
                 name = f"{name}@{Path(d).name}"
-            rows[name] = _rows_of(table, label, muscles, postures, directions)
+            rows[name] = _rows_of(cols, label, muscles, postures, directions)
             methods.append(replace(info, label=name))
     primary = str((first_m.get("analysis") or {}).get("method") or "")
     labels = [m.label for m in methods]

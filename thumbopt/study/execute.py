@@ -107,6 +107,14 @@ def _model(path: str):
     return load_model(None if path == "default" else path)
 
 
+@lru_cache(maxsize=8)
+def _problem(problem_path: str, output_names: tuple[str, ...], muscle_names: tuple[str, ...]):
+    """The compiled problem of a spec file (one-method callers: the sensitivity designs, bench study)."""
+    from thumbopt.problems import compile_problem, load_spec
+
+    return compile_problem(load_spec(problem_path), output_names, muscle_names)
+
+
 CERTIFY_EPS = 1e-6
 
 
