@@ -66,6 +66,7 @@ def test_methods_toml_ships_the_design():
     for m in spec.study_methods():
         by_problem.setdefault(load_spec(m.problem).name, []).append(m.solver)
     assert {"batched-simplex", "highspy", "clarabel", "osqp"} <= set(by_problem[MAX_FORCE])
+    assert {"batched-qp", "clarabel"} <= set(by_problem["min_stress_squared"])
     for name in TARGET_TASKS:
         (target_name, target), = load_spec(REPO / "problems" / f"{name}.toml").targets
         assert target_name == "target_N" and target.fraction == 0.5 and target.reference.name == MAX_FORCE
@@ -124,8 +125,8 @@ def test_fraction_targets_are_half_of_each_samples_maximum(methods_run):
     _, _, table = methods_run
     method = column(table, "method")
     ref = method == f"{MAX_FORCE}/batched-simplex"
-    for name in TARGET_TASKS:
-        rows = np.char.startswith(method, name + "/")
+    for label in [x for x in dict.fromkeys(method) if x.split("/")[0] in TARGET_TASKS]:
+        rows = method == label
         target, maximum = column(table, "target_N")[rows], column(table, "force_N")[ref]
         cert_ref = column(table, "certified")[ref]
         np.testing.assert_allclose(target[cert_ref], 0.5 * maximum[cert_ref], rtol=1e-12, atol=1e-12)
@@ -256,7 +257,8 @@ def test_the_report_has_a_solution_methods_section(methods_run, monkeypatch):
     assert {"methods_differences", "methods_activations_sim1"} <= set(rep.figures)
     overview = next(s for s in rep.sections if s.id == "overview")
     rows = next(b for b in overview.blocks if hasattr(b, "rows")).rows
-    assert ("methods", f"7 on the same samples (section “Solution methods”); the sections before it are about "
+    n = len(load_study(REPO / "studies" / "methods.toml").study_methods())
+    assert ("methods", f"{n} on the same samples (section “Solution methods”); the sections before it are about "
                        f"`{MAX_FORCE}/batched-simplex`") in rows
 
 
@@ -380,7 +382,7 @@ def _backend_for(problem: Path) -> str:
 
     c = compile_problem(load_spec(problem), ("force_x", "force_y", "force_z", "torque_z"),
                         ("APL", "EPB", "EPL", "FPL", "APB", "ADPt", "ADPo", "FPB", "OPP"))
-    return {"LP": "batched-simplex", "QP": "clarabel"}[c.kind]
+    return {"LP": "batched-simplex", "QP": "batched-qp"}[c.kind]
 
 
 @pytest.mark.parametrize("kinematics", ["experimental", "orthogonal"])
