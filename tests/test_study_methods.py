@@ -276,9 +276,9 @@ def m(problem: str = MAX_FORCE, solver: str = "highspy", extra: str = "") -> str
 
 
 BAD = [
-    ("unknown solver", m() + m(solver="nonesuch"), "", "methods[1].solver", "unknown or unavailable solver 'nonesuch'"),
+    ("unknown solver", m() + m(solver="nonesuch"), "", "methods[1].solver", "unknown or unavailable solver backend 'nonesuch'"),
     ("LP engine on a QP", m() + m("min_stress_squared", "batched-simplex"), "", "methods[1].solver",
-     "batched-simplex cannot solve 'min_stress_squared' (QP)"),
+     "backend 'batched-simplex' cannot solve 'min_stress_squared' (QP)"),
     ("problem and methods", m(), f'problem = "{REPO}/problems/{MAX_FORCE}.toml"\n', "problem", "not both"),
     ("same label twice", m() + m(), "", "methods[1]", "two methods are labelled"),
     ("unknown key", m(extra='tolerance = 1e-9\n'), "", "methods[0].tolerance", "unknown key 'tolerance'"),
@@ -372,8 +372,10 @@ def test_resume_refuses_a_changed_method(methods_run, tmp_path):
     spec, out, _ = methods_run
     shutil.copytree(out, tmp_path / "r")
     changed = load_study(write(tmp_path, methods_text(**{'solver = "osqp"': 'solver = "cvxpy:OSQP"'})))
-    with pytest.raises(ResultsError, match="different spec"):
+    with pytest.raises(ResultsError, match="made by a different run") as exc:
         run_study(changed, tmp_path / "r", resume=True, progress=False)
+    assert ("methods: removed max_force_tip_torques/osqp; added max_force_tip_torques/cvxpy:OSQP"
+            in str(exc.value))
 
 
 # ----------------------------------------------------------------------------- every shipped problem

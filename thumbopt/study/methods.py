@@ -285,7 +285,8 @@ def check_methods(methods: tuple[Method, ...], shapes: list[tuple[tuple[str, ...
         try:
             backend = get_backend(m.solver, **m.options_dict)
         except SolverError:
-            raise err(f"unknown or unavailable solver {m.solver!r}", "solver", accepted=available_backends()) from None
+            raise err(f"unknown or unavailable solver backend {m.solver!r}", "solver",
+                      accepted=available_backends()) from None
         except TypeError as exc:
             raise err(f"solver {m.solver!r} does not take these options: {exc}", "options") from None
         for outputs, muscles in shapes:
@@ -293,8 +294,8 @@ def check_methods(methods: tuple[Method, ...], shapes: list[tuple[tuple[str, ...
             reason = unsupported_reason(backend, compiled)
             if reason is not None:
                 able = [name for name in available_backends() if _can_solve(name, compiled)]
-                raise err(f"{m.solver} cannot solve {compiled.spec.name!r} ({compiled.kind}): {reason}", "solver",
-                          accepted=able)
+                raise err(f"backend {m.solver!r} cannot solve {compiled.spec.name!r} ({compiled.kind}): {reason}",
+                          "solver", accepted=able)
     for outputs, muscles in shapes:
         try:
             method_plan(methods, outputs, muscles)

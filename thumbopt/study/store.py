@@ -169,6 +169,15 @@ class Plan:
     fresh: bool = True
 
 
+def _methods_differ(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> str:
+    """The ``[[methods]]`` that differ, by label (``methods: removed A; added B; changed C``)."""
+    a, b = ({m.get("label"): m for m in x if isinstance(m, dict)} for x in (old, new))
+    parts = [f"{what} {', '.join(str(x) for x in labels)}" for what, labels in (
+        ("removed", [k for k in a if k not in b]), ("added", [k for k in b if k not in a]),
+        ("changed", [k for k in a if k in b and a[k] != b[k]])) if labels]
+    return "methods: " + ("; ".join(parts) if parts else "their order")
+
+
 def _inputs_differ(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """What differs between two fingerprint inputs, in words (``seed 1 -> 2``)."""
     out = []
@@ -179,6 +188,8 @@ def _inputs_differ(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
                 out.append("the problem spec's content")
             elif k == "model":
                 out.append("the model file's content")
+            elif k == "methods":
+                out.append(_methods_differ(a.get(k) or [], b.get(k) or []))
             else:
                 out.append(f"{k} {json.dumps(a.get(k))} -> {json.dumps(b.get(k))}")
     if old.get("problem_files") != new.get("problem_files") and "the problem spec's content" not in out:
