@@ -23,8 +23,9 @@ import clarabel
 import numpy as np
 from scipy import sparse
 
+from thumbopt.solvers._direct import answer_buffers, dense_csc
 from thumbopt.solvers.base import register_backend
-from thumbopt.solvers.contract import ProblemInfo, QPAnswer
+from thumbopt.solvers.contract import ProblemInfo, QPAnswer, lp_qp_only
 from thumbopt.solvers.qp import StandardQP
 
 STATUS_MAP = {
@@ -40,13 +41,6 @@ STATUS_MAP = {
     "InsufficientProgress": "inaccurate",
 }
 
-
-def _dense_csc(M: np.ndarray) -> sparse.csc_matrix:
-    """CSC with every entry structural (zeros kept), so values can be updated in place."""
-    rows, cols = M.shape
-    indptr = np.arange(0, (cols + 1) * rows, rows)
-    indices = np.tile(np.arange(rows), cols)
-    return sparse.csc_matrix((np.ascontiguousarray(M.T).ravel(), indices, indptr), shape=M.shape)
 
 
 def _triu_csc(P: np.ndarray) -> sparse.csc_matrix:
@@ -79,9 +73,7 @@ class ClarabelBackend:
         self.settings = {**TIGHT_SETTINGS, **settings}
 
     def unsupported_reason(self, problem: ProblemInfo) -> str | None:
-        if problem.kind == "conic":
-            return f"the direct clarabel backend takes LPs and QPs; {problem.name!r}: {problem.reason}"
-        return None
+        return lp_qp_only(self.name, problem)
 
     def _settings(self) -> clarabel.DefaultSettings:
         s = clarabel.DefaultSettings()
@@ -112,11 +104,7 @@ class ClarabelBackend:
             cones.append(clarabel.NonnegativeConeT(m + fin_u.size + fin_l.size))
         t_setup = (time.perf_counter() - t_setup) / max(N, 1)
 
-        x = np.full((N, n), np.nan)
-        y = np.full((N, m), np.nan)
-        nu = np.full((N, p), np.nan)
-        status = np.full(N, "failed", dtype=object)
-        seconds = np.zeros(N)
+        x, y, nu, status, seconds = answer_buffers(N, n, m, p)
         notes: list[str] = []
         solver = None
         settings = self._settings()
@@ -124,7 +112,7 @@ class ClarabelBackend:
             t0 = time.perf_counter()
             try:
                 if solver is None:
-                    solver = clarabel.DefaultSolver(_triu_csc(qp.P[i]), qp.q[i], _dense_csc(A_all[i]), b_all[i],
+                    solver = clarabel.DefaultSolver(_triu_csc(qp.P[i]), qp.q[i], dense_csc(A_all[i]), b_all[i],
                                                     cones, settings)
                 else:
                     solver.update(P=_triu_values(qp.P[i]) if n else None, q=qp.q[i],

@@ -179,6 +179,14 @@ class DPPSolver(Backend, Protocol):
         """Solve the CVXPY problem for each of the batch's samples; never raise for one sample."""
 
 
+def lp_qp_only(backend: str, problem: ProblemInfo) -> str | None:
+    """The refusal of a direct LP/QP backend named ``backend``: None for an LP or a QP, the reason
+    for a conic spec (only the CVXPY backends take a cone)."""
+    if problem.kind == "conic":
+        return f"the direct {backend} backend takes LPs and QPs; {problem.name!r}: {problem.reason}"
+    return None
+
+
 def form_for(backend: Any, kind: str) -> str | None:
     """The form (``"lp"``, ``"qp"``, ``"dpp"``) in which ``backend`` takes a problem of ``kind``,
     or None when it has no entry point for it (see the module docstring for the order)."""

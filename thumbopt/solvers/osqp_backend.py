@@ -29,8 +29,9 @@ import numpy as np
 import osqp
 from scipy import sparse
 
+from thumbopt.solvers._direct import answer_buffers, dense_csc
 from thumbopt.solvers.base import register_backend
-from thumbopt.solvers.contract import ProblemInfo, QPAnswer
+from thumbopt.solvers.contract import ProblemInfo, QPAnswer, lp_qp_only
 from thumbopt.solvers.qp import StandardQP
 
 #: OSQP status text -> thumbopt status.
@@ -53,13 +54,6 @@ DEFAULT_SETTINGS = {"polishing": True}
 FIRST_ORDER = True
 
 
-def _dense_csc(M: np.ndarray) -> sparse.csc_matrix:
-    """CSC with every entry structural (zeros kept), so values can be updated in place."""
-    rows, cols = M.shape
-    indptr = np.arange(0, (cols + 1) * rows, rows)
-    indices = np.tile(np.arange(rows), cols)
-    return sparse.csc_matrix((np.ascontiguousarray(M.T).ravel(), indices, indptr), shape=M.shape)
-
 
 def _triu_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(rows, cols, indptr) of the full upper triangle of an n x n matrix, column by column."""
@@ -79,9 +73,7 @@ class OsqpBackend:
         self.settings = {**DEFAULT_SETTINGS, **settings}
 
     def unsupported_reason(self, problem: ProblemInfo) -> str | None:
-        if problem.kind == "conic":
-            return f"the direct osqp backend takes LPs and QPs; {problem.name!r}: {problem.reason}"
-        return None
+        return lp_qp_only(self.name, problem)
 
     def solve_qp(self, qp: StandardQP) -> QPAnswer:
         """Solve each problem of ``qp`` in turn, updating one solver's data in place."""
@@ -93,11 +85,7 @@ class OsqpBackend:
         # (N, n(n+1)/2), column by column; C-contiguous rows: OSQP reads the raw buffer of what it is given
         P_vals = np.ascontiguousarray(qp.P[:, t_rows, t_cols])
         A_vals = np.ascontiguousarray(np.swapaxes(A_all, 1, 2)).reshape(N, -1)
-        x = np.full((N, n), np.nan)
-        y = np.full((N, m), np.nan)
-        nu = np.full((N, p), np.nan)
-        status = np.full(N, "failed", dtype=object)
-        seconds = np.zeros(N)
+        x, y, nu, status, seconds = answer_buffers(N, n, m, p)
         notes: list[str] = []
         solver = None
         for i in range(N):
@@ -106,7 +94,7 @@ class OsqpBackend:
                 if solver is None:
                     solver = osqp.OSQP()
                     P = sparse.csc_matrix((P_vals[i], t_rows, t_ptr), shape=(n, n))
-                    solver.setup(P, np.ascontiguousarray(qp.q[i]), _dense_csc(A_all[i]), lower[i], upper[i], verbose=False,
+                    solver.setup(P, np.ascontiguousarray(qp.q[i]), dense_csc(A_all[i]), lower[i], upper[i], verbose=False,
                                  **self.settings)
                 else:
                     solver.update(q=np.ascontiguousarray(qp.q[i]), l=lower[i], u=upper[i], Px=P_vals[i], Ax=A_vals[i])

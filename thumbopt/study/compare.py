@@ -264,14 +264,8 @@ class Comparison:
                 row = {"simulation": group[0], "posture": group[1], "direction": group[2],
                        "method_a": a, "problem_a": ia.problem, "solver_a": ia.solver,
                        "method_b": b, "problem_b": ib.problem, "solver_b": ib.solver,
-                       "n_samples": int(diff["n_samples"]), "n_certified_a": int(diff["n_certified_a"]),
-                       "n_certified_b": int(diff["n_certified_b"]), "n_both_certified": n,
-                       "objective_max_rel_diff": _max(diff["objective_rel"]),
-                       "force_max_rel_diff": _max(diff["force_rel"]),
-                       "objective_max_abs_diff": _max(diff["objective_abs"]),
-                       "force_max_abs_diff_N": _max(diff["force_abs"]),
-                       "activation_rms_diff": float(np.sqrt(np.mean((diff["activations_a"] - diff["activations_b"]) ** 2)))
-                       if n else float("nan")}
+                       "n_certified_a": int(diff["n_certified_a"]), "n_certified_b": int(diff["n_certified_b"]),
+                       **_pair_numbers(diff)}
                 for k, m in enumerate(self.muscles):
                     row[f"mean_activation_{m}_a"] = float(np.mean(diff["activations_a"][:, k])) if n else float("nan")
                     row[f"mean_activation_{m}_b"] = float(np.mean(diff["activations_b"][:, k])) if n else float("nan")
@@ -284,15 +278,8 @@ class Comparison:
         out = []
         for a, b in combinations(self.labels, 2):
             diff = self.differences(a, b)
-            n = diff["force_rel"].size
             out.append({"method_a": a, "method_b": b, "same_problem": self.info(a).problem == self.info(b).problem,
-                        "n_samples": int(diff["n_samples"]), "n_both_certified": n,
-                        "objective_max_rel_diff": _max(diff["objective_rel"]),
-                        "force_max_rel_diff": _max(diff["force_rel"]),
-                        "objective_max_abs_diff": _max(diff["objective_abs"]),
-                        "force_max_abs_diff_N": _max(diff["force_abs"]),
-                        "activation_rms_diff": float(np.sqrt(np.mean((diff["activations_a"] - diff["activations_b"]) ** 2)))
-                        if n else float("nan")})
+                        **_pair_numbers(diff)})
         return out
 
     def pair_columns(self) -> tuple[str, ...]:
@@ -337,6 +324,16 @@ class Comparison:
                         "fallbacks": m.fallbacks, "target_max_rel_error": _max(np.array([_target_error(*(x[g] for x in (r.force, r.target, r.certified)))
                                                                 for g in _group_masks(r)]))})
         return out
+
+
+def _pair_numbers(diff: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The counts and largest differences of one pair (:meth:`Comparison.differences`)."""
+    n = diff["force_rel"].size
+    rms = float(np.sqrt(np.mean((diff["activations_a"] - diff["activations_b"]) ** 2))) if n else float("nan")
+    return {"n_samples": int(diff["n_samples"]), "n_both_certified": n,
+            "objective_max_rel_diff": _max(diff["objective_rel"]), "force_max_rel_diff": _max(diff["force_rel"]),
+            "objective_max_abs_diff": _max(diff["objective_abs"]), "force_max_abs_diff_N": _max(diff["force_abs"]),
+            "activation_rms_diff": rms}
 
 
 def _max(x: np.ndarray) -> float:
