@@ -414,3 +414,33 @@ def test_400k_batch_peak_memory_under_1GB(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     peak_kib = int(out.stdout.strip().splitlines()[-1])
     assert peak_kib < 1024 * 1024, f"peak RSS {peak_kib / 1024:.0f} MB"
+
+
+def _one_lp(c, G, h, lb, ub) -> StandardLP:
+    return StandardLP(np.array([c], float), np.array([G], float), np.array([h], float), np.array([lb], float),
+                      np.array([ub], float))
+
+
+def test_rounding_level_entries_do_not_spoil_farkas_or_ray_proofs():
+    # found by hypothesis: the kernel's Farkas vector carried a 9e-15 entry (against 256) on a row
+    # whose column has an infinite bound, and a ray a 1e-16 entry on a row of zero slope; each
+    # failed its relative check although the rest of the vector is an exact proof
+    inf = np.inf
+    infeasible = _one_lp(
+        [0, 0, 0, 0, 0, -0.001],
+        [[0] * 6, [0, 0, 0, 0, -0.003, -0.001], [0, 0.003, 0, 0, 0.003, 0]],
+        [0, 0, 0],
+        [-inf, -inf, -inf, -inf, -1, -inf],
+        [-1, 0.5, -1, -1, 0, -1],
+    )
+    unbounded = _one_lp(
+        [0, -0.001, 0, 0, 0, 0],
+        [[-0.001, 0, 0, 0, 0, -0.001], [0.001, 0.001, 0, 0, 0, 0], [0, 0.003, 0, 0, 0, 0]],
+        [0, 0, 0],
+        [-inf] * 6,
+        [inf, 0.5, -1, -1, -1, -1],
+    )
+    for lp, word in ((infeasible, "infeasible"), (unbounded, "unbounded")):
+        res = solve_standard_lp(lp, fallback=False)
+        assert res.status.tolist() == [word] and res.certified.all()
+        assert_matches_highs(lp, res)

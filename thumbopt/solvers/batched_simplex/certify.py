@@ -61,6 +61,27 @@ def farkas_margin(lp: StandardLP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return margin, resid
 
 
+#: Row multipliers at most this fraction of the largest one are rounding noise of the kernel's
+#: B^-T solve (see :func:`without_rounding_level`).
+ROUNDING_LEVEL = 1e-12
+
+
+def without_rounding_level(w: np.ndarray) -> np.ndarray:
+    """``w`` (N, k) with the entries of magnitude at most :data:`ROUNDING_LEVEL` times the row's
+    largest set to 0 (a Farkas vector or an improving ray).
+
+    A Farkas vector ``w = B^-T v`` can carry such an entry on a row whose column has an infinite
+    bound: a component ``g_j`` made only of noise then needs a 100 % perturbation of G to vanish
+    (:func:`farkas_margin`'s residual is relative per component), although dropping a 1e-16
+    relative part of w gives an exact proof; likewise a ray with a 1e-16 entry that pushes a row
+    of zero slope (:func:`ray_check` is relative per row). The cleaned vector is a candidate like
+    any other: it is checked from the data, never trusted.
+    """
+    w = np.asarray(w, dtype=float)
+    big = np.abs(w).max(axis=1, initial=0.0, keepdims=True)
+    return np.where(np.abs(w) <= ROUNDING_LEVEL * big, 0.0, w)
+
+
 def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Relative violation and gain of candidate improving rays ``r`` (N, n), each (N,).
 
@@ -158,9 +179,18 @@ def certify_chunk(lp: StandardLP, ans: Answers, a: int, b: int, copies: ChunkCop
     if inf_.any():
         ii = np.flatnonzero(inf_)
         sub = lp.take(a + ii)
-        w = ans.farkas[a + ii]
-        marg, fres = farkas_margin(sub, np.where(np.isnan(w), 0.0, w))
-        cert[ii] = (marg > tol) & (fres <= tol)
+        w = np.where(np.isnan(ans.farkas[a + ii]), 0.0, ans.farkas[a + ii])
+        marg, fres = farkas_margin(sub, w)
+        ok = (marg > tol) & (fres <= tol)
+        if not ok.all():  # a multiplier at rounding level can spoil an otherwise exact proof
+            w2 = without_rounding_level(w)
+            marg2, fres2 = farkas_margin(sub, w2)
+            ok2 = (marg2 > tol) & (fres2 <= tol)
+            use = ~ok & ok2
+            w[use] = w2[use]
+            ans.farkas[a + ii] = w
+            ok |= ok2
+        cert[ii] = ok
     cert |= code == kernel.CROSSED  # lb_j > ub_j is its own proof
     unb = code == kernel.UNBOUNDED
     if unb.any():
@@ -168,9 +198,18 @@ def certify_chunk(lp: StandardLP, ans: Answers, a: int, b: int, copies: ChunkCop
         sub = lp.take(a + ii)
         xu = ans.x[a + ii]
         prx, _, _ = lp_certificate(sub, np.where(np.isnan(xu), 0.0, xu), np.zeros((ii.size, lp.m)))
-        ru = ans.ray[a + ii]
-        viol, gain = ray_check(sub, np.where(np.isnan(ru), 0.0, ru))
-        cert[ii] = (prx <= tol) & (viol <= tol) & (gain > tol) & np.isfinite(xu).all(axis=1)
+        ru = np.where(np.isnan(ans.ray[a + ii]), 0.0, ans.ray[a + ii])
+        viol, gain = ray_check(sub, ru)
+        ok = (viol <= tol) & (gain > tol)
+        if not ok.all():  # as for Farkas vectors: rounding-level entries of the ray
+            r2 = without_rounding_level(ru)
+            viol2, gain2 = ray_check(sub, r2)
+            ok2 = (viol2 <= tol) & (gain2 > tol)
+            use = ~ok & ok2
+            ru[use] = r2[use]
+            ans.ray[a + ii] = ru
+            ok |= ok2
+        cert[ii] = (prx <= tol) & ok & np.isfinite(xu).all(axis=1)
     ans.certified[sl] = cert
     bad = ~cert
     if bad.any():
