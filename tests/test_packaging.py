@@ -27,7 +27,13 @@ def test_a_name_a_name_with_toml_and_a_path_resolve_to_the_same_file(tmp_path, m
         assert shipped.is_file() and shipped.parent == shipped_dir(kind)
         assert resolve_spec(f"{name}.toml", kind) == shipped
         assert resolve_spec(str(shipped), kind) == Path(str(shipped))
-    assert set(shipped_names("study")) == {p.stem for p in (REPO / "studies").glob("*.toml")}
+    # studies/ holds study and sensitivity specs; each is listed (and resolved) for its own kind
+    studies, sensitivity = set(shipped_names("study")), set(shipped_names("sensitivity"))
+    assert studies | sensitivity == {p.stem for p in (REPO / "studies").glob("*.toml")}
+    assert not studies & sensitivity and "sobol" in sensitivity and "wohlman2013" in studies
+    with pytest.raises(InputError, match="no such study spec: sobol"):
+        resolve_spec("sobol", "study")
+    assert resolve_spec("sobol", "sensitivity").name == "sobol.toml"
     assert set(shipped_names("problem")) == {p.stem for p in (REPO / "problems").glob("*.toml")}
     # a file in the working directory wins over the shipped spec of the same name
     (tmp_path / "quick.toml").write_text("# mine\n")

@@ -67,9 +67,9 @@ def cmd_run(args) -> int:
     from thumbopt.sensitivity import load_sensitivity, run_sensitivity
     from thumbopt.specs import resolve_spec
 
-    spec = load_sensitivity(resolve_spec(args.spec, "study", key="SPEC")).with_overrides(seed=args.seed, samples=args.samples, method=args.method,
+    spec = load_sensitivity(resolve_spec(args.spec, "sensitivity", key="SPEC")).with_overrides(seed=args.seed, samples=args.samples, method=args.method,
                                                       grouping=args.grouping)
-    output_dir(args.output, what="results directory", key="-o")
+    output_dir(args.output, what="results directory", key="-o", parents=True)
     bar = _bar(spec, args.quiet)
     try:
         result = run_sensitivity(spec, args.output, resume=args.resume, workers=args.workers,

@@ -2,7 +2,7 @@
 [--workers N | --executor dask --scheduler ADDRESS] [--no-report] [--forcesets]``;
 ``thumbopt study compare DIR [DIR...] -o OUT`` (the methods of one or several results directories,
 on the same samples: :mod:`thumbopt.study.compare`, :mod:`thumbopt.report.methods`);
-``thumbopt study vc2003-choices SIM1.toml SIM2.toml -o DIR [--samples N] [--workers N]``
+``thumbopt study vc2003-choices [SIM1 SIM2] -o DIR [--samples N] [--workers N]``
 (:mod:`thumbopt.study.vc2003_choices`).
 
 SPEC is a study spec file or the name of a shipped one (``wohlman2013``, ``quick``, ``methods``,

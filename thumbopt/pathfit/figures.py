@@ -23,9 +23,11 @@ from thumbopt.pathfit.report import COLOURS, DOF_LABEL, FIG4_DOFS, POSTURES, Pat
 
 
 def _save(fig, stem: Path) -> list[Path]:
+    from thumbopt.files import atomic_write
+
     out = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
-    fig.savefig(out[0], dpi=150, bbox_inches="tight")
-    fig.savefig(out[1], bbox_inches="tight")
+    atomic_write(out[0], lambda tmp: fig.savefig(tmp, format="png", dpi=150, bbox_inches="tight"))
+    atomic_write(out[1], lambda tmp: fig.savefig(tmp, format="svg", bbox_inches="tight"))
     return out
 
 

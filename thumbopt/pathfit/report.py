@@ -21,6 +21,7 @@ two seed postures:
 from __future__ import annotations
 
 import csv
+import io
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -314,32 +315,40 @@ def _active_bounds(d: dict) -> str:
 
 
 # ============================================================================ files
+def _write_rows(path: str | Path, header: list[str], rows) -> None:
+    """CSV of ``rows`` under ``header``, written atomically (a temporary file renamed into place)."""
+    from thumbopt.files import atomic_write_text
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
 def write_csv(rep: PathfitReport, path: str | Path) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(CSV_COLUMNS)
-        for r in rep.forces:
-            w.writerow([repr(v) if isinstance(v, float) else v for v in r.csv_row()])
+    _write_rows(path, list(CSV_COLUMNS), ([repr(v) if isinstance(v, float) else v for v in r.csv_row()]
+                                          for r in rep.forces))
 
 
 def write_moment_arm_csv(rep: PathfitReport, path: str | Path) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "sign_opposite", "arms_mm"])
-        for r in rep.moment_arms:
-            w.writerow([r.muscle, r.dof, r.posture, repr(r.model_mm), "" if r.smutz_mean_mm is None else repr(r.smutz_mean_mm),
-                        "" if r.smutz_sd_mm is None else repr(r.smutz_sd_mm), int(r.sign_opposite),
-                        "" if r.arms_mm is None else repr(r.arms_mm)])
+    _write_rows(path, ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "sign_opposite",
+                       "arms_mm"],
+                ([r.muscle, r.dof, r.posture, repr(r.model_mm), "" if r.smutz_mean_mm is None else repr(r.smutz_mean_mm),
+                  "" if r.smutz_sd_mm is None else repr(r.smutz_sd_mm), int(r.sign_opposite),
+                  "" if r.arms_mm is None else repr(r.arms_mm)] for r in rep.moment_arms))
 
 
 def write_report(rep: PathfitReport, out_dir: str | Path, figures: bool = True) -> list[Path]:
     """Write pathfit.csv, moment_arms.csv, report.md and (``figures``) the two figures; returns the paths."""
+    from thumbopt.files import atomic_write_text
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "pathfit.csv", out / "moment_arms.csv", out / "report.md"]
     write_csv(rep, paths[0])
     write_moment_arm_csv(rep, paths[1])
-    paths[2].write_text(markdown(rep) + "\n", encoding="utf-8")
+    atomic_write_text(paths[2], markdown(rep) + "\n")
     if figures:
         from thumbopt.pathfit import figures as figs
 

@@ -22,12 +22,26 @@ from pathlib import Path
 
 from thumbopt.errors import InputError
 
-#: Kind of spec -> the directory that holds the shipped ones.
-KINDS = {"problem": "problems", "study": "studies"}
+#: Kind of spec -> the directory that holds the shipped ones. Study and sensitivity specs share
+#: ``studies/``; a sensitivity spec is the one that names the study it analyses (a top-level
+#: ``study`` key).
+KINDS = {"problem": "problems", "study": "studies", "sensitivity": "studies"}
+
+
+def _of_kind(path: Path, kind: str) -> bool:
+    if KINDS[kind] != "studies":
+        return True
+    import tomllib
+
+    try:
+        is_sensitivity = "study" in tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return kind == "study"  # listed where a user would look; reading it names the problem
+    return is_sensitivity == (kind == "sensitivity")
 
 
 def shipped_dir(kind: str) -> Path | None:
-    """The directory of the shipped ``kind`` specs ("problem" or "study"), or None if there is none."""
+    """The directory of the shipped ``kind`` specs (a key of :data:`KINDS`), or None if there is none."""
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {sorted(KINDS)}, got {kind!r}")
     here = Path(__file__).resolve().parent
@@ -40,7 +54,7 @@ def shipped_dir(kind: str) -> Path | None:
 def shipped_names(kind: str) -> tuple[str, ...]:
     """Names of the shipped ``kind`` specs, sorted (``("max_force", ...)``)."""
     d = shipped_dir(kind)
-    return tuple(sorted(p.stem for p in d.glob("*.toml"))) if d else ()
+    return tuple(sorted(p.stem for p in d.glob("*.toml") if _of_kind(p, kind))) if d else ()
 
 
 def resolve_spec(spec: str | Path, kind: str, *, key: str | None = None) -> Path:
@@ -53,7 +67,7 @@ def resolve_spec(spec: str | Path, kind: str, *, key: str | None = None) -> Path
     d = shipped_dir(kind)
     if d is not None and p.parent == Path(".") and p.suffix in ("", ".toml"):
         shipped = d / f"{p.stem}.toml"
-        if shipped.is_file():
+        if shipped.is_file() and _of_kind(shipped, kind):
             return shipped
     names = shipped_names(kind)
     what = "no such file" if p.parent != Path(".") else f"no such {kind} spec"

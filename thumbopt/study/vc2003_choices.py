@@ -320,8 +320,10 @@ def print_report(rows: list[dict[str, Any]], out_dir: str) -> None:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from thumbopt.commands._args import MAX_STUDY_SAMPLES, MAX_WORKERS, integer
 
-    p.add_argument("sim1", metavar="SIM1.toml", help="VC2003 simulation 1 spec (studies/valero_cuevas2003.toml)")
-    p.add_argument("sim2", metavar="SIM2.toml", help="VC2003 simulation 2 spec (studies/valero_cuevas2003_sim2.toml)")
+    p.add_argument("sim1", metavar="SIM1", nargs="?", default="valero_cuevas2003",
+                   help="VC2003 simulation 1 spec, a path or a shipped name (default: valero_cuevas2003)")
+    p.add_argument("sim2", metavar="SIM2", nargs="?", default="valero_cuevas2003_sim2",
+                   help="VC2003 simulation 2 spec, a path or a shipped name (default: valero_cuevas2003_sim2)")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory (new, or without results)")
     p.add_argument("--samples", type=integer(10, MAX_STUDY_SAMPLES, why="memory: a task holds all its samples"),
                    default=None, help=f"samples per posture, 10..{MAX_STUDY_SAMPLES} (overrides the specs' 5000)")
@@ -332,7 +334,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main_args(args) -> int:
     t0 = time.perf_counter()
-    rows = run(args.sim1, args.sim2, args.output, samples=args.samples, workers=args.workers, quiet=args.quiet)
+    from thumbopt.specs import resolve_spec
+
+    sim1 = str(resolve_spec(args.sim1, "study", key="SIM1"))
+    sim2 = str(resolve_spec(args.sim2, "study", key="SIM2"))
+    rows = run(sim1, sim2, args.output, samples=args.samples, workers=args.workers, quiet=args.quiet)
     print_report(rows, args.output)
     print(f"run time: {time.perf_counter() - t0:.0f} s")
     return 0
