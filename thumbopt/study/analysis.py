@@ -22,7 +22,7 @@ Conventions:
 - Table 3: per cell and posture, ``mean_ratio`` and ``sd_ratio`` are the mean and SD (ddof = 1)
   of the five per-direction ratios, the convention of Valero-Cuevas 2003 (their 4.1 +- 2.9 is the
   mean and SD of exp:model over directions and postures) that the seed's Table 3 follows.
-- Convergence (the seed's criterion, as the issue states it): the mean over the last 10 % of
+- Convergence (the seed's criterion, read literally): the mean over the last 10 % of
   samples within 2 % of the final mean, per cell, posture and direction (``converged``). Also
   reported, Valero-Cuevas 2003's wording of the same idea ("mean ... within 2 % over the last
   10 % of valid runs"): the running mean stays within 2 % of the final mean over the last 10 %
