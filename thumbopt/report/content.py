@@ -31,7 +31,8 @@ from thumbopt.study.analysis import FACTOR_PAIRS, SEED_FACTOR_EFFECTS, factor_ef
 from thumbopt.study.compare import Comparison, comparison_of, sampling_fingerprint_of
 from thumbopt.study.spec import SIMULATION_NUMBER
 
-PUBLISHED_LABEL = {"wohlman_2013": "Wohlman & Murray 2013", "valero_cuevas_2003": "Valero-Cuevas 2003"}
+PUBLISHED_LABEL = {"wohlman_2013": "Wohlman & Murray 2013", "valero_cuevas_2003": "Valero-Cuevas 2003",
+                   "valero_cuevas_2003_sim2": "Valero-Cuevas 2003 simulation 2"}
 HUMAN_LABEL = {"valero_cuevas_2003": "Valero-Cuevas et al. 2003 (7 nonimpaired subjects)"}
 #: What the seed reports for its simulation 1 (Results, first paragraph).
 SEED_SIM1 = ("its simulation 1 is on average 1.2 times stronger than the human subjects in lateral pinch and "
