@@ -305,6 +305,23 @@ def test_other_bad_directories(study, tmp_path, capsys):
     assert "samples.parquet" in capsys.readouterr().err
 
 
+def test_summary_of_an_older_version_says_so(study, tmp_path, capsys):
+    d = tmp_path / "r"
+    d.mkdir()
+    for f in REQUIRED_FILES:
+        shutil.copy(study / f, d / f)
+    lines = (study / "summary.csv").read_text(encoding="utf-8").splitlines()
+    header = lines[0].split(",")
+    drop = {header.index("n_valid"), header.index("sample_set")}
+    kept = [",".join(v for i, v in enumerate(line.split(",")) if i not in drop) for line in lines]
+    (d / "summary.csv").write_text("\n".join(kept) + "\n", encoding="utf-8")
+    with pytest.raises(ResultsError, match=r"summary\.csv.*missing column 'n_valid' \(and 1 more\).*another thumbopt"):
+        load_results(d)
+    assert main(["report", str(d)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "summary.csv" in err[0]
+
+
 # ----------------------------------------------------------------------------------- path fit
 def _unfitted(manifest: dict) -> dict:
     m = json.loads(json.dumps(manifest))

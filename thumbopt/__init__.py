@@ -10,4 +10,4 @@ Layers (one direction of data flow, see docs/architecture.md):
 - :mod:`thumbopt.report`: figures and tables from a stored study result.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

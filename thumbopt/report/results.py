@@ -136,8 +136,9 @@ def _read_csv(path: Path, columns: tuple[str, ...]) -> list[dict[str, str]]:
     header = tuple(rows[0]) if rows else ()
     missing = [c for c in columns if c not in header]
     if missing:
-        raise ResultsError(f"missing column {missing[0]!r}" + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""),
-                           file=str(path), accepted=", ".join(columns))
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise ResultsError(f"missing column {missing[0]!r}{more}: written by another thumbopt version? run the study "
+                           "again with this one", file=str(path), accepted=", ".join(columns))
     return rows
 
 
