@@ -16,7 +16,8 @@ from thumbopt.bench.lp import DIRECTIONS, max_force_lp, seed_lp_batch
 from thumbopt.problems.synthetic import synthetic_c_matrices
 from thumbopt.solvers._highs_single import HighsSingle
 from thumbopt.solvers.base import StandardLP, lp_certificate
-from thumbopt.solvers.batched_simplex import _jit, solve_standard_lp
+from thumbopt import _jit
+from thumbopt.solvers.batched_simplex import solve_standard_lp
 from thumbopt.solvers.batched_simplex.result import default_chunk_size
 
 from test_batched_simplex import highs as _highs  # noqa: E402  (tests/ is on sys.path: its conftest)
@@ -146,7 +147,7 @@ def test_results_identical_for_any_thread_count_and_chunk_size():
 
 
 def test_default_chunk_size_targets_the_cache():
-    assert 1000 <= default_chunk_size(9, 6) <= 2000  # about 1 MiB of problem-last copies
+    assert 1000 <= default_chunk_size(9, 6) <= 2000  # about 1 MiB of the chunk's data and answers
     assert default_chunk_size(200, 200) == 256 and default_chunk_size(1, 1) == 2**20 // 56
 
 
@@ -209,11 +210,12 @@ def test_first_compile_prints_one_line_on_a_terminal(monkeypatch):
     monkeypatch.setattr(_jit, "_first_done", set())
     tty = _Stream(True)
     add = _fresh_function()
-    assert _jit.first_call("add", add, 1, 2, stream=tty) == 3
+    assert _jit.first_call("the LP kernel", add, 1, 2, stream=tty) == 3
     assert tty.getvalue() == _jit.COMPILE_NOTICE + "\n"
-    assert _jit.first_call("add", add, 3, 4, stream=tty) == 7  # not the first call any more
+    assert _jit.first_call("the LP kernel", add, 3, 4, stream=tty) == 7  # not the first call any more
     assert _jit.first_call("add again", add, 5, 6, stream=tty) == 11  # compiled already: nothing to say
     assert tty.getvalue() == _jit.COMPILE_NOTICE + "\n"
+    assert _jit.notice("the certificate") == "thumbopt: compiling the certificate, once (later runs load it from the cache)"
 
 
 def test_first_compile_is_silent_off_a_terminal(monkeypatch):
@@ -226,7 +228,7 @@ def test_first_compile_is_silent_off_a_terminal(monkeypatch):
 def test_cache_directory_of_a_read_only_install(monkeypatch, tmp_path):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setattr(_jit, "_package_dir_writable", lambda: True)
-    assert _jit._choose_cache_dir() is None  # numba's own __pycache__ beside the kernel
+    assert _jit._choose_cache_dir() is None  # numba's own __pycache__ beside each compiled module
     monkeypatch.setattr(_jit, "_package_dir_writable", lambda: False)
     assert _jit._choose_cache_dir() == str(_jit.USER_CACHE_DIR)
     import os

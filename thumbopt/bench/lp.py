@@ -274,7 +274,7 @@ def run_benchmark(
     compile (``jit_compile_seconds``) in a fresh interpreter with an empty cache; the rates
     above are warm. Returns a dict with the JSON keys and the details under ``_details``.
     """
-    from thumbopt.solvers.batched_simplex._jit import max_threads
+    from thumbopt._jit import max_threads
 
     if n < 1:
         raise InputError("the number of LPs must be at least 1", key="--n")

@@ -100,13 +100,13 @@ def clarabel_reference(qp: StandardQP, eps: float = COMPARE_EPS):
     """The ``clarabel`` backend (direct Clarabel, one QP at a time, data updated in place) on
     ``qp``, its answers certified by thumbopt at ``eps``: (status (N,), objective (N,),
     certified (N,), seconds of the solve)."""
-    from thumbopt.solvers.batched_qp.certify import optimality
     from thumbopt.solvers.clarabel_backend import ClarabelBackend
+    from thumbopt.solvers.qp import qp_certificate
 
     t = time.perf_counter()
     ans = ClarabelBackend().solve_qp(qp)
     seconds = time.perf_counter() - t
-    pr, du, gp = optimality(qp, ans.x, ans.y, ans.nu)
+    pr, du, gp = qp_certificate(qp, ans.x, ans.y, ans.nu)
     cert = (ans.status == "optimal") & (pr <= eps) & (du <= eps) & (gp <= eps)
     with np.errstate(invalid="ignore"):
         obj = qp.objective(ans.x)

@@ -30,7 +30,8 @@ dimensional comes back ``STATUS_DEGENERATE`` (the caller handles it); non-finite
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from thumbopt._jit import njit
 
 STATUS_OK = 0
 STATUS_DEGENERATE = 1
@@ -59,21 +60,21 @@ def candidate_count(n: int, k: int) -> int:
     return 2 * (comb(n, 2) + k * comb(n, 3) + (comb(n, 4) if k == 2 else 0))
 
 
-@njit(cache=True)
+@njit()
 def _det3(M, r0, r1, r2, c0, c1, c2):
     return (M[r0, c0] * (M[r1, c1] * M[r2, c2] - M[r1, c2] * M[r2, c1])
             - M[r0, c1] * (M[r1, c0] * M[r2, c2] - M[r1, c2] * M[r2, c0])
             + M[r0, c2] * (M[r1, c0] * M[r2, c1] - M[r1, c1] * M[r2, c0]))
 
 
-@njit(cache=True)
+@njit()
 def _det4(M, c0, c1, c2, c3):
     """Determinant of rows 0..3 of M, columns c0..c3."""
     return (M[0, c0] * _det3(M, 1, 2, 3, c1, c2, c3) - M[0, c1] * _det3(M, 1, 2, 3, c0, c2, c3)
             + M[0, c2] * _det3(M, 1, 2, 3, c0, c1, c3) - M[0, c3] * _det3(M, 1, 2, 3, c0, c1, c2))
 
 
-@njit(cache=True)
+@njit()
 def _normal4(M, out):
     """out (4,) orthogonal to rows 0..2 of M (3, 4): the generalized cross product."""
     out[0] = _det3(M, 0, 1, 2, 1, 2, 3)
@@ -82,7 +83,7 @@ def _normal4(M, out):
     out[3] = -_det3(M, 0, 1, 2, 0, 1, 2)
 
 
-@njit(cache=True)
+@njit()
 def _normal5(M, out):
     """out (5,) orthogonal to rows 0..3 of M (4, 5)."""
     out[0] = _det4(M, 1, 2, 3, 4)
@@ -92,7 +93,7 @@ def _normal5(M, out):
     out[4] = _det4(M, 0, 1, 2, 3)
 
 
-@njit(cache=True)
+@njit()
 def _row_ok(T, j, mode, t, tolT):
     """Torque row j at value T satisfies its face condition (on its limit, or within it)."""
     if mode[j] != 0:
@@ -100,7 +101,7 @@ def _row_ok(T, j, mode, t, tolT):
     return abs(T) <= t[j] + tolT[j]
 
 
-@njit(cache=True)
+@njit()
 def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, rest, mode, Tw, pts):
     """Points spanning the face of F maximizing d.F, by complementary slackness with nu.
 
@@ -259,7 +260,7 @@ def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, rest, mode, Tw, 
     return npts
 
 
-@njit(cache=True)
+@njit()
 def _rest(E, m, skip1, skip2, rest):
     """rest[:nr] = E[:m] without the entries at positions skip1, skip2 (-1: none); returns nr."""
     nr = 0
@@ -270,7 +271,7 @@ def _rest(E, m, skip1, skip2, rest):
     return nr
 
 
-@njit(cache=True)
+@njit()
 def _torques(GT, k, idx, nidx, mask, bT0, bT1, Tw):
     """Tw[:k] = base torques + the columns idx[e] whose bit e is set in mask."""
     Tw[0] = bT0
@@ -281,7 +282,7 @@ def _torques(GT, k, idx, nidx, mask, bT0, bT1, Tw):
                 Tw[j] += GT[j, idx[e]]
 
 
-@njit(cache=True)
+@njit()
 def _sign_ok(mode, t, j, sg):
     """Row j may sit on its limit of sign sg: its own sign when on a limit by complementary
     slackness; either sign otherwise, but only once for a zero limit."""
@@ -290,7 +291,7 @@ def _sign_ok(mode, t, j, sg):
     return not (sg == 1 and t[j] == 0.0)
 
 
-@njit(cache=True)
+@njit()
 def _emit(pts, q, GF, idx, nidx, mask, b0, b1, b2, f1, x1, f2, x2):
     """pts[q] = base force + the columns idx[e] set in mask + x1 f_{f1} + x2 f_{f2} (f = -1: none)."""
     for e in range(nidx):
@@ -311,7 +312,7 @@ def _emit(pts, q, GF, idx, nidx, mask, b0, b1, b2, f1, x1, f2, x2):
     pts[q, 2] = b2
 
 
-@njit(cache=True)
+@njit()
 def _plane_basis(d, u, v):
     """u, v (3,) orthonormal with u x v = d (d unit)."""
     a0 = abs(d[0])
@@ -335,7 +336,7 @@ def _plane_basis(d, u, v):
     v[2] = d[0] * u[1] - d[1] * u[0]
 
 
-@njit(cache=True)
+@njit()
 def _hull2(xs, ys, npts, order, hull, tol_len):
     """Counter-clockwise convex hull (Andrew's monotone chain) of points (xs, ys)[:npts].
 
@@ -385,7 +386,7 @@ def _hull2(xs, ys, npts, order, hull, tol_len):
     return h
 
 
-@njit(cache=True)
+@njit()
 def _area_perimeter(xs, ys, hull, h):
     """(area, perimeter) of the polygon with corners hull[:h] (counter-clockwise)."""
     area = 0.0
@@ -398,14 +399,14 @@ def _area_perimeter(xs, ys, hull, h):
     return 0.5 * area, perim
 
 
-@njit(cache=True)
+@njit()
 def _not_left(xs, ys, a, b, i, tol_len):
     """b is not a strict left turn from a to i: within tol_len of the line a-i, or right of it."""
     cr = (xs[b] - xs[a]) * (ys[i] - ys[a]) - (ys[b] - ys[a]) * (xs[i] - xs[a])
     return cr <= tol_len * np.hypot(xs[i] - xs[a], ys[i] - ys[a])
 
 
-@njit(cache=True)
+@njit()
 def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, volume, scale):
     """Exact sets of a chunk of samples (see the module docstring).
 
@@ -646,7 +647,7 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
             status[s] = STATUS_OK
 
 
-@njit(cache=True)
+@njit()
 def _candidate(GF, GT, fnorm, typ, size, idx, d, nu, M4, M5, n4, n5):
     """The candidate (d, nu) of the columns idx[:size]: a pair (size 2, nu = 0), a triple on torque
     row typ - 1 (size 3) or a quadruple on both rows (size 4); (d, -nu) is orthogonal to the
@@ -699,7 +700,7 @@ def _candidate(GF, GT, fnorm, typ, size, idx, d, nu, M4, M5, n4, n5):
     return True
 
 
-@njit(cache=True)
+@njit()
 def _vertices(ppts, pn, nf, tol_len, allp, allx, uniq_of, verts):
     """The distinct corners of the nf facet polygons ppts[f, :pn[f]] (within tol_len) into verts;
     uniq_of maps each polygon corner, in order, to its vertex. Returns the count, -1 if verts is full."""
@@ -733,7 +734,7 @@ def _vertices(ppts, pn, nf, tol_len, allp, allx, uniq_of, verts):
     return nv
 
 
-@njit(cache=True)
+@njit()
 def _watertight(flat, pn, nf, nv, keys):
     """Every directed edge a->b of the facet polygons has exactly one reverse b->a, and none is
     repeated: the facets close up into the boundary of a polytope. Since each facet is a face of
@@ -775,7 +776,7 @@ def _watertight(flat, pn, nf, nv, keys):
     return True
 
 
-@njit(cache=True)
+@njit()
 def pack_chunk(nfac, normals, offsets, pn, pflat, nvert, verts):
     """Compact the padded outputs of :func:`sets_chunk`; also every sample's edges.
 
@@ -839,7 +840,7 @@ def pack_chunk(nfac, normals, offsets, pn, pflat, nvert, verts):
     return vo, no, oo, fvo, pno, eo[:je].copy(), ne
 
 
-@njit(cache=True)
+@njit()
 def support_dual(C, t, D, out):
     """Exact support function by LP duality, without the set: out[s, q] = max d_q.C_F a over
     a in [0, 1]^n with |C_T a| <= t, = min over mu of sum_i max(0, f_i.d - mu.tau_i) + t.|mu|.
@@ -909,7 +910,7 @@ def support_dual(C, t, D, out):
             out[s, q] = best
 
 
-@njit(cache=True)
+@njit()
 def support_vertices(vstart, V, sel, D, out):
     """out[k, q] = max over the vertices V[vstart[s]:vstart[s+1]] of sample s = sel[k] of D[q].v
     (NaN if it has none)."""
@@ -923,7 +924,7 @@ def support_vertices(vstart, V, sel, D, out):
             out[k, q] = best if vstart[s + 1] > vstart[s] else np.nan
 
 
-@njit(cache=True)
+@njit()
 def cone_max(vstart, V, fstart, Nrm, Off, estart, Ed, scale, sel, D, P1, P2, alpha, out):
     """Largest d.F over F within the cone |p1.F| <= alpha d.F, |p2.F| <= alpha d.F.
 

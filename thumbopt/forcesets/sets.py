@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from thumbopt._jit import first_call
 from thumbopt.errors import InputError
 from thumbopt.forcesets import _kernel as K
 from thumbopt.forcesets._lowdim import lowdim_set
@@ -297,7 +298,8 @@ def _chunk(C: np.ndarray, t: np.ndarray, FMAX: int, VMAX: int) -> dict:
     verts = np.empty((Nc, VMAX, 3))
     volume = np.empty(Nc)
     scale = np.empty(Nc)
-    K.sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, volume, scale)
+    first_call("the feasible-set kernel", K.sets_chunk, C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts,
+               volume, scale)
     vo, no, oo, fv, pno, edges, nedge = K.pack_chunk(nfac, normals, offsets, pn, pflat, nvert, verts)
     ok = status == K.STATUS_OK
     return {"status": status, "dimension": np.where(ok, 3, -1), "volume": np.where(ok, volume, np.nan),

@@ -37,11 +37,21 @@ and denominator are both 0.
 Weak duality makes the gap a proof: with y+, zu, zl >= 0 and the Lagrangian stationary on every
 variable (dual residual 0), ``D`` is a lower bound on the optimum, so ``f(x) - D`` bounds how far
 ``f(x)`` is from it. Non-finite inputs give ``inf`` (never a false certificate).
+
+The formulas are computed once, in :func:`_certify`, a loop over the problems compiled by numba
+(each problem's sums in a fixed order, so a problem's numbers do not depend on the batch it is
+in); :func:`certificate` checks and broadcasts the arrays and calls it. Every certificate of
+thumbopt (:func:`thumbopt.solvers.base.lp_certificate`, :func:`thumbopt.solvers.qp.qp_certificate`)
+is this function.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from thumbopt._jit import njit
 
 #: Fraction of a variable's box below which its value counts as that fraction (see above).
 MAGNITUDE_FLOOR = 1e-4
@@ -50,103 +60,268 @@ MAGNITUDE_FLOOR = 1e-4
 #: 1.5e-154; data in any physical units are far above it).
 UNDERFLOW = float(np.sqrt(np.finfo(float).tiny))
 
-
-def _flush(a) -> np.ndarray:
-    a = np.asarray(a, dtype=float)
-    return np.where(np.abs(a) < UNDERFLOW, 0.0, a)
+_OPTIONS = dict(nogil=True, error_model="numpy")
 
 
-def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
-    """num / den, with 0 where both are 0 (and inf where only den is 0)."""
-    out = np.zeros(np.broadcast(num, den).shape)
-    pos = den > 0
-    np.divide(num, den, out=out, where=pos)
-    out[~pos & (num > 0)] = np.inf
-    return out
+@njit(nrt=False, inline="always", **_OPTIONS)
+def _max(a, b):
+    """The larger of a and b; NaN if either is NaN (as ``np.maximum``)."""
+    if a != a or b != b:
+        return a + b
+    return a if a > b else b
 
 
-def _implied_scale(box, absG, h, absA, b) -> np.ndarray:
-    """``box`` (N, n) with the zero entries (variables without a finite nonzero bound, such as
-    epigraph variables) replaced by the magnitude their rows give them: the largest
-    ``(|h_i| + |G_i| box) / |G_ij|`` over the rows i that involve x_j (one step of bound
-    propagation from the bounded variables)."""
-    free = box == 0.0
-    if not free.any():
-        return box
-    rows = [(absG, np.abs(h))] + ([(absA, np.abs(b))] if absA is not None else [])
-    implied = np.zeros_like(box)
-    for M, rhs in rows:
-        R = np.einsum("kmn,kn->km", M, box) + rhs  # (N, m): the row's magnitude from bounded variables
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(M > 0, R[:, :, None] / M, 0.0)
-        implied = np.maximum(implied, ratio.max(axis=1, initial=0.0))
-    return np.where(free, implied, box)
+@njit(nrt=False, inline="always", **_OPTIONS)
+def _ratio(num, den):
+    """num / den where den > 0; else inf where num > 0, 0 otherwise (0 / 0 is 0)."""
+    if den > 0.0:
+        return num / den
+    if num > 0.0:
+        return math.inf
+    return 0.0
+
+
+@njit(nrt=False, inline="always", **_OPTIONS)
+def _flushed(v):
+    return 0.0 if abs(v) < UNDERFLOW else v
+
+
+@njit(**_OPTIONS)
+def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
+    """The certificate of each problem k of the batch into ``primal[k]``, ``dual[k]``, ``gap[k]``.
+
+    Shapes as :func:`certificate` (C-contiguous float64), A (N, p, n) with p = 0 for no equality
+    rows, P unused unless ``has_P``.
+    """
+    N, n = q.shape
+    m = G.shape[1]
+    p = A.shape[1]
+    floor = MAGNITUDE_FLOOR
+    xf = np.empty(n)
+    ax = np.empty(n)
+    u = np.empty(n)
+    box = np.empty(n)
+    lbf = np.empty(n)
+    ubf = np.empty(n)
+    finl = np.empty(n, dtype=np.bool_)
+    finu = np.empty(n, dtype=np.bool_)
+    grad = np.empty(n)
+    gscale = np.empty(n)
+    mscale = np.empty(n)
+    rowmag = np.empty(max(m, p))
+    yp = np.empty(m)
+    nuf = np.empty(p)
+    for k in range(N):
+        ok = True
+        any_free = False
+        for j in range(n):
+            v = _flushed(x[k, j])
+            xf[j] = v
+            ax[j] = abs(v)
+            ok = ok and math.isfinite(v)
+            lo, hi = lb[k, j], ub[k, j]
+            finl[j] = math.isfinite(lo)
+            finu[j] = math.isfinite(hi)
+            lbf[j] = lo if finl[j] else 0.0
+            ubf[j] = hi if finu[j] else 0.0
+            box[j] = _max(abs(lbf[j]), abs(ubf[j]))
+            any_free = any_free or box[j] == 0.0
+        for i in range(m):
+            v = _flushed(y[k, i])
+            ok = ok and math.isfinite(v)
+            yp[i] = _max(v, 0.0)
+        for i in range(p):
+            v = _flushed(nu[k, i])
+            ok = ok and math.isfinite(v)
+            nuf[i] = v
+
+        # a variable without a finite nonzero bound: the magnitude its rows give it
+        if any_free:
+            for i in range(m):
+                s = 0.0
+                for j in range(n):
+                    s += abs(G[k, i, j]) * box[j]
+                rowmag[i] = s + abs(h[k, i])
+            for j in range(n):
+                if box[j] != 0.0:
+                    continue
+                imp = 0.0
+                for i in range(m):
+                    g = abs(G[k, i, j])
+                    if g > 0.0:
+                        imp = _max(imp, rowmag[i] / g)
+                u[j] = imp  # (u holds the implied magnitudes until the A rows are seen)
+            if p:
+                for i in range(p):
+                    s = 0.0
+                    for j in range(n):
+                        s += abs(A[k, i, j]) * box[j]
+                    rowmag[i] = s + abs(b[k, i])
+                for j in range(n):
+                    if box[j] != 0.0:
+                        continue
+                    imp = u[j]
+                    for i in range(p):
+                        a = abs(A[k, i, j])
+                        if a > 0.0:
+                            imp = _max(imp, rowmag[i] / a)
+                    u[j] = imp
+            for j in range(n):
+                if box[j] == 0.0:
+                    box[j] = u[j]
+        xmax = 0.0
+        bmax = 0.0
+        for j in range(n):
+            u[j] = _max(ax[j], floor * box[j])
+            xmax = _max(xmax, ax[j])
+            bmax = _max(bmax, box[j])
+
+        # primal: rows, equality rows, bounds
+        pr = 0.0
+        for i in range(m):
+            gx = 0.0
+            mag = 0.0
+            for j in range(n):
+                gij = G[k, i, j]
+                gx += gij * xf[j]
+                mag += abs(gij) * u[j]
+            pr = _max(pr, _ratio(_max(gx - h[k, i], 0.0), mag + abs(h[k, i])))
+        bv = 0.0
+        for j in range(n):
+            bv = _max(bv, _max(_max(lb[k, j] - xf[j], 0.0), _max(xf[j] - ub[k, j], 0.0)))
+        pr = _max(pr, _ratio(bv, _max(xmax, bmax)))
+        for i in range(p):
+            axv = 0.0
+            mag = 0.0
+            for j in range(n):
+                aij = A[k, i, j]
+                axv += aij * xf[j]
+                mag += abs(aij) * u[j]
+            pr = _max(pr, _ratio(abs(axv - b[k, i]), mag + abs(b[k, i])))
+
+        # dual: stationarity with y+ and the best bound multipliers
+        for j in range(n):
+            gj = q[k, j]
+            sj = abs(q[k, j])
+            if has_P:
+                t = 0.0
+                ts = 0.0
+                for w in range(n):
+                    t += P[k, j, w] * xf[w]
+                    ts += abs(P[k, j, w]) * u[w]
+                gj = gj + t
+                sj = sj + ts
+            gy = 0.0
+            ms = 0.0
+            for i in range(m):
+                gij = G[k, i, j]
+                gy += gij * yp[i]
+                ms += abs(gij) * yp[i]
+            rj = -(gj + gy)
+            if p:
+                an = 0.0
+                am = 0.0
+                for i in range(p):
+                    aij = A[k, i, j]
+                    an += aij * nuf[i]
+                    am += abs(aij) * abs(nuf[i])
+                rj = rj - an
+                ms = ms + am
+            grad[j] = rj  # the residual r_j from here on
+            gscale[j] = sj
+            mscale[j] = ms
+        dinf = 0.0
+        dscale = 0.0
+        f = 0.0
+        T = 0.0
+        hy = 0.0
+        hym = 0.0
+        uz = 0.0
+        uzm = 0.0
+        lz = 0.0
+        lzm = 0.0
+        for j in range(n):
+            rj = grad[j]
+            zu = _max(rj, 0.0)
+            zl = _max(-rj, 0.0)
+            dinf = _max(dinf, _max(0.0 if finu[j] else zu, 0.0 if finl[j] else zl))
+            dscale = _max(dscale, gscale[j] + mscale[j])
+            if not finu[j]:
+                zu = 0.0
+            if not finl[j]:
+                zl = 0.0
+            ubox = _max(ax[j], box[j])
+            f += q[k, j] * xf[j]
+            T += abs(q[k, j]) * ubox
+            uz += ubf[j] * zu
+            uzm += abs(ubf[j]) * zu
+            lz += lbf[j] * zl
+            lzm += abs(lbf[j]) * zl
+            u[j] = ubox  # (u is not needed any more: the box magnitudes for the quadratic term)
+        du = _ratio(dinf, dscale)
+
+        # gap: objective against the Lagrangian dual value
+        quad = 0.0
+        if has_P:
+            qt = 0.0
+            for v in range(n):
+                s = 0.0
+                st = 0.0
+                for w in range(n):
+                    s += P[k, v, w] * xf[w]
+                    st += abs(P[k, v, w]) * u[w]
+                quad += xf[v] * s
+                qt += u[v] * st
+            f = f + 0.5 * quad
+            T = T + qt
+        for i in range(m):
+            hy += h[k, i] * yp[i]
+            hym += abs(h[k, i]) * yp[i]
+        bn = 0.0
+        bnm = 0.0
+        for i in range(p):
+            bn += b[k, i] * nuf[i]
+            bnm += abs(b[k, i]) * abs(nuf[i])
+        D = -0.5 * quad - hy - bn - uz + lz
+        T = T + hym + bnm + uzm + lzm
+        gp = _ratio(abs(f - D), _max(_max(abs(f), abs(D)), floor * T))
+
+        primal[k] = pr if ok and math.isfinite(pr) else math.inf
+        dual[k] = du if ok and math.isfinite(du) else math.inf
+        gap[k] = gp if ok and math.isfinite(gp) else math.inf
+
+
+def _array(a, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` as a C-contiguous, writable float64 array of ``shape`` (broadcast; copied only if needed)."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != shape:
+        a = np.broadcast_to(a, shape)
+    if not (a.flags.c_contiguous and a.flags.writeable):
+        a = np.array(a, dtype=np.float64, order="C")
+    return a
 
 
 def certificate(P, q, G, h, A, b, lb, ub, x, y, nu) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(primal, dual, gap)``, each (N,), of the QP (``P`` None: an LP) at x, y, nu.
 
     Shapes: P (N, n, n) or None, q (N, n), G (N, m, n), h (N, m), A (N, p, n) or None, b (N, p),
-    lb/ub (N, n), x (N, n), y (N, m), nu (N, p).
+    lb/ub (N, n), x (N, n), y (N, m), nu (N, p). h, b, lb, ub broadcast to their shapes.
     """
-    x, y = _flush(x), _flush(y)
-    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        fin_lb, fin_ub = np.isfinite(lb), np.isfinite(ub)
-        lbf, ubf = np.where(fin_lb, lb, 0.0), np.where(fin_ub, ub, 0.0)
-        box = np.maximum(np.abs(lbf), np.abs(ubf))
-        absG = np.abs(G)
-        absA = np.abs(A) if A is not None and A.shape[1] else None
-        box = _implied_scale(box, absG, h, absA, b)
-        ax = np.abs(x)
-        u = np.maximum(ax, MAGNITUDE_FLOOR * box)
-
-        # primal: rows, equality rows, bounds
-        Gx = np.einsum("kmn,kn->km", G, x)
-        primal = _ratio(np.maximum(Gx - h, 0.0), np.einsum("kmn,kn->km", absG, u) + np.abs(h)).max(axis=1, initial=0.0)
-        bound_viol = np.maximum(np.maximum(lb - x, 0.0), np.maximum(x - ub, 0.0)).max(axis=1, initial=0.0)
-        x_scale = np.maximum(ax.max(axis=1, initial=0.0), box.max(axis=1, initial=0.0))
-        primal = np.maximum(primal, _ratio(bound_viol, x_scale))
-
-        # dual: stationarity with y+ and the best bound multipliers
-        yp = np.maximum(y, 0.0)
-        grad = q.copy() if P is None else q + np.einsum("kvw,kw->kv", P, x)
-        grad_scale = np.abs(q) if P is None else np.abs(q) + np.einsum("kvw,kw->kv", np.abs(P), u)
-        r = -(grad + np.einsum("kmn,km->kn", G, yp))
-        mult_scale = np.einsum("kmn,km->kn", absG, yp)
-        if A is not None and A.shape[1]:
-            nu = _flush(nu)
-            Ax = np.einsum("kpn,kn->kp", A, x)
-            eq = _ratio(np.abs(Ax - b), np.einsum("kpn,kn->kp", absA, u) + np.abs(b)).max(axis=1, initial=0.0)
-            primal = np.maximum(primal, eq)
-            r = r - np.einsum("kpn,kp->kn", A, nu)
-            mult_scale = mult_scale + np.einsum("kpn,kp->kn", absA, np.abs(nu))
-            b_nu, b_nu_mag = np.einsum("kp,kp->k", b, nu), np.einsum("kp,kp->k", np.abs(b), np.abs(nu))
-            nu_ok = np.isfinite(nu).all(axis=1)
-        else:
-            b_nu = b_nu_mag = 0.0
-            nu_ok = True
-        zu, zl = np.maximum(r, 0.0), np.maximum(-r, 0.0)
-        dual_inf = np.maximum(np.where(fin_ub, 0.0, zu), np.where(fin_lb, 0.0, zl)).max(axis=1, initial=0.0)
-        dual = _ratio(dual_inf, (grad_scale + mult_scale).max(axis=1, initial=0.0))
-
-        # gap: objective against the Lagrangian dual value, relative to the larger of the two, at
-        # least a fraction of the magnitude the objective's terms can have over the box
-        zu, zl = np.where(fin_ub, zu, 0.0), np.where(fin_lb, zl, 0.0)
-        ubox = np.maximum(ax, box)
-        f = np.einsum("kn,kn->k", q, x)
-        T = np.einsum("kn,kn->k", np.abs(q), ubox)
-        if P is not None:
-            quad = np.einsum("kv,kvw,kw->k", x, P, x)
-            f = f + 0.5 * quad
-            T = T + np.einsum("kv,kvw,kw->k", ubox, np.abs(P), ubox)
-        else:
-            quad = 0.0
-        D = -0.5 * quad - np.einsum("km,km->k", h, yp) - b_nu - np.einsum("kn,kn->k", ubf, zu) + np.einsum(
-            "kn,kn->k", lbf, zl)
-        T = T + np.einsum("km,km->k", np.abs(h), yp) + b_nu_mag + np.einsum("kn,kn->k", np.abs(ubf), zu) + np.einsum(
-            "kn,kn->k", np.abs(lbf), zl)
-        gap = _ratio(np.abs(f - D), np.maximum(np.maximum(np.abs(f), np.abs(D)), MAGNITUDE_FLOOR * T))
-    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) & nu_ok)
-    for arr in (primal, dual, gap):
-        arr[bad | ~np.isfinite(arr)] = np.inf
+    q = np.asarray(q, dtype=np.float64)
+    G = np.asarray(G, dtype=np.float64)
+    if q.ndim != 2 or G.ndim != 3 or G.shape[0] != q.shape[0] or G.shape[2] != q.shape[1]:
+        raise ValueError(f"certificate: q must be (N, n) and G (N, m, n), got {q.shape} and {G.shape}")
+    N, n = q.shape
+    m = G.shape[1]
+    has_P = P is not None
+    P = _array(P, (N, n, n)) if has_P else np.zeros((0, 0, 0))
+    if A is None or np.shape(A)[1] == 0:
+        A, b, nu = np.zeros((N, 0, n)), np.zeros((N, 0)), np.zeros((N, 0))
+    else:
+        p = np.shape(A)[1]
+        A, b, nu = _array(A, (N, p, n)), _array(b, (N, p)), _array(nu, (N, p))
+    args = (_array(q, (N, n)), _array(G, (N, m, n)), _array(h, (N, m)), A, b, _array(lb, (N, n)), _array(ub, (N, n)),
+            _array(x, (N, n)), _array(y, (N, m)), nu)
+    primal, dual, gap = np.empty(N), np.empty(N), np.empty(N)
+    _certify(has_P, P, *args, primal, dual, gap)
     return primal, dual, gap

@@ -49,7 +49,8 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+
+from thumbopt._jit import njit
 
 # Kernel codes (mapped to status words by the driver).
 RUNNING, OPTIMAL, INFEASIBLE, ITERLIMIT, FAILED = 0, 1, 2, 4, 5
@@ -59,14 +60,14 @@ _DEPENDENT = 1e-22
 #: Rounding per step, relative to the step (a few units of float64 roundoff).
 _EPS = 1e-15
 
-#: Compiled once and cached on disk (``cache=True``); IEEE arithmetic (fastmath was tried: no
-#: faster here).
-_OPTS = dict(cache=True, error_model="numpy", nogil=True)
-#: Functions that allocate nothing run without numba's reference counting (``_nrt=False``):
+#: Compiled once and cached on disk (``cache=True``, :func:`thumbopt._jit.njit`); IEEE arithmetic
+#: (fastmath was tried: no faster here).
+_OPTS = dict(error_model="numpy", nogil=True)
+#: Functions that allocate nothing run without numba's reference counting (``nrt=False``):
 #: passing arrays to small helpers in the inner loops would otherwise cost atomic
 #: increments and decrements per call, which numba's pruning pass does not always remove
 #: (measured: 40x slower constraint scans).
-_NOALLOC = dict(_OPTS, _nrt=False)
+_NOALLOC = dict(_OPTS, nrt=False)
 #: The small helpers of the inner loops are also inlined at numba IR level: an array argument is
 #: passed as a struct of seven words, so a call with eight arrays costs more than the work of
 #: the helper. The larger steps (factor, rotations, polish) stay calls: inlining them too was no

@@ -6,9 +6,9 @@
   :func:`thumbopt.solvers.batched_simplex.farkas_margin` on the rows ``[G; A; -A]`` with the
   box ``lb <= x <= ub`` (margin above ``tol``, residual at most ``tol``): :func:`farkas_rows`.
 
-Both functions only call the project's certificates; the QPs are certified in blocks of
-:data:`CERT_BLOCK` (cache-sized temporaries: 2.0 us per QP against 2.4 us in blocks of 8192 and
-3.8-7.8 us in one call on 100,000 QPs, measured in one run).
+Both functions only call the project's certificates (the engine certifies each chunk of QPs
+right after the kernel solved it; :func:`qp_certificate` is a compiled loop over the QPs, so a
+chunk needs one call, without the cache-sized blocks the numpy certificate wanted).
 """
 
 from __future__ import annotations
@@ -17,27 +17,12 @@ import numpy as np
 
 from thumbopt.solvers.base import StandardLP
 from thumbopt.solvers.batched_simplex import farkas_margin
-from thumbopt.solvers.qp import StandardQP, qp_certificate
-
-#: QPs certified per call of :func:`qp_certificate`.
-CERT_BLOCK = 4096
-
+from thumbopt.solvers.qp import StandardQP
 
 def take(qp: StandardQP, index) -> StandardQP:
     """The sub-batch ``index`` (index array, boolean mask or slice) of ``qp``."""
     return StandardQP(qp.P[index], qp.q[index], qp.G[index], qp.h[index], qp.A[index], qp.b[index], qp.lb[index],
                       qp.ub[index])
-
-
-def optimality(qp: StandardQP, x: np.ndarray, y: np.ndarray, nu: np.ndarray):
-    """``qp_certificate(qp, x, y, nu)`` computed block by block: (primal, dual, gap), each (N,)."""
-    N = qp.N
-    out = [np.empty(N), np.empty(N), np.empty(N)]
-    for a in range(0, N, CERT_BLOCK):
-        s = slice(a, min(N, a + CERT_BLOCK))
-        for arr, part in zip(out, qp_certificate(take(qp, s), x[s], y[s], nu[s]), strict=True):
-            arr[s] = part
-    return tuple(out)
 
 
 def farkas_rows(qp: StandardQP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

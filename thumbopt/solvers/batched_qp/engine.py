@@ -17,10 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from thumbopt import _jit
 from thumbopt.errors import SolverError
 from thumbopt.solvers.batched_qp import _kernel
-from thumbopt.solvers.batched_qp.certify import farkas_rows, optimality, take
-from thumbopt.solvers.qp import StandardQP
+from thumbopt.solvers.batched_qp.certify import farkas_rows, take
+from thumbopt.solvers.qp import StandardQP, qp_certificate
 
 NAME = "batched-qp"
 
@@ -239,8 +240,8 @@ def _solve_all(work: StandardQP, params: np.ndarray, tol: float, chunk_size: int
 
 def _solve_chunk(work: StandardQP, a: int, b: int, params: np.ndarray, tol: float, k: dict) -> None:
     """Kernel, test hook and certificates for QPs ``a:b`` of ``work``, into rows ``a:b`` of ``k``."""
-    _kernel.solve_block(work.P, work.q, work.G, work.h, work.A, work.b, work.lb, work.ub, a, b, params, k["x"],
-                        k["y"], k["nu"], k["wrow"], k["obj"], k["code"], k["iters"])
+    _jit.first_call("the QP kernel", _kernel.solve_block, work.P, work.q, work.G, work.h, work.A, work.b, work.lb,
+                    work.ub, a, b, params, k["x"], k["y"], k["nu"], k["wrow"], k["obj"], k["code"], k["iters"])
     s = slice(a, b)
     x, y, nu, code = k["x"][s], k["y"][s], k["nu"][s], k["code"][s]
     sub = take(work, s)
@@ -250,7 +251,7 @@ def _solve_chunk(work: StandardQP, a: int, b: int, params: np.ndarray, tol: floa
             k["obj"][s] = sub.objective(x)  # of the point as it now is
     opt = code == _kernel.OPTIMAL
     if opt.any():
-        pr, du, gp = optimality(sub, x, y, nu)
+        pr, du, gp = qp_certificate(sub, x, y, nu)
         k["primal"][s] = np.where(opt, pr, np.inf)
         k["dual"][s] = np.where(opt, du, np.inf)
         k["gap"][s] = np.where(opt, gp, np.inf)
@@ -269,7 +270,7 @@ def _fallback_into(out, qp: StandardQP, bad: np.ndarray, tol: float) -> None:
     t = min(1e-10, 1e-3 * tol)  # Clarabel's stopping rules are not the certificate: well below tol
     ans = ClarabelBackend(tol_gap_rel=t, tol_feas=t, tol_gap_abs=1e-2 * t).solve_qp(sub)
     has = np.isfinite(ans.x).all(axis=1) & np.isfinite(ans.y).all(axis=1) & np.isfinite(ans.nu).all(axis=1)
-    pr, du, gp = optimality(sub, np.where(has[:, None], ans.x, np.nan), ans.y, ans.nu)
+    pr, du, gp = qp_certificate(sub, np.where(has[:, None], ans.x, np.nan), ans.y, ans.nu)
     cert = has & (ans.status == "optimal") & (pr <= tol) & (du <= tol) & (gp <= tol)
     status = np.where((ans.status == "optimal") & ~cert, "inaccurate", ans.status)
     with np.errstate(invalid="ignore", over="ignore"):

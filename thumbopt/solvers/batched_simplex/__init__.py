@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from thumbopt.solvers.batched_simplex import _jit  # noqa: F401  (first: settles numba's cache directory)
+from thumbopt import _jit  # noqa: F401  (first: settles numba's cache directory)
 from thumbopt.solvers.batched_simplex.certify import farkas_margin, ray_check
 from thumbopt.solvers.batched_simplex.driver import solve_standard_lp
 from thumbopt.solvers.batched_simplex.result import BatchedLPResult, default_chunk_size

@@ -1,10 +1,9 @@
 """Certificates of the kernel's answers, recomputed from the original data in float64.
 
 - optimal: :func:`~thumbopt.solvers.base.lp_certificate` (primal residual, dual residual, gap),
-  each at most ``tol``. It is called on problem-last copies of each chunk (:class:`ChunkCopies`),
-  where its reductions over the few rows and columns run along contiguous memory, about twice
-  as fast as on the batch's problem-first arrays, and in a fixed order per LP, so that the
-  residuals do not depend on the chunk size.
+  each at most ``tol``, called on each chunk's rows of the batch right after the kernel solved
+  them (the data are still in cache). It is a compiled loop over the LPs that sums each LP in a
+  fixed order, so the residuals do not depend on the chunk size.
 - infeasible: a Farkas vector, :func:`farkas_margin`; crossed bounds are their own proof.
 - unbounded: a feasible point and an improving ray, :func:`ray_check`.
 
@@ -17,9 +16,17 @@ from __future__ import annotations
 import numpy as np
 
 from thumbopt.solvers.base import StandardLP, lp_certificate
-from thumbopt.solvers.certificate import _ratio  # num / den; 0 where both are 0, inf where only den is
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.result import Answers
+
+def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """num / den, with 0 where both are 0 (and inf where only den is 0), as the certificate's ratios."""
+    out = np.zeros(np.broadcast(num, den).shape)
+    pos = den > 0
+    np.divide(num, den, out=out, where=pos)
+    out[~pos & (num > 0)] = np.inf
+    return out
+
 
 def farkas_margin(lp: StandardLP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Relative Farkas margin and residual of row multipliers ``w`` (N, m), each (N,).
@@ -109,64 +116,19 @@ def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(bad, np.inf, v), np.where(bad, -np.inf, gain)
 
 
-class ChunkCopies:
-    """Problem-last copies of one chunk's data and answers, reused from chunk to chunk.
-
-    Buffers for up to ``size`` LPs of n variables and m rows: cT, lbT, ubT, xT (n, size),
-    GT (m, n, size), hT, yT (m, size). The kernel fills them
-    (:func:`~thumbopt.solvers.batched_simplex.kernel.solve_block`) while each LP's data are
-    in cache; :meth:`views` gives them back as a problem-first LP, x and y.
-    """
-
-    def __init__(self, n: int, m: int, size: int) -> None:
-        self.size = size
-        self.cT, self.lbT, self.ubT, self.xT = (np.empty((n, size)) for _ in range(4))
-        self.GT = np.empty((m, n, size))
-        self.hT, self.yT = np.empty((m, size)), np.empty((m, size))
-
-    @property
-    def buffers(self) -> tuple[np.ndarray, ...]:
-        """(cT, GT, hT, lbT, ubT, xT, yT), in the kernel's argument order."""
-        return self.cT, self.GT, self.hT, self.lbT, self.ubT, self.xT, self.yT
-
-    def views(self, P: int):
-        """``(lp, x, y)`` of the first P columns, as problem-first views."""
-        lpv = StandardLP(self.cT[:, :P].T, self.GT[:, :, :P].transpose(2, 0, 1), self.hT[:, :P].T,
-                         self.lbT[:, :P].T, self.ubT[:, :P].T)
-        return lpv, self.xT[:, :P].T, self.yT[:, :P].T
-
-    def answers_from(self, ans: Answers, a: int, b: int) -> None:
-        """Copy x and y of LPs ``a:b`` again (after a test hook changed them)."""
-        self.xT[:, : b - a] = ans.x[a:b].T
-        self.yT[:, : b - a] = ans.y[a:b].T
-
-
-def _certificate(lpv: StandardLP, x: np.ndarray, y: np.ndarray):
-    """lp_certificate on problem-last views; a 1-LP chunk is computed as 2 copies of itself, so
-    that numpy sums each LP in the same order whatever the chunk size."""
-    if lpv.N != 1:
-        return lp_certificate(lpv, x, y)
-
-    def two(a):  # (1, ...) problem-first view -> 2 copies, problem axis last, viewed back
-        return np.ascontiguousarray(np.repeat(np.moveaxis(a, 0, -1), 2, axis=-1)).transpose(-1, *range(a.ndim - 1))
-
-    pr, du, gp = lp_certificate(StandardLP(two(lpv.c), two(lpv.G), two(lpv.h), two(lpv.lb), two(lpv.ub)), two(x), two(y))
-    return pr[:1], du[:1], gp[:1]
-
-
-def certify_chunk(lp: StandardLP, ans: Answers, a: int, b: int, copies: ChunkCopies, tol: float) -> None:
+def certify_chunk(lp: StandardLP, ans: Answers, a: int, b: int, data, tol: float) -> None:
     """Certify the kernel's answers of LPs ``a:b`` of ``lp`` in ``ans`` and mask what fails.
 
     Sets ``certified``, the residuals and the objective of those rows; x, y, farkas and ray stay
-    only where they back a certified status. ``copies``: the chunk's problem-last copies, as the
-    kernel wrote them.
+    only where they back a certified status. ``data``: the batch's (c, G, h, lb, ub) as the kernel
+    read them (C-contiguous float64: the chunk's rows are views, not copies).
     """
     sl = slice(a, b)
     code = ans.code[sl]
     opt = code == kernel.OPTIMAL
-    lpv, xv, yv = copies.views(b - a)
+    c, G, h, lb, ub = (d[sl] for d in data)
     # (NaN in x or y, as in the rows that are not optimal, gives inf residuals: no false certificate)
-    pr, du, gp = _certificate(lpv, xv, yv)
+    pr, du, gp = lp_certificate(StandardLP(c, G, h, lb, ub), ans.x[sl], ans.y[sl])
     all_opt = bool(opt.all())
     if not all_opt:
         pr, du, gp = (np.where(opt, v, np.inf) for v in (pr, du, gp))

@@ -17,8 +17,9 @@ import numpy as np
 
 from thumbopt.errors import SolverError
 from thumbopt.solvers.base import StandardLP
-from thumbopt.solvers.batched_simplex import _jit, kernel
-from thumbopt.solvers.batched_simplex.certify import ChunkCopies, certify_chunk, certify_highs
+from thumbopt import _jit
+from thumbopt.solvers.batched_simplex import kernel
+from thumbopt.solvers.batched_simplex.certify import certify_chunk, certify_highs
 from thumbopt.solvers.batched_simplex.result import Answers, BatchedLPResult, default_chunk_size
 
 METHODS = ("auto", "primal")
@@ -133,16 +134,14 @@ def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: 
     nf, ni = kernel.scratch_sizes(n, m)
     scratch = (np.empty(nf), np.empty(ni, dtype=np.int64))
     outs = (ans.code, ans.iterations, ans.objective, ans.x, ans.y, ans.farkas, ans.ray)
-    copies = ChunkCopies(n, m, max(1, min(chunk_size, lp.N)))
     hook = _test_hook()
     for a, b in chunks:
         t0 = time.perf_counter()
-        _jit.first_call("lp-kernel", kernel.solve_block, a, b, *data, *opts, *scratch, *outs, *copies.buffers)
+        _jit.first_call("the LP kernel", kernel.solve_block, a, b, *data, *opts, *scratch, *outs)
         t1 = time.perf_counter()
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b)
-            copies.answers_from(ans, a, b)
-        certify_chunk(lp, ans, a, b, copies, tol)
+        _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
         if timings is not None:
             timings["kernel"] = timings.get("kernel", 0.0) + t1 - t0
             timings["certificate"] = timings.get("certificate", 0.0) + time.perf_counter() - t1

@@ -53,7 +53,7 @@ import math
 
 import numpy as np
 
-from thumbopt.solvers.batched_simplex._jit import bits_float, float_bits, kernel_inline, kernel_jit
+from thumbopt._jit import bits_float, float_bits, kernel_inline, kernel_jit
 
 # Status codes of one LP (the driver maps them to status words).
 RUNNING, OPTIMAL, INFEASIBLE, UNBOUNDED, ITERLIMIT, FAILED, CROSSED, BAD_DATA = 0, 1, 2, 3, 4, 5, 6, 7
@@ -619,14 +619,8 @@ def scratch_sizes(n, m):
 
 @kernel_jit
 def solve_block(a0, a1, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, F, I,
-                code, iters, objective, x, y, farkas, ray, cT, GT, hT, lbT, ubT, xT, yT):
-    """:func:`solve_one` on LPs ``a0:a1`` with the scratch buffers F, I (:func:`scratch_sizes`).
-
-    Also writes each LP's data and answer, problem axis last, into column ``k - a0`` of cT, lbT,
-    ubT, xT (n, P), GT (m, n, P), hT, yT (m, P), for the certificate
-    (:class:`~thumbopt.solvers.batched_simplex.certify.ChunkCopies`): here they are copied
-    from the cache, right after the LP was solved.
-    """
+                code, iters, objective, x, y, farkas, ray):
+    """:func:`solve_one` on LPs ``a0:a1`` with the scratch buffers F, I (:func:`scratch_sizes`)."""
     n = c.shape[1]
     m = h.shape[1]
     K = n + m
@@ -657,14 +651,3 @@ def solve_block(a0, a1, c, G, h, lb, ub, primal_only, max_iter, bland_after, ref
         code[k] = cd
         iters[k] = itn
         objective[k] = ob
-        p = k - a0
-        for j in range(n):
-            cT[j, p] = c[k, j]
-            lbT[j, p] = lb[k, j]
-            ubT[j, p] = ub[k, j]
-            xT[j, p] = x[k, j]
-        for i in range(m):
-            hT[i, p] = h[k, i]
-            yT[i, p] = y[k, i]
-            for j in range(n):
-                GT[i, j, p] = G[k, i, j]

@@ -16,17 +16,17 @@ STATUS_WORDS = np.array(
 )
 assert STATUS_WORDS[kernel.CROSSED] == "infeasible" and STATUS_WORDS[kernel.BAD_DATA] == "failed"
 
-#: Target bytes of one chunk's problem-last copies for the certificate (data, x and y): the
-#: chunk is certified while those copies are still in the CPU's cache.
+#: Target bytes of one chunk's data and answers (c, G, h, lb, ub, x, y): the chunk is certified
+#: right after the kernel, while they are still in the CPU's cache.
 _CHUNK_TARGET_BYTES = 2**20
 
 
 def default_chunk_size(n: int, m: int) -> int:
     """Default number of LPs with ``n`` variables and ``m`` rows solved and certified together.
 
-    About 1 MiB of problem-last copies of the chunk's data and answers (``m n + 4 n + 2 m``
-    floats per LP: 1285 seed LPs), clamped to [256, 65536]: the certificate reads them while
-    they are in cache, and each of its numpy calls still covers many LPs.
+    About 1 MiB of the chunk's data and answers (``m n + 4 n + 2 m`` floats per LP: 1285 seed
+    LPs), clamped to [256, 65536]: the certificate reads them while they are in cache, and each
+    call of it still covers many LPs.
     """
     per_lp = 8 * (m * n + 4 * n + 2 * m)
     return int(min(65536, max(256, _CHUNK_TARGET_BYTES // max(per_lp, 1))))

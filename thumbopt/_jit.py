@@ -1,18 +1,27 @@
-"""numba for the LP kernel: where compiled code is cached, the first-compile notice, threads.
+"""numba for every compiled part of thumbopt: the cache directory, the decorators, the
+first-compile notice, threads.
 
-- **Cache.** The kernel is compiled with ``cache=True``: the machine code is written once and
-  loaded by every later process. numba puts it in ``__pycache__`` beside the kernel's source
+Every numba module of thumbopt (the LP kernel ``thumbopt.solvers.batched_simplex.kernel``, the
+certificate loop in ``thumbopt.solvers.certificate``, the QP kernel
+``thumbopt.solvers.batched_qp._kernel``, the feasible-set kernel ``thumbopt.forcesets._kernel``)
+compiles through this module, so that all of them share one cache choice and one notice:
+
+- **Cache.** Functions are compiled with ``cache=True``: the machine code is written once and
+  loaded by every later process. numba puts it in ``__pycache__`` beside each module's source
   when that directory is writable. Where it is not (a read-only install), and the user has not
   set ``NUMBA_CACHE_DIR`` themselves, this module sets ``NUMBA_CACHE_DIR`` to
   :data:`USER_CACHE_DIR` (``$XDG_CACHE_HOME/thumbopt/numba``, default
   ``~/.cache/thumbopt/numba``) before numba compiles anything. It must therefore be imported
-  before the kernel module is (the package's ``__init__`` does).
+  before any compiled module is (each of them imports its decorators from here).
+- **Decorators.** :func:`njit` (numba's, with ``cache=True`` and ``_nrt`` where this numba has
+  it); :data:`kernel_jit` and :data:`kernel_inline` with the LP kernel's options.
 - **Notice.** :func:`first_call` runs the first call of a compiled function of this process; if
-  that call compiles (a cache miss) and stderr is a terminal, one line says so on stderr.
-  Nothing is printed when stderr is not a terminal or when the code comes from the cache.
+  that call compiles (a cache miss) and stderr is a terminal, one line says so on stderr
+  (:func:`notice`). Nothing is printed when stderr is not a terminal or when the code comes from
+  the cache.
 - **Threads.** :func:`max_threads`: the most threads a solve uses (``NUMBA_NUM_THREADS``, by
-  default the number of cores); the driver runs the kernel on its own threads (it releases the
-  GIL), not in numba's thread pool.
+  default the number of cores); the drivers run compiled code on their own threads (it releases
+  the GIL), not in numba's thread pool.
 """
 
 from __future__ import annotations
@@ -23,8 +32,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
-#: The line printed (on a terminal) when the kernel is compiled rather than loaded from the cache.
-COMPILE_NOTICE = "thumbopt: compiling the LP kernel, once (later runs load it from the cache)"
+
+
+def notice(what: str) -> str:
+    """The line printed (on a terminal) when ``what`` is compiled rather than loaded from the cache."""
+    return f"thumbopt: compiling {what}, once (later runs load it from the cache)"
+
+
+#: The notice of the LP kernel.
+COMPILE_NOTICE = notice("the LP kernel")
 
 
 def _user_cache_dir() -> Path:
@@ -37,8 +53,9 @@ USER_CACHE_DIR = _user_cache_dir()
 
 
 def _package_dir_writable() -> bool:
-    """Whether numba can write its cache beside the kernel (tried as numba tries it: a temporary
-    file in ``__pycache__``; permission bits alone say nothing for root or a read-only mount)."""
+    """Whether numba can write its cache beside thumbopt's modules (tried as numba tries it: a
+    temporary file in ``__pycache__``; permission bits alone say nothing for root or a read-only
+    mount)."""
     import tempfile
 
     pycache = Path(__file__).resolve().parent / "__pycache__"
@@ -52,7 +69,7 @@ def _package_dir_writable() -> bool:
 
 def _choose_cache_dir() -> str | None:
     """Set NUMBA_CACHE_DIR to the user cache directory where the package directory is read-only;
-    returns the directory numba will use (None: numba's default, ``__pycache__`` in the package)."""
+    returns the directory numba will use (None: numba's default, ``__pycache__`` beside each module)."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return os.environ["NUMBA_CACHE_DIR"]
     if _package_dir_writable():
@@ -90,17 +107,27 @@ def _no_refcount_option() -> dict[str, bool]:
 #: with every operation, so such a scaling still gives the very same pivots.
 FASTMATH = frozenset({"contract", "arcp", "nsz"})
 
-_OPTIONS = dict(cache=True, nogil=True, error_model="numpy", fastmath=set(FASTMATH), **_no_refcount_option())
+_NO_NRT = _no_refcount_option()
+
+
+def njit(*, nrt: bool = True, **options: Any):
+    """numba's ``njit`` with ``cache=True`` (compiled once, loaded from the cache after); ``nrt=False``
+    compiles without reference counting where this numba allows it (for functions that allocate
+    nothing: no atomic increments and decrements of every array argument per call)."""
+    return numba.njit(cache=True, **options, **({} if nrt else _NO_NRT))
+
+
+_OPTIONS = dict(nogil=True, error_model="numpy", fastmath=set(FASTMATH))
 #: Decorator of the kernel's entry point: compiled once and cached, GIL released, no reference
 #: counting (nothing in the kernel allocates). Without the last, the atomic reference-count
 #: updates of the ~30 array arguments of one call cost about 0.4 us per LP, more than the
 #: simplex itself on the seed LP.
-kernel_jit = numba.njit(**_OPTIONS)
+kernel_jit = njit(nrt=False, **_OPTIONS)
 #: Decorator of the per-LP function and of the two helpers of every iteration (the choice among
 #: ties, the basis exchange): as :data:`kernel_jit`, and inlined into their caller by numba (no
 #: call and no argument passing per LP or per iteration: about 10 % faster each). Inlining the
 #: other helpers as well gained nothing measurable and made the cold compile half as long again.
-kernel_inline = numba.njit(inline="always", **_OPTIONS)
+kernel_inline = njit(nrt=False, inline="always", **_OPTIONS)
 
 
 @intrinsic
@@ -128,16 +155,17 @@ def bits_float(typingctx, x):
 
 
 class _CompileNotice(_numba_event.Listener):
-    """Prints :data:`COMPILE_NOTICE` once, when the first compilation starts."""
+    """Prints ``notice(what)`` once, when the first compilation starts."""
 
-    def __init__(self, stream: TextIO) -> None:
+    def __init__(self, stream: TextIO, what: str) -> None:
         self.stream = stream
+        self.what = what
         self.printed = False
 
     def on_start(self, event: Any) -> None:
         if not self.printed:
             self.printed = True
-            print(COMPILE_NOTICE, file=self.stream, flush=True)
+            print(notice(self.what), file=self.stream, flush=True)
 
     def on_end(self, event: Any) -> None:
         pass
@@ -153,22 +181,23 @@ def _is_tty(stream: TextIO) -> bool:
 _first_done: set[str] = set()
 
 
-def first_call(name: str, fn: Callable[..., Any], *args: Any, stream: TextIO | None = None) -> Any:
-    """``fn(*args)``; the first time ``name`` is called in this process, with the compile notice.
+def first_call(what: str, fn: Callable[..., Any], *args: Any, stream: TextIO | None = None) -> Any:
+    """``fn(*args)``; the first time ``what`` (``"the LP kernel"``) is called in this process,
+    with the compile notice ``notice(what)``.
 
     The notice goes to ``stream`` (default ``sys.stderr``) only if it is a terminal and only if
     numba actually compiles (not when it loads the cached code).
     """
-    if name in _first_done:
+    if what in _first_done:
         return fn(*args)
     stream = sys.stderr if stream is None else stream
     try:
         if not _is_tty(stream):
             return fn(*args)
-        with _numba_event.install_listener("numba:compile", _CompileNotice(stream)):
+        with _numba_event.install_listener("numba:compile", _CompileNotice(stream, what)):
             return fn(*args)
     finally:
-        _first_done.add(name)
+        _first_done.add(what)
 
 
 def max_threads() -> int:
