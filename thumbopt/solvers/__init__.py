@@ -11,10 +11,16 @@
 which calls :func:`register_backend` for each name it offers; it is listed in
 :data:`BACKEND_MODULES`. Backends never see a spec: :func:`thumbopt.problems.solve` lowers,
 calls, certifies and assembles.
+
+Backend modules are imported when they are first needed, not with this package: ``get_backend``
+imports the one module that provides the name asked for (:data:`BACKEND_OF`), and
+``available_backends`` imports them all. So a study solved by ``batched-simplex`` never imports
+CVXPY, HiGHS or Clarabel.
 """
 
 import importlib
 
+from thumbopt.solvers import base as _base
 from thumbopt.solvers.base import (  # noqa: F401
     STATUSES,
     SolutionBatch,
@@ -48,22 +54,48 @@ BACKEND_MODULES = (
     "thumbopt.solvers.batched_qp_backend",
 )
 
-#: module name -> why it was not registered.
+#: Backend name (or name prefix ending in ``:``) -> the module that registers it.
+BACKEND_OF = {
+    "cvxpy": "thumbopt.solvers.cvxpy_backend",
+    "cvxpy:": "thumbopt.solvers.cvxpy_backend",
+    "highspy": "thumbopt.solvers.highspy_backend",
+    "clarabel": "thumbopt.solvers.clarabel_backend",
+    "batched-simplex": "thumbopt.solvers.batched_simplex_backend",
+    "batched-qp": "thumbopt.solvers.batched_qp_backend",
+}
+
+#: module name -> why it was not registered (for the modules tried so far; all of them once
+#: :func:`available_backends` has run).
 SKIPPED: dict[str, str] = {}
+_tried: set[str] = set()
 
 
-def _register_all() -> None:
-    for name in BACKEND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ImportError as exc:
-            SKIPPED[name] = f"{type(exc).__name__}: {exc}"
-            continue
-        register = getattr(module, "register", None)
-        if register is None:
-            SKIPPED[name] = "module has no register()"
-            continue
+def _register(name: str) -> None:
+    if name in _tried:
+        return
+    _tried.add(name)
+    try:
+        module = importlib.import_module(name)
+    except ImportError as exc:
+        SKIPPED[name] = f"{type(exc).__name__}: {exc}"
+        return
+    register = getattr(module, "register", None)
+    if register is None:
+        SKIPPED[name] = "module has no register()"
+        return
+    _base._registering_rank[0] = BACKEND_MODULES.index(name)
+    try:
         register()
+    finally:
+        _base._registering_rank[0] = 1 << 30
 
 
-_register_all()
+def _load(backend: str | None) -> None:
+    """Import and register the backend module that provides ``backend`` (every module for None
+    or a name no module is known to provide)."""
+    module = None if backend is None else BACKEND_OF.get(backend, BACKEND_OF.get(backend.split(":")[0] + ":"))
+    for name in (module,) if module is not None else BACKEND_MODULES:
+        _register(name)
+
+
+_base._LOADER.append(_load)

@@ -237,24 +237,43 @@ class SolutionBatch:
 
 
 _REGISTRY: dict[str, Callable[..., Backend]] = {}
+#: name -> (rank of the module that registered it, registration count): the order of available_backends()
+_RANK: dict[str, tuple[int, int]] = {}
+#: rank given to the names registered now (thumbopt.solvers sets it while a backend module registers)
+_registering_rank = [1 << 30]
+#: ``loader(name)`` imports the backend module(s) that may provide ``name`` (None: all of them);
+#: set by :mod:`thumbopt.solvers`, so that a backend's solver package is imported when it is asked for
+_LOADER: list[Callable[[str | None], None]] = []
 
 
 def register_backend(name: str, factory: Callable[..., Backend]) -> None:
     """Make ``factory(**options)`` available as backend ``name``."""
     _REGISTRY[name] = factory
+    _RANK.setdefault(name, (_registering_rank[0], len(_RANK)))
+
+
+def _load(name: str | None) -> None:
+    for loader in _LOADER:
+        loader(name)
 
 
 def available_backends() -> tuple[str, ...]:
     """Names of the registered backends (those whose imports work on this machine)."""
-    return tuple(_REGISTRY)
+    _load(None)
+    return tuple(sorted(_REGISTRY, key=lambda n: _RANK[n]))
 
 
 def get_backend(name: str, **options: Any) -> Backend:
-    """A new backend ``name`` built with ``options``; :class:`SolverError` if unknown."""
+    """A new backend ``name`` built with ``options``; :class:`SolverError` if unknown.
+
+    Only the backend module that provides ``name`` is imported (with its solver package), not
+    every backend's."""
+    if name not in _REGISTRY:
+        _load(name)
     try:
         factory = _REGISTRY[name]
     except KeyError:
         raise SolverError(
-            f"unknown or unavailable solver backend {name!r} (available: {', '.join(_REGISTRY) or 'none'})"
+            f"unknown or unavailable solver backend {name!r} (available: {', '.join(available_backends()) or 'none'})"
         ) from None
     return factory(**options)

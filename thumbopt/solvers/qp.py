@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from thumbopt.solvers.certificate import certificate
 
@@ -100,6 +99,8 @@ def reconstruct_multipliers(qp: StandardQP, x: np.ndarray) -> tuple[np.ndarray, 
 
     Samples with a non-finite x get NaN multipliers.
     """
+    from scipy.optimize import lsq_linear  # (only here: the study path needs no scipy.optimize)
+
     N, n, m, p = qp.N, qp.n, qp.m, qp.p
     Y = np.full((N, m), np.nan)
     NU = np.full((N, p), np.nan)
