@@ -7,24 +7,59 @@ sets the parameters of sample i (:meth:`CompiledProblem.set_parameters`). For LP
 numpy lowering :meth:`CompiledProblem.lowered` gives the standard arrays the direct backends take
 (:meth:`standard_lp`, :meth:`standard_qp`). Answers are certified and assembled by
 :mod:`thumbopt.problems.assemble`, called from :func:`thumbopt.problems.solve`.
+
+The CVXPY problem is built when it is first needed (a CVXPY backend, :attr:`CompiledProblem.cvx`)
+if thumbopt's own analysis (:func:`builds_without_error`: lengths, components, finite constants,
+DCP and DPP by :class:`~thumbopt.problems.curvature.Analyzer`) shows that it will build; otherwise
+it is built at once, so a spec CVXPY refuses is refused by ``compile_problem`` with CVXPY's
+diagnosis, as before. A study solved by a direct backend therefore never imports CVXPY.
 """
 
 from __future__ import annotations
 
 import functools
+import threading
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from thumbopt.errors import SolverError, SpecError
-from thumbopt.problems.cvx import CvxBuild, build_cvxpy
+from thumbopt.problems.curvature import Analyzer
 from thumbopt.problems.data import TaskData
+from thumbopt.problems.expr import depends_on_activation
 from thumbopt.problems.lowering import Lowered, NotLowerable, lower
-from thumbopt.problems.shape import ProblemShape
+from thumbopt.problems.shape import ProblemShape, check_lengths
 from thumbopt.problems.spec import ProblemSpec
 from thumbopt.solvers.base import StandardLP
 from thumbopt.solvers.contract import DPPBatch, ProblemInfo
 from thumbopt.solvers.qp import StandardQP
+
+if TYPE_CHECKING:  # pragma: no cover
+    from thumbopt.problems.cvx import CvxBuild
+
+
+class _LazyCvx:
+    """The CVXPY side of a compiled problem, built on first use (once, under a lock)."""
+
+    def __init__(self, spec: ProblemSpec, shape: ProblemShape) -> None:
+        self.spec, self.shape = spec, shape
+        self._build: CvxBuild | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def built(self) -> bool:
+        return self._build is not None
+
+    def get(self) -> CvxBuild:
+        with self._lock:
+            if self._build is None:
+                from thumbopt.problems.cvx import build_cvxpy
+
+                build = build_cvxpy(self.spec, self.shape)
+                _assign(build, _probe_data(self.shape, self.spec), 0)  # every parameter has a value from here on
+                self._build = build
+        return self._build
 
 
 @dataclass(frozen=True)
@@ -39,7 +74,8 @@ class CompiledProblem:
     reason : why the spec is not an LP (None for an LP).
     n, m, p : sizes of the lowered problem (variables, inequality rows, equality rows); for
         ``standard_lp`` the rows are ``m + 2p`` (each equality as two inequalities). 0 for conic.
-    cvx : the CVXPY problem and its parameters (mutable CVXPY objects: one thread at a time).
+    cvx : the CVXPY problem and its parameters (mutable CVXPY objects: one thread at a time),
+        built when first asked for.
     """
 
     spec: ProblemSpec
@@ -49,7 +85,11 @@ class CompiledProblem:
     n: int
     m: int
     p: int
-    cvx: CvxBuild = field(compare=False, repr=False)
+    _cvx: _LazyCvx = field(compare=False, repr=False)
+
+    @property
+    def cvx(self) -> CvxBuild:
+        return self._cvx.get()
 
     # -- classification -----------------------------------------------------------------------
     @property
@@ -68,7 +108,7 @@ class CompiledProblem:
     @property
     def info(self) -> ProblemInfo:
         """What a backend sees of the problem when asked whether it can take it."""
-        return ProblemInfo(self.spec.name, self.kind, self.reason, self.cvx.problem)
+        return ProblemInfo(self.spec.name, self.kind, self.reason, lambda: self.cvx.problem)
 
     @property
     def muscle_names(self) -> tuple[str, ...]:
@@ -95,16 +135,7 @@ class CompiledProblem:
 
     def set_parameters(self, data: TaskData, i: int) -> None:
         """Assign sample ``i`` of ``data`` to the CVXPY parameters (no rebuilding)."""
-        prm = self.cvx.parameters
-        if "C" in prm:
-            prm["C"].value = data.C[i]
-        for name in ("direction", "perp1", "perp2", "max_force_N"):
-            if name in prm:
-                prm[name].value = getattr(data, name)[i]
-        if "stress_per_activation" in prm:
-            prm["stress_per_activation"].value = data.max_force_N[i] / data.pcsa_cm2[i]
-        for name, par in self.cvx.target_parameters.items():
-            par.value = float(data.targets[name][i])
+        _assign(self.cvx, data, i)
 
     def dpp_batch(self, data: TaskData) -> DPPBatch:
         """The batch for a CVXPY (DPP) backend: the compiled problem and how to load sample i."""
@@ -153,9 +184,76 @@ def _probe_data(shape: ProblemShape, spec: ProblemSpec) -> TaskData:
     )
 
 
+def _assign(cvx: CvxBuild, data: TaskData, i: int) -> None:
+    """Sample ``i`` of ``data`` into the parameters of ``cvx``."""
+    prm = cvx.parameters
+    if "C" in prm:
+        prm["C"].value = data.C[i]
+    for name in ("direction", "perp1", "perp2", "max_force_N"):
+        if name in prm:
+            prm[name].value = getattr(data, name)[i]
+    if "stress_per_activation" in prm:
+        prm["stress_per_activation"].value = data.max_force_N[i] / data.pcsa_cm2[i]
+    for name, par in cvx.target_parameters.items():
+        par.value = float(data.targets[name][i])
+
+
+def builds_without_error(spec: ProblemSpec, shape: ProblemShape) -> bool:
+    """True when thumbopt's own checks show that the CVXPY problem of ``spec`` builds without a
+    SpecError: every length matches and the objective is a scalar, every constant is finite,
+    every subexpression is DCP and DPP (:class:`~thumbopt.problems.curvature.Analyzer` in both
+    modes), the objective has the curvature its sense needs, and every constraint involves the
+    activations and has the curvature its comparison needs. False means only that CVXPY must
+    decide (it then builds at once, and says what is wrong)."""
+    params = dict(spec.parameters)
+
+    def err(message, **_kw):
+        return SpecError(message)
+
+    dcp, dpp = Analyzer(params), Analyzer(params, dpp=True)
+    try:
+        if check_lengths(spec.objective, shape, params, err) is not None:
+            return False
+        for _key, node in spec.constraints:
+            check_lengths(node, shape, params, err)
+        trees = [spec.objective] + [node for _key, node in spec.constraints]
+        for tree in trees:
+            for n in tree.walk():
+                if n.kind == "compare":
+                    continue
+                if dcp.numeric(n):
+                    with np.errstate(all="ignore"):
+                        if not np.all(np.isfinite(dcp.value(n))):
+                            return False
+                for mode in (dcp, dpp):
+                    d = mode(n)
+                    if not (d.convex or d.concave):
+                        return False
+    except (SpecError, KeyError, ValueError, TypeError, IndexError, ZeroDivisionError, OverflowError):
+        return False
+    for mode in (dcp, dpp):
+        d = mode(spec.objective)
+        if not (d.concave if spec.sense == "maximize" else d.convex):
+            return False
+        for _key, node in spec.constraints:
+            if node.kind != "compare" or not depends_on_activation(node):
+                return False
+            lhs, rhs = mode(node.args[0]), mode(node.args[1])
+            if node.value == "==":
+                ok = lhs.affine and rhs.affine
+            else:
+                small, big = (lhs, rhs) if node.value == "<=" else (rhs, lhs)
+                ok = small.convex and big.concave
+            if not ok:
+                return False
+    return True
+
+
 @functools.lru_cache(maxsize=64)
 def _compile(spec: ProblemSpec, shape: ProblemShape) -> CompiledProblem:
-    cvx = build_cvxpy(spec, shape)
+    lazy = _LazyCvx(spec, shape)
+    if not builds_without_error(spec, shape):
+        lazy.get()  # CVXPY decides now (and raises its SpecError for a spec it refuses)
     probe = _probe_data(shape, spec)
     try:
         lw = lower(spec, shape, probe)
@@ -164,9 +262,7 @@ def _compile(spec: ProblemSpec, shape: ProblemShape) -> CompiledProblem:
         n, m, p = lw.n, lw.G.shape[1], lw.A.shape[1]
     except NotLowerable as exc:
         kind, reason, n, m, p = "conic", str(exc), 0, 0, 0
-    problem = CompiledProblem(spec=spec, shape=shape, kind=kind, reason=reason, n=n, m=m, p=p, cvx=cvx)
-    problem.set_parameters(probe, 0)  # every parameter has a value from here on
-    return problem
+    return CompiledProblem(spec=spec, shape=shape, kind=kind, reason=reason, n=n, m=m, p=p, _cvx=lazy)
 
 
 def compile_problem(spec: ProblemSpec, output_names, muscle_names) -> CompiledProblem:

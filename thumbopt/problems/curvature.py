@@ -8,6 +8,12 @@ function of arguments each affine, or convex where it increases, or concave wher
 a product needs one constant side. The lowering uses it to rewrite nested atoms whose argument
 has a known sign; ``tests/test_problem_table.py`` checks that it agrees with CVXPY on random
 trees.
+
+With ``dpp=True`` it follows CVXPY's DPP rules instead (``cvxpy.utilities.scopes.dpp_scope``):
+the per-sample data, which the compiled problem holds as ``cp.Parameter`` values, are affine and
+not constant, and a product needs one constant side, or one side free of the activations and
+affine in the data times one side free of the data. :func:`thumbopt.problems.compiled.compile_problem`
+uses both modes to know, without CVXPY, that the CVXPY problem of a spec will build.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from thumbopt.problems.expr import DATA_QUANTITIES, VARIABLE_QUANTITIES
+from thumbopt.problems.expr import DATA_QUANTITIES, VARIABLE_QUANTITIES, depends_on_activation
 from thumbopt.problems.functions import (
     ARITHMETIC,
     CONCAVE,
@@ -73,11 +79,23 @@ def _scaled(e: Dcp, w: Sign, sign: Sign) -> Dcp:
     return Dcp(False, *_compose(True, True, [e], [w]), sign)
 
 
-class Analyzer:
-    """Curvature and sign of the nodes of a spec's trees (memoized per node object)."""
+def depends_on_data(node: Node) -> bool:
+    """True if the tree contains per-sample data (``direction``, ``perp1``, ``perp2``, a target)."""
+    for n in node.walk():
+        if n.kind == "target":
+            return True
+        if n.kind in ("quantity", "component") and (n.value if n.kind == "quantity" else n.args[0].value) in DATA_QUANTITIES:
+            return True
+    return False
 
-    def __init__(self, parameters: dict) -> None:
+
+class Analyzer:
+    """Curvature and sign of the nodes of a spec's trees (memoized per node object); ``dpp``:
+    CVXPY's DPP rules (the per-sample data are parameters: affine, not constant)."""
+
+    def __init__(self, parameters: dict, dpp: bool = False) -> None:
         self.parameters = parameters
+        self.dpp = dpp
         self._memo: dict[int, tuple[Node, Dcp]] = {}
 
     def __call__(self, node: Node) -> Dcp:
@@ -111,11 +129,11 @@ class Analyzer:
         if k in ("num", "vec", "param"):
             return _constant(value_sign(self.value(node)))
         if k == "target":
-            return _constant(UNKNOWN)
+            return Dcp(False, True, True, UNKNOWN) if self.dpp else _constant(UNKNOWN)
         if k in ("quantity", "component"):
             name = node.value if k == "quantity" else node.args[0].value
             if name in DATA_QUANTITIES:
-                return _constant(UNKNOWN)
+                return Dcp(False, True, True, UNKNOWN) if self.dpp else _constant(UNKNOWN)
             assert name in VARIABLE_QUANTITIES
             return Dcp(False, True, True, UNKNOWN)
         if self.numeric(node):
@@ -132,7 +150,7 @@ class Analyzer:
             return Dcp(a.constant and b.constant, a.convex and b.convex, a.concave and b.concave,
                        add_sign(a.sign, b.sign))
         if k in ("mul", "div"):
-            return self._product(*args)
+            return self._product(*args, node=node)
         if k == "call":
             fn = FUNCTIONS[node.value]
             signs = [a.sign for a in args]
@@ -140,17 +158,22 @@ class Analyzer:
             if all(a.constant for a in args):
                 return _constant(sign)
             if isinstance(fn.lowering, Product):
-                return self._product(*args)
+                return self._product(*args, node=node)
             convex, concave = _compose(fn.curvature != CONCAVE, fn.curvature != CONVEX, args, fn.monotonicity(signs))
             return Dcp(False, convex, concave, sign)
         raise ValueError(f"cannot analyze {k!r}")  # pragma: no cover
 
-    @staticmethod
-    def _product(a: Dcp, b: Dcp) -> Dcp:
+    def _product(self, a: Dcp, b: Dcp, node: Node) -> Dcp:
         sign = mul_sign(a.sign, b.sign)
         if a.constant:
             return _scaled(b, a.sign, sign)
         if b.constant:
             return _scaled(a, b.sign, sign)
+        if self.dpp:  # one side affine in the data and free of the activations, the other free of the data
+            na, nb = node.args[0], node.args[1]
+            if a.affine and not depends_on_activation(na) and not depends_on_data(nb):
+                return Dcp(False, *_compose(True, True, [b], [a.sign]), sign)
+            if b.affine and not depends_on_activation(nb) and not depends_on_data(na):
+                return Dcp(False, *_compose(True, True, [a], [b.sign]), sign)
         return Dcp(False, False, False, sign)
 

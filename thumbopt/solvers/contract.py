@@ -45,14 +45,20 @@ class ProblemInfo:
     name : the spec's name (for messages).
     kind : ``"LP"``, ``"QP"`` (quadratic objective, linear constraints) or ``"conic"``.
     reason : why it is not an LP (None for an LP).
-    cvxpy_problem : the compiled DPP CVXPY problem (for the CVXPY backend's own check of what
-        its solver accepts).
+    cvxpy_build : a function that returns the compiled DPP CVXPY problem (built when first asked
+        for: only a CVXPY backend needs it), or None.
     """
 
     name: str
     kind: str
     reason: str | None = None
-    cvxpy_problem: cvxpy.Problem | None = field(default=None, compare=False, repr=False)
+    cvxpy_build: Callable[[], cvxpy.Problem] | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def cvxpy_problem(self) -> cvxpy.Problem | None:
+        """The compiled DPP CVXPY problem (for the CVXPY backend's own check of what its solver
+        accepts), or None."""
+        return None if self.cvxpy_build is None else self.cvxpy_build()
 
 
 def _batch_array(a, N: int, what: str, dtype=float) -> np.ndarray:
