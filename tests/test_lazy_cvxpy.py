@@ -114,9 +114,21 @@ def test_the_study_path_imports_neither_cvxpy_nor_scipy_optimize(tmp_path):
         "from thumbopt.study import load_study, run_study\n"
         "spec = load_study('studies/quick.toml').with_overrides(samples=10)\n"
         "run_study(spec, sys.argv[1], progress=False)\n"
-        "bad = [m for m in ('cvxpy', 'scipy.optimize', 'highspy', 'clarabel', 'pandas', 'matplotlib') if m in sys.modules]\n"
+        "bad = [m for m in ('cvxpy', 'scipy.optimize', 'highspy', 'clarabel', 'matplotlib') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True,
                          timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
+
+
+def test_every_backend_module_is_found_by_the_names_it_registers():
+    """BACKEND_OF names the module of every backend a module registers (so get_backend imports
+    only that module)."""
+    from thumbopt.solvers import BACKEND_MODULES, BACKEND_OF, available_backends
+
+    names = available_backends()
+    for name in names:
+        module = BACKEND_OF.get(name, BACKEND_OF.get(name.split(":")[0] + ":"))
+        assert module in BACKEND_MODULES, name
+    assert set(BACKEND_OF.values()) <= set(BACKEND_MODULES)

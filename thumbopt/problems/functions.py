@@ -180,9 +180,9 @@ def _dot_monotonicity(signs):  # increasing in one side where the other is nonne
 def _dot_lower(args):  # one side is data (a weight)
     x, y = args
     if x.is_data:
-        return y.scale(x.const).sum()
+        return y.dot(x.const)
     if y.is_data:
-        return x.scale(y.const).sum()
+        return x.dot(y.const)
     return None
 
 

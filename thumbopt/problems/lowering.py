@@ -98,6 +98,16 @@ class Aff:
     def sum(self) -> Aff:
         return Aff({g: c.sum(axis=1, keepdims=True) for g, c in self.coef.items()}, self.const.sum(axis=1, keepdims=True))
 
+    def dot(self, s: np.ndarray) -> Aff:
+        """``self.scale(s).sum()`` (the dot product with data ``s`` of shape (N, k) or (N, 1)) in
+        one pass per group, without the (N, k, size) product."""
+        s = np.asarray(s, dtype=float)
+        k = max(self.k, s.shape[1])
+        a = self.broadcast(k)
+        s = np.broadcast_to(s, (s.shape[0], k))
+        return Aff({g: np.einsum("nkv,nk->nv", c, s)[:, None, :] for g, c in a.coef.items()},
+                   (a.const * s).sum(axis=1, keepdims=True))
+
     def index(self, i: int) -> Aff:
         return Aff({g: c[:, i : i + 1] for g, c in self.coef.items()}, self.const[:, i : i + 1])
 
@@ -196,6 +206,9 @@ class _Lowerer:
         self.rows: list[Aff] = []
         self.eq_rows: list[Aff] = []
         self.dcp = Analyzer(self.params)
+        #: node -> its Aff, or None where it is not affine: each subtree (by structure: the same
+        #: ``dot(force, direction)`` in two constraints counts once) is evaluated once per lowering
+        self._affine: dict[Node, Aff | None] = {}
 
     def err(self, message: str) -> SolverError:
         return SolverError(message)
@@ -226,6 +239,20 @@ class _Lowerer:
 
     # -- affine -------------------------------------------------------------------------------
     def affine(self, node: Node) -> Aff:
+        """The Aff of an affine ``node`` (memoized; no Aff is changed in place after it is made)."""
+        if node in self._affine:
+            hit = self._affine[node]
+        else:
+            try:
+                hit = self._affine_of(node)
+            except _NonAffine:
+                hit = None
+            self._affine[node] = hit
+        if hit is None:
+            raise _NonAffine(node)
+        return hit
+
+    def _affine_of(self, node: Node) -> Aff:
         k = node.kind
         if k == "num":
             return self.const(node.value)

@@ -20,7 +20,7 @@ from thumbopt.problems.assemble import from_activations, from_arrays
 from thumbopt.problems.compiled import CompiledProblem, compile_problem
 from thumbopt.problems.data import TaskData
 from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec
-from thumbopt.solvers.base import SolutionBatch, available_backends, get_backend
+from thumbopt.solvers.base import SolutionBatch, get_backend
 from thumbopt.solvers.contract import Backend, form_for
 
 DEFAULT_SOLVER = "cvxpy:CLARABEL"
@@ -68,12 +68,13 @@ def _solve_with(problem: CompiledProblem, data: TaskData, backend: Backend) -> S
 
 
 def _reference_backend(ref: CompiledProblem) -> Backend:
-    registered = available_backends()
     for name in REFERENCE_SOLVERS:
-        if name in registered:
-            backend = get_backend(name)
-            if unsupported_reason(backend, ref) is None:
-                return backend
+        try:
+            backend = get_backend(name)  # (imports only that backend's module)
+        except SolverError:  # not registered on this machine
+            continue
+        if unsupported_reason(backend, ref) is None:
+            return backend
     raise SolverError(f"no registered backend can solve the reference {ref.spec.name!r}")
 
 

@@ -29,6 +29,7 @@ from thumbopt.solvers.base import (  # noqa: F401
     get_backend,
     lp_certificate,
     register_backend,
+    registered_backends,
 )
 from thumbopt.solvers.contract import (  # noqa: F401
     ActivationAnswer,
@@ -60,6 +61,7 @@ BACKEND_OF = {
     "cvxpy:": "thumbopt.solvers.cvxpy_backend",
     "highspy": "thumbopt.solvers.highspy_backend",
     "clarabel": "thumbopt.solvers.clarabel_backend",
+    "osqp": "thumbopt.solvers.osqp_backend",
     "batched-simplex": "thumbopt.solvers.batched_simplex_backend",
     "batched-qp": "thumbopt.solvers.batched_qp_backend",
 }

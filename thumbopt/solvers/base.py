@@ -263,6 +263,12 @@ def available_backends() -> tuple[str, ...]:
     return tuple(sorted(_REGISTRY, key=lambda n: _RANK[n]))
 
 
+def registered_backends() -> tuple[str, ...]:
+    """Names of the backends registered so far in this process, without importing any other
+    backend module (what a run has loaded; :func:`available_backends` has them all)."""
+    return tuple(sorted(_REGISTRY, key=lambda n: _RANK[n]))
+
+
 def get_backend(name: str, **options: Any) -> Backend:
     """A new backend ``name`` built with ``options``; :class:`SolverError` if unknown.
 

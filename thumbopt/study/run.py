@@ -228,7 +228,7 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
             scheduler: str | None, resume: bool) -> Summary:
     """samples.parquet, summary.csv, table3.csv, methods_summary.csv and manifest.json from the
     stored tasks (the summaries of the method Table 3 is about)."""
-    from thumbopt.solvers import available_backends
+    from thumbopt.solvers import registered_backends
 
     plan = study_plan(spec)
     table = store.assemble()
@@ -259,7 +259,7 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
                   "scheme": "numpy SeedSequence(seed, spawn_key=(simulation, posture index)), PCG64"},
         "solver": {"name": plan[plan.primary].method.solver,
                    "solved_by": sorted({str(v.get("solver")) for v in meta.values()}),
-                   "registered": list(available_backends()), "reference_solvers": plan.reference_solvers,
+                   "registered": list(registered_backends()), "reference_solvers": plan.reference_solvers,
                    "fallbacks": sum(v["fallbacks"] for v in meta.values()),
                    "fallbacks_per_task": {k: v["fallbacks"] for k, v in meta.items()},
                    "warnings": sorted({w for v in meta.values() for w in v["warnings"]})},
