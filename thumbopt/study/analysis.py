@@ -139,6 +139,19 @@ def _column(table: pa.Table, name: str) -> np.ndarray:
     return table.column(name).to_numpy(zero_copy_only=False).astype(float)
 
 
+def _unique_strings(table: pa.Table, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(column as str, return_inverse=True)`` of a string column: its sorted distinct
+    values and each row's index among them, through pyarrow's dictionary encoding (the strings
+    themselves never become Python or numpy strings row by row)."""
+    col = table.column(name)
+    enc = (col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col).dictionary_encode()
+    words = np.asarray(enc.dictionary.to_pylist(), dtype=str)
+    order = np.argsort(words, kind="stable")
+    rank = np.empty(order.size, dtype=np.int64)
+    rank[order] = np.arange(order.size)
+    return words[order], rank[np.asarray(enc.indices, dtype=np.int64)]
+
+
 def tip_torque_magnitude(table: pa.Table) -> np.ndarray:
     """(rows,) |tip torque vector| (N m) over the torque columns the model outputs."""
     cols = [_column(table, f"torque_{c}_Nm") for c in "xyz"]
@@ -185,8 +198,6 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
     (default every certified one; :func:`thumbopt.study.validity.sample_filter`)."""
     sample_filter = sample_filter or CertifiedSamples()
     sim_col = table.column("simulation").to_numpy(zero_copy_only=False).astype(np.int64)
-    posture_col = table.column("posture").to_numpy(zero_copy_only=False).astype(str)
-    direction_col = table.column("direction").to_numpy(zero_copy_only=False)
     sample = table.column("sample").to_numpy(zero_copy_only=False).astype(np.int64)
     force = table.column("force_N").to_numpy(zero_copy_only=False)
     certified = table.column("certified").to_numpy(zero_copy_only=False).astype(bool)
@@ -195,8 +206,8 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
     condition = _column(table, "jacobian_condition")
     sample_set = sample_filter.label()
     pub_forces = published_direction_forces(published)
-    p_names, p_code = np.unique(posture_col, return_inverse=True)
-    d_names, d_code = np.unique(direction_col.astype(str), return_inverse=True)
+    p_names, p_code = _unique_strings(table, "posture")
+    d_names, d_code = _unique_strings(table, "direction")
     key = (sim_col * len(p_names) + p_code) * len(d_names) + d_code
     order = np.lexsort((sample, key))  # groups contiguous, each in draw order
     key_s = key[order]
@@ -246,7 +257,7 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
         ratios = np.array([r["ratio"] for r in rows if r["simulation"] == sim and r["posture"] == posture])
         kin, ma, mf = sim_levels[sim]
         pm, ps = pub.get((sim, posture), (float("nan"), float("nan")))
-        here = (sim_col == sim) & (posture_col == posture)
+        here = (sim_col == sim) & (p_code == list(p_names).index(posture))
         n_rows = np.bincount(sample[here])  # rows (directions) per sample
         n_counted = np.bincount(sample[here], weights=counted[here], minlength=n_rows.size)
         table3.append({"simulation": sim, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,

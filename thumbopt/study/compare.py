@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
@@ -56,23 +57,33 @@ def _col(table: pa.Table, name: str) -> np.ndarray:
     return a.astype(str) if a.dtype == object else a
 
 
+def _codes(table: pa.Table, name: str) -> tuple[np.ndarray, list]:
+    """``(codes, values)`` of a column: per row the index of its value in ``values`` (string
+    columns through pyarrow's dictionary encoding, far faster than numpy strings)."""
+    col = table.column(name)
+    arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
+    if pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type):
+        enc = arr.dictionary_encode()
+        return np.asarray(enc.indices, dtype=np.int64), enc.dictionary.to_pylist()
+    values, codes = np.unique(arr.to_numpy(zero_copy_only=False), return_inverse=True)
+    return codes.ravel().astype(np.int64), values.tolist()
+
+
 def method_labels(table: pa.Table) -> tuple[str, ...]:
     """The methods of a table in the order of their first rows (one unnamed method: ``("",)``)."""
     if "method" not in table.column_names:
         return ("",)
-    labels = _col(table, "method")
-    _, first = np.unique(labels, return_index=True)
-    return tuple(str(labels[i]) for i in sorted(first))
+    return tuple(str(v) for v in pc.unique(table.column("method")).to_pylist())  # (in order of appearance)
 
 
 def method_rows(table: pa.Table, label: str) -> pa.Table:
     """The rows of method ``label`` (the whole table when it has a single method, or no column)."""
     if "method" not in table.column_names or len(method_labels(table)) == 1:
         return table
-    mask = _col(table, "method") == label
-    if not mask.any():
+    mask = pc.equal(table.column("method"), label)
+    if not pc.any(mask).as_py():
         raise ResultsError(f"no rows of method {label!r}", key="method", accepted=", ".join(method_labels(table)))
-    return table.filter(pa.array(mask))
+    return table.filter(mask)
 
 
 #: Relative differences are over max(|a|, |b|, FLOOR x the largest max(|a|, |b|) of the values
@@ -103,47 +114,57 @@ def _target_error(force: np.ndarray, target: np.ndarray, certified: np.ndarray) 
 
 
 def methods_summary(table: pa.Table) -> list[dict[str, Any]]:
-    """Per method, cell, posture and direction (the rows of ``methods_summary.csv``)."""
-    labels = method_labels(table)
-    has = "method" in table.column_names
-    label_col = _col(table, "method") if has else np.full(table.num_rows, "")
-    sim, posture, direction = _col(table, "simulation"), _col(table, "posture"), _col(table, "direction")
-    force, cert, status = _col(table, "force_N").astype(float), _col(table, "certified").astype(bool), _col(table, "status")
-    objective = _col(table, "objective").astype(float) if "objective" in table.column_names else force
-    target = _col(table, "target_N").astype(float) if "target_N" in table.column_names else np.full(force.size, np.nan)
-    levels = {c: _col(table, c) if c in table.column_names else np.full(table.num_rows, "")
-              for c in ("kinematics", "moment_arms", "max_forces", "problem", "solver")}
+    """Per method, cell, posture and direction (the rows of ``methods_summary.csv``): the methods in
+    the order of their first rows, within each its cells, postures and directions likewise."""
+    n = table.num_rows
+    names = table.column_names
+    none = (np.zeros(n, dtype=np.int64), [""])
+    label, posture, direction = (_codes(table, c) if c in names else none for c in ("method", "posture", "direction"))
+    sim = _codes(table, "simulation")
+    force, cert, status = _col(table, "force_N").astype(float), _col(table, "certified").astype(bool), _codes(table, "status")
+    objective = _col(table, "objective").astype(float) if "objective" in names else force
+    target = _col(table, "target_N").astype(float) if "target_N" in names else np.full(force.size, np.nan)
+    levels = {c: _codes(table, c) if c in names else none for c in ("kinematics", "moment_arms", "max_forces", "problem",
+                                                                   "solver")}
+    singular_code = status[1].index("singular") if "singular" in status[1] else -1
+    # nested order of first appearance: methods, then within each its cells, postures, directions
+    levels_codes = [label[0], sim[0], posture[0], direction[0]]
+    key = np.zeros(n, dtype=np.int64)
+    for c in levels_codes:
+        key = key * (int(c.max(initial=0)) + 1) + c
+    _, first, inv = np.unique(key, return_index=True, return_inverse=True)  # per group: its first row
+    tuples = np.stack([c[first] for c in levels_codes], axis=1)  # (groups, 4) codes
+    firsts = []
+    for j in range(1, 5):  # the first row of each group's method, (method, cell), ...: over the groups
+        parent = {}
+        for g, t in enumerate(map(tuple, tuples[:, :j])):
+            parent[t] = min(parent.get(t, first[g]), first[g])
+        firsts.append([parent[tuple(t)] for t in tuples[:, :j]])
+    rank = np.empty(first.size, dtype=np.int64)
+    rank[np.lexsort(tuple(reversed(firsts)))] = np.arange(first.size)
+    order = np.argsort(rank[inv.ravel()], kind="stable")  # rows by group, each group in row order
+    bounds = np.flatnonzero(np.diff(rank[inv.ravel()][order])) + 1
     out = []
-    for label in labels:
-        m = label_col == label
-        for s in _ordered(sim[m]):
-            for p in _ordered(posture[m & (sim == s)]):
-                for d in _ordered(direction[m & (sim == s) & (posture == p)]):
-                    idx = np.flatnonzero(m & (sim == s) & (posture == p) & (direction == d))
-                    c = cert[idx]
-                    singular = int((status[idx] == "singular").sum())
-                    vals = force[idx][c]
-                    first = idx[0]
-                    out.append({
-                        "method": label, "problem": levels["problem"][first], "solver": levels["solver"][first],
-                        "simulation": int(s), **{k: levels[k][first] for k in ("kinematics", "moment_arms", "max_forces")},
-                        "posture": p, "direction": d, "n_samples": int(idx.size), "n_singular": singular,
-                        "n_certified": int(c.sum()),
-                        "certified_share": float(c.sum() / max(1, idx.size - singular)),
-                        "force_mean_N": float(np.mean(vals)) if vals.size else float("nan"),
-                        "force_sd_N": float(np.std(vals, ddof=1)) if vals.size > 1 else float("nan"),
-                        "objective_mean": float(np.mean(objective[idx][c])) if c.any() else float("nan"),
-                        "target_mean_N": float(np.nanmean(target[idx][c])) if np.isfinite(target[idx][c]).any()
-                        else float("nan"),
-                        "target_max_rel_error": _target_error(force[idx], target[idx], c),
-                    })
+    for idx in np.split(order, bounds) if n else []:
+        c = cert[idx]
+        singular = int((status[0][idx] == singular_code).sum())
+        vals = force[idx][c]
+        first = idx[0]
+        word = lambda col: col[1][col[0][first]]  # noqa: E731 - the value of a coded column at the first row
+        out.append({
+            "method": word(label), "problem": word(levels["problem"]), "solver": word(levels["solver"]),
+            "simulation": int(word(sim)), **{k: word(levels[k]) for k in ("kinematics", "moment_arms", "max_forces")},
+            "posture": word(posture), "direction": word(direction), "n_samples": int(idx.size), "n_singular": singular,
+            "n_certified": int(c.sum()),
+            "certified_share": float(c.sum() / max(1, idx.size - singular)),
+            "force_mean_N": float(np.mean(vals)) if vals.size else float("nan"),
+            "force_sd_N": float(np.std(vals, ddof=1)) if vals.size > 1 else float("nan"),
+            "objective_mean": float(np.mean(objective[idx][c])) if c.any() else float("nan"),
+            "target_mean_N": float(np.nanmean(target[idx][c])) if np.isfinite(target[idx][c]).any()
+            else float("nan"),
+            "target_max_rel_error": _target_error(force[idx], target[idx], c),
+        })
     return out
-
-
-def _ordered(values: np.ndarray) -> list:
-    """Distinct values in the order they first appear."""
-    _, first = np.unique(values, return_index=True)
-    return [values[i].item() if hasattr(values[i], "item") else values[i] for i in sorted(first)]
 
 
 # ---------------------------------------------------------------------------------------------

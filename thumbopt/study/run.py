@@ -231,7 +231,7 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
     from thumbopt.solvers import registered_backends
 
     plan = study_plan(spec)
-    table = store.assemble()
+    table = store.assemble(wait=False)  # samples.parquet is written by a thread while the summaries are made
     forcesets = store.assemble_forcesets()
     summary = summarize(method_rows(table, plan.primary), directions=spec.directions, postures=spec.postures,
                         last_fraction=spec.last_fraction, tolerance=spec.tolerance, human=spec.human,
@@ -240,6 +240,7 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
     atomic_write_text(d / "summary.csv", write_csv(summary.rows, SUMMARY_COLUMNS))
     atomic_write_text(d / "table3.csv", write_csv(summary.table3, TABLE3_COLUMNS))
     atomic_write_text(d / "methods_summary.csv", write_csv(methods_summary(table), METHODS_SUMMARY_COLUMNS))
+    store.written()
     meta = store.load_task_metadata()
     from thumbopt.model import load_spec
 

@@ -28,6 +28,7 @@ import hashlib
 import json
 import os
 import re
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,6 +50,9 @@ FORMAT = "thumbopt-study-2"
 FINGERPRINT_KEY = b"thumbopt.results_fingerprint"
 #: Files the store writes at the top of ``DIR`` (their stale temporary files are removed on resume).
 TOP_FILES = ("progress.json", "samples.parquet", "summary.csv", "table3.csv", "manifest.json")
+#: Task tables kept in memory after they are stored, for samples.parquet (not read back from
+#: tasks/), up to this many bytes in all; beyond it, and for tasks of an earlier run, they are read.
+KEEP_TABLE_BYTES = 1 << 29
 #: What :func:`thumbopt.files.atomic_write` names a temporary file: ``.<name>.<random>.tmp``.
 _TMP = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
 
@@ -80,6 +84,34 @@ def _anatomical_angles_deg(res: TaskResult) -> dict[str, np.ndarray]:
     return out
 
 
+def _numbers(a) -> pa.Array:
+    """A pyarrow array of the numbers (or booleans) ``a`` (1-d), made from its buffer (NaN stays a
+    value, as ``pa.array`` makes it)."""
+    a = np.ascontiguousarray(a)
+    if a.dtype == np.bool_:
+        return pa.Array.from_buffers(pa.bool_(), a.size, [None, pa.py_buffer(np.packbits(a, bitorder="little"))])
+    return pa.Array.from_buffers(pa.from_numpy_dtype(a.dtype), a.size, [None, pa.py_buffer(a)])
+
+
+def _words(words) -> pa.Array:
+    """A pyarrow string array of a few distinct words (the dictionary of :func:`_strings`)."""
+    data = [w.encode() for w in words]
+    offsets = np.zeros(len(data) + 1, dtype=np.int32)
+    np.cumsum([len(d) for d in data], out=offsets[1:])
+    return pa.Array.from_buffers(pa.string(), len(data), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(data))])
+
+
+def _strings(values) -> pa.Array:
+    """A pyarrow string array of ``values`` (a numpy array of str, or a list), through the codes of
+    its distinct words (far faster than a Python list of strings, and without pandas)."""
+    words, codes = np.unique(np.asarray(values, dtype=str), return_inverse=True)
+    return _words(words.tolist()).take(_numbers(codes.astype(np.int32).ravel()))
+
+
+def _repeated(word: str, n: int) -> pa.Array:
+    return _words([word]).take(_numbers(np.zeros(n, dtype=np.int32)))
+
+
 def task_table(res: TaskResult) -> pa.Table:
     """One row per method, direction and sample (the layout of ``samples.parquet``): the methods in
     the study's order, each with its directions in the spec's order, each with its samples."""
@@ -90,14 +122,15 @@ def task_table(res: TaskResult) -> pa.Table:
     R = N * D * M
     rep = lambda a: np.tile(np.asarray(a), D * M)  # noqa: E731 - per-sample values, every block alike
     per = lambda field: np.concatenate([getattr(m, field) for m in res.methods])  # noqa: E731
-    each = lambda value: [getattr(m, value) for m in res.methods for _ in range(N * D)]  # noqa: E731
+    each = lambda value: _words([getattr(m, value) for m in res.methods]).take(  # noqa: E731
+        _numbers(np.repeat(np.arange(M, dtype=np.int32), N * D)))
     cols: dict[str, Any] = {
         "simulation": np.full(R, s.cell.simulation, dtype=np.int8),
-        "kinematics": [s.cell.kinematics] * R,
-        "moment_arms": [s.cell.moment_arms] * R,
-        "max_forces": [s.cell.max_forces] * R,
-        "posture": [s.posture] * R,
-        "direction": [d for _ in res.methods for d in res.directions for _ in range(N)],
+        "kinematics": _repeated(s.cell.kinematics, R),
+        "moment_arms": _repeated(s.cell.moment_arms, R),
+        "max_forces": _repeated(s.cell.max_forces, R),
+        "posture": _repeated(s.posture, R),
+        "direction": _words(list(res.directions)).take(_numbers(np.tile(np.repeat(np.arange(D, dtype=np.int32), N), M))),
         "sample": rep(np.arange(N, dtype=np.int32)),
         "method": each("label"),
         "problem": each("problem"),
@@ -105,7 +138,7 @@ def task_table(res: TaskResult) -> pa.Table:
         "target_N": per("target_N"),
         "force_N": per("force_along_N"),
         "objective": per("objective"),
-        "status": per("status").tolist(),
+        "status": _strings(per("status")),
         "certified": per("certified"),
         "primal_residual": per("primal_residual"),
         "dual_residual": per("dual_residual"),
@@ -131,7 +164,8 @@ def task_table(res: TaskResult) -> pa.Table:
         cols[f"bone_{b}_m"] = rep(bones[:, i])
     cond = s.jacobian_condition if s.jacobian_condition is not None else np.full(N, np.nan)
     cols["jacobian_condition"] = rep(cond)
-    return pa.table(cols)
+    return pa.Table.from_arrays([v if isinstance(v, pa.Array) else _numbers(v) for v in cols.values()],
+                                names=list(cols))
 
 
 def task_metadata(res: TaskResult) -> dict[str, Any]:
@@ -227,6 +261,10 @@ class ResultsStore:
         self._opened = False  # a fresh directory is locked for this run: rollback may remove its files
         self._stored = 0
         self.notes: list[str] = []  # why tasks are re-run (set by open)
+        self._tables: dict[str, pa.Table] = {}  # stored this run, kept for samples.parquet
+        self._kept = 0
+        self._writer: threading.Thread | None = None
+        self._write_error: list[BaseException] = []
 
     @property
     def tasks_dir(self) -> Path:
@@ -496,6 +534,9 @@ class ResultsStore:
             atomic_write_text(js_path, json.dumps(record, indent=2, default=float))
             self._stored += 1
             self._write_progress()
+            if self._kept + table.nbytes <= KEEP_TABLE_BYTES:
+                self._tables[name] = table
+                self._kept += table.nbytes
         except OSError as exc:
             kept = self._stored
             raise ResultsError(
@@ -511,17 +552,40 @@ class ResultsStore:
             out[task_name(c, p)] = json.loads(js.read_text())
         return out
 
-    def assemble(self) -> pa.Table:
-        """Every task's table, in the spec's order, written as samples.parquet."""
+    def assemble(self, wait: bool = True) -> pa.Table:
+        """Every task's table, in the spec's order, written as samples.parquet (the tables stored
+        by this run from memory, the others read from tasks/). ``wait=False``: the file is written
+        by a thread (Parquet encoding releases the GIL) while the caller goes on; :meth:`written`
+        waits for it and raises what the write raised."""
         missing = [task_name(c, p) for c, p in self.spec.tasks() if not self.is_done(c, p)]
         if missing:
             raise ResultsError(f"{len(missing)} tasks have no results yet ({missing[0]}, ...)", file=str(self.dir),
                                key="--resume")
-        tables = [pq.read_table(self.task_paths(c, p)[0]) for c, p in self.spec.tasks()]
+        tables = [self._tables.get(task_name(c, p)) or pq.read_table(self.task_paths(c, p)[0])
+                  for c, p in self.spec.tasks()]
         table = pa.concat_tables(tables, promote_options="default").replace_schema_metadata(
             {FINGERPRINT_KEY: self.fingerprint.encode()})
-        atomic_write_table(self.dir / "samples.parquet", table)
+        if wait:
+            atomic_write_table(self.dir / "samples.parquet", table)
+            return table
+
+        def write() -> None:
+            try:
+                atomic_write_table(self.dir / "samples.parquet", table)
+            except BaseException as exc:  # noqa: BLE001 - raised again by written()
+                self._write_error.append(exc)
+
+        self._writer = threading.Thread(target=write, name="thumbopt-samples-parquet")
+        self._writer.start()
         return table
+
+    def written(self) -> None:
+        """Wait for samples.parquet (:meth:`assemble` with ``wait=False``); raise what its write raised."""
+        if self._writer is not None:
+            self._writer.join()
+            self._writer = None
+        if self._write_error:
+            raise self._write_error.pop()
 
     def assemble_forcesets(self) -> dict[str, Any] | None:
         """With the [forcesets] option: forcesets.parquet, forcesets_map.parquet, forcesets_sets.json
