@@ -220,11 +220,11 @@ def test_a_full_disk_keeps_every_finished_task_and_resume_continues(reference, t
     real = store_mod.atomic_write_table
     calls = []
 
-    def full_on_the_third(path, table, check=None):
+    def full_on_the_third(path, table, check=None, **options):
         calls.append(path)
         if len(calls) == 3:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real(path, table, check)
+        return real(path, table, check, **options)
 
     monkeypatch.setattr(store_mod, "atomic_write_table", full_on_the_third)
     spec_file = write_spec(tmp_path / "s.toml")
@@ -250,10 +250,10 @@ def test_a_full_disk_at_the_end_keeps_the_tasks(reference, tmp_path, monkeypatch
     (out / "samples.parquet").unlink()
     real = store_mod.atomic_write_table
 
-    def full(path, table, check=None):
+    def full(path, table, check=None, **options):
         if path.name == "samples.parquet":
             raise OSError(errno.EFBIG, os.strerror(errno.EFBIG), str(path))
-        return real(path, table, check)
+        return real(path, table, check, **options)
 
     monkeypatch.setattr(store_mod, "atomic_write_table", full)
     with pytest.raises(ResultsError, match=r"samples.parquet \[--resume\]: cannot write the study's outputs: file too "

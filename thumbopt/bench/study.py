@@ -1,15 +1,33 @@
-"""``thumbopt bench study``: the full study spec with the batched LP engine, wall time, and the
-same study's cost with the CVXPY Parameter loop measured on a subsample in the same run.
+"""``thumbopt bench study``: the full study spec as ``thumbopt study run`` runs it, in a fresh process,
+phase by phase, in one process and on all cores; beside it the CVXPY loop's cost of the same LPs.
 
-The study is run into a temporary directory (sampling, C matrices, 400,000 LPs for
-``studies/wohlman2013.toml``, storage, summaries). The CVXPY loop solves a subsample of the
-same LPs (first ``--cvxpy-subsample`` samples of one task per kinematics, every direction) and
-is extrapolated to the study's LP count, saying so.
+Each run is a child interpreter that runs the CLI command (``thumbopt study run SPEC -o TMP
+--no-report``), so its time includes everything a user waits for: the interpreter's start and
+imports, the checks and the preflight (the compiled kernels loaded from numba's cache), the tasks,
+storage and the summaries. A tiny run of the same spec comes first, so that the kernels' cache
+is warm (it compiles them after an install; its time is reported apart). Phases:
+
+- measured in the study's process: ``import`` (process start to the study's start), ``preflight``
+  (one sample of each cell through the tasks' code: the model, the problem, the kernels' cache
+  loads), ``storage`` (task tables and files, samples.parquet), ``summaries`` (summary.csv,
+  table3.csv, methods_summary.csv, manifest.json), ``tasks`` (the wall time of all tasks);
+- summed over the tasks (in the worker processes when there are several): ``sampling`` (draws and
+  parameters), ``moment_arms`` (the muscle paths), ``c_matrix`` (Jacobians and C), ``lowering``,
+  ``lp_kernel``, ``certificate``, ``assembly`` (the SolutionBatch).
+
+Peak memory is the largest resident set of the child and of its workers (``resource.getrusage``);
+CPU time is the children's user plus system time. The CVXPY loop solves a subsample of the same LPs
+(the first ``--cvxpy-subsample`` samples of one task per kinematics, every direction) and is
+extrapolated to the study's LP count, saying so.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -17,59 +35,114 @@ from pathlib import Path
 from thumbopt.commands._args import MAX_WORKERS, integer
 from thumbopt.machine import machine_info
 
-#: The study's speed target: the full wohlman2013 study (400,000 certified LPs) in at most 10 s wall
-#: with the batched LP engine on the 2-core development machine (docs/benchmarks.md).
-TARGET_S = 10.0
+#: The study's speed target: the full wohlman2013 study (400,000 certified LPs) in at most 2 s wall
+#: (best of one process and all cores, warm kernel cache) on the 2-core development machine.
+TARGET_S = 2.0
+#: Peak resident memory of the run at most this (MiB).
+MEMORY_TARGET_MB = 1024
+#: Phases summed over the tasks (their records), in the order of a task.
+TASK_PHASES = ("sampling", "moment_arms", "c_matrix", "lowering", "lp_kernel", "certificate", "assembly")
+#: Phases of the study's own process.
+MAIN_PHASES = ("import", "preflight", "tasks", "storage", "summaries")
 
 
 def register(sub) -> None:
-    p = sub.add_parser("study", help="a full study with the batched LP engine vs the CVXPY loop")
+    p = sub.add_parser("study", help="a full study phase by phase, one process and all cores, vs the CVXPY loop")
     p.add_argument("--spec", default="wohlman2013", help="study spec: a .toml path or a shipped name (default wohlman2013)")
     p.add_argument("--solver", default="batched-simplex")
+    p.add_argument("--samples", type=integer(10, 1_000_000), default=None,
+                   help="samples per cell and posture (default: the spec's)")
     p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=None,
-                   help="worker processes for the second run (default: the machine's cores); a one-process run is always measured")
-    p.add_argument("--cvxpy-subsample", type=integer(1, 10_000, why="about 5 ms per LP"), default=40,
-                   help="samples per direction for the CVXPY loop, 1..10000 (default 40)")
+                   help="worker processes of the all-cores run (default: the machine's cores); a one-process run is always measured")
+    p.add_argument("--cvxpy-subsample", type=integer(0, 10_000, why="about 5 ms per LP"), default=40,
+                   help="samples per direction for the CVXPY loop, 0..10000 (default 40; 0: no CVXPY loop)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+# ---------------------------------------------------------------------------------------------- child
+def _child(argv: list[str]) -> int:
+    """In the child interpreter: ``thumbopt study run SPEC -o OUT --no-report --quiet --workers W
+    --solver S`` with the study's start and end times and its phase sums written to ``RESULT``."""
+    spec, out, workers, solver, samples, result = argv
+    import thumbopt.study as study_pkg
+    from thumbopt import cli, timing
+
+    real = study_pkg.run_study
+    marks: dict[str, float] = {}
+
+    def timed_run_study(*a, **k):
+        marks["start"] = time.time()
+        try:
+            return real(*a, **k)
+        finally:
+            marks["end"] = time.time()
+
+    study_pkg.run_study = timed_run_study
+    argv = ["study", "run", spec, "-o", out, "--no-report", "--quiet", "--workers", workers, "--solver", solver,
+            "--samples", samples]
+    with open(os.devnull, "w") as devnull:
+        stdout, sys.stdout = sys.stdout, devnull
+        try:
+            code = cli.main(argv)
+        finally:
+            sys.stdout = stdout
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    Path(result).write_text(json.dumps({"code": code, **marks, "phases": timing.snapshot(),
+                                        "peak_rss_kb": max(own, kids)}))
+    return 0
+
+
+def _run_child(spec: str, out: Path, workers: int, solver: str, samples: int) -> dict:
+    """One study run in a fresh interpreter: wall and CPU time, phases, peak memory."""
+    result = out.parent / f"{out.name}.json"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.time()
+    proc = subprocess.run([sys.executable, "-m", "thumbopt.bench.study", spec, str(out), str(workers), solver,
+                           str(samples), str(result)], capture_output=True, text=True)
+    t1 = time.time()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0 or not result.exists():
+        raise RuntimeError(f"the study run failed: {proc.stderr.strip()[-2000:]}")
+    r = json.loads(result.read_text())
+    if r["code"] != 0:
+        raise RuntimeError(f"the study run exited with {r['code']}: {proc.stderr.strip()[-2000:]}")
+    manifest = json.loads((out / "manifest.json").read_text())
+    per_task = manifest["timings_s"]["per_task"]
+    task = {k: 0.0 for k in TASK_PHASES}
+    for v in per_task.values():
+        ph = v.get("phases", {})
+        for k in TASK_PHASES[1:]:
+            task[k] += ph.get(k, 0.0)
+        task["sampling"] += v["sampling_and_C"] - ph.get("moment_arms", 0.0) - ph.get("c_matrix", 0.0)
+    main = r["phases"]
+    phases = {"import": r["start"] - t0, "preflight": main.get("preflight", 0.0),
+              "tasks": manifest["timings_s"]["this_run_wall"], "storage": main.get("storage", 0.0),
+              "summaries": main.get("summaries", 0.0), **task, "exit": t1 - r["end"]}
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out / "samples.parquet", columns=["certified"])
+    return {"workers": workers, "wall_seconds": t1 - t0,
+            "cpu_seconds": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+            "peak_memory_mb": r["peak_rss_kb"] / 1024.0, "phases_seconds": phases,
+            "lps": int(sum(v.get("lps", 0) for v in per_task.values())),
+            "certified": int(table.column("certified").to_numpy().sum()), "rows": table.num_rows,
+            "fallbacks": manifest["solver"]["fallbacks"]}
+
+
+# ---------------------------------------------------------------------------------------------- CVXPY
+def _cvxpy_loop(spec, k: int) -> tuple[str, float, int]:
+    """The CVXPY Parameter loop on the first ``k`` samples of one task per kinematics, every direction:
+    (backend, seconds per LP, LPs measured)."""
     from thumbopt.model import load_model
     from thumbopt.problems import TaskData, solve
     from thumbopt.solvers import available_backends, get_backend
-    from thumbopt.specs import resolve_spec
-    from thumbopt.study import load_study, run_study
     from thumbopt.study.execute import _problem
     from thumbopt.study.sampling import sample_task
 
-    spec_path = resolve_spec(args.spec, "study", key="--spec")
-    spec = load_study(spec_path).with_overrides(solver=args.solver)
-    n_lps = len(spec.tasks()) * spec.samples * len(spec.directions)
-    import os
-
-    counts = sorted({1, args.workers or (os.cpu_count() or 1)})
-    runs = {}
-    for w in counts:
-        with tempfile.TemporaryDirectory(prefix="thumbopt-bench-study-") as tmp:
-            t = time.perf_counter()
-            run_study(spec, Path(tmp) / "out", workers=w, executor="process" if w > 1 else "inprocess", progress=False)
-            wall = time.perf_counter() - t
-            manifest = json.loads((Path(tmp) / "out" / "manifest.json").read_text())
-        per_task = manifest["timings_s"]["per_task"]
-        runs[w] = {"wall_seconds": wall, "fallbacks": manifest["solver"]["fallbacks"],
-                   "sampling_and_C_seconds": sum(v["sampling_and_C"] for v in per_task.values()),
-                   "lp_seconds": sum(v["solving"] for v in per_task.values())}
-    best_w = min(runs, key=lambda w: runs[w]["wall_seconds"])
-    wall = runs[best_w]["wall_seconds"]
-    fallbacks = runs[best_w]["fallbacks"]
-    t_c = runs[1]["sampling_and_C_seconds"]
-    t_lp = runs[1]["lp_seconds"]
-
-    # the CVXPY Parameter loop on a subsample of the same LPs
     model = load_model(None if spec.model == "default" else spec.model)
     backend = get_backend("cvxpy:HIGHS" if "cvxpy:HIGHS" in available_backends() else "cvxpy:CLARABEL")
-    k = args.cvxpy_subsample
     solved, seconds = 0, 0.0
     seen = set()
     for cell, posture in spec.tasks():
@@ -85,26 +158,81 @@ def run(args) -> int:
             solve(problem, data, solver=backend.name)
             seconds += time.perf_counter() - t
             solved += k
-    cvx_per_lp = seconds / solved
-    cvx_study = cvx_per_lp * n_lps + t_c
-    out = {
-        "spec": str(spec_path), "lps": n_lps, "solver": spec.solver, "runs_by_workers": runs, "best_workers": best_w,
-        "wall_seconds": wall, "sampling_and_C_seconds": t_c, "lp_seconds": t_lp, "fallbacks": fallbacks,
-        "target_seconds": TARGET_S, "meets_target": wall <= TARGET_S,
-        "cvxpy_backend": backend.name, "cvxpy_seconds_per_lp": cvx_per_lp, "cvxpy_lps_measured": solved,
-        "cvxpy_study_seconds_extrapolated": cvx_study, "ratio_cvxpy_to_engine": cvx_study / wall,
-        "machine": machine_info(),
-    }
-    if args.json:
-        print(json.dumps(out, indent=2))
-        return 0
-    print(f"study {spec.name}: {len(spec.tasks())} tasks, {n_lps} LPs with sampling and C matrices, solver {spec.solver}")
-    for w, r in runs.items():
-        print(f"  {w} worker{'s' if w > 1 else ' '}   wall {r['wall_seconds']:7.2f} s   (tasks: sampling + C {r['sampling_and_C_seconds']:.2f} s, "
-              f"LPs {r['lp_seconds']:.2f} s = {n_lps / max(r['lp_seconds'], 1e-9):,.0f} LPs/s; fallbacks {r['fallbacks']})")
-    print(f"  best: {wall:.2f} s with {best_w} worker(s); target <= {TARGET_S:.0f} s: {'met' if out['meets_target'] else 'NOT met'}")
-    print(f"  CVXPY loop ({backend.name}): {cvx_per_lp * 1e3:.2f} ms per LP measured on {solved} LPs; the study would take "
-          f"about {cvx_study:,.0f} s (extrapolated, plus the same sampling) -> {out['ratio_cvxpy_to_engine']:.0f}x the batched run")
+    return backend.name, seconds / max(solved, 1), solved
+
+
+# ---------------------------------------------------------------------------------------------- report
+def verdicts(out: dict) -> list[tuple[str, bool]]:
+    """(what, met) for each target of the benchmark."""
+    best = out["runs"][str(out["best_workers"])]
+    return [
+        (f"the whole study in at most {TARGET_S:.1f} s wall (best of one process and all cores): "
+         f"{out['wall_seconds']:.2f} s with {out['best_workers']} worker(s)", out["wall_seconds"] <= TARGET_S),
+        (f"every LP certified: {best['certified']:,} of {best['rows']:,}", best["certified"] == best["rows"]),
+        (f"peak memory at most {MEMORY_TARGET_MB} MiB: {max(r['peak_memory_mb'] for r in out['runs'].values()):.0f} MiB",
+         all(r["peak_memory_mb"] <= MEMORY_TARGET_MB for r in out["runs"].values())),
+    ]
+
+
+def format_report(out: dict) -> str:
+    lines = [f"study {out['spec_name']}: {out['tasks']} tasks, {out['lps']:,} LPs (sampling, C matrices, LPs with "
+             f"certificates, storage, summaries), solver {out['solver']}, in a fresh process each run",
+             f"  kernel cache warmed by a {out['warmup_samples']}-sample run first: {out['warmup_seconds']:.2f} s"]
+    for w, r in out["runs"].items():
+        ph = r["phases_seconds"]
+        where = "in this process" if int(w) == 1 else f"summed over the {w} workers"
+        lines.append(f"  {w} worker{'s' if int(w) > 1 else ' '}  wall {r['wall_seconds']:6.2f} s   CPU {r['cpu_seconds']:6.2f} s"
+                     f"   peak memory {r['peak_memory_mb']:5.0f} MiB   certified {r['certified']:,}/{r['rows']:,}"
+                     f"   fallbacks {r['fallbacks']}")
+        lines.append("      study process: " + ", ".join(f"{k} {ph[k]:.2f} s" for k in MAIN_PHASES)
+                     + f", exit {ph['exit']:.2f} s")
+        lines.append(f"      tasks ({where}): " + ", ".join(f"{k} {ph[k]:.2f} s" for k in TASK_PHASES)
+                     + f"  ({r['lps'] / max(ph['lp_kernel'] + ph['certificate'], 1e-9):,.0f} certified LPs/s)")
+    for what, met in verdicts(out):
+        lines.append(f"  target: {what}: {'met' if met else 'NOT met'}")
+    if out.get("cvxpy_backend"):
+        lines.append(f"  CVXPY loop ({out['cvxpy_backend']}): {out['cvxpy_seconds_per_lp'] * 1e3:.2f} ms per LP measured on "
+                     f"{out['cvxpy_lps_measured']} LPs; the study's LPs would take about "
+                     f"{out['cvxpy_study_seconds_extrapolated']:,.0f} s (extrapolated) -> "
+                     f"{out['ratio_cvxpy_to_engine']:.0f}x the best run")
     m = out["machine"]
-    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min)")
+    lines.append(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min); "
+                 "times are wall time of a shared machine unless marked CPU")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from thumbopt.specs import resolve_spec
+    from thumbopt.study import load_study
+
+    spec_path = resolve_spec(args.spec, "study", key="--spec")
+    spec = load_study(spec_path).with_overrides(solver=args.solver, samples=args.samples)
+    n_lps = len(spec.tasks()) * spec.samples * len(spec.directions)
+    counts = sorted({1, args.workers or (os.cpu_count() or 1)})
+    runs = {}
+    with tempfile.TemporaryDirectory(prefix="thumbopt-bench-study-") as tmp:
+        warm = 10
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "thumbopt", "study", "run", str(spec_path), "-o", str(Path(tmp) / "warm"),
+                        "--no-report", "--quiet", "--samples", str(warm), "--solver", args.solver],
+                       check=True, capture_output=True, text=True)
+        warm_s = time.perf_counter() - t
+        for w in counts:
+            runs[str(w)] = _run_child(str(spec_path), Path(tmp) / f"out{w}", w, args.solver, spec.samples)
+    best_w = min(runs, key=lambda w: runs[w]["wall_seconds"])
+    out = {"spec": str(spec_path), "spec_name": spec.name, "tasks": len(spec.tasks()), "lps": n_lps,
+           "solver": spec.solver, "warmup_samples": warm, "warmup_seconds": warm_s, "runs": runs,
+           "best_workers": int(best_w), "wall_seconds": runs[best_w]["wall_seconds"], "target_seconds": TARGET_S,
+           "memory_target_mb": MEMORY_TARGET_MB, "machine": machine_info()}
+    out["meets_target"] = all(met for _, met in verdicts(out))
+    if args.cvxpy_subsample:
+        name, per_lp, solved = _cvxpy_loop(spec, args.cvxpy_subsample)
+        out.update({"cvxpy_backend": name, "cvxpy_seconds_per_lp": per_lp, "cvxpy_lps_measured": solved,
+                    "cvxpy_study_seconds_extrapolated": per_lp * n_lps,
+                    "ratio_cvxpy_to_engine": per_lp * n_lps / out["wall_seconds"]})
+    print(json.dumps(out, indent=2) if args.json else format_report(out))
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_child(sys.argv[1:]))

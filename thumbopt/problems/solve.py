@@ -15,6 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from thumbopt import timing
 from thumbopt.errors import SolverError
 from thumbopt.problems.assemble import from_activations, from_arrays
 from thumbopt.problems.compiled import CompiledProblem, compile_problem
@@ -57,13 +58,13 @@ def _solve_with(problem: CompiledProblem, data: TaskData, backend: Backend) -> S
     form = form_for(backend, problem.kind)
     if form == "dpp":
         return from_activations(problem, data, backend.solve_dpp(problem.dpp_batch(data)), solver=backend.name)
-    lowered = problem.lowered(data)
-    if form == "lp":
-        lp = lowered.standard_lp()
-        return from_arrays(problem, data, lowered, lp, backend.solve_lp(lp), solver=backend.name)
-    if form == "qp":
-        qp = lowered.standard_qp()
-        return from_arrays(problem, data, lowered, qp, backend.solve_qp(qp), solver=backend.name)
+    with timing.phase("lowering"):
+        lowered = problem.lowered(data)
+        std = lowered.standard_lp() if form == "lp" else lowered.standard_qp() if form == "qp" else None
+    if form in ("lp", "qp"):
+        answer = backend.solve_lp(std) if form == "lp" else backend.solve_qp(std)
+        with timing.phase("assembly"):
+            return from_arrays(problem, data, lowered, std, answer, solver=backend.name)
     raise SolverError(f"backend {backend.name!r} cannot solve {problem.spec.name!r} ({problem.kind})")
 
 

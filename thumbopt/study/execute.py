@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from thumbopt import timing
 from thumbopt.errors import InputError
 from thumbopt.study.sampling import TaskSamples, sample_task, task_seed
 from thumbopt.study.spec import Cell, StudySpec
@@ -160,6 +161,7 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     from thumbopt.study.methods import method_plan
 
     t0 = time.perf_counter()
+    phases = timing.snapshot()
     model = _model(spec.model)
     samples = sample_task(spec, cell, posture, model)
     t_sample = time.perf_counter() - t0
@@ -214,7 +216,7 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
         cell=cell, posture=posture, samples=samples, directions=spec.directions, methods=ordered,
         primary=plan.primary, torque_names=tuple(solutions[plan.primary].torque_names), warnings=tuple(warnings),
         seconds={"sampling_and_C": t_sample, "solving": t_solve, "total": time.perf_counter() - t0,
-                 "lps": N * D * len(ordered)},
+                 "lps": N * D * len(ordered), "phases": timing.since(phases)},
         spawn_key=tuple(task_seed(spec, cell, posture).spawn_key),
     )
 

@@ -20,7 +20,7 @@ from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
 
-from thumbopt import __version__, limits
+from thumbopt import __version__, limits, timing
 from thumbopt.assumptions import as_records
 from thumbopt.errors import InputError, ResultsError, SolverError, SpecError
 from thumbopt.files import os_error_words
@@ -151,7 +151,8 @@ def run_study(
     client = None
     if plan.todo:
         try:
-            preflight(spec)
+            with timing.phase("preflight"):
+                preflight(spec)
         except SolverError as exc:  # the solver cannot solve this problem
             file, key = spec.key_of("solver")
             raise SpecError(str(exc), file=file, key=key) from None
@@ -167,7 +168,8 @@ def run_study(
             bar = _Progress(per_task * len(todo), progress)
 
             def on_result(res) -> None:
-                store.save(res)
+                with timing.phase("storage"):
+                    store.save(res)
                 bar.update(per_task, f"{res.cell.key} {res.posture}")
 
             try:
@@ -230,9 +232,11 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
     stored tasks (the summaries of the method Table 3 is about)."""
     from thumbopt.solvers import registered_backends
 
+    t_summaries, at_start = time.perf_counter(), timing.snapshot()
     plan = study_plan(spec)
-    table = store.assemble(wait=False)  # samples.parquet is written by a thread while the summaries are made
-    forcesets = store.assemble_forcesets()
+    with timing.phase("storage"):
+        table = store.assemble(wait=False)  # samples.parquet is written by a thread while the summaries are made
+        forcesets = store.assemble_forcesets()
     summary = summarize(method_rows(table, plan.primary), directions=spec.directions, postures=spec.postures,
                         last_fraction=spec.last_fraction, tolerance=spec.tolerance, human=spec.human,
                         published=spec.published, sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)))
@@ -240,7 +244,8 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
     atomic_write_text(d / "summary.csv", write_csv(summary.rows, SUMMARY_COLUMNS))
     atomic_write_text(d / "table3.csv", write_csv(summary.table3, TABLE3_COLUMNS))
     atomic_write_text(d / "methods_summary.csv", write_csv(methods_summary(table), METHODS_SUMMARY_COLUMNS))
-    store.written()
+    with timing.phase("storage"):
+        store.written()
     meta = store.load_task_metadata()
     from thumbopt.model import load_spec
 
@@ -297,4 +302,5 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
         manifest["forcesets"] = forcesets
         manifest["outputs"] += forcesets["outputs"]
     atomic_write_text(d / "manifest.json", json.dumps(manifest, indent=2, default=float))
+    timing.add("summaries", time.perf_counter() - t_summaries - timing.since(at_start).get("storage", 0.0))
     return summary

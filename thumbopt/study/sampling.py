@@ -33,9 +33,12 @@ only on its spec, never on the executor, the worker count or the LP chunk size.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from thumbopt import timing
 
 from thumbopt.model import literature
 from thumbopt.model.conditioning import jacobian_condition
@@ -325,7 +328,8 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
         R5 = lit_mean[None] + lit_sd[None] * z_r
     else:
         model_h = model if model.muscle_names == muscles else ThumbModel(model.spec, muscles=muscles)
-        Rh = model_h.moment_arms(q_h, posture=posture, extensor_hood=False) * sign_h[None, :, None]  # anatomical
+        with timing.phase("moment_arms"):
+            Rh = model_h.moment_arms(q_h, posture=posture, extensor_hood=False) * sign_h[None, :, None]  # anatomical
         R5 = lit_mean[None] + lit_sd[None] * z_r  # MP abduction (absent in Holzbaur) stays literature
         for j, d in enumerate(h_dofs):
             R5[:, ANAT_INDEX[d]] = Rh[:, j] + lit_sd[None, ANAT_INDEX[d]] * z_r[:, ANAT_INDEX[d]]
@@ -344,6 +348,7 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
                 F[:, k] = mp[m].imaging_max_force_N * pcsa[:, k] / pcsa_mean[k]
 
     # ---------------------------------------------------------------- kinematics and C
+    c_start = time.perf_counter()
     if cell.kinematics == "experimental":
         R = np.stack([R5[:, ANAT_INDEX[d]] for d in h_dofs], axis=1) * sign_h[None, :, None]
         ip_row = model.ip_index
@@ -363,6 +368,7 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
     cond = jacobian_condition(Js)
     notes["jacobian_condition_median"] = float(f"{np.median(cond):.4g}")
     notes["jacobian_condition_max"] = float(f"{np.max(cond):.4g}")
+    timing.add("c_matrix", time.perf_counter() - c_start)
     return TaskSamples(cell, posture, tuple(dists.coordinate_names), tuple(out_names), muscles, q, q_h, R, F, pcsa,
                        bones, C, singular, tuple(dists.angle_dofs), anat, notes, cond)
 

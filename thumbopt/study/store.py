@@ -61,10 +61,13 @@ def task_name(cell: Cell, posture: str) -> str:
     return f"{cell.key}_{posture}"
 
 
-def atomic_write_table(path: Path, table: pa.Table, check=None) -> None:
+def atomic_write_table(path: Path, table: pa.Table, check=None, *, fast: bool = False) -> None:
+    """``table`` as Parquet at ``path``, atomically. zstd; ``fast``: lz4 and no column statistics
+    (the per-task files: 16 against 26 ms for a 25,000-row task, 3.3 against 2.9 MB)."""
     strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
     # dictionary-encode only the label columns: trying it on the float columns costs time
-    atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd", use_dictionary=strings), check)
+    options = dict(compression="lz4", write_statistics=False) if fast else dict(compression="zstd")
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp, use_dictionary=strings, **options), check)
 
 
 def _file_sha256(path: str | Path) -> str:
@@ -528,7 +531,8 @@ class ResultsStore:
         digest: dict[str, str] = {}
         try:
             self.tasks_dir.mkdir(exist_ok=True)
-            atomic_write_table(pq_path, table, check=lambda tmp: digest.setdefault("sha256", _file_sha256(tmp)))
+            atomic_write_table(pq_path, table, check=lambda tmp: digest.setdefault("sha256", _file_sha256(tmp)),
+                               fast=True)
             record = dict(record, results_fingerprint=self.fingerprint, rows=table.num_rows,
                           parquet_sha256=digest["sha256"])
             atomic_write_text(js_path, json.dumps(record, indent=2, default=float))

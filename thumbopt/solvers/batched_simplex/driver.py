@@ -17,7 +17,7 @@ import numpy as np
 
 from thumbopt.errors import SolverError
 from thumbopt.solvers.base import StandardLP
-from thumbopt import _jit
+from thumbopt import _jit, timing
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.certify import certify_chunk, certify_highs
 from thumbopt.solvers.batched_simplex.result import Answers, BatchedLPResult, default_chunk_size
@@ -142,9 +142,12 @@ def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: 
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b)
         _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
+        t2 = time.perf_counter()
+        timing.add("lp_kernel", t1 - t0)
+        timing.add("certificate", t2 - t1)
         if timings is not None:
             timings["kernel"] = timings.get("kernel", 0.0) + t1 - t0
-            timings["certificate"] = timings.get("certificate", 0.0) + time.perf_counter() - t1
+            timings["certificate"] = timings.get("certificate", 0.0) + t2 - t1
 
 
 def time_parts(lp: StandardLP, *, chunk_size: int | None = None, tol: float = 1e-9) -> dict[str, float]:
