@@ -11,7 +11,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from thumbopt.bench.qp import clarabel_reference as _clarabel, model_qp_batch
+from thumbopt.bench.qp import clarabel_reference as _clarabel
+from thumbopt.bench.qp import model_qp_batch
 from thumbopt.errors import SolverError
 from thumbopt.problems import compile_problem, load_spec, solve
 from thumbopt.solvers.batched_qp import engine as bqp

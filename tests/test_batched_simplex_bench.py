@@ -7,7 +7,13 @@ import json
 import numpy as np
 
 from thumbopt.bench.lp import (
-    DIRECTIONS, TARGETS, max_force_lp, perpendiculars, run_benchmark, seed_lp_batch, synthetic_c_matrices,
+    DIRECTIONS,
+    TARGETS,
+    max_force_lp,
+    perpendiculars,
+    run_benchmark,
+    seed_lp_batch,
+    synthetic_c_matrices,
     target_verdicts,
 )
 from thumbopt.cli import main

@@ -12,15 +12,14 @@ import io
 import numpy as np
 import pytest
 
+from test_batched_simplex import highs as _highs
+from test_batched_simplex import rel_diff as rel
 from thumbopt.bench.lp import DIRECTIONS, max_force_lp, seed_lp_batch
 from thumbopt.problems.synthetic import synthetic_c_matrices
 from thumbopt.solvers._highs_single import HighsSingle
 from thumbopt.solvers.base import StandardLP, lp_certificate
 from thumbopt.solvers.batched_simplex import _jit, solve_standard_lp
 from thumbopt.solvers.batched_simplex.result import default_chunk_size
-
-from test_batched_simplex import highs as _highs  # noqa: E402  (tests/ is on sys.path: its conftest)
-from test_batched_simplex import rel_diff as rel  # noqa: E402
 
 RESULT_ARRAYS = (
     "status", "x", "y", "objective", "iterations", "certified", "fallback",

@@ -10,7 +10,6 @@ from thumbopt.model import literature, load_model
 from thumbopt.model.spec import INTRINSIC
 from thumbopt.model.thumb import ThumbModel, hood_fractions
 
-
 pytestmark = pytest.mark.numerics  # identities of the C matrix at 1e-12
 
 

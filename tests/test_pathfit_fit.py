@@ -14,7 +14,6 @@ from thumbopt.pathfit.fit import POSTURES, FitOptions, SegmentModel, _Problem, f
 from thumbopt.pathfit.proxies import load_proxies, read_vtp, segment_hits_triangles, segment_segment_distance
 from thumbopt.pathfit.regions import PointRegion, anatomical_frame, setup
 
-
 pytestmark = pytest.mark.numerics  # the shipped model and proxies against bounds at float-noise level
 
 

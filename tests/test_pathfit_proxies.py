@@ -24,7 +24,6 @@ from thumbopt.pathfit.proxies import (
     segment_segment_distance,
 )
 
-
 #: The file's resolution: a rederived number may sit one unit of it away from the shipped one when
 #: the float noise of another machine (< 1e-16 m) straddles a rounding boundary.
 RESOLUTION_M = 10.0 ** -DECIMALS_M

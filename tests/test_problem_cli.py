@@ -11,14 +11,12 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
-
-from thumbopt import cli
-from thumbopt.commands import solve as solve_cmd
-from thumbopt.problems.synthetic import MUSCLES
 
 from support.fake_model import fake_model  # noqa: F401 (a fixture)
 from support.fake_model import run_cli as run
+from thumbopt import cli
+from thumbopt.commands import solve as solve_cmd
+from thumbopt.problems.synthetic import MUSCLES
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 KEYS = {"solver", "status", "objective", "activations", "force_N", "torque_Nm", "primal_residual",

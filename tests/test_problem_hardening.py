@@ -15,14 +15,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from support.fake_model import fake_model  # noqa: F401 (a fixture)
+from support.fake_model import run_cli as run
 from thumbopt.errors import SpecError
 from thumbopt.problems import compile_problem, load_spec, spec_from_mapping
 from thumbopt.problems.expr import MAX_DEPTH, MAX_EXPRESSION_CHARS, MAX_NODES
 from thumbopt.problems.functions import FUNCTIONS
 from thumbopt.problems.synthetic import MUSCLES, OUTPUTS
-
-from support.fake_model import fake_model  # noqa: F401 (a fixture)
-from support.fake_model import run_cli as run
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -18,16 +18,14 @@ from types import ModuleType
 import pytest
 from matplotlib.figure import Figure
 
+from support.browser import assert_images_decoded, check_in_chromium
 from thumbopt.cli import main
 from thumbopt.errors import ResultsError
-from thumbopt.report import ReportWarning, build_report, load_results, pathfit_figures, write_report
+from thumbopt.report import ReportWarning, build_report, load_results, pathfit_figures, pathfit_hook, write_report
 from thumbopt.report import content as content_mod
 from thumbopt.report import figures as figures_mod
-from thumbopt.report import pathfit_hook
 from thumbopt.report import style as style_mod
 from thumbopt.report.results import REQUIRED_FILES
-
-from support.browser import assert_images_decoded, check_in_chromium
 
 REPO = Path(__file__).resolve().parents[1]
 SECTION_IDS = ("overview", "fig3", "table3", "factors", "convergence", "activations", "forcesets", "solvers", "methods",
@@ -54,14 +52,14 @@ def tiny_spec(tmp: Path) -> Path:
 
 SOLVER_MODULES = ("cvxpy", "highspy", "clarabel", "osqp")
 #: Writes the report in a fresh interpreter and prints the solver/problem modules it imported.
-WRITE_AND_LIST_IMPORTS = """
+WRITE_AND_LIST_IMPORTS = f"""
 import json, sys
 import thumbopt.report as r
 path = r.write_report(sys.argv[1], strict=True)
-bad = sorted(m for m in sys.modules if m.split('.')[0] in {solvers!r}
+bad = sorted(m for m in sys.modules if m.split('.')[0] in {SOLVER_MODULES!r}
              or m.startswith(('thumbopt.solvers', 'thumbopt.problems')))
 print(json.dumps({{"path": str(path), "imported": bad}}))
-""".format(solvers=SOLVER_MODULES)
+"""
 
 
 @pytest.fixture(scope="module")

@@ -19,17 +19,36 @@ import pyarrow.parquet as pq
 import pytest
 from scipy import stats
 
+from support.browser import assert_images_decoded, check_in_chromium
 from thumbopt.cli import main
 from thumbopt.errors import ResultsError, SpecError
-from thumbopt.sensitivity import (DesignSettings, Evaluation, Evaluator, Ishigami, Parameter, ParameterSpace, Plan,
-                                  ThumbEvaluator, ishigami_indices, load_sensitivity, run_design, run_sensitivity,
-                                  standard_quantile, thumb_space)
+from thumbopt.sensitivity import (
+    DesignSettings,
+    Evaluation,
+    Evaluator,
+    Ishigami,
+    Parameter,
+    ParameterSpace,
+    Plan,
+    ThumbEvaluator,
+    ishigami_indices,
+    load_sensitivity,
+    run_design,
+    run_sensitivity,
+    standard_quantile,
+    thumb_space,
+)
 from thumbopt.sensitivity import run as run_mod
 from thumbopt.study.execute import _model
-from thumbopt.study.sampling import (BaseVariates, _truncated_variates, draw_variates, sample_task,
-                                     samples_from_variates, task_distributions, task_seed)
-
-from support.browser import assert_images_decoded, check_in_chromium
+from thumbopt.study.sampling import (
+    BaseVariates,
+    _truncated_variates,
+    draw_variates,
+    sample_task,
+    samples_from_variates,
+    task_distributions,
+    task_seed,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -11,8 +11,8 @@ import pytest
 
 from thumbopt.errors import ResultsError, SpecError
 from thumbopt.model import load_model
-from thumbopt.study import load_study, run_study
 from thumbopt.study import execute as execute_mod
+from thumbopt.study import load_study, run_study
 from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, summarize
 from thumbopt.study.sampling import sample_task
 from thumbopt.study.spec import Cell

@@ -13,14 +13,13 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from support.fake_model import run_cli as run
 from thumbopt.errors import ResultsError, SpecError
 from thumbopt.problems import TaskData, load_spec, solve
 from thumbopt.study import load_study, run_study
 from thumbopt.study.compare import PAIR_COLUMNS, load_comparison
 from thumbopt.study.execute import _model
 from thumbopt.study.sampling import sample_task
-
-from support.fake_model import run_cli as run
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = 10
@@ -243,8 +242,7 @@ def test_compare_accepts_directories_of_the_same_samples_only(methods_run, tmp_p
 def test_the_report_has_a_solution_methods_section(methods_run, monkeypatch):
     from matplotlib.figure import Figure
 
-    from thumbopt.report import build_report
-    from thumbopt.report import style
+    from thumbopt.report import build_report, style
 
     tiny = style.render(Figure(figsize=(0.1, 0.1)))  # figures are built, but not rendered at full size
     monkeypatch.setattr(style, "render", lambda fig: tiny)

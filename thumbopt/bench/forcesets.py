@@ -148,9 +148,7 @@ def lp_loop(C: np.ndarray, D: np.ndarray, t: float) -> tuple[float, np.ndarray]:
 
 
 def run(args) -> int:
-    from thumbopt.errors import InputError
     from thumbopt.forcesets import feasible_sets, grid_directions, lonlat_grid
-
     from thumbopt.specs import resolve_spec
 
     spec_path = Path(resolve_spec(args.spec, "study", key="--spec"))

@@ -47,8 +47,7 @@ def _time(fn, repeat: int) -> float:
 
 def run(args) -> int:
     from thumbopt.errors import InputError
-    from thumbopt.model import load_model
-    from thumbopt.model import thumb
+    from thumbopt.model import load_model, thumb
 
     if args.n < 1 or args.repeat < 1 or args.loop_subsample < 1:
         raise InputError("--n, --repeat and --loop-subsample must be >= 1", key="--n")

@@ -34,7 +34,6 @@ def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABE
     from thumbopt.problems.cvx import build_cvxpy, sample_values
     from thumbopt.problems.synthetic import synthetic_task_data
     from thumbopt.solvers import available_backends
-
     from thumbopt.specs import resolve_spec
 
     spec = load_spec(resolve_spec(problem_path, "problem", key="--problem"))

@@ -19,6 +19,7 @@ import math
 from collections.abc import Callable
 
 from thumbopt.errors import InputError
+
 # The limits of seeds, workers and study samples are shared with the spec readers (and say why).
 from thumbopt.limits import MAX_SEED, MAX_STUDY_SAMPLES, MAX_WORKERS  # noqa: F401
 

@@ -69,8 +69,7 @@ def check_paths(results: str, compare: list[str], output: str | None) -> Path:
 
 
 def cmd_report(args) -> int:
-    from thumbopt.report import build_report
-    from thumbopt.report import write_files
+    from thumbopt.report import build_report, write_files
 
     cells = _cells(args.cell)
     out = check_paths(args.results, args.compare, args.output)

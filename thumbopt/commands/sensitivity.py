@@ -15,7 +15,6 @@ from thumbopt.commands._args import MAX_WORKERS, integer, seed
 from thumbopt.commands._table import format_table
 from thumbopt.errors import ThumboptError
 
-
 #: Most Sobol base samples (or Morris trajectories): the analysis holds every design row of a
 #: posture at once (N (D + 2) rows of about 130 columns: about 0.5 GB at this limit).
 MAX_BASE_SAMPLES = 16384

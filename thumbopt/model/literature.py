@@ -15,7 +15,7 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 
 import numpy as np
@@ -48,7 +48,7 @@ class MomentArmEntry:
     confidence: str
 
 
-@lru_cache(maxsize=None)
+@cache
 def _smutz_rows() -> tuple[dict[str, str], ...]:
     return tuple(_read("smutz_1998_moment_arms.csv"))
 
@@ -79,7 +79,7 @@ class MuscleParameters:
     imaging_source: str
 
 
-@lru_cache(maxsize=None)
+@cache
 def muscle_parameters() -> dict[str, MuscleParameters]:
     out = {}
     for r in _read("muscle_parameters.csv"):
@@ -114,7 +114,7 @@ def max_forces(which: str, muscles: tuple[str, ...]) -> np.ndarray:
     return np.array([mp[m].imaging_max_force_N for m in muscles])
 
 
-@lru_cache(maxsize=None)
+@cache
 def pearlman_endpoint_forces() -> tuple[dict[str, str], ...]:
     """Rows of Pearlman et al. 2004 Table 1 (see the CSV header for units and frame)."""
     return tuple(_read("pearlman_2004_endpoint_forces.csv"))
@@ -135,13 +135,13 @@ def pearlman(muscle: str, posture: str) -> dict[str, float]:
     raise InputError(f"no Pearlman 2004 entry for {muscle} in posture {posture}", key="muscle")
 
 
-@lru_cache(maxsize=None)
+@cache
 def subject_forces() -> tuple[dict[str, str], ...]:
     """Valero-Cuevas 2003 Table 3: subject maximal forces per posture and direction."""
     return tuple(_read("valero_cuevas_2003_subject_forces.csv"))
 
 
-@lru_cache(maxsize=None)
+@cache
 def kinematic_parameters() -> tuple[dict[str, str], ...]:
     """Valero-Cuevas 2003 Table 1 kinematic parameters (joint angles, bone lengths, hood angles)."""
     return tuple(_read("valero_cuevas_2003_kinematic_params.csv"))

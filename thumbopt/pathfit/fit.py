@@ -50,7 +50,13 @@ from thumbopt.errors import SpecError
 from thumbopt.model import literature
 from thumbopt.model.spec import INTRINSIC, Body, ModelSpec
 from thumbopt.model.thumb import ThumbModel
-from thumbopt.pathfit.proxies import CapsuleProxy, ProxySet, closest_point_on_capsule, load_proxies, segment_segment_distance
+from thumbopt.pathfit.proxies import (
+    CapsuleProxy,
+    ProxySet,
+    closest_point_on_capsule,
+    load_proxies,
+    segment_segment_distance,
+)
 from thumbopt.pathfit.regions import AnatomicalFrame, MuscleSetup, anatomical_frame, setup
 
 POSTURES = ("lateral", "opposition")

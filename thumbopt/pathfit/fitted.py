@@ -23,7 +23,15 @@ from thumbopt.errors import InputError
 from thumbopt.files import atomic_write_text
 from thumbopt.model.default_model import with_literature_intrinsics
 from thumbopt.model.spec import INTRINSIC, ModelSpec, Muscle, PathPoint, write_spec
-from thumbopt.pathfit.fit import POSTURES, FitOptions, MuscleFit, StartResult, fit_muscle, muscle_fit_at, with_fit_bodies
+from thumbopt.pathfit.fit import (
+    POSTURES,
+    FitOptions,
+    MuscleFit,
+    StartResult,
+    fit_muscle,
+    muscle_fit_at,
+    with_fit_bodies,
+)
 from thumbopt.pathfit.proxies import ProxySet, default_proxy_path, load_proxies
 
 RECORD_FORMAT = "thumbopt-pathfit-record-1"

@@ -26,8 +26,15 @@ import numpy as np
 import pyarrow as pa
 
 from thumbopt.errors import InputError
-from thumbopt.sensitivity.analysis import (MORRIS_COLUMNS, SOBOL_COLUMNS, OutputIndices, analyze_context, by_kind,
-                                           format_csv, top_groups)
+from thumbopt.sensitivity.analysis import (
+    MORRIS_COLUMNS,
+    SOBOL_COLUMNS,
+    OutputIndices,
+    analyze_context,
+    by_kind,
+    format_csv,
+    top_groups,
+)
 from thumbopt.sensitivity.design import make_design, morris_unit, stream_seed
 from thumbopt.sensitivity.evaluate import Evaluator, ThumbEvaluator
 from thumbopt.sensitivity.spec import DesignSettings, SensitivitySpec
