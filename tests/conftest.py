@@ -14,6 +14,9 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+#: fixtures shared by several test modules: ``fake_model`` (the FakeModel in place of the embedded thumb)
+pytest_plugins = ["support.fake_model"]
+
 
 def _reference_dir() -> Path | None:
     env = os.environ.get("THUMBOPT_REFERENCE")

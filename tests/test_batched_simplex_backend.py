@@ -30,7 +30,7 @@ def test_solves_an_lp_through_the_contract():
     np.testing.assert_array_equal(answer.x, ref.x)  # exact: the backend passes the engine's x through
     # the certificate handed back is lp_certificate on exactly these arrays
     mine = lp_certificate(lp, answer.x, answer.y)
-    for theirs, ours in zip(answer.certificate, mine):
+    for theirs, ours in zip(answer.certificate, mine, strict=True):
         np.testing.assert_allclose(theirs, ours, rtol=1e-9, atol=1e-15)
     assert max(c.max() for c in mine) <= 1e-9
 

@@ -119,6 +119,11 @@ def test_lp_certificate_is_scale_invariant_and_refuses_wrong_answers(what, data)
             np.testing.assert_allclose(got, wrong[name], rtol=1e-6, atol=1e-12, err_msg=f"{what} {s} {name}")
 
 
+def _scaled_answer(what: str, s: float, x, y, nu):
+    """The answer (x, y, nu) of a QP whose objective (``what == "objective"``) or rows are scaled by s."""
+    return (x, s * y, s * nu) if what == "objective" else (x, y / s, nu / s)
+
+
 @pytest.mark.parametrize("what", ["objective", "rows"])
 def test_qp_certificate_is_scale_invariant_and_refuses_wrong_answers(what, data):
     compiled = compile_problem(load_spec(PROBLEMS / "min_stress_squared.toml"), OUTPUTS, MUSCLES)
@@ -135,12 +140,11 @@ def test_qp_certificate_is_scale_invariant_and_refuses_wrong_answers(what, data)
     for s in SCALES:
         if what == "objective":
             qps = StandardQP(s * qp.P, s * qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
-            conv = lambda x, y, nu: (x, s * y, s * nu)  # noqa: E731
         else:
             qps = StandardQP(qp.P, qp.q, s * qp.G, s * qp.h, s * qp.A, s * qp.b, qp.lb, qp.ub)
-            conv = lambda x, y, nu: (x, y / s, nu / s)  # noqa: E731
-        np.testing.assert_allclose(np.stack(qp_certificate(qps, *conv(x, y, nu))), base, rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(np.stack(qp_certificate(qps, *_scaled_answer(what, s, x, y, nu))), base,
+                                   rtol=1e-6, atol=1e-12)
         for name, args in wrong.items():
-            got = np.stack(qp_certificate(qps, *conv(*args)))
+            got = np.stack(qp_certificate(qps, *_scaled_answer(what, s, *args)))
             np.testing.assert_allclose(got, np.stack(qp_certificate(qp, *args)), rtol=1e-6, atol=1e-12)
             assert (got.max(axis=0) > EPS).all(), (what, s, name)

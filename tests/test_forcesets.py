@@ -305,7 +305,7 @@ def test_cone_axes_are_the_problem_layers(model):
     rng = np.random.default_rng(12)
     D = np.vstack([SEED_VECTORS, unit(rng, 30), [[1, 1, 0]] / np.sqrt(2)])
     P1, P2 = cone_axes(D)
-    for d, p1, p2 in zip(D, P1, P2):
+    for d, p1, p2 in zip(D, P1, P2, strict=True):
         r = direction_vectors(d)
         assert np.allclose(p1, r[1]) and np.allclose(p2, r[2])
 
@@ -317,7 +317,7 @@ def test_zero_off_axis_is_the_ray():
     d = unit(rng, 6)
     got = fs.cone_max(d, off_axis=0.0)[0]
     # the ray's exit point: the largest s with s d in the set
-    for x, di in zip(got, d):
+    for x, di in zip(got, d, strict=True):
         assert (fs[0].facet_normals @ (x * di) - fs[0].facet_offsets_N).max() <= GEOM_TOL * fs.scale_N[0]
         assert (fs[0].facet_normals @ ((x + 1e-6 * fs.scale_N[0]) * di) - fs[0].facet_offsets_N).max() > 0
 

@@ -26,7 +26,7 @@ def test_c_columns_are_endpoint_force_times_max_force(model):
     assert np.allclose(Cn[:, :3, :], F * model.max_force_N[None, None, :], rtol=1e-12, atol=1e-12)
     # the hood changes only APB and ADPo
     diff = np.abs(C - Cn).max(axis=(0, 1)) > 1e-9
-    assert [m for m, d in zip(model.muscle_names, diff) if d] == ["APB", "ADPo"]
+    assert [m for m, d in zip(model.muscle_names, diff, strict=True) if d] == ["APB", "ADPo"]
 
 
 def test_c_matrix_is_the_inverse_transpose_jacobian_map(model):

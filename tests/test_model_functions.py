@@ -71,7 +71,7 @@ def test_simm_spline_agrees_with_opensim():
     osim = pytest.importorskip("opensim", reason="the opensim package (test extra) is not installed")
     f = SimmSpline(KNOTS, VALUES)
     o = osim.SimmSpline()
-    for a, b in zip(KNOTS, VALUES):
+    for a, b in zip(KNOTS, VALUES, strict=True):
         o.addPoint(a, b)
     t = np.linspace(-0.6, 1.1, 35)
     ref = np.array([o.calcValue(osim.Vector(1, float(v))) for v in t])

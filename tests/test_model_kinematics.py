@@ -83,7 +83,7 @@ def test_index_finger_lies_on_the_ulnar_side(reference_dir, model):
     doc = parse_osim(reference_dir / "model" / "Stanford_VA_upper_limb_model_0.osim")
     for posture in ("lateral", "opposition"):
         q = model.posture(posture)
-        vals = coordinate_values(doc, {**dict(zip(model.coordinate_names, q)), "flexion": 0.0, "deviation": 0.0})
+        vals = coordinate_values(doc, {**dict(zip(model.coordinate_names, q, strict=True)), "flexion": 0.0, "deviation": 0.0})
         Rb, pb = ground_transform(doc, "trapezium", vals)
         pose = model.pose(q[None])
         tip, Rt = model.tip_position(q[None], pose)[0], model.tip_rotation(pose)[0]

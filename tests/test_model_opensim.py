@@ -51,7 +51,7 @@ def test_moment_arms_agree_with_opensim(osim_ok, reference_dir, tmp_path, case):
     oracle = Oracle(oracle_file)
     worst = 0.0
     for i, q in enumerate(Q):
-        oracle.set(dict(zip(model.coordinate_names, q)))
+        oracle.set(dict(zip(model.coordinate_names, q, strict=True)))
         for k, m in enumerate(model.muscle_names):
             assert abs(L[m][i] - oracle.length(m)) < 2e-5, f"{m} length at {np.degrees(q).round(1)} deg"
             for j, c in enumerate(model.coordinate_names):
@@ -70,7 +70,7 @@ def test_raw_holzbaur_file_at_the_seed_postures(osim_ok, reference_dir, tmp_path
     for posture in ("lateral", "opposition"):
         q = model.posture(posture)
         R = model.geometric_moment_arms(q[None])[0]
-        oracle.set(dict(zip(model.coordinate_names, q)))
+        oracle.set(dict(zip(model.coordinate_names, q, strict=True)))
         for k, m in enumerate(model.muscle_names):
             for j, c in enumerate(model.coordinate_names):
                 assert abs(R[j, k] - oracle.moment_arm(m, c)) < TOL_M

@@ -31,7 +31,7 @@ def check_against_fd(model, Q, tol_m=1e-6):
     # A posture within one step of a wrap switching on/off has no derivative: skip those.
     pose = model.pose(Q)
     smooth = np.ones(len(Q), dtype=bool)
-    for m, p in model.paths.items():
+    for p in model.paths.values():
         w0 = p.evaluate(pose, Q).wrapped
         for j in range(model.n_q):
             dq = np.zeros(model.n_q)

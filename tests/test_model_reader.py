@@ -62,7 +62,7 @@ def test_embedded_default_is_reproducible_from_the_osim(reference_dir):
     assert [b.name for b in embedded.bodies if b.name not in names] == ["thirdmc"]
     assert embedded.notes[: len(built.notes)] == built.notes and len(embedded.notes) == len(built.notes) + 1
     assert [m.name for m in embedded.muscles] == [m.name for m in built.muscles]
-    for mb, me in zip(built.muscles, embedded.muscles):
+    for mb, me in zip(built.muscles, embedded.muscles, strict=True):
         if mb.name in INTRINSIC:
             assert not mb.has_path and me.has_path and me.moment_arm_table is None
             assert me.max_isometric_force_N == mb.max_isometric_force_N

@@ -102,7 +102,7 @@ def test_the_wheel_built_from_the_sdist_carries_the_specs_once(tmp_path):
     root = next((tmp_path / "unpacked").iterdir())
     wheel = backend("build_wheel", root, tmp_path / "wheel")
     files = set(zipfile.ZipFile(wheel).namelist())
-    for kind, d in (("problem", "problems"), ("study", "studies")):
+    for d in ("problems", "studies"):
         for p in (REPO / d).glob("*.toml"):
             assert f"thumbopt/specs/{d}/{p.name}" in files
     assert "thumbopt/data/holzbaur2005_thumb.toml" in files and "thumbopt/specs/__init__.py" in files

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from support.fake_model import fake_model  # noqa: F401 (a fixture)
 from support.fake_model import run_cli as run
 from thumbopt import cli
 from thumbopt.commands import solve as solve_cmd

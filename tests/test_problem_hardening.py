@@ -15,7 +15,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from support.fake_model import fake_model  # noqa: F401 (a fixture)
 from support.fake_model import run_cli as run
 from thumbopt.errors import SpecError
 from thumbopt.problems import compile_problem, load_spec, spec_from_mapping

@@ -64,7 +64,7 @@ def text_mismatch(a: str, b: str, *, rtol: float = RTOL) -> str | None:
     words_b, nums_b = split_numbers(b)
     if words_a != words_b or len(nums_a) != len(nums_b):
         return f"the words differ:\n  {a!r}\n  {b!r}"
-    for x, y in zip(nums_a, nums_b):
+    for x, y in zip(nums_a, nums_b, strict=True):
         if _is_integer(x) and _is_integer(y):
             if int(x) != int(y):
                 return f"integer {x} != {y}"
@@ -100,7 +100,7 @@ def mismatches(a, b, path: str = "", *, rtol: float = RTOL, atol: float = ATOL, 
             if not isinstance(y, (tuple, list)) or type(x) is not type(y) or len(x) != len(y):
                 out.append(f"{where}: {x!r:.80} != {y!r:.80}")
                 return
-            for i, (u, v) in enumerate(zip(x, y)):
+            for i, (u, v) in enumerate(zip(x, y, strict=True)):
                 walk(u, v, f"{where}[{i}]")
         elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             u, v = np.asarray(x), np.asarray(y)
