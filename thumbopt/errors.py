@@ -38,7 +38,7 @@ class InputError(ThumboptError, ValueError):
         file: str | None = None,
         key: str | None = None,
         line: int | None = None,
-        accepted: Iterable[str] | str | None = None,
+        accepted: Iterable[object] | str | None = None,
     ) -> None:
         self.message = message
         self.file = None if file is None else str(file)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from typing import NoReturn
 
 import numpy as np
 
@@ -56,7 +57,7 @@ class _Checker:
         self.file = file
         self.prefix = prefix
 
-    def fail(self, message: str, key: str, accepted: Iterable[str] | str | None = None):
+    def fail(self, message: str, key: str, accepted: Iterable[str] | str | None = None) -> NoReturn:
         raise ModelFormatError(message, file=self.file, key=self.prefix + key, accepted=accepted)
 
     def finite(self, values, key: str, what: str = "value") -> np.ndarray:
@@ -271,6 +272,8 @@ def _check_point(c: _Checker, p: PathPoint, key: str, bodies: set[str], coords: 
     if p.kind == "conditional":
         if p.coordinate not in coords:
             c.fail(f"coordinate {p.coordinate!r} is not a model coordinate", f"{key}.coordinate", accepted=sorted(coords))
+        if p.range_rad is None:
+            c.fail("a conditional point without a range", f"{key}.range_deg", accepted="[lower, upper] in degrees")
         lo, hi = np.radians(c.finite(np.degrees(p.range_rad), f"{key}.range_deg", "range (deg)"))
         if not lo <= hi:
             c.fail(f"reversed range [{math.degrees(lo):g}, {math.degrees(hi):g}] deg", f"{key}.range_deg",

@@ -69,7 +69,7 @@ def with_fpl_wrap_ranges(spec: ModelSpec) -> ModelSpec:
 def with_max_forces(spec: ModelSpec, which: str = "imaging") -> ModelSpec:
     """Every thumb muscle's max_isometric_force_N from the ``imaging`` or ``cadaveric`` set."""
     names = tuple(m.name for m in spec.muscles if m.name in THUMB_MUSCLES)
-    forces = dict(zip(names, literature.max_forces(which, names)))
+    forces = dict(zip(names, literature.max_forces(which, names), strict=True))
     params = literature.muscle_parameters()
     muscles = []
     for m in spec.muscles:
@@ -85,7 +85,7 @@ def with_literature_intrinsics(spec: ModelSpec, which: str = "imaging") -> Model
     """Add the intrinsic muscles the spec lacks, with Smutz 1998 moment arms and no path."""
     have = {m.name for m in spec.muscles}
     missing = [m for m in INTRINSIC if m not in have]
-    forces = dict(zip(missing, literature.max_forces(which, tuple(missing)))) if missing else {}
+    forces = dict(zip(missing, literature.max_forces(which, tuple(missing)), strict=True)) if missing else {}
     added = tuple(
         Muscle(
             name=m,

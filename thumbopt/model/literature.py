@@ -17,6 +17,7 @@ import io
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
+from typing import TypedDict
 
 import numpy as np
 
@@ -120,7 +121,18 @@ def pearlman_endpoint_forces() -> tuple[dict[str, str], ...]:
     return tuple(_read("pearlman_2004_endpoint_forces.csv"))
 
 
-def pearlman(muscle: str, posture: str) -> dict[str, float]:
+class PearlmanEntry(TypedDict):
+    """One row of Pearlman et al. 2004 Table 1, as read from the CSV (see its header)."""
+
+    FMAX_N: float  # the tendon load FMAX the forces are given at
+    force_N: np.ndarray  # (3,) tip force at FMAX: +palmar, +ulnar, +proximal
+    magnitude_mean_N: float
+    magnitude_sd_N: float
+    dorsal_view_sd_deg: float
+    radial_view_sd_deg: float
+
+
+def pearlman(muscle: str, posture: str) -> PearlmanEntry:
     lit = LITERATURE_POSTURE.get(posture, posture)
     for r in pearlman_endpoint_forces():
         if r["muscle"] == muscle and r["posture"] == lit:

@@ -27,6 +27,7 @@ import math
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,7 @@ from thumbopt.model.spec import (
     PathPoint,
     PathWrap,
     WrapObject,
+    vec3,
 )
 
 #: Default thumb chain (Holzbaur 2005 and the ARMS model share it).
@@ -97,6 +99,16 @@ class TransformAxis:
     axis: np.ndarray
     coordinate: str | None
     function: Function
+
+
+@dataclass(frozen=True)
+class ThumbAxis:
+    """The one moving axis of a thumb joint: a rotation about ``axis`` (3,) of the joint frame by
+    ``function.slope * q + function.intercept`` rad, q the value of ``coordinate``."""
+
+    coordinate: str
+    axis: np.ndarray
+    function: Linear
 
 
 @dataclass(frozen=True)
@@ -319,6 +331,24 @@ def _offset(translation: np.ndarray | None, orientation: np.ndarray | None) -> t
     return R, np.asarray(p, dtype=float)
 
 
+def _legacy_vec(joint: ET.Element, tag: str, file: str) -> np.ndarray | None:
+    """(3,) numbers of ``tag`` in an OpenSim 1.9 joint element, or None when it is absent or empty."""
+    t = _text(joint, tag)
+    return _floats(t, file, f"{joint.tag} {joint.get('name')!r}/{tag}", 3) if t else None
+
+
+_Offset = tuple[np.ndarray, np.ndarray]
+
+
+def _resolve_frame(frames: dict[str, tuple[str | None, _Offset]], sock: str | None) -> tuple[str | None, _Offset]:
+    """(body, offset) of a joint's socket: one of the joint's own offset ``frames`` by name, else the
+    body the socket path names, with no offset."""
+    s = (sock or "").strip()
+    if s in frames:
+        return frames[s]
+    return _strip_path(s), (np.eye(3), np.zeros(3))
+
+
 def _parse_wrapset(body_el: ET.Element, body: str, file: str, out: dict[str, OsimWrap]) -> None:
     for ws in body_el.findall("WrapObjectSet"):
         for w in ws.findall("objects/*"):
@@ -465,6 +495,7 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
     def add_joint(j: ET.Element, parent: str, child: str, pofs, cofs) -> None:
         name = j.get("name") or ""
         kind = j.tag
+        axes: tuple[TransformAxis, ...] | None
         if kind == "CustomJoint":
             axes = _parse_spatial_transform(j.find("SpatialTransform"), name, file, missing_transform_function)
         elif kind == "WeldJoint":
@@ -472,7 +503,9 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
         elif kind == "PinJoint":
             axes = None  # filled from the coordinate below
         else:
-            axes = "unsupported"
+            axes = ()
+            # Remember the type; it is an error only if the reduction needs this joint.
+            kind = f"unsupported:{kind}"
         coord_els = j.findall("CoordinateSet/objects/Coordinate") + j.findall("coordinates/Coordinate")
         coords = []
         for c in coord_els:
@@ -485,10 +518,6 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
             coords.append(oc.name)
         if axes is None:  # PinJoint: rotation about z of the joint frame
             axes = (TransformAxis("rotation", np.array([0.0, 0.0, 1.0]), coords[0] if coords else None, Linear(1.0, 0.0)),)
-        if isinstance(axes, str):
-            axes = ()
-            # Remember the type; it is an error only if the reduction needs this joint.
-            kind = f"unsupported:{kind}"
         if child in doc.joints:
             raise ModelFormatError(f"body {child!r} is the child of two joints ({doc.joints[child].name!r}, {name!r})",
                                    file=file, key=f"{kind} {name!r}", accepted="one joint per body")
@@ -509,11 +538,8 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
             parent = _text(j, "parent_body")
             if not parent:
                 raise ModelFormatError("joint without parent_body", file=file, key=f"Body {bname!r}/{j.tag}")
-            def vec(tag: str) -> np.ndarray | None:
-                t = _text(j, tag)
-                return _floats(t, file, f"{j.tag} {j.get('name')!r}/{tag}", 3) if t else None
-            pofs = _offset(vec("location_in_parent"), vec("orientation_in_parent"))
-            cofs = _offset(vec("location"), vec("orientation"))
+            pofs = _offset(_legacy_vec(j, "location_in_parent", file), _legacy_vec(j, "orientation_in_parent", file))
+            cofs = _offset(_legacy_vec(j, "location", file), _legacy_vec(j, "orientation", file))
             add_joint(j, parent, bname, pofs, cofs)
         doc.bodies.add("ground")
     else:
@@ -529,22 +555,15 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
             if not isinstance(j.tag, str):
                 continue
             jname = j.get("name") or ""
-            frames = {}
+            frames: dict[str, tuple[str | None, _Offset]] = {}
             for f in j.findall("frames/PhysicalOffsetFrame"):
                 fname = f.get("name") or ""
                 key = f"{j.tag} {jname!r}/PhysicalOffsetFrame {fname!r}"
                 t = _floats(_text(f, "translation") or "0 0 0", file, key + "/translation", 3)
                 o = _floats(_text(f, "orientation") or "0 0 0", file, key + "/orientation", 3)
                 frames[fname] = (_strip_path(_text(f, "socket_parent")), _offset(t, o))
-
-            def resolve(sock: str | None):
-                s = (sock or "").strip()
-                if s in frames:
-                    return frames[s]
-                return _strip_path(s), (np.eye(3), np.zeros(3))
-
-            parent, pofs = resolve(_text(j, "socket_parent_frame"))
-            child, cofs = resolve(_text(j, "socket_child_frame"))
+            parent, pofs = _resolve_frame(frames, _text(j, "socket_parent_frame"))
+            child, cofs = _resolve_frame(frames, _text(j, "socket_child_frame"))
             if not parent or not child:
                 raise ModelFormatError("joint without parent or child frame", file=file, key=f"{j.tag} {jname!r}")
             add_joint(j, parent, child, pofs, cofs)
@@ -684,7 +703,7 @@ def _sha_short(doc: OsimDocument) -> str:
     return f"{Path(doc.path).name} (sha256 {doc.sha256[:12]})"
 
 
-def _thumb_joint(doc: OsimDocument, child: str, parent: str) -> tuple[OsimJoint, TransformAxis]:
+def _thumb_joint(doc: OsimDocument, child: str, parent: str) -> tuple[OsimJoint, ThumbAxis]:
     """The joint moving ``child`` on ``parent``: it must be a single revolute axis (LinearFunction)."""
     j = doc.joints.get(child)
     if j is None:
@@ -703,6 +722,7 @@ def _thumb_joint(doc: OsimDocument, child: str, parent: str) -> tuple[OsimJoint,
             accepted="one rotation TransformAxis with a LinearFunction of one coordinate; all others Constant 0",
         )
     ta = moving[0]
+    assert ta.coordinate is not None  # `moving` holds coordinate-driven axes only
     if not isinstance(ta.function, Linear):
         raise UnsupportedElementError(f"thumb joint axis function {type(ta.function).__name__}", file=doc.path,
                                       key=f"joint {j.name!r}/{ta.kind}", accepted="LinearFunction")
@@ -712,7 +732,7 @@ def _thumb_joint(doc: OsimDocument, child: str, parent: str) -> tuple[OsimJoint,
         if not (isinstance(other.function, Constant) and other.function.value == 0.0):
             raise UnsupportedElementError("thumb joint has a second non-zero transform axis", file=doc.path,
                                           key=f"joint {j.name!r}", accepted="all other TransformAxes Constant 0")
-    return j, ta
+    return j, ThumbAxis(ta.coordinate, ta.axis, ta.function)
 
 
 def _mat_tuple(R: np.ndarray) -> tuple[tuple[float, ...], ...]:
@@ -742,13 +762,13 @@ def _compose_spline(fn: Function, coupler: OsimCoupler | None, file: str, key: s
                                   accepted="SimmSpline, NaturalCubicSpline, LinearFunction, PiecewiseLinearFunction")
 
 
-def _chain_joints(doc: OsimDocument, chain: tuple[str, ...]) -> list[tuple[OsimJoint, TransformAxis]]:
+def _chain_joints(doc: OsimDocument, chain: tuple[str, ...]) -> list[tuple[OsimJoint, ThumbAxis]]:
     """The revolute joint (and its moving axis) of each chain body; thumb coordinates must be independent."""
     base = chain[0]
     if base not in doc.bodies:
         raise ModelFormatError(f"missing base body {base!r}", file=doc.path, key=f"body {base!r}",
                                accepted=" -> ".join(chain))
-    joints = [_thumb_joint(doc, child, parent) for parent, child in zip(chain[:-1], chain[1:])]
+    joints = [_thumb_joint(doc, child, parent) for parent, child in pairwise(chain)]
     for _, ta in joints:
         if ta.coordinate in doc.couplers:
             raise UnsupportedElementError(f"thumb coordinate {ta.coordinate!r} is itself driven by a coupler",
@@ -811,7 +831,7 @@ class _ThumbReduction:
     """The state of one reduction: the document at the fixed posture, the chain and the bodies
     collected so far. :func:`reduce_to_thumb` drives it; each method does one job."""
 
-    def __init__(self, doc: OsimDocument, chain: tuple[str, ...], joints: list[tuple[OsimJoint, TransformAxis]],
+    def __init__(self, doc: OsimDocument, chain: tuple[str, ...], joints: list[tuple[OsimJoint, ThumbAxis]],
                  fixed: dict[str, float]) -> None:
         self.doc, self.file, self.chain, self.base = doc, doc.path, chain, chain[0]
         self.joints = joints
@@ -827,7 +847,8 @@ class _ThumbReduction:
 
     # ------------------------------------------------------------------ bodies
     def chain_coords(self, body: str) -> set[str]:
-        out, b = set(), body
+        out: set[str] = set()
+        b = body
         while b != "ground" and b in self.doc.joints:
             out.update(self.doc.joints[b].coordinates)
             b = self.doc.joints[b].parent
@@ -839,15 +860,15 @@ class _ThumbReduction:
         return not (self.chain_coords(body) & set(self.driven))
 
     def add_chain_bodies(self) -> None:
-        for (j, ta), child in zip(self.joints, self.chain[1:]):
+        for (j, ta), child in zip(self.joints, self.chain[1:], strict=True):
             self.bodies[child] = Body(
                 name=child,
                 parent=j.parent,
                 parent_offset_rotation=_mat_tuple(j.parent_offset[0]),
-                parent_offset_m=tuple(float(x) for x in j.parent_offset[1]),
+                parent_offset_m=vec3(j.parent_offset[1]),
                 child_offset_rotation=_mat_tuple(j.child_offset[0]),
-                child_offset_m=tuple(float(x) for x in j.child_offset[1]),
-                joint=Joint(j.name, ta.coordinate, tuple(float(x) for x in ta.axis / np.linalg.norm(ta.axis)),
+                child_offset_m=vec3(j.child_offset[1]),
+                joint=Joint(j.name, ta.coordinate, vec3(ta.axis / np.linalg.norm(ta.axis)),
                             float(ta.function.slope), float(ta.function.intercept)),
                 source=f"{self.src}, joint {j.name!r} ({j.kind}); verbatim",
             )
@@ -864,7 +885,7 @@ class _ThumbReduction:
             posture = ", ".join(f"{k}={math.degrees(v):g} deg" for k, v in sorted(self.fixed.items()))
             self.bodies[name] = Body(
                 name=name, parent=self.base, parent_offset_rotation=_mat_tuple(R),
-                parent_offset_m=tuple(float(x) for x in p),
+                parent_offset_m=vec3(p),
                 source=f"{self.src}: pose of {name!r} in the {self.base!r} frame at the fixed posture "
                        f"({posture or 'file defaults'}; other coordinates at file defaults); derived")
             return
@@ -875,7 +896,7 @@ class _ThumbReduction:
             self.ensure_body(j.parent, key)
             R, p = joint_transform(doc, j, self.values)
             self.bodies[name] = Body(name=name, parent=j.parent, parent_offset_rotation=_mat_tuple(R),
-                                     parent_offset_m=tuple(float(x) for x in p),
+                                     parent_offset_m=vec3(p),
                                      source=f"{self.src}: {name!r} rigidly fixed on {j.parent!r} at the fixed posture; "
                                             "derived")
             return
@@ -905,7 +926,7 @@ class _ThumbReduction:
                 root, cp = self.driven[coord]
                 fn = _compose_spline(ta.function, cp, self.file, f"{key}/joint {j.name!r}")
                 axis = Rpf @ (np.asarray(ta.axis, float) / np.linalg.norm(ta.axis))
-                terms.append(MovingTerm(root, tuple(float(x) for x in axis), fn))
+                terms.append(MovingTerm(root, vec3(axis), fn))
             else:
                 v = float(ta.function(np.array(self.values[coord] if coord else 0.0)))
                 if v != 0.0:
@@ -913,7 +934,7 @@ class _ThumbReduction:
                         raise UnsupportedElementError(f"phantom body {body!r} has a fixed non-zero rotation",
                                                       file=self.file, key=key)
                     base_loc = base_loc + v * (Rpf @ (np.asarray(ta.axis, float) / np.linalg.norm(ta.axis)))
-        return PathPoint(j.parent, tuple(float(x) for x in base_loc), "moving" if terms else "fixed", terms=tuple(terms))
+        return PathPoint(j.parent, vec3(base_loc), "moving" if terms else "fixed", terms=tuple(terms))
 
     def moving_point(self, p: OsimPoint, key: str) -> PathPoint:
         """A MovingPathPoint: terms for coordinates that follow the thumb, the rest evaluated."""
@@ -934,7 +955,7 @@ class _ThumbReduction:
         if p.body in self.doc.joints and not self.is_static(p.body) and p.body not in self.chain_moving:
             raise UnsupportedElementError("a moving path point on a moving phantom body", file=self.file, key=key)
         self.ensure_body(p.body, key)
-        return PathPoint(p.body, tuple(map(float, loc)), "moving" if terms else "fixed", terms=tuple(terms), name=p.name)
+        return PathPoint(p.body, vec3(loc), "moving" if terms else "fixed", terms=tuple(terms), name=p.name)
 
     def point(self, p: OsimPoint, key: str) -> PathPoint | None:
         """The reduced point of ``p`` (None: a conditional point inactive at the fixed posture)."""
@@ -943,12 +964,13 @@ class _ThumbReduction:
             raise ModelFormatError(f"path point on missing body {body!r}", file=self.file, key=key,
                                    accepted=sorted(doc.bodies))
         if p.kind == "ConditionalPathPoint":
+            assert p.range is not None  # the reader gives every ConditionalPathPoint its range
             if p.coordinate not in doc.coordinates:
                 raise ModelFormatError(f"conditional point coordinate {p.coordinate!r} does not exist", file=self.file,
                                        key=key, accepted=sorted(doc.coordinates))
             if p.coordinate in self.thumb_coords:
                 self.ensure_body(body, key)
-                return PathPoint(body, tuple(map(float, p.location)), "conditional", p.coordinate, p.range, name=p.name)
+                return PathPoint(body, vec3(p.location), "conditional", p.coordinate, p.range, name=p.name)
             if not (p.range[0] <= self.values[p.coordinate] <= p.range[1]):
                 return None  # inactive at the fixed posture
             # active at the fixed posture: an ordinary point
@@ -958,7 +980,7 @@ class _ThumbReduction:
             pt = self.phantom_point(body, np.asarray(p.location, float), key)
             return PathPoint(pt.body, pt.location_m, pt.kind, terms=pt.terms, name=p.name)
         self.ensure_body(body, key)
-        return PathPoint(body, tuple(map(float, p.location)), name=p.name)
+        return PathPoint(body, vec3(p.location), name=p.name)
 
     # ------------------------------------------------------------------ wraps and muscles
     def path_wrap(self, obj: str, start: int, end: int, key: str) -> PathWrap | None:
@@ -983,8 +1005,8 @@ class _ThumbReduction:
         if obj not in self.wraps:
             self.wraps[obj] = WrapObject(
                 name=obj, kind=_WRAP_KIND[wo.kind], body=wo.body, rotation=_mat_tuple(wo.rotation),
-                translation_m=tuple(float(x) for x in wo.translation), radius_m=float(wo.radius),
-                length_m=float(wo.length), dimensions_m=tuple(float(x) for x in wo.dimensions), quadrant=wo.quadrant,
+                translation_m=vec3(wo.translation), radius_m=float(wo.radius),
+                length_m=float(wo.length), dimensions_m=vec3(wo.dimensions), quadrant=wo.quadrant,
                 active=True, source=f"{self.src}, {wo.kind} {obj!r} on body {wo.body!r}; verbatim",
             )
         return PathWrap(obj, start, end)
@@ -1065,7 +1087,7 @@ def reduce_to_thumb(
         wraps=tuple(red.wraps.values()),
         muscles=tuple(muscles),
         tip_body=chain[-1],
-        tip_location_m=tuple(float(x) for x in tip_location_m),
+        tip_location_m=vec3(tip_location_m),
         tip_source=tip_source,
         source=f"imported from {red.src} by thumbopt.model.osim (document version {doc.version})",
         fixed_posture_rad=dict(sorted(fixed.items())),

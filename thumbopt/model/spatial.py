@@ -7,9 +7,10 @@ frame A; a transform is the pair ``(R_AB, p_AB)`` with ``p_AB`` the origin of B 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+def axis_angle(axis: ArrayLike, angle: ArrayLike) -> np.ndarray:
     """Rotation matrices about unit ``axis`` (3,) by ``angle`` (...,) radians -> (..., 3, 3)."""
     k = np.asarray(axis, dtype=float)
     k = k / np.linalg.norm(k)

@@ -12,6 +12,7 @@ A :class:`ModelSpec` is immutable and carries, for each number, where it came fr
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,15 @@ INTRINSIC = ("APB", "ADPt", "ADPo", "FPB", "OPP")
 #: Anatomical degrees of freedom used by literature tables (Smutz 1998 via Valero-Cuevas 2003).
 ANATOMICAL_DOFS = ("CMC_flexion", "CMC_abduction", "MP_flexion", "MP_abduction", "IP_flexion")
 QUADRANTS = ("all", "+x", "-x", "+y", "-y", "+z", "-z")
+
+#: A point or direction in a body frame (m, or unitless for an axis).
+Vec3 = tuple[float, float, float]
+
+
+def vec3(values: Iterable[Any]) -> Vec3:
+    """``(x, y, z)`` floats from exactly three numbers (a ValueError for any other count)."""
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)
 
 
 @dataclass(frozen=True)
@@ -60,7 +70,7 @@ class Joint:
 
     name: str
     coordinate: str
-    axis: tuple[float, float, float]
+    axis: Vec3
     slope: float = 1.0
     intercept: float = 0.0
 
@@ -72,9 +82,9 @@ class Body:
     name: str
     parent: str
     parent_offset_rotation: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    parent_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    parent_offset_m: Vec3 = (0.0, 0.0, 0.0)
     child_offset_rotation: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    child_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    child_offset_m: Vec3 = (0.0, 0.0, 0.0)
     joint: Joint | None = None
     source: str = ""
 
@@ -92,10 +102,10 @@ class WrapObject:
     kind: str
     body: str
     rotation: tuple[tuple[float, ...], ...]
-    translation_m: tuple[float, float, float]
+    translation_m: Vec3
     radius_m: float = 0.0
     length_m: float = 0.0
-    dimensions_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    dimensions_m: Vec3 = (0.0, 0.0, 0.0)
     quadrant: str = "all"
     active: bool = True
     source: str = ""
@@ -106,7 +116,7 @@ class MovingTerm:
     """One term ``function(coordinate) * axis`` of a moving path point's location."""
 
     coordinate: str
-    axis: tuple[float, float, float]
+    axis: Vec3
     function: Function
 
 
@@ -120,7 +130,7 @@ class PathPoint:
     """
 
     body: str
-    location_m: tuple[float, float, float]
+    location_m: Vec3
     kind: str = "fixed"
     coordinate: str | None = None
     range_rad: tuple[float, float] | None = None
@@ -167,7 +177,7 @@ class ModelSpec:
     wraps: tuple[WrapObject, ...]
     muscles: tuple[Muscle, ...]
     tip_body: str
-    tip_location_m: tuple[float, float, float]
+    tip_location_m: Vec3
     tip_source: str = ""
     source: str = ""
     fixed_posture_rad: dict[str, float] = field(default_factory=dict)
@@ -299,6 +309,7 @@ def spec_to_dict(spec: ModelSpec) -> dict[str, Any]:
             if p.name:
                 pd["name"] = p.name
             if p.kind == "conditional":
+                assert p.range_rad is not None, "a conditional point has a range (check_spec)"
                 pd["coordinate"] = p.coordinate
                 pd["range_deg"] = [_deg(p.range_rad[0]), _deg(p.range_rad[1])]
             if p.kind == "moving":
@@ -413,7 +424,7 @@ class _Reader:
             "list": isinstance(v, list),
             "table": isinstance(v, dict),
         }[kind]
-        if not ok:
+        if kind is not None and not ok:  # (no kind is always ok)
             want = {"str": "a string", "int": "an integer", "number": "a number", "bool": "true or false",
                     "list": "a list", "table": "a table"}[kind]
             raise self.fail(f"expected {want}, got {_type_name(v)}", k)
@@ -440,6 +451,12 @@ class _Reader:
         if key not in d and default is not ...:
             return default
         return self.numbers(self.get(d, key, where), self._key(where, key), n)
+
+    def vec3(self, d: dict[str, Any], key: str, where: str, default: Vec3 | None = None) -> Vec3:
+        """:meth:`vec` of three numbers; ``default`` (when given) for a missing key."""
+        if key not in d and default is not None:
+            return default
+        return vec3(self.numbers(self.get(d, key, where), self._key(where, key), 3))
 
     def mat(self, d: dict[str, Any], key: str, where: str) -> tuple[tuple[float, ...], ...]:
         if key not in d:
@@ -536,7 +553,7 @@ def spec_from_dict(d: dict[str, Any], file: str = "<dict>") -> ModelSpec:
         wraps=tuple(wraps),
         muscles=tuple(muscles),
         tip_body=tip_body,
-        tip_location_m=r.vec(m, "tip_location_m", "model"),
+        tip_location_m=r.vec3(m, "tip_location_m", "model"),
         tip_source=r.get(m, "tip_source", "model", "str", ""),
         source=r.get(m, "source", "model", "str", ""),
         fixed_posture_rad={k: math.radians(r.number(fixed, k, "model.fixed_posture_deg")) for k in fixed},
@@ -568,7 +585,7 @@ def _body(r: _Reader, b: dict[str, Any], w: str, coord_names: set[str]) -> Body:
         joint = Joint(
             name=r.get(j, "name", jw, "str"),
             coordinate=r.known(r.get(j, "coordinate", jw, "str"), coord_names, f"{jw}.coordinate", "joint coordinate"),
-            axis=r.vec(j, "axis", jw),
+            axis=r.vec3(j, "axis", jw),
             slope=r.number(j, "slope", jw, 1.0),
             intercept=r.number(j, "intercept_rad", jw, 0.0),
         )
@@ -576,9 +593,9 @@ def _body(r: _Reader, b: dict[str, Any], w: str, coord_names: set[str]) -> Body:
         name=r.get(b, "name", w, "str"),
         parent=r.get(b, "parent", w, "str"),
         parent_offset_rotation=r.mat(b, "parent_offset_rotation", w),
-        parent_offset_m=r.vec(b, "parent_offset_m", w, default=(0.0, 0.0, 0.0)),
+        parent_offset_m=r.vec3(b, "parent_offset_m", w, default=(0.0, 0.0, 0.0)),
         child_offset_rotation=r.mat(b, "child_offset_rotation", w),
-        child_offset_m=r.vec(b, "child_offset_m", w, default=(0.0, 0.0, 0.0)),
+        child_offset_m=r.vec3(b, "child_offset_m", w, default=(0.0, 0.0, 0.0)),
         joint=joint,
         source=r.get(b, "source", w, "str", ""),
     )
@@ -590,10 +607,10 @@ def _wrap_object(r: _Reader, wo: dict[str, Any], w: str, body_names: set[str]) -
         kind=r.one_of(wo, "kind", w, ("cylinder", "ellipsoid", "sphere")),
         body=r.known(r.get(wo, "body", w, "str"), body_names, f"{w}.body", "wrap body"),
         rotation=r.mat(wo, "rotation", w),
-        translation_m=r.vec(wo, "translation_m", w),
+        translation_m=r.vec3(wo, "translation_m", w),
         radius_m=r.number(wo, "radius_m", w, 0.0),
         length_m=r.number(wo, "length_m", w, 0.0),
-        dimensions_m=r.vec(wo, "dimensions_m", w, default=(0.0, 0.0, 0.0)),
+        dimensions_m=r.vec3(wo, "dimensions_m", w, default=(0.0, 0.0, 0.0)),
         quadrant=r.one_of(wo, "quadrant", w, QUADRANTS, "all"),
         active=r.get(wo, "active", w, "bool", True),
         source=r.get(wo, "source", w, "str", ""),
@@ -603,7 +620,7 @@ def _wrap_object(r: _Reader, wo: dict[str, Any], w: str, body_names: set[str]) -
 def _point(r: _Reader, p: dict[str, Any], pw: str, body_names: set[str], coord_names: set[str]) -> PathPoint:
     kind = r.one_of(p, "kind", pw, ("fixed", "conditional", "moving"), "fixed")
     body = r.known(r.get(p, "body", pw, "str"), body_names, f"{pw}.body", "path point body")
-    loc = r.vec(p, "location_m", pw)
+    loc = r.vec3(p, "location_m", pw)
     name = r.get(p, "name", pw, "str", "")
     extra = [k for k in ("coordinate", "range_deg", "term") if k in p and
              not (kind == "conditional" and k != "term") and not (kind == "moving" and k == "term")]
@@ -620,7 +637,7 @@ def _point(r: _Reader, p: dict[str, Any], pw: str, body_names: set[str], coord_n
             tw = f"{pw}.term[{t_i}]"
             cn = r.known(r.get(t, "coordinate", tw, "str"), coord_names, f"{tw}.coordinate", "coordinate")
             fn = r.function(r.get(t, "function", tw, "table"), f"{tw}.function")
-            terms.append(MovingTerm(cn, r.vec(t, "axis", tw), fn))
+            terms.append(MovingTerm(cn, r.vec3(t, "axis", tw), fn))
         return PathPoint(body, loc, "moving", terms=tuple(terms), name=name)
     return PathPoint(body, loc, name=name)
 
