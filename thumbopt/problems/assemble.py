@@ -21,6 +21,8 @@ certified as they are.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from thumbopt.errors import SolverError
@@ -72,9 +74,11 @@ def from_arrays(problem: CompiledProblem, data: TaskData, lowered: Lowered, arra
         y = answer.y if answer.y is not None else reconstruct_multipliers(_as_qp(arrays), x)[0]
         certificate = lp_certificate(arrays, x, _shape("y", y, (arrays.N, arrays.m), solver))
     else:
-        y, nu = answer.y, answer.nu
-        if y is None or nu is None:
+        nu_given = answer.nu if isinstance(answer, QPAnswer) else None
+        if answer.y is None or nu_given is None:
             y, nu = reconstruct_multipliers(arrays, x)
+        else:
+            y, nu = answer.y, nu_given
         certificate = qp_certificate(arrays, x, _shape("y", y, (arrays.N, arrays.m), solver),
                                      _shape("nu", nu, (arrays.N, arrays.p), solver))
     return _batch(problem, data, x[:, : problem.shape.n_muscles], lowered.objective_value(x), certificate,
@@ -86,7 +90,7 @@ def from_activations(problem: CompiledProblem, data: TaskData, answer: Activatio
                      solver: str) -> SolutionBatch:
     """The SolutionBatch of activations alone (N, n_muscles), e.g. from the CVXPY backend."""
     a = _shape("activations", answer.activations, (data.N, problem.shape.n_muscles), solver)
-    common = dict(solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
+    common: dict[str, Any] = dict(solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
                   fallbacks=answer.fallbacks)
     if problem.kind == "conic":
         primal = constraint_violations(problem.spec, problem.shape, data, a)

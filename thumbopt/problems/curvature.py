@@ -61,8 +61,8 @@ def _constant(sign: Sign) -> Dcp:
 def _compose(fn_convex: bool, fn_concave: bool, args: list[Dcp], mono) -> tuple[bool, bool]:
     """(convex, concave) of a function of ``args`` by the DCP rule: each argument affine, or convex
     where the function increases in it, or concave where it decreases (mirrored for concave)."""
-    convex = fn_convex and all(a.affine or (a.convex and m[0]) or (a.concave and m[1]) for a, m in zip(args, mono))
-    concave = fn_concave and all(a.affine or (a.concave and m[0]) or (a.convex and m[1]) for a, m in zip(args, mono))
+    convex = fn_convex and all(a.affine or (a.convex and m[0]) or (a.concave and m[1]) for a, m in zip(args, mono, strict=True))
+    concave = fn_concave and all(a.affine or (a.concave and m[0]) or (a.convex and m[1]) for a, m in zip(args, mono, strict=True))
     return convex, concave
 
 

@@ -15,7 +15,7 @@ with per-sample data (``dot(force, direction)``) stay DPP.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeGuard
 
 import cvxpy as cp
 import numpy as np
@@ -47,7 +47,7 @@ def _curv(e) -> str:
     return e.curvature.lower()
 
 
-def _is_expr(e) -> bool:
+def _is_expr(e: object) -> TypeGuard[cp.Expression]:
     return isinstance(e, cp.Expression)
 
 
@@ -170,7 +170,7 @@ class _Builder:
         if not _is_expr(e):
             return None
         if e.is_dcp():
-            if self.values is None and not e.is_dcp(dpp=True):
+            if self.values is None and not e.is_dcp(dpp=True):  # type: ignore[call-arg]  # cvxpy's compute_once hides dpp
                 data = [str(a) for a in node.args if not depends_on_activation(a) and _is_expr(memo.get(id(a)))]
                 return (
                     f"`{node}` multiplies per-sample data ({', '.join(f'`{d}`' for d in data) or 'two data quantities'})"
@@ -198,7 +198,7 @@ class _Builder:
         if k == "call":
             fn = FUNCTIONS[node.value]
             signs = [_sign(x) for x in args]
-            for a, x, mono in zip(node.args, args, fn.monotonicity(signs)):
+            for a, x, mono in zip(node.args, args, fn.monotonicity(signs), strict=True):
                 if not _is_expr(x):
                     continue
                 incr, decr = mono

@@ -23,6 +23,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,7 @@ NAMED_DIRECTIONS: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {
 }
 
 
-def direction_vectors(direction: str | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, str | None]:
+def direction_vectors(direction: str | Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, str | None]:
     """``(d, perp1, perp2, name)`` for a named direction or a 3-vector (normalized here).
 
     Each vector has shape (3,); ``name`` is the canonical name (``"medial"`` for ``"ulnar"``) or
@@ -142,7 +143,7 @@ class TaskData:
         muscle_names: tuple[str, ...],
         max_force_N: np.ndarray,
         pcsa_cm2: np.ndarray,
-        direction: str | np.ndarray,
+        direction: str | Sequence[float] | np.ndarray,
         targets: Mapping[str, np.ndarray | float] | None = None,
     ) -> TaskData:
         """TaskData for C of shape (N, n_out, n_m) or (n_out, n_m), one direction for the batch.
@@ -160,7 +161,7 @@ class TaskData:
             if dir_arr.shape != (N, 3):
                 raise ValueError(f"per-sample directions must have shape ({N}, 3), got {dir_arr.shape}")
             vecs = [direction_vectors(v)[:3] for v in dir_arr]
-            d, p1, p2 = (np.stack(x) for x in zip(*vecs))
+            d, p1, p2 = (np.stack(x) for x in zip(*vecs, strict=True))
             name = None
         else:
             d, p1, p2, name = direction_vectors(direction)
@@ -174,7 +175,7 @@ class TaskData:
             perp1=p1,
             perp2=p2,
             direction_name=name,
-            targets=dict(targets or {}),
+            targets=_target_arrays(targets or {}),
         )
 
     @classmethod
@@ -230,7 +231,7 @@ class TaskData:
     def with_targets(self, **targets: np.ndarray | float) -> TaskData:
         """The same data with some target values set (scalars are broadcast over the batch)."""
         merged = dict(self.targets)
-        merged.update(targets)
+        merged.update(_target_arrays(targets))
         return _replace(self, targets=merged)
 
     def take(self, index) -> TaskData:
@@ -247,8 +248,13 @@ class TaskData:
         )
 
 
-def _replace(data: TaskData, **changes) -> TaskData:
-    fields = dict(
+def _target_arrays(targets: Mapping[str, np.ndarray | float]) -> dict[str, np.ndarray]:
+    """Target values as arrays (a scalar as a 0-d array: TaskData broadcasts it over the batch)."""
+    return {k: np.asarray(v, dtype=float) for k, v in targets.items()}
+
+
+def _replace(data: TaskData, **changes: Any) -> TaskData:
+    fields: dict[str, Any] = dict(
         C=data.C,
         output_names=data.output_names,
         muscle_names=data.muscle_names,

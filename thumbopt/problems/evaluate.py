@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from thumbopt.errors import SpecError
 from thumbopt.problems.expr import Node
 from thumbopt.problems.functions import ARITHMETIC, FUNCTIONS
 from thumbopt.problems.shape import ProblemShape, component_index
@@ -66,7 +67,7 @@ def evaluate(node: Node, spec: ProblemSpec, shape: ProblemShape, data, activatio
         if k == "quantity":
             return quantity(n.value)
         if k == "component":
-            i = component_index(n, shape, ValueError)
+            i = component_index(n, shape, SpecError)
             return quantity(n.args[0].value)[:, i : i + 1]
         args = [ev(x) for x in n.args]
         if magnitude and k in ("neg", "sub"):  # |-a| = |a|, |a - b| <= |a| + |b|

@@ -272,7 +272,7 @@ def parse_expression(
         raise p.error(f"`{p.seg(body)}` is not a constraint: write lhs <= rhs, lhs >= rhs or lhs == rhs")
     operands = [body.left, *body.comparators]
     out = []
-    for op, lhs, rhs in zip(body.ops, operands[:-1], operands[1:]):
+    for op, lhs, rhs in zip(body.ops, operands[:-1], operands[1:], strict=True):
         sym = COMPARISONS.get(type(op))
         if sym is None:
             raise p.error(f"comparison in `{p.seg(body)}` is not accepted", accepted="<=, >=, ==")

@@ -8,13 +8,20 @@ are reported with the accepted names.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Protocol
 
-from thumbopt.errors import SpecError
 from thumbopt.problems.data import FORCE_NAMES
 from thumbopt.problems.functions import FUNCTIONS
 from thumbopt.problems.node import Node
+
+
+class ErrorFactory(Protocol):
+    """What a failed check raises: ``err(message)``, or ``err(message, accepted=names)`` where the
+    accepted values are known (:class:`~thumbopt.errors.SpecError` is one)."""
+
+    def __call__(self, message: str, *, accepted: Iterable[str] | str | None = None) -> Exception: ...
 
 
 @dataclass(frozen=True)
@@ -59,7 +66,7 @@ class ProblemShape:
         return self.muscle_names
 
 
-def component_index(node: Node, shape: ProblemShape, err: Callable[[str], SpecError]) -> int:
+def component_index(node: Node, shape: ProblemShape, err: ErrorFactory) -> int:
     """Index of ``quantity.component`` in its quantity's vector."""
     base = node.args[0].value
     comps = shape.components(base)
@@ -72,7 +79,7 @@ def check_lengths(
     node: Node,
     shape: ProblemShape,
     parameters: dict,
-    err: Callable[..., SpecError],
+    err: ErrorFactory,
     memo: dict[int, int | None] | None = None,
 ) -> int | None:
     """Length of ``node`` (None for a scalar); raise ``err(...)`` on a shape mismatch."""

@@ -21,7 +21,7 @@ from thumbopt.problems.compiled import CompiledProblem, compile_problem
 from thumbopt.problems.data import TaskData
 from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec
 from thumbopt.solvers.base import SolutionBatch, available_backends, get_backend
-from thumbopt.solvers.contract import Backend, form_for
+from thumbopt.solvers.contract import Backend, DPPSolver, LPSolver, QPSolver, form_for
 
 DEFAULT_SOLVER = "cvxpy:CLARABEL"
 #: Backends tried, in order, for the reference maximum of a fraction target (the first
@@ -54,14 +54,14 @@ def unsupported_reason(backend: Backend | str, problem: CompiledProblem) -> str 
 
 def _solve_with(problem: CompiledProblem, data: TaskData, backend: Backend) -> SolutionBatch:
     """Lower ``data`` to the backend's form, call it, certify and assemble (targets already set)."""
-    form = form_for(backend, problem.kind)
-    if form == "dpp":
+    form = form_for(backend, problem.kind)  # the isinstance checks below hold for that form
+    if form == "dpp" and isinstance(backend, DPPSolver):
         return from_activations(problem, data, backend.solve_dpp(problem.dpp_batch(data)), solver=backend.name)
     lowered = problem.lowered(data)
-    if form == "lp":
+    if form == "lp" and isinstance(backend, LPSolver):
         lp = lowered.standard_lp()
         return from_arrays(problem, data, lowered, lp, backend.solve_lp(lp), solver=backend.name)
-    if form == "qp":
+    if form == "qp" and isinstance(backend, QPSolver):
         qp = lowered.standard_qp()
         return from_arrays(problem, data, lowered, qp, backend.solve_qp(qp), solver=backend.name)
     raise SolverError(f"backend {backend.name!r} cannot solve {problem.spec.name!r} ({problem.kind})")

@@ -34,7 +34,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 from thumbopt.errors import SpecError
 from thumbopt.problems.expr import QUANTITIES, Node, parse_expression, printable
@@ -64,7 +64,7 @@ class FractionOfMax:
     reference: ProblemSpec
 
 
-Target = Union[FixedTarget, FractionOfMax]
+Target = FixedTarget | FractionOfMax
 
 
 @dataclass(frozen=True)

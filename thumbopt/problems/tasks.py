@@ -14,7 +14,7 @@ import numpy as np
 
 from thumbopt.problems.compiled import CompiledProblem, compile_problem
 from thumbopt.problems.data import TaskData
-from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec, spec_from_mapping
+from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec, Target, spec_from_mapping
 
 OFF_AXIS = 0.17  # Valero-Cuevas et al. (2003): perpendicular components <= 17 % (about 10 degrees)
 TORQUE_LIMIT_NM = 0.05  # Valero-Cuevas et al. (2003) simulation 1: |tip torque| <= 0.05 N m
@@ -109,6 +109,7 @@ def MaxForceFreeTorque(direction=None, off_axis: float = OFF_AXIS) -> Task:
 
 def _target_task(name: str, sense: str, objective: str, direction, target_fraction, target_N, off_axis,
                  torque_limit) -> Task:
+    target: Target
     if target_N is not None:
         target = FixedTarget(float(target_N))
     else:
