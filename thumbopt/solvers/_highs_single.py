@@ -153,10 +153,10 @@ class HighsSingle:
                 return HighsAnswer("infeasible", None, None, farkas, None, float("nan"), iters)
             if status == "unbounded":
                 sol = h_.getSolution()
-                x = np.array(sol.col_value, dtype=float) if sol.value_valid else None
+                x_at = np.array(sol.col_value, dtype=float) if sol.value_valid else None
                 st, has, ray = h_.getPrimalRay()
                 r = np.asarray(ray, dtype=float) if has else None
-                return HighsAnswer("unbounded", x, None, None, r, float("inf"), iters)
+                return HighsAnswer("unbounded", x_at, None, None, r, float("inf"), iters)
             return HighsAnswer(status, None, None, None, None, float("nan"), iters)
         except Exception:  # noqa: BLE001 - a per-problem failure is a status, never an exception
             return HighsAnswer("failed", None, None, None, None, float("nan"), 0)

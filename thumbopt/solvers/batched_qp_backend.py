@@ -63,7 +63,7 @@ class BatchedQPBackend:
             y=res.y,
             nu=res.nu,
             status=res.status,
-            seconds=res.seconds / max(res.N, 1),
+            seconds=np.full(res.N, res.seconds / max(res.N, 1)),  # the batch time, shared out
             fallbacks=res.fallbacks,
             warnings=tuple(warnings),
             certificate=(res.primal_residual, res.dual_residual, res.gap),  # qp_certificate on this qp, x, y, nu

@@ -71,7 +71,7 @@ class BatchedSimplexBackend:
             x=res.x,
             y=res.y,
             status=res.status,
-            seconds=res.seconds / max(res.N, 1),
+            seconds=np.full(res.N, res.seconds / max(res.N, 1)),  # the batch time, shared out
             fallbacks=int(res.fallbacks),
             warnings=tuple(warnings),
             certificate=(res.primal_residual, res.dual_residual, res.gap),  # lp_certificate on this lp, x, y

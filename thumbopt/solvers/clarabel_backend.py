@@ -124,7 +124,7 @@ class ClarabelBackend:
                     z = np.asarray(sol.z)
                     nu[i] = z[:p]
                     y[i] = z[p : p + m]
-            except Exception as exc:  # one sample's failure never loses the batch
+            except Exception as exc:  # noqa: BLE001 - one sample's failure never loses the batch
                 st = "failed"
                 solver = None  # rebuild on the next sample
                 notes.append(f"clarabel: sample {i} raised {type(exc).__name__}: {exc}")

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -187,7 +187,7 @@ def lp_qp_only(backend: str, problem: ProblemInfo) -> str | None:
     return None
 
 
-def form_for(backend: Any, kind: str) -> str | None:
+def form_for(backend: object, kind: str) -> str | None:
     """The form (``"lp"``, ``"qp"``, ``"dpp"``) in which ``backend`` takes a problem of ``kind``,
     or None when it has no entry point for it (see the module docstring for the order)."""
     order = {"LP": ("lp", "qp", "dpp"), "QP": ("qp", "dpp"), "conic": ("dpp",)}.get(kind, ())

@@ -90,7 +90,7 @@ class CvxpyBackend:
                 st = STATUS_MAP.get(prob.status, "failed")
                 if a.value is not None:
                     acts[i] = a.value
-            except Exception as exc:  # one sample's failure never loses the batch
+            except Exception as exc:  # noqa: BLE001 - one sample's failure never loses the batch
                 st = "failed"
                 failures += 1
                 if failures == 1:

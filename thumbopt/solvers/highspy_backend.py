@@ -117,7 +117,7 @@ class HighspyBackend:
                     sol = h.getSolution()
                     x[i] = np.asarray(sol.col_value)
                     y[i] = -np.asarray(sol.row_dual)
-            except Exception as exc:  # one sample's failure never loses the batch
+            except Exception as exc:  # noqa: BLE001 - one sample's failure never loses the batch
                 st = "failed"
                 notes.append(f"highspy: sample {i} raised {type(exc).__name__}: {exc}")
             status[i] = st

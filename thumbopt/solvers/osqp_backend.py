@@ -105,7 +105,7 @@ class OsqpBackend:
                     dual = np.asarray(res.y)
                     nu[i] = dual[:p]
                     y[i] = np.maximum(dual[p : p + m], 0.0)
-            except Exception as exc:  # one sample's failure never loses the batch
+            except Exception as exc:  # noqa: BLE001 - one sample's failure never loses the batch
                 st = "failed"
                 solver = None  # set up again on the next sample
                 notes.append(f"osqp: sample {i} raised {type(exc).__name__}: {exc}")
