@@ -41,6 +41,7 @@ from __future__ import annotations
 import inspect
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -48,7 +49,7 @@ from scipy.stats import qmc
 
 from thumbopt.errors import SpecError
 from thumbopt.model import literature
-from thumbopt.model.spec import INTRINSIC, Body, ModelSpec
+from thumbopt.model.spec import INTRINSIC, Body, ModelSpec, Vec3, vec3
 from thumbopt.model.thumb import ThumbModel
 from thumbopt.pathfit.proxies import (
     CapsuleProxy,
@@ -295,13 +296,13 @@ class _Problem:
             cb = closest_point_on_capsule(b, np.asarray(p.axis_start_m), np.asarray(p.axis_end_m), p.radius_m)
         return a, b, ca, cb
 
-    def segments(self, a, b, ca, cb) -> list:
+    def segments(self, a, b, ca, cb) -> list[tuple[str, np.ndarray, str, np.ndarray, str | None]]:
         bo, bi = self.setup.origin.body, self.setup.insertion.body
-        segs = [(bo, a, bi, b, None)]
+        segs: list[tuple[str, np.ndarray, str, np.ndarray, str | None]] = [(bo, a, bi, b, None)]
         if ca is not None:
             segs.append((bo, ca, bo, a, None if self.origin_proxy is None else self.origin_proxy.bone))
         if cb is not None:
-            segs.append((bi, b, bi, cb, self.insertion_proxy.bone))
+            segs.append((bi, b, bi, cb, None if self.insertion_proxy is None else self.insertion_proxy.bone))
         return segs
 
     def force(self, x: np.ndarray) -> np.ndarray:
@@ -348,12 +349,13 @@ class _Problem:
                 raise StopIteration
 
         x0 = np.clip(np.asarray(x0, dtype=float), self.lower, self.upper)
-        kwargs = {"callback": stop_when_force_settles} if _HAS_CALLBACK else {"ftol": 1e-12, "xtol": 1e-12}
+        opts: dict[str, Any] = {"ftol": 1e-15, "xtol": 1e-15, "gtol": 1e-15}
+        opts.update({"callback": stop_when_force_settles} if _HAS_CALLBACK else {"ftol": 1e-12, "xtol": 1e-12})
         if not _HAS_CALLBACK:
             warnings.warn("scipy < 1.16: least_squares has no callback, so the fit stops at ftol/xtol 1e-12 "
                           "instead of the seed's force-change criterion", RuntimeWarning, stacklevel=2)
         res = least_squares(self.residuals, x0, bounds=(self.lower, self.upper), method="trf", jac=self.jacobian,
-                            **{"ftol": 1e-15, "xtol": 1e-15, "gtol": 1e-15, **kwargs}, x_scale=1.0,
+                            **opts, x_scale=1.0,
                             max_nfev=self.options.max_nfev)
         stop = {-2: "force change <= tol", -1: "improper input", 0: "max_nfev", 1: "gtol", 2: "ftol", 3: "xtol",
                 4: "ftol and xtol"}.get(res.status, str(res.status))
@@ -413,10 +415,13 @@ def _muscle_fit(prob: _Problem, x: np.ndarray, starts: tuple[StartResult, ...], 
                 options: FitOptions) -> MuscleFit:
     a, b, ca, cb = prob.points(x)
     c = prob.clearance(x)
-    tup = lambda v: None if v is None else tuple(float(t) for t in v)
+
+    def tup(v: np.ndarray | None) -> Vec3 | None:
+        return None if v is None else vec3(v)
+
     return MuscleFit(
         muscle=prob.muscle, setup=prob.setup, origin_frame=prob.fo, insertion_frame=prob.fi,
-        x_mm=tuple(float(v) for v in x), origin_m=tup(a), insertion_m=tup(b), origin_attachment_m=tup(ca),
+        x_mm=tuple(float(v) for v in x), origin_m=vec3(a), insertion_m=vec3(b), origin_attachment_m=tup(ca),
         insertion_attachment_m=tup(cb), fmax_N=prob.fmax, fitted_force_N=prob.force(x), target_force_N=prob.target,
         clearance_m=c.reshape(2, -1).min(axis=1), moment_arm_m=prob.seg.moment_arms(a, b), starts=starts,
         spread=spread, options=options,

@@ -16,6 +16,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,19 +154,24 @@ def rebuild_from_record(spec: ModelSpec, record: dict, *, proxies: ProxySet | No
     options = FitOptions(**record["options"])
     fits = {}
     for m, d in record["muscles"].items():
-        starts = tuple(StartResult(**{k: tuple(v) if isinstance(v, list) else v for k, v in st.items()})
-                       for st in d["starts"])
+        starts = tuple(_start_result(st) for st in d["starts"])
         fits[m] = muscle_fit_at(spec, m, d["x_mm"], proxies=proxies, options=options, starts=starts,
                                 spread=d["spread"])
     found = record.get("solution_from") or f"the fit run against {record['proxies']}"
     return FitRun(fitted_spec(spec, fits, proxies), fits, proxies, solution_from=found)
 
 
+def _start_result(d: dict[str, Any]) -> StartResult:
+    """A :class:`StartResult` from its record (JSON lists back to tuples)."""
+    values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+    return StartResult(**values)
+
+
 # ============================================================================ record
 def fit_record(run: FitRun) -> dict:
     """A JSON-able record of the fit: options, and per muscle the result, every start and the spread
     (and ``solution_from`` for a rebuilt model: the starts and spread are that fit run's)."""
-    out = {"format": RECORD_FORMAT, "proxies": _proxy_id(run.proxies)}
+    out: dict[str, Any] = {"format": RECORD_FORMAT, "proxies": _proxy_id(run.proxies)}
     if run.solution_from:
         out["solution_from"] = run.solution_from
     out.update(options=None, muscles={})

@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from thumbopt.errors import InputError, SpecError
+from thumbopt.model.spec import Vec3, vec3
 
 PROXY_FILE = "bone_proxies.toml"
 PROXY_FORMAT = "thumbopt-bone-proxies-1"
@@ -139,6 +140,13 @@ class Mesh:
     path: str
 
 
+def _data_text(el: ET.Element, path: Path, key: str) -> str:
+    """The text of a DataArray element; an empty element is an InputError."""
+    if el.text is None:
+        raise InputError("an empty DataArray", file=str(path), key=key, accepted="ASCII VTK XML PolyData")
+    return el.text
+
+
 def read_vtp(path: str | Path) -> Mesh:
     """Read an ASCII VTK XML PolyData file (points and polygons; polygons fanned to triangles)."""
     path = Path(path)
@@ -154,7 +162,7 @@ def read_vtp(path: str | Path) -> Mesh:
     if da is None or da.get("format", "ascii") != "ascii":
         raise InputError("no ASCII Piece/Points/DataArray", file=str(path), key="Piece/Points/DataArray",
                          accepted="ASCII VTK XML PolyData")
-    v = np.array(da.text.split(), dtype=float)
+    v = np.array(_data_text(da, path, "Piece/Points/DataArray").split(), dtype=float)
     if v.size % 3:
         raise InputError("point count is not a multiple of 3", file=str(path), key="Piece/Points/DataArray")
     verts = v.reshape(-1, 3)
@@ -163,11 +171,11 @@ def read_vtp(path: str | Path) -> Mesh:
     if polys is not None:
         arrays = {a.get("Name"): a for a in polys.findall("DataArray")}
         if "connectivity" in arrays and "offsets" in arrays:
-            conn = np.array(arrays["connectivity"].text.split(), dtype=int)
-            offs = np.array(arrays["offsets"].text.split(), dtype=int)
+            conn = np.array(_data_text(arrays["connectivity"], path, "Piece/Polys/connectivity").split(), dtype=int)
+            offs = np.array(_data_text(arrays["offsets"], path, "Piece/Polys/offsets").split(), dtype=int)
             starts = np.concatenate([[0], offs[:-1]])
             out = []
-            for s, e in zip(starts, offs):
+            for s, e in zip(starts, offs, strict=True):
                 for k in range(s + 1, e - 1):
                     out.append((conn[s], conn[k], conn[k + 1]))
             tris = np.array(out, dtype=int).reshape(-1, 3)
@@ -203,8 +211,9 @@ def derive_capsule(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]
     return a, b, r
 
 
-def _rounded(v, decimals: int = DECIMALS_M) -> tuple[float, ...]:
-    return tuple(round(float(x), decimals) + 0.0 for x in v)
+def _rounded(v, decimals: int = DECIMALS_M) -> Vec3:
+    """The three numbers of ``v`` rounded to ``decimals`` (no negative zero)."""
+    return vec3(round(float(x), decimals) + 0.0 for x in v)
 
 
 def written_capsule(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[tuple, tuple, float]:
@@ -244,7 +253,7 @@ def _vec3(d: dict, key: str, where: str, file: str) -> tuple[float, float, float
     v = d.get(key)
     if not isinstance(v, list) or len(v) != 3 or not all(isinstance(x, (int, float)) for x in v):
         raise SpecError("expected a list of 3 numbers", file=file, key=f"{where}.{key}")
-    return tuple(float(x) for x in v)
+    return vec3(v)
 
 
 def _str(d: dict, key: str, where: str, file: str, default: str | None = None) -> str:

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from thumbopt.errors import SpecError
-from thumbopt.model.spec import ModelSpec
+from thumbopt.model.spec import ModelSpec, vec3
 from thumbopt.pathfit.proxies import ProxySet
 
 #: Rows: the body-frame components of palmar, radial, distal; i.e. palmar = -z, radial = +x,
@@ -210,29 +210,29 @@ def anatomical_frame(spec: ModelSpec, body: str) -> AnatomicalFrame:
         R, p = _body_in_base(spec, body) if body != spec.base_body else (np.eye(3), np.zeros(3))
         origin = -R.T @ p  # the base origin (CMC centre) in this body's frame
         rot = R.T @ CARPAL_AXES  # palmar, radial, distal of the base frame, in this body's frame
-        return AnatomicalFrame(body, "carpal", tuple(float(x) for x in origin), tuple(tuple(float(x) for x in r) for r in rot),
+        return AnatomicalFrame(body, "carpal", vec3(origin), tuple(vec3(r) for r in rot),
                                "hand axes of the Holzbaur 2005 carpal frame (+x radial, +y proximal, +z dorsal), origin at "
                                f"the CMC centre (origin of {spec.base_body!r})")
     b = spec.body(body)
-    children = [c for c in spec.bodies if c.parent == body and c.joint is not None]
+    children = [(c, c.joint) for c in spec.bodies if c.parent == body and c.joint is not None]
     if len(children) != 1:
         raise SpecError(f"body {body!r} needs exactly one child joint for an anatomical frame", key=f"body {body!r}",
                         accepted="a thumb bone of the chain with a distal joint")
-    child = children[0]
+    child, joint = children[0]
     origin = np.array(b.child_offset_m, dtype=float)  # the proximal joint centre in the body frame
     d = np.asarray(child.parent_offset_m, dtype=float) - origin
     d /= np.linalg.norm(d)
-    coord = spec.coordinate(child.joint.coordinate)
-    axis = np.asarray(child.parent_offset_rotation) @ np.asarray(child.joint.axis, dtype=float)
-    axis = axis / np.linalg.norm(axis) * np.sign(child.joint.slope) * coord.anatomical_sign  # anatomical flexion
+    coord = spec.coordinate(joint.coordinate)
+    axis = np.asarray(child.parent_offset_rotation) @ np.asarray(joint.axis, dtype=float)
+    axis = axis / np.linalg.norm(axis) * np.sign(joint.slope) * coord.anatomical_sign  # anatomical flexion
     palmar = np.cross(axis, d)
     palmar -= palmar @ d * d
     palmar /= np.linalg.norm(palmar)
     radial = np.cross(d, palmar)
     R = np.stack([palmar, radial, d], axis=1)
-    return AnatomicalFrame(body, "bone", tuple(float(x) for x in origin), tuple(tuple(float(x) for x in r) for r in R),
-                           f"origin at the proximal joint centre of {body!r}; distal toward joint {child.joint.name!r}; "
-                           f"palmar = motion under anatomical flexion of {child.joint.coordinate!r}")
+    return AnatomicalFrame(body, "bone", vec3(origin), tuple(vec3(r) for r in R),
+                           f"origin at the proximal joint centre of {body!r}; distal toward joint {joint.name!r}; "
+                           f"palmar = motion under anatomical flexion of {joint.coordinate!r}")
 
 
 def _moves(spec: ModelSpec, body: str) -> bool:

@@ -244,7 +244,10 @@ def markdown(rep: PathfitReport) -> str:
         header.append("arms_mm")
     rows = []
     for r in rep.moment_arms:
-        within = "-" if r.smutz_mean_mm is None else ("yes" if abs(r.model_mm - r.smutz_mean_mm) <= r.smutz_sd_mm else "no")
+        if r.smutz_mean_mm is None or r.smutz_sd_mm is None:  # (the two are given together)
+            within = "-"
+        else:
+            within = "yes" if abs(r.model_mm - r.smutz_mean_mm) <= r.smutz_sd_mm else "no"
         row = [r.muscle, r.dof, r.posture, r.model_mm, "-" if r.smutz_mean_mm is None else r.smutz_mean_mm,
                "-" if r.smutz_sd_mm is None else r.smutz_sd_mm, within, "yes" if r.sign_opposite else "no"]
         if "arms_mm" in header:
@@ -309,7 +312,7 @@ def _nearest_bone(d: dict) -> str:
 def _active_bounds(d: dict) -> str:
     names = ["o.palmar", "o.radial", "o.distal", "i.palmar", "i.radial", "i.distal"]
     x, lo, hi = (np.asarray(d[k], dtype=float) for k in ("x_mm", "lower_mm", "upper_mm"))
-    at = [f"{n}={'lo' if abs(v - a) < 1e-6 else 'hi'}" for n, v, a, b in zip(names, x, lo, hi)
+    at = [f"{n}={'lo' if abs(v - a) < 1e-6 else 'hi'}" for n, v, a, b in zip(names, x, lo, hi, strict=True)
           if abs(v - a) < 1e-6 or abs(v - b) < 1e-6]
     return ", ".join(at) or "-"
 
