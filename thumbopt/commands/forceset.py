@@ -22,6 +22,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -113,7 +114,7 @@ def _seed_rows(fs, off_axis: float) -> list[dict]:
 
 def _context(model, q, label, limit, off_axis) -> dict:
     return {"model": model.name, "posture": label,
-            "coordinates_deg": {c: float(math.degrees(v)) for c, v in zip(model.coordinate_names, q)},
+            "coordinates_deg": {c: float(math.degrees(v)) for c, v in zip(model.coordinate_names, q, strict=True)},
             "muscles": list(model.muscle_names), "output_names": list(model.output_names),
             "torque_limit_applies_to": list(model.output_names[3:]),
             "off_axis": off_axis, "frame": "tip: +x palmar, +y ulnar, +z proximal (N)"}
@@ -135,7 +136,7 @@ def cmd_forceset(args) -> int:
     elif args.format == "csv":
         rows = [["vertex", i, float(x), float(y), float(z), ""] for i, (x, y, z) in enumerate(s.vertices_N)]
         rows += [["facet", i, float(n[0]), float(n[1]), float(n[2]), float(h)]
-                 for i, (n, h) in enumerate(zip(s.facet_normals, s.facet_offsets_N))]
+                 for i, (n, h) in enumerate(zip(s.facet_normals, s.facet_offsets_N, strict=True))]
         sys.stdout.write(format_csv(["kind", "index", "x", "y", "z", "offset_N"], rows))
     else:
         lim = "none (the force zonotope)" if math.isinf(limit) else f"{limit:g} N m on {', '.join(model.output_names[3:])}"
@@ -195,7 +196,7 @@ def cmd_map(args) -> int:
     seed = _seed_rows(fs, off_axis)
     w = np.cos(np.radians(lat))[:, None] * np.ones_like(sup)  # cell areas on the sphere
     i_max = np.unravel_index(np.argmax(sup), sup.shape)
-    summary = {"strongest_direction_deg": {"lon": float(lon[i_max[1]]), "lat": float(lat[i_max[0]])},
+    summary: dict[str, Any] = {"strongest_direction_deg": {"lon": float(lon[i_max[1]]), "lat": float(lat[i_max[0]])},
                "strongest_max_force_N": float(sup[i_max]),
                "mean_max_force_N": float((sup * w).sum() / w.sum()),
                "mean_max_force_cone_N": float((cone * w).sum() / w.sum())}
@@ -208,7 +209,7 @@ def cmd_map(args) -> int:
     elif args.format == "csv":
         LON, LAT = np.meshgrid(lon, lat)
         rows = [[float(a), float(b), float(d[0]), float(d[1]), float(d[2]), float(x), float(y)]
-                for a, b, d, x, y in zip(LON.ravel(), LAT.ravel(), D, sup.ravel(), cone.ravel())]
+                for a, b, d, x, y in zip(LON.ravel(), LAT.ravel(), D, sup.ravel(), cone.ravel(), strict=True)]
         sys.stdout.write(format_csv(["lon_deg", "lat_deg", "x", "y", "z", "max_force_N", "max_force_cone_N"], rows))
     else:
         print(f"maximal tip force over {sup.size} directions ({step:g} deg grid), {model.name}, posture {label}")
@@ -221,7 +222,7 @@ def cmd_map(args) -> int:
         from thumbopt.report.forcesets_figures import MapMark, MapPanel, force_map_figure
 
         slon, slat = vectors_to_lonlat(SEED_VECTORS)
-        marks = [MapMark(d, float(a), float(b)) for d, a, b in zip(SEED_DIRECTIONS, slon, slat)]
+        marks = [MapMark(d, float(a), float(b)) for d, a, b in zip(SEED_DIRECTIONS, slon, slat, strict=True)]
         lim = "no torque limit" if math.isinf(limit) else f"|tip torque| <= {limit:g} N m"
         fig = force_map_figure(lon, lat, [MapPanel("maximal force in each direction (support of the set)", sup),
                                           MapPanel(f"within the seed's cone (perpendicular <= {off_axis:g} x along)", cone)],

@@ -120,7 +120,7 @@ def _posture_q(model, args) -> tuple[np.ndarray, str]:
         return model.posture(args.posture), args.posture
     q = model.coords_from_degrees(args.coords)
     out = [f"{c.name}={math.degrees(v):g} (range {math.degrees(c.range_rad[0]):g}..{math.degrees(c.range_rad[1]):g})"
-           for c, v in zip(model.spec.coordinates, q)
+           for c, v in zip(model.spec.coordinates, q, strict=True)
            if not c.range_rad[0] - RANGE_TOLERANCE <= v <= c.range_rad[1] + RANGE_TOLERANCE]
     if out and not args.allow_out_of_range:
         raise InputError(f"outside the model's coordinate range: {', '.join(out)} deg", file=args.model, key="--coords",
@@ -314,7 +314,7 @@ def cmd_c_matrix(args) -> int:
     elif args.format == "json":
         print(json.dumps({
             "model": model.name, "posture": args.posture or "coords",
-            "coordinates_deg": {c: math.degrees(float(v)) for c, v in zip(model.coordinate_names, q)},
+            "coordinates_deg": {c: math.degrees(float(v)) for c, v in zip(model.coordinate_names, q, strict=True)},
             "outputs": list(outputs), "muscles": list(muscles),
             "units": {o: ("N" if o.startswith("force") else "N m") + " per unit activation" for o in outputs},
             "frame": "tip: +x palmar, +y ulnar, +z proximal",

@@ -78,7 +78,7 @@ def solution_record(sol, i: int = 0) -> dict:
         "solver": sol.solver,
         "status": str(sol.status[i]),
         "objective": _num(sol.objective[i]),
-        "activations": {m: _num(a) for m, a in zip(sol.muscle_names, sol.activations[i])},
+        "activations": {m: _num(a) for m, a in zip(sol.muscle_names, sol.activations[i], strict=True)},
         "force_N": [_num(f) for f in sol.force_N[i]],
         "torque_Nm": [_num(t) for t in sol.torque_Nm[i]],
         "torque_names": list(sol.torque_names),

@@ -68,7 +68,8 @@ def print_summary(summary, spec, methods: list[dict] | None = None) -> None:
     for r in summary.table3:
         rows.append([r["simulation"], r["kinematics"], r["moment_arms"], r["max_forces"], r["posture"],
                      _f(r["mean_ratio"]), _f(r["sd_ratio"]), _f(r["published_mean_ratio"]), _f(r["published_sd_ratio"])])
-    primary = next((m["label"] for m in methods or [] if m.get("primary")), None)
+    methods = methods or []
+    primary = next((m["label"] for m in methods if m.get("primary")), None)
     about = f", method {primary}" if primary and len(methods) > 1 else ""
     print(f"Table 3 analog ({spec.name}{about}): Monte Carlo mean force / human mean force (Valero-Cuevas 2003), "
           "mean and SD over the five directions")
