@@ -23,8 +23,10 @@ import json
 import math
 import os
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -74,9 +76,12 @@ def one_core():
         os.sched_setaffinity(0, old)
 
 
-def _best(fn, repeat: int) -> tuple[float, float, object]:
-    """(best wall s, its CPU s, last result) of ``repeat`` calls."""
-    best, cpu, out = math.inf, math.inf, None
+T = TypeVar("T")
+
+
+def _best(fn: Callable[[], T], repeat: int) -> tuple[float, float, T]:
+    """(best wall s, its CPU s, last result) of ``repeat`` >= 1 calls."""
+    best, cpu = math.inf, math.inf
     for _ in range(repeat):
         t, c = time.perf_counter(), time.process_time()
         out = fn()

@@ -132,9 +132,9 @@ def lowdim_set(C: np.ndarray, t: np.ndarray) -> dict:
     elif dim == 2:
         u, v, w = Vt[0], Vt[1], np.cross(Vt[0], Vt[1])
         xy = np.stack([(P - c) @ u, (P - c) @ v], axis=1)
-        hull = _hull2d(xy, REL_TOL * scale * scale)
-        verts = P[hull]
-        m = len(hull)
+        ring = _hull2d(xy, REL_TOL * scale * scale)
+        verts = P[ring]
+        m = len(ring)
         normals += [w, -w]
         offsets += [float(w @ c), float(-w @ c)]
         polys += [list(range(m)), list(range(m))[::-1]]
@@ -154,7 +154,7 @@ def lowdim_set(C: np.ndarray, t: np.ndarray) -> dict:
         # qhull triangulates: merge the triangles of one plane into its facet polygon
         groups: list[tuple[np.ndarray, float, set[int]]] = []
         flat = REL_TOL * float(np.abs(P).max())  # of the set's own size: C may be far larger
-        for eq, simplex in zip(hull.equations, hull.simplices):
+        for eq, simplex in zip(hull.equations, hull.simplices, strict=True):
             for n_g, h_g, members in groups:
                 if n_g @ eq[:3] > 1 - 1e-12 and abs(h_g + eq[3]) <= flat and (np.abs(P[simplex] @ n_g - h_g) <= flat).all():
                     members.update(remap[int(j)] for j in simplex)

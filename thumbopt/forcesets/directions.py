@@ -21,7 +21,7 @@ SEED_VECTORS = np.array([DIRECTIONS[d] for d in SEED_DIRECTIONS], dtype=float)
 
 
 def _sign_name(v) -> str:
-    return "".join(f"{'+' if c > 0 else '-'}{a}" for c, a in zip(v, "xyz") if c != 0)
+    return "".join(f"{'+' if c > 0 else '-'}{a}" for c, a in zip(v, "xyz", strict=True) if c != 0)
 
 
 #: 26 directions: the 6 axes, 12 edge and 8 corner diagonals of a cube about the tip, named by

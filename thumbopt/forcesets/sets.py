@@ -334,7 +334,7 @@ def _replace_sample(packed: dict, i: int, low: dict) -> None:
     packed["fvstart"] = _starts(np.concatenate([fv_old_counts[:f0], pn_new, fv_old_counts[f1:]]))
     edges = set()
     for p in polys:
-        for a, b in zip(p, p[1:] + p[:1]):
+        for a, b in zip(p, p[1:] + p[:1], strict=True):
             if a != b:
                 edges.add((min(a, b), max(a, b)))
     E = np.array(sorted(edges), dtype=np.int64).reshape(-1, 2)

@@ -217,9 +217,9 @@ def _mean_set(spec, cell, posture: str, model, opt: ForceSetOptions) -> dict[str
         return {"status": "singular"}
     fs = feasible_sets(s.C, opt.torque_limit_Nm)
     one = fs[0].to_dict()
-    one["support_seed_N"] = dict(zip(SEED_DIRECTIONS, fs.support(SEED_VECTORS)[0].tolist()))
-    one["cone_max_seed_N"] = dict(zip(SEED_DIRECTIONS, fs.cone_max(SEED_VECTORS, opt.off_axis)[0].tolist()))
-    one["angles_anatomical_deg"] = dict(zip(s.anatomical_dofs, np.asarray(s.angles_anatomical_deg)[0].tolist()))
+    one["support_seed_N"] = dict(zip(SEED_DIRECTIONS, fs.support(SEED_VECTORS)[0].tolist(), strict=True))
+    one["cone_max_seed_N"] = dict(zip(SEED_DIRECTIONS, fs.cone_max(SEED_VECTORS, opt.off_axis)[0].tolist(), strict=True))
+    one["angles_anatomical_deg"] = dict(zip(s.anatomical_dofs, np.asarray(s.angles_anatomical_deg)[0].tolist(), strict=True))
     return one
 
 
