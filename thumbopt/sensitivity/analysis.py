@@ -19,6 +19,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.stats import norm
@@ -57,7 +58,7 @@ class OutputIndices:
 def kept_blocks(certified: np.ndarray, block_size: int) -> np.ndarray:
     """(n_blocks,) True where every row of the block is certified; certified (rows,) in design order."""
     c = np.asarray(certified, dtype=bool)
-    return c.reshape(-1, block_size).all(axis=1)
+    return np.asarray(c.reshape(-1, block_size).all(axis=1))
 
 
 def _problem(groups: Sequence[str]) -> dict:
@@ -83,7 +84,7 @@ def sobol_output(groups: Sequence[str], y: np.ndarray, certified: np.ndarray, se
     z = norm.ppf(0.5 + settings.confidence / 2)
     s1, st = np.asarray(S["S1"]), np.asarray(S["ST"])
     s1c, stc = np.asarray(S["S1_conf"]), np.asarray(S["ST_conf"])
-    checks = {
+    checks: dict[str, Any] = {
         "sum_S1": float(s1.sum()), "sum_S1_conf": float(z * np.std(np.asarray(S["S1_conf_all"]).sum(axis=1), ddof=1)),
         "ST_minus_S1": [float(v) for v in st - s1],
         "interval_gap": [float(v) for v in (st + stc) - (s1 - s1c)],

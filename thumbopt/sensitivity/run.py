@@ -124,10 +124,15 @@ def run_chunk(plan: Plan, chunk: Chunk, context: str) -> ChunkResult:
 
 
 class SensitivityStore(ResultsStore):
-    """The study store (atomic per-task files, progress.json, fingerprint, resume) for chunks."""
+    """The study store (atomic per-task files, progress.json, fingerprint, resume) for chunks.
 
-    def save(self, res: ChunkResult) -> None:
-        self.store_task(res.chunk, res.context, res.table, res.meta)
+    ResultsStore is used by duck typing (a Plan has ``name``, ``tasks()`` and ``fingerprint()``, a
+    Chunk a ``key``) while its signatures name the study's types: hence the ignores below, until
+    they take Protocols.
+    """
+
+    def save(self, res: ChunkResult) -> None:  # type: ignore[override]
+        self.store_task(res.chunk, res.context, res.table, res.meta)  # type: ignore[arg-type]
 
 
 def execute_chunks(plan: Plan, tasks, on_result: Callable[[ChunkResult], None], *, workers: int = 1) -> None:
@@ -172,7 +177,7 @@ class SensitivityResult:
 def run_design(plan: Plan, out_dir: str | Path, *, resume: bool = False, workers: int = 1,
                on_progress: Callable[[ChunkResult], None] | None = None) -> SensitivityResult:
     """Run (or continue) ``plan`` into ``out_dir``; write samples, indices and the manifest."""
-    store = SensitivityStore(out_dir, plan)
+    store = SensitivityStore(out_dir, plan)  # type: ignore[arg-type]  # see SensitivityStore
     todo = store.open(resume)
     t0 = time.perf_counter()
 
@@ -205,11 +210,11 @@ def analyze_table(plan: Plan, table: pa.Table, *, workers: int = 1) -> Sensitivi
         parts.append((ci, context, table.take(pa.array(sel[np.argsort(row[sel])]))))
     if workers > 1 and len(parts) > 1:
         with ProcessPoolExecutor(max_workers=min(workers, len(parts))) as pool:
-            done = list(pool.map(_analyze_context, [plan] * len(parts), *zip(*parts)))
+            done = list(pool.map(_analyze_context, [plan] * len(parts), *zip(*parts, strict=True)))
     else:
         done = [_analyze_context(plan, *p) for p in parts]
     indices, groups, kinds = {}, {}, {}
-    for (_, context, _), (idx, names, k) in zip(parts, done):
+    for (_, context, _), (idx, names, k) in zip(parts, done, strict=True):
         indices[context], groups[context] = idx, names
         kinds.update(k)
     return SensitivityResult(plan, indices, groups, kinds)

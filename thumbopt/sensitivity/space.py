@@ -111,11 +111,13 @@ class ParameterSpace:
     def to_variates(self, unit: np.ndarray, nominal: BaseVariates) -> BaseVariates:
         """``nominal`` (every variate at its mean) with the design's parameters set from ``unit`` (n, P)."""
         z = self.standard(unit)
-        blocks = {b: (None if getattr(nominal, b) is None else np.array(getattr(nominal, b), dtype=float))
-                  for b in ("joint_angles", "moment_arms", "pcsa", "bone_lengths", "extensor_hood")}
+        blocks = {b: np.array(v, dtype=float) for b in ("joint_angles", "moment_arms", "pcsa", "bone_lengths",
+                                                        "extensor_hood") if (v := getattr(nominal, b)) is not None}
         for j, p in enumerate(self.parameters):
-            blocks[p.block][(slice(None), *p.index)] = z[:, j]
-        return BaseVariates(**blocks)
+            where: tuple[slice | int, ...] = (slice(None), *p.index)
+            blocks[p.block][where] = z[:, j]  # (a parameter's block is one the nominal variates have)
+        return BaseVariates(blocks["joint_angles"], blocks["moment_arms"], blocks["pcsa"], blocks.get("bone_lengths"),
+                            blocks.get("extensor_hood"))
 
 
 def standard_quantile(u: np.ndarray, distribution: str, lo: float = -np.inf, hi: float = np.inf,
@@ -167,7 +169,7 @@ def thumb_space(dists: TaskDistributions, grouping: str) -> ParameterSpace:
         for k, m in enumerate(dists.muscles):
             if dists.hood_nominal[k] > 0:
                 out.append(Parameter(f"hood_{m}", "extensor_hood", m, "extensor_hood", (k,), "uniform"))
-    if dists.bone_mean_m is not None:
+    if dists.bone_mean_m is not None and dists.bone_sd_m is not None:  # (given together)
         for i, bone in enumerate(BONES):
             sd = dists.bone_sd_m[i]
             if sd > 0:

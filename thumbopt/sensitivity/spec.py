@@ -93,7 +93,10 @@ class SensitivitySpec:
             d = replace(d, seed=int(seed))
         if samples is not None:
             _check_count(d.method, int(samples), lambda msg, acc: SpecError(msg, key="--samples", accepted=acc))
-            d = replace(d, **{"samples" if d.method == "sobol" else "trajectories": int(samples)})
+            if d.method == "sobol":
+                d = replace(d, samples=int(samples))
+            else:
+                d = replace(d, trajectories=int(samples))
         return replace(self, design=d)
 
     def to_dict(self) -> dict[str, Any]:
@@ -162,7 +165,7 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
     if sim not in levels:
         raise err(f"unknown simulation {sim}", "simulation", accepted=sorted(levels))
     cell = Cell(*levels[sim])
-    for fname, level in zip(("kinematics", "moment_arms", "max_forces"), levels[sim]):
+    for fname, level in zip(("kinematics", "moment_arms", "max_forces"), levels[sim], strict=True):
         if level not in study.factors[fname]:
             raise err(f"simulation {sim} needs {fname} = {level!r}, which {study_path.name} does not list",
                       "simulation", accepted=", ".join(str(c.simulation) for c in study.cells))
@@ -209,8 +212,9 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
         raise err("confidence must lie in (0, 1)", "design.confidence", accepted="e.g. 0.95")
     if not 0 <= get["max_dropped_fraction"] < 1:
         raise err("max_dropped_fraction must lie in [0, 1)", "design.max_dropped_fraction")
-    design = DesignSettings(**{k: (float(v) if k in ("confidence", "max_dropped_fraction") else v)
-                               for k, v in get.items()})
+    values: dict[str, Any] = {k: (float(v) if k in ("confidence", "max_dropped_fraction") else v)
+                              for k, v in get.items()}
+    design = DesignSettings(**values)
     hd = typed(d, "extensor_hood", dict, {})
     for k in hd:
         if k not in ("vary", "half_width"):
