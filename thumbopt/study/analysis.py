@@ -43,6 +43,7 @@ import csv
 import io
 from dataclasses import dataclass, field
 from importlib import resources
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -207,14 +208,14 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
     pub = published_table3(published)
     sim_levels = {v: k for k, v in SIMULATION_NUMBER.items()}
     groups = []
-    for a, b in zip(starts, ends):
+    for a, b in zip(starts, ends, strict=True):
         k = int(key_s[a])
         d_i = k % len(d_names)
         p_i = (k // len(d_names)) % len(p_names)
         groups.append((k // (len(d_names) * len(p_names)), str(p_names[p_i]), str(d_names[d_i]), order[a:b]))
     groups.sort(key=lambda g: (g[0], postures.index(g[1]) if g[1] in postures else 9,
                                directions.index(g[2]) if g[2] in directions else 9))
-    rows = []
+    rows: list[dict[str, Any]] = []
     for sim_n, posture, direction, idx in groups:
         cert = certified[idx]
         use = counted[idx]

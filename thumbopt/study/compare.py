@@ -204,7 +204,7 @@ class Comparison:
         """(simulation, posture, direction) present, in the studies' order."""
         seen: list[tuple[int, str, str]] = []
         for r in self.rows.values():
-            for s, p, d in zip(*_group_starts(r)):
+            for s, p, d in zip(*_group_starts(r), strict=True):
                 if (s, p, d) not in seen:
                     seen.append((s, p, d))
         pi = {p: i for i, p in enumerate(self.postures)}
@@ -319,7 +319,7 @@ class Comparison:
                         "n_singular": singular, "n_certified": n_cert,
                         "certified_share": n_cert / max(1, r.certified.size - singular),
                         "n_not_certified": int(r.certified.size - singular - n_cert),
-                        "statuses": "; ".join(f"{k} {v}" for k, v in sorted(zip(names.tolist(), counts.tolist()),
+                        "statuses": "; ".join(f"{k} {v}" for k, v in sorted(zip(names.tolist(), counts.tolist(), strict=True),
                                                                             key=lambda kv: -kv[1])),
                         "fallbacks": m.fallbacks, "target_max_rel_error": _max(np.array([_target_error(*(x[g] for x in (r.force, r.target, r.certified)))
                                                                 for g in _group_masks(r)]))})
@@ -343,7 +343,7 @@ def _max(x: np.ndarray) -> float:
 
 def _group_masks(r: _Rows) -> list[np.ndarray]:
     """Boolean masks of the rows of each (simulation, posture, direction) group of ``r``."""
-    return [(r.simulation == s) & (r.posture == p) & (r.direction == d) for s, p, d in zip(*_group_starts(r))]
+    return [(r.simulation == s) & (r.posture == p) & (r.direction == d) for s, p, d in zip(*_group_starts(r), strict=True)]
 
 
 def _group_starts(r: _Rows):
@@ -473,16 +473,16 @@ def comparison_of(tables: list[tuple[str, pa.Table, dict[str, Any]]]) -> Compari
         for x in np.unique(cols["direction"].astype(str)):
             directions.append(str(x)) if x not in directions else None
         labels = method_labels(table)
-        for info, label in zip(_methods_of(manifest, cols, labels, d), labels):
+        for info, label in zip(_methods_of(manifest, cols, labels, d), labels, strict=True):
             name = info.label
             if name in rows:
                 name = f"{name}@{Path(d).name}"
             rows[name] = _rows_of(cols, label, muscles, postures, directions)
             methods.append(replace(info, label=name))
     primary = str((first_m.get("analysis") or {}).get("method") or "")
-    labels = [m.label for m in methods]
+    names = [m.label for m in methods]
     return Comparison(tuple(d for d, _, _ in tables), fp or "", tuple(methods), muscles or (), rows,
-                      tuple(postures), tuple(directions), primary if primary in labels else labels[0])
+                      tuple(postures), tuple(directions), primary if primary in names else names[0])
 
 
 def load_comparison(directories: list[str | Path]) -> Comparison:

@@ -506,7 +506,7 @@ def _orthogonal_options(od: dict, err) -> OrthogonalOptions:
     for k in od:
         if k not in ("torque_components", *choices):
             raise err(f"unknown key {k!r}", f"orthogonal.{k}", accepted=["torque_components", *choices])
-    out = {}
+    out: dict[str, Any] = {}
     if "torque_components" in od:
         v = od["torque_components"]
         pair = tuple(v) if isinstance(v, list) else ()

@@ -37,7 +37,10 @@ ALL_FIVE = NORMALIZED + ("distal",)
 class SampleFilter(Protocol):
     """Decides which samples of one (cell, posture) a summary averages."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The filter's name in a study spec (``validity``)."""
+        ...
 
     def valid(self, forces: dict[str, np.ndarray], certified: dict[str, np.ndarray], posture: str) -> np.ndarray:
         """(N,) bool from per-direction maximal forces (N,) N and their certification (N,) bool."""
