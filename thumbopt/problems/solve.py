@@ -22,7 +22,7 @@ from thumbopt.problems.compiled import CompiledProblem, compile_problem
 from thumbopt.problems.data import TaskData
 from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec
 from thumbopt.solvers.base import SolutionBatch, get_backend
-from thumbopt.solvers.contract import Backend, form_for
+from thumbopt.solvers.contract import Backend, DPPSolver, LPSolver, QPSolver, form_for
 
 DEFAULT_SOLVER = "cvxpy:CLARABEL"
 #: Backends tried, in order, for the reference maximum of a fraction target (the first
@@ -55,16 +55,23 @@ def unsupported_reason(backend: Backend | str, problem: CompiledProblem) -> str 
 
 def _solve_with(problem: CompiledProblem, data: TaskData, backend: Backend) -> SolutionBatch:
     """Lower ``data`` to the backend's form, call it, certify and assemble (targets already set)."""
-    form = form_for(backend, problem.kind)
-    if form == "dpp":
+    form = form_for(backend, problem.kind)  # the isinstance checks below hold for that form
+    if form == "dpp" and isinstance(backend, DPPSolver):
         return from_activations(problem, data, backend.solve_dpp(problem.dpp_batch(data)), solver=backend.name)
-    with timing.phase("lowering"):
-        lowered = problem.lowered(data)
-        std = lowered.standard_lp() if form == "lp" else lowered.standard_qp() if form == "qp" else None
-    if form in ("lp", "qp"):
-        answer = backend.solve_lp(std) if form == "lp" else backend.solve_qp(std)
+    if form == "lp" and isinstance(backend, LPSolver):
+        with timing.phase("lowering"):
+            lowered = problem.lowered(data)
+            lp = lowered.standard_lp()
+        lp_answer = backend.solve_lp(lp)
         with timing.phase("assembly"):
-            return from_arrays(problem, data, lowered, std, answer, solver=backend.name)
+            return from_arrays(problem, data, lowered, lp, lp_answer, solver=backend.name)
+    if form == "qp" and isinstance(backend, QPSolver):
+        with timing.phase("lowering"):
+            lowered = problem.lowered(data)
+            qp = lowered.standard_qp()
+        qp_answer = backend.solve_qp(qp)
+        with timing.phase("assembly"):
+            return from_arrays(problem, data, lowered, qp, qp_answer, solver=backend.name)
     raise SolverError(f"backend {backend.name!r} cannot solve {problem.spec.name!r} ({problem.kind})")
 
 

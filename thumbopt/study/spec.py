@@ -25,9 +25,9 @@ from typing import Any
 
 from thumbopt.errors import SpecError
 from thumbopt.limits import MAX_SEED, MAX_STUDY_SAMPLES, STUDY_BYTES_PER_SAMPLE
-from thumbopt.study.methods import DEFAULT_SOLVER, Method, default_label, parse_methods
 from thumbopt.model.orthogonal import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS, TORQUE_PAIRS
 from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS, POSTURES_ANATOMICAL_DEG
+from thumbopt.study.methods import DEFAULT_SOLVER, Method, default_label, parse_methods
 
 FACTORS = {
     "kinematics": ("experimental", "orthogonal"),
@@ -506,7 +506,7 @@ def _orthogonal_options(od: dict, err) -> OrthogonalOptions:
     for k in od:
         if k not in ("torque_components", *choices):
             raise err(f"unknown key {k!r}", f"orthogonal.{k}", accepted=["torque_components", *choices])
-    out = {}
+    out: dict[str, Any] = {}
     if "torque_components" in od:
         v = od["torque_components"]
         pair = tuple(v) if isinstance(v, list) else ()
