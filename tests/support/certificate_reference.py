@@ -49,6 +49,8 @@ import numpy as np
 
 #: Fraction of a variable's box below which its value counts as that fraction (see above).
 MAGNITUDE_FLOOR = 1e-4
+#: float64's unit roundoff: the gap leaves out the rounding error bound of computing f and D.
+UNIT_ROUNDOFF = float(np.finfo(float).eps) / 2
 #: Entries of x, y, nu smaller than this in absolute value are taken as 0: below it the product of
 #: two numbers underflows in float64, so no relative statement can be made about them (about
 #: 1.5e-154; data in any physical units are far above it).
@@ -149,7 +151,10 @@ def certificate(P, q, G, h, A, b, lb, ub, x, y, nu) -> tuple[np.ndarray, np.ndar
             "kn,kn->k", lbf, zl)
         T = T + np.einsum("km,km->k", np.abs(h), yp) + b_nu_mag + np.einsum("kn,kn->k", np.abs(ubf), zu) + np.einsum(
             "kn,kn->k", np.abs(lbf), zl)
-        gap = _ratio(np.abs(f - D), np.maximum(np.maximum(np.abs(f), np.abs(D)), MAGNITUDE_FLOOR * T))
+        Rb = np.einsum("kn,kn->k", np.abs(ubf) + np.abs(lbf), grad_scale + mult_scale)
+        n_terms = q.shape[1] + G.shape[1] + (A.shape[1] if A is not None else 0) + 4
+        err = 2.0 * n_terms * UNIT_ROUNDOFF * (T + Rb)
+        gap = _ratio(np.maximum(np.abs(f - D) - err, 0.0), np.maximum(np.maximum(np.abs(f), np.abs(D)), MAGNITUDE_FLOOR * T))
     bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) & nu_ok)
     for arr in (primal, dual, gap):
         arr[bad | ~np.isfinite(arr)] = np.inf

@@ -22,6 +22,12 @@ The floors below only matter for optima of a few 1e-4 of the box or less:
   ``max(|f(x)|, |D|)``, but at least ``MAGNITUDE_FLOOR`` times the magnitude the terms of f and
   D can have over the box (``ub'|P|ub + |q|.ub + |h|.y+ + |b|.|nu| + |ub|.zu + |lb|.zl`` with
   ``ub_j = max(|x_j|, box_j)``): a gap of eps is a relative error of at most eps in the objective.
+  What float64 cannot resolve is left out of the numerator: the rounding error bound of computing
+  f and D, ``2 (n + m + p + 4) u`` (u = 2**-53) times the magnitudes of their terms, the bound
+  multipliers' terms included (``sum_j (|ub_j| + |lb_j|) (|P_j| u + |q_j| + |G_j|'y+ +
+  |A_j|'|nu|)``). It matters only where the row multipliers are large against the objective:
+  a zero optimum at a vertex whose rows are nearly dependent (y of 1e5 for forces of 1e2 N, the
+  reduced costs then exact only to 1e-10), which no solver's answer could otherwise certify.
 
 Here ``box_j`` is the largest finite bound of x_j in absolute value (1 for an activation in
 [0, 1]); for a variable without one (an epigraph variable) it is the magnitude its rows give it
@@ -58,6 +64,10 @@ MAGNITUDE_FLOOR = 1e-4
 #: Entries of x, y, nu smaller than this in absolute value are taken as 0: below it the product of
 #: two numbers underflows in float64, so no relative statement can be made about them (about
 #: 1.5e-154; data in any physical units are far above it).
+#: float64's unit roundoff (2**-53): the gap leaves out the rounding error bound of computing f and
+#: D, ``2 (n + m + p + 4) u`` times the sum of the magnitudes of their terms (a standard bound for
+#: sums and dot products of that length, with room to spare).
+UNIT_ROUNDOFF = float(np.finfo(float).eps) / 2
 UNDERFLOW = float(np.sqrt(np.finfo(float).tiny))
 
 _OPTIONS = dict(nogil=True, error_model="numpy")
@@ -240,6 +250,7 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
         uzm = 0.0
         lz = 0.0
         lzm = 0.0
+        Rb = 0.0
         for j in range(n):
             rj = grad[j]
             zu = _max(rj, 0.0)
@@ -257,6 +268,12 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
             uzm += abs(ubf[j]) * zu
             lz += lbf[j] * zl
             lzm += abs(lbf[j]) * zl
+            # the terms zu, zl are made of (their rounding: D's rounding bound below)
+            zmag = gscale[j] + mscale[j]
+            if finu[j]:
+                Rb += abs(ubf[j]) * zmag
+            if finl[j]:
+                Rb += abs(lbf[j]) * zmag
             u[j] = ubox  # (u is not needed any more: the box magnitudes for the quadratic term)
         du = _ratio(dinf, dscale)
 
@@ -284,7 +301,8 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
             bnm += abs(b[k, i]) * abs(nuf[i])
         D = -0.5 * quad - hy - bn - uz + lz
         T = T + hym + bnm + uzm + lzm
-        gp = _ratio(abs(f - D), _max(_max(abs(f), abs(D)), floor * T))
+        err = (2.0 * (n + m + p + 4) * UNIT_ROUNDOFF) * (T + Rb)
+        gp = _ratio(_max(abs(f - D) - err, 0.0), _max(_max(abs(f), abs(D)), floor * T))
 
         primal[k] = pr if ok and math.isfinite(pr) else math.inf
         dual[k] = du if ok and math.isfinite(du) else math.inf
