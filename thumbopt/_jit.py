@@ -30,8 +30,7 @@ import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TextIO
-
+from typing import Any, TextIO, TypeVar
 
 
 def notice(what: str) -> str:
@@ -87,8 +86,9 @@ from numba.core import event as _numba_event  # noqa: E402
 from numba.core import types  # noqa: E402
 from numba.extending import intrinsic  # noqa: E402
 
-if CACHE_DIR is not None and _numba_config.CACHE_DIR != CACHE_DIR:  # numba was imported earlier
-    _numba_config.CACHE_DIR = CACHE_DIR
+# numba's config module sets its settings at import (from the environment): mypy does not see them.
+if CACHE_DIR is not None and _numba_config.CACHE_DIR != CACHE_DIR:  # type: ignore[attr-defined]  # numba imported earlier
+    _numba_config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]
 
 
 
@@ -110,14 +110,21 @@ FASTMATH = frozenset({"contract", "arcp", "nsz"})
 _NO_NRT = _no_refcount_option()
 
 
-def njit(*, nrt: bool = True, **options: Any):
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def njit(*, nrt: bool = True, **options: Any) -> Callable[[_F], _F]:
     """numba's ``njit`` with ``cache=True`` (compiled once, loaded from the cache after); ``nrt=False``
     compiles without reference counting where this numba allows it (for functions that allocate
-    nothing: no atomic increments and decrements of every array argument per call)."""
-    return numba.njit(cache=True, **options, **({} if nrt else _NO_NRT))
+    nothing: no atomic increments and decrements of every array argument per call).
+
+    Typed as keeping the function's signature: the callers call the compiled function as they
+    would the Python one (none uses the dispatcher's own attributes)."""
+    flags: dict[str, Any] = {"cache": True, **options, **({} if nrt else _NO_NRT)}
+    return numba.njit(**flags)
 
 
-_OPTIONS = dict(nogil=True, error_model="numpy", fastmath=set(FASTMATH))
+_OPTIONS: dict[str, Any] = dict(nogil=True, error_model="numpy", fastmath=set(FASTMATH))
 #: Decorator of the kernel's entry point: compiled once and cached, GIL released, no reference
 #: counting (nothing in the kernel allocates). Without the last, the atomic reference-count
 #: updates of the ~30 array arguments of one call cost about 0.4 us per LP, more than the
@@ -202,4 +209,4 @@ def first_call(what: str, fn: Callable[..., Any], *args: Any, stream: TextIO | N
 
 def max_threads() -> int:
     """Threads numba can use in this process (``NUMBA_NUM_THREADS``, by default the core count)."""
-    return int(_numba_config.NUMBA_NUM_THREADS)
+    return int(_numba_config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # (set at import)

@@ -420,7 +420,6 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
     k = C.shape[1] - 3
     n = C.shape[2]
     FMAX = normals.shape[1]
-    VMAX = verts.shape[1]
     GF = np.empty((3, n))
     GT = np.empty((max(k, 1), n))
     fnorm = np.empty(n)
@@ -631,7 +630,7 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
         tot = 0
         vol = 0.0
         for g in range(nf):
-            for q in range(pn[s, g]):
+            for _ in range(pn[s, g]):
                 pflat[s, tot] = uniq_of[tot]
                 tot += 1
             vol += offsets[s, g] * areas[g] / 3.0

@@ -17,6 +17,7 @@ or -1 for ``all``) and a sign (+1 or -1). Statuses: ``NO_WRAP``, ``INSIDE``, ``W
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +42,7 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
 GL_X = 0.5 * (_GL_X + 1.0)
 GL_W = 0.5 * _GL_W
 
-_OPTS = dict(nogil=True, error_model="numpy")
+_OPTS: dict[str, Any] = dict(nogil=True, error_model="numpy")
 _INLINE = dict(_OPTS, inline="always")
 
 

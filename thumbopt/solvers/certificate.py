@@ -54,6 +54,7 @@ is this function.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -70,7 +71,7 @@ MAGNITUDE_FLOOR = 1e-4
 UNIT_ROUNDOFF = float(np.finfo(float).eps) / 2
 UNDERFLOW = float(np.sqrt(np.finfo(float).tiny))
 
-_OPTIONS = dict(nogil=True, error_model="numpy")
+_OPTIONS: dict[str, Any] = dict(nogil=True, error_model="numpy")
 
 
 @njit(nrt=False, inline="always", **_OPTIONS)

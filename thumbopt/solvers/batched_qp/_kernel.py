@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
+from typing import Any
 
 import numpy as np
 
@@ -62,12 +63,12 @@ _EPS = 1e-15
 
 #: Compiled once and cached on disk (``cache=True``, :func:`thumbopt._jit.njit`); IEEE arithmetic
 #: (fastmath was tried: no faster here).
-_OPTS = dict(error_model="numpy", nogil=True)
+_OPTS: dict[str, Any] = dict(error_model="numpy", nogil=True)
 #: Functions that allocate nothing run without numba's reference counting (``nrt=False``):
 #: passing arrays to small helpers in the inner loops would otherwise cost atomic
 #: increments and decrements per call, which numba's pruning pass does not always remove
 #: (measured: 40x slower constraint scans).
-_NOALLOC = dict(_OPTS, nrt=False)
+_NOALLOC: dict[str, Any] = dict(_OPTS, nrt=False)
 #: The small helpers of the inner loops are also inlined at numba IR level: an array argument is
 #: passed as a struct of seven words, so a call with eight arrays costs more than the work of
 #: the helper. The larger steps (factor, rotations, polish) stay calls: inlining them too was no
@@ -517,8 +518,8 @@ def _solve_one(P, q, G, h, A, b, lb, ub, x, y, nu, wrow, W, params):
     max_iter = int(params[4])
     max_prox = int(params[5])
     J, R, L = W.J, W.R, W.L
-    d, z, r, u, xk, qk, rownorm = W.d, W.z, W.r, W.u, W.xk, W.qk, W.rownorm
-    act, asg, isact = W.act, W.asg, W.isact
+    u, xk, qk, rownorm = W.u, W.xk, W.qk, W.rownorm
+    act, asg = W.act, W.asg
     # row norms (for choosing the most violated row) and the boxes (for the violation tolerance)
     for e in range(p):
         t = 0.0

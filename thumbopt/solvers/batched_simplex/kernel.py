@@ -51,8 +51,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from thumbopt._jit import bits_float, float_bits, kernel_inline, kernel_jit
 
 # Status codes of one LP (the driver maps them to status words).
@@ -82,7 +80,9 @@ def _pow2_above(v):
     """
     if not (v > 0.0) or not (v < _INF):
         return 1.0
-    e = ((float_bits(v) >> 52) & 0x7FF) + 1  # biased exponent of 2v, rounded down to a power of two
+    # biased exponent of 2v, rounded down to a power of two (the ignore: mypy sees an @intrinsic
+    # with numba's typing context as its first parameter; compiled code passes x alone)
+    e = ((float_bits(v) >> 52) & 0x7FF) + 1  # type: ignore[call-arg]
     return bits_float(min(max(e, 1023 - 1000), 1023 + 1000) << 52)
 
 
