@@ -90,10 +90,13 @@ class MusclePath:
         self.pt_kind = np.array([_POINT_KINDS[pt.kind] for pt in self.points], dtype=np.int64)
         self.pt_body = np.array([bi[pt.body] for pt in self.points], dtype=np.int64)
         self.pt_loc = np.array([pt.location_m for pt in self.points], dtype=float).reshape(P, 3)
-        self.pt_coord = np.array([self._idx[pt.coordinate] if pt.kind == "conditional" else 0 for pt in self.points],
-                                 dtype=np.int64)
-        self.pt_lo = np.array([pt.range_rad[0] if pt.kind == "conditional" else 0.0 for pt in self.points])
-        self.pt_hi = np.array([pt.range_rad[1] if pt.kind == "conditional" else 0.0 for pt in self.points])
+        self.pt_coord = np.zeros(P, dtype=np.int64)
+        self.pt_lo, self.pt_hi = np.zeros(P), np.zeros(P)
+        for i, pt in enumerate(self.points):
+            if pt.kind == "conditional":
+                assert pt.coordinate is not None and pt.range_rad is not None  # a conditional point has both (check_spec)
+                self.pt_coord[i] = self._idx[pt.coordinate]
+                self.pt_lo[i], self.pt_hi[i] = pt.range_rad
         self.moving = [i for i, pt in enumerate(self.points) if pt.kind == "moving"]
         self.mov_index = np.full(P, -1, dtype=np.int64)
         self.mov_index[self.moving] = np.arange(len(self.moving))

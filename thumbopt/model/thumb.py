@@ -145,6 +145,8 @@ class ThumbModel:
 
     @property
     def muscle_names(self) -> tuple[str, ...]:
+        """The muscles of the columns (the ``muscles`` field, always chosen by ``__post_init__``)."""
+        assert self.muscles is not None
         return self.muscles
 
     @property
@@ -174,12 +176,12 @@ class ThumbModel:
     def max_force_N(self) -> np.ndarray:
         """(n_muscles,) maximal isometric forces stored in the model."""
         by = {m.name: m for m in self.spec.muscles}
-        return np.array([by[m].max_isometric_force_N for m in self.muscles])
+        return np.array([by[m].max_isometric_force_N for m in self.muscle_names])
 
     @property
     def pcsa_cm2(self) -> np.ndarray:
         """(n_muscles,) literature PCSA (cm^2), for muscle stress."""
-        return literature.pcsa_cm2(self.muscles)[0]
+        return literature.pcsa_cm2(self.muscle_names)[0]
 
     # ------------------------------------------------------------------ compiled parts
     @cached_property
@@ -189,7 +191,7 @@ class ThumbModel:
     @cached_property
     def paths(self) -> dict[str, MusclePath]:
         by = {m.name: m for m in self.spec.muscles}
-        return {m: MusclePath(by[m], self.chain, self.spec) for m in self.muscles if by[m].has_path}
+        return {m: MusclePath(by[m], self.chain, self.spec) for m in self.muscle_names if by[m].has_path}
 
     @cached_property
     def anatomical_sign(self) -> np.ndarray:
@@ -309,15 +311,15 @@ class ThumbModel:
         """(N, n_q, n_muscles) -dL/dq of the paths (m); NaN columns for muscles without a path."""
         q = self._q(q)
         pose = pose or self.chain.pose(q)
-        R = np.full((q.shape[0], self.n_q, len(self.muscles)), np.nan)
-        work = [(k, m) for k, m in enumerate(self.muscles) if m in self.paths]
+        R = np.full((q.shape[0], self.n_q, len(self.muscle_names)), np.nan)
+        work = [(k, m) for k, m in enumerate(self.muscle_names) if m in self.paths]
         if q.shape[0] >= PARALLEL_MIN_SAMPLES and len(work) > 1:
             # numpy releases the GIL in its array kernels: two threads use both cores.
             with ThreadPoolExecutor(max_workers=_threads()) as pool:
                 results = list(pool.map(lambda km: self.paths[km[1]].evaluate(pose, q).moment_arm_m, work))
         else:
             results = [self.paths[m].evaluate(pose, q).moment_arm_m for _, m in work]
-        for (k, _), r in zip(work, results):
+        for (k, _), r in zip(work, results, strict=True):
             R[:, :, k] = r
         return R
 
@@ -327,10 +329,10 @@ class ThumbModel:
         Entries the table does not have are zero (e.g. OPP and APL do not cross the MP joint).
         """
         table = literature.smutz_moment_arms(posture)
-        mean = np.zeros((self.n_q, len(self.muscles)))
+        mean = np.zeros((self.n_q, len(self.muscle_names)))
         sd = np.zeros_like(mean)
         for i, c in enumerate(self.spec.coordinates):
-            for k, m in enumerate(self.muscles):
+            for k, m in enumerate(self.muscle_names):
                 e = table.get((c.anatomical_dof, m))
                 if e is not None:
                     mean[i, k] = c.anatomical_sign * e.mean_mm * 1e-3
@@ -352,19 +354,19 @@ class ThumbModel:
         """
         q = self._q(q)
         R = self.geometric_moment_arms(q, pose)
-        tabled = [k for k, m in enumerate(self.muscles) if m not in self.paths]
+        tabled = [k for k, m in enumerate(self.muscle_names) if m not in self.paths]
         if tabled:
             names = np.broadcast_to(np.asarray(self.nearest_posture(q) if posture is None else posture), (q.shape[0],))
             for name in np.unique(names):
                 mean, _ = self.literature_moment_arms(str(name))
                 rows = names == name
-                R[np.ix_(rows, np.arange(self.n_q), tabled)] = mean[:, tabled][None]
+                R[np.ix_(rows, np.arange(self.n_q), np.asarray(tabled))] = mean[:, tabled][None]
         hood = self.extensor_hood if extensor_hood is None else extensor_hood
         return self.add_extensor_hood(R) if hood else R
 
     def add_extensor_hood(self, R: np.ndarray) -> np.ndarray:
         """Copy of R (N, n_q, n_muscles) with the hood's IP moment arms added (:func:`extensor_hood`)."""
-        return extensor_hood(R, self.muscles, self.ip_index)
+        return extensor_hood(R, self.muscle_names, self.ip_index)
 
     def crosses(self, muscle: str) -> np.ndarray:
         """(n_q,) bool: which coordinates ``muscle`` crosses (from its path bodies, or its table)."""
@@ -430,9 +432,9 @@ class ThumbModel:
         if moment_arms is None:
             R = self.moment_arms(q, posture, pose=pose)
         else:
-            R = np.broadcast_to(np.asarray(moment_arms, dtype=float), (N, self.n_q, len(self.muscles)))
+            R = np.broadcast_to(np.asarray(moment_arms, dtype=float), (N, self.n_q, len(self.muscle_names)))
         F = self.max_force_N if max_force_N is None else np.asarray(max_force_N, dtype=float)
-        F = np.broadcast_to(F, (N, len(self.muscles)))
+        F = np.broadcast_to(F, (N, len(self.muscle_names)))
         Js = self.selected_jacobian(q, pose)
         return self._solve(Js, R * F[:, None, :])
 
@@ -452,7 +454,7 @@ class ThumbModel:
         pose = self.chain.pose(q)
         R = self.moment_arms(q, posture, extensor_hood=False, pose=pose)
         J = self.tip_jacobian(q, pose)
-        out = np.full((N, 3, len(self.muscles)), np.nan)
+        out = np.full((N, 3, len(self.muscle_names)), np.nan)
         Js = J[:, self._selected_rows(), :]
         full = self._solve(Js, R)[:, :3, :]
         if map == "4x4":
@@ -463,7 +465,7 @@ class ThumbModel:
         rigid = self._solve(J3, R[:, keep, :])
         if map == "3x3":
             return rigid
-        for k, m in enumerate(self.muscles):
+        for k, m in enumerate(self.muscle_names):
             crosses_ip = ip is not None and bool(self.crosses(m)[ip])
             out[:, :, k] = full[:, :, k] if crosses_ip else rigid[:, :, k]
         return out
