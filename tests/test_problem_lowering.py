@@ -167,3 +167,15 @@ def test_concatenated_task_data_lowers_to_the_stacked_parts():
         TaskData.concatenate([parts[0], other])
     with pytest.raises(ValueError, match="at least one part"):
         TaskData.concatenate([])
+
+
+def test_lowering_an_unknown_component_is_a_solver_error_naming_the_accepted_ones():
+    # the data's shape lacks a muscle the spec names: lowering's error factory takes accepted=
+    from thumbopt.problems.lowering import lower
+    from thumbopt.problems.shape import ProblemShape
+
+    spec = spec_from_mapping({"sense": "maximize", "objective": "force.x",
+                              "constraints": {"one": f"activation.{MUSCLES[0]} <= 0.5"}})
+    shape = ProblemShape(OUTPUTS, ("other", *MUSCLES[1:]))
+    with pytest.raises(SolverError, match=rf"no component '{MUSCLES[0]}' \(accepted: other, {MUSCLES[1]}, "):
+        lower(spec, shape, synthetic_task_data(2))

@@ -150,15 +150,17 @@ class Analyzer:
             return Dcp(a.constant and b.constant, a.convex and b.convex, a.concave and b.concave,
                        add_sign(a.sign, b.sign))
         if k in ("mul", "div"):
-            return self._product(*args, node=node)
+            a, b = args
+            return self._product(a, b, node=node)
         if k == "call":
             fn = FUNCTIONS[node.value]
             signs = [a.sign for a in args]
             sign = fn.sign(signs)
             if all(a.constant for a in args):
                 return _constant(sign)
-            if isinstance(fn.lowering, Product):
-                return self._product(*args, node=node)
+            if isinstance(fn.lowering, Product):  # (of two arguments: dot)
+                a, b = args
+                return self._product(a, b, node=node)
             convex, concave = _compose(fn.curvature != CONCAVE, fn.curvature != CONVEX, args, fn.monotonicity(signs))
             return Dcp(False, convex, concave, sign)
         raise ValueError(f"cannot analyze {k!r}")  # pragma: no cover

@@ -26,6 +26,7 @@ order off_axis_1 (+, -), off_axis_2 (+, -), axial_torque (+, -).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -210,8 +211,12 @@ class _Lowerer:
         #: ``dot(force, direction)`` in two constraints counts once) is evaluated once per lowering
         self._affine: dict[Node, Aff | None] = {}
 
-    def err(self, message: str) -> SolverError:
-        return SolverError(message)
+    def err(self, message: str, *, accepted: Iterable[str] | str | None = None) -> SolverError:
+        """An :class:`~thumbopt.problems.shape.ErrorFactory`: a SolverError (the spec was checked
+        before lowering, so a failed check here is the caller's), naming what is accepted."""
+        if accepted is None:
+            return SolverError(message)
+        return SolverError(f"{message} (accepted: {accepted if isinstance(accepted, str) else ', '.join(accepted)})")
 
     # -- leaves -------------------------------------------------------------------------------
     def const(self, value) -> Aff:
@@ -357,8 +362,9 @@ class _Lowerer:
                 if rule.nested:
                     args = [self.lower(a, s) for a in node.args]
                 else:
-                    args = [self.try_affine(a) for a in node.args]
-                    if any(a is None for a in args):
+                    maybe = [self.try_affine(a) for a in node.args]
+                    args = [a for a in maybe if a is not None]
+                    if len(args) < len(maybe):
                         raise NotLowerable(f"`{node}`: {fn.name} of a nonlinear argument of unknown sign")
                 pieces = rule.pieces([[a] for a in args])
                 t = self.epigraph_var("max" if s == 1 else "min", pieces, pieces[0].k)
