@@ -211,7 +211,7 @@ class SolutionBatch:
             N, solver=self.solver, muscle_names=self.muscle_names, torque_names=self.torque_names)
         if base.N != N or (base.muscle_names, base.torque_names) != (self.muscle_names, self.torque_names):
             raise ValueError("SolutionBatch.where: the other batch differs in size, muscle or torque names")
-        fields = {}
+        fields: dict[str, Any] = {}  # (the per-sample arrays, by field name)
         for f in SAMPLE_FIELDS:
             mine, theirs = getattr(self, f), getattr(base, f)
             out = np.array(theirs, dtype=np.result_type(mine, theirs), copy=True)
@@ -230,10 +230,10 @@ class SolutionBatch:
         for p in parts[1:]:
             if (p.muscle_names, p.torque_names) != (first.muscle_names, first.torque_names):
                 raise ValueError("SolutionBatch.concatenate: the parts differ in muscle or torque names")
+        arrays: dict[str, Any] = {f: np.concatenate([getattr(p, f) for p in parts]) for f in SAMPLE_FIELDS}
         return replace(first, solver="+".join(dict.fromkeys(p.solver for p in parts)),
                        fallbacks=sum(p.fallbacks for p in parts),
-                       warnings=tuple(dict.fromkeys(w for p in parts for w in p.warnings)),
-                       **{f: np.concatenate([getattr(p, f) for p in parts]) for f in SAMPLE_FIELDS})
+                       warnings=tuple(dict.fromkeys(w for p in parts for w in p.warnings)), **arrays)
 
 
 _REGISTRY: dict[str, Callable[..., Backend]] = {}

@@ -19,6 +19,7 @@ from thumbopt.solvers.base import StandardLP
 from thumbopt.solvers.batched_simplex import farkas_margin
 from thumbopt.solvers.qp import StandardQP
 
+
 def take(qp: StandardQP, index) -> StandardQP:
     """The sub-batch ``index`` (index array, boolean mask or slice) of ``qp``."""
     return StandardQP(qp.P[index], qp.q[index], qp.G[index], qp.h[index], qp.A[index], qp.b[index], qp.lb[index],

@@ -206,7 +206,7 @@ def _solve_all(work: StandardQP, params: np.ndarray, tol: float, chunk_size: int
     ``fallback``).
     """
     N, n, m, p = work.N, work.n, work.m, work.p
-    k = dict(x=np.empty((N, n)), y=np.empty((N, m)), nu=np.empty((N, p)), wrow=np.empty((N, m + p)),
+    k: dict[str, np.ndarray] = dict(x=np.empty((N, n)), y=np.empty((N, m)), nu=np.empty((N, p)), wrow=np.empty((N, m + p)),
              obj=np.empty(N), code=np.zeros(N, dtype=np.int8), iters=np.zeros(N, dtype=np.int64),
              primal=np.full(N, np.inf), dual=np.full(N, np.inf), gap=np.full(N, np.inf),
              certified=np.zeros(N, dtype=bool))
@@ -269,6 +269,7 @@ def _fallback_into(out, qp: StandardQP, bad: np.ndarray, tol: float) -> None:
     sub = take(qp, bad)
     t = min(1e-10, 1e-3 * tol)  # Clarabel's stopping rules are not the certificate: well below tol
     ans = ClarabelBackend(tol_gap_rel=t, tol_feas=t, tol_gap_abs=1e-2 * t).solve_qp(sub)
+    assert ans.y is not None and ans.nu is not None  # the clarabel backend returns both multipliers
     has = np.isfinite(ans.x).all(axis=1) & np.isfinite(ans.y).all(axis=1) & np.isfinite(ans.nu).all(axis=1)
     pr, du, gp = qp_certificate(sub, np.where(has[:, None], ans.x, np.nan), ans.y, ans.nu)
     cert = has & (ans.status == "optimal") & (pr <= tol) & (du <= tol) & (gp <= tol)

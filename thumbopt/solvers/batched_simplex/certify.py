@@ -19,6 +19,7 @@ from thumbopt.solvers.base import StandardLP, lp_certificate
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.result import Answers
 
+
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     """num / den, with 0 where both are 0 (and inf where only den is 0), as the certificate's ratios."""
     out = np.zeros(np.broadcast(num, den).shape)

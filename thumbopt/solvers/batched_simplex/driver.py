@@ -15,9 +15,9 @@ import time
 
 import numpy as np
 
+from thumbopt import _jit, timing
 from thumbopt.errors import SolverError
 from thumbopt.solvers.base import StandardLP
-from thumbopt import _jit, timing
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.certify import certify_chunk, certify_highs
 from thumbopt.solvers.batched_simplex.result import Answers, BatchedLPResult, default_chunk_size
@@ -80,7 +80,7 @@ def solve_standard_lp(
     t0 = time.perf_counter()
     if not isinstance(lp, StandardLP):
         raise SolverError(f"batched-simplex: expected a StandardLP, got {type(lp).__name__}")
-    N, n, m = lp.N, lp.n, lp.m
+    n, m = lp.n, lp.m
     if not (tol > 0.0 and math.isfinite(tol)):
         raise SolverError(f"batched-simplex: tol must be a positive finite number, got {tol!r}")
     chunk_size = default_chunk_size(n, m) if chunk_size is None else int(chunk_size)
