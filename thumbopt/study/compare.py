@@ -69,6 +69,11 @@ def _codes(table: pa.Table, name: str) -> tuple[np.ndarray, list]:
     return codes.ravel().astype(np.int64), values.tolist()
 
 
+def _word(col: tuple[np.ndarray, list], row: int) -> Any:
+    """The value of a coded column ``(codes, values)`` (:func:`_codes`) at ``row``."""
+    return col[1][col[0][row]]
+
+
 def method_labels(table: pa.Table) -> tuple[str, ...]:
     """The methods of a table in the order of their first rows (one unnamed method: ``("",)``)."""
     if "method" not in table.column_names:
@@ -136,7 +141,7 @@ def methods_summary(table: pa.Table) -> list[dict[str, Any]]:
     tuples = np.stack([c[first] for c in levels_codes], axis=1)  # (groups, 4) codes
     firsts = []
     for j in range(1, 5):  # the first row of each group's method, (method, cell), ...: over the groups
-        parent = {}
+        parent: dict[tuple[int, ...], int] = {}
         for g, t in enumerate(map(tuple, tuples[:, :j])):
             parent[t] = min(parent.get(t, first[g]), first[g])
         firsts.append([parent[tuple(t)] for t in tuples[:, :j]])
@@ -149,12 +154,11 @@ def methods_summary(table: pa.Table) -> list[dict[str, Any]]:
         c = cert[idx]
         singular = int((status[0][idx] == singular_code).sum())
         vals = force[idx][c]
-        first = idx[0]
-        word = lambda col: col[1][col[0][first]]  # noqa: E731 - the value of a coded column at the first row
+        row = int(idx[0])  # the group's first row
         out.append({
-            "method": word(label), "problem": word(levels["problem"]), "solver": word(levels["solver"]),
-            "simulation": int(word(sim)), **{k: word(levels[k]) for k in ("kinematics", "moment_arms", "max_forces")},
-            "posture": word(posture), "direction": word(direction), "n_samples": int(idx.size), "n_singular": singular,
+            "method": _word(label, row), "problem": _word(levels["problem"], row), "solver": _word(levels["solver"], row),
+            "simulation": int(_word(sim, row)), **{k: _word(levels[k], row) for k in ("kinematics", "moment_arms", "max_forces")},
+            "posture": _word(posture, row), "direction": _word(direction, row), "n_samples": int(idx.size), "n_singular": singular,
             "n_certified": int(c.sum()),
             "certified_share": float(c.sum() / max(1, idx.size - singular)),
             "force_mean_N": float(np.mean(vals)) if vals.size else float("nan"),

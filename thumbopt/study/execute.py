@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +34,9 @@ from thumbopt import timing
 from thumbopt.errors import InputError
 from thumbopt.study.sampling import TaskSamples, sample_task, task_seed
 from thumbopt.study.spec import Cell, StudySpec
+
+if TYPE_CHECKING:
+    from thumbopt.solvers.base import SolutionBatch
 
 EXECUTORS = ("inprocess", "process", "dask")
 
@@ -83,7 +86,7 @@ class TaskResult:
     methods: tuple[MethodResult, ...]
     primary: str
     torque_names: tuple[str, ...]
-    seconds: dict[str, float] = field(default_factory=dict)
+    seconds: dict[str, Any] = field(default_factory=dict)  # seconds by phase, "lps" a count, "phases" a dict
     warnings: tuple[str, ...] = ()
     spawn_key: tuple[int, ...] = ()
     forcesets: Any = None  # thumbopt.forcesets.study.ForceSetTask with the [forcesets] option
@@ -175,7 +178,7 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
         TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
                        max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction=d)
         for d in spec.directions])
-    solutions = {}
+    solutions: dict[str, SolutionBatch] = {}
     results = {}
     warnings: list[str] = []
     t1 = time.perf_counter()
@@ -342,7 +345,9 @@ def execute(
     from dask.distributed import as_completed
 
     own = client is None
-    client = connect(scheduler) if own else client
+    if client is None:
+        assert scheduler is not None  # check_executor refuses a dask run without one
+        client = connect(scheduler)
     try:
         futures = [client.submit(run_task, spec, c, p, pure=False) for c, p in tasks]
         for f in as_completed(futures):

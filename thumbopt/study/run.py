@@ -25,8 +25,15 @@ from thumbopt.assumptions import as_records
 from thumbopt.errors import InputError, ResultsError, SolverError, SpecError
 from thumbopt.files import os_error_words
 from thumbopt.machine import machine_info
-from thumbopt.study.analysis import (SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, constant_mean, human_forces, summarize,
-                                     write_csv)
+from thumbopt.study.analysis import (
+    SUMMARY_COLUMNS,
+    TABLE3_COLUMNS,
+    Summary,
+    constant_mean,
+    human_forces,
+    summarize,
+    write_csv,
+)
 from thumbopt.study.compare import METHODS_SUMMARY_COLUMNS, method_rows, methods_summary
 from thumbopt.study.execute import check_executor, check_study_methods, connect, execute, preflight, study_plan
 from thumbopt.study.spec import StudySpec
@@ -73,7 +80,7 @@ def _versions() -> dict[str, str]:
 
 
 def _data_sources(spec: StudySpec) -> dict[str, Any]:
-    out = {}
+    out: dict[str, Any] = {}
     for name in DATA_FILES:
         data = resources.files("thumbopt.data").joinpath(name).read_bytes()
         out[f"thumbopt/data/{name}"] = hashlib.sha256(data).hexdigest()
@@ -157,6 +164,7 @@ def run_study(
             file, key = spec.key_of("solver")
             raise SpecError(str(exc), file=file, key=key) from None
         if executor == "dask":
+            assert scheduler is not None  # check_executor refuses a dask run without one
             client = connect(scheduler)
     try:
         todo = store.open(plan)

@@ -35,15 +35,28 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from thumbopt import timing
-
 from thumbopt.model import literature
 from thumbopt.model.conditioning import jacobian_condition
-from thumbopt.model.orthogonal import ANATOMICAL_DOFS, OrthogonalThumbModel, bone_lengths_m, hood_moment_arms, posture_deg
-from thumbopt.model.thumb import HOOD_ALIAS, POSTURES_ANATOMICAL_DEG, ThumbModel, extensor_hood, hood_fractions, wrench_matrix
+from thumbopt.model.orthogonal import (
+    ANATOMICAL_DOFS,
+    OrthogonalThumbModel,
+    bone_lengths_m,
+    hood_moment_arms,
+    posture_deg,
+)
+from thumbopt.model.thumb import (
+    HOOD_ALIAS,
+    POSTURES_ANATOMICAL_DEG,
+    ThumbModel,
+    extensor_hood,
+    hood_fractions,
+    wrench_matrix,
+)
 from thumbopt.study.spec import POSTURES, Cell, OrthogonalOptions, StudySpec
 
 MAX_REDRAWS = 200
@@ -247,7 +260,7 @@ def task_distributions(spec: StudySpec, cell: Cell, posture: str, model: ThumbMo
     lit_mean, lit_sd = smutz_table(posture, muscles)
     pcsa_mean, pcsa_sd = literature.pcsa_cm2(muscles)
     pcsa_sd = pcsa_sd * (1.0 if "max_forces" in vary else 0.0)
-    common = dict(cell=cell, posture=posture, muscles=muscles, distribution=spec.distribution,
+    common: dict[str, Any] = dict(cell=cell, posture=posture, muscles=muscles, distribution=spec.distribution,
                   truncation=spec.truncation, moment_arm_scale=1.0 if "moment_arms" in vary else 0.0,
                   moment_arm_mean_m=lit_mean, moment_arm_sd_m=lit_sd, pcsa_mean_cm2=pcsa_mean, pcsa_sd_cm2=pcsa_sd,
                   holzbaur_dofs=h_dofs, hood_half_width=float(hood_half_width), orthogonal=spec.orthogonal)
@@ -260,7 +273,7 @@ def task_distributions(spec: StudySpec, cell: Cell, posture: str, model: ThumbMo
                                  bone_sd_m=None, **common)
     o_mean, _ = posture_deg(posture)
     bl_mean, bl_sd = bone_lengths_m()
-    holzbaur = {}
+    holzbaur: dict[str, Any] = {}
     if cell.moment_arms == "model":
         holzbaur = dict(holzbaur_angle_mean_deg=h_mean, holzbaur_angle_sd_deg=h_sd, holzbaur_angle_lo_deg=h_lo,
                         holzbaur_angle_hi_deg=h_hi)
@@ -297,14 +310,13 @@ def _positive(mean, sd, z) -> np.ndarray:
 def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: ThumbModel) -> TaskSamples:
     """Parameters and C matrices of the samples whose standard variates are ``v`` (pure)."""
     cell, posture, muscles = dists.cell, dists.posture, dists.muscles
-    N = v.N
     notes: dict = {}
 
     # ---------------------------------------------------------------- joint angles
     sign_h = model.anatomical_sign
     h_dofs = dists.holzbaur_dofs
     anat = np.clip(dists.angle_mean_deg + dists.angle_sd_deg * v.joint_angles, dists.angle_lo_deg, dists.angle_hi_deg)
-    notes["joint_angle_mean_anatomical_deg"] = dict(zip(dists.angle_dofs, anat.mean(axis=0).round(3).tolist()))
+    notes["joint_angle_mean_anatomical_deg"] = dict(zip(dists.angle_dofs, anat.mean(axis=0).round(3).tolist(), strict=True))
     if cell.kinematics == "experimental":
         q = np.radians(anat) * sign_h
         q_h = q

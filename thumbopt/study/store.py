@@ -38,6 +38,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
+
 # The atomic writers live in thumbopt.files (every layer writes through them); re-exported here.
 from thumbopt.files import atomic_write, atomic_write_bytes, atomic_write_text, os_error_words  # noqa: F401
 from thumbopt.model.orthogonal import ANATOMICAL_DOFS
@@ -82,8 +83,10 @@ def _anatomical_angles_deg(res: TaskResult) -> dict[str, np.ndarray]:
     s = res.samples
     N = s.q_rad.shape[0]
     out = {d: np.full(N, np.nan) for d in ANATOMICAL_DOFS}
+    angles = s.angles_anatomical_deg
     for j, d in enumerate(s.anatomical_dofs):
-        out[d] = s.angles_anatomical_deg[:, j]
+        assert angles is not None  # (given with anatomical_dofs)
+        out[d] = angles[:, j]
     return out
 
 
@@ -183,7 +186,7 @@ def task_metadata(res: TaskResult) -> dict[str, Any]:
         methods[m.label] = {"problem": m.problem, "solver": m.solver, "role": m.role, "kind": m.kind,
                             "seconds": m.seconds, "problems": m.problems, "fallbacks": m.fallbacks,
                             "warnings": list(m.warnings), "n_certified": int(m.certified.sum()),
-                            "statuses": {str(k): int(v) for k, v in zip(names, counts)}}
+                            "statuses": {str(k): int(v) for k, v in zip(names, counts, strict=True)}}
     return {
         "cell": res.cell.key, "simulation": res.cell.simulation, "posture": res.posture,
         "solver": primary.solver, "fallbacks": res.fallbacks, "seconds": res.seconds, "warnings": list(res.warnings),
