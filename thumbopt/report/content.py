@@ -14,6 +14,7 @@ import math
 import traceback
 from collections import Counter
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +59,11 @@ def _pct(v: float) -> str:
     return "-" if _isnan(v) or math.isinf(v) else f"{100 * v:.1f} %"
 
 
+def _drawn(fig: Figure) -> Figure:
+    """A figure drawn already (the path-fit provider's), as a figure builder's result."""
+    return fig
+
+
 class _Builder:
     def __init__(self, res: StoredResults, cells: tuple[int, ...], compare: tuple[StoredResults, ...], strict: bool):
         self.res = res
@@ -80,7 +86,7 @@ class _Builder:
         try:
             fig = build()
             png, svg, size = st.render(fig)
-        except Exception as exc:  # noqa: BLE001 - see the module docstring
+        except Exception as exc:  # isolated unless strict (see the module docstring)
             if self.strict:
                 raise
             return self._failed(f"figure `{name}`", exc)
@@ -90,7 +96,7 @@ class _Builder:
     def section(self, sid: str, title: str, build: Callable[[], list], level: int = 2) -> Section:
         try:
             blocks = build()
-        except Exception as exc:  # noqa: BLE001 - see the module docstring
+        except Exception as exc:  # isolated unless strict (see the module docstring)
             if self.strict:
                 raise
             blocks = [self._failed(f"section “{title}”", exc)]
@@ -197,7 +203,7 @@ class _Builder:
         for sim in self.cells:
             blocks.append(Text(cell_label(sim), "p") if len(self.cells) > 1 else Text("", "p"))
             blocks.append(self.figure(
-                f"fig3_sim{sim}", lambda sim=sim: figs.fig3(r, sim),
+                f"fig3_sim{sim}", partial(figs.fig3, r, sim),
                 f"Fig. 3 analog, {cell_label(sim)}: force magnitude (N) per direction, lateral and opposition pinch; "
                 "blue = thumbopt (mean ± SD), grey = human subjects (mean ± SD); error bars are cut at 0 N. Numbers in "
                 "white at the foot of a bar: certified / all samples where some LPs were not certified.",
@@ -300,7 +306,7 @@ class _Builder:
         forces = figs.certified_forces(r)
         for p in r.postures:
             blocks.append(self.figure(
-                f"convergence_{p}", lambda p=p: figs.convergence_figure(r, p, forces),
+                f"convergence_{p}", partial(figs.convergence_figure, r, p, forces),
                 f"Convergence, {p} pinch: running mean of the certified forces against the number of samples, as a "
                 f"difference from the final mean (% of the final mean; clipped at ± 30 %), per cell (rows) and "
                 f"direction (columns). Blue band: ± {100 * tol:g} %; grey: the last {100 * last:g} % of samples; red bar: "
@@ -325,7 +331,7 @@ class _Builder:
             "same maximal force, the pattern shown is the solver's choice, averaged over samples.")]
         for sim in self.cells:
             blocks.append(self.figure(
-                f"activations_sim{sim}", lambda sim=sim: figs.activation_heatmap(r, sim),
+                f"activations_sim{sim}", partial(figs.activation_heatmap, r, sim),
                 f"Muscle activation patterns, {cell_label(sim)}: mean activation (fraction of maximal force) per "
                 "muscle (rows) and force direction (columns), lateral and opposition pinch.",
                 f"Heatmap of mean muscle activations for {cell_label(sim)}"))
@@ -353,10 +359,10 @@ class _Builder:
         primary = next((x for x in records if x.get("label") == self.res.method), None)
         if len(records) > 1 and primary is not None:
             n, sec = int(primary.get("problems", 0)), float(primary.get("seconds_solving", 0.0))
-            cert = self.res.column("certified").astype(bool)
+            certified = self.res.column("certified").astype(bool)
             table = Table(("method", "solver", "problems", "solving (s)", "µs per problem", "certified", "fallbacks"),
                           ((f"`{primary['label']}`", f"`{primary.get('solver', '?')}`", str(n), f"{sec:.2f}",
-                            f"{1e6 * sec / n:.0f}" if n else "-", _pct(float(cert.mean())),
+                            f"{1e6 * sec / n:.0f}" if n else "-", _pct(float(certified.mean())),
                             str(primary.get("fallbacks", 0))),),
                           caption="The solver of the method the sections above are about (timings as recorded on the "
                                   "machine in the manifest)")
@@ -446,7 +452,7 @@ class _Builder:
         for n in out.notes:
             blocks.append(Text(n, "warning"))
         for name, fig, caption in out.figures:
-            blocks.append(self.figure(f"pathfit_{name}", lambda fig=fig: fig, caption, caption))
+            blocks.append(self.figure(f"pathfit_{name}", partial(_drawn, fig), caption, caption))
         if out.figures:
             blocks.append(Text(f"Drawn by `{PROVIDER_MODULE}.{PROVIDER_FUNCTION}(model)` from the study's model.", "note"))
         return blocks

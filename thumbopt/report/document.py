@@ -145,10 +145,10 @@ def _html_block(b: Block, report: Report) -> str:
         attr = tuple(' class="num"' if n else "" for n in num)
         if not any(h.strip() for h in b.header):  # a key-value table: no header row
             body = "".join("<tr>" + "".join(f"<{'th' if i == 0 else 'td'}{a}>{_inline_html(c)}</{'th' if i == 0 else 'td'}>"
-                                            for i, (c, a) in enumerate(zip(r, attr))) + "</tr>" for r in b.rows)
+                                            for i, (c, a) in enumerate(zip(r, attr, strict=True))) + "</tr>" for r in b.rows)
             return f'<div class="table-wrap"><table class="kv">{cap}<tbody>{body}</tbody></table></div>'
-        head = "".join(f"<th{a}>{_inline_html(h)}</th>" for h, a in zip(b.header, attr))
-        body = "".join("<tr>" + "".join(f"<td{a}>{_inline_html(c)}</td>" for c, a in zip(r, attr)) + "</tr>"
+        head = "".join(f"<th{a}>{_inline_html(h)}</th>" for h, a in zip(b.header, attr, strict=True))
+        body = "".join("<tr>" + "".join(f"<td{a}>{_inline_html(c)}</td>" for c, a in zip(r, attr, strict=True)) + "</tr>"
                        for r in b.rows)
         return f'<div class="table-wrap"><table>{cap}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
     if isinstance(b, FigureRef):

@@ -69,7 +69,7 @@ def fig3(res: StoredResults, simulation: int) -> Figure:
         fig = st.new_figure(10.0, 4.0)
         axes = fig.subplots(1, len(res.postures), sharey=True, squeeze=False)[0]
         top = 1.0
-        for j, (ax, posture) in enumerate(zip(axes, res.postures)):
+        for j, (ax, posture) in enumerate(zip(axes, res.postures, strict=True)):
             rows = res.rows(simulation, posture)
             top = max(top, _fig3_panel(ax, rows, res.directions, annotate=True))
             n = min((r["n_certified"] for r in rows), default=0)
@@ -119,7 +119,7 @@ def table3_figure(res: StoredResults, published_label: str) -> Figure:
     with st.style():
         fig = st.new_figure(10.0, 3.8)
         axes = fig.subplots(1, len(res.postures), sharey=True, squeeze=False)[0]
-        for j, (ax, posture) in enumerate(zip(axes, res.postures)):
+        for j, (ax, posture) in enumerate(zip(axes, res.postures, strict=True)):
             rows = [r for r in res.summary.table3 if r["posture"] == posture]
             x = np.arange(len(rows))
             ours = np.array([r["mean_ratio"] for r in rows])
@@ -205,7 +205,7 @@ def certified_forces(res: StoredResults) -> dict[tuple[int, str, str], np.ndarra
     keys = np.char.add(np.char.add(sim.astype(str), "|" + post), "|" + dirn)
     uniq, start = np.unique(keys, return_index=True)
     bounds = list(np.sort(start)) + [keys.size]
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         k = (int(sim[a]), str(post[a]), str(dirn[a]))
         out[k] = force[a:b][cert[a:b]]
     return out
@@ -299,7 +299,7 @@ def activation_heatmap(res: StoredResults, simulation: int) -> Figure:
         fig = st.new_figure(10.0, 0.9 + 0.34 * max(len(res.muscles), 4))
         axes = fig.subplots(1, len(res.postures), squeeze=False)[0]
         im = None
-        for ax, posture in zip(axes, res.postures):
+        for ax, posture in zip(axes, res.postures, strict=True):
             A, muscles = mean_activations(res, simulation, posture)
             ax.grid(False)
             im = ax.imshow(A, cmap=st.HEATMAP_CMAP, vmin=0, vmax=1, aspect="auto")
@@ -325,7 +325,7 @@ def solver_agreement_figure(pairs: dict[str, tuple[np.ndarray, np.ndarray, np.nd
     with st.style():
         fig = st.new_figure(4.2 * max(1, len(pairs)) + 1.0, 4.2)
         axes = fig.subplots(1, max(1, len(pairs)), squeeze=False)[0]
-        for ax, (other, (x, y, d)) in zip(axes, pairs.items()):
+        for ax, (other, (x, y, d)) in zip(axes, pairs.items(), strict=False):  # one empty axis without pairs
             for name, colour in st.DIRECTION_COLOURS.items():
                 sel = d == name
                 if sel.any():

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mpl_toolkits.mplot3d  # noqa: F401 - registers the 3-D projection
 import numpy as np
@@ -142,7 +143,7 @@ def force_map_figure(lon: np.ndarray, lat: np.ndarray, panels: Sequence[MapPanel
         finite = [np.asarray(p.values)[np.isfinite(p.values)] for p in panels]
         vmax = max((float(f.max()) for f in finite if f.size), default=1.0)
         xe, ye = _edges(np.asarray(lon), -180, 180), _edges(np.asarray(lat), -90, 90)
-        for ax, p, f in zip(axes, panels, finite):
+        for ax, p, f in zip(axes, panels, finite, strict=True):
             top = vmax if shared_scale else (float(f.max()) if f.size else 1.0)
             mesh = ax.pcolormesh(xe, ye, np.asarray(p.values), cmap=MAP_CMAP, vmin=0.0, vmax=top, shading="flat")
             fig.colorbar(mesh, ax=ax, label=p.label, pad=0.01, fraction=0.04)
@@ -175,7 +176,7 @@ def volume_distribution_figure(groups: dict[str, np.ndarray], title: str = "", u
         ax = fig.subplots()
         data = [np.asarray(groups[n], dtype=float)[np.isfinite(groups[n]) & (np.asarray(groups[n]) > 0)]
                 for n in names]
-        style = dict(whis=(5, 95), showfliers=False, widths=0.6, medianprops={"color": st.OKABE_ITO["vermillion"]},
+        style: dict[str, Any] = dict(whis=(5, 95), showfliers=False, widths=0.6, medianprops={"color": st.OKABE_ITO["vermillion"]},
                      boxprops={"color": st.OURS}, whiskerprops={"color": st.OURS}, capprops={"color": st.OURS})
         try:  # matplotlib >= 3.10
             ax.boxplot(data, orientation="horizontal", **style)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from thumbopt.report import style as st
-from thumbopt.report.document import FigureRef, Table, Text
+from thumbopt.report.document import Table, Text
 from thumbopt.study.analysis import write_csv
 from thumbopt.study.compare import TIMING_COLUMNS, Comparison
 
@@ -127,7 +128,7 @@ def _boxes(ax, data: list[np.ndarray], names: list[str]) -> None:
     shown = [d if d.size else np.array([np.nan]) for d in data]
     ax.boxplot(shown, positions=pos, **HORIZONTAL, whis=(1, 99), showfliers=False, widths=0.6,
                medianprops={"color": st.OURS}, boxprops={"color": "#333333"})
-    for y, d in zip(pos, data):
+    for y, d in zip(pos, data, strict=True):
         if d.size:
             ax.plot([np.nanmax(d)], [y], "o", color=st.FAIL, markersize=3)
     ax.set_yticks(pos, names)
@@ -191,7 +192,7 @@ def methods_blocks(cmp: Comparison, figure: Callable[[str, Callable[[], Figure],
     ]
     sims = sorted({g[0] for g in cmp.groups()})
     for sim in [c for c in cells if c in sims] or sims[:1]:
-        blocks.append(figure(f"methods_activations_sim{sim}", lambda sim=sim: activation_patterns_figure(cmp, sim),
+        blocks.append(figure(f"methods_activations_sim{sim}", partial(activation_patterns_figure, cmp, sim),
                              f"Muscle activation patterns by method, sim {sim}: mean activation (fraction of maximal "
                              "force) of each muscle over the samples every method certifies (n in each panel), per "
                              "direction (rows) and posture (columns).", f"Grouped bar charts of mean activations per method, sim {sim}"))
@@ -211,9 +212,9 @@ def write_comparison(cmp: Comparison, out_dir: str | Path) -> list[Path]:
                                 ("methods.csv", cmp.timings(), TIMING_COLUMNS)):
         atomic_write_text(out / name, write_csv(rows, columns))
         written.append(out / name)
-    figures = {"differences": lambda: differences_figure(cmp)}
+    figures: dict[str, Callable[[], Figure]] = {"differences": partial(differences_figure, cmp)}
     for sim in sorted({g[0] for g in cmp.groups()}):
-        figures[f"activation_patterns_sim{sim}"] = lambda sim=sim: activation_patterns_figure(cmp, sim)
+        figures[f"activation_patterns_sim{sim}"] = partial(activation_patterns_figure, cmp, sim)
     for name, build in figures.items():
         png, svg, _ = st.render(build())
         for ext, data in (("png", png), ("svg", svg)):

@@ -71,7 +71,7 @@ def _provider() -> tuple[Callable[..., Any] | None, str]:
                       "is available")
     try:
         module = importlib.import_module(PROVIDER_MODULE)
-    except Exception as exc:  # noqa: BLE001 - a broken provider is reported, not raised into a study run
+    except Exception as exc:  # a broken provider is reported, not raised into a study run
         raise _ProviderFailed(f"importing `{PROVIDER_MODULE}` failed: {type(exc).__name__}: {exc}") from exc
     fn = getattr(module, PROVIDER_FUNCTION, None)
     if not callable(fn):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +123,11 @@ def _group_order(res: StoredSensitivity, posture: str) -> list[str]:
         r["parameter"] for r in res.rows if r["posture"] == posture))
 
 
+def _column(rows: dict[str, dict], groups: list[str], key: str) -> np.ndarray:
+    """(len(groups),) ``key`` of each group's row in ``rows`` (by parameter), NaN where a group has none."""
+    return np.array([rows[g][key] if g in rows else np.nan for g in groups])
+
+
 def indices_figure(res: StoredSensitivity, posture: str) -> Figure:
     """Horizontal bars per group, one panel per direction: S1 and ST (Sobol) or mu* and sigma (Morris)."""
     groups = _group_order(res, posture)
@@ -131,9 +137,8 @@ def indices_figure(res: StoredSensitivity, posture: str) -> Figure:
     with st.style():
         fig = st.new_figure(2.3 * len(dirs) + 2.4, 1.2 + 0.2 * len(groups))
         axes = fig.subplots(1, len(dirs), sharey=True, squeeze=False)[0]
-        for ax, d in zip(axes, dirs):
-            by = {r["parameter"]: r for r in res.select(posture, d)}
-            get = lambda k: np.array([by[g][k] if g in by else np.nan for g in groups])  # noqa: E731
+        for ax, d in zip(axes, dirs, strict=True):
+            get = partial(_column, {r["parameter"]: r for r in res.select(posture, d)}, groups)
             h = 0.4
             err = {"ecolor": "#333333", "capsize": 1.5, "error_kw": {"elinewidth": 0.7}}
             if sobol:
@@ -168,12 +173,12 @@ def convergence_figure(res: StoredSensitivity, posture: str, k: int = 3) -> Figu
     with st.style():
         fig = st.new_figure(2.3 * len(dirs) + 0.8, 4.0)
         axes = fig.subplots(1, len(dirs), sharey=res.method == "sobol", squeeze=False)[0]
-        for ax, d in zip(axes, dirs):
+        for ax, d in zip(axes, dirs, strict=True):
             top = sorted(res.select(posture, d), key=lambda r: -r[key])[:k]
-            for c, t in zip(colours, top):
+            for c, t in zip(colours, top, strict=False):  # more colours than lines
                 pts = sorted((int(r["samples"]), r[key], r[f"{key}_conf"]) for r in res.convergence
                              if r["posture"] == posture and r["direction"] == d and r["parameter"] == t["parameter"])
-                n, v, e = (np.array(z, dtype=float) for z in zip(*pts))
+                n, v, e = (np.array(z, dtype=float) for z in zip(*pts, strict=True))
                 ax.errorbar(n, v, yerr=e, marker="o", ms=3, capsize=2, color=c, label=t["parameter"])
             ax.set_xscale("log", base=2)
             ax.set_xticks(counts, [str(c) for c in counts])
@@ -188,10 +193,13 @@ def convergence_figure(res: StoredSensitivity, posture: str, k: int = 3) -> Figu
 # ---------------------------------------------------------------------------------------- content
 class _SensitivityBuilder(_Builder):
     """The study report's builder (section and figure isolation, manifest sections) on a
-    :class:`StoredSensitivity`."""
+    :class:`StoredSensitivity`: the inherited parts read only its manifest and directory, which
+    it has as a :class:`StoredResults` has them (hence the two ignores)."""
+
+    res: StoredSensitivity  # type: ignore[assignment]
 
     def __init__(self, res: StoredSensitivity, strict: bool) -> None:
-        super().__init__(res, (), (), strict)  # type: ignore[arg-type] - manifest and directory are what it reads
+        super().__init__(res, (), (), strict)  # type: ignore[arg-type]
 
     def overview(self) -> list:
         r, m = self.res, self.res.manifest
@@ -238,7 +246,7 @@ class _SensitivityBuilder(_Builder):
             "(non-linearity and interactions).")
         blocks.append(Text(what))
         for p in r.postures:
-            blocks.append(self.figure(f"indices_{p}", lambda p=p: indices_figure(r, p),
+            blocks.append(self.figure(f"indices_{p}", partial(indices_figure, r, p),
                                       f"{'Sobol’ indices' if r.method == 'sobol' else 'Morris screening'}, {p} pinch: "
                                       "one panel per force direction, one row per parameter group.",
                                       f"Bar charts of sensitivity indices per group, {p} pinch"))
@@ -286,7 +294,7 @@ class _SensitivityBuilder(_Builder):
         blocks: list = [Text(f"The indices recomputed on the first {', '.join(map(str, counts))} base samples (the "
                              "first blocks of a Sobol’ sequence of 2^m points are themselves a balanced design).")]
         for p in r.postures:
-            blocks.append(self.figure(f"convergence_{p}", lambda p=p: convergence_figure(r, p),
+            blocks.append(self.figure(f"convergence_{p}", partial(convergence_figure, r, p),
                                       f"Convergence, {p} pinch: {key} of each direction's top three groups (at the "
                                       "full N) against the number of base samples, with 95 % intervals.",
                                       f"Convergence of the top groups' indices, {p} pinch"))

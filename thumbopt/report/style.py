@@ -9,9 +9,13 @@ from __future__ import annotations
 
 import io
 from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any, Literal
 
 import matplotlib
 from matplotlib.figure import Figure
+
+if TYPE_CHECKING:  # the names of the rcParams keys, for mypy only
+    from matplotlib.typing import RcKeyType
 
 #: Okabe & Ito (2008) colour-blind-safe palette.
 OKABE_ITO = {
@@ -42,7 +46,7 @@ HEATMAP_CMAP = "cividis"
 PNG_DPI = 144
 DISPLAY_DPI = 96
 
-RC = {
+RC: dict[RcKeyType, Any] = {
     "font.size": 10,
     "axes.titlesize": 10.5,
     "axes.labelsize": 10,
@@ -70,7 +74,7 @@ def style():
         yield
 
 
-def new_figure(width_in: float, height_in: float, layout: str | None = "constrained", **kwargs) -> Figure:
+def new_figure(width_in: float, height_in: float, layout: Literal["constrained", "compressed", "tight"] | None = "constrained", **kwargs) -> Figure:
     """A figure not attached to pyplot (rendered by Agg / the SVG backend on save).
 
     ``layout=None`` for large small-multiple grids: the caller places the axes (constrained layout
