@@ -14,11 +14,11 @@ import pytest
 
 from test_batched_simplex import highs as _highs
 from test_batched_simplex import rel_diff as rel
+from thumbopt import _jit
 from thumbopt.bench.lp import DIRECTIONS, max_force_lp, seed_lp_batch
 from thumbopt.problems.synthetic import synthetic_c_matrices
 from thumbopt.solvers._highs_single import HighsSingle
 from thumbopt.solvers.base import StandardLP, lp_certificate
-from thumbopt import _jit
 from thumbopt.solvers.batched_simplex import solve_standard_lp
 from thumbopt.solvers.batched_simplex.result import default_chunk_size
 

@@ -13,6 +13,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from test_problem_table import _spec, tree
 from thumbopt.errors import SpecError
 from thumbopt.problems import compile_problem, load_spec, solve
 from thumbopt.problems.compiled import builds_without_error
@@ -20,8 +21,6 @@ from thumbopt.problems.curvature import Analyzer
 from thumbopt.problems.cvx import _Builder, build_cvxpy
 from thumbopt.problems.shape import ProblemShape, check_lengths
 from thumbopt.problems.synthetic import MUSCLES, OUTPUTS, synthetic_task_data
-
-from test_problem_table import _spec, tree
 
 REPO = Path(__file__).resolve().parents[1]
 SHAPE = ProblemShape(OUTPUTS, MUSCLES)

@@ -11,8 +11,7 @@ import pytest
 
 from support import wrapping_reference as ref_wrap
 from support.paths_reference import MusclePath as ReferencePath
-from thumbopt.model import load_model, load_osim
-from thumbopt.model import wrapping
+from thumbopt.model import load_model, load_osim, wrapping
 from thumbopt.model.thumb import ThumbModel
 
 REL = 1e-12

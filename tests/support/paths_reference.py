@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from thumbopt.errors import UnsupportedElementError
 from support import wrapping_reference as wrapping
+from thumbopt.errors import UnsupportedElementError
 from thumbopt.model.kinematics import Chain, Pose
 from thumbopt.model.spec import ModelSpec, Muscle, WrapObject
 

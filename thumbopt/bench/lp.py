@@ -15,6 +15,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -114,7 +115,7 @@ def model_c_matrices(N: int, rng: np.random.Generator, posture: str = "lateral",
 
 
 #: C sources the benchmark can use: name -> f(N, rng) -> (N, 4, 9).
-C_SOURCES = {"synthetic": synthetic_c_matrices, "model": model_c_matrices}
+C_SOURCES: dict[str, Callable[[int, np.random.Generator], np.ndarray]] = {"synthetic": synthetic_c_matrices, "model": model_c_matrices}
 
 
 def seed_lp_batch(N: int, *, seed: int = 0, source: str = "synthetic") -> StandardLP:

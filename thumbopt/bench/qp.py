@@ -20,9 +20,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from thumbopt.machine import machine_info
 from thumbopt.bench.lp import _row, model_c_matrices  # _row: the table row of both benchmarks
 from thumbopt.errors import InputError
+from thumbopt.machine import machine_info
 
 if TYPE_CHECKING:  # the problem and solver layers (and CVXPY) are imported when a benchmark runs
     from thumbopt.problems import CompiledProblem, TaskData
@@ -106,6 +106,7 @@ def clarabel_reference(qp: StandardQP, eps: float = COMPARE_EPS):
     t = time.perf_counter()
     ans = ClarabelBackend().solve_qp(qp)
     seconds = time.perf_counter() - t
+    assert ans.y is not None and ans.nu is not None  # the clarabel backend returns both multipliers
     pr, du, gp = qp_certificate(qp, ans.x, ans.y, ans.nu)
     cert = (ans.status == "optimal") & (pr <= eps) & (du <= eps) & (gp <= eps)
     with np.errstate(invalid="ignore"):
