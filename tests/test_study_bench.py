@@ -57,11 +57,15 @@ def test_bench_study_reports_every_phase_and_its_verdicts(capsys):
     for k in ("import", "tasks", "lp_kernel", "certificate", "lowering", "moment_arms", "c_matrix"):
         assert r["phases_seconds"][k] > 0.0, k
     assert r["phases_seconds"]["tasks"] < r["wall_seconds"]
+    cpu = r["phases_cpu_seconds"]
+    assert set(cpu) == set(r["phases_seconds"]) - {"tasks", "exit"} and all(v >= 0.0 for v in cpu.values())
+    assert cpu["lp_kernel"] > 0.0 and cpu["import"] > 0.0
+    assert sum(cpu.values()) <= r["cpu_seconds"] * 1.05  # a part of the run's CPU time (clock granularity)
     assert r["lps"] == out["lps"] and r["certified"] == r["rows"] == out["lps"] and r["fallbacks"] == 0
     assert r["cpu_seconds"] > 0.0 and 10.0 < r["peak_memory_mb"] < 100_000.0
     assert "cvxpy_backend" not in out
     text = format_report(out)
-    for word in ("wall", "CPU", "peak memory", "lp_kernel", "certificate", "storage", "summaries", "load average"):
+    for word in ("wall/CPU", "peak memory", "(800 LPs) in at most", "lp_kernel", "certificate", "storage", "summaries", "load average"):
         assert word in text
     lines = [line for line in text.splitlines() if line.lstrip().startswith("target:")]
     assert len(lines) == len(verdicts(out)) == 3 and all(line.endswith(" met") for line in lines)
@@ -69,7 +73,8 @@ def test_bench_study_reports_every_phase_and_its_verdicts(capsys):
 
 def test_verdicts_follow_the_measured_numbers():
     run = {"certified": 400_000, "rows": 400_000, "peak_memory_mb": 900.0}
-    out = {"runs": {"1": dict(run), "2": dict(run, peak_memory_mb=1000.0)}, "best_workers": 2, "wall_seconds": 1.9}
+    out = {"runs": {"1": dict(run), "2": dict(run, peak_memory_mb=1000.0)}, "best_workers": 2, "wall_seconds": 1.9,
+           "lps": 400_000}
     assert [ok for _, ok in verdicts(out)] == [True, True, True]
     out["wall_seconds"] = 2.1
     out["runs"]["2"]["certified"] = 399_999

@@ -15,8 +15,11 @@ is warm (it compiles them after an install; its time is reported apart). Phases:
   parameters), ``moment_arms`` (the muscle paths), ``c_matrix`` (Jacobians and C), ``lowering``,
   ``lp_kernel``, ``certificate``, ``assembly`` (the SolutionBatch).
 
+Each phase has its wall time and its CPU time (``phases_seconds``, ``phases_cpu_seconds``; the CPU
+time of the thread that ran it, ``import``'s is the process's up to the study's start; ``tasks``
+and ``exit`` have wall time only). On a shared machine the wall time includes waiting for a core.
 Peak memory is the largest resident set of the child and of its workers (``resource.getrusage``);
-CPU time is the children's user plus system time. The CVXPY loop solves a subsample of the same LPs
+a run's CPU time is the children's user plus system time. The CVXPY loop solves a subsample of the same LPs
 (the first ``--cvxpy-subsample`` samples of one task per kinematics, every direction) and is
 extrapolated to the study's LP count, saying so.
 """
@@ -72,7 +75,7 @@ def _child(argv: list[str]) -> int:
     marks: dict[str, float] = {}
 
     def timed_run_study(*a, **k):
-        marks["start"] = time.time()
+        marks["start"], marks["start_cpu"] = time.time(), time.process_time()
         try:
             return real(*a, **k)
         finally:
@@ -90,7 +93,7 @@ def _child(argv: list[str]) -> int:
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     Path(result).write_text(json.dumps({"code": code, **marks, "phases": timing.snapshot(),
-                                        "peak_rss_kb": max(own, kids)}))
+                                        "phases_cpu": timing.snapshot(cpu=True), "peak_rss_kb": max(own, kids)}))
     return 0
 
 
@@ -111,21 +114,26 @@ def _run_child(spec: str, out: Path, workers: int, solver: str, samples: int) ->
     manifest = json.loads((out / "manifest.json").read_text())
     per_task = manifest["timings_s"]["per_task"]
     task = {k: 0.0 for k in TASK_PHASES}
+    task_cpu = {k: 0.0 for k in TASK_PHASES}
     for v in per_task.values():
-        ph = v.get("phases", {})
-        for k in TASK_PHASES[1:]:
-            task[k] += ph.get(k, 0.0)
-        task["sampling"] += v["sampling_and_C"] - ph.get("moment_arms", 0.0) - ph.get("c_matrix", 0.0)
-    main = r["phases"]
+        for sums, ph in ((task, v["phases"]), (task_cpu, v["phases_cpu"])):
+            for k in TASK_PHASES[1:]:
+                sums[k] += ph.get(k, 0.0)
+            sums["sampling"] += ph.get("sampling_and_C", 0.0) - ph.get("moment_arms", 0.0) - ph.get("c_matrix", 0.0)
+    main, main_cpu = r["phases"], r["phases_cpu"]
     phases = {"import": r["start"] - t0, "preflight": main.get("preflight", 0.0),
               "tasks": manifest["timings_s"]["this_run_wall"], "storage": main.get("storage", 0.0),
               "summaries": main.get("summaries", 0.0), **task, "exit": t1 - r["end"]}
+    # CPU: the study process's own (import: the interpreter's start up to the study's) and the tasks' threads
+    phases_cpu = {"import": r["start_cpu"], **{k: main_cpu.get(k, 0.0) for k in ("preflight", "storage", "summaries")},
+                  **task_cpu}
     import pyarrow.parquet as pq
 
     table = pq.read_table(out / "samples.parquet", columns=["certified"])
     return {"workers": workers, "wall_seconds": t1 - t0,
             "cpu_seconds": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
             "peak_memory_mb": r["peak_rss_kb"] / 1024.0, "phases_seconds": phases,
+            "phases_cpu_seconds": phases_cpu,
             "lps": int(sum(v.get("lps", 0) for v in per_task.values())),
             "certified": int(table.column("certified").to_numpy().sum()), "rows": table.num_rows,
             "fallbacks": manifest["solver"]["fallbacks"]}
@@ -166,7 +174,7 @@ def verdicts(out: dict) -> list[tuple[str, bool]]:
     """(what, met) for each target of the benchmark."""
     best = out["runs"][str(out["best_workers"])]
     return [
-        (f"the whole study in at most {TARGET_S:.1f} s wall (best of one process and all cores): "
+        (f"the study ({out['lps']:,} LPs) in at most {TARGET_S:.1f} s wall (best of one process and all cores): "
          f"{out['wall_seconds']:.2f} s with {out['best_workers']} worker(s)", out["wall_seconds"] <= TARGET_S),
         (f"every LP certified: {best['certified']:,} of {best['rows']:,}", best["certified"] == best["rows"]),
         (f"peak memory at most {MEMORY_TARGET_MB} MiB: {max(r['peak_memory_mb'] for r in out['runs'].values()):.0f} MiB",
@@ -178,15 +186,18 @@ def format_report(out: dict) -> str:
     lines = [f"study {out['spec_name']}: {out['tasks']} tasks, {out['lps']:,} LPs (sampling, C matrices, LPs with "
              f"certificates, storage, summaries), solver {out['solver']}, in a fresh process each run",
              f"  kernel cache warmed by a {out['warmup_samples']}-sample run first: {out['warmup_seconds']:.2f} s"]
+    def both(r: dict, names) -> str:
+        ph, cpu = r["phases_seconds"], r["phases_cpu_seconds"]
+        return ", ".join(f"{k} {ph[k]:.2f}" + (f"/{cpu[k]:.2f}" if k in cpu else "") + " s" for k in names)
+
     for w, r in out["runs"].items():
         ph = r["phases_seconds"]
         where = "in this process" if int(w) == 1 else f"summed over the {w} workers"
         lines.append(f"  {w} worker{'s' if int(w) > 1 else ' '}  wall {r['wall_seconds']:6.2f} s   CPU {r['cpu_seconds']:6.2f} s"
                      f"   peak memory {r['peak_memory_mb']:5.0f} MiB   certified {r['certified']:,}/{r['rows']:,}"
                      f"   fallbacks {r['fallbacks']}")
-        lines.append("      study process: " + ", ".join(f"{k} {ph[k]:.2f} s" for k in MAIN_PHASES)
-                     + f", exit {ph['exit']:.2f} s")
-        lines.append(f"      tasks ({where}): " + ", ".join(f"{k} {ph[k]:.2f} s" for k in TASK_PHASES)
+        lines.append("      study process (wall/CPU): " + both(r, MAIN_PHASES) + f", exit {ph['exit']:.2f} s")
+        lines.append(f"      tasks ({where}, wall/CPU): " + both(r, TASK_PHASES)
                      + f"  ({r['lps'] / max(ph['lp_kernel'] + ph['certificate'], 1e-9):,.0f} certified LPs/s)")
     for what, met in verdicts(out):
         lines.append(f"  target: {what}: {'met' if met else 'NOT met'}")

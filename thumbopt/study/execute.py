@@ -164,9 +164,10 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     from thumbopt.study.methods import method_plan
 
     t0 = time.perf_counter()
-    phases = timing.snapshot()
-    model = _model(spec.model)
-    samples = sample_task(spec, cell, posture, model)
+    phases, phases_cpu = timing.snapshot(), timing.snapshot(cpu=True)
+    with timing.phase("sampling_and_C"):
+        model = _model(spec.model)
+        samples = sample_task(spec, cell, posture, model)
     t_sample = time.perf_counter() - t0
     plan = method_plan(spec.study_methods(), samples.output_names, samples.muscle_names)
     N, D = spec.samples, len(spec.directions)
@@ -219,7 +220,8 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
         cell=cell, posture=posture, samples=samples, directions=spec.directions, methods=ordered,
         primary=plan.primary, torque_names=tuple(solutions[plan.primary].torque_names), warnings=tuple(warnings),
         seconds={"sampling_and_C": t_sample, "solving": t_solve, "total": time.perf_counter() - t0,
-                 "lps": N * D * len(ordered), "phases": timing.since(phases)},
+                 "lps": N * D * len(ordered), "phases": timing.since(phases),
+                 "phases_cpu": timing.since(phases_cpu, cpu=True)},
         spawn_key=tuple(task_seed(spec, cell, posture).spawn_key),
     )
 

@@ -240,7 +240,7 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
     stored tasks (the summaries of the method Table 3 is about)."""
     from thumbopt.solvers import registered_backends
 
-    t_summaries, at_start = time.perf_counter(), timing.snapshot()
+    start, at_start, at_start_cpu = timing.clock(), timing.snapshot(), timing.snapshot(cpu=True)
     plan = study_plan(spec)
     with timing.phase("storage"):
         table = store.assemble(wait=False)  # samples.parquet is written by a thread while the summaries are made
@@ -310,5 +310,7 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
         manifest["forcesets"] = forcesets
         manifest["outputs"] += forcesets["outputs"]
     atomic_write_text(d / "manifest.json", json.dumps(manifest, indent=2, default=float))
-    timing.add("summaries", time.perf_counter() - t_summaries - timing.since(at_start).get("storage", 0.0))
+    now = timing.clock()  # summaries: the time of _finish that is not storage
+    timing.add("summaries", now[0] - start[0] - timing.since(at_start).get("storage", 0.0),
+               now[1] - start[1] - timing.since(at_start_cpu, cpu=True).get("storage", 0.0))
     return summary

@@ -33,7 +33,6 @@ only on its spec, never on the executor, the worker count or the LP chunk size.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -360,7 +359,7 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
                 F[:, k] = mp[m].imaging_max_force_N * pcsa[:, k] / pcsa_mean[k]
 
     # ---------------------------------------------------------------- kinematics and C
-    c_start = time.perf_counter()
+    c_start = timing.clock()
     if cell.kinematics == "experimental":
         R = np.stack([R5[:, ANAT_INDEX[d]] for d in h_dofs], axis=1) * sign_h[None, :, None]
         ip_row = model.ip_index
@@ -380,7 +379,7 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
     cond = jacobian_condition(Js)
     notes["jacobian_condition_median"] = float(f"{np.median(cond):.4g}")
     notes["jacobian_condition_max"] = float(f"{np.max(cond):.4g}")
-    timing.add("c_matrix", time.perf_counter() - c_start)
+    timing.add_since("c_matrix", c_start)
     return TaskSamples(cell, posture, tuple(dists.coordinate_names), tuple(out_names), muscles, q, q_h, R, F, pcsa,
                        bones, C, singular, tuple(dists.angle_dofs), anat, notes, cond)
 

@@ -136,15 +136,15 @@ def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: 
     outs = (ans.code, ans.iterations, ans.objective, ans.x, ans.y, ans.farkas, ans.ray)
     hook = _test_hook()
     for a, b in chunks:
-        t0 = time.perf_counter()
+        c0 = timing.clock()
+        t0 = c0[0]
         _jit.first_call("the LP kernel", kernel.solve_block, a, b, *data, *opts, *scratch, *outs)
-        t1 = time.perf_counter()
+        c1 = timing.add_since("lp_kernel", c0)
+        t1 = c1[0]
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b)
         _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
-        t2 = time.perf_counter()
-        timing.add("lp_kernel", t1 - t0)
-        timing.add("certificate", t2 - t1)
+        t2 = timing.add_since("certificate", c1)[0]
         if timings is not None:
             timings["kernel"] = timings.get("kernel", 0.0) + t1 - t0
             timings["certificate"] = timings.get("certificate", 0.0) + t2 - t1
