@@ -81,7 +81,7 @@ def fast_render(monkeypatch):
     """Figures are still built, but rendered to a constant tiny PNG/SVG (for tests of options, not pixels)."""
     fig = Figure(figsize=(0.1, 0.1))
     png, svg, size = style_mod.render(fig)
-    monkeypatch.setattr(content_mod.st, "render", lambda f: (png, svg, size))
+    monkeypatch.setattr(style_mod, "render", lambda f: (png, svg, size))
 
 
 def figure_names(report_dir: Path) -> set[str]:
@@ -401,6 +401,16 @@ def test_a_failing_figure_is_reported_not_fatal(study, tmp_path, monkeypatch, ca
     assert "could not be made" in capsys.readouterr().err
     assert content_mod.figs is figures_mod
 
+
+
+def test_the_report_is_the_same_made_in_children_or_in_one_process(study):
+    one = build_report(study, workers=1, strict=True)
+    many = build_report(study, workers=2, strict=True)  # in forked children where the system forks safely
+    assert list(one.figures) == list(many.figures) and one.problems == many.problems == ()
+    for name, f in one.figures.items():
+        g = many.figures[name]
+        assert (f.png, f.svg, f.size_px, f.caption, f.alt) == (g.png, g.svg, g.size_px, g.caption, g.alt), name
+    assert one.sections == many.sections
 
 # ----------------------------------------------------------------------------- headless Chromium
 def test_report_renders_in_headless_chromium(study, tmp_path):

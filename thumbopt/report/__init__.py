@@ -68,7 +68,7 @@ def write_files(report: Report, out_dir: str | Path) -> Path:
 
 def write_report(results_dir: str | Path, out_dir: str | Path | None = None, *,
                  cells: Sequence[int] | str | None = None, compare: Sequence[str | Path] = (),
-                 strict: bool = False) -> Path:
+                 strict: bool = False, workers: int | None = None) -> Path:
     """Write the report of the stored study in ``results_dir``; return the path of report.html.
 
     ``out_dir``: default ``results_dir/report``. ``cells``: the cells (seed Table 3 numbers) that
@@ -76,13 +76,14 @@ def write_report(results_dir: str | Path, out_dir: str | Path | None = None, *,
     the lowest; ``"all"`` for every cell). ``compare``: results directories of the same spec run
     with another solver (solver comparison on the same samples). ``strict``: raise on the first
     section or figure that fails instead of reporting it in the page (and as a
-    :class:`ReportWarning`).
+    :class:`ReportWarning`). ``workers``: processes that render the figures (default: the cores this
+    process may use; 1: all in this process).
 
     Raises :class:`~thumbopt.errors.ResultsError` for a missing or malformed results file (named
     in the message), an unknown cell, a comparison of different specs, or an unwritable
     ``out_dir``. It never reruns a study.
     """
-    report = build_report(results_dir, cells=cells, compare=compare, strict=strict)
+    report = build_report(results_dir, cells=cells, compare=compare, strict=strict, workers=workers)
     path = write_files(report, Path(results_dir) / "report" if out_dir is None else out_dir)
     for p in report.problems:
         warnings.warn(f"report {path}: {p}", ReportWarning, stacklevel=2)

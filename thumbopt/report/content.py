@@ -5,10 +5,15 @@ figures, problems). Each section and each figure is built on its own: with ``str
 (what :func:`thumbopt.report.write_report` uses) one that fails becomes a visible warning in
 the report and an entry of ``Report.problems``, and the rest of the report is still written;
 with ``strict=True`` the exception propagates (tests).
+
+Figures are rendered in a pool of processes (:mod:`thumbopt.report.parallel`) while the next
+sections are built, and the path-fit figures are drawn in a worker from the start: a figure that
+fails to render is reported like one that fails to build, in the same place.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import traceback
@@ -22,11 +27,11 @@ from matplotlib.figure import Figure
 
 from thumbopt.errors import ResultsError
 from thumbopt.report import figures as figs
-from thumbopt.report import style as st
 from thumbopt.report.document import Bullets, Details, FigureRef, RenderedFigure, Report, Section, Table, Text
 from thumbopt.report.forcesets_section import forcesets_blocks
 from thumbopt.report.methods import methods_blocks
-from thumbopt.report.pathfit_hook import PROVIDER_FUNCTION, PROVIDER_MODULE, pathfit_figures
+from thumbopt.report.parallel import FigurePool, Rendered
+from thumbopt.report.pathfit_hook import PROVIDER_FUNCTION, PROVIDER_MODULE, PathfitFigures, pathfit_figures
 from thumbopt.report.results import StoredResults, cell_label, load_results
 from thumbopt.study.analysis import FACTOR_PAIRS, SEED_FACTOR_EFFECTS, factor_effects, published_table3
 from thumbopt.study.compare import Comparison, comparison_of, sampling_fingerprint_of
@@ -39,6 +44,15 @@ HUMAN_LABEL = {"valero_cuevas_2003": "Valero-Cuevas et al. 2003 (7 nonimpaired s
 SEED_SIM1 = ("its simulation 1 is on average 1.2 times stronger than the human subjects in lateral pinch and "
              "equivalent in strength in opposition pinch; its mean force lies within one SD of the human data in "
              "three of five directions in both postures.")
+
+
+def _pathfit_rendered(manifest: dict, pool: FigurePool | None = None) -> PathfitFigures:
+    """:func:`pathfit_figures` with each figure as its rendering (a function giving PNG, SVG and size
+    or raising): in a child, the whole of it; here, each figure through ``pool``."""
+    out = pathfit_figures(manifest)
+    pool = pool or FigurePool(1)
+    figures = tuple((name, pool.render(partial(_drawn, fig)), caption) for name, fig, caption in out.figures)
+    return dataclasses.replace(out, figures=figures)
 
 
 def _isnan(v) -> bool:
@@ -64,34 +78,69 @@ def _drawn(fig: Figure) -> Figure:
     return fig
 
 
+class _Pending:
+    """The place of a figure being rendered in the list of problems (removed when it renders)."""
+
+
+def _failure(what: str, exc: BaseException) -> tuple[str, Text]:
+    """(the problem in words, the warning the report shows in place of the part)."""
+    last = traceback.format_exception_only(type(exc), exc)[-1].strip()
+    msg = f"{what} could not be made: {last}"
+    return msg, Text(f"This {msg}. The rest of the report is unaffected; `thumbopt --debug report DIR` stops "
+                     "there with the traceback.", "warning")
+
+
 class _Builder:
-    def __init__(self, res: StoredResults, cells: tuple[int, ...], compare: tuple[StoredResults, ...], strict: bool):
+    def __init__(self, res: StoredResults, cells: tuple[int, ...], compare: tuple[StoredResults, ...], strict: bool,
+                 pool: FigurePool | None = None):
         self.res = res
         self.cells = cells
         self.compare = compare
         self.strict = strict
+        self.pool = pool or FigurePool(1)
         self.figures: dict[str, RenderedFigure] = {}
-        self.problems: list[str] = []
+        self.problems: list[str | _Pending] = []
+        self._pending: list[tuple[str, Callable[[], Rendered], str, str, _Pending]] = []
         self._methods_cmp: Comparison | None = None
+        self._pathfit = self.pool.call(_pathfit_rendered, res.manifest)  # drawn beside this process meanwhile
 
     # -- isolation ------------------------------------------------------------------------------
     def _failed(self, what: str, exc: BaseException) -> Text:
-        last = traceback.format_exception_only(type(exc), exc)[-1].strip()
-        msg = f"{what} could not be made: {last}"
+        msg, text = _failure(what, exc)
         self.problems.append(msg)
-        return Text(f"This {msg}. The rest of the report is unaffected; `thumbopt --debug report DIR` stops "
-                    "there with the traceback.", "warning")
+        return text
 
-    def figure(self, name: str, build: Callable[[], Figure], caption: str, alt: str) -> FigureRef | Text:
-        try:
-            fig = build()
-            png, svg, size = st.render(fig)
-        except Exception as exc:  # isolated unless strict (see the module docstring)
-            if self.strict:
-                raise
-            return self._failed(f"figure `{name}`", exc)
-        self.figures[name] = RenderedFigure(name, png, svg, size, caption, alt)
+    def figure(self, name: str, build: Callable[[], Figure], caption: str, alt: str) -> FigureRef:
+        """Start making figure ``name`` (built and rendered beside this process, :mod:`thumbopt.report.parallel`);
+        :meth:`collect` puts a warning in its place if it fails."""
+        return self._add(name, self.pool.render(build), caption, alt)
+
+    def _add(self, name: str, rendered: Callable[[], Rendered], caption: str, alt: str) -> FigureRef:
+        mark = _Pending()
+        self.problems.append(mark)
+        self._pending.append((name, rendered, caption, alt, mark))
         return FigureRef(name)
+
+    def collect(self, sections: list[Section]) -> list[Section]:
+        """Wait for the figures being rendered; ``sections`` with a warning in place of each that failed."""
+        failed: dict[str, Text] = {}
+        for name, rendered, caption, alt, mark in self._pending:
+            i = next(k for k, p in enumerate(self.problems) if p is mark)
+            try:
+                png, svg, size = rendered()
+            except Exception as exc:  # noqa: BLE001 - see the module docstring
+                if self.strict:
+                    raise
+                self.problems[i], failed[name] = _failure(f"figure `{name}`", exc)
+                self.figures.pop(name, None)
+                continue
+            del self.problems[i]
+            self.figures[name] = RenderedFigure(name, png, svg, size, caption, alt)
+        self._pending.clear()
+        if not failed:
+            return sections
+        return [Section(s.id, s.title, tuple(failed.get(b.name, b) if isinstance(b, FigureRef) else b for b in s.blocks),
+                        s.level) for s in sections]
 
     def section(self, sid: str, title: str, build: Callable[[], list], level: int = 2) -> Section:
         try:
@@ -439,7 +488,14 @@ class _Builder:
         return methods_blocks(self.comparison, self.figure, self.cells)
 
     def pathfit(self) -> list:
-        out = pathfit_figures(self.res.manifest)
+        out = None
+        if self._pathfit is not None:
+            try:
+                out = self._pathfit()
+            except Exception:  # noqa: BLE001 - (a child that died) drawn here instead
+                out = None
+        if out is None:
+            out = _pathfit_rendered(self.res.manifest, self.pool)
         blocks: list = []
         if out.problem:
             if self.strict:
@@ -451,8 +507,8 @@ class _Builder:
                                f"{out.absent_reason}.", "warning" if out.problem else "p"))
         for n in out.notes:
             blocks.append(Text(n, "warning"))
-        for name, fig, caption in out.figures:
-            blocks.append(self.figure(f"pathfit_{name}", partial(_drawn, fig), caption, caption))
+        for name, rendered, caption in out.figures:
+            blocks.append(self._add(f"pathfit_{name}", rendered, caption, caption))
         if out.figures:
             blocks.append(Text(f"Drawn by `{PROVIDER_MODULE}.{PROVIDER_FUNCTION}(model)` from the study's model.", "note"))
         return blocks
@@ -590,13 +646,22 @@ def resolve_cells(res: StoredResults, cells: Sequence[int] | str | None) -> tupl
 
 
 def build_report(results: StoredResults | str | Path, *, cells: Sequence[int] | str | None = None,
-                 compare: Sequence[StoredResults | str | Path] = (), strict: bool = False) -> Report:
-    """The report of a stored study (see the module docstring)."""
+                 compare: Sequence[StoredResults | str | Path] = (), strict: bool = False,
+                 workers: int | None = None) -> Report:
+    """The report of a stored study (see the module docstring). ``workers``: processes that render
+    the figures (default: the cores this process may use; 1: all in this process)."""
     res = results if isinstance(results, StoredResults) else load_results(results)
     others = tuple(c if isinstance(c, StoredResults) else load_results(c) for c in compare)
     for o in others:  # refuse a comparison of different draws before any work
         _check_same_spec(res, o)
-    b = _Builder(res, resolve_cells(res, cells), others, strict)
+    cells_ = resolve_cells(res, cells)
+    with FigurePool(workers) as pool:
+        return _build(res, cells_, others, strict, pool)
+
+
+def _build(res: StoredResults, cells: tuple[int, ...], others: tuple[StoredResults, ...], strict: bool,
+           pool: FigurePool) -> Report:
+    b = _Builder(res, cells, others, strict, pool)
     sections = [
         b.section("overview", "Study", b.overview),
         b.section("fig3", "Force in five directions (Fig. 3 analog)", b.fig3),
@@ -610,7 +675,7 @@ def build_report(results: StoredResults | str | Path, *, cells: Sequence[int] | 
         b.section("pathfit", "Path-fit figures (Fig. 4 and Fig. 5 analogs)", b.pathfit),
         *b.manifest_sections(),
     ]
-    sections = b.with_problems_first(sections)
+    sections = b.with_problems_first(b.collect(sections))
     m = res.manifest
     v = (m.get("versions") or {}).get("thumbopt", "?")
     subtitle = (f"thumbopt {v} · {len(res.simulations)} cell(s) × {len(res.postures)} posture(s) × "

@@ -365,7 +365,7 @@ def build_sensitivity_report(results: StoredSensitivity | str | Path, *, strict:
         b.section("checks", "Consistency and certification", b.checks),
         *b.manifest_sections(),
     ]
-    sections = b.with_problems_first(sections)
+    sections = b.with_problems_first(b.collect(sections))
     v = (res.manifest.get("versions") or {}).get("thumbopt", "?")
     subtitle = (f"thumbopt {v} · {res.method} · {len(res.postures)} posture(s) × {len(res.directions)} directions · "
                 f"results: `{res.directory}`")
