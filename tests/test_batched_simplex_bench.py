@@ -19,12 +19,12 @@ from thumbopt.bench.lp import (
 from thumbopt.cli import main
 
 KEYS = {"engine_lps_per_s", "highspy_lps_per_s", "cvxpy_lps_per_s", "max_rel_diff_vs_highs", "fallbacks", "n"}
-#: Beyond the issue's keys: the rate of the CVXPY Parameter loop (the issue's keys' cvxpy rate is
+#: Beyond the benchmark's target keys: the rate of the CVXPY Parameter loop (the target keys' cvxpy rate is
 #: the loop with a new Problem per LP), and those of the compiled kernel: all cores, cold compile.
 EXTRA_KEYS = {"cvxpy_param_lps_per_s", "engine_lps_per_s_all_cores", "jit_compile_seconds"}
 
 
-def test_json_has_the_issue_keys_and_the_parameter_loop(capsys):
+def test_json_has_the_target_keys_and_the_parameter_loop(capsys):
     # --no-jit: the cold compile (a fresh interpreter, tens of seconds) is measured in the bench only
     assert main(["bench", "lp", "--n", "150", "--cvxpy-n", "3", "--repeat", "1", "--json", "--no-jit"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -41,7 +41,7 @@ def test_table_report_says_what_was_measured(capsys):
     text = capsys.readouterr().out
     for word in ("LPs/s", "us/LP", "extrapolated", "fallbacks to highspy: 0", "largest relative objective difference",
                  "load average", "CPUs", "new Problem per LP", "Parameter loop", "all cores", "identical to one core: yes",
-                 "cold compile not measured", "targets of the compiled-kernel issue"):
+                 "cold compile not measured", "the engine's targets"):
         assert word in text
     verdicts = [line for line in text.splitlines() if line.rstrip().endswith(" met")]  # "met" or "NOT met"
     assert len(verdicts) == len(TARGETS) == 5  # one per target

@@ -208,8 +208,8 @@ def _bench_highspy(lp: StandardLP, n: int):
 
 
 def _bench_cvxpy_problem(lp: StandardLP, n: int):
-    """A new CVXPY Problem per LP (the straightforward loop, which the issue measured at 5.5-6.9 ms
-    per LP), CVXPY's default solver. Returns (objectives, seconds, solver)."""
+    """A new CVXPY Problem per LP (the straightforward loop, measured at 5.5-6.9 ms per LP before the
+    batched engine existed), CVXPY's default solver. Returns (objectives, seconds, solver)."""
     import cvxpy as cp
 
     obj = np.full(n, np.nan)
@@ -353,7 +353,7 @@ def run_benchmark(
     }
 
 
-#: Targets of the compiled-kernel issue, one core, warm: (what, JSON key, JSON key of the
+#: The engine's targets, one core, warm: (what, JSON key, JSON key of the
 #: baseline rate or None, bound, ">=" or "<="). The measured value is ``r[key]``, or
 #: ``r[key] / r[baseline]`` for a ratio against a baseline measured in the same run.
 TARGETS = (
@@ -420,7 +420,7 @@ def format_report(r: dict) -> str:
         f"to {r['n']}: {r['n'] / cvx:.0f} s and {r['n'] / r['cvxpy_param_lps_per_s']:.0f} s for the whole batch",
         f"peak resident memory of this process: {d['peak_rss_mb']:.0f} MB",
         "",
-        "targets of the compiled-kernel issue (one core, this run; the machine's load moves the rates, "
+        "the engine's targets (one core, this run; the machine's load moves the rates, "
         "not the ratios):",
     ]
     for (what, key, base, _, _), (_, value, met) in zip(TARGETS, target_verdicts(r), strict=True):
@@ -463,7 +463,7 @@ def register(sub) -> None:
         "highspy and two CVXPY loops (a new Problem per LP, and one Problem with Parameters; each on a "
         "subsample, extrapolated) in one run; measure the LP kernel's cold compile in a fresh interpreter; "
         "print LPs/s, us/LP, ratios, the fallback count, the largest relative objective difference to "
-        "HiGHS and the issue's targets met or not.",
+        "HiGHS and the engine's targets met or not.",
     )
     p.add_argument("--n", type=integer(1, MAX_LPS, why="memory"), default=100_000,
                    help=f"number of LPs, 1..{MAX_LPS} (default 100000)")
