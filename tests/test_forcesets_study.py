@@ -105,12 +105,12 @@ def test_map_and_mean_sets(study):
     # the mean-parameter set is the sampling with nothing varied
     from dataclasses import replace
 
-    from thumbopt.study.execute import _model
+    from thumbopt.study.execute import cached_model
     from thumbopt.study.sampling import sample_task
 
     spec = load_study(Path(json.loads((study / "manifest.json").read_text())["spec"]["path"]))
     cell = spec.cells[0]
-    s = sample_task(replace(spec, samples=1, vary=()), cell, "lateral", _model("default"))
+    s = sample_task(replace(spec, samples=1, vary=()), cell, "lateral", cached_model("default"))
     ref = feasible_sets(s.C, 0.05)[0]
     got = sets[f"{cell.key}_lateral"]
     assert got["volume_N3"] == pytest.approx(ref.volume_N3, rel=1e-9) and len(got["vertices_N"]) == len(ref.vertices_N)

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 
 from thumbopt.problems import TaskData, load_spec, solve
 from thumbopt.study import load_study, run_study
-from thumbopt.study.execute import _model
+from thumbopt.study.execute import cached_model
 from thumbopt.study.sampling import sample_task
 
 REPO = Path(__file__).resolve().parents[1]
@@ -56,7 +56,7 @@ def test_a_qp_with_fraction_targets_runs_in_a_study(tmp_path):
     # the study's answer for one task is thumbopt.problems.solve on that task's samples: the target
     # is half of each sample's own maximal force along its own direction
     cell, posture = spec.tasks()[0]
-    samples = sample_task(spec, cell, posture, _model(spec.model))
+    samples = sample_task(spec, cell, posture, cached_model(spec.model))
     problem = load_spec(spec.problem)
     data = TaskData.build(samples.C, output_names=samples.output_names, muscle_names=samples.muscle_names,
                           max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction="palmar")

@@ -39,7 +39,7 @@ from thumbopt.sensitivity import (
     thumb_space,
 )
 from thumbopt.sensitivity import run as run_mod
-from thumbopt.study.execute import _model
+from thumbopt.study.execute import cached_model
 from thumbopt.study.sampling import (
     BaseVariates,
     _truncated_variates,
@@ -211,7 +211,7 @@ def test_design_angles_match_the_study_samples(tmp_path):
     MP flexion mean on its limit) against the study's Monte Carlo samples (KS test, bounds)."""
     spec = load_sensitivity(tiny_spec(tmp_path))
     ev = ThumbEvaluator(spec)
-    model = _model(spec.study.model)
+    model = cached_model(spec.study.model)
     d = ev.distributions("lateral")
     space = thumb_space(d, "parameter")
     n = 3000
@@ -233,7 +233,7 @@ def test_design_angles_match_the_study_samples(tmp_path):
 
 def test_sample_task_is_the_draw_then_the_mapping(tmp_path):
     spec = load_sensitivity(tiny_spec(tmp_path)).study
-    model = _model(spec.model)
+    model = cached_model(spec.model)
     cell = spec.cells[0]
     spec = replace(spec, samples=50)
     a = sample_task(spec, cell, "lateral", model)
@@ -270,7 +270,7 @@ def test_grouping_of_simulation_1(tmp_path):
     study = spec.study
     orth = replace(study, factors={"kinematics": ("orthogonal",), "moment_arms": ("literature",),
                                    "max_forces": ("cadaveric",)})
-    do = task_distributions(orth, orth.cells[0], "opposition", _model(study.model))
+    do = task_distributions(orth, orth.cells[0], "opposition", cached_model(study.model))
     so = thumb_space(do, "muscle")
     assert {"bone_length_metacarpal", "joint_angle_MP_abduction"} <= set(so.group_names)
     assert any(p.name.startswith("moment_arm_MP_abduction_") for p in so.parameters)
@@ -279,7 +279,7 @@ def test_grouping_of_simulation_1(tmp_path):
 def test_each_parameter_moves_only_its_own_quantity(tmp_path):
     spec = load_sensitivity(tiny_spec(tmp_path))
     ev = ThumbEvaluator(spec)
-    model = _model(spec.study.model)
+    model = cached_model(spec.study.model)
     d = ev.distributions("lateral")
     space = thumb_space(d, "parameter")
     base = np.full((1, len(space.parameters)), 0.5)

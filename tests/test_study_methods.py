@@ -18,7 +18,7 @@ from thumbopt.errors import ResultsError, SpecError
 from thumbopt.problems import TaskData, load_spec, solve
 from thumbopt.study import load_study, run_study
 from thumbopt.study.compare import PAIR_COLUMNS, load_comparison
-from thumbopt.study.execute import _model
+from thumbopt.study.execute import cached_model
 from thumbopt.study.sampling import sample_task
 
 REPO = Path(__file__).resolve().parents[1]
@@ -103,7 +103,7 @@ def test_a_study_and_problems_solve_give_the_same_answers(methods_run):
     C (all directions in one batch, as the study batches them), with that method's solver."""
     spec, _, table = methods_run
     cell, posture = spec.tasks()[1]
-    s = sample_task(spec, cell, posture, _model(spec.model))
+    s = sample_task(spec, cell, posture, cached_model(spec.model))
     data = TaskData.concatenate([TaskData.build(s.C, output_names=s.output_names, muscle_names=s.muscle_names,
                                                 max_force_N=s.max_force_N, pcsa_cm2=s.pcsa_cm2, direction=d)
                                  for d in spec.directions])

@@ -95,7 +95,7 @@ def samples_C(spec_path: Path, simulation: int, posture: str, samples: int) -> n
     """(N, n_out, n) C matrices of one (cell, posture) of the study spec (singular samples dropped)."""
     from thumbopt.errors import InputError
     from thumbopt.study import load_study
-    from thumbopt.study.execute import _model
+    from thumbopt.study.execute import cached_model
     from thumbopt.study.sampling import sample_task
 
     spec = load_study(spec_path).with_overrides(samples=samples)
@@ -103,7 +103,7 @@ def samples_C(spec_path: Path, simulation: int, posture: str, samples: int) -> n
     if simulation not in cells:
         raise InputError(f"simulation {simulation} is not a cell of {spec_path}", key="--simulation",
                          accepted=sorted(cells))
-    s = sample_task(spec, cells[simulation], posture, _model(spec.model))
+    s = sample_task(spec, cells[simulation], posture, cached_model(spec.model))
     return s.C[~s.singular]
 
 

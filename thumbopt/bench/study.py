@@ -146,7 +146,7 @@ def _cvxpy_loop(spec, k: int) -> tuple[str, float, int]:
     from thumbopt.model import load_model
     from thumbopt.problems import TaskData, solve
     from thumbopt.solvers import available_backends, get_backend
-    from thumbopt.study.execute import _problem
+    from thumbopt.study.execute import cached_problem
     from thumbopt.study.sampling import sample_task
 
     model = load_model(None if spec.model == "default" else spec.model)
@@ -158,7 +158,7 @@ def _cvxpy_loop(spec, k: int) -> tuple[str, float, int]:
             continue
         seen.add(cell.kinematics)
         s = sample_task(spec.with_overrides(samples=max(k, 10)), cell, posture, model)
-        problem = _problem(spec.problem, s.output_names, s.muscle_names)
+        problem = cached_problem(spec.problem, s.output_names, s.muscle_names)
         for d in spec.directions:
             data = TaskData.build(s.C[:k], output_names=s.output_names, muscle_names=s.muscle_names,
                                   max_force_N=s.max_force_N[:k], pcsa_cm2=s.pcsa_cm2[:k], direction=d)

@@ -101,11 +101,11 @@ class ThumbEvaluator:
         return "force_N"
 
     def distributions(self, posture: str):
-        from thumbopt.study.execute import _model
+        from thumbopt.study.execute import cached_model
         from thumbopt.study.sampling import task_distributions
 
         s = self.spec
-        return task_distributions(s.study, s.cell, posture, _model(s.study.model), hood_half_width=s.hood_half_width)
+        return task_distributions(s.study, s.cell, posture, cached_model(s.study.model), hood_half_width=s.hood_half_width)
 
     def space(self, context: str) -> ParameterSpace:
         return thumb_space(self.distributions(context), self.spec.design.grouping)
@@ -131,11 +131,11 @@ class ThumbEvaluator:
 
     def evaluate(self, context: str, unit: np.ndarray) -> Evaluation:
         from thumbopt.problems import TaskData, solve
-        from thumbopt.study.execute import CERTIFY_EPS, _model, _problem
+        from thumbopt.study.execute import CERTIFY_EPS, cached_model, cached_problem
         from thumbopt.study.sampling import BaseVariates, samples_from_variates
 
         t0 = time.perf_counter()
-        model = _model(self.spec.study.model)
+        model = cached_model(self.spec.study.model)
         dists = self.distributions(context)
         space = thumb_space(dists, self.spec.design.grouping)
         n = unit.shape[0]
@@ -144,7 +144,7 @@ class ThumbEvaluator:
         t1 = time.perf_counter()
         ok = ~s.singular
         C = np.where(ok[:, None, None], s.C, 0.0)
-        problem = _problem(self.spec.study.problem, s.output_names, s.muscle_names)
+        problem = cached_problem(self.spec.study.problem, s.output_names, s.muscle_names)
         data = TaskData.concatenate([
             TaskData.build(C, output_names=s.output_names, muscle_names=s.muscle_names, max_force_N=s.max_force_N,
                            pcsa_cm2=s.pcsa_cm2, direction=d) for d in self.outputs])

@@ -137,7 +137,7 @@ class SensitivityStore(ResultsStore):
 
 def execute_chunks(plan: Plan, tasks, on_result: Callable[[ChunkResult], None], *, workers: int = 1) -> None:
     """Run ``tasks`` in this process (workers = 1) or in a pool; ``on_result`` runs here as each ends."""
-    from thumbopt.study.execute import _worker_init
+    from thumbopt.study.execute import worker_init
 
     if workers < 1:
         raise InputError("--workers must be >= 1", key="--workers")
@@ -145,7 +145,7 @@ def execute_chunks(plan: Plan, tasks, on_result: Callable[[ChunkResult], None], 
         for c, p in tasks:
             on_result(run_chunk(plan, c, p))
         return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=worker_init) as pool:
         futures = [pool.submit(run_chunk, plan, c, p) for c, p in tasks]
         try:
             for f in as_completed(futures):

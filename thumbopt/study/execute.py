@@ -9,7 +9,7 @@ else, which is what makes results identical across executors and worker counts. 
 
 Each finished task is handed to a callback in the parent process (which stores it at once), so
 an interrupted study keeps every completed task. Worker processes die with the process that
-started them, even a SIGKILLed one (:func:`_worker_init`). :func:`check_executor` and
+started them, even a SIGKILLed one (:func:`worker_init`). :func:`check_executor` and
 :func:`preflight` refuse bad options and a model, problem or solver that cannot work before
 anything is written.
 """
@@ -105,20 +105,24 @@ class TaskResult:
 
 
 @lru_cache(maxsize=4)
-def _model(path: str):
+def cached_model(path: str):
+    """The model of a spec's ``model`` key (``"default"``: the embedded one), loaded once per process
+    (the study's tasks, the sensitivity designs, the benchmarks)."""
     from thumbopt.model import load_model
 
     return load_model(None if path == "default" else path)
 
 
 @lru_cache(maxsize=8)
-def _problem(problem_path: str, output_names: tuple[str, ...], muscle_names: tuple[str, ...]):
+def cached_problem(problem_path: str, output_names: tuple[str, ...], muscle_names: tuple[str, ...]):
     """The compiled problem of a spec file (one-method callers: the sensitivity designs, bench study)."""
     from thumbopt.problems import compile_problem, load_spec
 
     return compile_problem(load_spec(problem_path), output_names, muscle_names)
 
 
+#: A sample counts as certified when its objective is finite and its relative residuals and gap are
+#: all at most this (``SolutionBatch.is_optimal``); the study's tasks and the sensitivity designs use it.
 CERTIFY_EPS = 1e-6
 
 
@@ -131,7 +135,7 @@ def task_shapes(spec: StudySpec) -> list[tuple[tuple[str, ...], tuple[str, ...]]
     out = []
     for kin in spec.factors["kinematics"]:
         if kin == "experimental":
-            names = tuple(_model(spec.model).output_names)
+            names = tuple(cached_model(spec.model).output_names)
         else:
             names = tuple(OrthogonalThumbModel(muscles=spec.muscles, **spec.orthogonal.model_options()).output_names)
         if (names, spec.muscles) not in out:
@@ -166,7 +170,7 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     t0 = time.perf_counter()
     phases, phases_cpu = timing.snapshot(), timing.snapshot(cpu=True)
     with timing.phase("sampling_and_C"):
-        model = _model(spec.model)
+        model = cached_model(spec.model)
         samples = sample_task(spec, cell, posture, model)
     t_sample = time.perf_counter() - t0
     plan = method_plan(spec.study_methods(), samples.output_names, samples.muscle_names)
@@ -243,7 +247,7 @@ PARENT_POLL_S = 0.5
 _PR_SET_PDEATHSIG = 1
 
 
-def _worker_init(parent_pid: int | None = None) -> None:
+def worker_init(parent_pid: int | None = None) -> None:
     """Initializer of every study worker process.
 
     - one process per core: each process's model evaluation stays single-threaded;
@@ -331,7 +335,7 @@ def execute(
             on_result(run_task(spec, cell, posture))
         return
     if executor == "process":
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=_worker_init,
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=worker_init,
                                  initargs=(os.getpid(),)) as pool:
             pending = {pool.submit(run_task, spec, c, p) for c, p in tasks}
             try:

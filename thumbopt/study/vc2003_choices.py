@@ -190,9 +190,9 @@ def _check(spec: StudySpec, simulation: int) -> None:
 
 
 def _init_worker() -> None:
-    from thumbopt.study.execute import _worker_init
+    from thumbopt.study.execute import worker_init
 
-    _worker_init()
+    worker_init()
 
 
 def enumerate_choices(sim1: StudySpec, sim2: StudySpec, *, axes: dict[str, tuple] | None = None,
