@@ -236,3 +236,13 @@ def test_cli_study_run(tmp_path, capsys):
     code = main(["study", "run", str(spec_path), "-o", str(tmp_path / "o"), "--samples", "12", "--solver", SOLVER, "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "--resume" in err
+
+
+def test_the_progress_bar_counts_problems_not_only_lps(capsys):
+    from thumbopt.study.run import _Progress
+
+    bar = _Progress(30, True)  # a study with an LP and a QP method: 2 x samples x directions problems
+    bar.update(15, "sim1 lateral")
+    bar.close()
+    err = capsys.readouterr().err
+    assert "problems" in err and "LP" not in err

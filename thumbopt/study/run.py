@@ -48,7 +48,8 @@ DATA_FILES = ("holzbaur2005_thumb.toml", "smutz_1998_moment_arms.csv", "muscle_p
 
 
 class _Progress:
-    """A tqdm bar over LPs on a terminal; silent otherwise."""
+    """A tqdm bar over the problems solved (LPs and QPs: every method, every sample and direction)
+    on a terminal; silent otherwise."""
 
     def __init__(self, total: int, enabled: bool | None) -> None:
         self.bar = None
@@ -57,7 +58,7 @@ class _Progress:
         if enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, unit="LP", unit_scale=True, desc="study", file=sys.stderr)
+            self.bar = tqdm(total=total, unit="problems", unit_scale=True, desc="study", file=sys.stderr)
 
     def update(self, n: int, text: str) -> None:
         if self.bar is not None:
