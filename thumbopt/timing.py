@@ -6,7 +6,8 @@ difference over its own run (``seconds`` of each task record), so that a benchma
 the time went, per phase, also for tasks run in other processes. Each phase has two sums: wall
 time of the calling thread (``time.perf_counter``) and CPU time of the calling thread
 (``time.thread_time``; on a shared machine the wall time includes waiting for a core, the CPU time
-does not). A few hundred nanoseconds per phase entered.
+does not; helper threads a phase starts are not in it: the model's moment arms run on a thread
+pool, so theirs is a lower bound). A few hundred nanoseconds per phase entered.
 """
 
 from __future__ import annotations

@@ -16,8 +16,9 @@ is warm (it compiles them after an install; its time is reported apart). Phases:
   ``lp_kernel``, ``certificate``, ``assembly`` (the SolutionBatch).
 
 Each phase has its wall time and its CPU time (``phases_seconds``, ``phases_cpu_seconds``; the CPU
-time of the thread that ran it, ``import``'s is the process's up to the study's start; ``tasks``
-and ``exit`` have wall time only). On a shared machine the wall time includes waiting for a core.
+time of the thread that ran it, without the helper threads it starts: the moment arms' thread pool
+is not counted, so their CPU time is a lower bound; ``import``'s is the process's up to the
+study's start; ``tasks`` and ``exit`` have wall time only). On a shared machine the wall time includes waiting for a core.
 Peak memory is the largest resident set of the child and of its workers (``resource.getrusage``);
 a run's CPU time is the children's user plus system time. The CVXPY loop solves a subsample of the same LPs
 (the first ``--cvxpy-subsample`` samples of one task per kinematics, every direction) and is
