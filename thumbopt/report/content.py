@@ -46,13 +46,17 @@ SEED_SIM1 = ("its simulation 1 is on average 1.2 times stronger than the human s
              "three of five directions in both postures.")
 
 
-def _pathfit_rendered(manifest: dict, pool: FigurePool | None = None) -> PathfitFigures:
-    """:func:`pathfit_figures` with each figure as its rendering (a function giving PNG, SVG and size
-    or raising): in a child, the whole of it; here, each figure through ``pool``."""
+#: The path-fit figures as renderings: (name, a function giving PNG, SVG and size or raising, caption).
+RenderedPathfit = tuple[tuple[str, Callable[[], Rendered], str], ...]
+
+
+def _pathfit_rendered(manifest: dict, pool: FigurePool | None = None) -> tuple[PathfitFigures, RenderedPathfit]:
+    """:func:`pathfit_figures` (without its figures) and its figures rendered: in a child, the whole of
+    it; here, each figure through ``pool``."""
     out = pathfit_figures(manifest)
     pool = pool or FigurePool(1)
-    figures = tuple((name, pool.render(partial(_drawn, fig)), caption) for name, fig, caption in out.figures)
-    return dataclasses.replace(out, figures=figures)
+    rendered = tuple((name, pool.render(partial(_drawn, fig)), caption) for name, fig, caption in out.figures)
+    return dataclasses.replace(out, figures=()), rendered
 
 
 def _isnan(v) -> bool:
@@ -78,10 +82,6 @@ def _drawn(fig: Figure) -> Figure:
     return fig
 
 
-class _Pending:
-    """The place of a figure being rendered in the list of problems (removed when it renders)."""
-
-
 def _failure(what: str, exc: BaseException) -> tuple[str, Text]:
     """(the problem in words, the warning the report shows in place of the part)."""
     last = traceback.format_exception_only(type(exc), exc)[-1].strip()
@@ -99,8 +99,9 @@ class _Builder:
         self.strict = strict
         self.pool = pool or FigurePool(1)
         self.figures: dict[str, RenderedFigure] = {}
-        self.problems: list[str | _Pending] = []
-        self._pending: list[tuple[str, Callable[[], Rendered], str, str, _Pending]] = []
+        self.problems: list[str] = []
+        #: figures being made: (name, rendering, caption, alt, the number of problems before it)
+        self._pending: list[tuple[str, Callable[[], Rendered], str, str, int]] = []
         self._methods_cmp: Comparison | None = None
         self._pathfit = self.pool.call(_pathfit_rendered, res.manifest)  # drawn beside this process meanwhile
 
@@ -116,25 +117,24 @@ class _Builder:
         return self._add(name, self.pool.render(build), caption, alt)
 
     def _add(self, name: str, rendered: Callable[[], Rendered], caption: str, alt: str) -> FigureRef:
-        mark = _Pending()
-        self.problems.append(mark)
-        self._pending.append((name, rendered, caption, alt, mark))
+        self._pending.append((name, rendered, caption, alt, len(self.problems)))
         return FigureRef(name)
 
     def collect(self, sections: list[Section]) -> list[Section]:
         """Wait for the figures being rendered; ``sections`` with a warning in place of each that failed."""
         failed: dict[str, Text] = {}
-        for name, rendered, caption, alt, mark in self._pending:
-            i = next(k for k, p in enumerate(self.problems) if p is mark)
+        inserted = 0
+        for name, rendered, caption, alt, before in self._pending:
             try:
                 png, svg, size = rendered()
-            except Exception as exc:  # noqa: BLE001 - see the module docstring
+            except Exception as exc:  # isolated unless strict (see the module docstring)
                 if self.strict:
                     raise
-                self.problems[i], failed[name] = _failure(f"figure `{name}`", exc)
+                msg, failed[name] = _failure(f"figure `{name}`", exc)
+                self.problems.insert(before + inserted, msg)  # where it stood when figures were made in one process
+                inserted += 1
                 self.figures.pop(name, None)
                 continue
-            del self.problems[i]
             self.figures[name] = RenderedFigure(name, png, svg, size, caption, alt)
         self._pending.clear()
         if not failed:
@@ -488,28 +488,27 @@ class _Builder:
         return methods_blocks(self.comparison, self.figure, self.cells)
 
     def pathfit(self) -> list:
-        out = None
+        made = None
         if self._pathfit is not None:
             try:
-                out = self._pathfit()
+                made = self._pathfit()
             except Exception:  # noqa: BLE001 - (a child that died) drawn here instead
-                out = None
-        if out is None:
-            out = _pathfit_rendered(self.res.manifest, self.pool)
+                made = None
+        out, rendered = made if made is not None else _pathfit_rendered(self.res.manifest, self.pool)
         blocks: list = []
         if out.problem:
             if self.strict:
                 raise RuntimeError(out.problem)
             self.problems.append(f"path-fit figures: {out.problem}")
-        if not out.figures:
+        if not rendered:
             blocks.append(Text(f"The path-fit figures (the seed's Fig. 4: fitted intrinsic moment arms beside Smutz "
                                f"1998; Fig. 5: intrinsic endpoint forces beside Pearlman 2004) are absent: "
                                f"{out.absent_reason}.", "warning" if out.problem else "p"))
         for n in out.notes:
             blocks.append(Text(n, "warning"))
-        for name, rendered, caption in out.figures:
-            blocks.append(self._add(f"pathfit_{name}", rendered, caption, caption))
-        if out.figures:
+        for name, rendering, caption in rendered:
+            blocks.append(self._add(f"pathfit_{name}", rendering, caption, caption))
+        if rendered:
             blocks.append(Text(f"Drawn by `{PROVIDER_MODULE}.{PROVIDER_FUNCTION}(model)` from the study's model.", "note"))
         return blocks
 

@@ -82,7 +82,8 @@ class _Job:
         child_end.close()
         self._out: tuple[str, Any] | None = None
 
-    def finish(self) -> None:
+    def finish(self) -> tuple[str, Any]:
+        """Wait for the child; ("ok", value) or ("err", exception)."""
         if self._out is None:
             try:
                 self._out = pickle.loads(self.conn.recv_bytes())
@@ -91,14 +92,14 @@ class _Job:
                 self._out = ("err", RuntimeError(f"the process making it ended with exit code {self.proc.exitcode}"))
             self.conn.close()
             self.proc.join()
+        return self._out
 
     @property
     def done(self) -> bool:
         return self._out is not None
 
     def result(self) -> Any:
-        self.finish()
-        kind, value = self._out
+        kind, value = self.finish()
         if kind == "err":
             raise value
         return value
