@@ -94,10 +94,6 @@ class _Job:
             self.proc.join()
         return self._out
 
-    @property
-    def done(self) -> bool:
-        return self._out is not None
-
     def result(self) -> Any:
         kind, value = self.finish()
         if kind == "err":
