@@ -128,6 +128,8 @@ def test_shape_mismatch(tmp_path):
     [
         ('c = "0.05 <= abs(torque.z)"', ["`0.05 <= abs(torque.z)` is not DCP", "right side is convex"]),
         ('c = "dot(force, force) <= 1"', ["`dot(force, force)`", "both of which depend on the activations"]),
+        # (CVXPY itself turned this one into a quadratic form and failed inside, an internal error)
+        ('c = "dot(stress * 2.5, stress) <= 1"', ["`dot(stress * 2.5, stress)`", "both of which depend on the activations"]),
         ('c = "abs(abs(force.x) - 1) <= 2"', ["abs is convex and needs an affine argument", "`abs(force.x) - 1`"]),
         ('c = "max(force.x, min(force.y, 1)) <= 3"', ["max is convex and needs convex arguments", "concave"]),
         ('c = "abs(torque.z) == 0.05"', ["an equality needs affine sides"]),

@@ -239,13 +239,24 @@ ARITHMETIC: dict[str, Callable[[Sequence[Any]], Any]] = {
     "div": lambda a: a[0] / a[1],
 }
 
+def _dot_cvxpy(cp, a):
+    """``a[0] @ a[1]``, except for two non-constant expressions: CVXPY turns ``(x * c) @ x`` into a
+    quadratic form and fails on a scalar c (IndexError in QuadForm); the elementwise product's sum
+    is the same quantity, and CVXPY judges it like thumbopt (a product of two expressions of the
+    activations: no known curvature)."""
+    u, v = a
+    if isinstance(u, cp.Expression) and isinstance(v, cp.Expression) and not (u.is_constant() or v.is_constant()):
+        return cp.sum(cp.multiply(u, v))
+    return u @ v
+
+
 FUNCTIONS: dict[str, Function] = {
     f.name: f
     for f in (
         Function(
             "dot", 2, "dot(u, v): inner product of two vectors of one length", AFFINE,
             evaluate=lambda a: (a[0] * a[1]).sum(axis=1, keepdims=True),
-            cvxpy=lambda cp, a: a[0] @ a[1],
+            cvxpy=_dot_cvxpy,
             length=_dot_length,
             sign=lambda s: mul_sign(s[0], s[1]),
             monotonicity=_dot_monotonicity,
