@@ -24,8 +24,12 @@ from thumbopt.model import load_osim, read_spec
 from thumbopt.model.checks import check_spec
 from thumbopt.model.default_model import default_model_path
 
-SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=40,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 DEFAULT = tomllib.loads(default_model_path().read_text(encoding="utf-8"))
 MINIMAL_OSIM = make_osim()
 
@@ -46,8 +50,9 @@ MUTATIONS = mutations_of(DEFAULT)
 
 
 # ---------------------------------------------------------------------- thumbopt TOML model reader
-READERS = pytest.mark.parametrize(("load", "name"), [(read_spec, "m.toml"), (load_osim, "m.osim")],
-                                  ids=["toml", "osim"])
+READERS = pytest.mark.parametrize(
+    ("load", "name"), [(read_spec, "m.toml"), (load_osim, "m.osim")], ids=["toml", "osim"]
+)
 
 
 @READERS
@@ -67,9 +72,12 @@ def test_readers_random_bytes(tmp_path, load, name, data):
 
 
 @SETTINGS
-@given(doc=st.dictionaries(st.sampled_from(["format", "model", "coordinate", "body", "wrap", "muscle", "x"]), VALUES,
-                           max_size=6),
-       tagged=st.booleans())
+@given(
+    doc=st.dictionaries(
+        st.sampled_from(["format", "model", "coordinate", "body", "wrap", "muscle", "x"]), VALUES, max_size=6
+    ),
+    tagged=st.booleans(),
+)
 def test_toml_reader_random_documents(tmp_path, doc, tagged):
     if tagged:
         doc["format"] = "thumbopt-model-1"
@@ -109,7 +117,9 @@ def _osim_mutation(text: str, data) -> bytes:
         elif action == "rename":
             el.tag = data.draw(st.sampled_from(["PathPoint", "WrapSphere", "Body", "Constant", "Coordinate", "X"]))
         else:
-            el.set(data.draw(st.sampled_from(["name", "Version"])), data.draw(st.sampled_from(GARBAGE_NUMBERS + ["FPL"])))
+            el.set(
+                data.draw(st.sampled_from(["name", "Version"])), data.draw(st.sampled_from(GARBAGE_NUMBERS + ["FPL"]))
+            )
         elements = list(root.iter())
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
@@ -130,19 +140,22 @@ def test_osim_reader_garbage_numbers(tmp_path, k, garbage):
     numbers = list(re.finditer(r"-?\d+(\.\d+)?", MINIMAL_OSIM))
     m = numbers[k % len(numbers)]
     path = tmp_path / "m.osim"
-    path.write_text(MINIMAL_OSIM[: m.start()] + garbage + MINIMAL_OSIM[m.end():])
+    path.write_text(MINIMAL_OSIM[: m.start()] + garbage + MINIMAL_OSIM[m.end() :])
     loads_or_input_error(load_osim, path)
 
 
 # ---------------------------------------------------------------------- --coords
 NAMES = ["cmc_flexion", "cmc_abduction", "mp_flexion", "ip_flexion", "bogus", ""]
-NUMBER_TEXT = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
-                        st.integers(-400, 400).map(str),
-                        st.sampled_from(["nan", "inf", "1e400", "-45", "x", "", " 10 ", "1,5"]))
+NUMBER_TEXT = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(-400, 400).map(str),
+    st.sampled_from(["nan", "inf", "1e400", "-45", "x", "", " 10 ", "1,5"]),
+)
 COORDS = st.one_of(
     st.text(max_size=40),
     st.lists(st.tuples(st.sampled_from(NAMES), NUMBER_TEXT), max_size=6).map(
-        lambda items: ",".join(f"{n}={v}" for n, v in items)),
+        lambda items: ",".join(f"{n}={v}" for n, v in items)
+    ),
 )
 
 

@@ -95,8 +95,7 @@ def test_targets_above_the_maximum_are_certified_infeasible(repo_dir):
     status, _, _ = clarabel_reference(take(qp, slice(0, 10)))
     assert (status == "infeasible").all()
     # the same QPs at 95 % of the maximum are feasible: the certificate is not a formality
-    qp95, _, _ = model_qp_batch(40, seed=5, problem=repo_dir / "problems" / "min_stress_squared.toml",
-                                fraction=0.95)
+    qp95, _, _ = model_qp_batch(40, seed=5, problem=repo_dir / "problems" / "min_stress_squared.toml", fraction=0.95)
     assert (solve_standard_qp(qp95).status == "optimal").all()
     marg, _ = farkas_rows(qp95, res.farkas)
     assert not (marg > TOL).any()
@@ -105,8 +104,7 @@ def test_targets_above_the_maximum_are_certified_infeasible(repo_dir):
 def test_lp_spec_as_a_qp_has_singular_p_and_matches_the_lp_engine(repo_dir):
     """max_force lowered to the QP form has P = 0: the proximal-point path, against batched-simplex."""
     qp_s, compiled, data = model_qp_batch(60, seed=8, problem=repo_dir / "problems" / "min_stress_squared.toml")
-    lp_prob = compile_problem(load_spec(repo_dir / "problems" / "max_force.toml"), data.output_names,
-                              data.muscle_names)
+    lp_prob = compile_problem(load_spec(repo_dir / "problems" / "max_force.toml"), data.output_names, data.muscle_names)
     qp = lp_prob.standard_qp(data)
     assert not qp.P.any()
     res = solve_standard_qp(qp, fallback=False)
@@ -141,8 +139,17 @@ def test_answers_do_not_depend_on_units(what, scale, model_qps):
 # ---------------------------------------------------------------------------------------------
 
 
-def random_qps(seed: int, N: int, n: int, m: int, p: int, *, rank: int | None = None, degenerate: bool = False,
-               infinite: bool = False) -> StandardQP:
+def random_qps(
+    seed: int,
+    N: int,
+    n: int,
+    m: int,
+    p: int,
+    *,
+    rank: int | None = None,
+    degenerate: bool = False,
+    infinite: bool = False,
+) -> StandardQP:
     """N feasible QPs: x0 inside the box satisfies every row; P = M'M (+ 1e-3 I unless ``rank``).
 
     ``degenerate``: rows pass through x0 (zero slack), the first row is repeated and its
@@ -175,9 +182,14 @@ def random_qps(seed: int, N: int, n: int, m: int, p: int, *, rank: int | None = 
             hi = np.where(rng.random(n) < 0.4, np.inf, hi)
         lb.append(lo)
         ub.append(hi)
-    arrays = [np.array(a, dtype=float).reshape(shape) for a, shape in
-              zip((P, q, G, h, A, b, lb, ub), ((N, n, n), (N, n), (N, m, n), (N, m), (N, p, n), (N, p), (N, n), (N, n)),
-                  strict=True)]
+    arrays = [
+        np.array(a, dtype=float).reshape(shape)
+        for a, shape in zip(
+            (P, q, G, h, A, b, lb, ub),
+            ((N, n, n), (N, n), (N, m, n), (N, m), (N, p, n), (N, p), (N, n), (N, n)),
+            strict=True,
+        )
+    ]
     return StandardQP(*arrays)
 
 
@@ -186,8 +198,16 @@ def qp_batches(draw):
     n = draw(st.integers(1, 9))
     kind = draw(st.sampled_from(["pd", "degenerate", "singular", "lp", "infinite"]))
     rank = {"singular": draw(st.integers(1, max(1, n - 1))), "lp": 0}.get(kind)
-    return random_qps(draw(st.integers(0, 2**31)), 6, n, draw(st.integers(0, 7)), draw(st.integers(0, min(3, n))),
-                      rank=rank, degenerate=kind == "degenerate", infinite=kind == "infinite")
+    return random_qps(
+        draw(st.integers(0, 2**31)),
+        6,
+        n,
+        draw(st.integers(0, 7)),
+        draw(st.integers(0, min(3, n))),
+        rank=rank,
+        degenerate=kind == "degenerate",
+        infinite=kind == "infinite",
+    )
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -242,9 +262,16 @@ def test_inconsistent_equalities_are_certified_infeasible():
 def test_unbounded_qp_is_never_reported_optimal():
     """P = 0 and a free variable with a cost: no minimum; the kernel gives up, Clarabel says so."""
     n = 3
-    qp = StandardQP(P=np.zeros((2, n, n)), q=np.tile([1.0, 0.0, 0.0], (2, 1)), G=np.zeros((2, 0, n)),
-                    h=np.zeros((2, 0)), A=np.zeros((2, 0, n)), b=np.zeros((2, 0)),
-                    lb=np.tile([-np.inf, 0.0, 0.0], (2, 1)), ub=np.ones((2, n)))
+    qp = StandardQP(
+        P=np.zeros((2, n, n)),
+        q=np.tile([1.0, 0.0, 0.0], (2, 1)),
+        G=np.zeros((2, 0, n)),
+        h=np.zeros((2, 0)),
+        A=np.zeros((2, 0, n)),
+        b=np.zeros((2, 0)),
+        lb=np.tile([-np.inf, 0.0, 0.0], (2, 1)),
+        ub=np.ones((2, n)),
+    )
     res = solve_standard_qp(qp, fallback=False)
     assert (res.status == "iteration_limit").all() and not res.certified.any()
     res = solve_standard_qp(qp)
@@ -298,7 +325,9 @@ def test_certificate_failure_falls_back_to_clarabel(monkeypatch, model_qps):
     assert (res.status[halved & ~claimed] == "inaccurate").all()
     inacc = halved & ~claimed
     np.testing.assert_allclose(res.objective[inacc], take(qp, inacc).objective(res.x[inacc]), rtol=1e-12)
-    assert (res.objective[inacc] < clean.objective[inacc]).all()  # half the target force: lower, infeasible, not certified
+    assert (
+        res.objective[inacc] < clean.objective[inacc]
+    ).all()  # half the target force: lower, infeasible, not certified
     assert (res.status[claimed] == "infeasible").all() and np.isnan(res.farkas[claimed]).all()
     assert (res.status[~bad] == "optimal").all() and res.certified[~bad].all()
 
@@ -326,10 +355,16 @@ def test_bad_data_is_a_status():
     assert res.fallbacks == 0
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"tol": 0.0}, "tol must be"), ({"tol": float("nan")}, "tol must be"), ({"workers": 0}, "workers must be"),
-    ({"chunk_size": 0}, "chunk_size must be"), ({"regularization": -1.0}, "regularization must be"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"tol": 0.0}, "tol must be"),
+        ({"tol": float("nan")}, "tol must be"),
+        ({"workers": 0}, "workers must be"),
+        ({"chunk_size": 0}, "chunk_size must be"),
+        ({"regularization": -1.0}, "regularization must be"),
+    ],
+)
 def test_bad_options_are_solver_errors(kwargs, match):
     with pytest.raises(SolverError, match=match):
         solve_standard_qp(random_qps(0, 2, 3, 1, 1), **kwargs)

@@ -71,7 +71,9 @@ def test_qp_specs_solve_certified_and_agree_with_clarabel(stem, data, repo_dir):
 @pytest.mark.parametrize("kind,reason", [("LP", None), ("conic", "norm2(force) needs a second-order cone")])
 def test_lp_and_conic_are_refused_with_the_backend_name_and_reason(kind, reason, data, repo_dir):
     why = BatchedQPBackend().unsupported_reason(ProblemInfo("max_force", kind, reason))
-    assert why == f"batched-qp solves quadratic programs only; 'max_force' is {kind}" + (f": {reason}" if reason else "")
+    assert why == f"batched-qp solves quadratic programs only; 'max_force' is {kind}" + (
+        f": {reason}" if reason else ""
+    )
     assert BatchedQPBackend().unsupported_reason(ProblemInfo("min_stress_squared", "QP", "quadratic")) is None
     with pytest.raises(SolverError, match="batched-qp solves quadratic programs only; 'max_force' is LP"):
         solve(spec(repo_dir, "max_force"), data, solver="batched-qp")
@@ -87,8 +89,9 @@ def test_fallbacks_are_counted_and_reported(monkeypatch, data, repo_dir):
     monkeypatch.setattr(bqp, "_TEST_HOOK", corrupt)
     sol = solve(spec(repo_dir, "min_stress_squared"), data, solver="batched-qp")
     assert sol.fallbacks == 5 and sol.is_optimal(1e-9).all()
-    assert sol.warnings == ("batched-qp: 5 of 40 samples did not certify from the engine and were re-solved by "
-                            "clarabel",)
+    assert sol.warnings == (
+        "batched-qp: 5 of 40 samples did not certify from the engine and were re-solved by clarabel",
+    )
     sol = solve(spec(repo_dir, "min_stress_squared"), data, solver="batched-qp", fallback=False)
     assert sol.fallbacks == 0 and not sol.is_optimal(EPS)[:5].any() and sol.is_optimal(1e-9)[5:].all()
     assert list(sol.status[:5]) == ["inaccurate"] * 5
@@ -96,8 +99,14 @@ def test_fallbacks_are_counted_and_reported(monkeypatch, data, repo_dir):
 
 
 def test_infeasible_fixed_target_is_a_status(data):
-    s = spec_from_mapping({"sense": "minimize", "objective": "sum_squares(activation)",
-                           "targets": {"target_N": 1e6}, "constraints": {"along": "dot(force, direction) == target_N"}})
+    s = spec_from_mapping(
+        {
+            "sense": "minimize",
+            "objective": "sum_squares(activation)",
+            "targets": {"target_N": 1e6},
+            "constraints": {"along": "dot(force, direction) == target_N"},
+        }
+    )
     sol = solve(s, data, solver="batched-qp")
     assert list(sol.status) == ["infeasible"] * data.N
     assert np.isnan(sol.objective).all() and not sol.is_optimal(EPS).any()

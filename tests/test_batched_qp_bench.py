@@ -17,15 +17,44 @@ def test_json_has_the_headline_keys(capsys):
     assert out["n"] == 60 and out["fallbacks"] == 0 and out["certified_share"] == 1.0
     assert out["max_rel_diff_vs_clarabel"] <= 1e-6
     assert 1.0 <= out["mean_iterations"] <= out["max_iterations"]
-    assert all(out[k] > 0 for k in ("engine_qps_per_s", "clarabel_qps_per_s", "cvxpy_qps_per_s", "cvxpy_param_qps_per_s"))
+    assert all(
+        out[k] > 0 for k in ("engine_qps_per_s", "clarabel_qps_per_s", "cvxpy_qps_per_s", "cvxpy_param_qps_per_s")
+    )
 
 
 def test_table_report_says_what_was_measured(capsys):
-    assert main(["bench", "qp", "--n", "40", "--clarabel-n", "10", "--cvxpy-n", "2", "--repeat", "2",
-                 "--problem", "min_activation_squared"]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "qp",
+                "--n",
+                "40",
+                "--clarabel-n",
+                "10",
+                "--cvxpy-n",
+                "2",
+                "--repeat",
+                "2",
+                "--problem",
+                "min_activation_squared",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
-    for word in ("QPs/s", "us/QP", "extrapolated", "fallbacks to Clarabel: 0", "largest relative objective difference",
-                 "min_activation_squared", "load average", "new Problem per QP", "Parameter (DPP) loop", "CLARABEL"):
+    for word in (
+        "QPs/s",
+        "us/QP",
+        "extrapolated",
+        "fallbacks to Clarabel: 0",
+        "largest relative objective difference",
+        "min_activation_squared",
+        "load average",
+        "new Problem per QP",
+        "Parameter (DPP) loop",
+        "CLARABEL",
+    ):
         assert word in text
 
 

@@ -26,8 +26,18 @@ from thumbopt.solvers.batched_simplex import (
 TOL_OBJ = 1e-9
 METHODS = ("auto", "primal")
 RESULT_ARRAYS = (
-    "status", "x", "y", "objective", "iterations", "certified", "fallback",
-    "primal_residual", "dual_residual", "gap", "farkas", "ray",
+    "status",
+    "x",
+    "y",
+    "objective",
+    "iterations",
+    "certified",
+    "fallback",
+    "primal_residual",
+    "dual_residual",
+    "gap",
+    "farkas",
+    "ray",
 )
 
 _HS = None
@@ -173,8 +183,9 @@ def test_ties_in_the_ratio_test():
     # a classic degenerate vertex: several rows tight at x = 0 with h = 0
     rng = np.random.default_rng(3)
     G = rng.integers(-1, 2, size=(40, 6, 4)).astype(float)
-    lp = StandardLP(rng.integers(-1, 2, size=(40, 4)).astype(float), G, np.zeros((40, 6)),
-                    np.zeros((40, 4)), np.ones((40, 4)))
+    lp = StandardLP(
+        rng.integers(-1, 2, size=(40, 4)).astype(float), G, np.zeros((40, 6)), np.zeros((40, 4)), np.ones((40, 4))
+    )
     _check(lp)
 
 
@@ -250,7 +261,9 @@ def small_lps(draw):
     G = np.array(draw(st.lists(elem, min_size=N * m * n, max_size=N * m * n))).reshape(N, m, n)
     c = np.array(draw(st.lists(elem, min_size=N * n, max_size=N * n))).reshape(N, n)
     h = np.array(draw(st.lists(elem, min_size=N * m, max_size=N * m))).reshape(N, m)
-    pairs = draw(st.lists(st.tuples(st.sampled_from(_BOUNDS), st.sampled_from(_BOUNDS)), min_size=N * n, max_size=N * n))
+    pairs = draw(
+        st.lists(st.tuples(st.sampled_from(_BOUNDS), st.sampled_from(_BOUNDS)), min_size=N * n, max_size=N * n)
+    )
     lb = np.array([min(a, b) for a, b in pairs]).reshape(N, n)
     ub = np.array([max(a, b) for a, b in pairs]).reshape(N, n)
     lb = np.where(lb == np.inf, 1.0, lb)
@@ -315,8 +328,13 @@ def test_iteration_limit_goes_to_highs():
 def test_infeasible_and_unbounded_are_certified():
     # x1 + x2 <= -1 with x >= 0: infeasible; maximize x1 with x1 - x2 <= 0, x free above: unbounded
     G = np.array([[[1.0, 1.0]], [[1.0, -1.0]]])
-    lp = StandardLP(np.array([[1.0, 1.0], [1.0, 0.0]]), G, np.array([[-1.0], [0.0]]),
-                    np.zeros((2, 2)), np.array([[1.0, 1.0], [np.inf, np.inf]]))
+    lp = StandardLP(
+        np.array([[1.0, 1.0], [1.0, 0.0]]),
+        G,
+        np.array([[-1.0], [0.0]]),
+        np.zeros((2, 2)),
+        np.array([[1.0, 1.0], [np.inf, np.inf]]),
+    )
     for method in METHODS:
         res = solve_standard_lp(lp, fallback=False, method=method)
         assert list(res.status) == ["infeasible", "unbounded"]
@@ -346,7 +364,11 @@ def test_bad_data_is_a_status_not_an_exception():
 def test_results_identical_for_any_chunk_size():
     # Exact on purpose: the same LPs on the same machine; chunking must not change one bit.
     rng = np.random.default_rng(10)
-    lps = [seed_lp_batch(300, seed=12), random_lp(rng, 200, 5, 7, kind="general"), random_lp(rng, 150, 4, 4, kind="integer")]
+    lps = [
+        seed_lp_batch(300, seed=12),
+        random_lp(rng, 200, 5, 7, kind="general"),
+        random_lp(rng, 150, 4, 4, kind="integer"),
+    ]
     for lp in lps:
         ref = solve_standard_lp(lp)
         for cs in (1, 7, 64, 299, 10_000):
@@ -417,8 +439,9 @@ def test_400k_batch_peak_memory_under_1GB(tmp_path):
 
 
 def _one_lp(c, G, h, lb, ub) -> StandardLP:
-    return StandardLP(np.array([c], float), np.array([G], float), np.array([h], float), np.array([lb], float),
-                      np.array([ub], float))
+    return StandardLP(
+        np.array([c], float), np.array([G], float), np.array([h], float), np.array([lb], float), np.array([ub], float)
+    )
 
 
 def test_rounding_level_entries_do_not_spoil_farkas_or_ray_proofs():

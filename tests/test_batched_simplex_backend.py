@@ -47,8 +47,10 @@ def test_fallbacks_are_counted_and_reported(monkeypatch):
     assert max(c.max() for c in answer.certificate) <= 1e-9
 
 
-@pytest.mark.parametrize("kind,reason", [("QP", "the objective `sum_squares(stress)` is quadratic"),
-                                         ("conic", "norm2(force) needs a second-order cone")])
+@pytest.mark.parametrize(
+    "kind,reason",
+    [("QP", "the objective `sum_squares(stress)` is quadratic"), ("conic", "norm2(force) needs a second-order cone")],
+)
 def test_non_lp_is_refused_with_the_backend_name_and_reason(kind, reason):
     why = BatchedSimplexBackend().unsupported_reason(ProblemInfo("min_stress_squared", kind, reason))
     assert why is not None and why.startswith(f"{NAME} solves linear programs only")

@@ -32,24 +32,49 @@ def test_json_has_the_target_keys_and_the_parameter_loop(capsys):
     assert out["n"] == 150 and out["fallbacks"] == 0
     assert out["max_rel_diff_vs_highs"] <= 1e-9
     assert out["jit_compile_seconds"] is None  # not measured
-    assert all(out[k] > 0 for k in ("engine_lps_per_s", "engine_lps_per_s_all_cores", "highspy_lps_per_s",
-                                    "cvxpy_lps_per_s", "cvxpy_param_lps_per_s"))
+    assert all(
+        out[k] > 0
+        for k in (
+            "engine_lps_per_s",
+            "engine_lps_per_s_all_cores",
+            "highspy_lps_per_s",
+            "cvxpy_lps_per_s",
+            "cvxpy_param_lps_per_s",
+        )
+    )
 
 
 def test_table_report_says_what_was_measured(capsys):
     assert main(["bench", "lp", "--n", "120", "--cvxpy-n", "2", "--highs-n", "50", "--repeat", "2", "--no-jit"]) == 0
     text = capsys.readouterr().out
-    for word in ("LPs/s", "us/LP", "extrapolated", "fallbacks to highspy: 0", "largest relative objective difference",
-                 "load average", "CPUs", "new Problem per LP", "Parameter loop", "all cores", "identical to one core: yes",
-                 "cold compile not measured", "the engine's targets"):
+    for word in (
+        "LPs/s",
+        "us/LP",
+        "extrapolated",
+        "fallbacks to highspy: 0",
+        "largest relative objective difference",
+        "load average",
+        "CPUs",
+        "new Problem per LP",
+        "Parameter loop",
+        "all cores",
+        "identical to one core: yes",
+        "cold compile not measured",
+        "the engine's targets",
+    ):
         assert word in text
     verdicts = [line for line in text.splitlines() if line.rstrip().endswith(" met")]  # "met" or "NOT met"
     assert len(verdicts) == len(TARGETS) == 5  # one per target
 
 
 def test_target_verdicts_follow_the_measured_ratios():
-    r = {"engine_lps_per_s": 1_200_000.0, "highspy_lps_per_s": 10_000.0, "cvxpy_lps_per_s": 3_000.0,
-         "max_rel_diff_vs_highs": 2e-12, "fallbacks": 0}
+    r = {
+        "engine_lps_per_s": 1_200_000.0,
+        "highspy_lps_per_s": 10_000.0,
+        "cvxpy_lps_per_s": 3_000.0,
+        "max_rel_diff_vs_highs": 2e-12,
+        "fallbacks": 0,
+    }
     got = target_verdicts(r)
     assert [v for _, v, _ in got] == [1_200_000.0, 120.0, 400.0, 2e-12, 0.0]
     assert [ok for _, _, ok in got] == [True, False, True, True, True]

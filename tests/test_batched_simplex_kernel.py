@@ -23,8 +23,18 @@ from thumbopt.solvers.batched_simplex import solve_standard_lp
 from thumbopt.solvers.batched_simplex.result import default_chunk_size
 
 RESULT_ARRAYS = (
-    "status", "x", "y", "objective", "iterations", "certified", "fallback",
-    "primal_residual", "dual_residual", "gap", "farkas", "ray",
+    "status",
+    "x",
+    "y",
+    "objective",
+    "iterations",
+    "certified",
+    "fallback",
+    "primal_residual",
+    "dual_residual",
+    "gap",
+    "farkas",
+    "ray",
 )
 
 
@@ -141,8 +151,9 @@ def test_results_identical_for_any_thread_count_and_chunk_size():
         for workers, chunk in ((2, None), (2, 7), (4, 100), (1, 1), (3, 333)):
             res = solve_standard_lp(lp, workers=workers, chunk_size=chunk)
             for name in RESULT_ARRAYS:
-                np.testing.assert_array_equal(getattr(res, name), getattr(ref, name),
-                                              err_msg=f"{name}, workers {workers}, chunk {chunk}")
+                np.testing.assert_array_equal(
+                    getattr(res, name), getattr(ref, name), err_msg=f"{name}, workers {workers}, chunk {chunk}"
+                )
 
 
 def test_default_chunk_size_targets_the_cache():
@@ -214,7 +225,10 @@ def test_first_compile_prints_one_line_on_a_terminal(monkeypatch):
     assert _jit.first_call("the LP kernel", add, 3, 4, stream=tty) == 7  # not the first call any more
     assert _jit.first_call("add again", add, 5, 6, stream=tty) == 11  # compiled already: nothing to say
     assert tty.getvalue() == _jit.COMPILE_NOTICE + "\n"
-    assert _jit.notice("the certificate") == "thumbopt: compiling the certificate, once (later runs load it from the cache)"
+    assert (
+        _jit.notice("the certificate")
+        == "thumbopt: compiling the certificate, once (later runs load it from the cache)"
+    )
 
 
 def test_first_compile_is_silent_off_a_terminal(monkeypatch):

@@ -54,8 +54,15 @@ def random_problems(rng, N, n, m, p, *, qp: bool, free: int, scale: float):
 
 
 @settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**31), qp=st.booleans(), p=st.integers(0, 2), free=st.integers(0, 2),
-       scale=st.sampled_from([1e-12, 1e-3, 1.0, 1e6]), n=st.integers(1, 9), m=st.integers(0, 7))
+@given(
+    seed=st.integers(0, 2**31),
+    qp=st.booleans(),
+    p=st.integers(0, 2),
+    free=st.integers(0, 2),
+    scale=st.sampled_from([1e-12, 1e-3, 1.0, 1e6]),
+    n=st.integers(1, 9),
+    m=st.integers(0, 7),
+)
 def test_the_compiled_certificate_equals_the_numpy_reference(seed, qp, p, free, scale, n, m):
     rng = np.random.default_rng(seed)
     free = min(free, n - 1) if m else 0
@@ -84,9 +91,22 @@ def test_broadcast_and_read_only_inputs():
     lb1, ub1 = np.zeros(9), np.ones(9)
     G.setflags(write=False)
     got = certificate(None, q, G, h[0], None, None, lb1, ub1, x, y, None)
-    same(got, reference(None, q, G, np.broadcast_to(h[0], (30, 6)), None, None, np.broadcast_to(lb1, (30, 9)),
-                        np.broadcast_to(ub1, (30, 9)),
-                        x, y, None))
+    same(
+        got,
+        reference(
+            None,
+            q,
+            G,
+            np.broadcast_to(h[0], (30, 6)),
+            None,
+            None,
+            np.broadcast_to(lb1, (30, 9)),
+            np.broadcast_to(ub1, (30, 9)),
+            x,
+            y,
+            None,
+        ),
+    )
 
 
 def test_one_problem_alone_and_in_a_batch_give_the_same_bits():

@@ -25,14 +25,19 @@ OFF = "abs(dot(force, {p})) <= off_axis * dot(force, direction)"
 
 def max_force(scale_objective=1.0, scale_rows=1.0, torque_limit=0.05):
     s, r = repr(scale_objective), repr(scale_rows)
-    return spec_from_mapping({
-        "name": "max_force_scaled", "sense": "maximize", "objective": f"{s} * dot(force, direction)",
-        "parameters": {"off_axis": 0.17, "torque_limit_Nm": torque_limit},
-        "constraints": {
-            "off_axis_1": f"{r} * abs(dot(force, perp1)) <= {r} * off_axis * dot(force, direction)",
-            "off_axis_2": f"{r} * abs(dot(force, perp2)) <= {r} * off_axis * dot(force, direction)",
-            "axial_torque": f"{r} * abs(torque.z) <= {r} * torque_limit_Nm",
-        }})
+    return spec_from_mapping(
+        {
+            "name": "max_force_scaled",
+            "sense": "maximize",
+            "objective": f"{s} * dot(force, direction)",
+            "parameters": {"off_axis": 0.17, "torque_limit_Nm": torque_limit},
+            "constraints": {
+                "off_axis_1": f"{r} * abs(dot(force, perp1)) <= {r} * off_axis * dot(force, direction)",
+                "off_axis_2": f"{r} * abs(dot(force, perp2)) <= {r} * off_axis * dot(force, direction)",
+                "axial_torque": f"{r} * abs(torque.z) <= {r} * torque_limit_Nm",
+            },
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,8 +51,14 @@ def reference(data):
 
 
 def scaled_c(data, s):
-    return TaskData.build(data.C * s, output_names=OUTPUTS, muscle_names=MUSCLES, max_force_N=data.max_force_N,
-                          pcsa_cm2=data.pcsa_cm2, direction="distal")
+    return TaskData.build(
+        data.C * s,
+        output_names=OUTPUTS,
+        muscle_names=MUSCLES,
+        max_force_N=data.max_force_N,
+        pcsa_cm2=data.pcsa_cm2,
+        direction="distal",
+    )
 
 
 @pytest.mark.parametrize("scale", SCALES)
@@ -94,10 +105,16 @@ def _perturbations(lp, x, y):
     x_short = 0.999 * x
     x_moved = x.copy()
     j = np.argmax(np.abs(lp.c), axis=1)
-    x_moved[np.arange(lp.N), j] = np.clip(x_moved[np.arange(lp.N), j] + 0.01, 0.0, 1.0) - (
-        x_moved[np.arange(lp.N), j] >= 0.995) * 0.02
-    return {"x short": (x_short, y), "x moved": (x_moved, y), "y up": (x, 1.001 * y), "y halved": (x, 0.5 * y),
-            "y on an inactive row": (x, y + 1e-3 * np.abs(y).max(axis=1, keepdims=True) * (y == 0))}
+    x_moved[np.arange(lp.N), j] = (
+        np.clip(x_moved[np.arange(lp.N), j] + 0.01, 0.0, 1.0) - (x_moved[np.arange(lp.N), j] >= 0.995) * 0.02
+    )
+    return {
+        "x short": (x_short, y),
+        "x moved": (x_moved, y),
+        "y up": (x, 1.001 * y),
+        "y halved": (x, 0.5 * y),
+        "y on an inactive row": (x, y + 1e-3 * np.abs(y).max(axis=1, keepdims=True) * (y == 0)),
+    }
 
 
 @pytest.mark.parametrize("what", ["objective", "rows", "C"])
@@ -133,8 +150,11 @@ def test_qp_certificate_is_scale_invariant_and_refuses_wrong_answers(what, data)
     x, y, nu = ans.x, ans.y, ans.nu
     base = np.stack(qp_certificate(qp, x, y, nu))
     assert base.max() <= 1e-7
-    wrong = {"x short": (0.999 * x, y, nu), "y up": (x, 1.01 * y + 1e-3 * np.abs(nu).max(), nu),
-             "nu off": (x, y, 1.001 * nu)}
+    wrong = {
+        "x short": (0.999 * x, y, nu),
+        "y up": (x, 1.01 * y + 1e-3 * np.abs(nu).max(), nu),
+        "nu off": (x, y, 1.001 * nu),
+    }
     for name, args in wrong.items():
         assert (np.stack(qp_certificate(qp, *args)).max(axis=0) > EPS).all(), name
     for s in SCALES:
@@ -142,8 +162,9 @@ def test_qp_certificate_is_scale_invariant_and_refuses_wrong_answers(what, data)
             qps = StandardQP(s * qp.P, s * qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
         else:
             qps = StandardQP(qp.P, qp.q, s * qp.G, s * qp.h, s * qp.A, s * qp.b, qp.lb, qp.ub)
-        np.testing.assert_allclose(np.stack(qp_certificate(qps, *_scaled_answer(what, s, x, y, nu))), base,
-                                   rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(
+            np.stack(qp_certificate(qps, *_scaled_answer(what, s, x, y, nu))), base, rtol=1e-6, atol=1e-12
+        )
         for name, args in wrong.items():
             got = np.stack(qp_certificate(qps, *_scaled_answer(what, s, *args)))
             np.testing.assert_allclose(got, np.stack(qp_certificate(qp, *args)), rtol=1e-6, atol=1e-12)

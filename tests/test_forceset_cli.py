@@ -92,19 +92,22 @@ def test_plots_are_written(capsys, tmp_path):
     assert svg.read_bytes().lstrip().startswith((b"<?xml", b"<svg"))
 
 
-@pytest.mark.parametrize("argv, key", [
-    (["forceset", "--posture", "lateral", "--torque-limit", "-0.1"], "--torque-limit"),
-    (["forceset", "--posture", "lateral", "--torque-limit", "nan"], "--torque-limit"),
-    (["forceset", "--posture", "lateral", "--torque-limit", "x"], "--torque-limit"),
-    (["forceset", "--posture", "lateral", "--off-axis", "inf"], "--off-axis"),
-    (["forceset"], "--posture"),
-    (["forceset", "--coords", "cmc_flexion=nan,cmc_abduction=0,mp_flexion=0,ip_flexion=0"], "--coords"),
-    (["forceset", "--coords", "nope=1"], "--coords"),
-    (["forceset", "map", "--posture", "lateral", "--step-deg", "7"], "--step-deg"),
-    (["forceset", "--posture", "lateral", "--plot", "x.jpg"], "--plot"),
-    (["forceset", "--posture", "lateral", "--plot", "/no/such/dir/x.png"], "--plot"),
-    (["model", "c-matrix", "--coords", "cmc_flexion=inf,cmc_abduction=0,mp_flexion=0,ip_flexion=0"], "--coords"),
-])
+@pytest.mark.parametrize(
+    "argv, key",
+    [
+        (["forceset", "--posture", "lateral", "--torque-limit", "-0.1"], "--torque-limit"),
+        (["forceset", "--posture", "lateral", "--torque-limit", "nan"], "--torque-limit"),
+        (["forceset", "--posture", "lateral", "--torque-limit", "x"], "--torque-limit"),
+        (["forceset", "--posture", "lateral", "--off-axis", "inf"], "--off-axis"),
+        (["forceset"], "--posture"),
+        (["forceset", "--coords", "cmc_flexion=nan,cmc_abduction=0,mp_flexion=0,ip_flexion=0"], "--coords"),
+        (["forceset", "--coords", "nope=1"], "--coords"),
+        (["forceset", "map", "--posture", "lateral", "--step-deg", "7"], "--step-deg"),
+        (["forceset", "--posture", "lateral", "--plot", "x.jpg"], "--plot"),
+        (["forceset", "--posture", "lateral", "--plot", "/no/such/dir/x.png"], "--plot"),
+        (["model", "c-matrix", "--coords", "cmc_flexion=inf,cmc_abduction=0,mp_flexion=0,ip_flexion=0"], "--coords"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, key):
     rc, out, err = run(capsys, *argv)
     lines = err.strip().splitlines()

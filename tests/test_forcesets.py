@@ -269,8 +269,9 @@ def test_chebyshev_ball_is_inside_and_largest(model_C):
         c, r = s.chebyshev_center_N, s.chebyshev_radius_N
         assert r > 0 and (s.facet_normals @ c + r - s.facet_offsets_N).max() <= GEOM_TOL * fs.scale_N[i]
         A = np.hstack([s.facet_normals, np.ones((len(s.facet_normals), 1))])
-        ref = linprog([0, 0, 0, -1], A_ub=A, b_ub=s.facet_offsets_N, bounds=[(None, None)] * 3 + [(0, None)],
-                      method="highs")
+        ref = linprog(
+            [0, 0, 0, -1], A_ub=A, b_ub=s.facet_offsets_N, bounds=[(None, None)] * 3 + [(0, None)], method="highs"
+        )
         assert r == pytest.approx(-ref.fun, rel=HIGHS_TOL)
 
 
@@ -286,16 +287,28 @@ def test_cone_max_is_the_seed_lp_in_every_direction(model, model_C):
     got = fs.cone_max(D, off_axis=0.17)
     N, M = model_C.shape[0], D.shape[0]
     C = np.repeat(model_C, M, axis=0)
-    data = TaskData.build(C, output_names=model.output_names, muscle_names=model.muscle_names,
-                          max_force_N=model.max_force_N, pcsa_cm2=model.pcsa_cm2, direction=np.tile(D, (N, 1)))
+    data = TaskData.build(
+        C,
+        output_names=model.output_names,
+        muscle_names=model.muscle_names,
+        max_force_N=model.max_force_N,
+        pcsa_cm2=model.pcsa_cm2,
+        direction=np.tile(D, (N, 1)),
+    )
     sol = solve(MaxForce(off_axis=0.17, torque_limit=0.05), data, solver="highspy")
     assert sol.is_optimal(1e-6).all()
     lp = sol.objective.reshape(N, M)
     assert np.abs(got - lp).max() <= HIGHS_TOL * np.abs(model_C[:, :3]).sum(axis=(1, 2)).max()
     assert (got <= fs.support(D) + 1e-9).all()
     named = {d: i for i, d in enumerate(SEED_DIRECTIONS)}
-    data5 = TaskData.build(model_C[:1], output_names=model.output_names, muscle_names=model.muscle_names,
-                           max_force_N=model.max_force_N, pcsa_cm2=model.pcsa_cm2, direction="distal")
+    data5 = TaskData.build(
+        model_C[:1],
+        output_names=model.output_names,
+        muscle_names=model.muscle_names,
+        max_force_N=model.max_force_N,
+        pcsa_cm2=model.pcsa_cm2,
+        direction="distal",
+    )
     assert solve(MaxForce(), data5, solver="highspy").objective[0] == pytest.approx(got[0, named["distal"]], rel=1e-7)
 
 
@@ -324,7 +337,9 @@ def test_zero_off_axis_is_the_ray():
 
 def test_one_set_as_json(model_C):
     d = feasible_sets(model_C[0], 0.05)[0].to_dict()
-    assert {"vertices_N", "facets", "volume_N3", "chebyshev_center_N", "chebyshev_radius_N", "torque_limit_Nm"} <= set(d)
+    assert {"vertices_N", "facets", "volume_N3", "chebyshev_center_N", "chebyshev_radius_N", "torque_limit_Nm"} <= set(
+        d
+    )
     assert set(d["facets"]) >= {"normals", "offsets"} and d["torque_limit_Nm"] == 0.05
     assert feasible_sets(model_C[0], np.inf)[0].to_dict()["torque_limit_Nm"] is None
 

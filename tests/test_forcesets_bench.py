@@ -15,8 +15,21 @@ from thumbopt.model import load_model
 
 
 def test_json_report(capsys):
-    argv = ["bench", "forcesets", "--samples", "30", "--repeat", "1", "--pycapacity-subsample", "2",
-            "--lp-subsample", "2", "--lp-step-deg", "30", "--json"]
+    argv = [
+        "bench",
+        "forcesets",
+        "--samples",
+        "30",
+        "--repeat",
+        "1",
+        "--pycapacity-subsample",
+        "2",
+        "--lp-subsample",
+        "2",
+        "--lp-step-deg",
+        "30",
+        "--json",
+    ]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["samples"] == 30 and out["status"] == {"ok": 30} and out["chebyshev_certified"] == 30
@@ -37,7 +50,9 @@ def test_the_lp_loop_is_the_support_function():
 
 
 def test_pycapacity_builds_the_same_set_when_installed():
-    pytest.importorskip("pycapacity", reason="pycapacity is optional (pip install pycapacity); the bench compares with it")
+    pytest.importorskip(
+        "pycapacity", reason="pycapacity is optional (pip install pycapacity); the bench compares with it"
+    )
     m = load_model()
     C = m.c_matrix(m.posture("opposition")[None])
     for t in (0.05, np.inf):

@@ -24,8 +24,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 def tiny(tmp: Path, extra: str = "", samples: int = 16) -> Path:
     """quick.toml cut to sims 1 and 3 (both kinematics), highspy, with ``extra`` appended."""
-    text = (REPO / "studies" / "quick.toml").read_text().replace('problem = "../problems/', f'problem = "{REPO}/problems/')
-    text = text.replace("samples = 300", f"samples = {samples}").replace('solver = "batched-simplex"', 'solver = "highspy"')
+    text = (
+        (REPO / "studies" / "quick.toml").read_text().replace('problem = "../problems/', f'problem = "{REPO}/problems/')
+    )
+    text = text.replace("samples = 300", f"samples = {samples}").replace(
+        'solver = "batched-simplex"', 'solver = "highspy"'
+    )
     text = re.sub(r"(?m)^moment_arms = \[.*\]", 'moment_arms = ["model"]', text)
     text = re.sub(r"(?m)^max_forces = \[.*\]", 'max_forces = ["imaging"]', text)
     p = tmp / "tiny.toml"
@@ -42,18 +46,33 @@ def cols(path: Path, names=None) -> dict[str, np.ndarray]:
 def study(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("fsstudy")
     out = tmp / "out"
-    assert main(["study", "run", str(tiny(tmp, "\n[forcesets]\nmap_step_deg = 30\nmap_samples = 10\n")), "-o", str(out),
-                 "--quiet", "--no-report"]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "run",
+                str(tiny(tmp, "\n[forcesets]\nmap_step_deg = 30\nmap_samples = 10\n")),
+                "-o",
+                str(out),
+                "--quiet",
+                "--no-report",
+            ]
+        )
+        == 0
+    )
     return out
 
 
-@pytest.mark.parametrize("table, key", [
-    ("[forcesets]\nnope = 1\n", "forcesets.nope"),
-    ("[forcesets]\ntorque_limit_Nm = -1\n", "forcesets.torque_limit_Nm"),
-    ("[forcesets]\noff_axis = 'x'\n", "forcesets.off_axis"),
-    ("[forcesets]\nmap_step_deg = 7\n", "forcesets.map_step_deg"),
-    ("[forcesets]\nmap_samples = 0\n", "forcesets.map_samples"),
-])
+@pytest.mark.parametrize(
+    "table, key",
+    [
+        ("[forcesets]\nnope = 1\n", "forcesets.nope"),
+        ("[forcesets]\ntorque_limit_Nm = -1\n", "forcesets.torque_limit_Nm"),
+        ("[forcesets]\noff_axis = 'x'\n", "forcesets.off_axis"),
+        ("[forcesets]\nmap_step_deg = 7\n", "forcesets.map_step_deg"),
+        ("[forcesets]\nmap_samples = 0\n", "forcesets.map_samples"),
+    ],
+)
 def test_bad_options_are_spec_errors(tmp_path, capsys, table, key):
     p = tiny(tmp_path, "\n" + table)
     with pytest.raises(SpecError, match=re.escape(key)):
@@ -90,8 +109,10 @@ def test_stored_summaries(study):
                 cone = f[f"cone_max_{d}_N"][fsel][s["sample"][sel]]
                 lp = s["force_N"][sel]
                 assert np.abs(cone - lp).max() <= 1e-6 * max(1.0, np.abs(lp).max())
-                assert (f[f"support_{dict(palmar='+x', dorsal='-x', medial='+y', lateral='-y', distal='-z')[d]}_N"][fsel]
-                        >= f[f"cone_max_{d}_N"][fsel] - 1e-9).all()
+                assert (
+                    f[f"support_{dict(palmar='+x', dorsal='-x', medial='+y', lateral='-y', distal='-z')[d]}_N"][fsel]
+                    >= f[f"cone_max_{d}_N"][fsel] - 1e-9
+                ).all()
     assert (f["max_force_any_N"] >= f["support_-z_N"] - 1e-9).all()
 
 
@@ -99,7 +120,9 @@ def test_map_and_mean_sets(study):
     mp = cols(study / "forcesets_map.parquet")
     lon, lat = lonlat_grid(30)
     assert len(mp["lon_deg"]) == 4 * lon.size * lat.size and (mp["n_samples"] == 10).all()
-    assert (mp["support_p05_N"] <= mp["support_p50_N"] + 1e-12).all() and (mp["cone_mean_N"] <= mp["support_mean_N"] + 1e-9).all()
+    assert (mp["support_p05_N"] <= mp["support_p50_N"] + 1e-12).all() and (
+        mp["cone_mean_N"] <= mp["support_mean_N"] + 1e-9
+    ).all()
     sets = json.loads((study / "forcesets_sets.json").read_text())
     assert len(sets) == 4
     # the mean-parameter set is the sampling with nothing varied

@@ -58,8 +58,11 @@ def test_dpp_curvature_agrees_with_cvxpy_node_by_node(text):
 
 
 @settings(max_examples=300, **SLOW_OK)
-@given(text=tree(), where=st.sampled_from(["objective", "constraint", "equality"]),
-       sense=st.sampled_from(["minimize", "maximize"]))
+@given(
+    text=tree(),
+    where=st.sampled_from(["objective", "constraint", "equality"]),
+    sense=st.sampled_from(["minimize", "maximize"]),
+)
 def test_a_spec_vouched_for_builds_in_cvxpy(text, where, sense):
     """builds_without_error never vouches for a spec CVXPY refuses (it may leave one to CVXPY)."""
     if where == "objective":
@@ -91,8 +94,10 @@ def test_every_shipped_spec_is_vouched_for_and_builds():
 def test_a_refused_spec_is_still_refused_when_compiled(tmp_path):
     """What CVXPY refuses, compile_problem refuses with CVXPY's words (it builds at once)."""
     path = tmp_path / "bad.toml"
-    path.write_text('name = "bad"\nsense = "maximize"\nobjective = "force.x"\n[constraints]\n'
-                    'c = "dot(force, direction) == target_N * dot(direction, perp1)"\n[targets]\ntarget_N = 3.0\n')
+    path.write_text(
+        'name = "bad"\nsense = "maximize"\nobjective = "force.x"\n[constraints]\n'
+        'c = "dot(force, direction) == target_N * dot(direction, perp1)"\n[targets]\ntarget_N = 3.0\n'
+    )
     with pytest.raises(SpecError, match="not DPP"):
         compile_problem(load_spec(path), OUTPUTS, MUSCLES)
 
@@ -116,8 +121,9 @@ def test_the_study_path_imports_neither_cvxpy_nor_scipy_optimize(tmp_path):
         "bad = [m for m in ('cvxpy', 'scipy.optimize', 'highspy', 'clarabel', 'matplotlib') if m in sys.modules]\n"
         "assert not bad, bad\n"
     )
-    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True,
-                         timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True, timeout=600
+    )
     assert out.returncode == 0, out.stderr[-3000:]
 
 

@@ -24,8 +24,15 @@ def test_show(capsys):
 
 
 def test_moment_arms_csv(capsys):
-    code, out, _ = run(capsys, "model", "moment-arms", "--coords",
-                       "cmc_flexion=20,cmc_abduction=-25,mp_flexion=-45,ip_flexion=-10", "--format", "csv")
+    code, out, _ = run(
+        capsys,
+        "model",
+        "moment-arms",
+        "--coords",
+        "cmc_flexion=20,cmc_abduction=-25,mp_flexion=-45,ip_flexion=-10",
+        "--format",
+        "csv",
+    )
     assert code == 0
     rows = list(csv.DictReader(io.StringIO(out)))
     assert list(rows[0]) == ["muscle", "coordinate", "moment_arm_mm"]
@@ -57,7 +64,9 @@ def test_import_osim_to_toml(capsys, tmp_path, reference_dir):
     out_file = tmp_path / "arms.toml"
     code, out, _ = run(capsys, "model", "import", str(src), "-o", str(out_file))
     assert code == 0 and out_file.exists() and "ADPo" in out
-    code, out, _ = run(capsys, "model", "moment-arms", "--model", str(out_file), "--posture", "lateral", "--format", "csv")
+    code, out, _ = run(
+        capsys, "model", "moment-arms", "--model", str(out_file), "--posture", "lateral", "--format", "csv"
+    )
     assert code == 0
     code, out2, _ = run(capsys, "model", "moment-arms", "--model", str(src), "--posture", "lateral", "--format", "csv")
     assert out == out2  # exact on purpose: equal specs (TOML floats round-trip), same machine, same text

@@ -53,8 +53,13 @@ def test_two_knot_spline_is_a_line():
 
 @pytest.mark.parametrize(
     "fn",
-    [Constant(2.5), Linear(2.0, -1.0), SimmSpline(KNOTS, VALUES), PiecewiseLinear((0.0, 1.0, 3.0), (0.0, 2.0, 1.0)),
-     Polynomial((1.0, -2.0, 0.5))],
+    [
+        Constant(2.5),
+        Linear(2.0, -1.0),
+        SimmSpline(KNOTS, VALUES),
+        PiecewiseLinear((0.0, 1.0, 3.0), (0.0, 2.0, 1.0)),
+        Polynomial((1.0, -2.0, 0.5)),
+    ],
 )
 def test_function_round_trip_and_derivative(fn):
     again = function_from_dict(fn.to_dict())

@@ -43,7 +43,7 @@ def test_batched_equals_one_at_a_time(model):
     Q = random_q(model, 7, seed=3)
     C = model.c_matrix(Q)
     for i in range(len(Q)):
-        assert np.allclose(model.c_matrix(Q[i:i + 1])[0], C[i], rtol=1e-12, atol=1e-12)
+        assert np.allclose(model.c_matrix(Q[i : i + 1])[0], C[i], rtol=1e-12, atol=1e-12)
 
 
 def test_tip_frame_is_orthonormal_right_handed_and_proximal(model):
@@ -83,7 +83,9 @@ def test_index_finger_lies_on_the_ulnar_side(reference_dir, model):
     doc = parse_osim(reference_dir / "model" / "Stanford_VA_upper_limb_model_0.osim")
     for posture in ("lateral", "opposition"):
         q = model.posture(posture)
-        vals = coordinate_values(doc, {**dict(zip(model.coordinate_names, q, strict=True)), "flexion": 0.0, "deviation": 0.0})
+        vals = coordinate_values(
+            doc, {**dict(zip(model.coordinate_names, q, strict=True)), "flexion": 0.0, "deviation": 0.0}
+        )
         Rb, pb = ground_transform(doc, "trapezium", vals)
         pose = model.pose(q[None])
         tip, Rt = model.tip_position(q[None], pose)[0], model.tip_rotation(pose)[0]

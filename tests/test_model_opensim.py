@@ -81,8 +81,14 @@ def test_body_poses_agree_with_opensim(osim_ok, reference_dir, tmp_path, model_f
     path = reference_dir / "model" / model_file
     doc = parse_osim(path)
     oracle_file = patched_legacy_copy(path, tmp_path / "m.osim") if doc.legacy else path
-    post = {"flexion": 0.5, "deviation": 0.15, "cmc_flexion": -0.2, "cmc_abduction": -0.2,
-            "mp_flexion": 0.4 if not doc.legacy else -0.4, "ip_flexion": 0.3 if not doc.legacy else -0.3}
+    post = {
+        "flexion": 0.5,
+        "deviation": 0.15,
+        "cmc_flexion": -0.2,
+        "cmc_abduction": -0.2,
+        "mp_flexion": 0.4 if not doc.legacy else -0.4,
+        "ip_flexion": 0.3 if not doc.legacy else -0.3,
+    }
     if "pro_sup" in doc.coordinates:
         post["pro_sup"] = 0.7
     vals = coordinate_values(doc, post)

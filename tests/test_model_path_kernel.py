@@ -69,7 +69,9 @@ def same_wrap(got, want) -> None:
 def test_wrap_functions_equal_the_numpy_implementation(quadrant):
     rng = np.random.default_rng(hash(quadrant) % 2**32)
     p1, p2 = _segments(rng, 4000, 0.02)
-    same_wrap(wrapping.wrap_cylinder(p1, p2, 0.01, 0.03, quadrant), ref_wrap.wrap_cylinder(p1, p2, 0.01, 0.03, quadrant))
+    same_wrap(
+        wrapping.wrap_cylinder(p1, p2, 0.01, 0.03, quadrant), ref_wrap.wrap_cylinder(p1, p2, 0.01, 0.03, quadrant)
+    )
     same_wrap(wrapping.wrap_sphere(p1, p2, 0.01, quadrant), ref_wrap.wrap_sphere(p1, p2, 0.01, quadrant))
     dims = np.array([0.016, 0.01, 0.008])
     q1, q2 = p1[:800], p2[:800]
@@ -85,8 +87,7 @@ def test_wrap_functions_equal_the_numpy_implementation(quadrant):
     w = want.wraps
 
     def total(r):
-        return (np.linalg.norm(r.t1[w] - q1[w], axis=1) + r.surface_length_m[w]
-                + np.linalg.norm(q2[w] - r.t2[w], axis=1))
+        return np.linalg.norm(r.t1[w] - q1[w], axis=1) + r.surface_length_m[w] + np.linalg.norm(q2[w] - r.t2[w], axis=1)
 
     assert w.any()
     np.testing.assert_allclose(total(got), total(want), rtol=REL, atol=0)

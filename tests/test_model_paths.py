@@ -51,8 +51,9 @@ def random_q(spec, n, seed):
 
 def test_default_model_moment_arms_equal_minus_dL_dq():
     model = load_model()
-    check_against_fd(model, np.vstack([model.posture("lateral"), model.posture("opposition"),
-                                       random_q(model.spec, 60, 0)]))
+    check_against_fd(
+        model, np.vstack([model.posture("lateral"), model.posture("opposition"), random_q(model.spec, 60, 0)])
+    )
 
 
 def test_arms_model_moment_arms_equal_minus_dL_dq(reference_dir):

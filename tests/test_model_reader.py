@@ -70,8 +70,12 @@ def test_embedded_default_is_reproducible_from_the_osim(reference_dir):
             assert_same_numbers(me, mb, what=mb.name)
 
     def strip(s):
-        return replace(s, muscles=tuple(m for m in s.muscles if m.name not in INTRINSIC),
-                       bodies=tuple(b for b in s.bodies if b.name in names), notes=s.notes[: len(built.notes)])
+        return replace(
+            s,
+            muscles=tuple(m for m in s.muscles if m.name not in INTRINSIC),
+            bodies=tuple(b for b in s.bodies if b.name in names),
+            notes=s.notes[: len(built.notes)],
+        )
 
     assert_same_numbers(strip(embedded), strip(built), what="spec")
 
@@ -87,12 +91,24 @@ def test_default_model_needs_no_reference_files():
     [
         ({"drop_joint": "MCP"}, ModelFormatError, "proximal_thumb"),
         ({"distal_body": ""}, ModelFormatError, "distal_thumb"),
-        ({"wrap": '<WrapTorus name="MPcyl"><active>true</active><inner_radius>0.004</inner_radius>'
-                  '<outer_radius>0.008</outer_radius></WrapTorus>'}, UnsupportedElementError, "WrapTorus"),
+        (
+            {
+                "wrap": '<WrapTorus name="MPcyl"><active>true</active><inner_radius>0.004</inner_radius>'
+                "<outer_radius>0.008</outer_radius></WrapTorus>"
+            },
+            UnsupportedElementError,
+            "WrapTorus",
+        ),
         ({"wrap_ref": "nowhere"}, ModelFormatError, "nowhere"),
         ({"function": '<Sine name="function"><amplitude>1</amplitude></Sine>'}, UnsupportedElementError, "Sine"),
-        ({"fpl_last_point": '<PathPoint name="p4"><socket_parent_frame>/bodyset/ghost</socket_parent_frame>'
-                            '<location>0 0 0</location></PathPoint>'}, ModelFormatError, "ghost"),
+        (
+            {
+                "fpl_last_point": '<PathPoint name="p4"><socket_parent_frame>/bodyset/ghost</socket_parent_frame>'
+                "<location>0 0 0</location></PathPoint>"
+            },
+            ModelFormatError,
+            "ghost",
+        ),
     ],
 )
 def test_bad_models_raise_typed_errors_naming_file_and_element(tmp_path, edit, error, words):
@@ -103,8 +119,10 @@ def test_bad_models_raise_typed_errors_naming_file_and_element(tmp_path, edit, e
 
 
 def test_inactive_torus_is_ignored(tmp_path):
-    torus = ('<WrapTorus name="MPcyl"><active>false</active><inner_radius>0.004</inner_radius>'
-             '<outer_radius>0.008</outer_radius></WrapTorus>')
+    torus = (
+        '<WrapTorus name="MPcyl"><active>false</active><inner_radius>0.004</inner_radius>'
+        "<outer_radius>0.008</outer_radius></WrapTorus>"
+    )
     spec = load_osim(write(tmp_path, make_osim(wrap=torus)))
     assert spec.muscle("FPL").wraps == ()
 

@@ -14,7 +14,9 @@ class Point:
 
 
 def test_numbers_in_text_are_parsed_apart_from_words_hashes_and_names():
-    words, nums = split_numbers("residual 0.7874 N (lateral < 1e-09); sha256 6914ceb1b4db of holzbaur2005; (-2.502, 8.7) mm.")
+    words, nums = split_numbers(
+        "residual 0.7874 N (lateral < 1e-09); sha256 6914ceb1b4db of holzbaur2005; (-2.502, 8.7) mm."
+    )
     assert nums == ["0.7874", "1e-09", "-2.502", "8.7"]
     assert "sha256 6914ceb1b4db of holzbaur2005" in "".join(words)
 

@@ -68,12 +68,15 @@ def test_y_z_abduction_block_is_near_singular_at_the_key_posture():
     det_yz = np.linalg.det(J[np.ix_([1, 5], ab)])
     assert abs(det_yz) < 0.1 * abs(det_xy)
     flexion = [0, 2, 4]
-    assert np.allclose(J[np.ix_([1, 3, 5], flexion)], 0, atol=1e-12) and np.allclose(J[np.ix_([0, 2, 4], ab)], 0, atol=1e-12)
+    assert np.allclose(J[np.ix_([1, 3, 5], flexion)], 0, atol=1e-12) and np.allclose(
+        J[np.ix_([0, 2, 4], ab)], 0, atol=1e-12
+    )
 
 
 # ------------------------------------------------------------------ rotation order, abduction side
-@pytest.mark.parametrize("options", [{"cmc_order": "abduction_first"}, {"mp_order": "abduction_first"},
-                                     {"abduction_moves_tip": "ulnar"}])
+@pytest.mark.parametrize(
+    "options", [{"cmc_order": "abduction_first"}, {"mp_order": "abduction_first"}, {"abduction_moves_tip": "ulnar"}]
+)
 def test_option_variants_keep_an_exact_jacobian(options):
     o = OrthogonalThumbModel(**options)
     Q = np.random.default_rng(2).uniform(-0.8, 0.8, size=(15, 5))
@@ -131,8 +134,10 @@ def test_hood_variants():
     full = hood_moment_arms(R, muscles, 4, "full")
     epl = R[:, 4, muscles.index("EPL")]
     assert np.allclose(full[:, 4, muscles.index("APB")], epl) and np.allclose(full[:, 4, muscles.index("ADD")], epl)
-    assert np.array_equal(np.delete(full, [muscles.index("APB"), muscles.index("ADD")], axis=2),
-                          np.delete(R, [muscles.index("APB"), muscles.index("ADD")], axis=2))
+    assert np.array_equal(
+        np.delete(full, [muscles.index("APB"), muscles.index("ADD")], axis=2),
+        np.delete(R, [muscles.index("APB"), muscles.index("ADD")], axis=2),
+    )
     with pytest.raises(InputError, match="hood"):
         hood_moment_arms(R, muscles, 4, "floating_net")
 
@@ -156,10 +161,10 @@ def test_filter_on_constructed_samples():
     n = 5
     forces = {d: np.full(n, v) for d, v in means.items()}
     certified = {d: np.ones(n, dtype=bool) for d in forces}
-    forces["medial"][1] = 0.0                     # zero force in one direction
-    forces["medial"][2] = 0.1 * means["medial"]   # medial / distal below the range
-    certified["dorsal"][3] = False                # an uncertified LP: force unknown
-    forces["distal"][4] = 10.0                    # every ratio far above the range
+    forces["medial"][1] = 0.0  # zero force in one direction
+    forces["medial"][2] = 0.1 * means["medial"]  # medial / distal below the range
+    certified["dorsal"][3] = False  # an uncertified LP: force unknown
+    forces["distal"][4] = 10.0  # every ratio far above the range
     assert f.valid(forces, certified, "lateral").tolist() == [True, False, False, False, False]
     assert CertifiedSamples().valid(forces, certified, "lateral").all()
     # the non-zero threshold alone
@@ -170,14 +175,41 @@ def test_filter_on_constructed_samples():
 
 
 def _constructed_table(forces_by_sample: list[dict[str, float]], certified=True) -> pa.Table:
-    rows = {k: [] for k in ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "sample",
-                            "force_N", "certified", "torque_x_Nm", "torque_y_Nm", "torque_z_Nm", "jacobian_condition")}
+    rows = {
+        k: []
+        for k in (
+            "simulation",
+            "kinematics",
+            "moment_arms",
+            "max_forces",
+            "posture",
+            "direction",
+            "sample",
+            "force_N",
+            "certified",
+            "torque_x_Nm",
+            "torque_y_Nm",
+            "torque_z_Nm",
+            "jacobian_condition",
+        )
+    }
     for d in ("palmar", "dorsal", "distal", "medial", "lateral"):
         for i, f in enumerate(forces_by_sample):
-            for k, v in (("simulation", 8), ("kinematics", "orthogonal"), ("moment_arms", "literature"),
-                         ("max_forces", "cadaveric"), ("posture", "lateral"), ("direction", d), ("sample", i),
-                         ("force_N", f[d]), ("certified", certified), ("torque_x_Nm", 0.03), ("torque_y_Nm", 0.04),
-                         ("torque_z_Nm", float("nan")), ("jacobian_condition", 10.0 + i)):
+            for k, v in (
+                ("simulation", 8),
+                ("kinematics", "orthogonal"),
+                ("moment_arms", "literature"),
+                ("max_forces", "cadaveric"),
+                ("posture", "lateral"),
+                ("direction", d),
+                ("sample", i),
+                ("force_N", f[d]),
+                ("certified", certified),
+                ("torque_x_Nm", 0.03),
+                ("torque_y_Nm", 0.04),
+                ("torque_z_Nm", float("nan")),
+                ("jacobian_condition", 10.0 + i),
+            ):
                 rows[k].append(v)
     return pa.table(rows)
 
@@ -186,15 +218,21 @@ def test_summaries_average_only_valid_samples():
     good = {d: HUMAN[("lateral", d)][0] for d in ("palmar", "dorsal", "distal", "medial", "lateral")}
     bad = dict(good, medial=0.5)
     table = _constructed_table([good, bad, good])
-    kw = dict(directions=("palmar", "dorsal", "distal", "medial", "lateral"), postures=("lateral",),
-              last_fraction=0.1, tolerance=0.02, published="valero_cuevas_2003")
+    kw = dict(
+        directions=("palmar", "dorsal", "distal", "medial", "lateral"),
+        postures=("lateral",),
+        last_fraction=0.1,
+        tolerance=0.02,
+        published="valero_cuevas_2003",
+    )
     plain = summarize(table, **kw)
     valid = summarize(table, **kw, sample_filter=ValeroCuevas2003Validity(human=HUMAN))
     medial = [r for r in valid.rows if r["direction"] == "medial"][0]
     assert medial["n_valid"] == 2 and medial["force_mean_N"] == pytest.approx(good["medial"])
     assert medial["sample_set"].startswith("valid:valero_cuevas_2003")
     assert [r for r in plain.rows if r["direction"] == "medial"][0]["force_mean_N"] == pytest.approx(
-        (2 * good["medial"] + 0.5) / 3)
+        (2 * good["medial"] + 0.5) / 3
+    )
     assert all(r["n_valid"] == 3 and r["sample_set"] == "certified" for r in plain.rows)
     assert valid.table3[0]["n_valid"] == 2 and valid.table3[0]["n_samples"] == 3
     assert medial["tip_torque_magnitude_mean_Nm"] == pytest.approx(0.05)  # |(0.03, 0.04)|
@@ -216,13 +254,16 @@ def _spec_text(name: str, samples: int) -> str:
     return text.replace("samples = 5000", f"samples = {samples}")
 
 
-@pytest.mark.parametrize("old,new,key", [
-    ('torque_components = ["x", "y"]', 'torque_components = ["x", "w"]', "orthogonal.torque_components"),
-    ('hood = "linear"', 'hood = "floating"', "orthogonal.hood"),
-    ('validity = "valero_cuevas_2003"', 'validity = "strict"', "analysis.validity"),
-    ('validity_range_sd = 1.0', 'validity_range_sd = -1.0', "analysis.validity_range_sd"),
-    ('"distal", "medial", "lateral"]', '"distal", "medial"]', "analysis.validity"),
-])
+@pytest.mark.parametrize(
+    "old,new,key",
+    [
+        ('torque_components = ["x", "y"]', 'torque_components = ["x", "w"]', "orthogonal.torque_components"),
+        ('hood = "linear"', 'hood = "floating"', "orthogonal.hood"),
+        ('validity = "valero_cuevas_2003"', 'validity = "strict"', "analysis.validity"),
+        ("validity_range_sd = 1.0", "validity_range_sd = -1.0", "analysis.validity_range_sd"),
+        ('"distal", "medial", "lateral"]', '"distal", "medial"]', "analysis.validity"),
+    ],
+)
 def test_bad_orthogonal_and_analysis_keys(tmp_path, old, new, key):
     text = _spec_text("valero_cuevas2003.toml", 20)
     assert old in text
@@ -301,12 +342,16 @@ def test_enumeration_scores_configurations(tmp_path):
     s1.write_text(_spec_text("valero_cuevas2003.toml", 30))
     s2.write_text(_spec_text("valero_cuevas2003_sim2.toml", 30))
     sim1, sim2 = (load_study(p).with_overrides(solver=SOLVER) for p in (s1, s2))
-    rows = enumerate_choices(sim1, sim2, axes={"torque_components": (("x", "y"), ("y", "z")),
-                                               "direction_constraint": ("box", "cone")},
-                             filters=(None, (1.0, 0.01)))
+    rows = enumerate_choices(
+        sim1,
+        sim2,
+        axes={"torque_components": (("x", "y"), ("y", "z")), "direction_constraint": ("box", "cone")},
+        filters=(None, (1.0, 0.01)),
+    )
     assert len(rows) == 2 * 2 * 2
     assert {(r["torque_components"], r["direction_constraint"]) for r in rows} == {
-        (t, c) for t in ("xy", "yz") for c in ("box", "cone")}
+        (t, c) for t in ("xy", "yz") for c in ("box", "cone")
+    }
     for r in rows:
         assert 0 <= r["sim1_within_1sd"] <= 10 and r["sim1_score"] >= 0
         assert r["sim1_valid_lateral"] <= 30 and r["sim2_valid_opposition"] <= 30

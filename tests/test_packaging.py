@@ -75,8 +75,13 @@ def test_no_study_module_imports_the_benchmarks():
     # the study layer and the studies beside it (sensitivity) use thumbopt.machine, as bench does
     for path in [*(REPO / "thumbopt" / "study").glob("*.py"), *(REPO / "thumbopt" / "sensitivity").glob("*.py")]:
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
             assert not any(n.startswith("thumbopt.bench") for n in names), path
 
 
@@ -88,8 +93,7 @@ def test_the_wheel_built_from_the_sdist_carries_the_specs_once(tmp_path):
         shutil.copy(REPO / name, src / name)
     for d in ("thumbopt", "problems", "studies"):
         shutil.copytree(REPO / d, src / d, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    build = ("import sys; from setuptools import build_meta as b; "
-             "print(getattr(b, sys.argv[1])(sys.argv[2]))")
+    build = "import sys; from setuptools import build_meta as b; print(getattr(b, sys.argv[1])(sys.argv[2]))"
 
     def backend(hook, where, out):
         r = subprocess.run([sys.executable, "-c", build, hook, str(out)], cwd=where, capture_output=True, text=True)
@@ -109,12 +113,15 @@ def test_the_wheel_built_from_the_sdist_carries_the_specs_once(tmp_path):
     assert not any(f.startswith(("problems/", "studies/", "tests/")) for f in files)  # nothing at the top level
 
 
-@pytest.mark.parametrize("argv", [
-    ["study", "run", "wohlman2031", "-o", "out"],
-    ["bench", "study", "--spec", "wohlman2031"],
-    ["bench", "problems", "--problem", "wohlman2031"],
-    ["solve", "wohlman2031", "--posture", "lateral", "--direction", "palmar"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["study", "run", "wohlman2031", "-o", "out"],
+        ["bench", "study", "--spec", "wohlman2031"],
+        ["bench", "problems", "--problem", "wohlman2031"],
+        ["solve", "wohlman2031", "--posture", "lateral", "--direction", "palmar"],
+    ],
+)
 def test_the_commands_resolve_names_with_the_one_resolver(argv, tmp_path, monkeypatch, capsys):
     from thumbopt.cli import main
 

@@ -95,10 +95,18 @@ def test_refit_from_the_prefit_model_reproduces_the_embedded_model(reference_dir
         assert [p.body for p in a.points] == [p.body for p in b.points]
         k = embedded.muscle_names.index(m)
         fmax = record["muscles"][m]["fmax_N"]
-        assert np.allclose(refit.endpoint_forces(Q, map="3x3")[:, :, k] * fmax,
-                           embedded.endpoint_forces(Q, map="3x3")[:, :, k] * fmax, rtol=0, atol=1e-6), m
-        assert np.allclose(refit.moment_arms(Q, extensor_hood=False)[:, :, k],
-                           embedded.moment_arms(Q, extensor_hood=False)[:, :, k], rtol=0, atol=1e-8), m
+        assert np.allclose(
+            refit.endpoint_forces(Q, map="3x3")[:, :, k] * fmax,
+            embedded.endpoint_forces(Q, map="3x3")[:, :, k] * fmax,
+            rtol=0,
+            atol=1e-6,
+        ), m
+        assert np.allclose(
+            refit.moment_arms(Q, extensor_hood=False)[:, :, k],
+            embedded.moment_arms(Q, extensor_hood=False)[:, :, k],
+            rtol=0,
+            atol=1e-8,
+        ), m
         spread = record["muscles"][m]["spread"]
         if max(spread["origin_spread_mm"], spread["insertion_spread_mm"]) < 1e-3:
             assert np.allclose([p.location_m for p in a.points], [p.location_m for p in b.points], rtol=0, atol=1e-8), m

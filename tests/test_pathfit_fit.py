@@ -94,20 +94,30 @@ def test_the_bone_penalty_is_zero_when_clear_and_the_fitted_default_paths_clear_
         x = None
         for margin, bound in ((1e-4, 1e-2), (0.0, 0.0)):
             f = _Problem(with_fit_bodies(spec, proxies), m, setup(m), proxies, FitOptions(clearance_margin_m=margin))
-            x = np.concatenate([f.fo.from_body(named[f"{m}-origin-fitted"]), f.fi.from_body(named[f"{m}-insertion-fitted"])])
+            x = np.concatenate(
+                [f.fo.from_body(named[f"{m}-origin-fitted"]), f.fi.from_body(named[f"{m}-insertion-fitted"])]
+            )
             assert np.all(f.residuals(x)[6:] <= bound), (m, margin)
         assert f.clearance(x).min() > 0.09e-3
 
 
 def test_fitted_default_paths_do_not_cross_the_bone_meshes(spec, reference_dir):
     model = ThumbModel(spec)
-    meshes = {b: read_vtp(reference_dir / "model" / "geometry" / f) for b, f in
-              [("trapezium", "trapezium.vtp"), ("firstmc", "1mc.vtp"), ("proximal_thumb", "thumbprox.vtp"),
-               ("distal_thumb", "thumbdist.vtp")]}
+    meshes = {
+        b: read_vtp(reference_dir / "model" / "geometry" / f)
+        for b, f in [
+            ("trapezium", "trapezium.vtp"),
+            ("firstmc", "1mc.vtp"),
+            ("proximal_thumb", "thumbprox.vtp"),
+            ("distal_thumb", "thumbdist.vtp"),
+        ]
+    }
     for posture in POSTURES:
         pose = model.pose(model.posture(posture)[None])
         for m in INTRINSIC:
-            X = np.stack([pose.R[p.body][0] @ np.array(p.location_m) + pose.p[p.body][0] for p in spec.muscle(m).points])
+            X = np.stack(
+                [pose.R[p.body][0] @ np.array(p.location_m) + pose.p[p.body][0] for p in spec.muscle(m).points]
+            )
             for body, mesh in meshes.items():
                 V = mesh.vertices @ pose.R[body][0].T + pose.p[body][0]
                 assert not segment_hits_triangles(X[:-1], X[1:], V, mesh.triangles).any(), (m, posture, body)
@@ -143,6 +153,7 @@ def test_anatomical_frames(spec, proxies):
     # flexor radial (+x) of the little finger's; EPL crosses the capitate dorsally, FPL palmarly
     lm = {m.name: np.array(m.location_m) for m in proxies.landmarks}
     cap = anatomical_frame(spec, "capitate")
+
     def pal(x):
         return cap.from_body(x)[0]
 

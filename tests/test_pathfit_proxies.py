@@ -26,7 +26,7 @@ from thumbopt.pathfit.proxies import (
 
 #: The file's resolution: a rederived number may sit one unit of it away from the shipped one when
 #: the float noise of another machine (< 1e-16 m) straddles a rounding boundary.
-RESOLUTION_M = 10.0 ** -DECIMALS_M
+RESOLUTION_M = 10.0**-DECIMALS_M
 
 
 def _header(text):
@@ -35,15 +35,21 @@ def _header(text):
 
 @pytest.mark.numerics
 def test_shipped_proxy_file_is_rederived_from_the_meshes_and_the_osim(reference_dir):
-    text = proxy_file_text(reference_dir / "model" / "geometry",
-                           reference_dir / "model" / "Stanford_VA_upper_limb_model_0.osim")
+    text = proxy_file_text(
+        reference_dir / "model" / "geometry", reference_dir / "model" / "Stanford_VA_upper_limb_model_0.osim"
+    )
     shipped_text = default_proxy_path().read_text(encoding="utf-8")
     # parsed, then compared number by number (never as text: a rounded number can flip a digit)
     assert_same_numbers(tomllib.loads(text), tomllib.loads(shipped_text), rtol=0, atol=1.01 * RESOLUTION_M, what="file")
     assert_same_numbers(_header(text), _header(shipped_text), what="header")
     shipped = load_proxies()
-    assert_same_numbers(derive_proxies(reference_dir / "model" / "geometry"), shipped.proxies, rtol=0,
-                        atol=1.01 * RESOLUTION_M, what="proxies")
+    assert_same_numbers(
+        derive_proxies(reference_dir / "model" / "geometry"),
+        shipped.proxies,
+        rtol=0,
+        atol=1.01 * RESOLUTION_M,
+        what="proxies",
+    )
     assert [p.bone for p in shipped.proxies] == ["trapezium", "first_metacarpal", "proximal_phalanx", "distal_phalanx"]
 
 
@@ -58,8 +64,10 @@ def test_each_capsule_is_the_smallest_about_its_axis_that_contains_its_mesh(refe
         assert p.radius_m - RESOLUTION_M - 1e-15 <= d.max()
         # shortening the axis at either end would leave a vertex outside
         u = (np.array(p.axis_end_m) - np.array(p.axis_start_m)) / p.length_m
-        for a, b in ((np.array(p.axis_start_m) + 1e-6 * u, np.array(p.axis_end_m)),
-                     (np.array(p.axis_start_m), np.array(p.axis_end_m) - 1e-6 * u)):
+        for a, b in (
+            (np.array(p.axis_start_m) + 1e-6 * u, np.array(p.axis_end_m)),
+            (np.array(p.axis_start_m), np.array(p.axis_end_m) - 1e-6 * u),
+        ):
             assert point_segment_distance(mesh.vertices, a, b).max() > p.radius_m
 
 
@@ -94,8 +102,9 @@ def test_segment_distance_against_dense_sampling_and_degenerate_cases():
         assert brute - d[i] <= 0.02 * (np.linalg.norm(Q1[i] - P1[i]) + np.linalg.norm(Q2[i] - P2[i]) + 1e-9)
     assert d[40] == pytest.approx(np.linalg.norm(P1[40] - P2[40]))
     # crossing segments touch
-    assert segment_segment_distance(np.array([-1.0, 0, 0]), np.array([1.0, 0, 0]),
-                                    np.array([0, -1.0, 0]), np.array([0, 1.0, 0])) == pytest.approx(0.0)
+    assert segment_segment_distance(
+        np.array([-1.0, 0, 0]), np.array([1.0, 0, 0]), np.array([0, -1.0, 0]), np.array([0, 1.0, 0])
+    ) == pytest.approx(0.0)
 
 
 def test_closest_point_on_capsule_and_triangle_hits():
@@ -106,8 +115,12 @@ def test_closest_point_on_capsule_and_triangle_hits():
     assert np.allclose(c[0], [0.5, 0.0, 1.0]) and np.allclose(c[1], [0.0, 0.0, 2.5])
     V = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     T = np.array([[0, 1, 2]])
-    hits = segment_hits_triangles(np.array([[0.2, 0.2, -1.0], [0.8, 0.8, -1.0], [0.2, 0.2, 0.5]]),
-                                  np.array([[0.2, 0.2, 1.0], [0.8, 0.8, 1.0], [0.2, 0.2, 2.0]]), V, T)
+    hits = segment_hits_triangles(
+        np.array([[0.2, 0.2, -1.0], [0.8, 0.8, -1.0], [0.2, 0.2, 0.5]]),
+        np.array([[0.2, 0.2, 1.0], [0.8, 0.8, 1.0], [0.2, 0.2, 2.0]]),
+        V,
+        T,
+    )
     assert hits.tolist() == [True, False, False]
 
 

@@ -30,9 +30,22 @@ def test_csv_has_exactly_the_columns_and_the_model_forces(report, tmp_path):
     paths = write_report(report, tmp_path, figures=False)
     with open(tmp_path / "pathfit.csv", newline="") as fh:
         rows = list(csv.reader(fh))
-    assert tuple(rows[0]) == CSV_COLUMNS == (
-        "muscle", "posture", "fit_palmar_N", "fit_ulnar_N", "fit_proximal_N", "target_palmar_N", "target_ulnar_N",
-        "target_proximal_N", "magnitude_error_pct", "direction_error_deg")
+    assert (
+        tuple(rows[0])
+        == CSV_COLUMNS
+        == (
+            "muscle",
+            "posture",
+            "fit_palmar_N",
+            "fit_ulnar_N",
+            "fit_proximal_N",
+            "target_palmar_N",
+            "target_ulnar_N",
+            "target_proximal_N",
+            "magnitude_error_pct",
+            "direction_error_deg",
+        )
+    )
     assert [(r[0], r[1]) for r in rows[1:]] == [(m, p) for m in INTRINSIC for p in ("lateral", "opposition")]
     model = ThumbModel(load_spec(None))
     for r in rows[1:]:
@@ -88,12 +101,24 @@ def test_report_reads_the_model_it_is_given(capsys, tmp_path):
     # Move APB's fitted insertion 3 mm: the report must show the forces of this file, not refit.
     spec = load_spec(None)
     apb = spec.muscle("APB")
-    pts = tuple(replace(p, location_m=tuple(np.add(p.location_m, (0.003, 0.0, 0.0))))
-                if p.name == "APB-insertion-fitted" else p for p in apb.points)
+    pts = tuple(
+        replace(p, location_m=tuple(np.add(p.location_m, (0.003, 0.0, 0.0)))) if p.name == "APB-insertion-fitted" else p
+        for p in apb.points
+    )
     moved = replace(spec, muscles=tuple(replace(m, points=pts) if m.name == "APB" else m for m in spec.muscles))
     write_spec(moved, tmp_path / "moved.toml")
-    code, out, _ = run(capsys, "pathfit", "report", "--model", str(tmp_path / "moved.toml"), "-o",
-                       str(tmp_path / "rep"), "--no-figures", "--arms", "none")
+    code, out, _ = run(
+        capsys,
+        "pathfit",
+        "report",
+        "--model",
+        str(tmp_path / "moved.toml"),
+        "-o",
+        str(tmp_path / "rep"),
+        "--no-figures",
+        "--arms",
+        "none",
+    )
     assert code == 0 and "Smutz 1998" in out
     with open(tmp_path / "rep" / "pathfit.csv", newline="") as fh:
         rows = {(r["muscle"], r["posture"]): r for r in csv.DictReader(fh)}
@@ -134,8 +159,9 @@ def test_run_from_a_record_rewrites_the_model_without_fitting(capsys, tmp_path):
     from thumbopt.pathfit.fitted import read_record, record_path
 
     out_file = tmp_path / "again.toml"
-    code, out, _ = run(capsys, "pathfit", "run", "--from-record", str(record_path(default_model_path())),
-                       "-o", str(out_file))
+    code, out, _ = run(
+        capsys, "pathfit", "run", "--from-record", str(record_path(default_model_path())), "-o", str(out_file)
+    )
     assert code == 0 and "OPP" in out
     # the embedded model was rewritten this way: rewriting it again changes nothing beyond float noise
     assert_same_numbers(read_spec(out_file), load_spec(None), what="spec")
@@ -144,14 +170,17 @@ def test_run_from_a_record_rewrites_the_model_without_fitting(capsys, tmp_path):
     assert {m: d["x_mm"] for m, d in again["muscles"].items()} == {m: d["x_mm"] for m, d in shipped["muscles"].items()}
 
 
-@pytest.mark.parametrize("argv, words", [
-    (("pathfit", "run", "--from-record", "x.pathfit.json", "--starts", "2"), ["--from-record", "--starts"]),
-    (("pathfit", "run", "--from-record", "nowhere.pathfit.json"), ["nowhere.pathfit.json", "not found"]),
-    (("pathfit", "run", "--muscles", "FPL"), ["--muscles", "APB"]),
-    (("pathfit", "run", "--starts", "0"), ["--starts"]),
-    (("pathfit", "report", "--model", "nowhere.toml"), ["nowhere.toml", "file not found"]),
-    (("pathfit", "report", "--arms", "nowhere.osim"), ["nowhere.osim", "--arms"]),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (("pathfit", "run", "--from-record", "x.pathfit.json", "--starts", "2"), ["--from-record", "--starts"]),
+        (("pathfit", "run", "--from-record", "nowhere.pathfit.json"), ["nowhere.pathfit.json", "not found"]),
+        (("pathfit", "run", "--muscles", "FPL"), ["--muscles", "APB"]),
+        (("pathfit", "run", "--starts", "0"), ["--starts"]),
+        (("pathfit", "report", "--model", "nowhere.toml"), ["nowhere.toml", "file not found"]),
+        (("pathfit", "report", "--arms", "nowhere.osim"), ["nowhere.osim", "--arms"]),
+    ],
+)
 def test_bad_input_prints_one_line_and_exits_2(capsys, tmp_path, argv, words):
     code, _, err = run(capsys, *argv, *(["-o", str(tmp_path / "x")] if argv[1] == "report" else []))
     assert code == 2

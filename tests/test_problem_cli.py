@@ -18,13 +18,34 @@ from thumbopt.commands import solve as solve_cmd
 from thumbopt.problems.synthetic import MUSCLES
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
-KEYS = {"solver", "status", "objective", "activations", "force_N", "torque_Nm", "primal_residual",
-        "dual_residual", "gap", "seconds"}
+KEYS = {
+    "solver",
+    "status",
+    "objective",
+    "activations",
+    "force_N",
+    "torque_Nm",
+    "primal_residual",
+    "dual_residual",
+    "gap",
+    "seconds",
+}
 
 
 def test_solve_json_all_solvers(fake_model, capsys):
-    status, out, err = run(capsys, "solve", str(PROBLEMS / "max_force.toml"), "--posture", "lateral",
-                           "--direction", "ulnar", "--solver", "all", "--format", "json")
+    status, out, err = run(
+        capsys,
+        "solve",
+        str(PROBLEMS / "max_force.toml"),
+        "--posture",
+        "lateral",
+        "--direction",
+        "ulnar",
+        "--solver",
+        "all",
+        "--format",
+        "json",
+    )
     assert status == 0
     rows = json.loads(out)
     solvers = [r["solver"] for r in rows]
@@ -43,8 +64,9 @@ def test_solve_json_all_solvers(fake_model, capsys):
 
 
 def test_solve_table_and_qp_skips_lp_only_solvers(fake_model, capsys):
-    status, out, err = run(capsys, "solve", "min_stress_squared", "--posture", "opposition",
-                           "--direction", "distal", "--solver", "all")
+    status, out, err = run(
+        capsys, "solve", "min_stress_squared", "--posture", "opposition", "--direction", "distal", "--solver", "all"
+    )
     assert status == 0
     assert "min_stress_squared" in out and "certified" in out
     assert "clarabel" in out and "\nhighspy" not in out
@@ -52,12 +74,33 @@ def test_solve_table_and_qp_skips_lp_only_solvers(fake_model, capsys):
 
 
 def test_compare_side_by_side(fake_model, capsys):
-    status, out, _ = run(capsys, "compare", "max_force", "min_stress_squared", "min_max_activation",
-                         "--posture", "lateral", "--direction", "palmar", "--solver", "clarabel")
+    status, out, _ = run(
+        capsys,
+        "compare",
+        "max_force",
+        "min_stress_squared",
+        "min_max_activation",
+        "--posture",
+        "lateral",
+        "--direction",
+        "palmar",
+        "--solver",
+        "clarabel",
+    )
     assert status == 0
     assert "a.FPL" in out and "max_force" in out and "min_stress_squared" in out
-    status, out, _ = run(capsys, "compare", "max_force", "min_stress_squared", "--posture", "lateral",
-                         "--direction", "palmar", "--format", "json")
+    status, out, _ = run(
+        capsys,
+        "compare",
+        "max_force",
+        "min_stress_squared",
+        "--posture",
+        "lateral",
+        "--direction",
+        "palmar",
+        "--format",
+        "json",
+    )
     rows = json.loads(out)
     assert [r["problem"] for r in rows] == ["max_force", "min_stress_squared"]
     # the QP's force along palmar is half the LP's maximum (its target)
@@ -72,8 +115,9 @@ def test_bad_input_is_one_line_exit_2(fake_model, capsys, tmp_path):
     assert f"{bad}:4 [constraints.c]: unknown name `tork`" in err
     status, _, err = run(capsys, "solve", "no_such_problem", "--posture", "lateral", "--direction", "palmar")
     assert status == 2 and "no such problem spec" in err and "max_force" in err
-    status, _, err = run(capsys, "solve", "min_stress_squared", "--posture", "lateral", "--direction", "palmar",
-                         "--solver", "highspy")
+    status, _, err = run(
+        capsys, "solve", "min_stress_squared", "--posture", "lateral", "--direction", "palmar", "--solver", "highspy"
+    )
     assert status == 2 and "LPs only" in err
 
 
@@ -83,11 +127,27 @@ def test_bench_problems_runs(capsys):
 
 
 def test_embedded_model(capsys):
-    for stem in ("max_force", "max_force_free_torque", "min_stress_squared", "min_activation_squared",
-                 "min_max_activation"):
+    for stem in (
+        "max_force",
+        "max_force_free_torque",
+        "min_stress_squared",
+        "min_activation_squared",
+        "min_max_activation",
+    ):
         for posture in ("lateral", "opposition"):
-            status, out, err = run(capsys, "solve", stem, "--posture", posture, "--direction", "palmar",
-                                   "--solver", "clarabel", "--format", "json")
+            status, out, err = run(
+                capsys,
+                "solve",
+                stem,
+                "--posture",
+                posture,
+                "--direction",
+                "palmar",
+                "--solver",
+                "clarabel",
+                "--format",
+                "json",
+            )
             assert status == 0, err
             (row,) = json.loads(out)
             assert row["status"] == "optimal" and row["certified"], (stem, posture, row)
@@ -98,8 +158,10 @@ def test_building_the_parser_does_not_import_the_solver_stack():
     import subprocess
     import sys
 
-    code = ("import sys; from thumbopt.cli import build_parser; build_parser(); "
-            "print(sorted(m for m in ('cvxpy', 'thumbopt.problems', 'thumbopt.solvers') if m in sys.modules))")
+    code = (
+        "import sys; from thumbopt.cli import build_parser; build_parser(); "
+        "print(sorted(m for m in ('cvxpy', 'thumbopt.problems', 'thumbopt.solvers') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 

@@ -47,15 +47,23 @@ def test_seed_lp_rows(direction):
 
 
 def test_named_directions_and_perpendiculars():
-    expect = {"palmar": [1, 0, 0], "dorsal": [-1, 0, 0], "medial": [0, 1, 0], "ulnar": [0, 1, 0],
-              "lateral": [0, -1, 0], "radial": [0, -1, 0], "distal": [0, 0, -1]}
+    expect = {
+        "palmar": [1, 0, 0],
+        "dorsal": [-1, 0, 0],
+        "medial": [0, 1, 0],
+        "ulnar": [0, 1, 0],
+        "lateral": [0, -1, 0],
+        "radial": [0, -1, 0],
+        "distal": [0, 0, -1],
+    }
     for name, v in expect.items():
         d, p1, p2, _ = direction_vectors(name)
         np.testing.assert_array_equal(d, v)
         M = np.stack([d, p1, p2])
         np.testing.assert_allclose(M @ M.T, np.eye(3), atol=1e-15)
-        assert set(map(tuple, np.abs(np.stack([p1, p2])).astype(int))) == {tuple(e) for e in np.eye(3, dtype=int)
-                                                                              if not np.allclose(e, np.abs(d))}
+        assert set(map(tuple, np.abs(np.stack([p1, p2])).astype(int))) == {
+            tuple(e) for e in np.eye(3, dtype=int) if not np.allclose(e, np.abs(d))
+        }
     d, p1, p2, name = direction_vectors([1.0, 1.0, 0.0])
     assert name is None
     M = np.stack([d, p1, p2])
@@ -88,8 +96,13 @@ def test_python_tasks_equal_toml_specs():
 
 def test_kinds_and_sizes():
     kinds = {}
-    for stem in ("max_force", "max_force_free_torque", "min_stress_squared", "min_activation_squared",
-                 "min_max_activation"):
+    for stem in (
+        "max_force",
+        "max_force_free_torque",
+        "min_stress_squared",
+        "min_activation_squared",
+        "min_max_activation",
+    ):
         c = compile_problem(load_spec(PROBLEMS / f"{stem}.toml"), OUTPUTS, MUSCLES)
         kinds[stem] = (c.kind, c.n, c.m, c.p)
     assert kinds["max_force"] == ("LP", 9, 6, 0)
@@ -111,8 +124,9 @@ def test_qp_is_not_an_lp_and_says_why():
 
 
 def test_conic_spec_is_solved_by_cvxpy_only():
-    spec = spec_from_mapping({"sense": "maximize", "objective": "force.x",
-                              "constraints": {"cone": "norm2(force) <= 30"}})
+    spec = spec_from_mapping(
+        {"sense": "maximize", "objective": "force.x", "constraints": {"cone": "norm2(force) <= 30"}}
+    )
     c = compile_problem(spec, OUTPUTS, MUSCLES)
     assert c.kind == "conic" and "second-order cone" in c.reason
     with pytest.raises(SolverError, match="no LP/QP lowering"):
@@ -120,8 +134,9 @@ def test_conic_spec_is_solved_by_cvxpy_only():
 
 
 def test_epigraph_completion_matches_definition():
-    spec = spec_from_mapping({"sense": "minimize", "objective": "max(activation) + norm1(torque)",
-                              "constraints": {"push": "force.x >= 1"}})
+    spec = spec_from_mapping(
+        {"sense": "minimize", "objective": "max(activation) + norm1(torque)", "constraints": {"push": "force.x >= 1"}}
+    )
     c = compile_problem(spec, OUTPUTS, MUSCLES)
     assert c.kind == "LP"
     data = synthetic_task_data(3, seed=2)
@@ -138,11 +153,23 @@ def test_epigraph_completion_matches_definition():
 def test_task_data_validation():
     data = synthetic_task_data(2)
     with pytest.raises(ValueError, match="output_names"):
-        TaskData.build(data.C, output_names=("fx", "fy", "fz", "tz"), muscle_names=MUSCLES,
-                       max_force_N=data.max_force_N, pcsa_cm2=data.pcsa_cm2, direction="palmar")
+        TaskData.build(
+            data.C,
+            output_names=("fx", "fy", "fz", "tz"),
+            muscle_names=MUSCLES,
+            max_force_N=data.max_force_N,
+            pcsa_cm2=data.pcsa_cm2,
+            direction="palmar",
+        )
     with pytest.raises(ValueError, match="max_force_N"):
-        TaskData.build(data.C, output_names=OUTPUTS, muscle_names=MUSCLES, max_force_N=np.ones(8),
-                       pcsa_cm2=data.pcsa_cm2, direction="palmar")
+        TaskData.build(
+            data.C,
+            output_names=OUTPUTS,
+            muscle_names=MUSCLES,
+            max_force_N=np.ones(8),
+            pcsa_cm2=data.pcsa_cm2,
+            direction="palmar",
+        )
     sub = data.take(np.array([1]))
     assert sub.N == 1 and np.array_equal(sub.C[0], data.C[1])
 
@@ -160,9 +187,14 @@ def test_concatenated_task_data_lowers_to_the_stacked_parts():
     np.testing.assert_array_equal(data.perp2, np.concatenate([p.perp2 for p in parts]))
     same = TaskData.concatenate(parts[:1] * 2)
     assert same.direction_name == "palmar" and same.N == 6
-    other = TaskData.build(parts[0].C[:, :, :8], output_names=OUTPUTS, muscle_names=MUSCLES[:8],
-                           max_force_N=parts[0].max_force_N[:, :8], pcsa_cm2=parts[0].pcsa_cm2[:, :8],
-                           direction="palmar")
+    other = TaskData.build(
+        parts[0].C[:, :, :8],
+        output_names=OUTPUTS,
+        muscle_names=MUSCLES[:8],
+        max_force_N=parts[0].max_force_N[:, :8],
+        pcsa_cm2=parts[0].pcsa_cm2[:, :8],
+        direction="palmar",
+    )
     with pytest.raises(ValueError, match="differ in output, muscle or target names"):
         TaskData.concatenate([parts[0], other])
     with pytest.raises(ValueError, match="at least one part"):
@@ -174,8 +206,9 @@ def test_lowering_an_unknown_component_is_a_solver_error_naming_the_accepted_one
     from thumbopt.problems.lowering import lower
     from thumbopt.problems.shape import ProblemShape
 
-    spec = spec_from_mapping({"sense": "maximize", "objective": "force.x",
-                              "constraints": {"one": f"activation.{MUSCLES[0]} <= 0.5"}})
+    spec = spec_from_mapping(
+        {"sense": "maximize", "objective": "force.x", "constraints": {"one": f"activation.{MUSCLES[0]} <= 0.5"}}
+    )
     shape = ProblemShape(OUTPUTS, ("other", *MUSCLES[1:]))
     with pytest.raises(SolverError, match=rf"no component '{MUSCLES[0]}' \(accepted: other, {MUSCLES[1]}, "):
         lower(spec, shape, synthetic_task_data(2))

@@ -45,8 +45,13 @@ def compile_text(tmp_path, constraint: str = 'ok = "abs(torque.z) <= 0.05"', obj
 
 def test_shipped_specs_parse_and_are_dpp():
     names = {p.stem for p in SHIPPED}
-    assert {"max_force", "max_force_free_torque", "min_stress_squared", "min_activation_squared",
-            "min_max_activation"} <= names
+    assert {
+        "max_force",
+        "max_force_free_torque",
+        "min_stress_squared",
+        "min_activation_squared",
+        "min_max_activation",
+    } <= names
     for path in SHIPPED:
         compiled = compile_problem(load_spec(path), OUTPUTS, MUSCLES)
         assert compiled.cvx.problem.is_dpp(), path
@@ -62,7 +67,7 @@ def test_expression_tree_is_structural(tmp_path):
 
 
 def test_no_eval(tmp_path):
-    path = write(tmp_path, BASE.format(constraint='c = "__import__(\'os\').system(\'true\') <= 1"'))
+    path = write(tmp_path, BASE.format(constraint="c = \"__import__('os').system('true') <= 1\""))
     with pytest.raises(SpecError) as e:
         load_spec(path)
     assert "unknown function `__import__`" in str(e.value) or "only plain function names" in str(e.value)
@@ -129,7 +134,10 @@ def test_shape_mismatch(tmp_path):
         ('c = "0.05 <= abs(torque.z)"', ["`0.05 <= abs(torque.z)` is not DCP", "right side is convex"]),
         ('c = "dot(force, force) <= 1"', ["`dot(force, force)`", "both of which depend on the activations"]),
         # (CVXPY itself turned this one into a quadratic form and failed inside, an internal error)
-        ('c = "dot(stress * 2.5, stress) <= 1"', ["`dot(stress * 2.5, stress)`", "both of which depend on the activations"]),
+        (
+            'c = "dot(stress * 2.5, stress) <= 1"',
+            ["`dot(stress * 2.5, stress)`", "both of which depend on the activations"],
+        ),
         ('c = "abs(abs(force.x) - 1) <= 2"', ["abs is convex and needs an affine argument", "`abs(force.x) - 1`"]),
         ('c = "max(force.x, min(force.y, 1)) <= 3"', ["max is convex and needs convex arguments", "concave"]),
         ('c = "abs(torque.z) == 0.05"', ["an equality needs affine sides"]),
@@ -193,7 +201,8 @@ def test_with_parameters_changes_the_problem():
 
 
 def test_chained_comparison_splits(tmp_path):
-    spec = spec_from_mapping({"sense": "maximize", "objective": "force.x",
-                              "constraints": {"band": "0.1 <= activation.FPL <= 0.5"}})
+    spec = spec_from_mapping(
+        {"sense": "maximize", "objective": "force.x", "constraints": {"band": "0.1 <= activation.FPL <= 0.5"}}
+    )
     assert [k for k, _ in spec.constraints] == ["band", "band"]
     assert [n.value for _, n in spec.constraints] == ["<=", "<="]

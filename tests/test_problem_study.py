@@ -20,8 +20,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 def qp_study(tmp_path, samples=10):
     text = (REPO / "studies" / "quick.toml").read_text()
-    text = text.replace('problem = "../problems/max_force_tip_torques.toml"',
-                        f'problem = "{REPO}/problems/min_stress_squared.toml"')
+    text = text.replace(
+        'problem = "../problems/max_force_tip_torques.toml"', f'problem = "{REPO}/problems/min_stress_squared.toml"'
+    )
     text = text.replace("samples = 300", f"samples = {samples}")
     p = tmp_path / "qp.toml"
     p.write_text(text)
@@ -40,8 +41,10 @@ def test_a_qp_with_fraction_targets_runs_in_a_study(tmp_path):
     b = pq.read_table(tmp_path / "two" / "samples.parquet")
     # the QP's rows, then its reference's (max_force_tip_torques by the batched engine), stored as a method
     assert a.num_rows == 2 * 8 * 2 * 5 * 10 and a.column_names == b.column_names
-    assert list(dict.fromkeys(column(a, "method"))) == ["min_stress_squared/clarabel",
-                                                         "max_force_tip_torques/batched-simplex"]
+    assert list(dict.fromkeys(column(a, "method"))) == [
+        "min_stress_squared/clarabel",
+        "max_force_tip_torques/batched-simplex",
+    ]
     for name in ("force_N", "objective", "target_N", "certified", "status", "activation_FPL", "gap"):
         x, y = column(a, name), column(b, name)
         assert np.array_equal(x, y) if x.dtype.kind != "f" else np.allclose(x, y, rtol=1e-12, equal_nan=True), name
@@ -58,11 +61,20 @@ def test_a_qp_with_fraction_targets_runs_in_a_study(tmp_path):
     cell, posture = spec.tasks()[0]
     samples = sample_task(spec, cell, posture, cached_model(spec.model))
     problem = load_spec(spec.problem)
-    data = TaskData.build(samples.C, output_names=samples.output_names, muscle_names=samples.muscle_names,
-                          max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction="palmar")
+    data = TaskData.build(
+        samples.C,
+        output_names=samples.output_names,
+        muscle_names=samples.muscle_names,
+        max_force_N=samples.max_force_N,
+        pcsa_cm2=samples.pcsa_cm2,
+        direction="palmar",
+    )
     direct = solve(problem, data, solver="clarabel")
-    sel = ((column(a, "simulation") == cell.simulation) & (column(a, "posture") == posture)
-           & (column(a, "direction") == "palmar"))
+    sel = (
+        (column(a, "simulation") == cell.simulation)
+        & (column(a, "posture") == posture)
+        & (column(a, "direction") == "palmar")
+    )
     qp = sel & (column(a, "method") == "min_stress_squared/clarabel")
     ref = sel & (column(a, "method") == "max_force_tip_torques/batched-simplex")
     ok = ~samples.singular

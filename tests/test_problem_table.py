@@ -47,8 +47,19 @@ def test_the_parser_accepts_exactly_the_table():
 
 
 # -- random trees ---------------------------------------------------------------------------------
-SCALARS = ["force.x", "force.y", "torque.z", "activation.FPL", "stress.APL", "2.5", "-1.5", "0", "off_axis",
-           "direction.x", "target_N"]
+SCALARS = [
+    "force.x",
+    "force.y",
+    "torque.z",
+    "activation.FPL",
+    "stress.APL",
+    "2.5",
+    "-1.5",
+    "0",
+    "off_axis",
+    "direction.x",
+    "target_N",
+]
 VEC3 = ["force", "direction", "perp1", "[1, -2, 0.5]", "[0.5, 1, 2]"]
 VEC9 = ["activation", "muscle_force", "stress"]
 
@@ -87,8 +98,15 @@ def tree(draw, kind="s", depth=0):
 
 
 def _spec(objective: str, sense: str = "minimize", constraints=None):
-    return spec_from_mapping({"sense": sense, "objective": objective, "parameters": {"off_axis": 0.17},
-                              "targets": {"target_N": 3.0}, "constraints": constraints or {}})
+    return spec_from_mapping(
+        {
+            "sense": sense,
+            "objective": objective,
+            "parameters": {"off_axis": 0.17},
+            "targets": {"target_N": 3.0},
+            "constraints": constraints or {},
+        }
+    )
 
 
 def _cvx_values(builder, memo, data, a):
@@ -120,9 +138,14 @@ def test_curvature_sign_and_values_agree_with_cvxpy(text, seed):
     except SpecError:  # a constant that overflows
         assume(False)
     for name, par in b.cp_params.items():
-        par.value = {"C": data.C[0], "direction": data.direction[0], "perp1": data.perp1[0],
-                     "perp2": data.perp2[0], "max_force_N": data.max_force_N[0],
-                     "stress_per_activation": data.max_force_N[0] / data.pcsa_cm2[0]}[name]
+        par.value = {
+            "C": data.C[0],
+            "direction": data.direction[0],
+            "perp1": data.perp1[0],
+            "perp2": data.perp2[0],
+            "max_force_N": data.max_force_N[0],
+            "stress_per_activation": data.max_force_N[0] / data.pcsa_cm2[0],
+        }[name]
     for par in b.target_params.values():
         par.value = 3.0
     a = np.random.default_rng(seed).uniform(0, 1, 9)
@@ -141,7 +164,10 @@ def test_curvature_sign_and_values_agree_with_cvxpy(text, seed):
             assert mine.sign == (bool(np.all(v >= 0)), bool(np.all(v <= 0))), str(n)
             continue
         assert (mine.constant, mine.convex, mine.concave) == (e.is_constant(), e.is_convex(), e.is_concave()), (
-            str(n), mine, e.curvature)
+            str(n),
+            mine,
+            e.curvature,
+        )
         assert mine.sign == (e.is_nonneg(), e.is_nonpos()), (str(n), mine.sign, e.sign)
         # numpy evaluation through the table equals CVXPY's value
         got = evaluate(n, spec, SHAPE, data, a[None])[0]
@@ -180,23 +206,27 @@ def test_dcp_trees_lower_or_are_conic_and_solve_alike(text, where):
         assert not ({a, b} & definite and "optimal" in {a, b}), (a, b)
 
 
-@pytest.mark.parametrize("objective, sense, constraints, kind, n, m", [
-    # abs of a nonnegative argument is the argument: one epigraph variable t >= |force.x|
-    ("-abs(abs(force.x))", "maximize", {}, "LP", 10, 2),
-    # ... and in a constraint its pieces, without a variable: force.y <= 3, -force.y <= 3
-    ("force.x", "maximize", {"c": "-abs(abs(force.y)) >= -3"}, "LP", 9, 2),
-    ("force.x", "maximize", {"c": "max(abs(force.y), abs(force.z)) <= 3"}, "LP", 9, 4),  # max of maxes: 4 pieces
-    # two atoms: epigraph variables for each (4), rows 2 + 2 + 2 + 2 + 1
-    ("force.x", "maximize", {"c": "max(abs(force.y), abs(force.z)) + abs(torque.z) <= 3"}, "LP", 13, 9),
-    # sum of squares of a nonnegative convex argument: of its epigraph (9 variables, 18 rows)
-    ("sum_squares(abs(activation))", "minimize", {"c": "force.x >= 1"}, "QP", 18, 19),
-    ("sum_squares(max(activation, 0.2))", "minimize", {"c": "force.x >= 1"}, "QP", 18, 19),
-    ("norm1(abs(torque))", "minimize", {"c": "force.x >= 1"}, "LP", 10, 3),  # = sum(abs(torque))
-    ("max(abs(force.y), norm1(force))", "minimize", {"c": "force.x >= 1"}, "LP", 14, 11),
-])
+@pytest.mark.parametrize(
+    "objective, sense, constraints, kind, n, m",
+    [
+        # abs of a nonnegative argument is the argument: one epigraph variable t >= |force.x|
+        ("-abs(abs(force.x))", "maximize", {}, "LP", 10, 2),
+        # ... and in a constraint its pieces, without a variable: force.y <= 3, -force.y <= 3
+        ("force.x", "maximize", {"c": "-abs(abs(force.y)) >= -3"}, "LP", 9, 2),
+        ("force.x", "maximize", {"c": "max(abs(force.y), abs(force.z)) <= 3"}, "LP", 9, 4),  # max of maxes: 4 pieces
+        # two atoms: epigraph variables for each (4), rows 2 + 2 + 2 + 2 + 1
+        ("force.x", "maximize", {"c": "max(abs(force.y), abs(force.z)) + abs(torque.z) <= 3"}, "LP", 13, 9),
+        # sum of squares of a nonnegative convex argument: of its epigraph (9 variables, 18 rows)
+        ("sum_squares(abs(activation))", "minimize", {"c": "force.x >= 1"}, "QP", 18, 19),
+        ("sum_squares(max(activation, 0.2))", "minimize", {"c": "force.x >= 1"}, "QP", 18, 19),
+        ("norm1(abs(torque))", "minimize", {"c": "force.x >= 1"}, "LP", 10, 3),  # = sum(abs(torque))
+        ("max(abs(force.y), norm1(force))", "minimize", {"c": "force.x >= 1"}, "LP", 14, 11),
+    ],
+)
 def test_nested_atoms_lower(objective, sense, constraints, kind, n, m):
-    compiled = compile_problem(spec_from_mapping({"sense": sense, "objective": objective, "constraints": constraints}),
-                               OUTPUTS, MUSCLES)
+    compiled = compile_problem(
+        spec_from_mapping({"sense": sense, "objective": objective, "constraints": constraints}), OUTPUTS, MUSCLES
+    )
     assert (compiled.kind, compiled.n, compiled.m) == (kind, n, m)
     data = synthetic_task_data(4, direction="palmar", seed=2)
     direct = solve(compiled, data, solver="highspy" if kind == "LP" else "clarabel")
@@ -207,7 +237,11 @@ def test_nested_atoms_lower(objective, sense, constraints, kind, n, m):
 
 
 def test_sum_squares_in_a_constraint_is_conic_not_an_error():
-    compiled = compile_problem(spec_from_mapping({"sense": "maximize", "objective": "force.x",
-                                                  "constraints": {"c": "sum_squares(abs(force)) <= 100"}}),
-                               OUTPUTS, MUSCLES)
+    compiled = compile_problem(
+        spec_from_mapping(
+            {"sense": "maximize", "objective": "force.x", "constraints": {"c": "sum_squares(abs(force)) <= 100"}}
+        ),
+        OUTPUTS,
+        MUSCLES,
+    )
     assert compiled.kind == "conic" and "second-order cone" in compiled.reason

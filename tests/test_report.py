@@ -28,10 +28,27 @@ from thumbopt.report import style as style_mod
 from thumbopt.report.results import REQUIRED_FILES
 
 REPO = Path(__file__).resolve().parents[1]
-SECTION_IDS = ("overview", "fig3", "table3", "factors", "convergence", "activations", "forcesets", "solvers", "methods",
-               "pathfit",
-               "manifest",
-               "versions", "machine", "timings", "sampling", "model", "data-sources", "assumptions", "manifest-json")
+SECTION_IDS = (
+    "overview",
+    "fig3",
+    "table3",
+    "factors",
+    "convergence",
+    "activations",
+    "forcesets",
+    "solvers",
+    "methods",
+    "pathfit",
+    "manifest",
+    "versions",
+    "machine",
+    "timings",
+    "sampling",
+    "model",
+    "data-sources",
+    "assumptions",
+    "manifest-json",
+)
 
 
 def tiny_spec(tmp: Path) -> Path:
@@ -69,8 +86,9 @@ def study(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("report")
     out = tmp / "results"
     assert main(["study", "run", str(tiny_spec(tmp)), "-o", str(out), "--quiet", "--no-report"]) == 0
-    proc = subprocess.run([sys.executable, "-c", WRITE_AND_LIST_IMPORTS, str(out)], capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", WRITE_AND_LIST_IMPORTS, str(out)], capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     (tmp / "imports.json").write_text(proc.stdout.strip().splitlines()[-1])
     return out
@@ -120,9 +138,19 @@ def test_report_files(study):
     html_path = study / "report" / "report.html"
     assert html_path.exists() and (study / "report" / "report.md").exists()
     names = figure_names(study / "report")
-    assert {"fig3_sim1", "fig3_all_cells", "table3", "factor_effects", "convergence_lateral",
-            "convergence_opposition", "activations_sim1", "forceset_mean_sim1", "forceset_volumes",
-            "forceset_map_sim1_lateral", "forceset_map_sim1_opposition"} <= names
+    assert {
+        "fig3_sim1",
+        "fig3_all_cells",
+        "table3",
+        "factor_effects",
+        "convergence_lateral",
+        "convergence_opposition",
+        "activations_sim1",
+        "forceset_mean_sim1",
+        "forceset_volumes",
+        "forceset_map_sim1_lateral",
+        "forceset_map_sim1_opposition",
+    } <= names
     for n in names:
         assert (study / "report" / "figures" / f"{n}.svg").read_bytes().lstrip().startswith((b"<?xml", b"<svg"))
         assert (study / "report" / "figures" / f"{n}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -139,9 +167,21 @@ def test_required_sections_and_no_problems(study):
     assert [i for i in page.ids if i in SECTION_IDS] == list(SECTION_IDS)
     md = (study / "report" / "report.md").read_text()
     assert "could not be made" not in md
-    for title in ("Fig. 3 analog", "Table 3 analog", "Factor effects", "Convergence", "Muscle activation patterns",
-                  "Solvers", "Path-fit figures", "Manifest", "Versions", "Data sources", "Assumptions", "Timings",
-                  "Machine"):
+    for title in (
+        "Fig. 3 analog",
+        "Table 3 analog",
+        "Factor effects",
+        "Convergence",
+        "Muscle activation patterns",
+        "Solvers",
+        "Path-fit figures",
+        "Manifest",
+        "Versions",
+        "Data sources",
+        "Assumptions",
+        "Timings",
+        "Machine",
+    ):
         assert f"## {title}" in md or f"### {title}" in md or title in md, title
 
 
@@ -246,8 +286,13 @@ def test_report_never_imports_solvers_or_problems(study):
 
     for path in (REPO / "thumbopt" / "report").glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
             for n in names:
                 assert not n.startswith(("thumbopt.solvers", "thumbopt.problems") + SOLVER_MODULES), (path, n)
 
@@ -402,7 +447,6 @@ def test_a_failing_figure_is_reported_not_fatal(study, tmp_path, monkeypatch, ca
     assert content_mod.figs is figures_mod
 
 
-
 def test_the_report_is_the_same_made_in_children_or_in_one_process(study):
     one = build_report(study, workers=1, strict=True)
     many = build_report(study, workers=2, strict=True)  # in forked children where the system forks safely
@@ -411,6 +455,7 @@ def test_the_report_is_the_same_made_in_children_or_in_one_process(study):
         g = many.figures[name]
         assert (f.png, f.svg, f.size_px, f.caption, f.alt) == (g.png, g.svg, g.size_px, g.caption, g.alt), name
     assert one.sections == many.sections
+
 
 # ----------------------------------------------------------------------------- headless Chromium
 def test_report_renders_in_headless_chromium(study, tmp_path):

@@ -66,4 +66,3 @@ def test_in_one_process_a_failure_is_an_outcome():
     assert isinstance(out, Outcome)
     with pytest.raises(ValueError):
         out()
-

@@ -122,8 +122,10 @@ def test_ishigami_through_the_pipeline(tmp_path):
 def test_ishigami_groups_add_up(tmp_path):
     """Grouped {x1, x3}: its first-order index holds the x1-x3 interaction (S1 = ST = S1_1 + S_13)."""
     run_design(ishigami_plan("kind"), tmp_path / "out")
-    rows = {r["parameter"]: {k: float(v) for k, v in r.items() if k in ("S1", "ST")}
-            for r in read_csv(tmp_path / "out" / "sobol.csv")}
+    rows = {
+        r["parameter"]: {k: float(v) for k, v in r.items() if k in ("S1", "ST")}
+        for r in read_csv(tmp_path / "out" / "sobol.csv")
+    }
     exact = ishigami_indices()
     assert set(rows) == {"x13", "x2"}
     assert abs(rows["x13"]["S1"] - exact["x1"][1]) <= 0.05 and abs(rows["x13"]["ST"] - exact["x1"][1]) <= 0.05
@@ -142,8 +144,9 @@ class Linear:
     value_label = "value"
 
     def space(self, context):
-        return ParameterSpace(tuple(Parameter(f"z{i}", "z", f"z{i}", "x", (i,), "uniform") for i in range(len(self.c))),
-                              "parameter")
+        return ParameterSpace(
+            tuple(Parameter(f"z{i}", "z", f"z{i}", "x", (i,), "uniform") for i in range(len(self.c))), "parameter"
+        )
 
     def describe(self):
         return {"kind": "linear", "c": list(self.c)}
@@ -157,8 +160,10 @@ def test_morris_elementary_effects_of_a_linear_function(tmp_path):
     assert isinstance(Linear(), Evaluator)
     s = DesignSettings(method="morris", trajectories=20, chunk=5, bootstrap=100, levels=4, seed=3)
     run_design(Plan("linear", s, Linear(), "lin"), tmp_path / "out")
-    rows = {r["parameter"]: {k: float(v) for k, v in r.items() if k not in ("posture", "direction", "parameter")}
-            for r in read_csv(tmp_path / "out" / "morris.csv")}
+    rows = {
+        r["parameter"]: {k: float(v) for k, v in r.items() if k not in ("posture", "direction", "parameter")}
+        for r in read_csv(tmp_path / "out" / "morris.csv")
+    }
     # a step of levels / (2 (levels - 1)) = 2/3 in u moves z by 2 (L - 1) / L * 2/3 = 1: effect = c / (2/3)
     for i, c in enumerate(Linear().c):
         r = rows[f"z{i}"]
@@ -256,10 +261,12 @@ def test_grouping_of_simulation_1(tmp_path):
     by = {g: thumb_space(d, g) for g in ("parameter", "muscle", "kind")}
     assert by["parameter"].groups == by["parameter"].names
     # lateral: CMC abduction has SD 0 (VC2003 key posture), so it is not a parameter
-    assert by["muscle"].group_names == (("joint_angle_CMC_flexion", "joint_angle_MP_flexion", "joint_angle_IP_flexion")
-                                        + tuple(f"moment_arms_{m}" for m in muscles)
-                                        + tuple(f"max_force_{m}" for m in muscles)
-                                        + ("extensor_hood_APB", "extensor_hood_ADPo"))
+    assert by["muscle"].group_names == (
+        ("joint_angle_CMC_flexion", "joint_angle_MP_flexion", "joint_angle_IP_flexion")
+        + tuple(f"moment_arms_{m}" for m in muscles)
+        + tuple(f"max_force_{m}" for m in muscles)
+        + ("extensor_hood_APB", "extensor_hood_ADPo")
+    )
     assert by["kind"].group_names == ("joint_angles", "moment_arms", "max_forces", "extensor_hood")
     # every moment-arm parameter is a Holzbaur DOF with a Smutz SD; MP abduction is not a DOF here
     ma = [p for p in by["parameter"].parameters if p.kind == "moment_arms"]
@@ -268,8 +275,9 @@ def test_grouping_of_simulation_1(tmp_path):
     # no hood parameters without a half width; orthogonal kinematics adds bones and MP abduction
     assert "extensor_hood" not in thumb_space(replace(d, hood_half_width=0.0), "kind").group_names
     study = spec.study
-    orth = replace(study, factors={"kinematics": ("orthogonal",), "moment_arms": ("literature",),
-                                   "max_forces": ("cadaveric",)})
+    orth = replace(
+        study, factors={"kinematics": ("orthogonal",), "moment_arms": ("literature",), "max_forces": ("cadaveric",)}
+    )
     do = task_distributions(orth, orth.cells[0], "opposition", cached_model(study.model))
     so = thumb_space(do, "muscle")
     assert {"bone_length_metacarpal", "joint_angle_MP_abduction"} <= set(so.group_names)
@@ -285,9 +293,10 @@ def test_each_parameter_moves_only_its_own_quantity(tmp_path):
     base = np.full((1, len(space.parameters)), 0.5)
     ref = samples_from_variates(d, space.to_variates(base, BaseVariates.nominal(d, 1)), model)
     muscles = spec.study.muscles
-    for name, check in (("max_force_FPL", lambda s: np.flatnonzero(s.max_force_N[0] != ref.max_force_N[0])),
-                        ("angle_IP_flexion", lambda s: np.flatnonzero(s.angles_anatomical_deg[0]
-                                                                      != ref.angles_anatomical_deg[0]))):
+    for name, check in (
+        ("max_force_FPL", lambda s: np.flatnonzero(s.max_force_N[0] != ref.max_force_N[0])),
+        ("angle_IP_flexion", lambda s: np.flatnonzero(s.angles_anatomical_deg[0] != ref.angles_anatomical_deg[0])),
+    ):
         u = base.copy()
         u[0, space.names.index(name)] = 0.9
         s = samples_from_variates(d, space.to_variates(u, BaseVariates.nominal(d, 1)), model)
@@ -315,9 +324,21 @@ def test_thumb_run_outputs(reference):
     assert len(rows) == sum(len(g) for g in groups.values()) * len(spec.directions)
     table = pq.read_table(out / "samples.parquet")
     assert table.num_rows == sum(16 * (len(g) + 2) for g in groups.values())
-    for c in ("posture", "row", "block", "role", "palmar_force_N", "palmar_certified", "palmar_status",
-              "palmar_primal_residual", "angle_MP_flexion_deg", "max_force_FPL_N", "hood_fraction_APB",
-              "u_max_force_FPL", "moment_arm_ip_flexion_APB_mm"):
+    for c in (
+        "posture",
+        "row",
+        "block",
+        "role",
+        "palmar_force_N",
+        "palmar_certified",
+        "palmar_status",
+        "palmar_primal_residual",
+        "angle_MP_flexion_deg",
+        "max_force_FPL_N",
+        "hood_fraction_APB",
+        "u_max_force_FPL",
+        "moment_arm_ip_flexion_APB_mm",
+    ):
         assert c in table.column_names, c
     m = json.loads((out / "manifest.json").read_text())
     assert m["fingerprint"] == spec.fingerprint() and m["method"] == "sobol"
@@ -393,15 +414,18 @@ def test_uncertified_rows_drop_whole_blocks():
 
 
 # ------------------------------------------------------------------------------ spec and command
-@pytest.mark.parametrize("old,new,key", [
-    ("simulation = 1", "simulation = 9", "simulation"),
-    ('study = "study.toml"', 'study = "nope.toml"', "study"),
-    ('method = "sobol"', 'method = "fast"', "design.method"),
-    ("samples = 16", "samples = 100", "design.samples"),
-    ('grouping = "muscle"', 'grouping = "organ"', "design.grouping"),
-    ("half_width = 0.2", "half_width = 0.5", "extensor_hood.half_width"),
-    ("chunk = 8", 'chunk = "8"', "design.chunk"),
-])
+@pytest.mark.parametrize(
+    "old,new,key",
+    [
+        ("simulation = 1", "simulation = 9", "simulation"),
+        ('study = "study.toml"', 'study = "nope.toml"', "study"),
+        ('method = "sobol"', 'method = "fast"', "design.method"),
+        ("samples = 16", "samples = 100", "design.samples"),
+        ('grouping = "muscle"', 'grouping = "organ"', "design.grouping"),
+        ("half_width = 0.2", "half_width = 0.5", "extensor_hood.half_width"),
+        ("chunk = 8", 'chunk = "8"', "design.chunk"),
+    ],
+)
 def test_bad_specs_stop_before_any_work(tmp_path, old, new, key):
     p = tiny_spec(tmp_path)
     text = p.read_text()
@@ -414,8 +438,24 @@ def test_bad_specs_stop_before_any_work(tmp_path, old, new, key):
 
 def test_cli_run_and_bad_input(tmp_path, capsys):
     p = tiny_spec(tmp_path, samples=16, chunk=16)
-    assert main(["sensitivity", "run", str(p), "-o", str(tmp_path / "o"), "--method", "morris", "--samples", "4",
-                 "--quiet", "--no-report"]) == 0
+    assert (
+        main(
+            [
+                "sensitivity",
+                "run",
+                str(p),
+                "-o",
+                str(tmp_path / "o"),
+                "--method",
+                "morris",
+                "--samples",
+                "4",
+                "--quiet",
+                "--no-report",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "top groups by mu*" in out and (tmp_path / "o" / "morris.csv").is_file()
     assert main(["sensitivity", "run", str(p), "-o", str(tmp_path / "x"), "--samples", "12", "--quiet"]) == 2
@@ -433,15 +473,32 @@ bad = sorted(m for m in sys.modules if m.split('.')[0] in ('cvxpy', 'highspy', '
              or m.startswith(('thumbopt.solvers', 'thumbopt.problems')))
 print(json.dumps({"path": str(path), "imported": bad}))
 """
-SECTIONS = ("overview", "indices", "top", "kinds", "reading", "convergence", "checks", "manifest", "versions",
-            "machine", "timings", "sampling", "model", "data-sources", "assumptions", "manifest-json")
+SECTIONS = (
+    "overview",
+    "indices",
+    "top",
+    "kinds",
+    "reading",
+    "convergence",
+    "checks",
+    "manifest",
+    "versions",
+    "machine",
+    "timings",
+    "sampling",
+    "model",
+    "data-sources",
+    "assumptions",
+    "manifest-json",
+)
 
 
 @pytest.fixture(scope="module")
 def report_dir(reference):
     _, _, out = reference
-    proc = subprocess.run([sys.executable, "-c", WRITE_AND_LIST_IMPORTS, str(out)], capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", WRITE_AND_LIST_IMPORTS, str(out)], capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     rec = json.loads(proc.stdout.strip().splitlines()[-1])
     assert rec["imported"] == []  # reports never import solvers or problems

@@ -52,12 +52,14 @@ def test_concatenate_joins_in_order(sol):
     joined = SolutionBatch.concatenate([a, b])
     assert same(joined, sol) and joined.solver == sol.solver
     assert SolutionBatch.concatenate([a, a.where(np.ones(2, bool))]).fallbacks == 0
-    other = SolutionBatch.not_solved(1, solver="other", muscle_names=sol.muscle_names, torque_names=sol.torque_names,
-                                     warnings=("w",))
+    other = SolutionBatch.not_solved(
+        1, solver="other", muscle_names=sol.muscle_names, torque_names=sol.torque_names, warnings=("w",)
+    )
     mixed = SolutionBatch.concatenate([a, other])
     assert mixed.solver == f"{sol.solver}+other" and mixed.warnings == ("w",) and mixed.N == 3
     with pytest.raises(ValueError, match="muscle or torque names"):
-        SolutionBatch.concatenate([a, SolutionBatch.not_solved(1, solver="x", muscle_names=("a",),
-                                                               torque_names=sol.torque_names)])
+        SolutionBatch.concatenate(
+            [a, SolutionBatch.not_solved(1, solver="x", muscle_names=("a",), torque_names=sol.torque_names)]
+        )
     with pytest.raises(ValueError, match="at least one part"):
         SolutionBatch.concatenate([])

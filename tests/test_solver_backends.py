@@ -79,21 +79,34 @@ def test_fixed_target_in_newtons(data):
     s = spec("min_stress_squared")
     ref = solve(spec("max_force"), data, solver="highspy")
     target = float(0.3 * ref.objective.min())
-    s_fixed = spec_from_mapping({"sense": s.sense, "objective": "sum_squares(stress)",
-                                 "parameters": dict(s.parameters), "targets": {"target_N": target},
-                                 "constraints": {"along": "dot(force, direction) == target_N",
-                                                 "off_axis_1": "abs(dot(force, perp1)) <= off_axis * target_N",
-                                                 "off_axis_2": "abs(dot(force, perp2)) <= off_axis * target_N",
-                                                 "axial_torque": "abs(torque.z) <= torque_limit_Nm"}})
+    s_fixed = spec_from_mapping(
+        {
+            "sense": s.sense,
+            "objective": "sum_squares(stress)",
+            "parameters": dict(s.parameters),
+            "targets": {"target_N": target},
+            "constraints": {
+                "along": "dot(force, direction) == target_N",
+                "off_axis_1": "abs(dot(force, perp1)) <= off_axis * target_N",
+                "off_axis_2": "abs(dot(force, perp2)) <= off_axis * target_N",
+                "axial_torque": "abs(torque.z) <= torque_limit_Nm",
+            },
+        }
+    )
     sol = solve(s_fixed, data, solver="clarabel")
     assert sol.is_optimal(EPS).all()
     np.testing.assert_allclose(np.einsum("nk,nk->n", sol.force_N, data.direction), target, rtol=1e-7)
 
 
-INFEASIBLE = {"sense": "maximize", "objective": "dot(force, direction)",
-              "constraints": {"too_much": "dot(force, direction) >= 1e6"}}
-CONE = {"off_axis_1": "abs(dot(force, perp1)) <= 0.17 * dot(force, direction)",
-        "off_axis_2": "abs(dot(force, perp2)) <= 0.17 * dot(force, direction)"}
+INFEASIBLE = {
+    "sense": "maximize",
+    "objective": "dot(force, direction)",
+    "constraints": {"too_much": "dot(force, direction) >= 1e6"},
+}
+CONE = {
+    "off_axis_1": "abs(dot(force, perp1)) <= 0.17 * dot(force, direction)",
+    "off_axis_2": "abs(dot(force, perp2)) <= 0.17 * dot(force, direction)",
+}
 
 
 @pytest.mark.parametrize("solver", ["cvxpy:CLARABEL", "cvxpy:HIGHS", "highspy", "clarabel", "batched-simplex"])
@@ -107,8 +120,11 @@ def test_infeasible_is_a_status(solver, data):
 def _unbounded_lp(data) -> StandardLP:
     """The seed cone without saturation (0 <= a, no upper bound): unbounded on these samples. A spec
     cannot say this (activations are at most 1), so the backends get the arrays directly."""
-    lp = compile_problem(spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)",
-                                            "constraints": CONE}), OUTPUTS, MUSCLES).standard_lp(data)
+    lp = compile_problem(
+        spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)", "constraints": CONE}),
+        OUTPUTS,
+        MUSCLES,
+    ).standard_lp(data)
     return StandardLP(lp.c, lp.G, lp.h, lp.lb, np.full_like(lp.ub, np.inf))
 
 
@@ -119,13 +135,27 @@ def test_unbounded_is_a_status_of_the_backend(solver, data):
     if hasattr(backend, "solve_lp"):
         answer = backend.solve_lp(lp)
     else:
-        qp = StandardQP(np.zeros((lp.N, lp.n, lp.n)), -lp.c, lp.G, lp.h, np.zeros((lp.N, 0, lp.n)),
-                        np.zeros((lp.N, 0)), lp.lb, lp.ub)
+        qp = StandardQP(
+            np.zeros((lp.N, lp.n, lp.n)),
+            -lp.c,
+            lp.G,
+            lp.h,
+            np.zeros((lp.N, 0, lp.n)),
+            np.zeros((lp.N, 0)),
+            lp.lb,
+            lp.ub,
+        )
         answer = backend.solve_qp(qp)
     assert list(answer.status) == ["unbounded"] * data.N
     # the bounded problem has a positive optimum, so this is not a zero objective in disguise
-    assert (solve(spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)", "constraints": CONE}),
-                  data, solver="highspy").objective > 0).all()
+    assert (
+        solve(
+            spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)", "constraints": CONE}),
+            data,
+            solver="highspy",
+        ).objective
+        > 0
+    ).all()
 
 
 @pytest.mark.parametrize("solver", ["cvxpy:CLARABEL", "highspy", "clarabel"])
@@ -135,8 +165,14 @@ def test_a_failing_sample_does_not_lose_the_batch(solver, data):
     C[1, 0, 0] = np.nan
     from thumbopt.problems import TaskData
 
-    bad = TaskData.build(C, output_names=OUTPUTS, muscle_names=MUSCLES, max_force_N=bad.max_force_N,
-                         pcsa_cm2=bad.pcsa_cm2, direction="palmar")
+    bad = TaskData.build(
+        C,
+        output_names=OUTPUTS,
+        muscle_names=MUSCLES,
+        max_force_N=bad.max_force_N,
+        pcsa_cm2=bad.pcsa_cm2,
+        direction="palmar",
+    )
     sol = solve(spec("max_force"), bad, solver=solver)
     assert sol.status[0] == "optimal" and sol.status[2] == "optimal"
     assert sol.status[1] != "optimal" or not sol.is_optimal(EPS)[1]
@@ -189,8 +225,9 @@ def test_certificate_is_not_fooled_by_a_wrong_point(data):
     assert fake.primal_residual.max() < 1e-9
     assert not fake.is_optimal(EPS).any()
     # the true optimum from activations alone (reconstructed duals) certifies
-    again = from_activations(compiled, data, ActivationAnswer(good.activations, status=["optimal"] * data.N,
-                                                              seconds=0.0), solver="again")
+    again = from_activations(
+        compiled, data, ActivationAnswer(good.activations, status=["optimal"] * data.N, seconds=0.0), solver="again"
+    )
     assert again.is_optimal(EPS).all()
 
 
@@ -202,10 +239,12 @@ def test_five_dof_model_torques_are_generic():
     C4, F = synthetic_c_matrices(3, rng)
     C = np.concatenate([C4[:, :3], 0.5 * C4[:, 3:], C4[:, 3:]], axis=1)  # force, torque_x, torque_z
     outputs = ("force_x", "force_y", "force_z", "torque_x", "torque_z")
-    data = TaskData.build(C, output_names=outputs, muscle_names=MUSCLES, max_force_N=F, pcsa_cm2=np.ones(9),
-                          direction="palmar")
-    both = spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)",
-                              "constraints": {**CONE, "t": "abs(torque) <= 0.05"}})
+    data = TaskData.build(
+        C, output_names=outputs, muscle_names=MUSCLES, max_force_N=F, pcsa_cm2=np.ones(9), direction="palmar"
+    )
+    both = spec_from_mapping(
+        {"sense": "maximize", "objective": "dot(force, direction)", "constraints": {**CONE, "t": "abs(torque) <= 0.05"}}
+    )
     compiled = compile_problem(both, outputs, MUSCLES)
     assert compiled.kind == "LP" and compiled.m == 8
     a = solve(compiled, data, solver="highspy")
@@ -220,13 +259,16 @@ def test_five_dof_model_torques_are_generic():
 
 
 def test_conic_spec_solves_with_cvxpy_but_is_not_certified(data):
-    s = spec_from_mapping({"sense": "maximize", "objective": "dot(force, direction)",
-                           "constraints": {"cone": "norm2(force - dot(force, direction) * direction) <= "
-                                                   "0.17 * dot(force, direction)"}})
+    s = spec_from_mapping(
+        {
+            "sense": "maximize",
+            "objective": "dot(force, direction)",
+            "constraints": {"cone": "norm2(force - dot(force, direction) * direction) <= 0.17 * dot(force, direction)"},
+        }
+    )
     with pytest.raises(SpecError):
         compile_problem(s, OUTPUTS, MUSCLES)  # data x data: not DPP
-    s = spec_from_mapping({"sense": "maximize", "objective": "force.x",
-                           "constraints": {"cone": "norm2(force) <= 20"}})
+    s = spec_from_mapping({"sense": "maximize", "objective": "force.x", "constraints": {"cone": "norm2(force) <= 20"}})
     compiled = compile_problem(s, OUTPUTS, MUSCLES)
     assert compiled.kind == "conic"
     with pytest.raises(SolverError, match="LPs and QPs"):
@@ -239,7 +281,9 @@ def test_conic_spec_solves_with_cvxpy_but_is_not_certified(data):
 
 
 def test_highspy_with_presolve_tells_infeasible_from_unbounded(data):
-    assert list(solve(spec_from_mapping(INFEASIBLE), data, solver="highspy", presolve=True).status) == [
-        "infeasible"] * data.N
+    assert (
+        list(solve(spec_from_mapping(INFEASIBLE), data, solver="highspy", presolve=True).status)
+        == ["infeasible"] * data.N
+    )
     answer = get_backend("highspy", presolve=True).solve_lp(_unbounded_lp(data))
     assert list(answer.status) == ["unbounded"] * data.N

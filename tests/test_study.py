@@ -72,8 +72,19 @@ def test_end_to_end_outputs(reference_run):
         assert (out / f).exists()
     table = pq.read_table(out / "samples.parquet")
     assert table.num_rows == 16 * 20 * 5
-    for c in ("kinematics", "moment_arms", "max_forces", "posture", "direction", "force_N", "status",
-              "primal_residual", "dual_residual", "gap", "activation_FPL"):
+    for c in (
+        "kinematics",
+        "moment_arms",
+        "max_forces",
+        "posture",
+        "direction",
+        "force_N",
+        "status",
+        "primal_residual",
+        "dual_residual",
+        "gap",
+        "activation_FPL",
+    ):
         assert c in table.column_names
     with open(out / "summary.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -92,15 +103,22 @@ def test_end_to_end_outputs(reference_run):
 
 def test_summary_is_recomputable_from_samples(reference_run):
     spec, out, summary = reference_run
-    again = summarize(pq.read_table(out / "samples.parquet"), directions=spec.directions, postures=spec.postures,
-                      last_fraction=spec.last_fraction, tolerance=spec.tolerance)
+    again = summarize(
+        pq.read_table(out / "samples.parquet"),
+        directions=spec.directions,
+        postures=spec.postures,
+        last_fraction=spec.last_fraction,
+        tolerance=spec.tolerance,
+    )
     assert json.dumps(again.table3) == json.dumps(summary.table3)  # NaN-safe equality; same samples, same machine
 
 
 def test_table3_ratio_convention(reference_run):
     _, _, summary = reference_run
     row = summary.table3[0]
-    ratios = [r["ratio"] for r in summary.rows if r["simulation"] == row["simulation"] and r["posture"] == row["posture"]]
+    ratios = [
+        r["ratio"] for r in summary.rows if r["simulation"] == row["simulation"] and r["posture"] == row["posture"]
+    ]
     assert row["mean_ratio"] == pytest.approx(np.mean(ratios))
     assert row["sd_ratio"] == pytest.approx(np.std(ratios, ddof=1))
 
@@ -161,11 +179,13 @@ def test_resume_refuses_a_different_spec(reference_run, tmp_path):
         ('"distal", "medial"', '"distal", "upward"', "directions"),
         ("samples = 20", "samples = -5", "samples"),
         ('problem = "', 'problem = "missing/', "problem"),
-        ('seed = 20130101', 'seed = 20130101\nmuscles = ["FPL", "XYZ"]', "muscles"),
+        ("seed = 20130101", 'seed = 20130101\nmuscles = ["FPL", "XYZ"]', "muscles"),
     ],
 )
 def test_bad_specs_stop_before_any_work(tmp_path, old, new, key):
-    text = (REPO / "studies" / "quick.toml").read_text().replace('problem = "../problems/', f'problem = "{REPO}/problems/')
+    text = (
+        (REPO / "studies" / "quick.toml").read_text().replace('problem = "../problems/', f'problem = "{REPO}/problems/')
+    )
     text = text.replace("samples = 300", "samples = 20")
     assert old in text
     p = tmp_path / "bad.toml"
@@ -205,15 +225,17 @@ def test_truncation_by_resampling_versus_clipping(tmp_path):
     model = load_model()
     cell = Cell("experimental", "literature", "imaging")
     res = sample_task(small_spec(tmp_path, samples=2000), cell, "lateral", model)
-    clip = sample_task(small_spec(tmp_path, samples=2000, **{'truncation = "resample"': 'truncation = "clip"'}),
-                       cell, "lateral", model)
+    clip = sample_task(
+        small_spec(tmp_path, samples=2000, **{'truncation = "resample"': 'truncation = "clip"'}), cell, "lateral", model
+    )
     j = list(res.anatomical_dofs).index("MP_flexion")  # seed lateral: MP flexion 45 deg, the range limit
     assert res.angles_anatomical_deg[:, j].max() <= 45.0 + 1e-9
     assert np.mean(res.angles_anatomical_deg[:, j]) < 40.0  # resampling moves the mean off the limit
     at_limit = np.isclose(clip.angles_anatomical_deg[:, j], 45.0).mean()
     assert 0.4 < at_limit < 0.6  # clipping piles about half the samples on it
     assert res.notes["joint_angle_mean_anatomical_deg"]["MP_flexion"] == pytest.approx(
-        np.mean(res.angles_anatomical_deg[:, j]), abs=1e-3)
+        np.mean(res.angles_anatomical_deg[:, j]), abs=1e-3
+    )
 
 
 def test_orthogonal_cells_sample_bone_lengths(tmp_path):
@@ -227,13 +249,30 @@ def test_cli_study_run(tmp_path, capsys):
     from thumbopt.cli import main
 
     spec_path = tmp_path / "s.toml"
-    text = (REPO / "studies" / "quick.toml").read_text().replace('problem = "../problems/', f'problem = "{REPO}/problems/')
+    text = (
+        (REPO / "studies" / "quick.toml").read_text().replace('problem = "../problems/', f'problem = "{REPO}/problems/')
+    )
     spec_path.write_text(text)
-    code = main(["study", "run", str(spec_path), "-o", str(tmp_path / "o"), "--samples", "12", "--solver", SOLVER,
-                 "--quiet", "--no-report"])
+    code = main(
+        [
+            "study",
+            "run",
+            str(spec_path),
+            "-o",
+            str(tmp_path / "o"),
+            "--samples",
+            "12",
+            "--solver",
+            SOLVER,
+            "--quiet",
+            "--no-report",
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0 and "Table 3 analog" in out and "experimental/orthogonal" in out and "1.22" in out
-    code = main(["study", "run", str(spec_path), "-o", str(tmp_path / "o"), "--samples", "12", "--solver", SOLVER, "--quiet"])
+    code = main(
+        ["study", "run", str(spec_path), "-o", str(tmp_path / "o"), "--samples", "12", "--solver", SOLVER, "--quiet"]
+    )
     err = capsys.readouterr().err
     assert code == 2 and "--resume" in err
 

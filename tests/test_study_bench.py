@@ -47,8 +47,24 @@ def test_phase_sums_from_threads_add_up():
 
 def test_bench_study_reports_every_phase_and_its_verdicts(capsys):
     # one process only (--workers 1), 10 samples, no CVXPY loop: a warm-up run and one measured run
-    assert main(["bench", "study", "--spec", "quick", "--samples", "10", "--workers", "1", "--cvxpy-subsample", "0",
-                 "--json"]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "study",
+                "--spec",
+                "quick",
+                "--samples",
+                "10",
+                "--workers",
+                "1",
+                "--cvxpy-subsample",
+                "0",
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["lps"] == 16 * 10 * 5 and out["best_workers"] == 1 and set(out["runs"]) == {"1"}
     r = out["runs"]["1"]
@@ -65,7 +81,16 @@ def test_bench_study_reports_every_phase_and_its_verdicts(capsys):
     assert r["cpu_seconds"] > 0.0 and 10.0 < r["peak_memory_mb"] < 100_000.0
     assert "cvxpy_backend" not in out
     text = format_report(out)
-    for word in ("wall/CPU", "peak memory", "(800 LPs) in at most", "lp_kernel", "certificate", "storage", "summaries", "load average"):
+    for word in (
+        "wall/CPU",
+        "peak memory",
+        "(800 LPs) in at most",
+        "lp_kernel",
+        "certificate",
+        "storage",
+        "summaries",
+        "load average",
+    ):
         assert word in text
     lines = [line for line in text.splitlines() if line.lstrip().startswith("target:")]
     assert len(lines) == len(verdicts(out)) == 3 and all(line.endswith(" met") for line in lines)
@@ -73,8 +98,12 @@ def test_bench_study_reports_every_phase_and_its_verdicts(capsys):
 
 def test_verdicts_follow_the_measured_numbers():
     run = {"certified": 400_000, "rows": 400_000, "peak_memory_mb": 900.0}
-    out = {"runs": {"1": dict(run), "2": dict(run, peak_memory_mb=1000.0)}, "best_workers": 2, "wall_seconds": 1.9,
-           "lps": 400_000}
+    out = {
+        "runs": {"1": dict(run), "2": dict(run, peak_memory_mb=1000.0)},
+        "best_workers": 2,
+        "wall_seconds": 1.9,
+        "lps": 400_000,
+    }
     assert [ok for _, ok in verdicts(out)] == [True, True, True]
     out["wall_seconds"] = 2.1
     out["runs"]["2"]["certified"] = 399_999

@@ -67,7 +67,7 @@ def test_methods_toml_ships_the_design():
     assert {"batched-simplex", "highspy", "clarabel", "osqp"} <= set(by_problem[MAX_FORCE])
     assert {"batched-qp", "clarabel"} <= set(by_problem["min_stress_squared"])
     for name in TARGET_TASKS:
-        (target_name, target), = load_spec(REPO / "problems" / f"{name}.toml").targets
+        ((target_name, target),) = load_spec(REPO / "problems" / f"{name}.toml").targets
         assert target_name == "target_N" and target.fraction == 0.5 and target.reference.name == MAX_FORCE
         assert name in by_problem
 
@@ -89,7 +89,8 @@ def test_every_method_solves_the_same_samples(methods_run):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["analysis"]["method"] == f"{MAX_FORCE}/batched-simplex"
     assert {m["label"]: m["references"] for m in manifest["methods"]}[f"{TARGET_TASKS[0]}/clarabel"] == {
-        "target_N": f"{MAX_FORCE}/batched-simplex"}
+        "target_N": f"{MAX_FORCE}/batched-simplex"
+    }
     # summary.csv and Table 3 are those of the first max-force method's rows alone
     with open(out / "summary.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -104,9 +105,19 @@ def test_a_study_and_problems_solve_give_the_same_answers(methods_run):
     spec, _, table = methods_run
     cell, posture = spec.tasks()[1]
     s = sample_task(spec, cell, posture, cached_model(spec.model))
-    data = TaskData.concatenate([TaskData.build(s.C, output_names=s.output_names, muscle_names=s.muscle_names,
-                                                max_force_N=s.max_force_N, pcsa_cm2=s.pcsa_cm2, direction=d)
-                                 for d in spec.directions])
+    data = TaskData.concatenate(
+        [
+            TaskData.build(
+                s.C,
+                output_names=s.output_names,
+                muscle_names=s.muscle_names,
+                max_force_N=s.max_force_N,
+                pcsa_cm2=s.pcsa_cm2,
+                direction=d,
+            )
+            for d in spec.directions
+        ]
+    )
     here = (column(table, "simulation") == cell.simulation) & (column(table, "posture") == posture)
     ok = np.tile(~s.singular, len(spec.directions))
     for m in spec.study_methods():
@@ -114,10 +125,14 @@ def test_a_study_and_problems_solve_give_the_same_answers(methods_run):
         rows = here & (column(table, "method") == m.label)
         assert np.array_equal(column(table, "status")[rows][ok], direct.status[ok].astype(str)), m.label
         assert np.array_equal(column(table, "certified")[rows][ok], direct.is_optimal(1e-6)[ok]), m.label
-        for name, ref in (("objective", direct.objective), ("activation_FPL", direct.activations[:, 3]),
-                          ("gap", direct.gap)):
-            np.testing.assert_allclose(column(table, name)[rows][ok], ref[ok], rtol=1e-12, atol=1e-12,
-                                       err_msg=f"{m.label} {name}")
+        for name, ref in (
+            ("objective", direct.objective),
+            ("activation_FPL", direct.activations[:, 3]),
+            ("gap", direct.gap),
+        ):
+            np.testing.assert_allclose(
+                column(table, name)[rows][ok], ref[ok], rtol=1e-12, atol=1e-12, err_msg=f"{m.label} {name}"
+            )
 
 
 def test_fraction_targets_are_half_of_each_samples_maximum(methods_run):
@@ -159,8 +174,10 @@ def test_osqp_is_flagged_and_its_failures_counted(methods_run):
     assert osqp["n_certified"] == int(column(table, "certified")[rows].sum())
     assert sum(osqp["statuses"].values()) == osqp["problems"] == int(rows.sum())
     timing = {t["method"]: t for t in load_comparison([out]).timings()}[f"{MAX_FORCE}/osqp"]
-    assert timing["first_order"] and timing["n_not_certified"] == int(rows.sum()) - osqp["n_certified"] - \
-        timing["n_singular"]
+    assert (
+        timing["first_order"]
+        and timing["n_not_certified"] == int(rows.sum()) - osqp["n_certified"] - timing["n_singular"]
+    )
 
 
 def test_workers_and_dask_give_the_same_answers(methods_run, tmp_path):
@@ -192,7 +209,9 @@ def test_compare_command_writes_the_comparison(methods_run, tmp_path, capsys, mo
     n = len(spec.study_methods())
     assert tuple(rows[0])[: len(PAIR_COLUMNS)] == PAIR_COLUMNS and "mean_activation_FPL_a" in rows[0]
     assert len(rows) == 2 * 5 * n * (n - 1) // 2
-    lp = [r for r in rows if r["method_a"] == f"{MAX_FORCE}/batched-simplex" and r["method_b"] == f"{MAX_FORCE}/highspy"]
+    lp = [
+        r for r in rows if r["method_a"] == f"{MAX_FORCE}/batched-simplex" and r["method_b"] == f"{MAX_FORCE}/highspy"
+    ]
     assert len(lp) == 10 and all(float(r["objective_max_rel_diff"]) <= 1e-6 for r in lp)
     assert all(int(r["n_both_certified"]) <= min(int(r["n_certified_a"]), int(r["n_certified_b"])) for r in rows)
     qp_lp = [r for r in rows if r["problem_a"] != r["problem_b"]]
@@ -200,7 +219,8 @@ def test_compare_command_writes_the_comparison(methods_run, tmp_path, capsys, mo
     with open(dest / "methods.csv") as fh:
         assert [r["method"] for r in csv.DictReader(fh)] == [m.label for m in spec.study_methods()]
     assert {"differences.png", "differences.svg", "activation_patterns_sim1.png"} <= {
-        p.name for p in (dest / "figures").iterdir()}
+        p.name for p in (dest / "figures").iterdir()
+    }
     for p in (dest / "figures").glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     from matplotlib.figure import Figure
@@ -228,7 +248,9 @@ def test_compare_accepts_directories_of_the_same_samples_only(methods_run, tmp_p
     twin = f"{MAX_FORCE}/highspy@b"
     assert twin in cmp.labels and len(cmp.labels) == len(spec.study_methods()) + 1
     d = cmp.differences(f"{MAX_FORCE}/highspy", twin)
-    assert d["force_rel"].size == int(column(table, "certified")[column(table, "method") == f"{MAX_FORCE}/highspy"].sum())
+    assert d["force_rel"].size == int(
+        column(table, "certified")[column(table, "method") == f"{MAX_FORCE}/highspy"].sum()
+    )
     np.testing.assert_allclose(d["objective_rel"], 0.0, atol=1e-12)
     other = load_study(write(tmp_path, methods_text(**{"seed = 20130101": "seed = 7"}), "seed7.toml"))
     run_study(other, tmp_path / "c", progress=False)
@@ -256,8 +278,11 @@ def test_the_report_has_a_solution_methods_section(methods_run, monkeypatch):
     overview = next(s for s in rep.sections if s.id == "overview")
     rows = next(b for b in overview.blocks if hasattr(b, "rows")).rows
     n = len(load_study(REPO / "studies" / "methods.toml").study_methods())
-    assert ("methods", f"{n} on the same samples (section “Solution methods”); the sections before it are about "
-                       f"`{MAX_FORCE}/batched-simplex`") in rows
+    assert (
+        "methods",
+        f"{n} on the same samples (section “Solution methods”); the sections before it are about "
+        f"`{MAX_FORCE}/batched-simplex`",
+    ) in rows
 
 
 # ----------------------------------------------------------------------------- refused before any work
@@ -274,17 +299,33 @@ def m(problem: str = MAX_FORCE, solver: str = "highspy", extra: str = "") -> str
 
 
 BAD = [
-    ("unknown solver", m() + m(solver="nonesuch"), "", "methods[1].solver", "unknown or unavailable solver backend 'nonesuch'"),
-    ("LP engine on a QP", m() + m("min_stress_squared", "batched-simplex"), "", "methods[1].solver",
-     "backend 'batched-simplex' cannot solve 'min_stress_squared' (QP)"),
+    (
+        "unknown solver",
+        m() + m(solver="nonesuch"),
+        "",
+        "methods[1].solver",
+        "unknown or unavailable solver backend 'nonesuch'",
+    ),
+    (
+        "LP engine on a QP",
+        m() + m("min_stress_squared", "batched-simplex"),
+        "",
+        "methods[1].solver",
+        "backend 'batched-simplex' cannot solve 'min_stress_squared' (QP)",
+    ),
     ("problem and methods", m(), f'problem = "{REPO}/problems/{MAX_FORCE}.toml"\n', "problem", "not both"),
     ("same label twice", m() + m(), "", "methods[1]", "two methods are labelled"),
-    ("unknown key", m(extra='tolerance = 1e-9\n'), "", "methods[0].tolerance", "unknown key 'tolerance'"),
+    ("unknown key", m(extra="tolerance = 1e-9\n"), "", "methods[0].tolerance", "unknown key 'tolerance'"),
     ("missing problem", '[[methods]]\nsolver = "highspy"\n', "", "methods[0]", "missing or empty problem"),
     ("missing problem file", m("nonesuch"), "", "methods[0].problem", "problem spec not found"),
     ("option of a bad type", m(extra="options = { presolve = [1] }\n"), "", "methods[0].options", "option 'presolve'"),
-    ("option the backend does not take", m(extra="options = { nonesuch = 1 }\n"), "", "methods[0].options",
-     "does not take these options"),
+    (
+        "option the backend does not take",
+        m(extra="options = { nonesuch = 1 }\n"),
+        "",
+        "methods[0].options",
+        "does not take these options",
+    ),
     ("not an array of tables", "", 'methods = "max_force"\n', "methods", "expected an array of tables"),
 ]
 
@@ -315,15 +356,19 @@ def test_solver_override_is_for_one_method_specs(tmp_path):
         load_study(write(tmp_path, methods_text())).with_overrides(solver="highspy")
 
 
-@pytest.mark.parametrize("target,fragment", [
-    ("{ fraction_of_max = 1.5, reference = \"REF\" }", "fraction_of_max must be a number in (0, 1]"),
-    ("{ fraction_of_max = 0.0, reference = \"REF\" }", "fraction_of_max must be a number in (0, 1]"),
-    ("{ fraction_of_max = 0.5, reference = \"task.toml\" }", "leads back"),
-])
+@pytest.mark.parametrize(
+    "target,fragment",
+    [
+        ('{ fraction_of_max = 1.5, reference = "REF" }', "fraction_of_max must be a number in (0, 1]"),
+        ('{ fraction_of_max = 0.0, reference = "REF" }', "fraction_of_max must be a number in (0, 1]"),
+        ('{ fraction_of_max = 0.5, reference = "task.toml" }', "leads back"),
+    ],
+)
 def test_bad_targets_are_refused_before_any_work(tmp_path, capsys, target, fragment):
     task = (REPO / "problems" / "min_stress_squared.toml").read_text()
-    task = re.sub(r"(?m)^target_N = .*$", "target_N = " + target.replace("REF", f"{REPO}/problems/{MAX_FORCE}.toml"),
-                  task)
+    task = re.sub(
+        r"(?m)^target_N = .*$", "target_N = " + target.replace("REF", f"{REPO}/problems/{MAX_FORCE}.toml"), task
+    )
     (tmp_path / "task.toml").write_text(task)
     path = write(tmp_path, spec_with(m() + METHOD.format(problem=tmp_path / "task.toml", solver="clarabel")))
     with pytest.raises(SpecError) as exc:
@@ -341,16 +386,21 @@ def test_the_fingerprint_covers_every_method_and_the_sampling_fingerprint_none(t
     variants = {
         "solver": methods_text(**{'solver = "clarabel"\n\n[[methods]]': 'solver = "cvxpy:CLARABEL"\n\n[[methods]]'}),
         "options": methods_text(**{'solver = "highspy"\n': 'solver = "highspy"\noptions = { presolve = true }\n'}),
-        "a method fewer": re.sub(r'\[\[methods\]\]\nproblem = "[^"]*min_max_activation.toml"\nsolver = "batched-simplex"\n',
-                                 "", methods_text()),
+        "a method fewer": re.sub(
+            r'\[\[methods\]\]\nproblem = "[^"]*min_max_activation.toml"\nsolver = "batched-simplex"\n',
+            "",
+            methods_text(),
+        ),
     }
     for name, text in variants.items():
         assert text != methods_text(), name
         other = load_study(write(tmp_path, text, "b.toml"))
         assert other.fingerprint() != base.fingerprint(), name
         assert other.sampling_fingerprint() == base.sampling_fingerprint(), name
-    assert load_study(write(tmp_path, methods_text(samples=11), "c.toml")).sampling_fingerprint() != \
-        base.sampling_fingerprint()
+    assert (
+        load_study(write(tmp_path, methods_text(samples=11), "c.toml")).sampling_fingerprint()
+        != base.sampling_fingerprint()
+    )
 
 
 def test_the_fingerprint_covers_the_text_of_a_referenced_problem(tmp_path):
@@ -372,16 +422,18 @@ def test_resume_refuses_a_changed_method(methods_run, tmp_path):
     changed = load_study(write(tmp_path, methods_text(**{'solver = "osqp"': 'solver = "cvxpy:OSQP"'})))
     with pytest.raises(ResultsError, match="made by a different run") as exc:
         run_study(changed, tmp_path / "r", resume=True, progress=False)
-    assert ("methods: removed max_force_tip_torques/osqp; added max_force_tip_torques/cvxpy:OSQP"
-            in str(exc.value))
+    assert "methods: removed max_force_tip_torques/osqp; added max_force_tip_torques/cvxpy:OSQP" in str(exc.value)
 
 
 # ----------------------------------------------------------------------------- every shipped problem
 def _backend_for(problem: Path) -> str:
     from thumbopt.problems import compile_problem
 
-    c = compile_problem(load_spec(problem), ("force_x", "force_y", "force_z", "torque_z"),
-                        ("APL", "EPB", "EPL", "FPL", "APB", "ADPt", "ADPo", "FPB", "OPP"))
+    c = compile_problem(
+        load_spec(problem),
+        ("force_x", "force_y", "force_z", "torque_z"),
+        ("APL", "EPB", "EPL", "FPL", "APB", "ADPt", "ADPo", "FPB", "OPP"),
+    )
     return {"LP": "batched-simplex", "QP": "batched-qp"}[c.kind]
 
 
@@ -401,8 +453,13 @@ def test_every_shipped_problem_runs_in_a_study(tmp_path, kinematics):
         assert column(table, "certified")[solvable].mean() >= 0.95, p.stem
     if kinematics == "orthogonal":
         # max_force.toml limits torque.z, which the orthogonal thumb (torques x and y) does not output
-        bad = write(tmp_path, spec_with(METHOD.format(problem=REPO / "problems" / "max_force.toml", solver="highspy"))
-                    .replace('kinematics = ["experimental"]', 'kinematics = ["orthogonal"]'), "bad.toml")
+        bad = write(
+            tmp_path,
+            spec_with(METHOD.format(problem=REPO / "problems" / "max_force.toml", solver="highspy")).replace(
+                'kinematics = ["experimental"]', 'kinematics = ["orthogonal"]'
+            ),
+            "bad.toml",
+        )
         with pytest.raises(SpecError, match="torque"):
             run_study(load_study(bad), tmp_path / "bad", progress=False)
         assert not (tmp_path / "bad").exists()

@@ -34,7 +34,9 @@ TASK = "sim1_experimental_model_imaging_lateral"  # the first task of the spec b
 
 def write_spec(path: Path, samples: int = 20, seed: int = 20130101) -> Path:
     """studies/quick.toml with 4 cells (experimental kinematics only): 8 tasks."""
-    text = (REPO / "studies" / "quick.toml").read_text().replace('problem = "../problems/', f'problem = "{REPO}/problems/')
+    text = (
+        (REPO / "studies" / "quick.toml").read_text().replace('problem = "../problems/', f'problem = "{REPO}/problems/')
+    )
     text = text.replace("samples = 300", f"samples = {samples}").replace("seed = 20130101", f"seed = {seed}")
     text = text.replace('kinematics = ["experimental", "orthogonal"]', 'kinematics = ["experimental"]')
     path.write_text(text)
@@ -76,8 +78,11 @@ def test_resume_with_another_solver_is_refused_and_changes_nothing(reference, tm
     spec, _ = reference
     out = copy_of(reference, tmp_path)
     before = listing(out)
-    with pytest.raises(ResultsError, match=r'progress.json \[--resume\]: the results here were made by a different '
-                                           r'run \(solver "highspy" -> "batched-simplex"\)'):
+    with pytest.raises(
+        ResultsError,
+        match=r"progress.json \[--resume\]: the results here were made by a different "
+        r'run \(solver "highspy" -> "batched-simplex"\)',
+    ):
         run_study(spec.with_overrides(solver="batched-simplex"), out, resume=True, progress=False)
     assert listing(out) == before
 
@@ -112,12 +117,17 @@ def test_the_fingerprint_covers_referenced_problem_specs(tmp_path):
     for name in ("min_activation_squared.toml", "max_force_tip_torques.toml"):
         shutil.copy(REPO / "problems" / name, tmp_path / name)
     spec_file = write_spec(tmp_path / "spec.toml")
-    spec_file.write_text(spec_file.read_text().replace(f"{REPO}/problems/max_force_tip_torques.toml",
-                                                       str(tmp_path / "min_activation_squared.toml")))
+    spec_file.write_text(
+        spec_file.read_text().replace(
+            f"{REPO}/problems/max_force_tip_torques.toml", str(tmp_path / "min_activation_squared.toml")
+        )
+    )
     spec = load_study(spec_file)
     a = ResultsStore(tmp_path / "x", spec)
-    assert set(a.inputs["problem_files"]) == {str(tmp_path / "min_activation_squared.toml"),
-                                              str(tmp_path / "max_force_tip_torques.toml")}
+    assert set(a.inputs["problem_files"]) == {
+        str(tmp_path / "min_activation_squared.toml"),
+        str(tmp_path / "max_force_tip_torques.toml"),
+    }
     ref = tmp_path / "max_force_tip_torques.toml"
     ref.write_text(ref.read_text() + "\n# changed\n")
     assert ResultsStore(tmp_path / "x", spec).fingerprint != a.fingerprint
@@ -136,8 +146,10 @@ def test_the_manifest_names_the_solver_that_solved_the_tasks(reference):
     m = json.loads((reference[1] / "manifest.json").read_text())
     assert m["solver"]["name"] == SOLVER and m["solver"]["solved_by"] == [SOLVER]
     assert m["results_fingerprint"] == json.loads((reference[1] / "progress.json").read_text())["results_fingerprint"]
-    assert pq.read_schema(reference[1] / "samples.parquet").metadata[store_mod.FINGERPRINT_KEY].decode() == \
-        m["results_fingerprint"]
+    assert (
+        pq.read_schema(reference[1] / "samples.parquet").metadata[store_mod.FINGERPRINT_KEY].decode()
+        == m["results_fingerprint"]
+    )
 
 
 # ---------------------------------------------------------------------- corrupt and partial tasks
@@ -166,10 +178,14 @@ DAMAGE = {
     "record-without-table": (lambda t: (t / f"{TASK}.parquet").unlink(), "has no table"),
     "record-not-json": (lambda t: (t / f"{TASK}.json").write_text("{"), "is not valid JSON"),
     "record-of-old-thumbopt": (lambda t: (t / f"{TASK}.json").write_text("{}"), "not a task record"),
-    "fewer-rows": (lambda t: _fewer_rows(t / f"{TASK}.parquet"), "has 10 rows, not a whole number of 100 (samples "
-                                                                  "x directions)"),
-    "files-missing": (lambda t: [(t / f"{TASK}.{e}").unlink() for e in ("json", "parquet")],
-                      "progress.json lists it as finished but its files are missing"),
+    "fewer-rows": (
+        lambda t: _fewer_rows(t / f"{TASK}.parquet"),
+        "has 10 rows, not a whole number of 100 (samples x directions)",
+    ),
+    "files-missing": (
+        lambda t: [(t / f"{TASK}.{e}").unlink() for e in ("json", "parquet")],
+        "progress.json lists it as finished but its files are missing",
+    ),
 }
 
 
@@ -191,10 +207,22 @@ def test_a_damaged_task_is_run_again_saying_why(reference, tmp_path, monkeypatch
 
 def test_progress_json_that_is_not_json_is_refused_in_one_line(reference, tmp_path, capsys):
     out = copy_of(reference, tmp_path)
-    (out / "progress.json").write_text("{\"format\": ")
+    (out / "progress.json").write_text('{"format": ')
     before = listing(out)
-    code = main(["study", "run", str(write_spec(tmp_path / "s.toml")), "-o", str(out), "--resume", "--solver", SOLVER,
-                 "--quiet", "--no-report"])
+    code = main(
+        [
+            "study",
+            "run",
+            str(write_spec(tmp_path / "s.toml")),
+            "-o",
+            str(out),
+            "--resume",
+            "--solver",
+            SOLVER,
+            "--quiet",
+            "--no-report",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
     assert f"{out}/progress.json [--resume]: cannot read progress.json (not valid JSON)" in err
@@ -234,8 +262,10 @@ def test_a_full_disk_keeps_every_finished_task_and_resume_continues(reference, t
     err = capsys.readouterr().err
     third = calls[2]
     assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
-    assert err.startswith(f"thumbopt: error: {third}: cannot store task {third.stem}: no space left on the device; "
-                          f"the 2 tasks finished before it are kept in {out}")
+    assert err.startswith(
+        f"thumbopt: error: {third}: cannot store task {third.stem}: no space left on the device; "
+        f"the 2 tasks finished before it are kept in {out}"
+    )
     assert "continue with --resume" in err
     assert len(json.loads((out / "progress.json").read_text())["done"]) == 2
     assert not [p for p in out.rglob("*.tmp")]
@@ -256,8 +286,11 @@ def test_a_full_disk_at_the_end_keeps_the_tasks(reference, tmp_path, monkeypatch
         return real(path, table, check, **options)
 
     monkeypatch.setattr(store_mod, "atomic_write_table", full)
-    with pytest.raises(ResultsError, match=r"samples.parquet \[--resume\]: cannot write the study's outputs: file too "
-                                           r"large for the file system; every task is stored"):
+    with pytest.raises(
+        ResultsError,
+        match=r"samples.parquet \[--resume\]: cannot write the study's outputs: file too "
+        r"large for the file system; every task is stored",
+    ):
         run_study(spec, out, resume=True, progress=False)
     monkeypatch.setattr(store_mod, "atomic_write_table", real)
     assert not resume(spec, out)
@@ -349,9 +382,26 @@ def test_sigkill_leaves_no_workers_and_resume_equals_an_uninterrupted_run(refere
     # parent-poll: prctl made a no-op (option 0), so only the portable fallback thread can end the workers
     pre = "import thumbopt.study.execute as e; e._PR_SET_PDEATHSIG = 0; " if how == "parent-poll" else ""
     code = pre + "import sys; from thumbopt.cli import main; sys.exit(main(sys.argv[1:]))"
-    proc = subprocess.Popen([sys.executable, "-c", code, "study", "run", str(spec_file), "-o", str(out), "--workers",
-                             "2", "--solver", SOLVER, "--quiet", "--no-report"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            code,
+            "study",
+            "run",
+            str(spec_file),
+            "-o",
+            str(out),
+            "--workers",
+            "2",
+            "--solver",
+            SOLVER,
+            "--quiet",
+            "--no-report",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not list(out.glob("tasks/*.json")):
@@ -370,8 +420,10 @@ def test_sigkill_leaves_no_workers_and_resume_equals_an_uninterrupted_run(refere
     assert not left, "workers outlived their SIGKILLed parent"
     stored = len(list(out.glob("tasks/*.json")))  # progress.json is written after a task's record: it may lag
     assert 1 <= stored < 8
-    assert main(["study", "run", str(spec_file), "-o", str(out), "--resume", "--solver", SOLVER, "--quiet",
-                 "--no-report"]) == 0
+    assert (
+        main(["study", "run", str(spec_file), "-o", str(out), "--resume", "--solver", SOLVER, "--quiet", "--no-report"])
+        == 0
+    )
     assert same_table(pq.read_table(out / "samples.parquet"), pq.read_table(ref_out / "samples.parquet"))
     assert not list(out.rglob("*.tmp"))
 
@@ -395,6 +447,7 @@ def test_ctrl_c_says_what_was_kept(tmp_path, capsys, monkeypatch):
             if len(calls) == n:
                 raise KeyboardInterrupt
             return real(spec_, cell, posture)
+
         return run
 
     argv = ["study", "run", str(spec_file), "-o", str(tmp_path / "out"), "--solver", SOLVER, "--quiet", "--no-report"]
@@ -405,5 +458,6 @@ def test_ctrl_c_says_what_was_kept(tmp_path, capsys, monkeypatch):
     calls.clear()
     monkeypatch.setattr(execute_mod, "run_task", interrupted_at(3))
     assert main(argv) == 130
-    assert capsys.readouterr().err == (f"thumbopt: interrupted; 2 finished tasks are kept in {tmp_path / 'out'}: "
-                                       "continue with --resume\n")
+    assert capsys.readouterr().err == (
+        f"thumbopt: interrupted; 2 finished tasks are kept in {tmp_path / 'out'}: continue with --resume\n"
+    )

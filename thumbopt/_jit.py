@@ -91,7 +91,6 @@ if CACHE_DIR is not None and _numba_config.CACHE_DIR != CACHE_DIR:  # type: igno
     _numba_config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]
 
 
-
 def _no_refcount_option() -> dict[str, bool]:
     """``{"_nrt": False}`` where this numba accepts it (it compiles a function without reference
     counting: no incref/decref of every array argument on each call), else ``{}``."""

@@ -104,8 +104,10 @@ def _run(argv: list[str]) -> int:
     except Exception as exc:
         if debug:
             raise
-        print(f"thumbopt: internal error: {type(exc).__name__}: {_one_line(exc)} (run with --debug for the traceback)",
-              file=sys.stderr)
+        print(
+            f"thumbopt: internal error: {type(exc).__name__}: {_one_line(exc)} (run with --debug for the traceback)",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -61,8 +61,14 @@ def _error(cls: type[InputError], message: str, path: str | os.PathLike, key: st
     return cls(message, file=str(path), key=key, accepted=accepted)
 
 
-def read_bytes(path: str | os.PathLike, *, what: str, error: type[InputError] = InputError,
-               key: str | None = None, max_bytes: int = MAX_INPUT_BYTES) -> bytes:
+def read_bytes(
+    path: str | os.PathLike,
+    *,
+    what: str,
+    error: type[InputError] = InputError,
+    key: str | None = None,
+    max_bytes: int = MAX_INPUT_BYTES,
+) -> bytes:
     """The bytes of the input file ``path`` (a ``what``, e.g. ``"model file"``).
 
     Raises ``error`` naming the file (and ``key``, e.g. the option it came from) when the file
@@ -89,8 +95,14 @@ def read_bytes(path: str | os.PathLike, *, what: str, error: type[InputError] = 
     return data
 
 
-def read_text(path: str | os.PathLike, *, what: str, error: type[InputError] = InputError,
-              key: str | None = None, max_bytes: int = MAX_INPUT_BYTES) -> str:
+def read_text(
+    path: str | os.PathLike,
+    *,
+    what: str,
+    error: type[InputError] = InputError,
+    key: str | None = None,
+    max_bytes: int = MAX_INPUT_BYTES,
+) -> str:
     """The UTF-8 text of the input file ``path``; binary or non-UTF-8 content is refused."""
     data = read_bytes(path, what=what, error=error, key=key, max_bytes=max_bytes)
     if b"\x00" in data:
@@ -99,21 +111,28 @@ def read_text(path: str | os.PathLike, *, what: str, error: type[InputError] = I
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
-        raise error(f"the {what} is not UTF-8 text (byte {exc.start}, line {line})", file=str(path), key=key,
-                    line=line, accepted="UTF-8 text") from None
+        raise error(
+            f"the {what} is not UTF-8 text (byte {exc.start}, line {line})",
+            file=str(path),
+            key=key,
+            line=line,
+            accepted="UTF-8 text",
+        ) from None
     return text.removeprefix("\ufeff")
 
 
-def load_toml(path: str | os.PathLike, *, what: str, error: type[InputError] = InputError,
-              key: str | None = None) -> tuple[dict[str, Any], str]:
+def load_toml(
+    path: str | os.PathLike, *, what: str, error: type[InputError] = InputError, key: str | None = None
+) -> tuple[dict[str, Any], str]:
     """``(mapping, text)`` of the TOML file ``path``; a parse error names its line."""
     text = read_text(path, what=what, error=error, key=key)
     try:
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
-        raise error(f"the {what} is not valid TOML: {exc}", file=str(path), key=key,
-                    line=int(m.group(1)) if m else None) from None
+        raise error(
+            f"the {what} is not valid TOML: {exc}", file=str(path), key=key, line=int(m.group(1)) if m else None
+        ) from None
     except RecursionError:
         raise error(f"the {what} nests tables or arrays too deeply", file=str(path), key=key) from None
 
@@ -125,8 +144,9 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def _check_name(p: Path, parent: Path, what: str, key: str | None, error: type[InputError],
-                shown: Path | None = None) -> None:
+def _check_name(
+    p: Path, parent: Path, what: str, key: str | None, error: type[InputError], shown: Path | None = None
+) -> None:
     try:
         max_name = os.pathconf(parent, "PC_NAME_MAX")
     except (OSError, ValueError):
@@ -151,9 +171,16 @@ def _check_parent(p: Path, what: str, key: str | None, error: type[InputError], 
     _check_name(p, parent, what, key, error, shown)
 
 
-def output_file(path: str | os.PathLike, *, what: str, key: str | None = None, overwrite: bool = True,
-                inputs: Iterable[str | os.PathLike] = (), error: type[InputError] = InputError,
-                force_option: str | None = None) -> Path:
+def output_file(
+    path: str | os.PathLike,
+    *,
+    what: str,
+    key: str | None = None,
+    overwrite: bool = True,
+    inputs: Iterable[str | os.PathLike] = (),
+    error: type[InputError] = InputError,
+    force_option: str | None = None,
+) -> Path:
     """Check that the file ``path`` can be written (its directory exists and is writable, it is not
     a directory, not one of ``inputs``; with ``overwrite=False`` it must not exist yet, and the
     error names ``force_option``, the option that allows replacing it, when given).
@@ -170,8 +197,11 @@ def output_file(path: str | os.PathLike, *, what: str, key: str | None = None, o
         if p.is_dir():
             raise _error(error, f"cannot write the {what}: it is a directory", p, key)
         if p.exists() and not overwrite:
-            how = f"give {force_option} to replace it, or choose another path" if force_option else \
-                "remove it or choose another path"
+            how = (
+                f"give {force_option} to replace it, or choose another path"
+                if force_option
+                else "remove it or choose another path"
+            )
             raise _error(error, f"the {what} already exists; it is not replaced ({how})", p, key)
     except OSError as exc:
         raise _error(error, f"cannot write the {what}: {os_error_words(exc)}", p, key) from None
@@ -179,8 +209,14 @@ def output_file(path: str | os.PathLike, *, what: str, key: str | None = None, o
     return p
 
 
-def output_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
-               error: type[InputError] = InputError, parents: bool = False) -> Path:
+def output_dir(
+    path: str | os.PathLike,
+    *,
+    what: str,
+    key: str | None = None,
+    error: type[InputError] = InputError,
+    parents: bool = False,
+) -> Path:
     """Check that the directory ``path`` exists as a writable directory or can be created: its
     parent exists and is writable, or with ``parents=True`` (``mkdir -p``) its nearest existing
     ancestor is a writable directory and no missing name is too long. Nothing is created here."""
@@ -198,8 +234,9 @@ def output_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
             missing, ancestor = [p], p.parent
             while not ancestor.exists() and ancestor != ancestor.parent:
                 if ancestor.is_symlink():
-                    raise _error(error, f"cannot use the {what}: {ancestor} is a dangling symlink or a symlink loop",
-                                 p, key)
+                    raise _error(
+                        error, f"cannot use the {what}: {ancestor} is a dangling symlink or a symlink loop", p, key
+                    )
                 missing.append(ancestor)
                 ancestor = ancestor.parent
             for m in missing:
@@ -212,8 +249,9 @@ def output_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
     return p
 
 
-def input_dir(path: str | os.PathLike, *, what: str, key: str | None = None,
-              error: type[InputError] = InputError) -> Path:
+def input_dir(
+    path: str | os.PathLike, *, what: str, key: str | None = None, error: type[InputError] = InputError
+) -> Path:
     """Check that ``path`` is an existing, readable directory (a ``what``, e.g. ``"results
     directory"``); raises ``error`` naming it when it is missing, a file, a symlink loop or
     unreadable, or its name is too long."""
@@ -240,8 +278,9 @@ def _file_mode() -> int:
     return 0o666 & ~um
 
 
-def atomic_write(path: str | os.PathLike, write: Callable[[str], None],
-                 check: Callable[[str], None] | None = None) -> None:
+def atomic_write(
+    path: str | os.PathLike, write: Callable[[str], None], check: Callable[[str], None] | None = None
+) -> None:
     """Call ``write(tmp_path)`` on a temporary file beside ``path``, then ``check(tmp_path)`` if
     given (it raises to refuse the file), then rename it into place. On any failure the temporary
     file is removed and ``path`` is left as it was."""
@@ -277,6 +316,7 @@ def _with_path(exc: OSError, path: Path) -> OSError:
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes, check: Callable[[str], None] | None = None) -> None:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_write`), synced to disk."""
+
     def write(tmp: str) -> None:
         with open(tmp, "wb") as fh:
             fh.write(data)

@@ -31,6 +31,13 @@ def machine_info() -> dict[str, object]:
         nproc = os.cpu_count() or 1
     import numpy
 
-    return {"cpu": cpu, "cores": os.cpu_count(), "nproc": nproc, "python": platform.python_version(),
-            "numpy": numpy.__version__, "platform": platform.platform(), "load_average": load,
-            "loadavg_1_5_15": " ".join(f"{x:.2f}" for x in load) if load else "unknown"}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "nproc": nproc,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "platform": platform.platform(),
+        "load_average": load,
+        "loadavg_1_5_15": " ".join(f"{x:.2f}" for x in load) if load else "unknown",
+    }

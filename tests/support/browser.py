@@ -13,9 +13,18 @@ from pathlib import Path
 import pytest
 
 CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "chromium", "chromium-browser")
-CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-extensions",
-                  "--disable-default-apps", "--virtual-time-budget=10000")
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-extensions",
+    "--disable-default-apps",
+    "--virtual-time-budget=10000",
+)
 #: Test-only checker, injected into a copy of the page: after load, records each image's decoded size
 #: and every resource the page fetched, in a <pre id="report-check">; --dump-dom prints it.
 CHECKER = """<script>
@@ -46,14 +55,14 @@ def _png_size(data: bytes) -> tuple[int, int]:
     return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
 
 
-
-
 def check_in_chromium(page_path: Path, tmp_path: Path) -> dict:
     """Load ``page_path`` (a copy with the checker) in headless Chromium; the checker's record."""
     exe = _chromium()
     if exe is None:
-        pytest.skip("chromium is not installed (Debian: apt-get install chromium; .ci/run installs it when it runs "
-                    "as root with apt-get): the report's browser check is skipped")
+        pytest.skip(
+            "chromium is not installed (Debian: apt-get install chromium; .ci/run installs it when it runs "
+            "as root with apt-get): the report's browser check is skipped"
+        )
     page = page_path.read_text()
     # the checker needs a script: drop the page's no-script policy in the test copy only
     page = re.sub(r'<meta http-equiv="Content-Security-Policy"[^>]*>', "", page)

@@ -147,14 +147,26 @@ def certificate(P, q, G, h, A, b, lb, ub, x, y, nu) -> tuple[np.ndarray, np.ndar
             T = T + np.einsum("kv,kvw,kw->k", ubox, np.abs(P), ubox)
         else:
             quad = 0.0
-        D = -0.5 * quad - np.einsum("km,km->k", h, yp) - b_nu - np.einsum("kn,kn->k", ubf, zu) + np.einsum(
-            "kn,kn->k", lbf, zl)
-        T = T + np.einsum("km,km->k", np.abs(h), yp) + b_nu_mag + np.einsum("kn,kn->k", np.abs(ubf), zu) + np.einsum(
-            "kn,kn->k", np.abs(lbf), zl)
+        D = (
+            -0.5 * quad
+            - np.einsum("km,km->k", h, yp)
+            - b_nu
+            - np.einsum("kn,kn->k", ubf, zu)
+            + np.einsum("kn,kn->k", lbf, zl)
+        )
+        T = (
+            T
+            + np.einsum("km,km->k", np.abs(h), yp)
+            + b_nu_mag
+            + np.einsum("kn,kn->k", np.abs(ubf), zu)
+            + np.einsum("kn,kn->k", np.abs(lbf), zl)
+        )
         Rb = np.einsum("kn,kn->k", np.abs(ubf) + np.abs(lbf), grad_scale + mult_scale)
         n_terms = q.shape[1] + G.shape[1] + (A.shape[1] if A is not None else 0) + 4
         err = 2.0 * n_terms * UNIT_ROUNDOFF * (T + Rb)
-        gap = _ratio(np.maximum(np.abs(f - D) - err, 0.0), np.maximum(np.maximum(np.abs(f), np.abs(D)), MAGNITUDE_FLOOR * T))
+        gap = _ratio(
+            np.maximum(np.abs(f - D) - err, 0.0), np.maximum(np.maximum(np.abs(f), np.abs(D)), MAGNITUDE_FLOOR * T)
+        )
     bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) & nu_ok)
     for arr in (primal, dual, gap):
         arr[bad | ~np.isfinite(arr)] = np.inf

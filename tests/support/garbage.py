@@ -18,8 +18,11 @@ SCALARS = st.one_of(
     st.sampled_from([math.nan, math.inf, -math.inf, 1e300, -1e300, 0, -1, 0.0, 1e-300]),
     st.text(max_size=12),
 )
-VALUES = st.recursive(SCALARS, lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
-                                                                                           max_size=4), max_leaves=12)
+VALUES = st.recursive(
+    SCALARS,
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=12,
+)
 
 
 def key_paths(d, prefix=()):
@@ -32,8 +35,11 @@ def key_paths(d, prefix=()):
 
 def mutations_of(d: dict, max_size: int = 3):
     """Lists of ``(path, "delete" | "replace", value)`` for :func:`mutate`."""
-    return st.lists(st.tuples(st.sampled_from(tuple(key_paths(d))), st.sampled_from(["delete", "replace"]), VALUES),
-                    min_size=1, max_size=max_size)
+    return st.lists(
+        st.tuples(st.sampled_from(tuple(key_paths(d))), st.sampled_from(["delete", "replace"]), VALUES),
+        min_size=1,
+        max_size=max_size,
+    )
 
 
 def mutate(d: dict, mutations) -> dict:

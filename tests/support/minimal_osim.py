@@ -96,15 +96,25 @@ DEFAULT_WRAP = """<WrapCylinder name="MPcyl"><active>true</active><xyz_body_rota
   <translation>0 -0.04 0</translation><quadrant>+x</quadrant><radius>0.006</radius><length>0.02</length></WrapCylinder>"""
 
 
-def make_osim(*, function: str = LINEAR, wrap: str = DEFAULT_WRAP, wrap_ref: str = "MPcyl",
-              distal_body: str = '<Body name="distal_thumb"/>', drop_joint: str | None = None,
-              fpl_last_point: str | None = None) -> str:
+def make_osim(
+    *,
+    function: str = LINEAR,
+    wrap: str = DEFAULT_WRAP,
+    wrap_ref: str = "MPcyl",
+    distal_body: str = '<Body name="distal_thumb"/>',
+    drop_joint: str | None = None,
+    fpl_last_point: str | None = None,
+) -> str:
     joints = "".join(
         JOINT.format(name=n, parent=p, child=c, coord=q, offset=o, axis=a, function=function)
-        for n, p, c, q, o, a in CHAIN if n != drop_joint
+        for n, p, c, q, o, a in CHAIN
+        if n != drop_joint
     )
     if fpl_last_point is None:
-        fpl_last_point = ('<PathPoint name="p4"><socket_parent_frame>/bodyset/distal_thumb</socket_parent_frame>'
-                          '<location>0.006 -0.015 0.0</location></PathPoint>')
-    return TEMPLATE.format(joints=joints, wrap=wrap, wrap_ref=wrap_ref, distal_body=distal_body,
-                           fpl_last_point=fpl_last_point)
+        fpl_last_point = (
+            '<PathPoint name="p4"><socket_parent_frame>/bodyset/distal_thumb</socket_parent_frame>'
+            "<location>0.006 -0.015 0.0</location></PathPoint>"
+        )
+    return TEMPLATE.format(
+        joints=joints, wrap=wrap, wrap_ref=wrap_ref, distal_body=distal_body, fpl_last_point=fpl_last_point
+    )

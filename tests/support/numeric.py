@@ -118,8 +118,11 @@ def mismatches(a, b, path: str = "", *, rtol: float = RTOL, atol: float = ATOL, 
             if x != y or type(x) is not type(y):
                 out.append(f"{where}: {x!r} != {y!r}")
         elif isinstance(x, float) or isinstance(y, float):
-            if not isinstance(y, (int, float)) or not isinstance(x, (int, float)) \
-                    or not floats_close(float(x), float(y), rtol=rtol, atol=atol):
+            if (
+                not isinstance(y, (int, float))
+                or not isinstance(x, (int, float))
+                or not floats_close(float(x), float(y), rtol=rtol, atol=atol)
+            ):
                 out.append(f"{where}: {x!r} != {y!r}")
         elif isinstance(x, str):
             why = text_mismatch(x, y, rtol=rtol) if isinstance(y, str) else f"{y!r} is not text"

@@ -46,8 +46,9 @@ class PathResult:
 class _Wrap:
     def __init__(self, wo: WrapObject, start: int, end: int, n_points: int) -> None:
         if wo.kind not in ("cylinder", "sphere", "ellipsoid"):
-            raise UnsupportedElementError(f"wrap kind {wo.kind!r}", key=f"wrap {wo.name!r}",
-                                          accepted="cylinder, sphere, ellipsoid")
+            raise UnsupportedElementError(
+                f"wrap kind {wo.kind!r}", key=f"wrap {wo.name!r}", accepted="cylinder, sphere, ellipsoid"
+            )
         self.obj = wo
         self.R = np.array(wo.rotation, dtype=float)
         self.t = np.array(wo.translation_m, dtype=float)
@@ -74,7 +75,9 @@ class MusclePath:
         self.points = muscle.points
         P = len(self.points)
         self.P = P
-        self.wraps = [_Wrap(spec.wrap(pw.wrap), pw.start, pw.end, P) for pw in muscle.wraps if spec.wrap(pw.wrap).active]
+        self.wraps = [
+            _Wrap(spec.wrap(pw.wrap), pw.start, pw.end, P) for pw in muscle.wraps if spec.wrap(pw.wrap).active
+        ]
         W = len(self.wraps)
         self.M = P + 2 * W
         self.owner = np.array([-1] * P + [w for w in range(W) for _ in (0, 1)])
@@ -84,8 +87,10 @@ class MusclePath:
         for i, pt in enumerate(self.points):
             if pt.kind != "moving":
                 groups.setdefault(pt.body, []).append(i)
-        self._fixed_groups = [(b, np.array(ix), np.array([self.points[i].location_m for i in ix], dtype=float))
-                              for b, ix in groups.items()]
+        self._fixed_groups = [
+            (b, np.array(ix), np.array([self.points[i].location_m for i in ix], dtype=float))
+            for b, ix in groups.items()
+        ]
 
     # ------------------------------------------------------------------ points
     def _points(self, pose: Pose, q: np.ndarray):
@@ -150,7 +155,7 @@ class MusclePath:
         ranges = []
         for w in self.wraps:
             idx = np.arange(w.first, w.last + 1)
-            act = pact[:, w.first:w.last + 1]
+            act = pact[:, w.first : w.last + 1]
             anyact = act.any(axis=1)
             k0 = np.where(anyact, idx[np.argmax(act, axis=1)], np.inf)
             k1 = np.where(anyact, idx[act.shape[1] - 1 - np.argmax(act[:, ::-1], axis=1)], -np.inf)
@@ -173,9 +178,9 @@ class MusclePath:
                 stale[wi] = False
                 if rows.size == 0:
                     continue
-                before = pos[rows, P + 2 * wi:P + 2 * wi + 2].copy()
+                before = pos[rows, P + 2 * wi : P + 2 * wi + 2].copy()
                 self._wrap_pass(wi, rows, pos, jac, active, key, surface, wrapped, ranges[wi], frames[wi], pose)
-                after = pos[rows, P + 2 * wi:P + 2 * wi + 2]
+                after = pos[rows, P + 2 * wi : P + 2 * wi + 2]
                 same = np.all((np.isnan(before) & np.isnan(after)) | (np.abs(before - after) <= 1e-12), axis=(1, 2))
                 moved = rows[~same]
                 if moved.size:
@@ -212,8 +217,15 @@ class MusclePath:
         # Only segments the object could wrap go on to the full computation (an exact pre-filter).
         obj = w.obj
         with np.errstate(invalid="ignore"):
-            vw &= wrapping.could_wrap(obj.kind, ls[:, :-1], ls[:, 1:], radius=obj.radius_m, length=obj.length_m,
-                                      dimensions=np.asarray(obj.dimensions_m), quadrant=obj.quadrant)
+            vw &= wrapping.could_wrap(
+                obj.kind,
+                ls[:, :-1],
+                ls[:, 1:],
+                radius=obj.radius_m,
+                length=obj.length_m,
+                dimensions=np.asarray(obj.dimensions_m),
+                quadrant=obj.quadrant,
+            )
         r_i, gw = np.nonzero(vw)  # candidate segments, row-major: by sample, then along the path
         g_i = gidx[r_i, gw]
         loc = np.arange(n)
@@ -241,7 +253,12 @@ class MusclePath:
                 uniq, first, inv = np.unique(codes, return_index=True, return_inverse=True)
                 seg = w.segment(xa[where[first]], xb[where[first]])
                 inv = inv.ravel()
-                status[where], t1[where], t2[where], S[where] = seg.status[inv], seg.t1[inv], seg.t2[inv], seg.surface_length_m[inv]
+                status[where], t1[where], t2[where], S[where] = (
+                    seg.status[inv],
+                    seg.t1[inv],
+                    seg.t2[inv],
+                    seg.surface_length_m[inv],
+                )
             dyn = np.nonzero(~is_static)[0]
             if dyn.size:
                 seg = w.segment(xa[dyn], xb[dyn])
@@ -251,8 +268,12 @@ class MusclePath:
             pick = np.full(n, -1)
             if ok.any():
                 k_ok = np.nonzero(ok)[0]
-                change = (np.linalg.norm(t1[k_ok] - xa[k_ok], axis=1) + S[k_ok]
-                          + np.linalg.norm(xb[k_ok] - t2[k_ok], axis=1) - np.linalg.norm(xb[k_ok] - xa[k_ok], axis=1))
+                change = (
+                    np.linalg.norm(t1[k_ok] - xa[k_ok], axis=1)
+                    + S[k_ok]
+                    + np.linalg.norm(xb[k_ok] - t2[k_ok], axis=1)
+                    - np.linalg.norm(xb[k_ok] - xa[k_ok], axis=1)
+                )
                 srt = np.lexsort((change, r_i[k_ok]))  # by sample, then by length change
                 rr, fi = np.unique(r_i[k_ok][srt], return_index=True)
                 pick[rr] = k_ok[srt[fi]]
@@ -277,9 +298,17 @@ class MusclePath:
         surface[rows, wi] = np.where(chosen, Sc, 0.0)
         wrapped[rows, wi] = chosen
         Tboth = np.stack([np.where(chosen[:, None], T1, 0.0), np.where(chosen[:, None], T2, 0.0)], axis=1)
-        sub = Pose({k: v[rows] for k, v in pose.R.items()}, {k: v[rows] for k, v in pose.p.items()},
-                   pose.axis[rows], pose.centre[rows]) if n != pose.axis.shape[0] else pose
-        jac[rows, i1:i2 + 1] = self.chain.point_jacobian(sub, w.obj.body, Tboth)
+        sub = (
+            Pose(
+                {k: v[rows] for k, v in pose.R.items()},
+                {k: v[rows] for k, v in pose.p.items()},
+                pose.axis[rows],
+                pose.centre[rows],
+            )
+            if n != pose.axis.shape[0]
+            else pose
+        )
+        jac[rows, i1 : i2 + 1] = self.chain.point_jacobian(sub, w.obj.body, Tboth)
 
     def _sorted(self, pos, active, key):
         k_sorted = np.where(active, key, np.inf)

@@ -132,8 +132,16 @@ def _choose_winding(a1, D, w, lengths, r, wrap_axis, wrap_sign, basis=None):
     return np.where(only0, 0, np.where(only1, 1, shorter))
 
 
-def could_wrap(kind: str, p1: np.ndarray, p2: np.ndarray, *, radius: float = 0.0, length: float = np.inf,
-               dimensions: np.ndarray | None = None, quadrant: str = "all") -> np.ndarray:
+def could_wrap(
+    kind: str,
+    p1: np.ndarray,
+    p2: np.ndarray,
+    *,
+    radius: float = 0.0,
+    length: float = np.inf,
+    dimensions: np.ndarray | None = None,
+    quadrant: str = "all",
+) -> np.ndarray:
     """Bool mask over segments (any leading shape, last axis 3) that the wrap functions could
     wrap: exactly those whose status would be WRAPPED or MANDATORY before the tangent-point
     tests. A cheap pre-filter: segments outside it are NO_WRAP or INSIDE for certain."""
@@ -246,7 +254,9 @@ def wrap_sphere(p1: np.ndarray, p2: np.ndarray, radius: float, quadrant: str = "
         nn = np.linalg.norm(nrm, axis=1, keepdims=True)
         # Degenerate (centre on the segment's line): any plane through the line; pick one.
         fallback = np.cross(e1, np.where(np.abs(e1[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
-        nrm = np.where(nn > 1e-12, nrm / np.maximum(nn, 1e-300), fallback / np.linalg.norm(fallback, axis=1, keepdims=True))
+        nrm = np.where(
+            nn > 1e-12, nrm / np.maximum(nn, 1e-300), fallback / np.linalg.norm(fallback, axis=1, keepdims=True)
+        )
         e2 = np.cross(nrm, e1)
         x1, y1 = np.linalg.norm(q1, axis=1), np.zeros(q1.shape[0])
         x2, y2 = np.einsum("ki,ki->k", q2, e1), np.einsum("ki,ki->k", q2, e2)
@@ -337,8 +347,9 @@ def _planar_ellipse_wrap(p1, p2, dims, psi, n0, m0, wrap_axis, wrap_sign):
     return tot, T1[k, idx], T2[k, idx], S[k, idx], cuts
 
 
-def wrap_ellipsoid(p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadrant: str = "all",
-                   grid: int = 24, refine: int = 30) -> SegmentWrap:
+def wrap_ellipsoid(
+    p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadrant: str = "all", grid: int = 24, refine: int = 30
+) -> SegmentWrap:
     """Wrap segments over an ellipsoid with semi-axes ``dimensions`` (3,) centred at the origin.
 
     The segment wraps only if it cuts the ellipsoid (tested in coordinates scaled to the unit
@@ -386,8 +397,12 @@ def wrap_ellipsoid(p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadr
             lo = np.where(left, lo, xc)
             x_new = np.where(left, hi - gr * (hi - lo), lo + gr * (hi - lo))
             f_new = f(x_new)
-            xc, fc, xd, fd = (np.where(left, x_new, xd), np.where(left, f_new, fd),
-                              np.where(left, xc, x_new), np.where(left, fc, f_new))
+            xc, fc, xd, fd = (
+                np.where(left, x_new, xd),
+                np.where(left, f_new, fd),
+                np.where(left, xc, x_new),
+                np.where(left, fc, f_new),
+            )
         psi = 0.5 * (lo + hi)
         # Under a quadrant restriction the path uses the plane through the centre (a great circle
         # on a sphere) and the sphere's choice of winding.

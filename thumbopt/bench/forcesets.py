@@ -38,24 +38,38 @@ TARGET_SAMPLES = 5000
 
 def register(sub) -> None:
     p = sub.add_parser("forcesets", help="exact feasible force sets vs pycapacity and a per-direction LP loop")
-    p.add_argument("--spec", default="wohlman2013",
-                   help="study spec for the samples: a .toml path or a shipped name (default wohlman2013)")
+    p.add_argument(
+        "--spec",
+        default="wohlman2013",
+        help="study spec for the samples: a .toml path or a shipped name (default wohlman2013)",
+    )
     from thumbopt.commands._args import MAX_STUDY_SAMPLES, integer
     from thumbopt.commands.forceset import _nonnegative
 
     p.add_argument("--samples", type=integer(10, MAX_STUDY_SAMPLES), default=5000, help="samples (default 5000)")
-    p.add_argument("--simulation", type=integer(1, 8), default=1, help="the cell, by the seed's Table 3 number (default 1)")
+    p.add_argument(
+        "--simulation", type=integer(1, 8), default=1, help="the cell, by the seed's Table 3 number (default 1)"
+    )
     p.add_argument("--posture", default="lateral", choices=("lateral", "opposition"))
-    p.add_argument("--torque-limit", type=_nonnegative(True), default=0.05,
-                   help="N m on every output torque (default 0.05; inf: none)")
+    p.add_argument(
+        "--torque-limit",
+        type=_nonnegative(True),
+        default=0.05,
+        help="N m on every output torque (default 0.05; inf: none)",
+    )
     p.add_argument("--repeat", type=integer(1, 100), default=3, help="timed runs; the best is reported (default 3)")
-    p.add_argument("--pycapacity-subsample", type=integer(1, 10_000), default=20,
-                   help="sets built by pycapacity (default 20)")
-    p.add_argument("--pycapacity-tol", type=_nonnegative(False), default=1e-6,
-                   help="pycapacity's tolerance, N (default 1e-6)")
-    p.add_argument("--lp-subsample", type=integer(1, 10_000), default=5,
-                   help="samples for the per-direction LP loop (default 5)")
-    p.add_argument("--lp-step-deg", type=_nonnegative(False), default=10.0, help="grid step of the LP loop, deg (default 10)")
+    p.add_argument(
+        "--pycapacity-subsample", type=integer(1, 10_000), default=20, help="sets built by pycapacity (default 20)"
+    )
+    p.add_argument(
+        "--pycapacity-tol", type=_nonnegative(False), default=1e-6, help="pycapacity's tolerance, N (default 1e-6)"
+    )
+    p.add_argument(
+        "--lp-subsample", type=integer(1, 10_000), default=5, help="samples for the per-direction LP loop (default 5)"
+    )
+    p.add_argument(
+        "--lp-step-deg", type=_nonnegative(False), default=10.0, help="grid step of the LP loop, deg (default 10)"
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 
@@ -101,8 +115,9 @@ def samples_C(spec_path: Path, simulation: int, posture: str, samples: int) -> n
     spec = load_study(spec_path).with_overrides(samples=samples)
     cells = {c.simulation: c for c in spec.cells}
     if simulation not in cells:
-        raise InputError(f"simulation {simulation} is not a cell of {spec_path}", key="--simulation",
-                         accepted=sorted(cells))
+        raise InputError(
+            f"simulation {simulation} is not a cell of {spec_path}", key="--simulation", accepted=sorted(cells)
+        )
     s = sample_task(spec, cells[simulation], posture, cached_model(spec.model))
     return s.C[~s.singular]
 
@@ -171,14 +186,27 @@ def run(args) -> int:
         wall_map, _, _ = _best(lambda: (fs.support(D), fs.cone_max(D)), 1)
     status = {str(w): int((fs.status == w).sum()) for w in np.unique(fs.status)}
     out: dict = {
-        "spec": str(spec_path), "simulation": args.simulation, "posture": args.posture, "samples": N,
-        "torque_limit_Nm": None if math.isinf(t) else t, "torque_rows": C.shape[1] - 3, "pinned_core": core,
-        "first_call_seconds": first, "seconds": wall, "cpu_seconds": cpu, "seconds_without_chebyshev": wall_sets,
-        "microseconds_per_set": 1e6 * wall / N, "target_seconds": TARGET_S,
+        "spec": str(spec_path),
+        "simulation": args.simulation,
+        "posture": args.posture,
+        "samples": N,
+        "torque_limit_Nm": None if math.isinf(t) else t,
+        "torque_rows": C.shape[1] - 3,
+        "pinned_core": core,
+        "first_call_seconds": first,
+        "seconds": wall,
+        "cpu_seconds": cpu,
+        "seconds_without_chebyshev": wall_sets,
+        "microseconds_per_set": 1e6 * wall / N,
+        "target_seconds": TARGET_S,
         "meets_target": (wall <= TARGET_S) if N >= TARGET_SAMPLES else None,
-        "status": status, "mean_vertices": float(fs.n_vertices.mean()), "mean_facets": float(fs.n_facets.mean()),
-        "chebyshev_certified": int(fs.chebyshev_certified.sum()), "rebuilt_by_brute_force": int(fs.rebuilt.sum()),
-        "map_directions": int(D.shape[0]), "map_seconds_support_and_cone": wall_map,
+        "status": status,
+        "mean_vertices": float(fs.n_vertices.mean()),
+        "mean_facets": float(fs.n_facets.mean()),
+        "chebyshev_certified": int(fs.chebyshev_certified.sum()),
+        "rebuilt_by_brute_force": int(fs.rebuilt.sum()),
+        "map_directions": int(D.shape[0]),
+        "map_seconds_support_and_cone": wall_map,
     }
     k = min(args.pycapacity_subsample, N)
     pyc = pycapacity_sets(C[:k], t, args.pycapacity_tol)
@@ -189,41 +217,67 @@ def run(args) -> int:
         from importlib import metadata
 
         rel = np.abs(vols - fs.volume_N3[:k]) / fs.volume_N3[:k]
-        out["pycapacity"] = {"version": metadata.version("pycapacity"), "tol_N": args.pycapacity_tol, "sets": k,
-                             "seconds_per_set": per, "seconds_extrapolated": per * N,
-                             "ratio_to_thumbopt": per * N / wall, "max_relative_volume_difference": float(rel.max())}
+        out["pycapacity"] = {
+            "version": metadata.version("pycapacity"),
+            "tol_N": args.pycapacity_tol,
+            "sets": k,
+            "seconds_per_set": per,
+            "seconds_extrapolated": per * N,
+            "ratio_to_thumbopt": per * N / wall,
+            "max_relative_volume_difference": float(rel.max()),
+        }
     k = min(args.lp_subsample, N)
     per, sup = lp_loop(C[:k], D, t)
     ours = fs.support(D)[:k]
-    out["lp_loop"] = {"solver": "highspy, one LP per direction", "samples": k, "directions": int(D.shape[0]),
-                      "seconds_per_sample": per, "seconds_extrapolated": per * N, "ratio_to_thumbopt": per * N / wall,
-                      "max_abs_support_difference_N": float(np.nanmax(np.abs(sup - ours)))}
+    out["lp_loop"] = {
+        "solver": "highspy, one LP per direction",
+        "samples": k,
+        "directions": int(D.shape[0]),
+        "seconds_per_sample": per,
+        "seconds_extrapolated": per * N,
+        "ratio_to_thumbopt": per * N / wall,
+        "max_abs_support_difference_N": float(np.nanmax(np.abs(sup - ours))),
+    }
     out["machine"] = machine_info()
     if args.json:
         print(json.dumps(out, indent=2, default=str))
         return 0
-    print(f"feasible force sets: {N} samples of simulation {args.simulation}, {args.posture} pinch "
-          f"({out['torque_rows']} limited torque row(s), t = {t:g} N m), on "
-          + (f"core {core} only" if core is not None else "this process (could not pin a core)"))
-    print(f"  exact sets (vertices, facets, volume, Chebyshev ball): {wall:.3f} s wall ({cpu:.3f} s CPU) = "
-          f"{out['microseconds_per_set']:.0f} us per set; without the Chebyshev LPs {wall_sets:.3f} s; "
-          f"best of {args.repeat}; first call {first:.2f} s (kernel load or compile)")
-    verdict = {True: "met", False: "NOT met", None: f"not judged (it is for {TARGET_SAMPLES} samples)"}[out["meets_target"]]
-    print(f"  target <= {TARGET_S:.0f} s for {TARGET_SAMPLES} sets: {verdict}; status {status}; "
-          f"{out['mean_vertices']:.1f} vertices and {out['mean_facets']:.1f} facets per set on average; "
-          f"{out['rebuilt_by_brute_force']} rebuilt by brute force (failed the closed-surface certificate)")
+    print(
+        f"feasible force sets: {N} samples of simulation {args.simulation}, {args.posture} pinch "
+        f"({out['torque_rows']} limited torque row(s), t = {t:g} N m), on "
+        + (f"core {core} only" if core is not None else "this process (could not pin a core)")
+    )
+    print(
+        f"  exact sets (vertices, facets, volume, Chebyshev ball): {wall:.3f} s wall ({cpu:.3f} s CPU) = "
+        f"{out['microseconds_per_set']:.0f} us per set; without the Chebyshev LPs {wall_sets:.3f} s; "
+        f"best of {args.repeat}; first call {first:.2f} s (kernel load or compile)"
+    )
+    verdict = {True: "met", False: "NOT met", None: f"not judged (it is for {TARGET_SAMPLES} samples)"}[
+        out["meets_target"]
+    ]
+    print(
+        f"  target <= {TARGET_S:.0f} s for {TARGET_SAMPLES} sets: {verdict}; status {status}; "
+        f"{out['mean_vertices']:.1f} vertices and {out['mean_facets']:.1f} facets per set on average; "
+        f"{out['rebuilt_by_brute_force']} rebuilt by brute force (failed the closed-surface certificate)"
+    )
     print(f"  maps: support and cone maximum in {D.shape[0]} directions for all {N} sets: {wall_map:.3f} s")
     if isinstance(out["pycapacity"], dict):
         p = out["pycapacity"]
-        print(f"  pycapacity {p['version']} force_polytope (tol {p['tol_N']:g} N): {1e3 * p['seconds_per_set']:.1f} ms per set "
-              f"on {p['sets']} sets -> {p['seconds_extrapolated']:.0f} s for {N} (extrapolated) = "
-              f"{p['ratio_to_thumbopt']:.0f}x ours; volumes agree within {p['max_relative_volume_difference']:.1e} (relative)")
+        print(
+            f"  pycapacity {p['version']} force_polytope (tol {p['tol_N']:g} N): {1e3 * p['seconds_per_set']:.1f} ms per set "
+            f"on {p['sets']} sets -> {p['seconds_extrapolated']:.0f} s for {N} (extrapolated) = "
+            f"{p['ratio_to_thumbopt']:.0f}x ours; volumes agree within {p['max_relative_volume_difference']:.1e} (relative)"
+        )
     else:
         print(f"  pycapacity: {out['pycapacity']}")
     lp = out["lp_loop"]
-    print(f"  per-direction LP loop ({lp['directions']} directions, support only): {lp['seconds_per_sample']:.2f} s per sample "
-          f"on {lp['samples']} -> {lp['seconds_extrapolated']:.0f} s for {N} (extrapolated) = {lp['ratio_to_thumbopt']:.0f}x ours; "
-          f"max |difference| {lp['max_abs_support_difference_N']:.1e} N")
+    print(
+        f"  per-direction LP loop ({lp['directions']} directions, support only): {lp['seconds_per_sample']:.2f} s per sample "
+        f"on {lp['samples']} -> {lp['seconds_extrapolated']:.0f} s for {N} (extrapolated) = {lp['ratio_to_thumbopt']:.0f}x ours; "
+        f"max |difference| {lp['max_abs_support_difference_N']:.1e} N"
+    )
     m = out["machine"]
-    print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (timings are noisy under load)")
+    print(
+        f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (timings are noisy under load)"
+    )
     return 0

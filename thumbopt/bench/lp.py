@@ -115,7 +115,10 @@ def model_c_matrices(N: int, rng: np.random.Generator, posture: str = "lateral",
 
 
 #: C sources the benchmark can use: name -> f(N, rng) -> (N, 4, 9).
-C_SOURCES: dict[str, Callable[[int, np.random.Generator], np.ndarray]] = {"synthetic": synthetic_c_matrices, "model": model_c_matrices}
+C_SOURCES: dict[str, Callable[[int, np.random.Generator], np.ndarray]] = {
+    "synthetic": synthetic_c_matrices,
+    "model": model_c_matrices,
+}
 
 
 def seed_lp_batch(N: int, *, seed: int = 0, source: str = "synthetic") -> StandardLP:
@@ -333,7 +336,9 @@ def run_benchmark(
             "kernel_lps_per_s": n / t_kernel,
             "certificate_lps_per_s": n / t_cert,
             "engine_certified": int(res.certified.sum()),
-            "engine_status_counts": {str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True), strict=True)},
+            "engine_status_counts": {
+                str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True), strict=True)
+            },
             "engine_mean_iterations": float(res.iterations.mean()),
             "engine_max_iterations": int(res.iterations.max()),
             "highspy_n": nh,
@@ -392,12 +397,18 @@ def format_report(r: dict) -> str:
         "",
         f"{'method':<68} {'LPs/s':>10} {'us/LP':>9} {'engine is':>10}",
         _row(f"batched engine, one core (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
-        _row(f"batched engine, all {d['engine_all_cores_workers']} cores (median of {len(d['engine_all_cores_times_s'])} runs)",
-             r["engine_lps_per_s_all_cores"], None),
+        _row(
+            f"batched engine, all {d['engine_all_cores_workers']} cores (median of {len(d['engine_all_cores_times_s'])} runs)",
+            r["engine_lps_per_s_all_cores"],
+            None,
+        ),
         _row(f"highspy direct, presolve off ({d['highspy_n']} LPs, one by one)", hsp, eng),
         _row(f"CVXPY loop, new Problem per LP, {d['cvxpy_solver']} ({d['cvxpy_n']} LPs, extrapolated)", cvx, eng),
-        _row(f"CVXPY Parameter loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} LPs, extrapolated)",
-             r["cvxpy_param_lps_per_s"], eng),
+        _row(
+            f"CVXPY Parameter loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} LPs, extrapolated)",
+            r["cvxpy_param_lps_per_s"],
+            eng,
+        ),
         "",
         f"engine runs (s): {times}; certified {d['engine_certified']} of {r['n']}; statuses {d['engine_status_counts']}; "
         f"iterations mean {d['engine_mean_iterations']:.2f}, max {d['engine_max_iterations']}",
@@ -420,8 +431,7 @@ def format_report(r: dict) -> str:
         f"to {r['n']}: {r['n'] / cvx:.0f} s and {r['n'] / r['cvxpy_param_lps_per_s']:.0f} s for the whole batch",
         f"peak resident memory of this process: {d['peak_rss_mb']:.0f} MB",
         "",
-        "the engine's targets (one core, this run; the machine's load moves the rates, "
-        "not the ratios):",
+        "the engine's targets (one core, this run; the machine's load moves the rates, not the ratios):",
     ]
     for (what, key, base, _, _), (_, value, met) in zip(TARGETS, target_verdicts(r), strict=True):
         if key == "engine_lps_per_s" and base is None:
@@ -442,12 +452,27 @@ def _seconds(v: float | None) -> str:
 
 def _command(args: argparse.Namespace) -> int:
     r = run_benchmark(
-        args.n, seed=args.seed, source=args.source, repeat=args.repeat, highs_n=args.highs_n, cvxpy_n=args.cvxpy_n,
-        chunk_size=args.chunk_size, jit=not args.no_jit,
+        args.n,
+        seed=args.seed,
+        source=args.source,
+        repeat=args.repeat,
+        highs_n=args.highs_n,
+        cvxpy_n=args.cvxpy_n,
+        chunk_size=args.chunk_size,
+        jit=not args.no_jit,
     )
     if args.json:
-        keys = ("engine_lps_per_s", "engine_lps_per_s_all_cores", "jit_compile_seconds", "highspy_lps_per_s",
-                "cvxpy_lps_per_s", "cvxpy_param_lps_per_s", "max_rel_diff_vs_highs", "fallbacks", "n")
+        keys = (
+            "engine_lps_per_s",
+            "engine_lps_per_s_all_cores",
+            "jit_compile_seconds",
+            "highspy_lps_per_s",
+            "cvxpy_lps_per_s",
+            "cvxpy_param_lps_per_s",
+            "max_rel_diff_vs_highs",
+            "fallbacks",
+            "n",
+        )
         json.dump({k: (None if isinstance(r[k], float) and not np.isfinite(r[k]) else r[k]) for k in keys}, sys.stdout)
         sys.stdout.write("\n")
     else:
@@ -465,21 +490,45 @@ def register(sub) -> None:
         "print LPs/s, us/LP, ratios, the fallback count, the largest relative objective difference to "
         "HiGHS and the engine's targets met or not.",
     )
-    p.add_argument("--n", type=integer(1, MAX_LPS, why="memory"), default=100_000,
-                   help=f"number of LPs, 1..{MAX_LPS} (default 100000)")
+    p.add_argument(
+        "--n",
+        type=integer(1, MAX_LPS, why="memory"),
+        default=100_000,
+        help=f"number of LPs, 1..{MAX_LPS} (default 100000)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object with the headline numbers")
-    p.add_argument("--source", choices=sorted(C_SOURCES), default="model",
-                   help="C matrices: 'model' (the default model near lateral pinch, +-5 deg) or 'synthetic'")
+    p.add_argument(
+        "--source",
+        choices=sorted(C_SOURCES),
+        default="model",
+        help="C matrices: 'model' (the default model near lateral pinch, +-5 deg) or 'synthetic'",
+    )
     p.add_argument("--seed", type=seed, default=0, help="random seed of the C matrices (0..2**32-1)")
-    p.add_argument("--repeat", type=integer(1, 100), default=3,
-                   help="engine runs over all N, 1..100 (the median is reported)")
-    p.add_argument("--highs-n", type=integer(1, MAX_LPS, why="memory"), default=None,
-                   help=f"LPs for highspy, 1..{MAX_LPS} (default: all N)")
-    p.add_argument("--cvxpy-n", type=integer(1, 10_000, why="about 5 ms per LP"), default=500,
-                   help="LPs for each CVXPY loop, 1..10000 (default 500, extrapolated)")
-    p.add_argument("--chunk-size", type=integer(1, MAX_LPS), default=None,
-                   help=f"engine chunk size, 1..{MAX_LPS} (default: the engine's)")
-    p.add_argument("--no-jit", action="store_true",
-                   help="skip the cold-compile measurement (jit_compile_seconds: null), which takes a fresh "
-                   "interpreter and tens of seconds")
+    p.add_argument(
+        "--repeat", type=integer(1, 100), default=3, help="engine runs over all N, 1..100 (the median is reported)"
+    )
+    p.add_argument(
+        "--highs-n",
+        type=integer(1, MAX_LPS, why="memory"),
+        default=None,
+        help=f"LPs for highspy, 1..{MAX_LPS} (default: all N)",
+    )
+    p.add_argument(
+        "--cvxpy-n",
+        type=integer(1, 10_000, why="about 5 ms per LP"),
+        default=500,
+        help="LPs for each CVXPY loop, 1..10000 (default 500, extrapolated)",
+    )
+    p.add_argument(
+        "--chunk-size",
+        type=integer(1, MAX_LPS),
+        default=None,
+        help=f"engine chunk size, 1..{MAX_LPS} (default: the engine's)",
+    )
+    p.add_argument(
+        "--no-jit",
+        action="store_true",
+        help="skip the cold-compile measurement (jit_compile_seconds: null), which takes a fresh "
+        "interpreter and tens of seconds",
+    )
     p.set_defaults(func=_command)

@@ -27,11 +27,21 @@ TARGET_S = 0.25
 
 def register(sub) -> None:
     p = sub.add_parser("model", help="C matrices for N sampled postures (with wrapping)")
-    p.add_argument("--n", type=integer(1, MAX_POSTURES, why="memory"), default=5000,
-                   help=f"postures, 1..{MAX_POSTURES} (default 5000)")
-    p.add_argument("--repeat", type=integer(1, 100), default=5, help="timed runs, 1..100; the best is reported (default 5)")
-    p.add_argument("--loop-subsample", type=integer(1, 10_000, why="about 8 ms per posture"), default=50,
-                   help="postures for the one-at-a-time baseline, 1..10000 (default 50)")
+    p.add_argument(
+        "--n",
+        type=integer(1, MAX_POSTURES, why="memory"),
+        default=5000,
+        help=f"postures, 1..{MAX_POSTURES} (default 5000)",
+    )
+    p.add_argument(
+        "--repeat", type=integer(1, 100), default=5, help="timed runs, 1..100; the best is reported (default 5)"
+    )
+    p.add_argument(
+        "--loop-subsample",
+        type=integer(1, 10_000, why="about 8 ms per posture"),
+        default=50,
+        help="postures for the one-at-a-time baseline, 1..10000 (default 50)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run)
 
@@ -69,7 +79,7 @@ def run(args) -> int:
         else:
             os.environ["THUMBOPT_THREADS"] = old
     k = min(args.loop_subsample, args.n)
-    t_loop = _time(lambda: [model.c_matrix(Q[i:i + 1]) for i in range(k)], 1) / k * args.n
+    t_loop = _time(lambda: [model.c_matrix(Q[i : i + 1]) for i in range(k)], 1) / k * args.n
     pose = model.pose(Q)
     wrapped = {m: float(p.evaluate(pose, Q).wrapped.any(axis=1).mean()) for m, p in model.paths.items() if p.wraps}
     out = {
@@ -91,10 +101,14 @@ def run(args) -> int:
         return 0
     print(f"C matrices for {args.n} postures of the default model (lateral +- 10 deg), best of {args.repeat}")
     print(f"  one thread        {t1:8.3f} s   ({t1 / args.n * 1e6:7.1f} us per posture)")
-    print(f"  {out['threads']} threads         {tn:8.3f} s   ({tn / args.n * 1e6:7.1f} us per posture)   target < {TARGET_S} s: "
-          f"{'met' if out['meets_target'] else 'NOT met'}")
-    print(f"  one at a time     {t_loop:8.3f} s   (measured on {k} postures, extrapolated to {args.n})  -> "
-          f"batched is {out['speedup_vs_loop']:.0f}x faster")
+    print(
+        f"  {out['threads']} threads         {tn:8.3f} s   ({tn / args.n * 1e6:7.1f} us per posture)   target < {TARGET_S} s: "
+        f"{'met' if out['meets_target'] else 'NOT met'}"
+    )
+    print(
+        f"  one at a time     {t_loop:8.3f} s   (measured on {k} postures, extrapolated to {args.n})  -> "
+        f"batched is {out['speedup_vs_loop']:.0f}x faster"
+    )
     print("  postures with a wrap in use: " + ", ".join(f"{m} {v:.0%}" for m, v in wrapped.items()))
     m = out["machine"]
     print(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min)")

@@ -26,8 +26,14 @@ from thumbopt.machine import machine_info
 DEFAULT_PROBLEM = "max_force"  # a shipped name (thumbopt.specs.resolve_spec)
 
 
-def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABEL", rounds: int = 2,
-            direction: str = "palmar", seed: int = 0) -> dict:
+def measure(
+    problem_path: str | Path,
+    samples: int = 200,
+    solver: str = "CLARABEL",
+    rounds: int = 2,
+    direction: str = "palmar",
+    seed: int = 0,
+) -> dict:
     """Per-solve seconds of the compiled and rebuild paths (and direct backends), as a dict."""
     # imported here, not at module level: `thumbopt --help` should not pay for CVXPY
     from thumbopt.problems import compile_problem, load_spec, resolve_targets, solve, unsupported_reason
@@ -70,8 +76,10 @@ def measure(problem_path: str | Path, samples: int = 200, solver: str = "CLARABE
             if unsupported_reason(name, compiled) is None:
                 t0 = time.perf_counter()
                 sol = solve(compiled, data, solver=name)
-                direct[name] = {"seconds_per_solve": (time.perf_counter() - t0) / samples,
-                                "certified": int(sol.is_optimal(1e-6).sum())}
+                direct[name] = {
+                    "seconds_per_solve": (time.perf_counter() - t0) / samples,
+                    "certified": int(sol.is_optimal(1e-6).sum()),
+                }
     with np.errstate(invalid="ignore", divide="ignore"):
         agree = float(np.nanmax(np.abs(obj_c - obj_r) / (1 + np.abs(obj_r))))
     return {
@@ -96,24 +104,34 @@ def _machine() -> str:
 
 def run(args) -> int:
     r = measure(args.problem, samples=args.samples, solver=args.solver, rounds=args.rounds)
-    print(f"problem {r['problem']} ({r['kind']}), {r['samples']} synthetic samples, CVXPY solver {r['solver']}, "
-          f"best of {args.rounds} rounds; machine: {r['machine']}")
+    print(
+        f"problem {r['problem']} ({r['kind']}), {r['samples']} synthetic samples, CVXPY solver {r['solver']}, "
+        f"best of {args.rounds} rounds; machine: {r['machine']}"
+    )
     print(f"  first solve (DPP canonicalization)       {1e3 * r['first_solve_seconds']:8.2f} ms")
     print(f"  compiled DPP path, per solve             {1e3 * r['compiled_seconds_per_solve']:8.3f} ms")
     print(f"  new CVXPY Problem per sample, per solve  {1e3 * r['rebuild_seconds_per_solve']:8.3f} ms")
     print(f"  ratio rebuild / compiled                 {r['ratio']:8.2f} x")
     print(f"  objectives agree to                      {r['max_relative_objective_difference']:8.1e} (relative)")
     for name, d in r["direct"].items():
-        print(f"  direct {name:<10} per solve (certified {d['certified']}/{r['samples']})"
-              f"{1e3 * d['seconds_per_solve']:8.3f} ms")
+        print(
+            f"  direct {name:<10} per solve (certified {d['certified']}/{r['samples']})"
+            f"{1e3 * d['seconds_per_solve']:8.3f} ms"
+        )
     return 0
 
 
 def register(sub) -> None:
     p = sub.add_parser("problems", help="compiled DPP path against a new CVXPY Problem per sample")
-    p.add_argument("--problem", default=DEFAULT_PROBLEM, help="problem spec: a .toml path or a shipped name (default max_force)")
-    p.add_argument("--samples", type=integer(1, 100_000, why="each sample is a CVXPY solve"), default=200,
-                   help="samples per round, 1..100000 (default 200)")
+    p.add_argument(
+        "--problem", default=DEFAULT_PROBLEM, help="problem spec: a .toml path or a shipped name (default max_force)"
+    )
+    p.add_argument(
+        "--samples",
+        type=integer(1, 100_000, why="each sample is a CVXPY solve"),
+        default=200,
+        help="samples per round, 1..100000 (default 200)",
+    )
     p.add_argument("--rounds", type=integer(1, 100), default=2, help="rounds, 1..100; the best is reported (default 2)")
     p.add_argument("--solver", default="CLARABEL", help="CVXPY solver for both paths (default CLARABEL)")
     p.set_defaults(func=run)

@@ -36,8 +36,15 @@ CVXPY_SOLVER = "CLARABEL"
 COMPARE_EPS = 1e-6
 
 
-def model_qp_batch(N: int, *, seed: int = 0, problem: str | Path = DEFAULT_PROBLEM, fraction: float | None = None,
-                   posture: str = "lateral", sd_deg: float = 5.0) -> tuple[StandardQP, CompiledProblem, TaskData]:
+def model_qp_batch(
+    N: int,
+    *,
+    seed: int = 0,
+    problem: str | Path = DEFAULT_PROBLEM,
+    fraction: float | None = None,
+    posture: str = "lateral",
+    sd_deg: float = 5.0,
+) -> tuple[StandardQP, CompiledProblem, TaskData]:
     """N model QPs of a QP spec with one fraction target: ``(qp, compiled, data)``.
 
     C: :func:`model_c_matrices` (default model, ``posture`` +- ``sd_deg`` per coordinate); sample
@@ -69,8 +76,16 @@ def model_qp_batch(N: int, *, seed: int = 0, problem: str | Path = DEFAULT_PROBL
     bounds = np.linspace(0, N, len(DIRECTIONS) + 1).astype(int)
     for d, (a, b) in zip(DIRECTIONS, zip(bounds[:-1], bounds[1:], strict=True), strict=True):
         if b > a:
-            parts.append(TaskData.build(C[a:b], output_names=model.output_names, muscle_names=model.muscle_names,
-                                        max_force_N=model.max_force_N, pcsa_cm2=model.pcsa_cm2, direction=d))
+            parts.append(
+                TaskData.build(
+                    C[a:b],
+                    output_names=model.output_names,
+                    muscle_names=model.muscle_names,
+                    max_force_N=model.max_force_N,
+                    pcsa_cm2=model.pcsa_cm2,
+                    direction=d,
+                )
+            )
     data = TaskData.concatenate(parts)
     ref = solve(target.reference, data, solver="batched-simplex")
     ok = ref.is_optimal(REFERENCE_EPS)
@@ -202,8 +217,9 @@ def run_benchmark(
             "build_seconds": t_build,
             "engine_times_s": times,
             "engine_workers": int(workers),
-            "engine_status_counts": {str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True),
-                                                                      strict=True)},
+            "engine_status_counts": {
+                str(k): int(v) for k, v in zip(*np.unique(res.status, return_counts=True), strict=True)
+            },
             "clarabel_n": nc,
             "clarabel_seconds": t_c,
             "clarabel_certified": int(c_cert.sum()),
@@ -233,43 +249,71 @@ def format_report(r: dict) -> str:
     eng = r["engine_qps_per_s"]
     m = d["machine"]
     times = ", ".join(f"{t:.3f}" for t in d["engine_times_s"])
-    return "\n".join([
-        f"thumbopt bench qp: {r['n']} model QPs of {d['problem']} (9 activations, 6 rows, 1 equality), seed {d['seed']} "
-        f"(built in {d['build_seconds']:.1f} s)",
-        f"machine: {m['nproc']} CPUs ({m['cpu']}), load average {m['loadavg_1_5_15']} (1/5/15 min), "
-        f"Python {m['python']}, numpy {m['numpy']}; engine on {d['engine_workers']} thread(s)",
-        "",
-        f"{'method':<68} {'QPs/s':>10} {'us/QP':>9} {'engine is':>10}",
-        _row(f"batched QP engine, certified (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
-        _row(f"clarabel backend, direct, in place ({d['clarabel_n']} QPs, one by one)", r["clarabel_qps_per_s"], eng),
-        _row(f"CVXPY loop, new Problem per QP, {d['cvxpy_solver']} ({d['cvxpy_n']} QPs, extrapolated)",
-             r["cvxpy_qps_per_s"], eng),
-        _row(f"CVXPY Parameter (DPP) loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} QPs, extrapolated)",
-             r["cvxpy_param_qps_per_s"], eng),
-        "",
-        f"engine runs (s): {times}; certified share {r['certified_share']:.6f}; statuses {d['engine_status_counts']}; "
-        f"iterations mean {r['mean_iterations']:.2f}, max {r['max_iterations']}",
-        f"fallbacks to Clarabel: {r['fallbacks']}",
-        f"largest relative objective difference to Clarabel (|f - f_C| / max(|f|, |f_C|), {d['compared']} QPs certified "
-        f"by both at {COMPARE_EPS:g}; Clarabel certified {d['clarabel_certified']} of {d['clarabel_n']}): "
-        f"{r['max_rel_diff_vs_clarabel']:.2e}",
-        f"largest relative objective difference to the CVXPY loops ({d['cvxpy_n']} QPs): {d['cvxpy_max_rel_diff']:.2e}",
-        f"CVXPY rates extrapolated from {d['cvxpy_n']} QPs ({d['cvxpy_seconds']:.2f} s and "
-        f"{d['cvxpy_param_seconds']:.2f} s) to {r['n']}: {r['n'] / r['cvxpy_qps_per_s']:.0f} s and "
-        f"{r['n'] / r['cvxpy_param_qps_per_s']:.0f} s for the whole batch",
-    ])
+    return "\n".join(
+        [
+            f"thumbopt bench qp: {r['n']} model QPs of {d['problem']} (9 activations, 6 rows, 1 equality), seed {d['seed']} "
+            f"(built in {d['build_seconds']:.1f} s)",
+            f"machine: {m['nproc']} CPUs ({m['cpu']}), load average {m['loadavg_1_5_15']} (1/5/15 min), "
+            f"Python {m['python']}, numpy {m['numpy']}; engine on {d['engine_workers']} thread(s)",
+            "",
+            f"{'method':<68} {'QPs/s':>10} {'us/QP':>9} {'engine is':>10}",
+            _row(f"batched QP engine, certified (median of {len(d['engine_times_s'])} runs of all N)", eng, None),
+            _row(
+                f"clarabel backend, direct, in place ({d['clarabel_n']} QPs, one by one)", r["clarabel_qps_per_s"], eng
+            ),
+            _row(
+                f"CVXPY loop, new Problem per QP, {d['cvxpy_solver']} ({d['cvxpy_n']} QPs, extrapolated)",
+                r["cvxpy_qps_per_s"],
+                eng,
+            ),
+            _row(
+                f"CVXPY Parameter (DPP) loop, {d['cvxpy_param_solver']} ({d['cvxpy_n']} QPs, extrapolated)",
+                r["cvxpy_param_qps_per_s"],
+                eng,
+            ),
+            "",
+            f"engine runs (s): {times}; certified share {r['certified_share']:.6f}; statuses {d['engine_status_counts']}; "
+            f"iterations mean {r['mean_iterations']:.2f}, max {r['max_iterations']}",
+            f"fallbacks to Clarabel: {r['fallbacks']}",
+            f"largest relative objective difference to Clarabel (|f - f_C| / max(|f|, |f_C|), {d['compared']} QPs certified "
+            f"by both at {COMPARE_EPS:g}; Clarabel certified {d['clarabel_certified']} of {d['clarabel_n']}): "
+            f"{r['max_rel_diff_vs_clarabel']:.2e}",
+            f"largest relative objective difference to the CVXPY loops ({d['cvxpy_n']} QPs): {d['cvxpy_max_rel_diff']:.2e}",
+            f"CVXPY rates extrapolated from {d['cvxpy_n']} QPs ({d['cvxpy_seconds']:.2f} s and "
+            f"{d['cvxpy_param_seconds']:.2f} s) to {r['n']}: {r['n'] / r['cvxpy_qps_per_s']:.0f} s and "
+            f"{r['n'] / r['cvxpy_param_qps_per_s']:.0f} s for the whole batch",
+        ]
+    )
 
 
 #: JSON keys of ``--json``.
-JSON_KEYS = ("engine_qps_per_s", "clarabel_qps_per_s", "cvxpy_qps_per_s", "cvxpy_param_qps_per_s",
-             "max_rel_diff_vs_clarabel", "certified_share", "fallbacks", "mean_iterations", "max_iterations", "n")
+JSON_KEYS = (
+    "engine_qps_per_s",
+    "clarabel_qps_per_s",
+    "cvxpy_qps_per_s",
+    "cvxpy_param_qps_per_s",
+    "max_rel_diff_vs_clarabel",
+    "certified_share",
+    "fallbacks",
+    "mean_iterations",
+    "max_iterations",
+    "n",
+)
 
 
 def _command(args: argparse.Namespace) -> int:
     from thumbopt.commands.solve import problem_path
 
-    r = run_benchmark(args.n, seed=args.seed, problem=problem_path(args.problem), fraction=args.fraction,
-                      repeat=args.repeat, clarabel_n=args.clarabel_n, cvxpy_n=args.cvxpy_n, workers=args.workers)
+    r = run_benchmark(
+        args.n,
+        seed=args.seed,
+        problem=problem_path(args.problem),
+        fraction=args.fraction,
+        repeat=args.repeat,
+        clarabel_n=args.clarabel_n,
+        cvxpy_n=args.cvxpy_n,
+        workers=args.workers,
+    )
     if args.json:
         json.dump({k: r[k] for k in JSON_KEYS}, sys.stdout)
         sys.stdout.write("\n")
@@ -296,8 +340,11 @@ def register(sub) -> None:
     )
     p.add_argument("--n", type=_positive, default=100_000, help="number of QPs (default 100000)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the headline numbers")
-    p.add_argument("--problem", default=str(DEFAULT_PROBLEM),
-                   help="QP spec with one fraction target, a path or a shipped name (default min_stress_squared)")
+    p.add_argument(
+        "--problem",
+        default=str(DEFAULT_PROBLEM),
+        help="QP spec with one fraction target, a path or a shipped name (default min_stress_squared)",
+    )
     p.add_argument("--fraction", type=float, default=None, help="target fraction of the maximum (default: the spec's)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the postures")
     p.add_argument("--repeat", type=_positive, default=3, help="engine runs over all N (the median is reported)")

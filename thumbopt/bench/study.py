@@ -52,14 +52,28 @@ MAIN_PHASES = ("import", "preflight", "tasks", "storage", "summaries")
 
 def register(sub) -> None:
     p = sub.add_parser("study", help="a full study phase by phase, one process and all cores, vs the CVXPY loop")
-    p.add_argument("--spec", default="wohlman2013", help="study spec: a .toml path or a shipped name (default wohlman2013)")
+    p.add_argument(
+        "--spec", default="wohlman2013", help="study spec: a .toml path or a shipped name (default wohlman2013)"
+    )
     p.add_argument("--solver", default="batched-simplex")
-    p.add_argument("--samples", type=integer(10, 1_000_000), default=None,
-                   help="samples per cell and posture (default: the spec's)")
-    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=None,
-                   help="worker processes of the all-cores run (default: the machine's cores); a one-process run is always measured")
-    p.add_argument("--cvxpy-subsample", type=integer(0, 10_000, why="about 5 ms per LP"), default=40,
-                   help="samples per direction for the CVXPY loop, 0..10000 (default 40; 0: no CVXPY loop)")
+    p.add_argument(
+        "--samples",
+        type=integer(10, 1_000_000),
+        default=None,
+        help="samples per cell and posture (default: the spec's)",
+    )
+    p.add_argument(
+        "--workers",
+        type=integer(1, MAX_WORKERS),
+        default=None,
+        help="worker processes of the all-cores run (default: the machine's cores); a one-process run is always measured",
+    )
+    p.add_argument(
+        "--cvxpy-subsample",
+        type=integer(0, 10_000, why="about 5 ms per LP"),
+        default=40,
+        help="samples per direction for the CVXPY loop, 0..10000 (default 40; 0: no CVXPY loop)",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 
@@ -83,8 +97,21 @@ def _child(argv: list[str]) -> int:
             marks["end"] = time.time()
 
     study_pkg.run_study = timed_run_study
-    argv = ["study", "run", spec, "-o", out, "--no-report", "--quiet", "--workers", workers, "--solver", solver,
-            "--samples", samples]
+    argv = [
+        "study",
+        "run",
+        spec,
+        "-o",
+        out,
+        "--no-report",
+        "--quiet",
+        "--workers",
+        workers,
+        "--solver",
+        solver,
+        "--samples",
+        samples,
+    ]
     with open(os.devnull, "w") as devnull:
         stdout, sys.stdout = sys.stdout, devnull
         try:
@@ -93,8 +120,17 @@ def _child(argv: list[str]) -> int:
             sys.stdout = stdout
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    Path(result).write_text(json.dumps({"code": code, **marks, "phases": timing.snapshot(),
-                                        "phases_cpu": timing.snapshot(cpu=True), "peak_rss_kb": max(own, kids)}))
+    Path(result).write_text(
+        json.dumps(
+            {
+                "code": code,
+                **marks,
+                "phases": timing.snapshot(),
+                "phases_cpu": timing.snapshot(cpu=True),
+                "peak_rss_kb": max(own, kids),
+            }
+        )
+    )
     return 0
 
 
@@ -103,8 +139,11 @@ def _run_child(spec: str, out: Path, workers: int, solver: str, samples: int) ->
     result = out.parent / f"{out.name}.json"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.time()
-    proc = subprocess.run([sys.executable, "-m", "thumbopt.bench.study", spec, str(out), str(workers), solver,
-                           str(samples), str(result)], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "thumbopt.bench.study", spec, str(out), str(workers), solver, str(samples), str(result)],
+        capture_output=True,
+        text=True,
+    )
     t1 = time.time()
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0 or not result.exists():
@@ -122,22 +161,36 @@ def _run_child(spec: str, out: Path, workers: int, solver: str, samples: int) ->
                 sums[k] += ph.get(k, 0.0)
             sums["sampling"] += ph.get("sampling_and_C", 0.0) - ph.get("moment_arms", 0.0) - ph.get("c_matrix", 0.0)
     main, main_cpu = r["phases"], r["phases_cpu"]
-    phases = {"import": r["start"] - t0, "preflight": main.get("preflight", 0.0),
-              "tasks": manifest["timings_s"]["this_run_wall"], "storage": main.get("storage", 0.0),
-              "summaries": main.get("summaries", 0.0), **task, "exit": t1 - r["end"]}
+    phases = {
+        "import": r["start"] - t0,
+        "preflight": main.get("preflight", 0.0),
+        "tasks": manifest["timings_s"]["this_run_wall"],
+        "storage": main.get("storage", 0.0),
+        "summaries": main.get("summaries", 0.0),
+        **task,
+        "exit": t1 - r["end"],
+    }
     # CPU: the study process's own (import: the interpreter's start up to the study's) and the tasks' threads
-    phases_cpu = {"import": r["start_cpu"], **{k: main_cpu.get(k, 0.0) for k in ("preflight", "storage", "summaries")},
-                  **task_cpu}
+    phases_cpu = {
+        "import": r["start_cpu"],
+        **{k: main_cpu.get(k, 0.0) for k in ("preflight", "storage", "summaries")},
+        **task_cpu,
+    }
     import pyarrow.parquet as pq
 
     table = pq.read_table(out / "samples.parquet", columns=["certified"])
-    return {"workers": workers, "wall_seconds": t1 - t0,
-            "cpu_seconds": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
-            "peak_memory_mb": r["peak_rss_kb"] / 1024.0, "phases_seconds": phases,
-            "phases_cpu_seconds": phases_cpu,
-            "lps": int(sum(v.get("lps", 0) for v in per_task.values())),
-            "certified": int(table.column("certified").to_numpy().sum()), "rows": table.num_rows,
-            "fallbacks": manifest["solver"]["fallbacks"]}
+    return {
+        "workers": workers,
+        "wall_seconds": t1 - t0,
+        "cpu_seconds": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+        "peak_memory_mb": r["peak_rss_kb"] / 1024.0,
+        "phases_seconds": phases,
+        "phases_cpu_seconds": phases_cpu,
+        "lps": int(sum(v.get("lps", 0) for v in per_task.values())),
+        "certified": int(table.column("certified").to_numpy().sum()),
+        "rows": table.num_rows,
+        "fallbacks": manifest["solver"]["fallbacks"],
+    }
 
 
 # ---------------------------------------------------------------------------------------------- CVXPY
@@ -161,8 +214,14 @@ def _cvxpy_loop(spec, k: int) -> tuple[str, float, int]:
         s = sample_task(spec.with_overrides(samples=max(k, 10)), cell, posture, model)
         problem = cached_problem(spec.problem, s.output_names, s.muscle_names)
         for d in spec.directions:
-            data = TaskData.build(s.C[:k], output_names=s.output_names, muscle_names=s.muscle_names,
-                                  max_force_N=s.max_force_N[:k], pcsa_cm2=s.pcsa_cm2[:k], direction=d)
+            data = TaskData.build(
+                s.C[:k],
+                output_names=s.output_names,
+                muscle_names=s.muscle_names,
+                max_force_N=s.max_force_N[:k],
+                pcsa_cm2=s.pcsa_cm2[:k],
+                direction=d,
+            )
             t = time.perf_counter()
             solve(problem, data, solver=backend.name)
             seconds += time.perf_counter() - t
@@ -175,18 +234,26 @@ def verdicts(out: dict) -> list[tuple[str, bool]]:
     """(what, met) for each target of the benchmark."""
     best = out["runs"][str(out["best_workers"])]
     return [
-        (f"the study ({out['lps']:,} LPs) in at most {TARGET_S:.1f} s wall (best of one process and all cores): "
-         f"{out['wall_seconds']:.2f} s with {out['best_workers']} worker(s)", out["wall_seconds"] <= TARGET_S),
+        (
+            f"the study ({out['lps']:,} LPs) in at most {TARGET_S:.1f} s wall (best of one process and all cores): "
+            f"{out['wall_seconds']:.2f} s with {out['best_workers']} worker(s)",
+            out["wall_seconds"] <= TARGET_S,
+        ),
         (f"every LP certified: {best['certified']:,} of {best['rows']:,}", best["certified"] == best["rows"]),
-        (f"peak memory at most {MEMORY_TARGET_MB} MiB: {max(r['peak_memory_mb'] for r in out['runs'].values()):.0f} MiB",
-         all(r["peak_memory_mb"] <= MEMORY_TARGET_MB for r in out["runs"].values())),
+        (
+            f"peak memory at most {MEMORY_TARGET_MB} MiB: {max(r['peak_memory_mb'] for r in out['runs'].values()):.0f} MiB",
+            all(r["peak_memory_mb"] <= MEMORY_TARGET_MB for r in out["runs"].values()),
+        ),
     ]
 
 
 def format_report(out: dict) -> str:
-    lines = [f"study {out['spec_name']}: {out['tasks']} tasks, {out['lps']:,} LPs (sampling, C matrices, LPs with "
-             f"certificates, storage, summaries), solver {out['solver']}, in a fresh process each run",
-             f"  kernel cache warmed by a {out['warmup_samples']}-sample run first: {out['warmup_seconds']:.2f} s"]
+    lines = [
+        f"study {out['spec_name']}: {out['tasks']} tasks, {out['lps']:,} LPs (sampling, C matrices, LPs with "
+        f"certificates, storage, summaries), solver {out['solver']}, in a fresh process each run",
+        f"  kernel cache warmed by a {out['warmup_samples']}-sample run first: {out['warmup_seconds']:.2f} s",
+    ]
+
     def both(r: dict, names) -> str:
         ph, cpu = r["phases_seconds"], r["phases_cpu_seconds"]
         return ", ".join(f"{k} {ph[k]:.2f}" + (f"/{cpu[k]:.2f}" if k in cpu else "") + " s" for k in names)
@@ -194,22 +261,31 @@ def format_report(out: dict) -> str:
     for w, r in out["runs"].items():
         ph = r["phases_seconds"]
         where = "in this process" if int(w) == 1 else f"summed over the {w} workers"
-        lines.append(f"  {w} worker{'s' if int(w) > 1 else ' '}  wall {r['wall_seconds']:6.2f} s   CPU {r['cpu_seconds']:6.2f} s"
-                     f"   peak memory {r['peak_memory_mb']:5.0f} MiB   certified {r['certified']:,}/{r['rows']:,}"
-                     f"   fallbacks {r['fallbacks']}")
+        lines.append(
+            f"  {w} worker{'s' if int(w) > 1 else ' '}  wall {r['wall_seconds']:6.2f} s   CPU {r['cpu_seconds']:6.2f} s"
+            f"   peak memory {r['peak_memory_mb']:5.0f} MiB   certified {r['certified']:,}/{r['rows']:,}"
+            f"   fallbacks {r['fallbacks']}"
+        )
         lines.append("      study process (wall/CPU): " + both(r, MAIN_PHASES) + f", exit {ph['exit']:.2f} s")
-        lines.append(f"      tasks ({where}, wall/CPU): " + both(r, TASK_PHASES)
-                     + f"  ({r['lps'] / max(ph['lp_kernel'] + ph['certificate'], 1e-9):,.0f} certified LPs/s)")
+        lines.append(
+            f"      tasks ({where}, wall/CPU): "
+            + both(r, TASK_PHASES)
+            + f"  ({r['lps'] / max(ph['lp_kernel'] + ph['certificate'], 1e-9):,.0f} certified LPs/s)"
+        )
     for what, met in verdicts(out):
         lines.append(f"  target: {what}: {'met' if met else 'NOT met'}")
     if out.get("cvxpy_backend"):
-        lines.append(f"  CVXPY loop ({out['cvxpy_backend']}): {out['cvxpy_seconds_per_lp'] * 1e3:.2f} ms per LP measured on "
-                     f"{out['cvxpy_lps_measured']} LPs; the study's LPs would take about "
-                     f"{out['cvxpy_study_seconds_extrapolated']:,.0f} s (extrapolated) -> "
-                     f"{out['ratio_cvxpy_to_engine']:.0f}x the best run")
+        lines.append(
+            f"  CVXPY loop ({out['cvxpy_backend']}): {out['cvxpy_seconds_per_lp'] * 1e3:.2f} ms per LP measured on "
+            f"{out['cvxpy_lps_measured']} LPs; the study's LPs would take about "
+            f"{out['cvxpy_study_seconds_extrapolated']:,.0f} s (extrapolated) -> "
+            f"{out['ratio_cvxpy_to_engine']:.0f}x the best run"
+        )
     m = out["machine"]
-    lines.append(f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min); "
-                 "times are wall time of a shared machine unless marked CPU")
+    lines.append(
+        f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min); "
+        "times are wall time of a shared machine unless marked CPU"
+    )
     return "\n".join(lines)
 
 
@@ -225,23 +301,58 @@ def run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="thumbopt-bench-study-") as tmp:
         warm = 10
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "thumbopt", "study", "run", str(spec_path), "-o", str(Path(tmp) / "warm"),
-                        "--no-report", "--quiet", "--samples", str(warm), "--solver", args.solver],
-                       check=True, capture_output=True, text=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "thumbopt",
+                "study",
+                "run",
+                str(spec_path),
+                "-o",
+                str(Path(tmp) / "warm"),
+                "--no-report",
+                "--quiet",
+                "--samples",
+                str(warm),
+                "--solver",
+                args.solver,
+            ],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
         warm_s = time.perf_counter() - t
         for w in counts:
             runs[str(w)] = _run_child(str(spec_path), Path(tmp) / f"out{w}", w, args.solver, spec.samples)
     best_w = min(runs, key=lambda w: runs[w]["wall_seconds"])
-    out = {"spec": str(spec_path), "spec_name": spec.name, "tasks": len(spec.tasks()), "lps": n_lps,
-           "solver": spec.solver, "warmup_samples": warm, "warmup_seconds": warm_s, "runs": runs,
-           "best_workers": int(best_w), "wall_seconds": runs[best_w]["wall_seconds"], "target_seconds": TARGET_S,
-           "memory_target_mb": MEMORY_TARGET_MB, "machine": machine_info()}
+    out = {
+        "spec": str(spec_path),
+        "spec_name": spec.name,
+        "tasks": len(spec.tasks()),
+        "lps": n_lps,
+        "solver": spec.solver,
+        "warmup_samples": warm,
+        "warmup_seconds": warm_s,
+        "runs": runs,
+        "best_workers": int(best_w),
+        "wall_seconds": runs[best_w]["wall_seconds"],
+        "target_seconds": TARGET_S,
+        "memory_target_mb": MEMORY_TARGET_MB,
+        "machine": machine_info(),
+    }
     out["meets_target"] = all(met for _, met in verdicts(out))
     if args.cvxpy_subsample:
         name, per_lp, solved = _cvxpy_loop(spec, args.cvxpy_subsample)
-        out.update({"cvxpy_backend": name, "cvxpy_seconds_per_lp": per_lp, "cvxpy_lps_measured": solved,
-                    "cvxpy_study_seconds_extrapolated": per_lp * n_lps,
-                    "ratio_cvxpy_to_engine": per_lp * n_lps / out["wall_seconds"]})
+        out.update(
+            {
+                "cvxpy_backend": name,
+                "cvxpy_seconds_per_lp": per_lp,
+                "cvxpy_lps_measured": solved,
+                "cvxpy_study_seconds_extrapolated": per_lp * n_lps,
+                "ratio_cvxpy_to_engine": per_lp * n_lps / out["wall_seconds"],
+            }
+        )
     print(json.dumps(out, indent=2) if args.json else format_report(out))
     return 0
 

@@ -51,8 +51,9 @@ def integer(lo: int, hi: int | None = None, *, why: str = "") -> Callable[[str],
         except ValueError:
             raise argparse.ArgumentTypeError(f"not an integer: {text!r} (accepted: {span})") from None
         if hi is not None and v > hi:
-            raise argparse.ArgumentTypeError(f"{v} is above the limit of {hi}" + (f" ({why})" if why else "")
-                                             + f" (accepted: {span})")
+            raise argparse.ArgumentTypeError(
+                f"{v} is above the limit of {hi}" + (f" ({why})" if why else "") + f" (accepted: {span})"
+            )
         if v < lo:
             raise argparse.ArgumentTypeError(f"{v} is below {lo} (accepted: {span})")
         return v

@@ -35,13 +35,27 @@ OFF_AXIS = 0.17  # the seed's cone (Valero-Cuevas et al. 2003)
 
 
 def _common(p) -> None:
-    p.add_argument("--model", default=None, metavar="PATH",
-                   help="model: 'default' (embedded), a thumbopt .toml or an OpenSim .osim file")
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="PATH",
+        help="model: 'default' (embedded), a thumbopt .toml or an OpenSim .osim file",
+    )
     add_posture_args(p, required=False)  # required, but not of the parent parser when `map` follows
-    p.add_argument("--torque-limit", default=0.05, type=_nonnegative(True), metavar="NM",
-                   help="limit of every output tip torque, N m (default 0.05, the seed's; inf: none)")
-    p.add_argument("--off-axis", default=OFF_AXIS, type=_nonnegative(False), metavar="A",
-                   help="cone of the seed's LP: perpendicular force <= A x force along the direction (default 0.17)")
+    p.add_argument(
+        "--torque-limit",
+        default=0.05,
+        type=_nonnegative(True),
+        metavar="NM",
+        help="limit of every output tip torque, N m (default 0.05, the seed's; inf: none)",
+    )
+    p.add_argument(
+        "--off-axis",
+        default=OFF_AXIS,
+        type=_nonnegative(False),
+        metavar="A",
+        help="cone of the seed's LP: perpendicular force <= A x force along the direction (default 0.17)",
+    )
     p.add_argument("--plot", default=None, metavar="FILE", help="write a figure (.png or .svg)")
 
 
@@ -53,8 +67,13 @@ def register(sub) -> None:
     fsub = parser.add_subparsers(dest="forceset_command", metavar="SUBCOMMAND")
     p = fsub.add_parser("map", help="maximal force over a sphere of directions (latitude/longitude heat map)")
     _common(p)
-    p.add_argument("--step-deg", default=5.0, type=_nonnegative(False), metavar="S",
-                   help="grid cell size in degrees, dividing 180 (default 5)")
+    p.add_argument(
+        "--step-deg",
+        default=5.0,
+        type=_nonnegative(False),
+        metavar="S",
+        help="grid cell size in degrees, dividing 180 (default 5)",
+    )
     p.add_argument("--format", choices=("table", "json", "csv"), default="table")
     p.set_defaults(func=cmd_map)
 
@@ -92,7 +111,9 @@ def _setup(args):
     from thumbopt.commands.model import _model, _posture_q
 
     if not args.posture and not args.coords:
-        raise InputError("give the posture", key="--posture", accepted="--posture lateral|opposition or --coords C=DEG,...")
+        raise InputError(
+            "give the posture", key="--posture", accepted="--posture lateral|opposition or --coords C=DEG,..."
+        )
     limit, off_axis = args.torque_limit, args.off_axis
     model = _model(args.model)
     q, label = _posture_q(model, args)
@@ -108,16 +129,28 @@ def _seed_rows(fs, off_axis: float) -> list[dict]:
 
     sup = fs.support(SEED_VECTORS)[0]
     cone = fs.cone_max(SEED_VECTORS, off_axis)[0]
-    return [{"direction": d, "vector": SEED_VECTORS[i].tolist(), "max_force_N": float(sup[i]),
-             "max_force_cone_N": float(cone[i])} for i, d in enumerate(SEED_DIRECTIONS)]
+    return [
+        {
+            "direction": d,
+            "vector": SEED_VECTORS[i].tolist(),
+            "max_force_N": float(sup[i]),
+            "max_force_cone_N": float(cone[i]),
+        }
+        for i, d in enumerate(SEED_DIRECTIONS)
+    ]
 
 
 def _context(model, q, label, limit, off_axis) -> dict:
-    return {"model": model.name, "posture": label,
-            "coordinates_deg": {c: float(math.degrees(v)) for c, v in zip(model.coordinate_names, q, strict=True)},
-            "muscles": list(model.muscle_names), "output_names": list(model.output_names),
-            "torque_limit_applies_to": list(model.output_names[3:]),
-            "off_axis": off_axis, "frame": "tip: +x palmar, +y ulnar, +z proximal (N)"}
+    return {
+        "model": model.name,
+        "posture": label,
+        "coordinates_deg": {c: float(math.degrees(v)) for c, v in zip(model.coordinate_names, q, strict=True)},
+        "muscles": list(model.muscle_names),
+        "output_names": list(model.output_names),
+        "torque_limit_applies_to": list(model.output_names[3:]),
+        "off_axis": off_axis,
+        "frame": "tip: +x palmar, +y ulnar, +z proximal (N)",
+    }
 
 
 def cmd_forceset(args) -> int:
@@ -135,21 +168,40 @@ def cmd_forceset(args) -> int:
         print(json.dumps(out, indent=1))
     elif args.format == "csv":
         rows = [["vertex", i, float(x), float(y), float(z), ""] for i, (x, y, z) in enumerate(s.vertices_N)]
-        rows += [["facet", i, float(n[0]), float(n[1]), float(n[2]), float(h)]
-                 for i, (n, h) in enumerate(zip(s.facet_normals, s.facet_offsets_N, strict=True))]
+        rows += [
+            ["facet", i, float(n[0]), float(n[1]), float(n[2]), float(h)]
+            for i, (n, h) in enumerate(zip(s.facet_normals, s.facet_offsets_N, strict=True))
+        ]
         sys.stdout.write(format_csv(["kind", "index", "x", "y", "z", "offset_N"], rows))
     else:
-        lim = "none (the force zonotope)" if math.isinf(limit) else f"{limit:g} N m on {', '.join(model.output_names[3:])}"
+        lim = (
+            "none (the force zonotope)"
+            if math.isinf(limit)
+            else f"{limit:g} N m on {', '.join(model.output_names[3:])}"
+        )
         print(f"feasible force set, {model.name}, posture {label} (tip frame: +x palmar, +y ulnar, +z proximal)")
         print(f"torque limit: {lim}; status {s.status}, dimension {s.dimension}")
-        print(f"{len(s.vertices_N)} vertices, {len(s.facet_normals)} facets; volume {s.volume_N3:.1f} N^3; "
-              f"Chebyshev ball radius {s.chebyshev_radius_N:.2f} N at "
-              f"({', '.join(f'{v:.2f}' for v in s.chebyshev_center_N)}) N")
+        print(
+            f"{len(s.vertices_N)} vertices, {len(s.facet_normals)} facets; volume {s.volume_N3:.1f} N^3; "
+            f"Chebyshev ball radius {s.chebyshev_radius_N:.2f} N at "
+            f"({', '.join(f'{v:.2f}' for v in s.chebyshev_center_N)}) N"
+        )
         print()
-        print(format_table(["direction", "max_force_N", f"within_cone_{off_axis:g}_N", "cone/max"],
-                           [[r["direction"], r["max_force_N"], r["max_force_cone_N"],
-                             r["max_force_cone_N"] / r["max_force_N"] if r["max_force_N"] > 0 else float("nan")]
-                            for r in seed], floatfmt="{:.2f}"))
+        print(
+            format_table(
+                ["direction", "max_force_N", f"within_cone_{off_axis:g}_N", "cone/max"],
+                [
+                    [
+                        r["direction"],
+                        r["max_force_N"],
+                        r["max_force_cone_N"],
+                        r["max_force_cone_N"] / r["max_force_N"] if r["max_force_N"] > 0 else float("nan"),
+                    ]
+                    for r in seed
+                ],
+                floatfmt="{:.2f}",
+            )
+        )
     if plot is not None:
         _write_set_plot(plot, s, seed, posture, label, model, limit)
         print(f"figure: {plot}", file=sys.stderr)
@@ -162,15 +214,31 @@ def _write_set_plot(path: Path, s, seed, posture: str, label: str, model, limit:
     from thumbopt.study.analysis import human_forces
 
     human = human_forces()
-    arrows = [Arrow(f"{r['direction']}: seed LP maximum", np.asarray(r["vector"]) * r["max_force_cone_N"],
-                    st.DIRECTION_COLOURS[r["direction"]]) for r in seed]
-    arrows += [Arrow("human mean, Valero-Cuevas 2003 (dashed)", np.asarray(r["vector"]) * human[(posture, r["direction"])][0],
-                     st.HUMAN, dashed=True) for r in seed if (posture, r["direction"]) in human]
+    arrows = [
+        Arrow(
+            f"{r['direction']}: seed LP maximum",
+            np.asarray(r["vector"]) * r["max_force_cone_N"],
+            st.DIRECTION_COLOURS[r["direction"]],
+        )
+        for r in seed
+    ]
+    arrows += [
+        Arrow(
+            "human mean, Valero-Cuevas 2003 (dashed)",
+            np.asarray(r["vector"]) * human[(posture, r["direction"])][0],
+            st.HUMAN,
+            dashed=True,
+        )
+        for r in seed
+        if (posture, r["direction"]) in human
+    ]
     lim = "no torque limit" if math.isinf(limit) else f"|tip torque| <= {limit:g} N m"
-    title = (f"Feasible tip forces, {label} posture ({lim})\narrows: the seed's five directions"
-             + ("" if label == posture else f"; human data of the nearest posture ({posture})"))
-    fig = polytope_figure([SetPanel(f"volume {s.volume_N3:.0f} N^3", s.vertices_N, [p.tolist() for p in s.facet_polygons],
-                                    arrows)], title)
+    title = f"Feasible tip forces, {label} posture ({lim})\narrows: the seed's five directions" + (
+        "" if label == posture else f"; human data of the nearest posture ({posture})"
+    )
+    fig = polytope_figure(
+        [SetPanel(f"volume {s.volume_N3:.0f} N^3", s.vertices_N, [p.tolist() for p in s.facet_polygons], arrows)], title
+    )
     _save(fig, path)
 
 
@@ -196,37 +264,64 @@ def cmd_map(args) -> int:
     seed = _seed_rows(fs, off_axis)
     w = np.cos(np.radians(lat))[:, None] * np.ones_like(sup)  # cell areas on the sphere
     i_max = np.unravel_index(np.argmax(sup), sup.shape)
-    summary: dict[str, Any] = {"strongest_direction_deg": {"lon": float(lon[i_max[1]]), "lat": float(lat[i_max[0]])},
-               "strongest_max_force_N": float(sup[i_max]),
-               "mean_max_force_N": float((sup * w).sum() / w.sum()),
-               "mean_max_force_cone_N": float((cone * w).sum() / w.sum())}
+    summary: dict[str, Any] = {
+        "strongest_direction_deg": {"lon": float(lon[i_max[1]]), "lat": float(lat[i_max[0]])},
+        "strongest_max_force_N": float(sup[i_max]),
+        "mean_max_force_N": float((sup * w).sum() / w.sum()),
+        "mean_max_force_cone_N": float((cone * w).sum() / w.sum()),
+    }
     if args.format == "json":
         out = _context(model, q, label, limit, off_axis)
-        out.update({"torque_limit_Nm": None if math.isinf(limit) else limit, "step_deg": step,
-                    "lon_deg": lon.tolist(), "lat_deg": lat.tolist(), "max_force_N": sup.tolist(),
-                    "max_force_cone_N": cone.tolist(), "seed_directions": seed, **summary})
+        out.update(
+            {
+                "torque_limit_Nm": None if math.isinf(limit) else limit,
+                "step_deg": step,
+                "lon_deg": lon.tolist(),
+                "lat_deg": lat.tolist(),
+                "max_force_N": sup.tolist(),
+                "max_force_cone_N": cone.tolist(),
+                "seed_directions": seed,
+                **summary,
+            }
+        )
         print(json.dumps(out, indent=1))
     elif args.format == "csv":
         LON, LAT = np.meshgrid(lon, lat)
-        rows = [[float(a), float(b), float(d[0]), float(d[1]), float(d[2]), float(x), float(y)]
-                for a, b, d, x, y in zip(LON.ravel(), LAT.ravel(), D, sup.ravel(), cone.ravel(), strict=True)]
+        rows = [
+            [float(a), float(b), float(d[0]), float(d[1]), float(d[2]), float(x), float(y)]
+            for a, b, d, x, y in zip(LON.ravel(), LAT.ravel(), D, sup.ravel(), cone.ravel(), strict=True)
+        ]
         sys.stdout.write(format_csv(["lon_deg", "lat_deg", "x", "y", "z", "max_force_N", "max_force_cone_N"], rows))
     else:
         print(f"maximal tip force over {sup.size} directions ({step:g} deg grid), {model.name}, posture {label}")
-        print(f"strongest: {summary['strongest_max_force_N']:.1f} N at lon {summary['strongest_direction_deg']['lon']:.1f}, "
-              f"lat {summary['strongest_direction_deg']['lat']:.1f} deg; sphere mean {summary['mean_max_force_N']:.1f} N, "
-              f"within the cone {summary['mean_max_force_cone_N']:.1f} N")
-        print(format_table(["direction", "max_force_N", f"within_cone_{off_axis:g}_N"],
-                           [[r["direction"], r["max_force_N"], r["max_force_cone_N"]] for r in seed], floatfmt="{:.2f}"))
+        print(
+            f"strongest: {summary['strongest_max_force_N']:.1f} N at lon {summary['strongest_direction_deg']['lon']:.1f}, "
+            f"lat {summary['strongest_direction_deg']['lat']:.1f} deg; sphere mean {summary['mean_max_force_N']:.1f} N, "
+            f"within the cone {summary['mean_max_force_cone_N']:.1f} N"
+        )
+        print(
+            format_table(
+                ["direction", "max_force_N", f"within_cone_{off_axis:g}_N"],
+                [[r["direction"], r["max_force_N"], r["max_force_cone_N"]] for r in seed],
+                floatfmt="{:.2f}",
+            )
+        )
     if plot is not None:
         from thumbopt.report.forcesets_figures import MapMark, MapPanel, force_map_figure
 
         slon, slat = vectors_to_lonlat(SEED_VECTORS)
         marks = [MapMark(d, float(a), float(b)) for d, a, b in zip(SEED_DIRECTIONS, slon, slat, strict=True)]
         lim = "no torque limit" if math.isinf(limit) else f"|tip torque| <= {limit:g} N m"
-        fig = force_map_figure(lon, lat, [MapPanel("maximal force in each direction (support of the set)", sup),
-                                          MapPanel(f"within the seed's cone (perpendicular <= {off_axis:g} x along)", cone)],
-                               marks, f"Maximal tip force over all directions, {label} posture ({lim})")
+        fig = force_map_figure(
+            lon,
+            lat,
+            [
+                MapPanel("maximal force in each direction (support of the set)", sup),
+                MapPanel(f"within the seed's cone (perpendicular <= {off_axis:g} x along)", cone),
+            ],
+            marks,
+            f"Maximal tip force over all directions, {label} posture ({lim})",
+        )
         _save(fig, plot)
         print(f"figure: {plot}", file=sys.stderr)
     return 0

@@ -41,14 +41,22 @@ def add_posture_args(p, required: bool = True) -> None:
     """``--posture`` or ``--coords`` (one of them; ``required``), and ``--allow-out-of-range``."""
     g = p.add_mutually_exclusive_group(required=required)
     g.add_argument("--posture", choices=tuple(POSTURES_ANATOMICAL_DEG), help="a seed Table 1 posture")
-    g.add_argument("--coords", metavar="C=DEG,...", type=angles_deg,
-                   help="posture in model coordinates, degrees: every coordinate once, within its range")
+    g.add_argument(
+        "--coords",
+        metavar="C=DEG,...",
+        type=angles_deg,
+        help="posture in model coordinates, degrees: every coordinate once, within its range",
+    )
     p.add_argument("--allow-out-of-range", action="store_true", help=_ALLOW_HELP)
 
 
 def _add_model_arg(p) -> None:
-    p.add_argument("--model", default=None, metavar="PATH",
-                   help="model: 'default' (embedded), a thumbopt .toml or an OpenSim .osim file")
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="PATH",
+        help="model: 'default' (embedded), a thumbopt .toml or an OpenSim .osim file",
+    )
 
 
 def register(sub) -> None:
@@ -69,8 +77,12 @@ def register(sub) -> None:
     p = msub.add_parser("endpoint-forces", help="tip force per newton of muscle tension")
     _add_model_arg(p)
     add_posture_args(p)
-    p.add_argument("--map", choices=("auto", "3x3", "4x4"), default="auto",
-                   help="auto: IP joint rigid (3x3) for muscles that do not cross it, 4x4 otherwise")
+    p.add_argument(
+        "--map",
+        choices=("auto", "3x3", "4x4"),
+        default="auto",
+        help="auto: IP joint rigid (3x3) for muscles that do not cross it, 4x4 otherwise",
+    )
     p.add_argument("--format", choices=("table", "csv"), default="table")
     p.set_defaults(func=cmd_endpoint_forces)
 
@@ -89,21 +101,40 @@ def register(sub) -> None:
 
     p = msub.add_parser("import", help="convert an OpenSim model to a thumbopt .toml")
     p.add_argument("osim", metavar="FILE.osim")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.toml",
-                   help="the thumbopt model to write (not the input; an existing file only with --force)")
-    p.add_argument("--wrist", metavar="flexion=DEG,deviation=DEG", type=angles_deg,
-                   help="fixed posture of coordinates above the trapezium (degrees, within their ranges; "
-                        "default wrist neutral)")
-    p.add_argument("--allow-out-of-range", action="store_true",
-                   help="accept --wrist angles outside the coordinates' ranges; default: refuse them")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="FILE.toml",
+        help="the thumbopt model to write (not the input; an existing file only with --force)",
+    )
+    p.add_argument(
+        "--wrist",
+        metavar="flexion=DEG,deviation=DEG",
+        type=angles_deg,
+        help="fixed posture of coordinates above the trapezium (degrees, within their ranges; default wrist neutral)",
+    )
+    p.add_argument(
+        "--allow-out-of-range",
+        action="store_true",
+        help="accept --wrist angles outside the coordinates' ranges; default: refuse them",
+    )
     p.add_argument("--force", action="store_true", help="replace FILE.toml if it exists")
     p.set_defaults(func=cmd_import)
 
-    p = msub.add_parser("build-default", help="build the pre-fit default model from the Holzbaur .osim "
-                                              "(the embedded default is it after `thumbopt pathfit run`)")
+    p = msub.add_parser(
+        "build-default",
+        help="build the pre-fit default model from the Holzbaur .osim "
+        "(the embedded default is it after `thumbopt pathfit run`)",
+    )
     p.add_argument("osim", metavar="Stanford_VA_upper_limb_model_0.osim")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.toml",
-                   help="the model to write (an existing file only with --force)")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="FILE.toml",
+        help="the model to write (an existing file only with --force)",
+    )
     p.add_argument("--force", action="store_true", help="replace FILE.toml if it exists")
     p.set_defaults(func=cmd_build_default)
 
@@ -119,12 +150,18 @@ def _posture_q(model, args) -> tuple[np.ndarray, str]:
     if getattr(args, "posture", None):
         return model.posture(args.posture), args.posture
     q = model.coords_from_degrees(args.coords)
-    out = [f"{c.name}={math.degrees(v):g} (range {math.degrees(c.range_rad[0]):g}..{math.degrees(c.range_rad[1]):g})"
-           for c, v in zip(model.spec.coordinates, q, strict=True)
-           if not c.range_rad[0] - RANGE_TOLERANCE <= v <= c.range_rad[1] + RANGE_TOLERANCE]
+    out = [
+        f"{c.name}={math.degrees(v):g} (range {math.degrees(c.range_rad[0]):g}..{math.degrees(c.range_rad[1]):g})"
+        for c, v in zip(model.spec.coordinates, q, strict=True)
+        if not c.range_rad[0] - RANGE_TOLERANCE <= v <= c.range_rad[1] + RANGE_TOLERANCE
+    ]
     if out and not args.allow_out_of_range:
-        raise InputError(f"outside the model's coordinate range: {', '.join(out)} deg", file=args.model, key="--coords",
-                         accepted="angles within the ranges, or --allow-out-of-range")
+        raise InputError(
+            f"outside the model's coordinate range: {', '.join(out)} deg",
+            file=args.model,
+            key="--coords",
+            accepted="angles within the ranges, or --allow-out-of-range",
+        )
     if out:
         print(f"thumbopt: note: outside the coordinate range: {', '.join(out)} deg", file=sys.stderr)
     return q, "coords"
@@ -134,8 +171,11 @@ def _tabled_note(model, q) -> None:
     tabled = [m for m in model.muscle_names if m not in model.paths]
     if tabled:
         near = model.nearest_posture(q[None])[0]
-        print(f"thumbopt: note: {', '.join(tabled)} have no path; their moment arms are Smutz 1998 values for the "
-              f"{near} posture (the nearest seed posture)", file=sys.stderr)
+        print(
+            f"thumbopt: note: {', '.join(tabled)} have no path; their moment arms are Smutz 1998 values for the "
+            f"{near} posture (the nearest seed posture)",
+            file=sys.stderr,
+        )
 
 
 def cmd_show(args) -> int:
@@ -155,15 +195,26 @@ def cmd_show(args) -> int:
         pos, neg = ("abduction", "adduction") if "abduction" in c.anatomical_dof else ("flexion", "extension")
         meaning = f"+ = {pos if c.anatomical_sign > 0 else neg}"
         ax = ", ".join(f"{x:+.4f}" for x in b.joint.axis)
-        rows.append([b.joint.name, f"{b.parent} -> {b.name}", c.name, f"[{ax}]",
-                     f"{math.degrees(c.range_rad[0]):g} .. {math.degrees(c.range_rad[1]):g}", f"{c.anatomical_dof} ({meaning})"])
+        rows.append(
+            [
+                b.joint.name,
+                f"{b.parent} -> {b.name}",
+                c.name,
+                f"[{ax}]",
+                f"{math.degrees(c.range_rad[0]):g} .. {math.degrees(c.range_rad[1]):g}",
+                f"{c.anatomical_dof} ({meaning})",
+            ]
+        )
     print(format_table(["joint", "bodies", "coordinate", "axis (parent frame)", "range_deg", "anatomical"], rows))
     print()
     rows = []
     for m in spec.muscles:
         if m.has_path:
             kind = f"{len(m.points)} points"
-            wr = ", ".join(f"{w.wrap}" + ("" if w.start < 1 and w.end < 1 else f"[{w.start}-{w.end}]") for w in m.wraps) or "-"
+            wr = (
+                ", ".join(f"{w.wrap}" + ("" if w.start < 1 and w.end < 1 else f"[{w.start}-{w.end}]") for w in m.wraps)
+                or "-"
+            )
         else:
             kind, wr = f"table: {m.moment_arm_table}", "-"
         used = "yes" if m.name in model.muscle_names else "no"
@@ -173,9 +224,13 @@ def cmd_show(args) -> int:
         print()
         rows = []
         for w in spec.wraps:
-            size = (f"r={w.radius_m * 1000:g} mm, L={w.length_m * 1000:g} mm" if w.kind == "cylinder"
-                    else f"r={w.radius_m * 1000:g} mm" if w.kind == "sphere"
-                    else "semi-axes " + "x".join(f"{d * 1000:g}" for d in w.dimensions_m) + " mm")
+            size = (
+                f"r={w.radius_m * 1000:g} mm, L={w.length_m * 1000:g} mm"
+                if w.kind == "cylinder"
+                else f"r={w.radius_m * 1000:g} mm"
+                if w.kind == "sphere"
+                else "semi-axes " + "x".join(f"{d * 1000:g}" for d in w.dimensions_m) + " mm"
+            )
             rows.append([w.name, w.kind, w.body, size, w.quadrant])
         print(format_table(["wrap", "kind", "body", "size", "quadrant"], rows))
     print()
@@ -189,7 +244,11 @@ def cmd_moment_arms(args) -> int:
     R = model.moment_arms(q[None])[0] * 1000.0
     _tabled_note(model, q)
     if args.format == "csv":
-        rows = [[m, c, float(R[j, k])] for k, m in enumerate(model.muscle_names) for j, c in enumerate(model.coordinate_names)]
+        rows = [
+            [m, c, float(R[j, k])]
+            for k, m in enumerate(model.muscle_names)
+            for j, c in enumerate(model.coordinate_names)
+        ]
         sys.stdout.write(format_csv(["muscle", "coordinate", "moment_arm_mm"], rows))
         return 0
     header = ["muscle"] + [f"{c}_mm" for c in model.coordinate_names]
@@ -225,19 +284,46 @@ def cmd_pearlman(args) -> int:
     muscles = tuple(m.strip() for m in args.muscles.split(",") if m.strip())
     unknown = [m for m in muscles if m not in model.muscle_names]
     if unknown or not muscles:
-        raise InputError(f"unknown muscles {unknown}" if unknown else "no muscles given", key="--muscles",
-                         accepted=model.muscle_names)
+        raise InputError(
+            f"unknown muscles {unknown}" if unknown else "no muscles given",
+            key="--muscles",
+            accepted=model.muscle_names,
+        )
     twice = sorted({m for m in muscles if muscles.count(m) > 1})
     if twice:
         raise InputError(f"muscles given twice: {twice}", key="--muscles", accepted="each muscle once")
     rows = []
     for c in compare_model(model, muscles, map=args.map):
-        rows.append([c.muscle, c.posture, c.map,
-                     "({:.2f}, {:.2f}, {:.2f})".format(*c.model_force_N), "({:.1f}, {:.1f}, {:.1f})".format(*c.target_force_N),
-                     float(c.magnitude_error_pct), float(c.angle_deg), float(c.radial_view_deg), float(c.radial_view_sd_deg),
-                     float(c.dorsal_view_deg), float(c.dorsal_view_sd_deg), "yes" if c.within_sd else "no"])
-    header = ["muscle", "posture", "map", "model_N (plm, uln, prx)", "pearlman_N", "magnitude_error_pct", "angle_deg",
-              "radial_view_diff_deg", "radial_view_sd_deg", "dorsal_view_diff_deg", "dorsal_view_sd_deg", "within_1sd"]
+        rows.append(
+            [
+                c.muscle,
+                c.posture,
+                c.map,
+                "({:.2f}, {:.2f}, {:.2f})".format(*c.model_force_N),
+                "({:.1f}, {:.1f}, {:.1f})".format(*c.target_force_N),
+                float(c.magnitude_error_pct),
+                float(c.angle_deg),
+                float(c.radial_view_deg),
+                float(c.radial_view_sd_deg),
+                float(c.dorsal_view_deg),
+                float(c.dorsal_view_sd_deg),
+                "yes" if c.within_sd else "no",
+            ]
+        )
+    header = [
+        "muscle",
+        "posture",
+        "map",
+        "model_N (plm, uln, prx)",
+        "pearlman_N",
+        "magnitude_error_pct",
+        "angle_deg",
+        "radial_view_diff_deg",
+        "radial_view_sd_deg",
+        "dorsal_view_diff_deg",
+        "dorsal_view_sd_deg",
+        "within_1sd",
+    ]
     if args.format == "csv":
         sys.stdout.write(format_csv(header, rows))
     elif args.format == "markdown":
@@ -255,11 +341,18 @@ def _output(args):
     """The checked ``-o`` path of a command that writes a model file."""
     from thumbopt.files import output_file
 
-    out = output_file(args.output, what="output model file", key="-o", overwrite=args.force, inputs=[args.osim],
-                      force_option="--force")
+    out = output_file(
+        args.output,
+        what="output model file",
+        key="-o",
+        overwrite=args.force,
+        inputs=[args.osim],
+        force_option="--force",
+    )
     if out.suffix.lower() != ".toml":
-        raise InputError("the output model must be a .toml file", file=str(out), key="-o",
-                         accepted="a path ending in .toml")
+        raise InputError(
+            "the output model must be a .toml file", file=str(out), key="-o", accepted="a path ending in .toml"
+        )
     return out
 
 
@@ -271,12 +364,15 @@ def cmd_import(args) -> int:
     doc = parse_osim(args.osim)
     fixed = {k: math.radians(v) for k, v in args.wrist.items()} if args.wrist else None
     if fixed:
-        check_fixed_posture(doc, fixed, allow_out_of_range=args.allow_out_of_range, key="--wrist",
-                            hint="--allow-out-of-range")
+        check_fixed_posture(
+            doc, fixed, allow_out_of_range=args.allow_out_of_range, key="--wrist", hint="--allow-out-of-range"
+        )
     spec = reduce_to_thumb(doc, fixed_coordinates_rad=fixed, allow_out_of_range=args.allow_out_of_range)
     write_spec(spec, out, header=f"thumbopt model imported from {args.osim}\nby `thumbopt model import`.")
-    print(f"wrote {out}: {len(spec.coordinates)} coordinates, {len(spec.muscles)} muscles "
-          f"({', '.join(m.name for m in spec.muscles)}), {len(spec.wraps)} wrap objects")
+    print(
+        f"wrote {out}: {len(spec.coordinates)} coordinates, {len(spec.muscles)} muscles "
+        f"({', '.join(m.name for m in spec.muscles)}), {len(spec.wraps)} wrap objects"
+    )
     return 0
 
 
@@ -310,19 +406,33 @@ def cmd_c_matrix(args) -> int:
     _tabled_note(model, q)
     outputs, muscles = model.output_names, model.muscle_names
     if args.format == "csv":
-        sys.stdout.write(format_csv(["output", *muscles], [[o, *(float(v) for v in C[i])] for i, o in enumerate(outputs)]))
+        sys.stdout.write(
+            format_csv(["output", *muscles], [[o, *(float(v) for v in C[i])] for i, o in enumerate(outputs)])
+        )
     elif args.format == "json":
-        print(json.dumps({
-            "model": model.name, "posture": args.posture or "coords",
-            "coordinates_deg": {c: math.degrees(float(v)) for c, v in zip(model.coordinate_names, q, strict=True)},
-            "outputs": list(outputs), "muscles": list(muscles),
-            "units": {o: ("N" if o.startswith("force") else "N m") + " per unit activation" for o in outputs},
-            "frame": "tip: +x palmar, +y ulnar, +z proximal",
-            "definition": "C = (J_s^T)^-1 R diag(F_max) (Wohlman & Murray 2013 eq. 4); wrench = C a, 0 <= a <= 1",
-            "max_force_N": [float(v) for v in model.max_force_N],
-            "C": [[float(v) for v in row] for row in C]}, indent=1))
+        print(
+            json.dumps(
+                {
+                    "model": model.name,
+                    "posture": args.posture or "coords",
+                    "coordinates_deg": {
+                        c: math.degrees(float(v)) for c, v in zip(model.coordinate_names, q, strict=True)
+                    },
+                    "outputs": list(outputs),
+                    "muscles": list(muscles),
+                    "units": {o: ("N" if o.startswith("force") else "N m") + " per unit activation" for o in outputs},
+                    "frame": "tip: +x palmar, +y ulnar, +z proximal",
+                    "definition": "C = (J_s^T)^-1 R diag(F_max) (Wohlman & Murray 2013 eq. 4); wrench = C a, 0 <= a <= 1",
+                    "max_force_N": [float(v) for v in model.max_force_N],
+                    "C": [[float(v) for v in row] for row in C],
+                },
+                indent=1,
+            )
+        )
     else:
-        print(f"C at posture {args.posture or 'coords'}: tip wrench per unit activation (force N, torque N m; "
-              "tip frame +x palmar, +y ulnar, +z proximal)")
+        print(
+            f"C at posture {args.posture or 'coords'}: tip wrench per unit activation (force N, torque N m; "
+            "tip frame +x palmar, +y ulnar, +z proximal)"
+        )
         print(format_table(["output", *muscles], [[o, *(float(v) for v in C[i])] for i, o in enumerate(outputs)]))
     return 0

@@ -39,29 +39,51 @@ def register(sub) -> None:
 
     p = psub.add_parser("run", help="fit the intrinsic paths and write a model file")
     p.add_argument("--model", default=None, metavar="PATH", help="model to fit: 'default', a .toml or an .osim")
-    p.add_argument("-o", "--output", default="pathfit.toml", metavar="FILE.toml",
-                   help="fitted model (default pathfit.toml); the fit record goes beside it")
+    p.add_argument(
+        "-o",
+        "--output",
+        default="pathfit.toml",
+        metavar="FILE.toml",
+        help="fitted model (default pathfit.toml); the fit record goes beside it",
+    )
     p.add_argument("--muscles", default="APB,ADPt,ADPo,FPB,OPP", help="comma-separated intrinsic muscles")
-    p.add_argument("--starts", type=integer(1, 1024, why="each start is a least-squares fit"), default=None,
-                   help="starts per muscle, 1..1024 (default 16)")
+    p.add_argument(
+        "--starts",
+        type=integer(1, 1024, why="each start is a least-squares fit"),
+        default=None,
+        help="starts per muscle, 1..1024 (default 16)",
+    )
     p.add_argument("--seed", type=seed, default=None, help="seed of the Sobol starts, 0..2**32-1 (default 0)")
-    p.add_argument("--from-record", default=None, metavar="RECORD.json",
-                   help="do not fit: rebuild the model from this fit record's solution (all its muscles)")
-    p.add_argument("--force", action="store_true",
-                   help="replace FILE.toml and its record even if they are not a fitted model and its record")
+    p.add_argument(
+        "--from-record",
+        default=None,
+        metavar="RECORD.json",
+        help="do not fit: rebuild the model from this fit record's solution (all its muscles)",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace FILE.toml and its record even if they are not a fitted model and its record",
+    )
     p.set_defaults(func=cmd_run)
 
     p = psub.add_parser("report", help="fitted vs Pearlman forces, moment arms vs Smutz, figures (no refit)")
     p.add_argument("--model", default=None, metavar="PATH", help="model to report: 'default', a .toml or an .osim")
     p.add_argument("-o", "--output", default="pathfit_report", metavar="DIR", help="output directory")
-    p.add_argument("--arms", default="auto", metavar="PATH",
-                   help=f"the ARMS hand-wrist model ({ARMS_FILE}) to compare with: a path, 'auto' (look in "
-                        "$THUMBOPT_REFERENCE/model and ../shared/reference/model) or 'none'")
+    p.add_argument(
+        "--arms",
+        default="auto",
+        metavar="PATH",
+        help=f"the ARMS hand-wrist model ({ARMS_FILE}) to compare with: a path, 'auto' (look in "
+        "$THUMBOPT_REFERENCE/model and ../shared/reference/model) or 'none'",
+    )
     p.add_argument("--no-figures", action="store_true", help="write the tables only")
     p.set_defaults(func=cmd_report)
 
     p = psub.add_parser("proxies", help="re-derive bone_proxies.toml from the bone meshes")
-    p.add_argument("geometry", metavar="GEOMETRY_DIR", help="folder with trapezium.vtp, 1mc.vtp, thumbprox.vtp, thumbdist.vtp")
+    p.add_argument(
+        "geometry", metavar="GEOMETRY_DIR", help="folder with trapezium.vtp, 1mc.vtp, thumbprox.vtp, thumbdist.vtp"
+    )
     p.add_argument("osim", metavar="Stanford_VA_upper_limb_model_0.osim")
     p.add_argument("-o", "--output", required=True, metavar="FILE.toml")
     p.add_argument("--force", action="store_true", help="replace FILE.toml if it exists")
@@ -84,8 +106,9 @@ def cmd_run(args) -> int:
     from thumbopt.pathfit.fitted import load_record, rebuild_from_record, run_fit, write_fitted_model
 
     if args.from_record is not None and (args.starts is not None or args.seed is not None):
-        raise InputError("--from-record rebuilds a recorded solution: --starts and --seed do not apply",
-                         key="--from-record")
+        raise InputError(
+            "--from-record rebuilds a recorded solution: --starts and --seed do not apply", key="--from-record"
+        )
     muscles = _muscles(args.muscles)
     _check_fit_outputs(args.output, args.model, args.force)
     opts = FitOptions()
@@ -105,13 +128,37 @@ def cmd_run(args) -> int:
     for m, f in run.fits.items():
         for i, posture in enumerate(("lateral", "opposition")):
             err = float(np.linalg.norm(f.fitted_force_N[i] - f.target_force_N[i]))
-            rows.append([m, posture, "({:+.3f}, {:+.3f}, {:+.3f})".format(*f.fitted_force_N[i]),
-                         "({:+.2f}, {:+.2f}, {:+.2f})".format(*f.target_force_N[i]), err, 1e3 * float(f.clearance_m[i]),
-                         f"{f.spread['n_equivalent']}/{f.spread['n_starts']}", f.spread["origin_spread_mm"],
-                         f.spread["insertion_spread_mm"]])
+            rows.append(
+                [
+                    m,
+                    posture,
+                    "({:+.3f}, {:+.3f}, {:+.3f})".format(*f.fitted_force_N[i]),
+                    "({:+.2f}, {:+.2f}, {:+.2f})".format(*f.target_force_N[i]),
+                    err,
+                    1e3 * float(f.clearance_m[i]),
+                    f"{f.spread['n_equivalent']}/{f.spread['n_starts']}",
+                    f.spread["origin_spread_mm"],
+                    f.spread["insertion_spread_mm"],
+                ]
+            )
     print("fitted tip force at Pearlman's load (N; palmar, ulnar, proximal), seed eq. 2 with the IP joint rigid")
-    print(format_table(["muscle", "posture", "fit_N", "pearlman_N", "error_N", "bone_clearance_mm", "equivalent_starts",
-                        "origin_spread_mm", "insertion_spread_mm"], rows, floatfmt="{:.4f}"))
+    print(
+        format_table(
+            [
+                "muscle",
+                "posture",
+                "fit_N",
+                "pearlman_N",
+                "error_N",
+                "bone_clearance_mm",
+                "equivalent_starts",
+                "origin_spread_mm",
+                "insertion_spread_mm",
+            ],
+            rows,
+            floatfmt="{:.4f}",
+        )
+    )
     print(f"wrote {args.output} and {rec}")
     return 0
 
@@ -133,8 +180,9 @@ def _check_fit_outputs(output: str, model: str | None, force: bool) -> None:
     except (InputError, OSError, UnicodeDecodeError):
         ours = False
     output_file(output, what="fitted model", key="-o", overwrite=force or ours, inputs=inputs, force_option="--force")
-    output_file(record_path(output), what="fit record", key="-o", overwrite=force or ours, inputs=inputs,
-                force_option="--force")
+    output_file(
+        record_path(output), what="fit record", key="-o", overwrite=force or ours, inputs=inputs, force_option="--force"
+    )
 
 
 def _check_report_dir(output: str) -> None:
@@ -148,9 +196,13 @@ def _check_report_dir(output: str) -> None:
     except OSError as exc:
         raise InputError(f"cannot read the report directory: {exc.strerror}", file=str(out), key="-o") from None
     if foreign:
-        raise InputError("the report directory is not empty and holds no pathfit report (no pathfit.csv); writing "
-                         "there could replace your files", file=str(out), key="-o",
-                         accepted="a new or empty directory, or one pathfit report wrote")
+        raise InputError(
+            "the report directory is not empty and holds no pathfit report (no pathfit.csv); writing "
+            "there could replace your files",
+            file=str(out),
+            key="-o",
+            accepted="a new or empty directory, or one pathfit report wrote",
+        )
 
 
 def find_arms(arg: str) -> Path | None:
@@ -198,12 +250,21 @@ def cmd_report(args) -> int:
     print("intrinsic tip forces vs Pearlman et al. 2004 (N; palmar, ulnar, proximal)")
     print(format_table(header, rows, floatfmt="{:.1f}"))
     print()
-    ours = ", ".join(f"{r.muscle} {r.dof} {r.posture} ({r.model_mm:+.2f} mm vs {r.smutz_mean_mm:+.2f})"
-                     for r in rep.sign_mismatches) or "none"
+    ours = (
+        ", ".join(
+            f"{r.muscle} {r.dof} {r.posture} ({r.model_mm:+.2f} mm vs {r.smutz_mean_mm:+.2f})"
+            for r in rep.sign_mismatches
+        )
+        or "none"
+    )
     print(f"moment arms opposite in sign to Smutz 1998: {ours}")
-    print("the seed's list: FPB CMC_abduction lateral and opposition, OPP CMC_abduction lateral, ADPt MP_flexion lateral")
-    print(f"endpoint forces with Smutz 1998 moment arms: {rep.smutz.mean_ratio:.2f} x Pearlman's magnitudes on average "
-          f"(the seed: nearly 4); with this model's moment arms {rep.fitted_smutz_ratio:.2f} x")
+    print(
+        "the seed's list: FPB CMC_abduction lateral and opposition, OPP CMC_abduction lateral, ADPt MP_flexion lateral"
+    )
+    print(
+        f"endpoint forces with Smutz 1998 moment arms: {rep.smutz.mean_ratio:.2f} x Pearlman's magnitudes on average "
+        f"(the seed: nearly 4); with this model's moment arms {rep.fitted_smutz_ratio:.2f} x"
+    )
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
 
@@ -212,8 +273,9 @@ def cmd_proxies(args) -> int:
     from thumbopt.files import atomic_write_text, output_file
     from thumbopt.pathfit.proxies import proxy_file_text
 
-    output_file(args.output, what="bone proxy file", key="-o", overwrite=args.force, inputs=[args.osim],
-                force_option="--force")
+    output_file(
+        args.output, what="bone proxy file", key="-o", overwrite=args.force, inputs=[args.osim], force_option="--force"
+    )
     text = proxy_file_text(args.geometry, args.osim)
     atomic_write_text(args.output, text)
     print(f"wrote {args.output}")

@@ -19,11 +19,22 @@ def register(sub) -> None:
     p = sub.add_parser("report", help="write the HTML/Markdown report of a stored study results directory")
     p.add_argument("results", metavar="DIR", help="a results directory written by thumbopt study run")
     p.add_argument("-o", "--output", default=None, metavar="OUT", help="report directory (default DIR/report)")
-    p.add_argument("--cell", action="append", default=None, metavar="N", type=cell,
-                   help="a cell (the seed's Table 3 number) that gets its own Fig. 3 analog and activation heatmap; "
-                        "repeat for several, or 'all' (default: simulation 1 when present)")
-    p.add_argument("--compare", action="append", default=[], metavar="DIR2",
-                   help="results of the same spec with another --solver: compare forces sample by sample")
+    p.add_argument(
+        "--cell",
+        action="append",
+        default=None,
+        metavar="N",
+        type=cell,
+        help="a cell (the seed's Table 3 number) that gets its own Fig. 3 analog and activation heatmap; "
+        "repeat for several, or 'all' (default: simulation 1 when present)",
+    )
+    p.add_argument(
+        "--compare",
+        action="append",
+        default=[],
+        metavar="DIR2",
+        help="results of the same spec with another --solver: compare forces sample by sample",
+    )
     p.set_defaults(func=cmd_report)
 
 
@@ -61,10 +72,14 @@ def check_paths(results: str, compare: list[str], output: str | None) -> Path:
     except OSError as exc:
         raise ResultsError(f"cannot read the report directory: {exc.strerror}", file=str(out), key=key) from None
     if foreign:
-        raise ResultsError("the report directory is not empty and holds no thumbopt report (no figures/"
-                           f"{FIGURE_LIST}); writing report.html, report.md and figures/ there could replace your "
-                           "files", file=str(out), key=key, accepted="a new or empty directory, or one thumbopt "
-                                                                     "report wrote")
+        raise ResultsError(
+            "the report directory is not empty and holds no thumbopt report (no figures/"
+            f"{FIGURE_LIST}); writing report.html, report.md and figures/ there could replace your "
+            "files",
+            file=str(out),
+            key=key,
+            accepted="a new or empty directory, or one thumbopt report wrote",
+        )
     return out
 
 
@@ -79,7 +94,10 @@ def cmd_report(args) -> int:
     if report.problems:
         for p in report.problems:
             print(f"thumbopt: report problem: {p}", file=sys.stderr)
-        print(f"thumbopt: the report was written, but {len(report.problems)} part(s) could not be made (named in "
-              "the page); `thumbopt --debug report ...` shows the traceback", file=sys.stderr)
+        print(
+            f"thumbopt: the report was written, but {len(report.problems)} part(s) could not be made (named in "
+            "the page); `thumbopt --debug report ...` shows the traceback",
+            file=sys.stderr,
+        )
         return 1
     return 0

@@ -28,13 +28,21 @@ def register(sub) -> None:
     p.add_argument("spec", metavar="SPEC.toml")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="results directory (new, or --resume)")
     p.add_argument("--seed", type=seed, default=None, help="root seed of the design, 0..2**32-1 (overrides the spec)")
-    p.add_argument("--samples", type=integer(4, MAX_BASE_SAMPLES, why="memory: every design row is held at once"),
-                   default=None, help=f"Sobol base samples N (a power of 2, 16..{MAX_BASE_SAMPLES}) or Morris "
-                                      f"trajectories (4..{MAX_BASE_SAMPLES}) (overrides the spec)")
+    p.add_argument(
+        "--samples",
+        type=integer(4, MAX_BASE_SAMPLES, why="memory: every design row is held at once"),
+        default=None,
+        help=f"Sobol base samples N (a power of 2, 16..{MAX_BASE_SAMPLES}) or Morris "
+        f"trajectories (4..{MAX_BASE_SAMPLES}) (overrides the spec)",
+    )
     p.add_argument("--method", choices=("sobol", "morris"), default=None, help="overrides the spec")
     p.add_argument("--grouping", choices=("parameter", "muscle", "kind"), default=None, help="overrides the spec")
-    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=1,
-                   help=f"worker processes, 1..{MAX_WORKERS} (default 1: in this process)")
+    p.add_argument(
+        "--workers",
+        type=integer(1, MAX_WORKERS),
+        default=1,
+        help=f"worker processes, 1..{MAX_WORKERS} (default 1: in this process)",
+    )
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in DIR")
     p.add_argument("--no-report", action="store_true", help="do not write the HTML/Markdown report")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -56,8 +64,10 @@ def print_result(result) -> None:
         sum_s1 = f"{r.checks['sum_S1']:.2f} ± {r.checks['sum_S1_conf']:.2f}" if r.checks else "-"
         rows.append([r.context, r.output, f"{r.n_kept}/{r.n_blocks}", *cells, sum_s1, checks])
     label = "ST" if s.method == "sobol" else "mu* (N)"
-    print(f"top groups by {label} ({s.method}, {s.base_count} {'base samples' if s.method == 'sobol' else 'trajectories'}, "
-          f"grouping {s.grouping})")
+    print(
+        f"top groups by {label} ({s.method}, {s.base_count} {'base samples' if s.method == 'sobol' else 'trajectories'}, "
+        f"grouping {s.grouping})"
+    )
     print(format_table(["posture", "direction", "blocks kept", "1st", "2nd", "3rd", "sum S1", "consistent"], rows))
 
 
@@ -66,16 +76,23 @@ def cmd_run(args) -> int:
     from thumbopt.sensitivity import load_sensitivity, run_sensitivity
     from thumbopt.specs import resolve_spec
 
-    spec = load_sensitivity(resolve_spec(args.spec, "sensitivity", key="SPEC")).with_overrides(seed=args.seed, samples=args.samples, method=args.method,
-                                                      grouping=args.grouping)
+    spec = load_sensitivity(resolve_spec(args.spec, "sensitivity", key="SPEC")).with_overrides(
+        seed=args.seed, samples=args.samples, method=args.method, grouping=args.grouping
+    )
     output_dir(args.output, what="results directory", key="-o", parents=True)
     bar = _bar(spec, args.quiet)
     try:
-        result = run_sensitivity(spec, args.output, resume=args.resume, workers=args.workers,
-                                 on_progress=None if bar is None else lambda r: bar.update(r.table.num_rows))
+        result = run_sensitivity(
+            spec,
+            args.output,
+            resume=args.resume,
+            workers=args.workers,
+            on_progress=None if bar is None else lambda r: bar.update(r.table.num_rows),
+        )
     except KeyboardInterrupt:
-        print(f"thumbopt: interrupted; finished chunks are kept in {args.output}: continue with --resume",
-              file=sys.stderr)
+        print(
+            f"thumbopt: interrupted; finished chunks are kept in {args.output}: continue with --resume", file=sys.stderr
+        )
         return 130
     finally:
         if bar is not None:
@@ -89,8 +106,11 @@ def cmd_run(args) -> int:
         try:
             path = write_sensitivity_report(args.output)
         except ThumboptError as exc:
-            print(f"thumbopt: the results are kept in {args.output}, but the report failed: {exc}; "
-                  f"retry with `thumbopt sensitivity report {args.output}`", file=sys.stderr)
+            print(
+                f"thumbopt: the results are kept in {args.output}, but the report failed: {exc}; "
+                f"retry with `thumbopt sensitivity report {args.output}`",
+                file=sys.stderr,
+            )
             return 1
         print(f"report: {path}")
     return 0

@@ -160,19 +160,24 @@ def run_solve(args) -> int:
     muscles = list(records[0]["activations"]) if records else []
     tnames = records[0]["torque_names"] if records else []
     print(f"{name}   posture {args.posture}   direction {records[0]['direction'] if records else args.direction}")
-    head = (f"{'solver':<16} {'status':<15} {'objective':>11} "
-            + " ".join(f"{m:>5}" for m in muscles)
-            + f" {'force_N (x, y, z)':>26} " + " ".join(f"{t + '_Nm':>11}" for t in tnames)
-            + f" {'primal':>8} {'dual':>8} {'gap':>8} {'ms':>7} certified")
+    head = (
+        f"{'solver':<16} {'status':<15} {'objective':>11} "
+        + " ".join(f"{m:>5}" for m in muscles)
+        + f" {'force_N (x, y, z)':>26} "
+        + " ".join(f"{t + '_Nm':>11}" for t in tnames)
+        + f" {'primal':>8} {'dual':>8} {'gap':>8} {'ms':>7} certified"
+    )
     print(head)
     for r in records:
         acts = " ".join(_fmt(v, "5.3f") for v in r["activations"].values())
         force = ", ".join(_fmt(v, "7.3f") for v in r["force_N"])
         torques = " ".join(_fmt(v, "11.5f") for v in r["torque_Nm"])
         ms = None if r["seconds"] is None else 1e3 * r["seconds"]
-        print(f"{r['solver']:<16} {r['status']:<15} {_fmt(r['objective'], '11.5g')} {acts} {force:>26} {torques} "
-              f"{_fmt(r['primal_residual'], '8.1e')} {_fmt(r['dual_residual'], '8.1e')} {_fmt(r['gap'], '8.1e')} "
-              f"{_fmt(ms, '7.2f')} {'yes' if r['certified'] else 'NO'}")
+        print(
+            f"{r['solver']:<16} {r['status']:<15} {_fmt(r['objective'], '11.5g')} {acts} {force:>26} {torques} "
+            f"{_fmt(r['primal_residual'], '8.1e')} {_fmt(r['dual_residual'], '8.1e')} {_fmt(r['gap'], '8.1e')} "
+            f"{_fmt(ms, '7.2f')} {'yes' if r['certified'] else 'NO'}"
+        )
     _print_notes(notes)
     return 0
 
@@ -217,8 +222,11 @@ def register(sub) -> None:
     p = sub.add_parser("solve", help="solve a task spec at a posture and direction with one or all solvers")
     p.add_argument("problem", metavar="PROBLEM.toml", help="problem spec file (or a shipped name, e.g. max_force)")
     _common(p)
-    p.add_argument("--solver", default=None,
-                   help=f"backend name or 'all' (default: {_DEFAULT_SOLVER_HELP}; see available_backends())")
+    p.add_argument(
+        "--solver",
+        default=None,
+        help=f"backend name or 'all' (default: {_DEFAULT_SOLVER_HELP}; see available_backends())",
+    )
     p.set_defaults(func=run_solve)
 
     c = sub.add_parser("compare", help="activation patterns of several task specs side by side")

@@ -12,8 +12,14 @@ from __future__ import annotations
 import numpy as np
 
 
-def chebyshev_balls(normals: np.ndarray, offsets: np.ndarray, fstart: np.ndarray, samples: np.ndarray,
-                    reach: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def chebyshev_balls(
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    fstart: np.ndarray,
+    samples: np.ndarray,
+    reach: np.ndarray,
+    tol: float = 1e-9,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(centres (S, 3), radii (S,), certified (S,))`` for the listed samples.
 
     normals (F, 3) and offsets (F,) packed with fstart (N + 1,); samples (S,) indices; reach (N,)

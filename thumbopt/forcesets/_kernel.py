@@ -62,16 +62,22 @@ def candidate_count(n: int, k: int) -> int:
 
 @njit()
 def _det3(M, r0, r1, r2, c0, c1, c2):
-    return (M[r0, c0] * (M[r1, c1] * M[r2, c2] - M[r1, c2] * M[r2, c1])
-            - M[r0, c1] * (M[r1, c0] * M[r2, c2] - M[r1, c2] * M[r2, c0])
-            + M[r0, c2] * (M[r1, c0] * M[r2, c1] - M[r1, c1] * M[r2, c0]))
+    return (
+        M[r0, c0] * (M[r1, c1] * M[r2, c2] - M[r1, c2] * M[r2, c1])
+        - M[r0, c1] * (M[r1, c0] * M[r2, c2] - M[r1, c2] * M[r2, c0])
+        + M[r0, c2] * (M[r1, c0] * M[r2, c1] - M[r1, c1] * M[r2, c0])
+    )
 
 
 @njit()
 def _det4(M, c0, c1, c2, c3):
     """Determinant of rows 0..3 of M, columns c0..c3."""
-    return (M[0, c0] * _det3(M, 1, 2, 3, c1, c2, c3) - M[0, c1] * _det3(M, 1, 2, 3, c0, c2, c3)
-            + M[0, c2] * _det3(M, 1, 2, 3, c0, c1, c3) - M[0, c3] * _det3(M, 1, 2, 3, c0, c1, c2))
+    return (
+        M[0, c0] * _det3(M, 1, 2, 3, c1, c2, c3)
+        - M[0, c1] * _det3(M, 1, 2, 3, c0, c2, c3)
+        + M[0, c2] * _det3(M, 1, 2, 3, c0, c1, c3)
+        - M[0, c3] * _det3(M, 1, 2, 3, c0, c1, c2)
+    )
 
 
 @njit()
@@ -254,8 +260,21 @@ def _face(GF, GT, t, k, n, fnorm, fscale, tabs, tolT, d, nu, E, rest, mode, Tw, 
                             continue
                         if npts >= FACE_POINTS:
                             return -1
-                        _emit(pts, npts, GF, rest, nr, mask, bF0, bF1, bF2, i1, min(max(x1, 0.0), 1.0),
-                              i2, min(max(x2, 0.0), 1.0))
+                        _emit(
+                            pts,
+                            npts,
+                            GF,
+                            rest,
+                            nr,
+                            mask,
+                            bF0,
+                            bF1,
+                            bF2,
+                            i1,
+                            min(max(x1, 0.0), 1.0),
+                            i2,
+                            min(max(x2, 0.0), 1.0),
+                        )
                         npts += 1
     return npts
 
@@ -555,11 +574,21 @@ def sets_chunk(C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts, vo
                             same = True
                             for q in range(h):
                                 p = hull[q]
-                                if abs(pts[p, 0] * normals[s, g, 0] + pts[p, 1] * normals[s, g, 1]
-                                       + pts[p, 2] * normals[s, g, 2] - offsets[s, g]) > tol_len:
+                                if (
+                                    abs(
+                                        pts[p, 0] * normals[s, g, 0]
+                                        + pts[p, 1] * normals[s, g, 1]
+                                        + pts[p, 2] * normals[s, g, 2]
+                                        - offsets[s, g]
+                                    )
+                                    > tol_len
+                                ):
                                     same = False
                             for q in range(pn[s, g]):
-                                if abs(ppts[g, q, 0] * d[0] + ppts[g, q, 1] * d[1] + ppts[g, q, 2] * d[2] - off) > tol_len:
+                                if (
+                                    abs(ppts[g, q, 0] * d[0] + ppts[g, q, 1] * d[1] + ppts[g, q, 2] * d[2] - off)
+                                    > tol_len
+                                ):
                                     same = False
                             if same:
                                 g_dup = g
@@ -717,8 +746,11 @@ def _vertices(ppts, pn, nf, tol_len, allp, allx, uniq_of, verts):
         found = -1
         j = nv - 1
         while j >= 0 and verts[j, 0] >= allp[p, 0] - tol_len:
-            if (abs(verts[j, 1] - allp[p, 1]) <= tol_len and abs(verts[j, 2] - allp[p, 2]) <= tol_len
-                    and abs(verts[j, 0] - allp[p, 0]) <= tol_len):
+            if (
+                abs(verts[j, 1] - allp[p, 1]) <= tol_len
+                and abs(verts[j, 2] - allp[p, 2]) <= tol_len
+                and abs(verts[j, 0] - allp[p, 0]) <= tol_len
+            ):
                 found = j
                 break
             j -= 1

@@ -21,7 +21,7 @@ from thumbopt.forcesets._kernel import REL_TOL
 
 def _bits(m: int) -> np.ndarray:
     """(2^m, m) every 0/1 pattern."""
-    return ((np.arange(2 ** m)[:, None] >> np.arange(m)[None, :]) & 1).astype(float)
+    return ((np.arange(2**m)[:, None] >> np.arange(m)[None, :]) & 1).astype(float)
 
 
 def activation_vertices(CT: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -156,7 +156,11 @@ def lowdim_set(C: np.ndarray, t: np.ndarray) -> dict:
         flat = REL_TOL * float(np.abs(P).max())  # of the set's own size: C may be far larger
         for eq, simplex in zip(hull.equations, hull.simplices, strict=True):
             for n_g, h_g, members in groups:
-                if n_g @ eq[:3] > 1 - 1e-12 and abs(h_g + eq[3]) <= flat and (np.abs(P[simplex] @ n_g - h_g) <= flat).all():
+                if (
+                    n_g @ eq[:3] > 1 - 1e-12
+                    and abs(h_g + eq[3]) <= flat
+                    and (np.abs(P[simplex] @ n_g - h_g) <= flat).all()
+                ):
                     members.update(remap[int(j)] for j in simplex)
                     break
             else:
@@ -171,5 +175,10 @@ def lowdim_set(C: np.ndarray, t: np.ndarray) -> dict:
             normals.append(n_g)
             offsets.append(h_g)
             polys.append([int(i) for i in idx[ring]])
-    return {"vertices": np.asarray(verts, dtype=float).reshape(-1, 3), "normals": np.asarray(normals).reshape(-1, 3),
-            "offsets": np.asarray(offsets, dtype=float), "polygons": polys, "dimension": dim}
+    return {
+        "vertices": np.asarray(verts, dtype=float).reshape(-1, 3),
+        "normals": np.asarray(normals).reshape(-1, 3),
+        "offsets": np.asarray(offsets, dtype=float),
+        "polygons": polys,
+        "dimension": dim,
+    }

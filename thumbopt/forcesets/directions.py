@@ -27,8 +27,9 @@ def _sign_name(v) -> str:
 #: 26 directions: the 6 axes, 12 edge and 8 corner diagonals of a cube about the tip, named by
 #: their signs ("+x", "-x+y", "+x-y+z", ...); the five seed directions are among them.
 FIXED_VECTORS = np.array([v for v in product((-1, 0, 1), repeat=3) if any(v)], dtype=float)
-FIXED_VECTORS = FIXED_VECTORS[np.lexsort((FIXED_VECTORS[:, 2], FIXED_VECTORS[:, 1], FIXED_VECTORS[:, 0],
-                                          np.abs(FIXED_VECTORS).sum(axis=1)))]
+FIXED_VECTORS = FIXED_VECTORS[
+    np.lexsort((FIXED_VECTORS[:, 2], FIXED_VECTORS[:, 1], FIXED_VECTORS[:, 0], np.abs(FIXED_VECTORS).sum(axis=1)))
+]
 FIXED_NAMES = tuple(_sign_name(v) for v in FIXED_VECTORS)
 FIXED_UNIT = FIXED_VECTORS / np.linalg.norm(FIXED_VECTORS, axis=1)[:, None]
 #: seed direction name -> its fixed-set name (palmar -> "+x", distal -> "-z", ...).
@@ -68,8 +69,11 @@ def lonlat_grid(step_deg: float) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"the map step must be in (0, 90] degrees, got {step_deg!r}", key="--step-deg")
     n_lat = round(180.0 / step_deg)
     if abs(n_lat * step_deg - 180.0) > 1e-9:
-        raise InputError(f"the map step must divide 180 degrees, got {step_deg!r}", key="--step-deg",
-                         accepted="e.g. 1, 2, 2.5, 3, 5, 6, 10, 15, 30")
+        raise InputError(
+            f"the map step must divide 180 degrees, got {step_deg!r}",
+            key="--step-deg",
+            accepted="e.g. 1, 2, 2.5, 3, 5, 6, 10, 15, 30",
+        )
     lat = -90.0 + step_deg * (np.arange(n_lat) + 0.5)
     lon = -180.0 + step_deg * (np.arange(2 * n_lat) + 0.5)
     return lon, lat

@@ -39,11 +39,17 @@ def torque_limits(torque_limit, n_torques: int, *, key: str = "torque_limit") ->
     if arr.size == 1:
         arr = np.full(n_torques, float(arr[0]))
     if arr.shape != (n_torques,):
-        raise InputError(f"expected one torque limit or {n_torques}, got {arr.size}", key=key,
-                         accepted="a number >= 0 or inf, one for every torque row or one per row")
+        raise InputError(
+            f"expected one torque limit or {n_torques}, got {arr.size}",
+            key=key,
+            accepted="a number >= 0 or inf, one for every torque row or one per row",
+        )
     if np.isnan(arr).any() or (arr < 0).any():
-        raise InputError(f"a torque limit must be >= 0 (N m) or inf, got {arr.tolist()}", key=key,
-                         accepted="a number >= 0, or inf for no limit")
+        raise InputError(
+            f"a torque limit must be >= 0 (N m) or inf, got {arr.tolist()}",
+            key=key,
+            accepted="a number >= 0, or inf for no limit",
+        )
     return arr
 
 
@@ -76,8 +82,11 @@ class ForceSet:
         lim = [None if math.isinf(x) else float(x) for x in self.torque_limit_Nm]
         return {
             "vertices_N": self.vertices_N.tolist(),
-            "facets": {"normals": self.facet_normals.tolist(), "offsets": self.facet_offsets_N.tolist(),
-                       "polygons": [p.tolist() for p in self.facet_polygons]},
+            "facets": {
+                "normals": self.facet_normals.tolist(),
+                "offsets": self.facet_offsets_N.tolist(),
+                "polygons": [p.tolist() for p in self.facet_polygons],
+            },
             "volume_N3": float(self.volume_N3),
             "chebyshev_center_N": self.chebyshev_center_N.tolist(),
             "chebyshev_radius_N": float(self.chebyshev_radius_N),
@@ -143,14 +152,22 @@ class ForceSets:
             raise IndexError(f"sample {i} of {self.N}")
         i %= self.N
         f0, f1 = self.facet_start[i], self.facet_start[i + 1]
-        polys = tuple(self.facet_vertices[self.facet_vertex_start[f]:self.facet_vertex_start[f + 1]].copy()
-                      for f in range(f0, f1))
+        polys = tuple(
+            self.facet_vertices[self.facet_vertex_start[f] : self.facet_vertex_start[f + 1]].copy()
+            for f in range(f0, f1)
+        )
         return ForceSet(
-            vertices_N=self.vertices_N[self.vertex_start[i]:self.vertex_start[i + 1]].copy(),
-            facet_normals=self.facet_normals[f0:f1].copy(), facet_offsets_N=self.facet_offsets_N[f0:f1].copy(),
-            facet_polygons=polys, volume_N3=float(self.volume_N3[i]),
-            chebyshev_center_N=self.chebyshev_center_N[i].copy(), chebyshev_radius_N=float(self.chebyshev_radius_N[i]),
-            dimension=int(self.dimension[i]), torque_limit_Nm=self.torque_limit_Nm, status=str(self.status[i]))
+            vertices_N=self.vertices_N[self.vertex_start[i] : self.vertex_start[i + 1]].copy(),
+            facet_normals=self.facet_normals[f0:f1].copy(),
+            facet_offsets_N=self.facet_offsets_N[f0:f1].copy(),
+            facet_polygons=polys,
+            volume_N3=float(self.volume_N3[i]),
+            chebyshev_center_N=self.chebyshev_center_N[i].copy(),
+            chebyshev_radius_N=float(self.chebyshev_radius_N[i]),
+            dimension=int(self.dimension[i]),
+            torque_limit_Nm=self.torque_limit_Nm,
+            status=str(self.status[i]),
+        )
 
     def _selection(self, samples) -> np.ndarray:
         sel = np.arange(self.N) if samples is None else np.asarray(samples, dtype=np.int64).reshape(-1)
@@ -179,11 +196,22 @@ class ForceSets:
         P1, P2 = cone_axes(D)
         sel = self._selection(samples)
         out = np.empty((sel.size, D.shape[0]))
-        K.cone_max(self.vertex_start.astype(np.int64), np.ascontiguousarray(self.vertices_N),
-                   self.facet_start.astype(np.int64), np.ascontiguousarray(self.facet_normals),
-                   np.ascontiguousarray(self.facet_offsets_N), self.edge_start.astype(np.int64),
-                   np.ascontiguousarray(self.edges, dtype=np.int64), self.scale_N, sel, D, P1, P2, float(off_axis),
-                   out)
+        K.cone_max(
+            self.vertex_start.astype(np.int64),
+            np.ascontiguousarray(self.vertices_N),
+            self.facet_start.astype(np.int64),
+            np.ascontiguousarray(self.facet_normals),
+            np.ascontiguousarray(self.facet_offsets_N),
+            self.edge_start.astype(np.int64),
+            np.ascontiguousarray(self.edges, dtype=np.int64),
+            self.scale_N,
+            sel,
+            D,
+            P1,
+            P2,
+            float(off_axis),
+            out,
+        )
         out[self.status[sel] == "invalid"] = np.nan
         return out
 
@@ -192,8 +220,9 @@ def unit_directions(directions) -> np.ndarray:
     """(M, 3) unit rows from (3,) or (M, 3) finite, nonzero vectors; InputError otherwise."""
     D = np.atleast_2d(np.asarray(directions, dtype=float))
     if D.ndim != 2 or D.shape[1] != 3 or not np.isfinite(D).all():
-        raise InputError(f"directions must be finite 3-vectors, shape (M, 3), got {np.shape(directions)}",
-                         key="directions")
+        raise InputError(
+            f"directions must be finite 3-vectors, shape (M, 3), got {np.shape(directions)}", key="directions"
+        )
     norm = np.linalg.norm(D, axis=1)
     if (norm < 1e-12).any():
         raise InputError("a direction must not be zero", key="directions")
@@ -205,8 +234,9 @@ def _as_batch(C) -> np.ndarray:
     if C.ndim == 2:
         C = C[None]
     if C.ndim != 3 or C.shape[1] < 3 or C.shape[1] > 5 or C.shape[2] < 1:
-        raise InputError(f"C must have shape (N, 3 + n_torques, n_muscles) with 0 to 2 torque rows, got {C.shape}",
-                         key="C")
+        raise InputError(
+            f"C must have shape (N, 3 + n_torques, n_muscles) with 0 to 2 torque rows, got {C.shape}", key="C"
+        )
     return np.ascontiguousarray(C)
 
 
@@ -214,7 +244,11 @@ def limited_rows(C: np.ndarray, torque_limit) -> tuple[np.ndarray, np.ndarray, t
     """``(C with only the limited torque rows, their limits (k,), all limits per torque row)``."""
     lim = torque_limits(torque_limit, C.shape[1] - 3)
     keep = [0, 1, 2] + [3 + j for j in range(lim.size) if math.isfinite(lim[j])]
-    return np.ascontiguousarray(C[:, keep, :]), np.ascontiguousarray(lim[np.isfinite(lim)]), tuple(float(x) for x in lim)
+    return (
+        np.ascontiguousarray(C[:, keep, :]),
+        np.ascontiguousarray(lim[np.isfinite(lim)]),
+        tuple(float(x) for x in lim),
+    )
 
 
 def support_function(C, directions, torque_limit=TORQUE_LIMIT_NM) -> np.ndarray:
@@ -248,7 +282,7 @@ def feasible_sets(C, torque_limit=TORQUE_LIMIT_NM, *, chebyshev: bool = True, ch
     VMAX = 2 * FMAX + 8
     parts = []
     for s0 in range(0, N, max(1, int(chunk_size))):
-        parts.append(_chunk(CL[s0:s0 + chunk_size], t, FMAX, VMAX))
+        parts.append(_chunk(CL[s0 : s0 + chunk_size], t, FMAX, VMAX))
     packed = _concatenate(parts)
     # lower-dimensional sets, failed certificates, faces too large for the kernel's buffers: brute force
     rebuilt = np.zeros(N, dtype=bool)
@@ -260,9 +294,9 @@ def feasible_sets(C, torque_limit=TORQUE_LIMIT_NM, *, chebyshev: bool = True, ch
     center = np.full((N, 3), np.nan)
     radius = np.full(N, np.nan)
     certified = np.zeros(N, dtype=bool)
-    flat = (status == "degenerate")
+    flat = status == "degenerate"
     for i in np.flatnonzero(flat):
-        center[i] = packed["vertices"][packed["vstart"][i]:packed["vstart"][i + 1]].mean(axis=0)
+        center[i] = packed["vertices"][packed["vstart"][i] : packed["vstart"][i + 1]].mean(axis=0)
     radius[flat] = 0.0
     certified[flat] = True
     full = status == "ok"
@@ -277,12 +311,25 @@ def feasible_sets(C, torque_limit=TORQUE_LIMIT_NM, *, chebyshev: bool = True, ch
         c, r, ok = chebyshev_balls(packed["normals"], packed["offsets"], packed["fstart"], np.flatnonzero(full), reach)
         center[full], radius[full], certified[full] = c, r, ok
     return ForceSets(
-        status=status, dimension=packed["dimension"], volume_N3=packed["volume"], chebyshev_center_N=center,
-        chebyshev_radius_N=radius, chebyshev_certified=certified, vertices_N=packed["vertices"],
-        vertex_start=packed["vstart"], facet_normals=packed["normals"], facet_offsets_N=packed["offsets"],
-        facet_start=packed["fstart"], facet_vertices=packed["fv"], facet_vertex_start=packed["fvstart"],
-        edges=packed["edges"], edge_start=packed["estart"], scale_N=packed["scale"], rebuilt=rebuilt,
-        torque_limit_Nm=limits)
+        status=status,
+        dimension=packed["dimension"],
+        volume_N3=packed["volume"],
+        chebyshev_center_N=center,
+        chebyshev_radius_N=radius,
+        chebyshev_certified=certified,
+        vertices_N=packed["vertices"],
+        vertex_start=packed["vstart"],
+        facet_normals=packed["normals"],
+        facet_offsets_N=packed["offsets"],
+        facet_start=packed["fstart"],
+        facet_vertices=packed["fv"],
+        facet_vertex_start=packed["fvstart"],
+        edges=packed["edges"],
+        edge_start=packed["estart"],
+        scale_N=packed["scale"],
+        rebuilt=rebuilt,
+        torque_limit_Nm=limits,
+    )
 
 
 def _chunk(C: np.ndarray, t: np.ndarray, FMAX: int, VMAX: int) -> dict:
@@ -298,13 +345,39 @@ def _chunk(C: np.ndarray, t: np.ndarray, FMAX: int, VMAX: int) -> dict:
     verts = np.empty((Nc, VMAX, 3))
     volume = np.empty(Nc)
     scale = np.empty(Nc)
-    first_call("the feasible-set kernel", K.sets_chunk, C, t, status, nfac, normals, offsets, pn, pflat, nvert, verts,
-               volume, scale)
+    first_call(
+        "the feasible-set kernel",
+        K.sets_chunk,
+        C,
+        t,
+        status,
+        nfac,
+        normals,
+        offsets,
+        pn,
+        pflat,
+        nvert,
+        verts,
+        volume,
+        scale,
+    )
     vo, no, oo, fv, pno, edges, nedge = K.pack_chunk(nfac, normals, offsets, pn, pflat, nvert, verts)
     ok = status == K.STATUS_OK
-    return {"status": status, "dimension": np.where(ok, 3, -1), "volume": np.where(ok, volume, np.nan),
-            "scale": scale, "vertices": vo, "nvert": nvert, "normals": no, "offsets": oo, "nfac": nfac, "fv": fv,
-            "pn": pno, "edges": edges, "nedge": nedge}
+    return {
+        "status": status,
+        "dimension": np.where(ok, 3, -1),
+        "volume": np.where(ok, volume, np.nan),
+        "scale": scale,
+        "vertices": vo,
+        "nvert": nvert,
+        "normals": no,
+        "offsets": oo,
+        "nfac": nfac,
+        "fv": fv,
+        "pn": pno,
+        "edges": edges,
+        "nedge": nedge,
+    }
 
 
 def _starts(counts: np.ndarray) -> np.ndarray:
@@ -314,25 +387,36 @@ def _starts(counts: np.ndarray) -> np.ndarray:
 def _concatenate(parts: Sequence[dict]) -> dict:
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     return {
-        "status": cat["status"], "dimension": cat["dimension"], "volume": cat["volume"], "scale": cat["scale"],
-        "vertices": cat["vertices"].reshape(-1, 3), "vstart": _starts(cat["nvert"]),
-        "normals": cat["normals"].reshape(-1, 3), "offsets": cat["offsets"], "fstart": _starts(cat["nfac"]),
-        "fv": cat["fv"].astype(np.int64), "fvstart": _starts(cat["pn"]),
-        "edges": cat["edges"].reshape(-1, 2).astype(np.int64), "estart": _starts(cat["nedge"]),
+        "status": cat["status"],
+        "dimension": cat["dimension"],
+        "volume": cat["volume"],
+        "scale": cat["scale"],
+        "vertices": cat["vertices"].reshape(-1, 3),
+        "vstart": _starts(cat["nvert"]),
+        "normals": cat["normals"].reshape(-1, 3),
+        "offsets": cat["offsets"],
+        "fstart": _starts(cat["nfac"]),
+        "fv": cat["fv"].astype(np.int64),
+        "fvstart": _starts(cat["pn"]),
+        "edges": cat["edges"].reshape(-1, 2).astype(np.int64),
+        "estart": _starts(cat["nedge"]),
     }
 
 
 def _replace_sample(packed: dict, i: int, low: dict) -> None:
     """Put a lower-dimensional set (from :func:`lowdim_set`) in place of sample i's (rare: rebuilt arrays)."""
+
     def splice(arr, start, new):
-        return np.concatenate([arr[:start[i]], new, arr[start[i + 1]:]])
+        return np.concatenate([arr[: start[i]], new, arr[start[i + 1] :]])
 
     V, Nrm, Off, polys = low["vertices"], low["normals"], low["offsets"], low["polygons"]
     f0, f1 = packed["fstart"][i], packed["fstart"][i + 1]
     fv_new = np.concatenate([np.asarray(p, dtype=np.int64) for p in polys]) if polys else np.zeros(0, np.int64)
     pn_new = np.array([len(p) for p in polys], dtype=np.int64)
     fv_old_counts = np.diff(packed["fvstart"])
-    packed["fv"] = np.concatenate([packed["fv"][:packed["fvstart"][f0]], fv_new, packed["fv"][packed["fvstart"][f1]:]])
+    packed["fv"] = np.concatenate(
+        [packed["fv"][: packed["fvstart"][f0]], fv_new, packed["fv"][packed["fvstart"][f1] :]]
+    )
     packed["fvstart"] = _starts(np.concatenate([fv_old_counts[:f0], pn_new, fv_old_counts[f1:]]))
     edges = set()
     for p in polys:
@@ -340,8 +424,12 @@ def _replace_sample(packed: dict, i: int, low: dict) -> None:
             if a != b:
                 edges.add((min(a, b), max(a, b)))
     E = np.array(sorted(edges), dtype=np.int64).reshape(-1, 2)
-    for name, start, new in (("vertices", "vstart", V), ("normals", "fstart", Nrm), ("offsets", "fstart", Off),
-                             ("edges", "estart", E)):
+    for name, start, new in (
+        ("vertices", "vstart", V),
+        ("normals", "fstart", Nrm),
+        ("offsets", "fstart", Off),
+        ("edges", "estart", E),
+    ):
         packed[name] = splice(packed[name], packed[start], new)
     for start, count in (("vstart", len(V)), ("fstart", len(Nrm)), ("estart", len(E))):
         counts = np.diff(packed[start])

@@ -106,8 +106,12 @@ def parse_options(d: Any, err) -> ForceSetOptions:
 
 def options_dict(opt: ForceSetOptions) -> dict[str, Any]:
     """JSON-ready (``inf`` as the string ``"inf"``)."""
-    return {"torque_limit_Nm": "inf" if math.isinf(opt.torque_limit_Nm) else opt.torque_limit_Nm,
-            "off_axis": opt.off_axis, "map_step_deg": opt.map_step_deg, "map_samples": opt.map_samples}
+    return {
+        "torque_limit_Nm": "inf" if math.isinf(opt.torque_limit_Nm) else opt.torque_limit_Nm,
+        "off_axis": opt.off_axis,
+        "map_step_deg": opt.map_step_deg,
+        "map_samples": opt.map_samples,
+    }
 
 
 @dataclass
@@ -143,8 +147,11 @@ def _summaries(fs: ForceSets, opt: ForceSetOptions, lp_force: np.ndarray | None)
     """Per-sample columns (see the module docstring); lp_force (N, 5, 3) the LP optima (NaN if none)."""
     N = fs.N
     cols: dict[str, np.ndarray] = {
-        "status": fs.status, "dimension": fs.dimension.astype(np.int8), "rebuilt": fs.rebuilt,
-        "volume_N3": fs.volume_N3, "chebyshev_radius_N": fs.chebyshev_radius_N,
+        "status": fs.status,
+        "dimension": fs.dimension.astype(np.int8),
+        "rebuilt": fs.rebuilt,
+        "volume_N3": fs.volume_N3,
+        "chebyshev_radius_N": fs.chebyshev_radius_N,
         "chebyshev_certified": fs.chebyshev_certified,
     }
     for i, a in enumerate("xyz"):
@@ -191,7 +198,7 @@ def _summaries(fs: ForceSets, opt: ForceSetOptions, lp_force: np.ndarray | None)
 def _map_table(fs: ForceSets, opt: ForceSetOptions, key: dict[str, Any]) -> pa.Table:
     lon, lat = lonlat_grid(opt.map_step_deg)
     D = grid_directions(lon, lat)
-    use = np.flatnonzero(fs.status != "invalid")[:opt.map_samples]
+    use = np.flatnonzero(fs.status != "invalid")[: opt.map_samples]
     sub = {"support": fs.support(D, samples=use), "cone": fs.cone_max(D, opt.off_axis, samples=use)}
     LON, LAT = np.meshgrid(lon, lat)
     M = D.shape[0]
@@ -218,8 +225,12 @@ def _mean_set(spec, cell, posture: str, model, opt: ForceSetOptions) -> dict[str
     fs = feasible_sets(s.C, opt.torque_limit_Nm)
     one = fs[0].to_dict()
     one["support_seed_N"] = dict(zip(SEED_DIRECTIONS, fs.support(SEED_VECTORS)[0].tolist(), strict=True))
-    one["cone_max_seed_N"] = dict(zip(SEED_DIRECTIONS, fs.cone_max(SEED_VECTORS, opt.off_axis)[0].tolist(), strict=True))
-    one["angles_anatomical_deg"] = dict(zip(s.anatomical_dofs, np.asarray(s.angles_anatomical_deg)[0].tolist(), strict=True))
+    one["cone_max_seed_N"] = dict(
+        zip(SEED_DIRECTIONS, fs.cone_max(SEED_VECTORS, opt.off_axis)[0].tolist(), strict=True)
+    )
+    one["angles_anatomical_deg"] = dict(
+        zip(s.anatomical_dofs, np.asarray(s.angles_anatomical_deg)[0].tolist(), strict=True)
+    )
     return one
 
 
@@ -234,8 +245,13 @@ def task_forcesets(spec, cell, posture: str, samples, lp_force: dict[str, np.nda
     F = None
     if all(d in lp_force for d in SEED_DIRECTIONS):
         F = np.stack([lp_force[d] for d in SEED_DIRECTIONS], axis=1)
-    key = {"simulation": cell.simulation, "kinematics": cell.kinematics, "moment_arms": cell.moment_arms,
-           "max_forces": cell.max_forces, "posture": posture}
+    key = {
+        "simulation": cell.simulation,
+        "kinematics": cell.kinematics,
+        "moment_arms": cell.moment_arms,
+        "max_forces": cell.max_forces,
+        "posture": posture,
+    }
     cols: dict[str, Any] = {k: [v] * N for k, v in key.items()}
     cols["simulation"] = np.full(N, cell.simulation, dtype=np.int8)
     cols["sample"] = np.arange(N, dtype=np.int32)
@@ -245,10 +261,14 @@ def task_forcesets(spec, cell, posture: str, samples, lp_force: dict[str, np.nda
     table = pa.table(cols)
     mtable = _map_table(fs, opt, key)
     mean = _mean_set(spec, cell, posture, model, opt)
-    counts = {"ok": int((fs.status == "ok").sum()), "degenerate": int((fs.status == "degenerate").sum()),
-              "singular": int(samples.singular.sum()), "failed": int((fs.status == "failed").sum()),
-              "rebuilt_by_brute_force": int(fs.rebuilt.sum()),
-              "chebyshev_certified": int(fs.chebyshev_certified.sum())}
+    counts = {
+        "ok": int((fs.status == "ok").sum()),
+        "degenerate": int((fs.status == "degenerate").sum()),
+        "singular": int(samples.singular.sum()),
+        "failed": int((fs.status == "failed").sum()),
+        "rebuilt_by_brute_force": int(fs.rebuilt.sum()),
+        "chebyshev_certified": int(fs.chebyshev_certified.sum()),
+    }
     return ForceSetTask(table, mtable, mean, time.perf_counter() - t0, counts)
 
 
@@ -265,8 +285,9 @@ def save_task(tasks_dir: Path, name: str, res: ForceSetTask) -> None:
     a, b, c = task_paths(tasks_dir, name)
     atomic_write_table(a, res.samples)
     atomic_write_table(b, res.map)
-    atomic_write_text(c, json.dumps({"mean_set": res.mean_set, "seconds": res.seconds, "counts": res.counts},
-                                    default=float))
+    atomic_write_text(
+        c, json.dumps({"mean_set": res.mean_set, "seconds": res.seconds, "counts": res.counts}, default=float)
+    )
 
 
 def task_done(tasks_dir: Path, name: str) -> bool:
@@ -292,7 +313,7 @@ def assemble(directory: Path, tasks_dir: Path, names: list[str], spec) -> dict[s
         "options": options_dict(spec.forcesets),
         "set": "{C_F a : 0 <= a <= 1, |C_T a| <= torque_limit_Nm for every output tip torque}",
         "method": "exact facets from generator pairs, triples and quadruples with complementary slackness; "
-                  "closed-surface certificate; brute-force vertex enumeration for the rest (docs/forcesets.md)",
+        "closed-surface certificate; brute-force vertex enumeration for the rest (docs/forcesets.md)",
         "mean_parameters": "the task's sampling with nothing varied: every parameter at the mean of its distribution",
         "counts": totals,
         "seconds_per_task": {n: m["seconds"] for n, m in meta.items()},

@@ -118,12 +118,12 @@ def could_wrap(kind, ax, ay, az, bx, by, bz, radius, length, dx, dy, dz, axis, s
     r = radius
     half = 0.5 * length
     beyond = ((az > half) and (bz > half)) or ((az < -half) and (bz < -half))
-    inside = (ax ** 2 + ay ** 2 < r * r) or (bx ** 2 + by ** 2 < r * r)
+    inside = (ax**2 + ay**2 < r * r) or (bx**2 + by**2 < r * r)
     ux, uy, uz = bx - ax, by - ay, bz - az
-    uu = ux ** 2 + uy ** 2
+    uu = ux**2 + uy**2
     t = -(ax * ux + ay * uy) / uu if uu > 1e-30 else 0.5
     nx, ny, nz = ax + t * ux, ay + t * uy, az + t * uz
-    hits = (nx ** 2 + ny ** 2 < r * r) and (t > 0.0) and (t < 1.0)
+    hits = (nx**2 + ny**2 < r * r) and (t > 0.0) and (t < 1.0)
     if axis < 0:
         ok = hits
     else:
@@ -146,7 +146,7 @@ def _cylinder(p1, p2, r, length, axis, sign, t1, t2, work):
     rho2 = math.hypot(p2[0], p2[1])
     inside = (rho1 < r) or (rho2 < r)
     ux, uy = p2[0] - p1[0], p2[1] - p1[1]
-    uu = ux ** 2 + uy ** 2
+    uu = ux**2 + uy**2
     t12 = -(p1[0] * ux + p1[1] * uy) / uu if uu > 1e-30 else 0.5
     nx = p1[0] + t12 * ux
     ny = p1[1] + t12 * uy
@@ -248,8 +248,11 @@ def _sphere(p1, p2, r, axis, sign, t1, t2, work):
         e2a = e2x if axis == 0 else e2y if axis == 1 else e2z
         m0 = a1[0] + D[0] / 2.0
         m1 = a1[1] - D[1] / 2.0
-        k = _choose(k, _dsign(r * (math.cos(m0) * e1a + math.sin(m0) * e2a)) == sign,
-                    _dsign(r * (math.cos(m1) * e1a + math.sin(m1) * e2a)) == sign)
+        k = _choose(
+            k,
+            _dsign(r * (math.cos(m0) * e1a + math.sin(m0) * e2a)) == sign,
+            _dsign(r * (math.cos(m1) * e1a + math.sin(m1) * e2a)) == sign,
+        )
     c1, sn1 = math.cos(a1[k]), math.sin(a1[k])
     c2, sn2 = math.cos(a2[k]), math.sin(a2[k])
     t1[0], t1[1], t1[2] = r * (c1 * e1x + sn1 * e2x), r * (c1 * e1y + sn1 * e2y), r * (c1 * e1z + sn1 * e2z)
@@ -325,8 +328,13 @@ def _planar_ellipse(p1, p2, dims, psi, n0, m0, axis, sign, T1, T2, work):
             tau = a1[i] + w * D[i] / 2.0
             uu, vv = a_len * math.cos(tau), b_len * math.sin(tau)
             sse, tte = c * uu - s * vv + s0, s * uu + c * vv + t0
-            mid[i] = (p1[0] + sse * e1x + tte * e2x if axis == 0 else p1[1] + sse * e1y + tte * e2y if axis == 1
-                      else p1[2] + sse * e1z + tte * e2z)
+            mid[i] = (
+                p1[0] + sse * e1x + tte * e2x
+                if axis == 0
+                else p1[1] + sse * e1y + tte * e2y
+                if axis == 1
+                else p1[2] + sse * e1z + tte * e2z
+            )
     best = _shorter(tot[0], tot[1])
     if axis >= 0:
         best = _choose(best, _dsign(mid[0]) == sign, _dsign(mid[1]) == sign)
@@ -349,8 +357,9 @@ def _ellipsoid(p1, p2, dims, axis, sign, t1, t2, work, grid, refine):
     for i in range(3):
         t1[i] = np.nan
         t2[i] = np.nan
-    status = _unit_cut(p1[0] / dims[0], p1[1] / dims[1], p1[2] / dims[2], p2[0] / dims[0], p2[1] / dims[1],
-                       p2[2] / dims[2])
+    status = _unit_cut(
+        p1[0] / dims[0], p1[1] / dims[1], p1[2] / dims[2], p2[0] / dims[0], p2[1] / dims[1], p2[2] / dims[2]
+    )
     if status < WRAPPED:
         return status, 0.0
     dx, dy, dz = p2[0] - p1[0], p2[1] - p1[1], p2[2] - p1[2]
@@ -480,9 +489,42 @@ def _stable_order(keys, order, M):
 
 
 @njit(**_OPTS)
-def evaluate_path(R, p, axis, centre, q, anc, pt_kind, pt_body, pt_loc, pt_coord, pt_lo, pt_hi, mov_index, mov_loc,
-                  mov_dloc, w_kind, w_body, w_R, w_t, w_first, w_last, w_radius, w_length, w_dims, w_axis, w_sign,
-                  owner, max_passes, grid, refine, L, r, wrapped, passes):
+def evaluate_path(
+    R,
+    p,
+    axis,
+    centre,
+    q,
+    anc,
+    pt_kind,
+    pt_body,
+    pt_loc,
+    pt_coord,
+    pt_lo,
+    pt_hi,
+    mov_index,
+    mov_loc,
+    mov_dloc,
+    w_kind,
+    w_body,
+    w_R,
+    w_t,
+    w_first,
+    w_last,
+    w_radius,
+    w_length,
+    w_dims,
+    w_axis,
+    w_sign,
+    owner,
+    max_passes,
+    grid,
+    refine,
+    L,
+    r,
+    wrapped,
+    passes,
+):
     """Length L (N,), moment arms r (N, nq) (``-dL/dq``), wrapped (N, W) and passes (N,) of one
     muscle's path at N postures (:class:`thumbopt.model.paths.MusclePath` has the method).
 
@@ -542,8 +584,11 @@ def evaluate_path(R, p, axis, centre, q, anc, pt_kind, pt_body, pt_loc, pt_coord
                 mi = mov_index[i]
                 for j in range(nq):
                     for d in range(3):
-                        jac[i, j, d] += (R[n, bi, d, 0] * mov_dloc[n, mi, j, 0] + R[n, bi, d, 1] * mov_dloc[n, mi, j, 1]
-                                         + R[n, bi, d, 2] * mov_dloc[n, mi, j, 2])
+                        jac[i, j, d] += (
+                            R[n, bi, d, 0] * mov_dloc[n, mi, j, 0]
+                            + R[n, bi, d, 1] * mov_dloc[n, mi, j, 1]
+                            + R[n, bi, d, 2] * mov_dloc[n, mi, j, 2]
+                        )
             if k == POINT_CONDITIONAL:
                 v = q[n, pt_coord[i]]
                 active[i] = (v >= pt_lo[i]) and (v <= pt_hi[i])
@@ -574,9 +619,12 @@ def evaluate_path(R, p, axis, centre, q, anc, pt_kind, pt_body, pt_loc, pt_coord
             bw = w_body[wi]
             for i in range(3):
                 for j in range(3):
-                    Rw[wi, i, j] = R[n, bw, i, 0] * w_R[wi, 0, j] + R[n, bw, i, 1] * w_R[wi, 1, j] + R[n, bw, i, 2] * w_R[wi, 2, j]
-                pw[wi, i] = p[n, bw, i] + (R[n, bw, i, 0] * w_t[wi, 0] + R[n, bw, i, 1] * w_t[wi, 1]
-                                           + R[n, bw, i, 2] * w_t[wi, 2])
+                    Rw[wi, i, j] = (
+                        R[n, bw, i, 0] * w_R[wi, 0, j] + R[n, bw, i, 1] * w_R[wi, 1, j] + R[n, bw, i, 2] * w_R[wi, 2, j]
+                    )
+                pw[wi, i] = p[n, bw, i] + (
+                    R[n, bw, i, 0] * w_t[wi, 0] + R[n, bw, i, 1] * w_t[wi, 1] + R[n, bw, i, 2] * w_t[wi, 2]
+                )
 
         # ---- wrap each object on the current path until no tangent point moves
         used = 0
@@ -603,8 +651,13 @@ def evaluate_path(R, p, axis, centre, q, anc, pt_kind, pt_body, pt_loc, pt_coord
                 for s in range(M - 1):
                     ka, kb = kk[order[s]], kk[order[s + 1]]
                     oa, ob = owner[order[s]], owner[order[s + 1]]
-                    valid[s] = (math.isfinite(ka) and math.isfinite(kb) and ka >= k0[wi] and kb <= k1[wi]
-                                and not (oa == ob and oa >= 0))
+                    valid[s] = (
+                        math.isfinite(ka)
+                        and math.isfinite(kb)
+                        and ka >= k0[wi]
+                        and kb <= k1[wi]
+                        and not (oa == ob and oa >= 0)
+                    )
                 width = min(M - 1, (w_last[wi] - w_first[wi]) + 2 * (W - 1))
                 start = 0
                 for s in range(M - 1):
@@ -615,15 +668,31 @@ def evaluate_path(R, p, axis, centre, q, anc, pt_kind, pt_body, pt_loc, pt_coord
                 for g in range(width + 1):
                     node = order[min(start + g, M - 1)]
                     for j in range(3):
-                        ls[g, j] = ((pos[node, 0] - pw[wi, 0]) * Rw[wi, 0, j] + (pos[node, 1] - pw[wi, 1]) * Rw[wi, 1, j]
-                                    + (pos[node, 2] - pw[wi, 2]) * Rw[wi, 2, j])
+                        ls[g, j] = (
+                            (pos[node, 0] - pw[wi, 0]) * Rw[wi, 0, j]
+                            + (pos[node, 1] - pw[wi, 1]) * Rw[wi, 1, j]
+                            + (pos[node, 2] - pw[wi, 2]) * Rw[wi, 2, j]
+                        )
                 nc = 0
                 for g in range(width):
                     if start + g > M - 2 or not valid[min(start + g, M - 2)]:
                         continue
-                    if could_wrap(w_kind[wi], ls[g, 0], ls[g, 1], ls[g, 2], ls[g + 1, 0], ls[g + 1, 1], ls[g + 1, 2],
-                                  w_radius[wi], w_length[wi], w_dims[wi, 0], w_dims[wi, 1], w_dims[wi, 2], w_axis[wi],
-                                  w_sign[wi]):
+                    if could_wrap(
+                        w_kind[wi],
+                        ls[g, 0],
+                        ls[g, 1],
+                        ls[g, 2],
+                        ls[g + 1, 0],
+                        ls[g + 1, 1],
+                        ls[g + 1, 2],
+                        w_radius[wi],
+                        w_length[wi],
+                        w_dims[wi, 0],
+                        w_dims[wi, 1],
+                        w_dims[wi, 2],
+                        w_axis[wi],
+                        w_sign[wi],
+                    ):
                         cand_gw[nc] = g
                         nc += 1
                 # the first segment the object cuts (mandatory) wins, else the least lengthening wrap
@@ -636,8 +705,21 @@ def evaluate_path(R, p, axis, centre, q, anc, pt_kind, pt_body, pt_loc, pt_coord
                     for j in range(3):
                         a[j] = ls[g, j]
                         b[j] = ls[g + 1, j]
-                    st, S = wrap_segment(w_kind[wi], a, b, w_radius[wi], w_length[wi], w_dims[wi], w_axis[wi],
-                                         w_sign[wi], ta, tb, work, grid, refine)
+                    st, S = wrap_segment(
+                        w_kind[wi],
+                        a,
+                        b,
+                        w_radius[wi],
+                        w_length[wi],
+                        w_dims[wi],
+                        w_axis[wi],
+                        w_sign[wi],
+                        ta,
+                        tb,
+                        work,
+                        grid,
+                        refine,
+                    )
                     if st == MANDATORY:
                         if not pick_mand:
                             pick, pick_mand, best_S = g, True, S
@@ -645,9 +727,12 @@ def evaluate_path(R, p, axis, centre, q, anc, pt_kind, pt_body, pt_loc, pt_coord
                                 best1[j] = ta[j]
                                 best2[j] = tb[j]
                     elif st == WRAPPED and not pick_mand:
-                        change = (_norm3(ta[0] - a[0], ta[1] - a[1], ta[2] - a[2]) + S
-                                  + _norm3(b[0] - tb[0], b[1] - tb[1], b[2] - tb[2])
-                                  - _norm3(b[0] - a[0], b[1] - a[1], b[2] - a[2]))
+                        change = (
+                            _norm3(ta[0] - a[0], ta[1] - a[1], ta[2] - a[2])
+                            + S
+                            + _norm3(b[0] - tb[0], b[1] - tb[1], b[2] - tb[2])
+                            - _norm3(b[0] - a[0], b[1] - a[1], b[2] - a[2])
+                        )
                         # the least change, the first of equal ones (NaN last, as a sort puts it)
                         if pick < 0 or (best_change != best_change and change == change) or change < best_change:
                             pick, best_change, best_S = g, change, S
@@ -708,8 +793,11 @@ def evaluate_path(R, p, axis, centre, q, anc, pt_kind, pt_body, pt_loc, pt_coord
                 total += dd
                 ux, uy, uz = dx / dd, dy / dd, dz / dd
                 for j in range(nq):
-                    r[n, j] -= (ux * (jac[s + 1, j, 0] - jac[s, j, 0]) + uy * (jac[s + 1, j, 1] - jac[s, j, 1])
-                                + uz * (jac[s + 1, j, 2] - jac[s, j, 2]))
+                    r[n, j] -= (
+                        ux * (jac[s + 1, j, 0] - jac[s, j, 0])
+                        + uy * (jac[s + 1, j, 1] - jac[s, j, 1])
+                        + uz * (jac[s + 1, j, 2] - jac[s, j, 2])
+                    )
             L[n] = total
             continue
         for i in range(M):

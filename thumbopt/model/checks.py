@@ -70,8 +70,11 @@ class _Checker:
     def length(self, values, key: str, what: str = "length") -> np.ndarray:
         a = self.finite(values, key, what)
         if (np.abs(a) > MAX_LENGTH_M).any():
-            self.fail(f"{what} {_show(a)} m is beyond {MAX_LENGTH_M:g} m (a unit mistake?)", key,
-                      accepted=f"metres, |x| <= {MAX_LENGTH_M:g}")
+            self.fail(
+                f"{what} {_show(a)} m is beyond {MAX_LENGTH_M:g} m (a unit mistake?)",
+                key,
+                accepted=f"metres, |x| <= {MAX_LENGTH_M:g}",
+            )
         return a
 
     def positive_length(self, value: float, key: str, what: str) -> None:
@@ -94,8 +97,9 @@ class _Checker:
         seen: dict[str, int] = {}
         for i, n in enumerate(names):
             if n in seen:
-                self.fail(f"duplicate {what} name {n!r} (also {key_of(seen[n])})", key_of(i),
-                          accepted=f"unique {what} names")
+                self.fail(
+                    f"duplicate {what} name {n!r} (also {key_of(seen[n])})", key_of(i), accepted=f"unique {what} names"
+                )
             seen[n] = i
 
 
@@ -125,26 +129,38 @@ def check_spec(spec: ModelSpec, file: str | None = None, *, signs: bool = True, 
 def _check_coordinates(c: _Checker, spec: ModelSpec, signs: bool) -> None:
     coords = spec.coordinates
     if not 3 <= len(coords) <= 5:
-        c.fail(f"a thumb model needs 3 to 5 coordinates, this one has {len(coords)}", "coordinate",
-               accepted="3, 4 or 5 coordinates")
+        c.fail(
+            f"a thumb model needs 3 to 5 coordinates, this one has {len(coords)}",
+            "coordinate",
+            accepted="3, 4 or 5 coordinates",
+        )
     c.unique([x.name for x in coords], "coordinate", lambda i: f"coordinate[{i}]")
     c.unique([x.anatomical_dof for x in coords], "anatomical_dof", lambda i: f"coordinate[{i}].anatomical_dof")
     for i, co in enumerate(coords):
         key = f"coordinate[{i}]"
         lo, hi = np.radians(c.finite(np.degrees(co.range_rad), f"{key}.range_deg", "range (deg)"))
         if not lo < hi:
-            c.fail(f"range [{math.degrees(lo):g}, {math.degrees(hi):g}] deg is reversed or empty", f"{key}.range_deg",
-                   accepted="[lower, upper] with lower < upper")
+            c.fail(
+                f"range [{math.degrees(lo):g}, {math.degrees(hi):g}] deg is reversed or empty",
+                f"{key}.range_deg",
+                accepted="[lower, upper] with lower < upper",
+            )
         c.finite(math.degrees(co.default_rad), f"{key}.default_deg", "default (deg)")
         if signs and co.anatomical_sign not in (-1, 1):
-            c.fail(f"anatomical_sign must be +1 or -1, got {co.anatomical_sign}", f"{key}.anatomical_sign",
-                   accepted="1, -1")
+            c.fail(
+                f"anatomical_sign must be +1 or -1, got {co.anatomical_sign}",
+                f"{key}.anatomical_sign",
+                accepted="1, -1",
+            )
     driven: dict[str, int] = {}
     for i, b in enumerate(spec.bodies):
         if b.joint is not None:
             if b.joint.coordinate in driven:
-                c.fail(f"coordinate {b.joint.coordinate!r} drives a second joint (also body[{driven[b.joint.coordinate]}])",
-                       f"body[{i}].joint.coordinate", accepted="one joint per coordinate")
+                c.fail(
+                    f"coordinate {b.joint.coordinate!r} drives a second joint (also body[{driven[b.joint.coordinate]}])",
+                    f"body[{i}].joint.coordinate",
+                    accepted="one joint per coordinate",
+                )
             driven[b.joint.coordinate] = i
     free = [x.name for x in coords if x.name not in driven]
     if free:
@@ -171,8 +187,11 @@ def _check_bodies(c: _Checker, spec: ModelSpec) -> set[str]:
         if b.joint is not None:
             j = b.joint
             if j.coordinate not in coord_names:
-                c.fail(f"joint coordinate {j.coordinate!r} is not a model coordinate", f"{key}.joint.coordinate",
-                       accepted=sorted(coord_names))
+                c.fail(
+                    f"joint coordinate {j.coordinate!r} is not a model coordinate",
+                    f"{key}.joint.coordinate",
+                    accepted=sorted(coord_names),
+                )
             c.axis(j.axis, f"{key}.joint.axis")
             c.finite(j.slope, f"{key}.joint.slope", "slope")
             c.finite(j.intercept, f"{key}.joint.intercept_rad", "intercept")
@@ -235,22 +254,42 @@ def _check_muscles(c: _Checker, spec: ModelSpec, bodies: set[str]) -> None:
         key = f"muscle.{mu.name}"
         f = c.finite(mu.max_isometric_force_N, f"{key}.max_isometric_force_N", "max_isometric_force_N")
         if not 0 < f <= MAX_FORCE_N:
-            c.fail(f"max_isometric_force_N = {float(f):g} N is out of range", f"{key}.max_isometric_force_N",
-                   accepted=f"0 < F <= {MAX_FORCE_N:g} N")
+            c.fail(
+                f"max_isometric_force_N = {float(f):g} N is out of range",
+                f"{key}.max_isometric_force_N",
+                accepted=f"0 < F <= {MAX_FORCE_N:g} N",
+            )
         if not mu.has_path:
             if mu.points:
-                c.fail("a path needs at least 2 points", f"{key}.point", accepted=">= 2 points, or none and a moment_arm_table")
+                c.fail(
+                    "a path needs at least 2 points",
+                    f"{key}.point",
+                    accepted=">= 2 points, or none and a moment_arm_table",
+                )
             if mu.moment_arm_table is None:
-                c.fail("a muscle needs a path (>= 2 points) or a moment_arm_table", key,
-                       accepted="point tables, or moment_arm_table = " + ", ".join(MOMENT_ARM_TABLES))
+                c.fail(
+                    "a muscle needs a path (>= 2 points) or a moment_arm_table",
+                    key,
+                    accepted="point tables, or moment_arm_table = " + ", ".join(MOMENT_ARM_TABLES),
+                )
             if mu.moment_arm_table not in MOMENT_ARM_TABLES:
-                c.fail(f"unknown moment_arm_table {mu.moment_arm_table!r}", f"{key}.moment_arm_table",
-                       accepted=MOMENT_ARM_TABLES)
+                c.fail(
+                    f"unknown moment_arm_table {mu.moment_arm_table!r}",
+                    f"{key}.moment_arm_table",
+                    accepted=MOMENT_ARM_TABLES,
+                )
             if mu.name not in table_muscles:
-                c.fail(f"the {mu.moment_arm_table} table has no moment arms for {mu.name!r}", f"{key}.moment_arm_table",
-                       accepted="a path, or one of " + ", ".join(sorted(table_muscles)))
+                c.fail(
+                    f"the {mu.moment_arm_table} table has no moment arms for {mu.name!r}",
+                    f"{key}.moment_arm_table",
+                    accepted="a path, or one of " + ", ".join(sorted(table_muscles)),
+                )
         elif mu.moment_arm_table is not None and mu.moment_arm_table not in MOMENT_ARM_TABLES:
-            c.fail(f"unknown moment_arm_table {mu.moment_arm_table!r}", f"{key}.moment_arm_table", accepted=MOMENT_ARM_TABLES)
+            c.fail(
+                f"unknown moment_arm_table {mu.moment_arm_table!r}",
+                f"{key}.moment_arm_table",
+                accepted=MOMENT_ARM_TABLES,
+            )
         for k, p in enumerate(mu.points):
             _check_point(c, p, f"{key}.point[{k}]", bodies, coord_names)
         _check_coincident(c, spec, mu.points, key)
@@ -261,8 +300,11 @@ def _check_muscles(c: _Checker, spec: ModelSpec, bodies: set[str]) -> None:
             if pw.wrap not in wrap_names:
                 c.fail(f"wrap object {pw.wrap!r} does not exist", f"{wkey}.object", accepted=sorted(wrap_names))
             if pw.start >= 1 and pw.end >= 1 and pw.start > pw.end:
-                c.fail(f"reversed point range {pw.start}..{pw.end}: the wrap would never apply", wkey,
-                       accepted="start <= end (-1: the first or last point)")
+                c.fail(
+                    f"reversed point range {pw.start}..{pw.end}: the wrap would never apply",
+                    wkey,
+                    accepted="start <= end (-1: the first or last point)",
+                )
 
 
 def _check_point(c: _Checker, p: PathPoint, key: str, bodies: set[str], coords: set[str]) -> None:
@@ -271,28 +313,38 @@ def _check_point(c: _Checker, p: PathPoint, key: str, bodies: set[str], coords: 
     c.length(p.location_m, f"{key}.location_m", "location")
     if p.kind == "conditional":
         if p.coordinate not in coords:
-            c.fail(f"coordinate {p.coordinate!r} is not a model coordinate", f"{key}.coordinate", accepted=sorted(coords))
+            c.fail(
+                f"coordinate {p.coordinate!r} is not a model coordinate", f"{key}.coordinate", accepted=sorted(coords)
+            )
         if p.range_rad is None:
             c.fail("a conditional point without a range", f"{key}.range_deg", accepted="[lower, upper] in degrees")
         lo, hi = np.radians(c.finite(np.degrees(p.range_rad), f"{key}.range_deg", "range (deg)"))
         if not lo <= hi:
-            c.fail(f"reversed range [{math.degrees(lo):g}, {math.degrees(hi):g}] deg", f"{key}.range_deg",
-                   accepted="[lower, upper] with lower <= upper")
+            c.fail(
+                f"reversed range [{math.degrees(lo):g}, {math.degrees(hi):g}] deg",
+                f"{key}.range_deg",
+                accepted="[lower, upper] with lower <= upper",
+            )
     elif p.kind == "moving":
         if not p.terms:
             c.fail("a moving point without terms", f"{key}.term", accepted="at least one term")
         for t_i, t in enumerate(p.terms):
             tkey = f"{key}.term[{t_i}]"
             if t.coordinate not in coords:
-                c.fail(f"coordinate {t.coordinate!r} is not a model coordinate", f"{tkey}.coordinate",
-                       accepted=sorted(coords))
+                c.fail(
+                    f"coordinate {t.coordinate!r} is not a model coordinate",
+                    f"{tkey}.coordinate",
+                    accepted=sorted(coords),
+                )
             c.axis(t.axis, f"{tkey}.axis")
             fd = t.function.to_dict()
             for name, v in fd.items():
                 if name != "type":
                     c.finite(v, f"{tkey}.function.{name}", f"function {name}")
             if fd["type"] == "polynomial" and not fd["coefficients"]:
-                c.fail("a polynomial without coefficients", f"{tkey}.function.coefficients", accepted=">= 1 coefficient")
+                c.fail(
+                    "a polynomial without coefficients", f"{tkey}.function.coefficients", accepted=">= 1 coefficient"
+                )
     elif p.kind != "fixed":
         c.fail(f"unknown point kind {p.kind!r}", f"{key}.kind", accepted="fixed, conditional, moving")
 
@@ -305,8 +357,11 @@ def _check_coincident(c: _Checker, spec: ModelSpec, points: tuple[PathPoint, ...
             continue
         here = _rigid_root(spec, p.body, p.location_m)
         if prev is not None and prev[0] == here[0] and float(np.linalg.norm(prev[1] - here[1])) < COINCIDENT_M:
-            c.fail(f"points {k - 1} and {k} coincide (on {p.body!r}): the segment between them has no direction",
-                   f"{key}.point[{k}]", accepted="consecutive points at distinct places")
+            c.fail(
+                f"points {k - 1} and {k} coincide (on {p.body!r}): the segment between them has no direction",
+                f"{key}.point[{k}]",
+                accepted="consecutive points at distinct places",
+            )
         prev = here
 
 
@@ -316,8 +371,14 @@ def _check_tip(c: _Checker, spec: ModelSpec, bodies: set[str]) -> None:
     tip = c.length(spec.tip_location_m, "model.tip_location_m", "tip location")
     body = next((b for b in spec.bodies if b.name == spec.tip_body), None)
     if body is None or body.joint is None:
-        c.fail(f"tip body {spec.tip_body!r} is not moved by a joint", "model.tip_body",
-               accepted="the body moved by the IP joint (distal phalanx)")
+        c.fail(
+            f"tip body {spec.tip_body!r} is not moved by a joint",
+            "model.tip_body",
+            accepted="the body moved by the IP joint (distal phalanx)",
+        )
     if float(np.linalg.norm(tip - np.asarray(body.child_offset_m))) < COINCIDENT_M:
-        c.fail("the tip point is the IP joint centre: the tip frame has no direction", "model.tip_location_m",
-               accepted="a point on the distal phalanx away from its joint centre")
+        c.fail(
+            "the tip point is the IP joint centre: the tip frame has no direction",
+            "model.tip_location_m",
+            accepted="a point on the distal phalanx away from its joint centre",
+        )

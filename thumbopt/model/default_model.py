@@ -75,8 +75,11 @@ def with_max_forces(spec: ModelSpec, which: str = "imaging") -> ModelSpec:
     for m in spec.muscles:
         if m.name in forces:
             src = params[m.name].imaging_source if which == "imaging" else "PCSA x 35.4 N/cm^2 (Brand 1981)"
-            m = replace(m, max_isometric_force_N=float(forces[m.name]),
-                        source=m.source + f"; max_isometric_force_N: {which} set ({src})")
+            m = replace(
+                m,
+                max_isometric_force_N=float(forces[m.name]),
+                source=m.source + f"; max_isometric_force_N: {which} set ({src})",
+            )
         muscles.append(m)
     return spec.with_muscles(tuple(muscles))
 
@@ -91,8 +94,10 @@ def with_literature_intrinsics(spec: ModelSpec, which: str = "imaging") -> Model
             name=m,
             max_isometric_force_N=float(forces[m]),
             moment_arm_table="smutz1998",
-            source=("no path yet: Smutz et al. 1998 moment arms via Valero-Cuevas et al. 2003 Table 1 "
-                    f"(thumbopt/data/smutz_1998_moment_arms.csv); max force {which} set"),
+            source=(
+                "no path yet: Smutz et al. 1998 moment arms via Valero-Cuevas et al. 2003 Table 1 "
+                f"(thumbopt/data/smutz_1998_moment_arms.csv); max force {which} set"
+            ),
             confidence="from-secondary-source",
         )
         for m in missing

@@ -85,8 +85,12 @@ def muscle_parameters() -> dict[str, MuscleParameters]:
     out = {}
     for r in _read("muscle_parameters.csv"):
         out[r["muscle"]] = MuscleParameters(
-            r["muscle"], float(r["pcsa_mean_cm2"]), float(r["pcsa_sd_cm2"]), float(r["imaging_max_force_N"]),
-            r["pcsa_source"], r["imaging_source"],
+            r["muscle"],
+            float(r["pcsa_mean_cm2"]),
+            float(r["pcsa_sd_cm2"]),
+            float(r["imaging_max_force_N"]),
+            r["pcsa_source"],
+            r["imaging_source"],
         )
     return out
 

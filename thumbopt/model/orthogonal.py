@@ -107,11 +107,17 @@ class OrthogonalThumbModel:
     def __post_init__(self) -> None:
         pair = tuple(self.torque_components)
         if pair not in TORQUE_PAIRS:
-            raise InputError(f"unknown tip torque pair {self.torque_components!r}", key="torque_components",
-                             accepted=["".join(t) for t in TORQUE_PAIRS])
+            raise InputError(
+                f"unknown tip torque pair {self.torque_components!r}",
+                key="torque_components",
+                accepted=["".join(t) for t in TORQUE_PAIRS],
+            )
         object.__setattr__(self, "torque_components", pair)
-        for key, value, accepted in (("cmc_order", self.cmc_order, JOINT_ORDERS), ("mp_order", self.mp_order, JOINT_ORDERS),
-                                     ("abduction_moves_tip", self.abduction_moves_tip, ABDUCTION_SIDES)):
+        for key, value, accepted in (
+            ("cmc_order", self.cmc_order, JOINT_ORDERS),
+            ("mp_order", self.mp_order, JOINT_ORDERS),
+            ("abduction_moves_tip", self.abduction_moves_tip, ABDUCTION_SIDES),
+        ):
             if value not in accepted:
                 raise InputError(f"unknown {key} {value!r}", key=key, accepted=accepted)
 
@@ -143,7 +149,9 @@ class OrthogonalThumbModel:
         abd = ABDUCTION_AXIS if self.abduction_moves_tip == "radial" else -ABDUCTION_AXIS
         plan: list[tuple[int, np.ndarray, int | None]] = []
         for (flex, ab), order, bone in (((0, 1), self.cmc_order, 0), ((2, 3), self.mp_order, 1)):
-            first, second = ((flex, FLEXION_AXIS), (ab, abd)) if order == "flexion_first" else ((ab, abd), (flex, FLEXION_AXIS))
+            first, second = (
+                ((flex, FLEXION_AXIS), (ab, abd)) if order == "flexion_first" else ((ab, abd), (flex, FLEXION_AXIS))
+            )
             plan += [(first[0], first[1], None), (second[0], second[1], bone)]
         return plan + [(4, FLEXION_AXIS, 2)]
 
@@ -197,8 +205,9 @@ class OrthogonalThumbModel:
                     mean[i, k], sd[i, k] = e.mean_mm * 1e-3, e.sd_mm * 1e-3
         return mean, sd
 
-    def c_matrix(self, q: np.ndarray, *, moment_arms: np.ndarray, max_force_N: np.ndarray,
-                 bone_lengths: np.ndarray | None = None) -> np.ndarray:
+    def c_matrix(
+        self, q: np.ndarray, *, moment_arms: np.ndarray, max_force_N: np.ndarray, bone_lengths: np.ndarray | None = None
+    ) -> np.ndarray:
         """(N, 5, n_muscles) = (J_s^T)^-1 R diag(F_max); NaN where J_s is near singular.
 
         ``moment_arms`` (N, 5, n_muscles) m, anatomical signs; ``max_force_N`` (n_muscles,) or

@@ -78,7 +78,9 @@ _FUNCTION_TAGS = {
     "MultivariatePolynomialFunction",
     "ExpressionBasedFunction",
 }
-_SUPPORTED_FUNCTIONS = "Constant, LinearFunction, SimmSpline, NaturalCubicSpline, PiecewiseLinearFunction, PolynomialFunction"
+_SUPPORTED_FUNCTIONS = (
+    "Constant, LinearFunction, SimmSpline, NaturalCubicSpline, PiecewiseLinearFunction, PolynomialFunction"
+)
 _SUPPORTED_JOINTS = ("CustomJoint", "WeldJoint", "PinJoint")
 _SUPPORTED_WRAPS = ("WrapCylinder", "WrapEllipsoid", "WrapSphere")
 #: Document versions read: the layout with joints inside bodies (OpenSim 1.x/2.x; the Holzbaur file is
@@ -196,7 +198,9 @@ class OsimDocument:
 # ============================================================================ parsing helpers
 def _add_body(doc: OsimDocument, name: str, file: str) -> None:
     if name in doc.bodies:
-        raise ModelFormatError(f"duplicate body name {name!r}", file=file, key=f"Body {name!r}", accepted="unique body names")
+        raise ModelFormatError(
+            f"duplicate body name {name!r}", file=file, key=f"Body {name!r}", accepted="unique body names"
+        )
     doc.bodies.add(name)
 
 
@@ -211,8 +215,9 @@ def _floats(text: str | None, file: str, key: str, n: int | None = None) -> np.n
         raise ModelFormatError(f"expected {n} numbers, got {vals.size}", file=file, key=key)
     if not np.isfinite(vals).all():
         bad = "NaN" if np.isnan(vals).any() else "infinite"
-        raise ModelFormatError(f"the value is {bad}: {text.strip()[:60]!r}", file=file, key=key,
-                               accepted="finite numbers")
+        raise ModelFormatError(
+            f"the value is {bad}: {text.strip()[:60]!r}", file=file, key=key, accepted="finite numbers"
+        )
     return vals
 
 
@@ -242,8 +247,9 @@ def _parse_function(el: ET.Element | None, file: str, key: str) -> Function | No
         fn_children = [c for c in inner if c.tag in _FUNCTION_TAGS]
         if len(fn_children) != 1:
             tags = ", ".join(c.tag for c in inner)
-            raise UnsupportedElementError(f"cannot read function element(s) <{tags}>", file=file, key=key,
-                                          accepted=_SUPPORTED_FUNCTIONS)
+            raise UnsupportedElementError(
+                f"cannot read function element(s) <{tags}>", file=file, key=key, accepted=_SUPPORTED_FUNCTIONS
+            )
         el = fn_children[0]
     tag = el.tag
     where = f"{key}/{tag}"
@@ -272,8 +278,9 @@ def _parse_function(el: ET.Element | None, file: str, key: str) -> Function | No
             raise ModelFormatError(str(exc), file=file, key=where) from None
     if tag == "PolynomialFunction":
         return Polynomial(tuple(_floats(_text(el, "coefficients"), file, where + "/coefficients")))
-    raise UnsupportedElementError(f"function type <{tag}> cannot be evaluated", file=file, key=where,
-                                  accepted=_SUPPORTED_FUNCTIONS)
+    raise UnsupportedElementError(
+        f"function type <{tag}> cannot be evaluated", file=file, key=where, accepted=_SUPPORTED_FUNCTIONS
+    )
 
 
 def _parse_coordinate(c: ET.Element, joint: str, file: str) -> OsimCoordinate:
@@ -283,8 +290,12 @@ def _parse_coordinate(c: ET.Element, joint: str, file: str) -> OsimCoordinate:
     rng_text = _text(c, "range")
     rng = _floats(rng_text, file, key + "/range", 2) if rng_text else np.array(OPENSIM_DEFAULT_RANGE)
     if not rng[0] < rng[1]:
-        raise ModelFormatError(f"range {rng_text!r} is reversed or empty", file=file, key=key + "/range",
-                               accepted="'lower upper' with lower < upper")
+        raise ModelFormatError(
+            f"range {rng_text!r} is reversed or empty",
+            file=file,
+            key=key + "/range",
+            accepted="'lower upper' with lower < upper",
+        )
     locked = (_text(c, "locked") or "false").lower() == "true"
     return OsimCoordinate(name, joint, default, (float(rng[0]), float(rng[1])), locked)
 
@@ -298,19 +309,31 @@ def _parse_spatial_transform(
     for ta in st.findall("TransformAxis"):
         tname = ta.get("name") or ""
         key = f"CustomJoint {joint!r}/TransformAxis {tname!r}"
-        kind = "rotation" if tname.startswith("rotation") else "translation" if tname.startswith("translation") else None
+        kind = (
+            "rotation" if tname.startswith("rotation") else "translation" if tname.startswith("translation") else None
+        )
         if kind is None:
-            raise ModelFormatError(f"TransformAxis name {tname!r} is neither rotationN nor translationN", file=file, key=key)
+            raise ModelFormatError(
+                f"TransformAxis name {tname!r} is neither rotationN nor translationN", file=file, key=key
+            )
         axis = _floats(_text(ta, "axis"), file, key + "/axis", 3)
         with np.errstate(over="ignore"):
             length = float(np.linalg.norm(axis))
         if not MIN_AXIS_NORM <= length < np.inf:
-            raise ModelFormatError(f"axis {_text(ta, 'axis')!r} has length {length:g}", file=file,
-                                   key=key + "/axis", accepted=f"a vector of length >= {MIN_AXIS_NORM:g}")
+            raise ModelFormatError(
+                f"axis {_text(ta, 'axis')!r} has length {length:g}",
+                file=file,
+                key=key + "/axis",
+                accepted=f"a vector of length >= {MIN_AXIS_NORM:g}",
+            )
         coords = (_text(ta, "coordinates") or "").split()
         if len(coords) > 1:
-            raise UnsupportedElementError("a TransformAxis driven by more than one coordinate", file=file, key=key,
-                                          accepted="zero or one coordinate per TransformAxis")
+            raise UnsupportedElementError(
+                "a TransformAxis driven by more than one coordinate",
+                file=file,
+                key=key,
+                accepted="zero or one coordinate per TransformAxis",
+            )
         fn_el = None
         for ch in ta:
             if isinstance(ch.tag, str) and (ch.tag in _FUNCTION_TAGS or ch.tag == "function"):
@@ -364,14 +387,22 @@ def _parse_wrapset(body_el: ET.Element, body: str, file: str, out: dict[str, Osi
             if q in ("x", "y", "z"):
                 q = "+" + q
             if q not in ("all", "+x", "-x", "+y", "-y", "+z", "-z"):
-                raise ModelFormatError(f"unknown quadrant {quadrant!r}", file=file, key=key + "/quadrant",
-                                       accepted="all, x, +x, -x, y, +y, -y, z, +z, -z")
+                raise ModelFormatError(
+                    f"unknown quadrant {quadrant!r}",
+                    file=file,
+                    key=key + "/quadrant",
+                    accepted="all, x, +x, -x, y, +y, -y, z, +z, -z",
+                )
             radius = float(_floats(_text(w, "radius") or "0", file, key + "/radius", 1)[0])
             length = float(_floats(_text(w, "length") or "0", file, key + "/length", 1)[0])
             dims = _floats(_text(w, "dimensions") or "0 0 0", file, key + "/dimensions", 3)
             if name in out:
-                raise ModelFormatError(f"duplicate wrap object name {name!r} (also on body {out[name].body!r})",
-                                       file=file, key=key, accepted="unique wrap object names")
+                raise ModelFormatError(
+                    f"duplicate wrap object name {name!r} (also on body {out[name].body!r})",
+                    file=file,
+                    key=key,
+                    accepted="unique wrap object names",
+                )
             out[name] = OsimWrap(name, w.tag, body, spatial.body_fixed_xyz(rot), trans, radius, length, dims, q, active)
 
 
@@ -402,18 +433,29 @@ def _parse_points(gp: ET.Element, muscle: str, file: str) -> tuple[OsimPoint, ..
                 moving.append((coord, fn))
             pts.append(OsimPoint("MovingPathPoint", body, loc, moving=tuple(moving), name=name))
         else:
-            raise UnsupportedElementError(f"path point type <{tag}>", file=file, key=key,
-                                          accepted="PathPoint, ConditionalPathPoint, MovingPathPoint")
+            raise UnsupportedElementError(
+                f"path point type <{tag}>",
+                file=file,
+                key=key,
+                accepted="PathPoint, ConditionalPathPoint, MovingPathPoint",
+            )
         if len(pts) > 1 and _coincident(pts[-2], pts[-1]):
-            raise ModelFormatError(f"path points {len(pts) - 1} and {len(pts)} are at the same place on body {body!r}: "
-                                   "the segment between them has no direction", file=file, key=key,
-                                   accepted="consecutive points at distinct places")
+            raise ModelFormatError(
+                f"path points {len(pts) - 1} and {len(pts)} are at the same place on body {body!r}: "
+                "the segment between them has no direction",
+                file=file,
+                key=key,
+                accepted="consecutive points at distinct places",
+            )
     return tuple(pts)
 
 
 def _coincident(a: OsimPoint, b: OsimPoint) -> bool:
-    return (a.kind == b.kind == "PathPoint" and a.body == b.body
-            and float(np.linalg.norm(a.location - b.location)) < COINCIDENT_M)
+    return (
+        a.kind == b.kind == "PathPoint"
+        and a.body == b.body
+        and float(np.linalg.norm(a.location - b.location)) < COINCIDENT_M
+    )
 
 
 def _parse_wraps_of_path(gp: ET.Element, muscle: str, file: str) -> tuple[tuple[str, int, int], ...]:
@@ -423,7 +465,9 @@ def _parse_wraps_of_path(gp: ET.Element, muscle: str, file: str) -> tuple[tuple[
         if not obj:
             raise ModelFormatError("PathWrap without wrap_object", file=file, key=f"muscle {muscle!r}/PathWrap")
         rng_text = _text(w, "range")
-        rng = _floats(rng_text, file, f"muscle {muscle!r}/PathWrap {obj!r}/range", 2) if rng_text else np.array([-1, -1])
+        rng = (
+            _floats(rng_text, file, f"muscle {muscle!r}/PathWrap {obj!r}/range", 2) if rng_text else np.array([-1, -1])
+        )
         out.append((obj, int(rng[0]), int(rng[1])))
     return tuple(out)
 
@@ -437,8 +481,12 @@ def _parse_xml(raw: bytes, file: str) -> ET.Element:
     except (LookupError, ValueError) as exc:  # an unknown or multi-byte encoding declaration
         m = re.match(rb"\s*<\?xml[^>]*encoding\s*=\s*[\"']([^\"']*)", raw)
         declared = m.group(1).decode("ascii", "replace") if m else "?"
-        raise ModelFormatError(f"cannot read the XML encoding declared as {declared!r} ({exc})", file=file,
-                               key="<?xml encoding?>", accepted="UTF-8, US-ASCII, ISO-8859-1 (latin-1), UTF-16") from None
+        raise ModelFormatError(
+            f"cannot read the XML encoding declared as {declared!r} ({exc})",
+            file=file,
+            key="<?xml encoding?>",
+            accepted="UTF-8, US-ASCII, ISO-8859-1 (latin-1), UTF-16",
+        ) from None
     except RecursionError:
         raise ModelFormatError("the XML nests elements too deeply", file=file) from None
     if root.tag != "OpenSimDocument":
@@ -454,10 +502,13 @@ def _document_version(root: ET.Element, file: str) -> int:
     try:
         version = int(text)
     except ValueError:
-        raise ModelFormatError(f"bad document Version {text!r}", file=file, key=key, accepted=SUPPORTED_VERSIONS) from None
+        raise ModelFormatError(
+            f"bad document Version {text!r}", file=file, key=key, accepted=SUPPORTED_VERSIONS
+        ) from None
     if not any(lo <= version < hi for lo, hi in (LEGACY_VERSIONS, OPENSIM4_VERSIONS)):
-        raise ModelFormatError(f"unsupported document Version {version}", file=file, key=key,
-                               accepted=SUPPORTED_VERSIONS)
+        raise ModelFormatError(
+            f"unsupported document Version {version}", file=file, key=key, accepted=SUPPORTED_VERSIONS
+        )
     return version
 
 
@@ -511,16 +562,25 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
         for c in coord_els:
             oc = _parse_coordinate(c, name, file)
             if oc.name in doc.coordinates:
-                raise ModelFormatError(f"duplicate coordinate name {oc.name!r} (also in joint {doc.coordinates[oc.name].joint!r})",
-                                       file=file, key=f"Coordinate {oc.name!r} of joint {name!r}",
-                                       accepted="unique coordinate names")
+                raise ModelFormatError(
+                    f"duplicate coordinate name {oc.name!r} (also in joint {doc.coordinates[oc.name].joint!r})",
+                    file=file,
+                    key=f"Coordinate {oc.name!r} of joint {name!r}",
+                    accepted="unique coordinate names",
+                )
             doc.coordinates[oc.name] = oc
             coords.append(oc.name)
         if axes is None:  # PinJoint: rotation about z of the joint frame
-            axes = (TransformAxis("rotation", np.array([0.0, 0.0, 1.0]), coords[0] if coords else None, Linear(1.0, 0.0)),)
+            axes = (
+                TransformAxis("rotation", np.array([0.0, 0.0, 1.0]), coords[0] if coords else None, Linear(1.0, 0.0)),
+            )
         if child in doc.joints:
-            raise ModelFormatError(f"body {child!r} is the child of two joints ({doc.joints[child].name!r}, {name!r})",
-                                   file=file, key=f"{kind} {name!r}", accepted="one joint per body")
+            raise ModelFormatError(
+                f"body {child!r} is the child of two joints ({doc.joints[child].name!r}, {name!r})",
+                file=file,
+                key=f"{kind} {name!r}",
+                accepted="one joint per body",
+            )
         doc.joints[child] = OsimJoint(name, kind, parent, child, pofs, cofs, axes, tuple(coords))
 
     if doc.legacy:
@@ -578,8 +638,12 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
         dep = _text(c, "dependent_coordinate_name")
         ind = (_text(c, "independent_coordinate_names") or "").split()
         if not dep or len(ind) != 1:
-            raise UnsupportedElementError("coupler without exactly one independent coordinate", file=file, key=key,
-                                          accepted="one independent coordinate")
+            raise UnsupportedElementError(
+                "coupler without exactly one independent coordinate",
+                file=file,
+                key=key,
+                accepted="one independent coordinate",
+            )
         fn = _parse_function(c.find("coupled_coordinates_function"), file, key + "/coupled_coordinates_function")
         if fn is None:
             raise ModelFormatError("coupler without a function", file=file, key=key)
@@ -600,9 +664,12 @@ def parse_osim(path: str | Path, *, missing_transform_function: str = "auto") ->
         else:
             fmax = float(_floats(fmax_text, file, f"muscle {name!r}/max_isometric_force", 1)[0])
         if name in doc.muscles:
-            raise ModelFormatError(f"duplicate muscle name {name!r}", file=file, key=f"{mu.tag} {name!r}",
-                                   accepted="unique muscle names")
-        doc.muscles[name] = OsimMuscle(name, mu.tag, fmax, _parse_points(gp, name, file), _parse_wraps_of_path(gp, name, file))
+            raise ModelFormatError(
+                f"duplicate muscle name {name!r}", file=file, key=f"{mu.tag} {name!r}", accepted="unique muscle names"
+            )
+        doc.muscles[name] = OsimMuscle(
+            name, mu.tag, fmax, _parse_points(gp, name, file), _parse_wraps_of_path(gp, name, file)
+        )
     return doc
 
 
@@ -616,11 +683,18 @@ def coordinate_values(doc: OsimDocument, overrides: dict[str, float] | None = No
     values = {name: c.default for name, c in doc.coordinates.items()}
     for name, v in (overrides or {}).items():
         if name not in doc.coordinates:
-            raise ModelFormatError(f"no coordinate {name!r} in the model", file=doc.path, key="fixed posture",
-                                   accepted=sorted(doc.coordinates))
+            raise ModelFormatError(
+                f"no coordinate {name!r} in the model",
+                file=doc.path,
+                key="fixed posture",
+                accepted=sorted(doc.coordinates),
+            )
         if name in doc.couplers:
-            raise ModelFormatError(f"coordinate {name!r} is set by coupler {doc.couplers[name].name!r} and cannot be fixed",
-                                   file=doc.path, key="fixed posture")
+            raise ModelFormatError(
+                f"coordinate {name!r} is set by coupler {doc.couplers[name].name!r} and cannot be fixed",
+                file=doc.path,
+                key="fixed posture",
+            )
         values[name] = float(v)
     pending = dict(doc.couplers)
     for _ in range(len(pending) + 1):
@@ -629,16 +703,20 @@ def coordinate_values(doc: OsimDocument, overrides: dict[str, float] | None = No
             if cp.independent in pending:
                 continue
             if cp.independent not in values:
-                raise ModelFormatError(f"coupler independent coordinate {cp.independent!r} does not exist",
-                                       file=doc.path, key=f"CoordinateCouplerConstraint {cp.name!r}")
+                raise ModelFormatError(
+                    f"coupler independent coordinate {cp.independent!r} does not exist",
+                    file=doc.path,
+                    key=f"CoordinateCouplerConstraint {cp.name!r}",
+                )
             values[dep] = cp.scale * float(cp.function(np.array(values[cp.independent])))
             del pending[dep]
             progressed = True
         if not progressed:
             break
     if pending:
-        raise ModelFormatError("circular coordinate coupler constraints", file=doc.path,
-                               key=", ".join(cp.name for cp in pending.values()))
+        raise ModelFormatError(
+            "circular coordinate coupler constraints", file=doc.path, key=", ".join(cp.name for cp in pending.values())
+        )
     return values
 
 
@@ -650,8 +728,12 @@ def joint_transform(doc: OsimDocument, joint: OsimJoint, values: dict[str, float
     joint frame F: ``X_parent_child = X_PF * (R1 R2 R3, sum t_i a_i) * inv(X_BM)``.
     """
     if joint.kind.startswith("unsupported:"):
-        raise UnsupportedElementError(f"joint type <{joint.kind.split(':', 1)[1]}>", file=doc.path,
-                                      key=f"joint {joint.name!r}", accepted=", ".join(_SUPPORTED_JOINTS))
+        raise UnsupportedElementError(
+            f"joint type <{joint.kind.split(':', 1)[1]}>",
+            file=doc.path,
+            key=f"joint {joint.name!r}",
+            accepted=", ".join(_SUPPORTED_JOINTS),
+        )
     R = np.eye(3)
     p = np.zeros(3)
     for ta in joint.axes:
@@ -707,31 +789,53 @@ def _thumb_joint(doc: OsimDocument, child: str, parent: str) -> tuple[OsimJoint,
     """The joint moving ``child`` on ``parent``: it must be a single revolute axis (LinearFunction)."""
     j = doc.joints.get(child)
     if j is None:
-        raise ModelFormatError(f"missing body {child!r} of the thumb chain", file=doc.path, key=f"body {child!r}",
-                               accepted=" -> ".join(THUMB_CHAIN))
+        raise ModelFormatError(
+            f"missing body {child!r} of the thumb chain",
+            file=doc.path,
+            key=f"body {child!r}",
+            accepted=" -> ".join(THUMB_CHAIN),
+        )
     if j.parent != parent:
-        raise ModelFormatError(f"body {child!r} hangs on {j.parent!r}, not on {parent!r}", file=doc.path,
-                               key=f"joint {j.name!r}", accepted=" -> ".join(THUMB_CHAIN))
+        raise ModelFormatError(
+            f"body {child!r} hangs on {j.parent!r}, not on {parent!r}",
+            file=doc.path,
+            key=f"joint {j.name!r}",
+            accepted=" -> ".join(THUMB_CHAIN),
+        )
     if j.kind.startswith("unsupported:"):
-        raise UnsupportedElementError(f"thumb joint type <{j.kind.split(':', 1)[1]}>", file=doc.path,
-                                      key=f"joint {j.name!r}", accepted="CustomJoint or PinJoint with one rotation")
+        raise UnsupportedElementError(
+            f"thumb joint type <{j.kind.split(':', 1)[1]}>",
+            file=doc.path,
+            key=f"joint {j.name!r}",
+            accepted="CustomJoint or PinJoint with one rotation",
+        )
     moving = [ta for ta in j.axes if ta.coordinate is not None and not isinstance(ta.function, Constant)]
     if len(moving) != 1 or moving[0].kind != "rotation":
         raise UnsupportedElementError(
-            "thumb joint must rotate about exactly one coordinate-driven axis", file=doc.path, key=f"joint {j.name!r}",
+            "thumb joint must rotate about exactly one coordinate-driven axis",
+            file=doc.path,
+            key=f"joint {j.name!r}",
             accepted="one rotation TransformAxis with a LinearFunction of one coordinate; all others Constant 0",
         )
     ta = moving[0]
     assert ta.coordinate is not None  # `moving` holds coordinate-driven axes only
     if not isinstance(ta.function, Linear):
-        raise UnsupportedElementError(f"thumb joint axis function {type(ta.function).__name__}", file=doc.path,
-                                      key=f"joint {j.name!r}/{ta.kind}", accepted="LinearFunction")
+        raise UnsupportedElementError(
+            f"thumb joint axis function {type(ta.function).__name__}",
+            file=doc.path,
+            key=f"joint {j.name!r}/{ta.kind}",
+            accepted="LinearFunction",
+        )
     for other in j.axes:
         if other is ta:
             continue
         if not (isinstance(other.function, Constant) and other.function.value == 0.0):
-            raise UnsupportedElementError("thumb joint has a second non-zero transform axis", file=doc.path,
-                                          key=f"joint {j.name!r}", accepted="all other TransformAxes Constant 0")
+            raise UnsupportedElementError(
+                "thumb joint has a second non-zero transform axis",
+                file=doc.path,
+                key=f"joint {j.name!r}",
+                accepted="all other TransformAxes Constant 0",
+            )
     return j, ThumbAxis(ta.coordinate, ta.axis, ta.function)
 
 
@@ -747,8 +851,12 @@ def _compose_spline(fn: Function, coupler: OsimCoupler | None, file: str, key: s
     if isinstance(fn, Constant):
         return fn
     if not isinstance(fn, Linear):
-        raise UnsupportedElementError("a non-linear transform of a coupled coordinate", file=file, key=key,
-                                      accepted="LinearFunction of a coupler-driven coordinate")
+        raise UnsupportedElementError(
+            "a non-linear transform of a coupled coordinate",
+            file=file,
+            key=key,
+            accepted="LinearFunction of a coupler-driven coordinate",
+        )
     a, b = fn.slope * coupler.scale, fn.intercept
     if isinstance(inner, SimmSpline):
         return SimmSpline(inner.x, tuple(a * y + b for y in inner.y))
@@ -758,28 +866,42 @@ def _compose_spline(fn: Function, coupler: OsimCoupler | None, file: str, key: s
         return PiecewiseLinear(inner.x, tuple(a * y + b for y in inner.y))
     if isinstance(inner, Constant):
         return Constant(a * inner.value + b)
-    raise UnsupportedElementError(f"coupler function {type(inner).__name__}", file=file, key=key,
-                                  accepted="SimmSpline, NaturalCubicSpline, LinearFunction, PiecewiseLinearFunction")
+    raise UnsupportedElementError(
+        f"coupler function {type(inner).__name__}",
+        file=file,
+        key=key,
+        accepted="SimmSpline, NaturalCubicSpline, LinearFunction, PiecewiseLinearFunction",
+    )
 
 
 def _chain_joints(doc: OsimDocument, chain: tuple[str, ...]) -> list[tuple[OsimJoint, ThumbAxis]]:
     """The revolute joint (and its moving axis) of each chain body; thumb coordinates must be independent."""
     base = chain[0]
     if base not in doc.bodies:
-        raise ModelFormatError(f"missing base body {base!r}", file=doc.path, key=f"body {base!r}",
-                               accepted=" -> ".join(chain))
+        raise ModelFormatError(
+            f"missing base body {base!r}", file=doc.path, key=f"body {base!r}", accepted=" -> ".join(chain)
+        )
     joints = [_thumb_joint(doc, child, parent) for parent, child in pairwise(chain)]
     for _, ta in joints:
         if ta.coordinate in doc.couplers:
-            raise UnsupportedElementError(f"thumb coordinate {ta.coordinate!r} is itself driven by a coupler",
-                                          file=doc.path, key=f"coordinate {ta.coordinate!r}",
-                                          accepted="independent thumb coordinates")
+            raise UnsupportedElementError(
+                f"thumb coordinate {ta.coordinate!r} is itself driven by a coupler",
+                file=doc.path,
+                key=f"coordinate {ta.coordinate!r}",
+                accepted="independent thumb coordinates",
+            )
     return joints
 
 
-def check_fixed_posture(doc: OsimDocument, fixed_rad: dict[str, float], *, chain: tuple[str, ...] = THUMB_CHAIN,
-                        allow_out_of_range: bool = False, key: str = "fixed posture",
-                        hint: str = "allow_out_of_range=True") -> None:
+def check_fixed_posture(
+    doc: OsimDocument,
+    fixed_rad: dict[str, float],
+    *,
+    chain: tuple[str, ...] = THUMB_CHAIN,
+    allow_out_of_range: bool = False,
+    key: str = "fixed posture",
+    hint: str = "allow_out_of_range=True",
+) -> None:
     """Refuse a fixed posture of non-thumb coordinates that names a thumb coordinate or an unknown
     or coupler-driven one, is not finite, or (unless ``allow_out_of_range``) lies outside the
     coordinate's range. ``key`` names where the values came from (``--wrist``), ``hint`` how to
@@ -787,22 +909,38 @@ def check_fixed_posture(doc: OsimDocument, fixed_rad: dict[str, float], *, chain
     thumb = set().union(*(doc.joints[c].coordinates for c in chain[1:] if c in doc.joints))
     for name, v in fixed_rad.items():
         if name in thumb:
-            raise ModelFormatError(f"{name!r} is a thumb coordinate and cannot be fixed", file=doc.path, key=key,
-                                   accepted="coordinates outside the thumb chain")
+            raise ModelFormatError(
+                f"{name!r} is a thumb coordinate and cannot be fixed",
+                file=doc.path,
+                key=key,
+                accepted="coordinates outside the thumb chain",
+            )
         if name not in doc.coordinates:
-            raise ModelFormatError(f"no coordinate {name!r} in the model", file=doc.path, key=key,
-                                   accepted=sorted(c for c in doc.coordinates if c not in thumb))
+            raise ModelFormatError(
+                f"no coordinate {name!r} in the model",
+                file=doc.path,
+                key=key,
+                accepted=sorted(c for c in doc.coordinates if c not in thumb),
+            )
         if name in doc.couplers:
-            raise ModelFormatError(f"coordinate {name!r} is set by coupler {doc.couplers[name].name!r} and cannot be "
-                                   "fixed", file=doc.path, key=key)
+            raise ModelFormatError(
+                f"coordinate {name!r} is set by coupler {doc.couplers[name].name!r} and cannot be fixed",
+                file=doc.path,
+                key=key,
+            )
         if not math.isfinite(float(v)):
-            raise ModelFormatError(f"{name} = {v} is not a finite angle", file=doc.path, key=key, accepted="finite numbers")
+            raise ModelFormatError(
+                f"{name} = {v} is not a finite angle", file=doc.path, key=key, accepted="finite numbers"
+            )
         lo, hi = doc.coordinates[name].range
         if not allow_out_of_range and not lo - RANGE_TOLERANCE <= v <= hi + RANGE_TOLERANCE:
             raise ModelFormatError(
                 f"{name}={math.degrees(v):g} deg is outside the coordinate's range "
-                f"[{math.degrees(lo):g}, {math.degrees(hi):g}] deg", file=doc.path, key=key,
-                accepted=f"angles within the range, or {hint}")
+                f"[{math.degrees(lo):g}, {math.degrees(hi):g}] deg",
+                file=doc.path,
+                key=key,
+                accepted=f"angles within the range, or {hint}",
+            )
 
 
 def _driven_coordinates(doc: OsimDocument, thumb_coords: list[str]) -> dict[str, tuple[str, OsimCoupler | None]]:
@@ -816,9 +954,12 @@ def _driven_coordinates(doc: OsimDocument, thumb_coords: list[str]) -> dict[str,
             if dep not in driven and cp.independent in driven:
                 root, prev = driven[cp.independent]
                 if prev is not None:
-                    raise UnsupportedElementError("a coupler of a coupler of a thumb coordinate", file=doc.path,
-                                                  key=f"CoordinateCouplerConstraint {cp.name!r}",
-                                                  accepted="one coupler between a thumb coordinate and a moving point")
+                    raise UnsupportedElementError(
+                        "a coupler of a coupler of a thumb coordinate",
+                        file=doc.path,
+                        key=f"CoordinateCouplerConstraint {cp.name!r}",
+                        accepted="one coupler between a thumb coordinate and a moving point",
+                    )
                 driven[dep] = (root, cp)
                 changed = True
     return driven
@@ -831,8 +972,13 @@ class _ThumbReduction:
     """The state of one reduction: the document at the fixed posture, the chain and the bodies
     collected so far. :func:`reduce_to_thumb` drives it; each method does one job."""
 
-    def __init__(self, doc: OsimDocument, chain: tuple[str, ...], joints: list[tuple[OsimJoint, ThumbAxis]],
-                 fixed: dict[str, float]) -> None:
+    def __init__(
+        self,
+        doc: OsimDocument,
+        chain: tuple[str, ...],
+        joints: list[tuple[OsimJoint, ThumbAxis]],
+        fixed: dict[str, float],
+    ) -> None:
         self.doc, self.file, self.chain, self.base = doc, doc.path, chain, chain[0]
         self.joints = joints
         self.thumb_coords = [ta.coordinate for _, ta in joints]
@@ -868,8 +1014,13 @@ class _ThumbReduction:
                 parent_offset_m=vec3(j.parent_offset[1]),
                 child_offset_rotation=_mat_tuple(j.child_offset[0]),
                 child_offset_m=vec3(j.child_offset[1]),
-                joint=Joint(j.name, ta.coordinate, vec3(ta.axis / np.linalg.norm(ta.axis)),
-                            float(ta.function.slope), float(ta.function.intercept)),
+                joint=Joint(
+                    j.name,
+                    ta.coordinate,
+                    vec3(ta.axis / np.linalg.norm(ta.axis)),
+                    float(ta.function.slope),
+                    float(ta.function.intercept),
+                ),
                 source=f"{self.src}, joint {j.name!r} ({j.kind}); verbatim",
             )
 
@@ -884,26 +1035,38 @@ class _ThumbReduction:
             R, p = spatial.compose(*self.base_inv, *ground_transform(doc, name, self.values))
             posture = ", ".join(f"{k}={math.degrees(v):g} deg" for k, v in sorted(self.fixed.items()))
             self.bodies[name] = Body(
-                name=name, parent=self.base, parent_offset_rotation=_mat_tuple(R),
+                name=name,
+                parent=self.base,
+                parent_offset_rotation=_mat_tuple(R),
                 parent_offset_m=vec3(p),
                 source=f"{self.src}: pose of {name!r} in the {self.base!r} frame at the fixed posture "
-                       f"({posture or 'file defaults'}; other coordinates at file defaults); derived")
+                f"({posture or 'file defaults'}; other coordinates at file defaults); derived",
+            )
             return
         # Welded (no driven coordinates of its own) below a chain body?
         j = doc.joints.get(name)
-        if j is not None and not (set(j.coordinates) & set(self.driven)) and (
-                j.parent in self.chain[1:] or j.parent in self.bodies):
+        if (
+            j is not None
+            and not (set(j.coordinates) & set(self.driven))
+            and (j.parent in self.chain[1:] or j.parent in self.bodies)
+        ):
             self.ensure_body(j.parent, key)
             R, p = joint_transform(doc, j, self.values)
-            self.bodies[name] = Body(name=name, parent=j.parent, parent_offset_rotation=_mat_tuple(R),
-                                     parent_offset_m=vec3(p),
-                                     source=f"{self.src}: {name!r} rigidly fixed on {j.parent!r} at the fixed posture; "
-                                            "derived")
+            self.bodies[name] = Body(
+                name=name,
+                parent=j.parent,
+                parent_offset_rotation=_mat_tuple(R),
+                parent_offset_m=vec3(p),
+                source=f"{self.src}: {name!r} rigidly fixed on {j.parent!r} at the fixed posture; derived",
+            )
             return
         raise UnsupportedElementError(
             f"body {name!r} moves with a thumb coordinate in a way the reader cannot represent as a body",
-            file=self.file, key=key, accepted="bodies fixed to the carpus, bodies welded to thumb bones, "
-                                              "translation-only phantom bodies driven by couplers (as moving points)")
+            file=self.file,
+            key=key,
+            accepted="bodies fixed to the carpus, bodies welded to thumb bones, "
+            "translation-only phantom bodies driven by couplers (as moving points)",
+        )
 
     # ------------------------------------------------------------------ path points
     def phantom_point(self, body: str, loc: np.ndarray, key: str) -> PathPoint:
@@ -911,8 +1074,9 @@ class _ThumbReduction:
         j = self.doc.joints[body]
         self.ensure_body(j.parent, key)
         if not self.is_static(j.parent) and j.parent not in self.chain[1:]:
-            raise UnsupportedElementError(f"phantom body {body!r} hangs on a moving non-chain body", file=self.file,
-                                          key=key)
+            raise UnsupportedElementError(
+                f"phantom body {body!r} hangs on a moving non-chain body", file=self.file, key=key
+            )
         terms = []
         Rpf, ppf = j.parent_offset
         Rbm, pbm = j.child_offset
@@ -921,8 +1085,12 @@ class _ThumbReduction:
             coord = ta.coordinate
             if coord in self.driven:
                 if ta.kind != "translation":
-                    raise UnsupportedElementError(f"phantom body {body!r} rotates with a thumb coordinate",
-                                                  file=self.file, key=key, accepted="translation-only phantom bodies")
+                    raise UnsupportedElementError(
+                        f"phantom body {body!r} rotates with a thumb coordinate",
+                        file=self.file,
+                        key=key,
+                        accepted="translation-only phantom bodies",
+                    )
                 root, cp = self.driven[coord]
                 fn = _compose_spline(ta.function, cp, self.file, f"{key}/joint {j.name!r}")
                 axis = Rpf @ (np.asarray(ta.axis, float) / np.linalg.norm(ta.axis))
@@ -931,8 +1099,9 @@ class _ThumbReduction:
                 v = float(ta.function(np.array(self.values[coord] if coord else 0.0)))
                 if v != 0.0:
                     if ta.kind != "translation":
-                        raise UnsupportedElementError(f"phantom body {body!r} has a fixed non-zero rotation",
-                                                      file=self.file, key=key)
+                        raise UnsupportedElementError(
+                            f"phantom body {body!r} has a fixed non-zero rotation", file=self.file, key=key
+                        )
                     base_loc = base_loc + v * (Rpf @ (np.asarray(ta.axis, float) / np.linalg.norm(ta.axis)))
         return PathPoint(j.parent, vec3(base_loc), "moving" if terms else "fixed", terms=tuple(terms))
 
@@ -944,8 +1113,12 @@ class _ThumbReduction:
             if fn is None:
                 continue
             if coord is None or coord not in self.doc.coordinates:
-                raise ModelFormatError(f"moving point coordinate {coord!r} does not exist", file=self.file, key=key,
-                                       accepted=sorted(self.doc.coordinates))
+                raise ModelFormatError(
+                    f"moving point coordinate {coord!r} does not exist",
+                    file=self.file,
+                    key=key,
+                    accepted=sorted(self.doc.coordinates),
+                )
             if coord in self.driven:
                 root, cp = self.driven[coord]
                 terms.append(MovingTerm(root, tuple(np.eye(3)[k]), _compose_spline(fn, cp, self.file, key)))
@@ -961,13 +1134,18 @@ class _ThumbReduction:
         """The reduced point of ``p`` (None: a conditional point inactive at the fixed posture)."""
         doc, body = self.doc, p.body
         if body not in doc.bodies:
-            raise ModelFormatError(f"path point on missing body {body!r}", file=self.file, key=key,
-                                   accepted=sorted(doc.bodies))
+            raise ModelFormatError(
+                f"path point on missing body {body!r}", file=self.file, key=key, accepted=sorted(doc.bodies)
+            )
         if p.kind == "ConditionalPathPoint":
             assert p.range is not None  # the reader gives every ConditionalPathPoint its range
             if p.coordinate not in doc.coordinates:
-                raise ModelFormatError(f"conditional point coordinate {p.coordinate!r} does not exist", file=self.file,
-                                       key=key, accepted=sorted(doc.coordinates))
+                raise ModelFormatError(
+                    f"conditional point coordinate {p.coordinate!r} does not exist",
+                    file=self.file,
+                    key=key,
+                    accepted=sorted(doc.coordinates),
+                )
             if p.coordinate in self.thumb_coords:
                 self.ensure_body(body, key)
                 return PathPoint(body, vec3(p.location), "conditional", p.coordinate, p.range, name=p.name)
@@ -987,27 +1165,46 @@ class _ThumbReduction:
         """The muscle's PathWrap over ``obj``, adding the wrap object (None: the object is inactive)."""
         wo = self.doc.wraps.get(obj)
         if wo is None:
-            raise ModelFormatError(f"wrap object {obj!r} does not exist", file=self.file, key=key,
-                                   accepted=sorted(self.doc.wraps))
+            raise ModelFormatError(
+                f"wrap object {obj!r} does not exist", file=self.file, key=key, accepted=sorted(self.doc.wraps)
+            )
         if not wo.active:
             return None  # an inactive wrap object is ignored, as OpenSim does
         if wo.kind not in _SUPPORTED_WRAPS:
-            raise UnsupportedElementError(f"wrap type <{wo.kind}> ({obj!r} on {wo.body!r})", file=self.file, key=key,
-                                          accepted=", ".join(_SUPPORTED_WRAPS))
+            raise UnsupportedElementError(
+                f"wrap type <{wo.kind}> ({obj!r} on {wo.body!r})",
+                file=self.file,
+                key=key,
+                accepted=", ".join(_SUPPORTED_WRAPS),
+            )
         wkey = f"{wo.kind} {obj!r} on body {wo.body!r}"
-        sizes = {"WrapCylinder": (("radius", wo.radius), ("length", wo.length)), "WrapSphere": (("radius", wo.radius),),
-                 "WrapEllipsoid": tuple((f"dimensions[{i}]", float(d)) for i, d in enumerate(wo.dimensions))}[wo.kind]
+        sizes = {
+            "WrapCylinder": (("radius", wo.radius), ("length", wo.length)),
+            "WrapSphere": (("radius", wo.radius),),
+            "WrapEllipsoid": tuple((f"dimensions[{i}]", float(d)) for i, d in enumerate(wo.dimensions)),
+        }[wo.kind]
         for what, v in sizes:
             if not v > 0:
-                raise ModelFormatError(f"{what} = {v:g} must be > 0", file=self.file, key=f"{wkey}/{what}",
-                                       accepted="a positive size in metres")
+                raise ModelFormatError(
+                    f"{what} = {v:g} must be > 0",
+                    file=self.file,
+                    key=f"{wkey}/{what}",
+                    accepted="a positive size in metres",
+                )
         self.ensure_body(wo.body, key)
         if obj not in self.wraps:
             self.wraps[obj] = WrapObject(
-                name=obj, kind=_WRAP_KIND[wo.kind], body=wo.body, rotation=_mat_tuple(wo.rotation),
-                translation_m=vec3(wo.translation), radius_m=float(wo.radius),
-                length_m=float(wo.length), dimensions_m=vec3(wo.dimensions), quadrant=wo.quadrant,
-                active=True, source=f"{self.src}, {wo.kind} {obj!r} on body {wo.body!r}; verbatim",
+                name=obj,
+                kind=_WRAP_KIND[wo.kind],
+                body=wo.body,
+                rotation=_mat_tuple(wo.rotation),
+                translation_m=vec3(wo.translation),
+                radius_m=float(wo.radius),
+                length_m=float(wo.length),
+                dimensions_m=vec3(wo.dimensions),
+                quadrant=wo.quadrant,
+                active=True,
+                source=f"{self.src}, {wo.kind} {obj!r} on body {wo.body!r}; verbatim",
             )
         return PathWrap(obj, start, end)
 
@@ -1019,11 +1216,19 @@ class _ThumbReduction:
         points = [self.point(p, f"{key_m}/path point {i + 1}") for i, p in enumerate(mu.points)]
         pws = [self.path_wrap(obj, start, end, f"{key_m}/PathWrap {obj!r}") for obj, start, end in mu.wraps]
         if mu.max_isometric_force is None:
-            raise ModelFormatError(f"muscle has no max_isometric_force and no default for <{mu.kind}>", file=self.file,
-                                   key=f"{key_m}/max_isometric_force", accepted=f"0 < F <= {MAX_FORCE_N:g} N")
+            raise ModelFormatError(
+                f"muscle has no max_isometric_force and no default for <{mu.kind}>",
+                file=self.file,
+                key=f"{key_m}/max_isometric_force",
+                accepted=f"0 < F <= {MAX_FORCE_N:g} N",
+            )
         if not 0 < mu.max_isometric_force <= MAX_FORCE_N:
-            raise ModelFormatError(f"max_isometric_force = {mu.max_isometric_force:g} N is out of range", file=self.file,
-                                   key=f"{key_m}/max_isometric_force", accepted=f"0 < F <= {MAX_FORCE_N:g} N")
+            raise ModelFormatError(
+                f"max_isometric_force = {mu.max_isometric_force:g} N is out of range",
+                file=self.file,
+                key=f"{key_m}/max_isometric_force",
+                accepted=f"0 < F <= {MAX_FORCE_N:g} N",
+            )
         return Muscle(
             name=mu.name,
             max_isometric_force_N=float(mu.max_isometric_force),
@@ -1040,12 +1245,22 @@ class _ThumbReduction:
             oc = self.doc.coordinates[ta.coordinate]
             dof = ANATOMICAL_DOF_OF.get(ta.coordinate)
             if dof is None:
-                raise ModelFormatError(f"thumb coordinate {ta.coordinate!r} has no known anatomical meaning",
-                                       file=self.file, key=f"coordinate {ta.coordinate!r}",
-                                       accepted=sorted(ANATOMICAL_DOF_OF))
-            coords.append(Coordinate(ta.coordinate, oc.range, dof, 0, default_rad=oc.default,
-                                     source=f"{self.src}, coordinate {ta.coordinate!r} of joint {j.name!r}; "
-                                            "range verbatim"))
+                raise ModelFormatError(
+                    f"thumb coordinate {ta.coordinate!r} has no known anatomical meaning",
+                    file=self.file,
+                    key=f"coordinate {ta.coordinate!r}",
+                    accepted=sorted(ANATOMICAL_DOF_OF),
+                )
+            coords.append(
+                Coordinate(
+                    ta.coordinate,
+                    oc.range,
+                    dof,
+                    0,
+                    default_rad=oc.default,
+                    source=f"{self.src}, coordinate {ta.coordinate!r} of joint {j.name!r}; range verbatim",
+                )
+            )
         return coords
 
 
@@ -1106,7 +1321,9 @@ def _with_anatomical_signs(spec: ModelSpec, given: dict[str, int] | None) -> Mod
     signs.update(given or {})
     bad = {k: v for k, v in signs.items() if v not in (-1, 1)}
     if bad:
-        raise ModelFormatError(f"anatomical signs must be +1 or -1, got {bad}", key="anatomical_signs", accepted="1, -1")
+        raise ModelFormatError(
+            f"anatomical signs must be +1 or -1, got {bad}", key="anatomical_signs", accepted="1, -1"
+        )
     return replace(spec, coordinates=tuple(replace(c, anatomical_sign=int(signs[c.name])) for c in spec.coordinates))
 
 

@@ -54,8 +54,9 @@ class PathResult:
 class _Wrap:
     def __init__(self, wo: WrapObject, start: int, end: int, n_points: int) -> None:
         if wo.kind not in _KINDS:
-            raise UnsupportedElementError(f"wrap kind {wo.kind!r}", key=f"wrap {wo.name!r}",
-                                          accepted="cylinder, sphere, ellipsoid")
+            raise UnsupportedElementError(
+                f"wrap kind {wo.kind!r}", key=f"wrap {wo.name!r}", accepted="cylinder, sphere, ellipsoid"
+            )
         self.obj = wo
         self.R = np.array(wo.rotation, dtype=float)
         self.t = np.array(wo.translation_m, dtype=float)
@@ -74,7 +75,9 @@ class MusclePath:
         self.points = muscle.points
         P = len(self.points)
         self.P = P
-        self.wraps = [_Wrap(spec.wrap(pw.wrap), pw.start, pw.end, P) for pw in muscle.wraps if spec.wrap(pw.wrap).active]
+        self.wraps = [
+            _Wrap(spec.wrap(pw.wrap), pw.start, pw.end, P) for pw in muscle.wraps if spec.wrap(pw.wrap).active
+        ]
         W = len(self.wraps)
         self.M = P + 2 * W
         self.owner = np.array([-1] * P + [w for w in range(W) for _ in (0, 1)], dtype=np.int64)
@@ -94,7 +97,9 @@ class MusclePath:
         self.pt_lo, self.pt_hi = np.zeros(P), np.zeros(P)
         for i, pt in enumerate(self.points):
             if pt.kind == "conditional":
-                assert pt.coordinate is not None and pt.range_rad is not None  # a conditional point has both (check_spec)
+                assert (
+                    pt.coordinate is not None and pt.range_rad is not None
+                )  # a conditional point has both (check_spec)
                 self.pt_coord[i] = self._idx[pt.coordinate]
                 self.pt_lo[i], self.pt_hi[i] = pt.range_rad
         self.moving = [i for i, pt in enumerate(self.points) if pt.kind == "moving"]
@@ -142,10 +147,42 @@ class MusclePath:
         r = np.empty((N, nq))
         wrapped = np.empty((N, W), dtype=np.bool_)
         passes = np.empty(N, dtype=np.int64)
-        _jit.first_call("the muscle-path kernel", K.evaluate_path, R, p, np.ascontiguousarray(pose.axis, dtype=float),
-                        np.ascontiguousarray(pose.centre, dtype=float), q, self.anc, self.pt_kind, self.pt_body,
-                        self.pt_loc, self.pt_coord, self.pt_lo, self.pt_hi, self.mov_index, loc, dloc, self.w_kind,
-                        self.w_body, self.w_R, self.w_t, self.w_first, self.w_last, self.w_radius, self.w_length,
-                        self.w_dims, self.w_axis, self.w_sign, self.owner, MAX_PASSES, ELLIPSOID_GRID,
-                        ELLIPSOID_REFINE, L, r, wrapped, passes)
+        _jit.first_call(
+            "the muscle-path kernel",
+            K.evaluate_path,
+            R,
+            p,
+            np.ascontiguousarray(pose.axis, dtype=float),
+            np.ascontiguousarray(pose.centre, dtype=float),
+            q,
+            self.anc,
+            self.pt_kind,
+            self.pt_body,
+            self.pt_loc,
+            self.pt_coord,
+            self.pt_lo,
+            self.pt_hi,
+            self.mov_index,
+            loc,
+            dloc,
+            self.w_kind,
+            self.w_body,
+            self.w_R,
+            self.w_t,
+            self.w_first,
+            self.w_last,
+            self.w_radius,
+            self.w_length,
+            self.w_dims,
+            self.w_axis,
+            self.w_sign,
+            self.owner,
+            MAX_PASSES,
+            ELLIPSOID_GRID,
+            ELLIPSOID_REFINE,
+            L,
+            r,
+            wrapped,
+            passes,
+        )
         return PathResult(L, r, wrapped, int(passes.max(initial=0)))

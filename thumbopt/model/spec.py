@@ -314,7 +314,8 @@ def spec_to_dict(spec: ModelSpec) -> dict[str, Any]:
                 pd["range_deg"] = [_deg(p.range_rad[0]), _deg(p.range_rad[1])]
             if p.kind == "moving":
                 pd["term"] = [
-                    {"coordinate": t.coordinate, "axis": _vec(t.axis), "function": t.function.to_dict()} for t in p.terms
+                    {"coordinate": t.coordinate, "axis": _vec(t.axis), "function": t.function.to_dict()}
+                    for t in p.terms
                 ]
             md["point"].append(pd)
         md["wrap"] = [{"object": pw.wrap, "start": int(pw.start), "end": int(pw.end)} for pw in m.wraps]
@@ -337,8 +338,11 @@ def write_spec(spec: ModelSpec, path: str | Path, header: str = "") -> None:
         try:
             read_spec(tmp)
         except ModelFormatError as exc:
-            raise ModelFormatError(f"the model written does not load again ({exc.message}); nothing was written",
-                                   file=str(path), key=exc.key) from None
+            raise ModelFormatError(
+                f"the model written does not load again ({exc.message}); nothing was written",
+                file=str(path),
+                key=exc.key,
+            ) from None
 
     atomic_write_text(path, text, check=loads_again)
 
@@ -351,11 +355,30 @@ KEYS = {
     "": ("format", "model", "coordinate", "body", "wrap", "muscle"),
     "model": ("name", "source", "base_body", "tip_body", "tip_location_m", "tip_source", "fixed_posture_deg", "notes"),
     "coordinate": ("name", "range_deg", "default_deg", "anatomical_dof", "anatomical_sign", "source"),
-    "body": ("name", "parent", "parent_offset_rotation", "parent_offset_m", "child_offset_rotation", "child_offset_m",
-             "joint", "source"),
+    "body": (
+        "name",
+        "parent",
+        "parent_offset_rotation",
+        "parent_offset_m",
+        "child_offset_rotation",
+        "child_offset_m",
+        "joint",
+        "source",
+    ),
     "joint": ("name", "coordinate", "axis", "slope", "intercept_rad"),
-    "wrap": ("name", "kind", "body", "rotation", "translation_m", "radius_m", "length_m", "dimensions_m", "quadrant",
-             "active", "source"),
+    "wrap": (
+        "name",
+        "kind",
+        "body",
+        "rotation",
+        "translation_m",
+        "radius_m",
+        "length_m",
+        "dimensions_m",
+        "quadrant",
+        "active",
+        "source",
+    ),
     "muscle": ("name", "max_isometric_force_N", "source", "confidence", "moment_arm_table", "point", "wrap"),
     "point": ("body", "location_m", "kind", "name", "coordinate", "range_deg", "term"),
     "term": ("coordinate", "axis", "function"),
@@ -376,8 +399,14 @@ def _is_number(v: Any) -> bool:
 
 
 def _type_name(v: Any) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
-            dict: "a table"}.get(type(v), type(v).__name__)
+    return {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "a table",
+    }.get(type(v), type(v).__name__)
 
 
 def _short(v: Any, width: int = 40) -> str:
@@ -425,8 +454,14 @@ class _Reader:
             "table": isinstance(v, dict),
         }[kind]
         if kind is not None and not ok:  # (no kind is always ok)
-            want = {"str": "a string", "int": "an integer", "number": "a number", "bool": "true or false",
-                    "list": "a list", "table": "a table"}[kind]
+            want = {
+                "str": "a string",
+                "int": "an integer",
+                "number": "a number",
+                "bool": "true or false",
+                "list": "a list",
+                "table": "a table",
+            }[kind]
             raise self.fail(f"expected {want}, got {_type_name(v)}", k)
         return v
 
@@ -482,8 +517,11 @@ class _Reader:
         first: dict[str, int] = {}
         for i, n in enumerate(names):
             if n in first:
-                raise self.fail(f"duplicate {what} name {n!r} (also {key.format(first[n])})", key.format(i),
-                                accepted=f"unique {what} names")
+                raise self.fail(
+                    f"duplicate {what} name {n!r} (also {key.format(first[n])})",
+                    key.format(i),
+                    accepted=f"unique {what} names",
+                )
             first[n] = i
 
     def known(self, name: str, names: set[str], key: str, what: str) -> str:
@@ -497,8 +535,9 @@ class _Reader:
             raise self.fail(f"unknown function type {kind!r}", f"{key}.type", accepted=FUNCTION_TYPES)
         unknown = [k for k in d if k != "type" and k not in FUNCTION_KEYS[kind]]
         if unknown:
-            raise self.fail(f"unknown key {unknown[0]!r} for a {kind} function", f"{key}.{unknown[0]}",
-                            accepted=FUNCTION_KEYS[kind])
+            raise self.fail(
+                f"unknown key {unknown[0]!r} for a {kind} function", f"{key}.{unknown[0]}", accepted=FUNCTION_KEYS[kind]
+            )
         args: dict[str, Any] = {}
         for name in FUNCTION_KEYS[kind]:
             if kind == "linear" and name not in d:
@@ -520,8 +559,9 @@ def spec_from_dict(d: dict[str, Any], file: str = "<dict>") -> ModelSpec:
     r = _Reader(file)
     if not isinstance(d, dict) or d.get("format") != "thumbopt-model-1":
         fmt = d.get("format") if isinstance(d, dict) else None
-        raise ModelFormatError(f"not a thumbopt model file (format = {fmt!r})", file=file, key="format",
-                               accepted="thumbopt-model-1")
+        raise ModelFormatError(
+            f"not a thumbopt model file (format = {fmt!r})", file=file, key="format", accepted="thumbopt-model-1"
+        )
     r.table(d, "", "")
     m = r.table(r.get(d, "model", "", "table"), "model", "model")
     coords = [_coordinate(r, c, f"coordinate[{i}]") for i, c in enumerate(r.tables(d, "coordinate", "", "coordinate"))]
@@ -533,12 +573,16 @@ def spec_from_dict(d: dict[str, Any], file: str = "<dict>") -> ModelSpec:
     body_names = {b.name for b in bodies} | {base}
     for i, b in enumerate(bodies):
         r.known(b.parent, body_names, f"body[{i}].parent", "parent body")
-    wraps = [_wrap_object(r, w, f"wrap[{i}]", body_names)
-             for i, w in enumerate(r.tables(d, "wrap", "", "wrap", required=False))]
+    wraps = [
+        _wrap_object(r, w, f"wrap[{i}]", body_names)
+        for i, w in enumerate(r.tables(d, "wrap", "", "wrap", required=False))
+    ]
     r.unique([w.name for w in wraps], "wrap object", "wrap[{}]")
     wrap_names = {w.name for w in wraps}
-    muscles = [_muscle(r, mu, i, body_names, coord_names, wrap_names)
-               for i, mu in enumerate(r.tables(d, "muscle", "", "muscle"))]
+    muscles = [
+        _muscle(r, mu, i, body_names, coord_names, wrap_names)
+        for i, mu in enumerate(r.tables(d, "muscle", "", "muscle"))
+    ]
     tip_body = r.known(r.get(m, "tip_body", "model", "str"), body_names, "model.tip_body", "tip body")
     fixed = r.get(m, "fixed_posture_deg", "model", "table", {})
     notes = r.get(m, "notes", "model", "list", [])
@@ -622,11 +666,17 @@ def _point(r: _Reader, p: dict[str, Any], pw: str, body_names: set[str], coord_n
     body = r.known(r.get(p, "body", pw, "str"), body_names, f"{pw}.body", "path point body")
     loc = r.vec3(p, "location_m", pw)
     name = r.get(p, "name", pw, "str", "")
-    extra = [k for k in ("coordinate", "range_deg", "term") if k in p and
-             not (kind == "conditional" and k != "term") and not (kind == "moving" and k == "term")]
+    extra = [
+        k
+        for k in ("coordinate", "range_deg", "term")
+        if k in p and not (kind == "conditional" and k != "term") and not (kind == "moving" and k == "term")
+    ]
     if extra:
-        raise r.fail(f"key {extra[0]!r} does not belong to a {kind} point", f"{pw}.{extra[0]}",
-                     accepted="coordinate and range_deg (conditional), term (moving)")
+        raise r.fail(
+            f"key {extra[0]!r} does not belong to a {kind} point",
+            f"{pw}.{extra[0]}",
+            accepted="coordinate and range_deg (conditional), term (moving)",
+        )
     if kind == "conditional":
         cn = r.known(r.get(p, "coordinate", pw, "str"), coord_names, f"{pw}.coordinate", "coordinate")
         rng = r.vec(p, "range_deg", pw, 2)
@@ -642,12 +692,15 @@ def _point(r: _Reader, p: dict[str, Any], pw: str, body_names: set[str], coord_n
     return PathPoint(body, loc, name=name)
 
 
-def _muscle(r: _Reader, mu: dict[str, Any], i: int, body_names: set[str], coord_names: set[str],
-            wrap_names: set[str]) -> Muscle:
+def _muscle(
+    r: _Reader, mu: dict[str, Any], i: int, body_names: set[str], coord_names: set[str], wrap_names: set[str]
+) -> Muscle:
     name = r.get(mu, "name", f"muscle[{i}]", "str")
     w = f"muscle.{name}"
-    points = tuple(_point(r, p, f"{w}.point[{k}]", body_names, coord_names)
-                   for k, p in enumerate(r.tables(mu, "point", w, "point", required=False)))
+    points = tuple(
+        _point(r, p, f"{w}.point[{k}]", body_names, coord_names)
+        for k, p in enumerate(r.tables(mu, "point", w, "point", required=False))
+    )
     pws = []
     for k, pwd in enumerate(r.tables(mu, "wrap", w, "path_wrap", required=False)):
         ww = f"{w}.wrap[{k}]"

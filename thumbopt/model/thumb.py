@@ -408,7 +408,8 @@ class ThumbModel:
             warnings.warn(
                 f"{int(bad.sum())} of {bad.size} postures have a near-singular tip Jacobian "
                 f"(condition > {self.singular_condition:g}); their outputs are NaN",
-                NearSingularWarning, stacklevel=3,
+                NearSingularWarning,
+                stacklevel=3,
             )
         return out
 
@@ -438,7 +439,9 @@ class ThumbModel:
         Js = self.selected_jacobian(q, pose)
         return self._solve(Js, R * F[:, None, :])
 
-    def endpoint_forces(self, q: np.ndarray, *, map: str = "auto", posture: str | np.ndarray | None = None) -> np.ndarray:
+    def endpoint_forces(
+        self, q: np.ndarray, *, map: str = "auto", posture: str | np.ndarray | None = None
+    ) -> np.ndarray:
         """(N, 3, n_muscles) tip force (tip frame) per newton of muscle tension, the seed's eq. (2).
 
         ``map``: ``4x4`` (the square J_s of the LP, for every muscle; the force part of C per
@@ -487,7 +490,13 @@ def wrench_matrix(Js: np.ndarray, tau: np.ndarray, singular_condition: float = 1
 # ====================================================================== anatomical signs
 #: Muscles whose action defines the anatomical direction of each DOF (Smutz 1998 signs):
 #: FPL flexes the CMC, MP and IP joints; APL abducts the CMC joint.
-SIGN_REFERENCE = {"CMC_flexion": "FPL", "MP_flexion": "FPL", "IP_flexion": "FPL", "CMC_abduction": "APL", "MP_abduction": "APB"}
+SIGN_REFERENCE = {
+    "CMC_flexion": "FPL",
+    "MP_flexion": "FPL",
+    "IP_flexion": "FPL",
+    "CMC_abduction": "APL",
+    "MP_abduction": "APB",
+}
 
 
 def infer_anatomical_signs(spec: ModelSpec) -> dict[str, int]:
@@ -507,12 +516,16 @@ def infer_anatomical_signs(spec: ModelSpec) -> dict[str, int]:
         if ref is None or ref not in model.paths:
             raise ModelFormatError(
                 f"cannot infer the anatomical sign of {c.name!r}: reference muscle {ref!r} has no path",
-                key=f"coordinate {c.name!r}", accepted="give anatomical_signs explicitly")
+                key=f"coordinate {c.name!r}",
+                accepted="give anatomical_signs explicitly",
+            )
         pose = model.chain.pose(q0)
         r = model.paths[ref].evaluate(pose, q0).moment_arm_m[0, model.chain.coordinate_index(c.name)]
         if abs(r) < 5e-4:
             raise ModelFormatError(
                 f"cannot infer the anatomical sign of {c.name!r}: {ref} moment arm {r * 1e3:.2f} mm is too small",
-                key=f"coordinate {c.name!r}", accepted="give anatomical_signs explicitly")
+                key=f"coordinate {c.name!r}",
+                accepted="give anatomical_signs explicitly",
+            )
         signs[c.name] = 1 if r > 0 else -1
     return signs

@@ -39,8 +39,11 @@ class EndpointComparison:
     def within_sd(self) -> bool:
         """Both view-plane angles within Pearlman's SD and the magnitude within 1 SD."""
         mag = abs(float(np.linalg.norm(self.model_force_N)) - float(np.linalg.norm(self.target_force_N)))
-        return (abs(self.radial_view_deg) <= self.radial_view_sd_deg and abs(self.dorsal_view_deg) <= self.dorsal_view_sd_deg
-                and mag <= self.target_magnitude_sd_N)
+        return (
+            abs(self.radial_view_deg) <= self.radial_view_sd_deg
+            and abs(self.dorsal_view_deg) <= self.dorsal_view_sd_deg
+            and mag <= self.target_magnitude_sd_N
+        )
 
 
 def _wrap180(a: float) -> float:
@@ -59,8 +62,19 @@ def compare(muscle: str, posture: str, model_force_per_N: np.ndarray, map: str) 
     T = ref["force_N"]
     radial = _wrap180(math.degrees(math.atan2(F[0], F[2]) - math.atan2(T[0], T[2])))
     dorsal = _wrap180(math.degrees(math.atan2(F[1], F[2]) - math.atan2(T[1], T[2])))
-    return EndpointComparison(muscle, posture, map, F, T, ref["magnitude_sd_N"], angle_between(F, T),
-                              radial, ref["radial_view_sd_deg"], dorsal, ref["dorsal_view_sd_deg"])
+    return EndpointComparison(
+        muscle,
+        posture,
+        map,
+        F,
+        T,
+        ref["magnitude_sd_N"],
+        angle_between(F, T),
+        radial,
+        ref["radial_view_sd_deg"],
+        dorsal,
+        ref["dorsal_view_sd_deg"],
+    )
 
 
 def compare_model(model, muscles: tuple[str, ...], map: str = "auto") -> list[EndpointComparison]:
@@ -70,6 +84,10 @@ def compare_model(model, muscles: tuple[str, ...], map: str = "auto") -> list[En
         F = model.endpoint_forces(model.posture(posture)[None], map=map, posture=posture)[0]
         for m in muscles:
             k = model.muscle_names.index(m)
-            used = map if map != "auto" else ("4x4" if model.ip_index is not None and model.crosses(m)[model.ip_index] else "3x3")
+            used = (
+                map
+                if map != "auto"
+                else ("4x4" if model.ip_index is not None and model.crosses(m)[model.ip_index] else "3x3")
+            )
             out.append(compare(m, posture, F[:, k], used))
     return out

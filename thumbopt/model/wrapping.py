@@ -64,16 +64,40 @@ def quadrant_axis_sign(quadrant: str) -> tuple[int | None, int]:
     return "xyz".index(quadrant[1]), (1 if quadrant[0] == "+" else -1)
 
 
-def _segments(kind: int, p1, p2, *, radius: float = 0.0, length: float = 0.0, dimensions=(0.0, 0.0, 0.0),
-              quadrant: str = "all", grid: int = 24, refine: int = 30) -> SegmentWrap:
+def _segments(
+    kind: int,
+    p1,
+    p2,
+    *,
+    radius: float = 0.0,
+    length: float = 0.0,
+    dimensions=(0.0, 0.0, 0.0),
+    quadrant: str = "all",
+    grid: int = 24,
+    refine: int = 30,
+) -> SegmentWrap:
     p1 = np.ascontiguousarray(np.atleast_2d(np.asarray(p1, dtype=float)))
     p2 = np.ascontiguousarray(np.atleast_2d(np.asarray(p2, dtype=float)))
     Kn = p1.shape[0]
     axis, sign = quadrant_axis_sign(quadrant)
     status = np.empty(Kn, dtype=np.int64)
     t1, t2, surface = np.empty((Kn, 3)), np.empty((Kn, 3)), np.empty(Kn)
-    K.wrap_segments(kind, p1, p2, float(radius), float(length), np.asarray(dimensions, dtype=float).reshape(3),
-                    -1 if axis is None else axis, sign, int(grid), int(refine), status, t1, t2, surface)
+    K.wrap_segments(
+        kind,
+        p1,
+        p2,
+        float(radius),
+        float(length),
+        np.asarray(dimensions, dtype=float).reshape(3),
+        -1 if axis is None else axis,
+        sign,
+        int(grid),
+        int(refine),
+        status,
+        t1,
+        t2,
+        surface,
+    )
     return SegmentWrap(status, t1, t2, surface)
 
 
@@ -87,8 +111,9 @@ def wrap_sphere(p1: np.ndarray, p2: np.ndarray, radius: float, quadrant: str = "
     return _segments(K.SPHERE, p1, p2, radius=radius, quadrant=quadrant)
 
 
-def wrap_ellipsoid(p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadrant: str = "all",
-                   grid: int = 24, refine: int = 30) -> SegmentWrap:
+def wrap_ellipsoid(
+    p1: np.ndarray, p2: np.ndarray, dimensions: np.ndarray, quadrant: str = "all", grid: int = 24, refine: int = 30
+) -> SegmentWrap:
     """Wrap segments over an ellipsoid with semi-axes ``dimensions`` (3,) centred at the origin.
 
     The segment wraps only if it cuts the ellipsoid (tested in coordinates scaled to the unit

@@ -43,18 +43,39 @@ def fig5_figure(rep: PathfitReport) -> Figure:
             ax = axes[i, j]
             c = next(r.comparison for r in rep.forces if r.muscle == m and r.posture == posture)
             poly = sd_region(c)
-            ax.add_patch(Polygon(poly, closed=True, facecolor=COLOURS["sd"], alpha=0.35, edgecolor="none",
-                                 label="Pearlman 2004 mean +- 1 SD"))
+            ax.add_patch(
+                Polygon(
+                    poly,
+                    closed=True,
+                    facecolor=COLOURS["sd"],
+                    alpha=0.35,
+                    edgecolor="none",
+                    label="Pearlman 2004 mean +- 1 SD",
+                )
+            )
             # Pearlman's mean drawn widest and first, so an equal model vector shows inside it
-            vecs = [(radial_view(c.target_force_N), COLOURS["target"], "-", 3.2, "Pearlman 2004 mean"),
-                    (radial_view(c.model_force_N), COLOURS["fit"], "-", 1.5, "model (fitted path)")]
+            vecs = [
+                (radial_view(c.target_force_N), COLOURS["target"], "-", 3.2, "Pearlman 2004 mean"),
+                (radial_view(c.model_force_N), COLOURS["fit"], "-", 1.5, "model (fitted path)"),
+            ]
             if (m, posture) in arms:
                 vecs.append((radial_view(arms[(m, posture)].model_force_N), COLOURS["arms"], "--", 1.5, "ARMS model"))
             lim = max(np.abs(poly).max(), *[max(abs(a), abs(b)) for (a, b), *_ in vecs]) * 1.15 + 0.05
             for (x, y), col, ls, lw, lab in vecs:
-                ax.annotate("", xy=(x, y), xytext=(0.0, 0.0),
-                            arrowprops={"arrowstyle": "-|>", "color": col, "lw": lw, "linestyle": ls, "shrinkA": 0, "shrinkB": 0,
-                                            "mutation_scale": 8 + 3 * lw})
+                ax.annotate(
+                    "",
+                    xy=(x, y),
+                    xytext=(0.0, 0.0),
+                    arrowprops={
+                        "arrowstyle": "-|>",
+                        "color": col,
+                        "lw": lw,
+                        "linestyle": ls,
+                        "shrinkA": 0,
+                        "shrinkB": 0,
+                        "mutation_scale": 8 + 3 * lw,
+                    },
+                )
                 ax.plot([], [], color=col, linestyle=ls, lw=lw, label=lab)
             ax.axhline(0.0, color="0.8", lw=0.6)
             ax.axvline(0.0, color="0.8", lw=0.6)
@@ -68,10 +89,12 @@ def fig5_figure(rep: PathfitReport) -> Figure:
                 ax.set_ylabel("palmar force (N)")
             ax.tick_params(labelsize=8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False,
-               bbox_to_anchor=(0.5, -0.03))
-    fig.suptitle("Tip forces in the proximal-palmar plane (Pearlman's radial view), at Pearlman's applied loads",
-                 fontsize=11)
+    fig.legend(
+        handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False, bbox_to_anchor=(0.5, -0.03)
+    )
+    fig.suptitle(
+        "Tip forces in the proximal-palmar plane (Pearlman's radial view), at Pearlman's applied loads", fontsize=11
+    )
     fig.tight_layout(rect=(0, 0.03, 1, 0.97), h_pad=2.0)
     return fig
 
@@ -96,8 +119,16 @@ def fig4_figure(rep: PathfitReport) -> Figure:
             ssd = np.array([np.nan if rows[m].smutz_sd_mm is None else rows[m].smutz_sd_mm for m in muscles])
             off = -width if has_arms else -width / 2
             ax.bar(x + off, model, width, color=COLOURS["fit"], label="model (fitted paths)")
-            ax.bar(x + off + width, np.nan_to_num(smean), width, color=COLOURS["smutz"], label="Smutz 1998 mean +- SD",
-                   yerr=np.nan_to_num(ssd), capsize=3, error_kw={"lw": 1.0})
+            ax.bar(
+                x + off + width,
+                np.nan_to_num(smean),
+                width,
+                color=COLOURS["smutz"],
+                label="Smutz 1998 mean +- SD",
+                yerr=np.nan_to_num(ssd),
+                capsize=3,
+                error_kw={"lw": 1.0},
+            )
             if has_arms:
                 arms = np.array([np.nan if rows[m].arms_mm is None else rows[m].arms_mm for m in muscles])
                 ax.bar(x + off + 2 * width, np.nan_to_num(arms), width, color=COLOURS["arms"], label="ARMS model")
@@ -105,8 +136,15 @@ def fig4_figure(rep: PathfitReport) -> Figure:
                 if rows[m].smutz_mean_mm is None:
                     ax.text(x[k], 0.0, "does not\ncross", ha="center", va="bottom", fontsize=7, color="0.3")
                 elif rows[m].sign_opposite:
-                    ax.text(x[k] + off, model[k], "*", ha="center", va="bottom" if model[k] >= 0 else "top",
-                            fontsize=12, color=COLOURS["seed"])
+                    ax.text(
+                        x[k] + off,
+                        model[k],
+                        "*",
+                        ha="center",
+                        va="bottom" if model[k] >= 0 else "top",
+                        fontsize=12,
+                        color=COLOURS["seed"],
+                    )
             ax.axhline(0.0, color="0.3", lw=0.8)
             ax.set_xticks(x)
             ax.set_xticklabels(muscles)
@@ -116,8 +154,9 @@ def fig4_figure(rep: PathfitReport) -> Figure:
                 ax.set_title(f"{posture} pinch", fontsize=10)
             ax.tick_params(labelsize=8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False,
-               bbox_to_anchor=(0.5, -0.01))
+    fig.legend(
+        handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False, bbox_to_anchor=(0.5, -0.01)
+    )
     fig.suptitle("Intrinsic moment arms against Smutz et al. 1998 (* = sign opposite to Smutz)", fontsize=11)
     fig.tight_layout(rect=(0, 0.03, 1, 0.97))
     return fig

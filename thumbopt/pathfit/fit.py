@@ -146,10 +146,21 @@ def with_fit_bodies(spec: ModelSpec, proxies: ProxySet | None = None) -> ModelSp
         if fb.name in have:
             continue
         if fb.parent not in have:
-            raise SpecError(f"fixed body {fb.name!r} needs parent body {fb.parent!r}, which the model lacks",
-                            file=proxies.file, key=f"fixed_body {fb.name!r}", accepted=sorted(have))
-        added.append(Body(name=fb.name, parent=fb.parent, parent_offset_rotation=fb.parent_offset_rotation,
-                          parent_offset_m=fb.parent_offset_m, source=fb.source))
+            raise SpecError(
+                f"fixed body {fb.name!r} needs parent body {fb.parent!r}, which the model lacks",
+                file=proxies.file,
+                key=f"fixed_body {fb.name!r}",
+                accepted=sorted(have),
+            )
+        added.append(
+            Body(
+                name=fb.name,
+                parent=fb.parent,
+                parent_offset_rotation=fb.parent_offset_rotation,
+                parent_offset_m=fb.parent_offset_m,
+                source=fb.source,
+            )
+        )
         have.add(fb.name)
     return replace(spec, bodies=spec.bodies + tuple(added)) if added else spec
 
@@ -247,8 +258,16 @@ class SegmentModel:
 class _Problem:
     """Residuals of one muscle's fit as a function of x (6,) mm (or a batch X (K, 6))."""
 
-    def __init__(self, spec: ModelSpec, muscle: str, msetup: MuscleSetup, proxies: ProxySet, options: FitOptions,
-                 target_N: np.ndarray | None = None, fmax_N: float | None = None) -> None:
+    def __init__(
+        self,
+        spec: ModelSpec,
+        muscle: str,
+        msetup: MuscleSetup,
+        proxies: ProxySet,
+        options: FitOptions,
+        target_N: np.ndarray | None = None,
+        fmax_N: float | None = None,
+    ) -> None:
         self.muscle = muscle
         self.setup = msetup
         self.options = options
@@ -270,8 +289,9 @@ class _Problem:
         self.anchor = None
         if msetup.origin_anchor is not None:
             if msetup.origin_anchor.body != msetup.origin.body:
-                raise SpecError(f"{muscle}: the anchor must be on the origin body {msetup.origin.body!r}",
-                                key=f"setup {muscle!r}")
+                raise SpecError(
+                    f"{muscle}: the anchor must be on the origin body {msetup.origin.body!r}", key=f"setup {muscle!r}"
+                )
             self.anchor = msetup.origin_anchor.location_m(proxies)
 
     def _proxy_on(self, body: str) -> CapsuleProxy | None:
@@ -352,18 +372,42 @@ class _Problem:
         opts: dict[str, Any] = {"ftol": 1e-15, "xtol": 1e-15, "gtol": 1e-15}
         opts.update({"callback": stop_when_force_settles} if _HAS_CALLBACK else {"ftol": 1e-12, "xtol": 1e-12})
         if not _HAS_CALLBACK:
-            warnings.warn("scipy < 1.16: least_squares has no callback, so the fit stops at ftol/xtol 1e-12 "
-                          "instead of the seed's force-change criterion", RuntimeWarning, stacklevel=2)
-        res = least_squares(self.residuals, x0, bounds=(self.lower, self.upper), method="trf", jac=self.jacobian,
-                            **opts, x_scale=1.0,
-                            max_nfev=self.options.max_nfev)
-        stop = {-2: "force change <= tol", -1: "improper input", 0: "max_nfev", 1: "gtol", 2: "ftol", 3: "xtol",
-                4: "ftol and xtol"}.get(res.status, str(res.status))
+            warnings.warn(
+                "scipy < 1.16: least_squares has no callback, so the fit stops at ftol/xtol 1e-12 "
+                "instead of the seed's force-change criterion",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        res = least_squares(
+            self.residuals,
+            x0,
+            bounds=(self.lower, self.upper),
+            method="trf",
+            jac=self.jacobian,
+            **opts,
+            x_scale=1.0,
+            max_nfev=self.options.max_nfev,
+        )
+        stop = {
+            -2: "force change <= tol",
+            -1: "improper input",
+            0: "max_nfev",
+            1: "gtol",
+            2: "ftol",
+            3: "xtol",
+            4: "ftol and xtol",
+        }.get(res.status, str(res.status))
         x = res.x
         F = self.force(x)
         c = self.clearance(x)
-        return x, StartResult(tuple(float(v) for v in x0), tuple(float(v) for v in x),
-                              float(np.linalg.norm(F - self.target)), float(np.min(c)), int(res.nfev), stop)
+        return x, StartResult(
+            tuple(float(v) for v in x0),
+            tuple(float(v) for v in x),
+            float(np.linalg.norm(F - self.target)),
+            float(np.min(c)),
+            int(res.nfev),
+            stop,
+        )
 
     def starts(self) -> np.ndarray:
         n = max(1, self.options.n_starts)
@@ -375,9 +419,17 @@ class _Problem:
         return np.vstack([centre, self.lower + u * (self.upper - self.lower)])
 
 
-def fit_muscle(spec: ModelSpec, muscle: str, *, proxies: ProxySet | None = None, options: FitOptions | None = None,
-               msetup: MuscleSetup | None = None, starts_mm: np.ndarray | None = None,
-               target_N: np.ndarray | None = None, fmax_N: float | None = None) -> MuscleFit:
+def fit_muscle(
+    spec: ModelSpec,
+    muscle: str,
+    *,
+    proxies: ProxySet | None = None,
+    options: FitOptions | None = None,
+    msetup: MuscleSetup | None = None,
+    starts_mm: np.ndarray | None = None,
+    target_N: np.ndarray | None = None,
+    fmax_N: float | None = None,
+) -> MuscleFit:
     """Fit one muscle's joint-crossing segment (see the module docstring).
 
     ``starts_mm`` (k, 6) overrides the starts; ``target_N`` (2, 3) and ``fmax_N`` override
@@ -398,9 +450,17 @@ def fit_muscle(spec: ModelSpec, muscle: str, *, proxies: ProxySet | None = None,
     return _muscle_fit(prob, x, tuple(r for _, r in results), spread, options)
 
 
-def muscle_fit_at(spec: ModelSpec, muscle: str, x_mm, *, proxies: ProxySet | None = None,
-                  options: FitOptions | None = None, msetup: MuscleSetup | None = None,
-                  starts: tuple[StartResult, ...] = (), spread: dict | None = None) -> MuscleFit:
+def muscle_fit_at(
+    spec: ModelSpec,
+    muscle: str,
+    x_mm,
+    *,
+    proxies: ProxySet | None = None,
+    options: FitOptions | None = None,
+    msetup: MuscleSetup | None = None,
+    starts: tuple[StartResult, ...] = (),
+    spread: dict | None = None,
+) -> MuscleFit:
     """The :class:`MuscleFit` at given parameters ``x_mm`` (6,), without optimizing: what the fit
     produces from its solution (used to rebuild a fitted model from its record)."""
     proxies = proxies or load_proxies()
@@ -411,8 +471,9 @@ def muscle_fit_at(spec: ModelSpec, muscle: str, x_mm, *, proxies: ProxySet | Non
     return _muscle_fit(prob, np.asarray(x_mm, dtype=float), tuple(starts), dict(spread or {}), options)
 
 
-def _muscle_fit(prob: _Problem, x: np.ndarray, starts: tuple[StartResult, ...], spread: dict,
-                options: FitOptions) -> MuscleFit:
+def _muscle_fit(
+    prob: _Problem, x: np.ndarray, starts: tuple[StartResult, ...], spread: dict, options: FitOptions
+) -> MuscleFit:
     a, b, ca, cb = prob.points(x)
     c = prob.clearance(x)
 
@@ -420,13 +481,27 @@ def _muscle_fit(prob: _Problem, x: np.ndarray, starts: tuple[StartResult, ...], 
         return None if v is None else vec3(v)
 
     return MuscleFit(
-        muscle=prob.muscle, setup=prob.setup, origin_frame=prob.fo, insertion_frame=prob.fi,
-        x_mm=tuple(float(v) for v in x), origin_m=vec3(a), insertion_m=vec3(b), origin_attachment_m=tup(ca),
-        insertion_attachment_m=tup(cb), fmax_N=prob.fmax, fitted_force_N=prob.force(x), target_force_N=prob.target,
-        clearance_m=c.reshape(2, -1).min(axis=1), moment_arm_m=prob.seg.moment_arms(a, b), starts=starts,
-        spread=spread, options=options,
-        clearance_by_bone_m={p: {pr.bone: float(c[i, :, k].min()) for k, pr in enumerate(prob.seg.proxies)}
-                             for i, p in enumerate(POSTURES)},
+        muscle=prob.muscle,
+        setup=prob.setup,
+        origin_frame=prob.fo,
+        insertion_frame=prob.fi,
+        x_mm=tuple(float(v) for v in x),
+        origin_m=vec3(a),
+        insertion_m=vec3(b),
+        origin_attachment_m=tup(ca),
+        insertion_attachment_m=tup(cb),
+        fmax_N=prob.fmax,
+        fitted_force_N=prob.force(x),
+        target_force_N=prob.target,
+        clearance_m=c.reshape(2, -1).min(axis=1),
+        moment_arm_m=prob.seg.moment_arms(a, b),
+        starts=starts,
+        spread=spread,
+        options=options,
+        clearance_by_bone_m={
+            p: {pr.bone: float(c[i, :, k].min()) for k, pr in enumerate(prob.seg.proxies)}
+            for i, p in enumerate(POSTURES)
+        },
     )
 
 
@@ -434,8 +509,11 @@ def _spread(prob: _Problem, results, best: int, options: FitOptions) -> dict:
     """Spread of the starts that reached the best residual (within ``equivalent_tol_N``) and cleared bone."""
     rb = results[best][1].residual_N
     ok_best = results[best][1].clearance_m >= 0.0
-    same = [k for k, (_, r) in enumerate(results)
-            if (r.clearance_m >= 0.0 or not ok_best) and r.residual_N <= rb + options.equivalent_tol_N]
+    same = [
+        k
+        for k, (_, r) in enumerate(results)
+        if (r.clearance_m >= 0.0 or not ok_best) and r.residual_N <= rb + options.equivalent_tol_N
+    ]
     xb = results[best][0]
     ab, bb, _, _ = prob.points(xb)
     Rb = prob.seg.moment_arms(ab, bb)
@@ -460,8 +538,12 @@ def _spread(prob: _Problem, results, best: int, options: FitOptions) -> dict:
 
 
 # ============================================================================ all five
-def fit_all(spec: ModelSpec, muscles: tuple[str, ...] = INTRINSIC, *, proxies: ProxySet | None = None,
-            options: FitOptions | None = None) -> dict[str, MuscleFit]:
+def fit_all(
+    spec: ModelSpec,
+    muscles: tuple[str, ...] = INTRINSIC,
+    *,
+    proxies: ProxySet | None = None,
+    options: FitOptions | None = None,
+) -> dict[str, MuscleFit]:
     proxies = proxies or load_proxies()
     return {m: fit_muscle(spec, m, proxies=proxies, options=options) for m in muscles}
-

@@ -37,8 +37,10 @@ from thumbopt.pathfit.proxies import ProxySet, default_proxy_path, load_proxies
 
 RECORD_FORMAT = "thumbopt-pathfit-record-1"
 FIT_CONFIDENCE = "fitted (thumbopt.pathfit, seed section 2.1 method, to Pearlman 2004 endpoint forces)"
-FIT_NOTE = ("Intrinsic paths (APB, ADPt, ADPo, FPB, OPP) fitted by thumbopt.pathfit to Pearlman et al. 2004 endpoint "
-            "forces (Wohlman & Murray 2013 section 2.1; docs/pathfit.md).")
+FIT_NOTE = (
+    "Intrinsic paths (APB, ADPt, ADPo, FPB, OPP) fitted by thumbopt.pathfit to Pearlman et al. 2004 endpoint "
+    "forces (Wohlman & Murray 2013 section 2.1; docs/pathfit.md)."
+)
 
 
 # The source strings print each number at a precision it has on any machine: numpy and OpenBLAS
@@ -74,8 +76,11 @@ def _proxy_id(proxies: ProxySet) -> str:
 def muscle_source(fit: MuscleFit, proxies: ProxySet) -> str:
     s = fit.setup
     err = [float(np.linalg.norm(fit.fitted_force_N[i] - fit.target_force_N[i])) for i in range(2)]
-    anchor = ("anchor: " + s.origin_anchor.rationale) if s.origin_anchor is not None else \
-        f"origin joined to the nearest point of the {s.origin.body} bone proxy"
+    anchor = (
+        ("anchor: " + s.origin_anchor.rationale)
+        if s.origin_anchor is not None
+        else f"origin joined to the nearest point of the {s.origin.body} bone proxy"
+    )
     o = fit.options
     return (
         f"path fitted by thumbopt.pathfit (Wohlman & Murray 2013 section 2.1 method: scipy least_squares, eq. 1 over "
@@ -98,8 +103,7 @@ _FORCE_PREFIX = "max_isometric_force_N unchanged from the input model: "
 def _force_provenance(source: str) -> str:
     """The parts of a muscle source that say where its maximal force came from."""
     parts = [p.strip() for p in source.split("; ")]
-    keep = [p.removeprefix(_FORCE_PREFIX) for p in parts
-            if "max force" in p or "max_isometric_force_N" in p]
+    keep = [p.removeprefix(_FORCE_PREFIX) for p in parts if "max force" in p or "max_isometric_force_N" in p]
     return "; ".join(keep) or "not stated"
 
 
@@ -135,8 +139,13 @@ class FitRun:
     solution_from: str = ""
 
 
-def run_fit(spec: ModelSpec, muscles: tuple[str, ...] = INTRINSIC, *, options: FitOptions | None = None,
-            proxies: ProxySet | None = None) -> FitRun:
+def run_fit(
+    spec: ModelSpec,
+    muscles: tuple[str, ...] = INTRINSIC,
+    *,
+    options: FitOptions | None = None,
+    proxies: ProxySet | None = None,
+) -> FitRun:
     """Fit ``muscles`` of ``spec`` and return the fitted model with the fits."""
     proxies = proxies or load_proxies()
     options = options or FitOptions()
@@ -155,8 +164,7 @@ def rebuild_from_record(spec: ModelSpec, record: dict, *, proxies: ProxySet | No
     fits = {}
     for m, d in record["muscles"].items():
         starts = tuple(_start_result(st) for st in d["starts"])
-        fits[m] = muscle_fit_at(spec, m, d["x_mm"], proxies=proxies, options=options, starts=starts,
-                                spread=d["spread"])
+        fits[m] = muscle_fit_at(spec, m, d["x_mm"], proxies=proxies, options=options, starts=starts, spread=d["spread"])
     found = record.get("solution_from") or f"the fit run against {record['proxies']}"
     return FitRun(fitted_spec(spec, fits, proxies), fits, proxies, solution_from=found)
 

@@ -160,8 +160,12 @@ def read_vtp(path: str | Path) -> Mesh:
         raise InputError(f"not XML: {exc}", file=str(path)) from None
     da = root.find(".//Piece/Points/DataArray")
     if da is None or da.get("format", "ascii") != "ascii":
-        raise InputError("no ASCII Piece/Points/DataArray", file=str(path), key="Piece/Points/DataArray",
-                         accepted="ASCII VTK XML PolyData")
+        raise InputError(
+            "no ASCII Piece/Points/DataArray",
+            file=str(path),
+            key="Piece/Points/DataArray",
+            accepted="ASCII VTK XML PolyData",
+        )
     v = np.array(_data_text(da, path, "Piece/Points/DataArray").split(), dtype=float)
     if v.size % 3:
         raise InputError("point count is not a multiple of 3", file=str(path), key="Piece/Points/DataArray")
@@ -221,7 +225,7 @@ def written_capsule(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple
     largest vertex distance from the rounded segment, rounded up (so every vertex stays inside)."""
     a_w, b_w = _rounded(a), _rounded(b)
     r = float(point_segment_distance(np.asarray(vertices, dtype=float), np.array(a_w), np.array(b_w)).max())
-    scale = 10.0 ** DECIMALS_M
+    scale = 10.0**DECIMALS_M
     return a_w, b_w, math.ceil(r * scale) / scale
 
 
@@ -232,15 +236,25 @@ def derive_proxies(geometry_dir: str | Path) -> tuple[CapsuleProxy, ...]:
     for bone, body, fname in BONE_MESHES:
         mesh = read_vtp(Path(geometry_dir) / fname)
         a, b, r = written_capsule(mesh.vertices, *derive_capsule(mesh.vertices)[:2])
-        out.append(CapsuleProxy(
-            bone=bone, body=body, axis_start_m=a, axis_end_m=b,
-            radius_m=r, mesh=fname, mesh_sha256=mesh.sha256, n_vertices=len(mesh.vertices),
-            source=(f"derived by thumbopt.pathfit.proxies.derive_capsule from geometry/{fname} (Holzbaur 2005 mesh, "
+        out.append(
+            CapsuleProxy(
+                bone=bone,
+                body=body,
+                axis_start_m=a,
+                axis_end_m=b,
+                radius_m=r,
+                mesh=fname,
+                mesh_sha256=mesh.sha256,
+                n_vertices=len(mesh.vertices),
+                source=(
+                    f"derived by thumbopt.pathfit.proxies.derive_capsule from geometry/{fname} (Holzbaur 2005 mesh, "
                     f"sha256 {mesh.sha256[:12]}, {len(mesh.vertices)} vertices, {body} frame): principal axis of the "
                     "vertices through their centroid; radius = the largest vertex distance from that line; the segment "
                     "ends as close together as keeps every vertex inside (smallest enclosing capsule about that axis); "
-                    "ends rounded to 1e-12 m, radius rounded up to it"),
-        ))
+                    "ends rounded to 1e-12 m, radius rounded up to it"
+                ),
+            )
+        )
     return tuple(out)
 
 
@@ -271,8 +285,9 @@ def load_proxies(path: str | Path | None = None) -> ProxySet:
 
     d, _ = load_toml(path, what="bone proxy file", error=SpecError)
     if d.get("format") != PROXY_FORMAT:
-        raise SpecError(f"not a bone proxy file (format = {d.get('format')!r})", file=file, key="format",
-                        accepted=PROXY_FORMAT)
+        raise SpecError(
+            f"not a bone proxy file (format = {d.get('format')!r})", file=file, key="format", accepted=PROXY_FORMAT
+        )
     der = d.get("derivation", {})
     proxies = []
     for i, p in enumerate(d.get("proxy", [])):
@@ -280,12 +295,19 @@ def load_proxies(path: str | Path | None = None) -> ProxySet:
         r = p.get("radius_m")
         if not isinstance(r, (int, float)) or not r > 0:
             raise SpecError("radius_m must be a positive number", file=file, key=f"{w}.radius_m")
-        proxies.append(CapsuleProxy(
-            bone=_str(p, "bone", w, file), body=_str(p, "body", w, file),
-            axis_start_m=_vec3(p, "axis_start_m", w, file), axis_end_m=_vec3(p, "axis_end_m", w, file),
-            radius_m=float(r), mesh=_str(p, "mesh", w, file, ""), mesh_sha256=_str(p, "mesh_sha256", w, file, ""),
-            n_vertices=int(p.get("n_vertices", 0)), source=_str(p, "source", w, file, ""),
-        ))
+        proxies.append(
+            CapsuleProxy(
+                bone=_str(p, "bone", w, file),
+                body=_str(p, "body", w, file),
+                axis_start_m=_vec3(p, "axis_start_m", w, file),
+                axis_end_m=_vec3(p, "axis_end_m", w, file),
+                radius_m=float(r),
+                mesh=_str(p, "mesh", w, file, ""),
+                mesh_sha256=_str(p, "mesh_sha256", w, file, ""),
+                n_vertices=int(p.get("n_vertices", 0)),
+                source=_str(p, "source", w, file, ""),
+            )
+        )
     fixed = []
     for i, b in enumerate(d.get("fixed_body", [])):
         w = f"fixed_body[{i}]"
@@ -296,14 +318,26 @@ def load_proxies(path: str | Path | None = None) -> ProxySet:
             R = np.zeros(0)
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9):
             raise SpecError("expected a 3x3 rotation matrix", file=file, key=f"{w}.parent_offset_rotation")
-        fixed.append(FixedBody(_str(b, "name", w, file), _str(b, "parent", w, file),
-                               _vec3(b, "parent_offset_m", w, file), _str(b, "source", w, file, ""),
-                               tuple(tuple(float(x) for x in r) for r in R)))
+        fixed.append(
+            FixedBody(
+                _str(b, "name", w, file),
+                _str(b, "parent", w, file),
+                _vec3(b, "parent_offset_m", w, file),
+                _str(b, "source", w, file, ""),
+                tuple(tuple(float(x) for x in r) for r in R),
+            )
+        )
     marks = []
     for i, m in enumerate(d.get("landmark", [])):
         w = f"landmark[{i}]"
-        marks.append(Landmark(_str(m, "name", w, file), _str(m, "body", w, file), _vec3(m, "location_m", w, file),
-                              _str(m, "source", w, file, "")))
+        marks.append(
+            Landmark(
+                _str(m, "name", w, file),
+                _str(m, "body", w, file),
+                _vec3(m, "location_m", w, file),
+                _str(m, "source", w, file, ""),
+            )
+        )
     return ProxySet(tuple(proxies), tuple(fixed), tuple(marks), _str(der, "method", "derivation", file, ""), file)
 
 
@@ -327,28 +361,53 @@ def derive_fixed_bodies(osim_path: str | Path) -> tuple[tuple[FixedBody, ...], t
     for child, parent in FIXED_BODIES:
         j = doc.joints.get(child)
         if j is None or j.parent != parent or j.coordinates:
-            raise InputError(f"expected {child!r} fixed to {parent!r} by a joint without coordinates", file=str(osim_path),
-                             key=f"joint of {child!r}")
+            raise InputError(
+                f"expected {child!r} fixed to {parent!r} by a joint without coordinates",
+                file=str(osim_path),
+                key=f"joint of {child!r}",
+            )
         R, p = j.parent_offset
         Rb, pb = j.child_offset
         Rc = R @ Rb.T
         pc = p - Rc @ pb
-        bodies.append(FixedBody(child, parent, _rounded(pc),
-                                f"{name} (sha256 {doc.sha256[:12]}): {j.kind} {j.name!r} ({parent} -> {child}); verbatim",
-                                tuple(_rounded(r, DECIMALS_ROTATION) for r in Rc)))
+        bodies.append(
+            FixedBody(
+                child,
+                parent,
+                _rounded(pc),
+                f"{name} (sha256 {doc.sha256[:12]}): {j.kind} {j.name!r} ({parent} -> {child}); verbatim",
+                tuple(_rounded(r, DECIMALS_ROTATION) for r in Rc),
+            )
+        )
     marks = []
     for lname, body, child in LANDMARKS:
         j = doc.joints.get(child)
         if j is None or j.parent != body:
-            raise InputError(f"expected a joint from {body!r} to {child!r}", file=str(osim_path), key=f"joint of {child!r}")
-        marks.append(Landmark(lname, body, _rounded(j.parent_offset[1]),
-                              f"{name} (sha256 {doc.sha256[:12]}): centre of joint {j.name!r} ({body} -> {child}); verbatim"))
+            raise InputError(
+                f"expected a joint from {body!r} to {child!r}", file=str(osim_path), key=f"joint of {child!r}"
+            )
+        marks.append(
+            Landmark(
+                lname,
+                body,
+                _rounded(j.parent_offset[1]),
+                f"{name} (sha256 {doc.sha256[:12]}): centre of joint {j.name!r} ({body} -> {child}); verbatim",
+            )
+        )
     for lname, muscle, k, body in POINT_LANDMARKS:
         mu = doc.muscles.get(muscle)
         if mu is None or len(mu.points) <= k or mu.points[k].body != body:
-            raise InputError(f"expected point {k + 1} of {muscle} on {body!r}", file=str(osim_path), key=f"muscle {muscle!r}")
-        marks.append(Landmark(lname, body, _rounded(mu.points[k].location),
-                              f"{name} (sha256 {doc.sha256[:12]}): path point {k + 1} of {muscle} ({body}); verbatim"))
+            raise InputError(
+                f"expected point {k + 1} of {muscle} on {body!r}", file=str(osim_path), key=f"muscle {muscle!r}"
+            )
+        marks.append(
+            Landmark(
+                lname,
+                body,
+                _rounded(mu.points[k].location),
+                f"{name} (sha256 {doc.sha256[:12]}): path point {k + 1} of {muscle} ({body}); verbatim",
+            )
+        )
     return tuple(bodies), tuple(marks)
 
 
@@ -362,29 +421,50 @@ def proxy_file_text(geometry_dir: str | Path, osim_path: str | Path) -> str:
         "format": PROXY_FORMAT,
         "derivation": {"method": DERIVATION},
         "proxy": [
-            {"bone": p.bone, "body": p.body, "axis_start_m": list(p.axis_start_m), "axis_end_m": list(p.axis_end_m),
-             "radius_m": p.radius_m, "mesh": p.mesh, "mesh_sha256": p.mesh_sha256, "n_vertices": p.n_vertices,
-             "source": p.source}
+            {
+                "bone": p.bone,
+                "body": p.body,
+                "axis_start_m": list(p.axis_start_m),
+                "axis_end_m": list(p.axis_end_m),
+                "radius_m": p.radius_m,
+                "mesh": p.mesh,
+                "mesh_sha256": p.mesh_sha256,
+                "n_vertices": p.n_vertices,
+                "source": p.source,
+            }
             for p in proxies
         ],
         "fixed_body": [
-            {"name": b.name, "parent": b.parent, "parent_offset_m": list(b.parent_offset_m),
-             "parent_offset_rotation": [list(r) for r in b.parent_offset_rotation], "source": b.source}
+            {
+                "name": b.name,
+                "parent": b.parent,
+                "parent_offset_m": list(b.parent_offset_m),
+                "parent_offset_rotation": [list(r) for r in b.parent_offset_rotation],
+                "source": b.source,
+            }
             for b in bodies
         ],
-        "landmark": [{"name": m.name, "body": m.body, "location_m": list(m.location_m), "source": m.source} for m in marks],
+        "landmark": [
+            {"name": m.name, "body": m.body, "location_m": list(m.location_m), "source": m.source} for m in marks
+        ],
     }
-    header = [
-        "thumbopt bone proxies: one capsule per thumb bone (points within radius_m of the segment",
-        "axis_start_m -> axis_end_m, body frame, m), for the intrinsic path fit (docs/pathfit.md).",
-        "Generated; do not edit by hand. Re-derive with:",
-        ("  thumbopt pathfit proxies ../shared/reference/model/geometry "
-        "../shared/reference/model/Stanford_VA_upper_limb_model_0.osim -o thumbopt/data/bone_proxies.toml"),
-        "Derivation (thumbopt.pathfit.proxies.derive_capsule):",
-    ] + ["  " + line for line in DERIVATION.split("; ")] + [
-        "fixed_body: bodies the fit may use that the reduced model may lack (the third metacarpal);",
-        "landmark: named points used to place the fit's boxes (thumbopt/pathfit/regions.py).",
-    ]
+    header = (
+        [
+            "thumbopt bone proxies: one capsule per thumb bone (points within radius_m of the segment",
+            "axis_start_m -> axis_end_m, body frame, m), for the intrinsic path fit (docs/pathfit.md).",
+            "Generated; do not edit by hand. Re-derive with:",
+            (
+                "  thumbopt pathfit proxies ../shared/reference/model/geometry "
+                "../shared/reference/model/Stanford_VA_upper_limb_model_0.osim -o thumbopt/data/bone_proxies.toml"
+            ),
+            "Derivation (thumbopt.pathfit.proxies.derive_capsule):",
+        ]
+        + ["  " + line for line in DERIVATION.split("; ")]
+        + [
+            "fixed_body: bodies the fit may use that the reduced model may lack (the third metacarpal);",
+            "landmark: named points used to place the fit's boxes (thumbopt/pathfit/regions.py).",
+        ]
+    )
     return "".join(f"# {h}\n" for h in header) + "\n" + tomli_w.dumps(doc)
 
 
@@ -421,7 +501,9 @@ def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2:
     e_safe = np.where(e_ok, e, 1.0)
     denom = a * e - b * b
     general = a_ok & e_ok
-    s = np.where(general & (denom > 1e-14 * a * e), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0.0, 1.0), 0.0)
+    s = np.where(
+        general & (denom > 1e-14 * a * e), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0.0, 1.0), 0.0
+    )
     t = np.where(e_ok, (b * s + f) / e_safe, 0.0)
     # t outside [0, 1]: clamp t and recompute s for the clamped t
     s = np.where(general & (t < 0.0), np.clip(-c / a_safe, 0.0, 1.0), s)
@@ -447,8 +529,9 @@ def closest_point_on_capsule(x: np.ndarray, a: np.ndarray, b: np.ndarray, radius
     return foot + radius * d / np.where(n > 0, n, 1.0)
 
 
-def segment_hits_triangles(p: np.ndarray, q: np.ndarray, vertices: np.ndarray, triangles: np.ndarray,
-                           eps: float = 1e-12) -> np.ndarray:
+def segment_hits_triangles(
+    p: np.ndarray, q: np.ndarray, vertices: np.ndarray, triangles: np.ndarray, eps: float = 1e-12
+) -> np.ndarray:
     """(N,) bool: does segment p-q (N, 3) cross any triangle of the mesh (Moller-Trumbore)?"""
     p = np.atleast_2d(np.asarray(p, dtype=float))
     q = np.atleast_2d(np.asarray(q, dtype=float))

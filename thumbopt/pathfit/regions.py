@@ -94,8 +94,11 @@ class Anchor:
         for name in self.landmarks:
             lm = proxies.landmark(name)
             if lm.body != self.body:
-                raise SpecError(f"landmark {name!r} is on {lm.body!r}, not {self.body!r}", file=proxies.file,
-                                key=f"landmark {name!r}")
+                raise SpecError(
+                    f"landmark {name!r} is on {lm.body!r}, not {self.body!r}",
+                    file=proxies.file,
+                    key=f"landmark {name!r}",
+                )
             pts.append(lm.location_m)
         return np.mean(np.asarray(pts, dtype=float), axis=0) + 1e-3 * np.asarray(self.offset_mm)
 
@@ -113,63 +116,94 @@ class MuscleSetup:
 
 #: Bony origins of the adductor heads (the capitate and 3rd metacarpal have no mesh here).
 ANCHORS = {
-    "ADPt": Anchor("thirdmc", ("MCP3 centre",), (0.0, 10.0, -6.0),
-                   "palmar ridge of the distal 3rd metacarpal (Pearlman's eyehook for ADDt: distal palmar 3rd "
-                   "metacarpal): 10 mm proximal of the MCP3 joint centre (+y) and 6 mm palmar of it (-z), "
-                   "about the radius of a metacarpal head"),
-    "ADPo": Anchor("capitate", tuple(f"{m} tendon at the capitate" for m in ("FDPL", "FDPR", "FDPM", "FDPI")),
-                   (0.0, 0.0, 3.0),
-                   "palmar surface of the capitate (Pearlman routed ADDo via the capitate): the floor of the carpal "
-                   "tunnel, 3 mm dorsal (+z) of the mean of the four deep flexor tendons where they cross the "
-                   "capitate (a tendon's radius)"),
+    "ADPt": Anchor(
+        "thirdmc",
+        ("MCP3 centre",),
+        (0.0, 10.0, -6.0),
+        "palmar ridge of the distal 3rd metacarpal (Pearlman's eyehook for ADDt: distal palmar 3rd "
+        "metacarpal): 10 mm proximal of the MCP3 joint centre (+y) and 6 mm palmar of it (-z), "
+        "about the radius of a metacarpal head",
+    ),
+    "ADPo": Anchor(
+        "capitate",
+        tuple(f"{m} tendon at the capitate" for m in ("FDPL", "FDPR", "FDPM", "FDPI")),
+        (0.0, 0.0, 3.0),
+        "palmar surface of the capitate (Pearlman routed ADDo via the capitate): the floor of the carpal "
+        "tunnel, 3 mm dorsal (+z) of the mean of the four deep flexor tendons where they cross the "
+        "capitate (a tendon's radius)",
+    ),
 }
 
-_THENAR = ("the thenar eminence between the carpus and the thumb: palmar of the CMC centre (0-25 mm), from "
-           "15 mm ulnar (the flexor retinaculum) to 25 mm radial, 10 mm proximal to 30 mm distal")
-_WEB = ("the palm and first web space between the 3rd metacarpal and the thumb, where the adductor lies: "
-        "15 mm dorsal to 20 mm palmar of the CMC centre, 20 mm ulnar to 25 mm radial, 0-55 mm distal (the 3rd "
-        "metacarpal head is 61 mm distal)")
+_THENAR = (
+    "the thenar eminence between the carpus and the thumb: palmar of the CMC centre (0-25 mm), from "
+    "15 mm ulnar (the flexor retinaculum) to 25 mm radial, 10 mm proximal to 30 mm distal"
+)
+_WEB = (
+    "the palm and first web space between the 3rd metacarpal and the thumb, where the adductor lies: "
+    "15 mm dorsal to 20 mm palmar of the CMC centre, 20 mm ulnar to 25 mm radial, 0-55 mm distal (the 3rd "
+    "metacarpal head is 61 mm distal)"
+)
 
 SETUPS: dict[str, MuscleSetup] = {
     "APB": MuscleSetup(
         "APB",
         PointRegion("trapezium", (0.0, -15.0, -10.0), (25.0, 25.0, 30.0), _THENAR),
-        PointRegion("proximal_thumb", (-10.0, 0.0, -12.0), (12.0, 15.0, 12.0),
-                    "radial side of the base of the proximal phalanx and the radial slip to the extensor hood: "
-                    "radial half, 12 mm either side of the MCP centre along the bone"),
+        PointRegion(
+            "proximal_thumb",
+            (-10.0, 0.0, -12.0),
+            (12.0, 15.0, 12.0),
+            "radial side of the base of the proximal phalanx and the radial slip to the extensor hood: "
+            "radial half, 12 mm either side of the MCP centre along the bone",
+        ),
         "origin (flexor retinaculum, scaphoid tubercle, trapezium ridge) on the carpus, joined to the trapezium "
         "proxy; insertion on the proximal phalanx: crosses CMC and MCP",
     ),
     "FPB": MuscleSetup(
         "FPB",
         PointRegion("trapezium", (0.0, -15.0, -10.0), (25.0, 25.0, 30.0), _THENAR),
-        PointRegion("proximal_thumb", (0.0, -3.0, -12.0), (15.0, 12.0, 12.0),
-                    "radial sesamoid and the radial palmar base of the proximal phalanx: palmar, mostly radial"),
+        PointRegion(
+            "proximal_thumb",
+            (0.0, -3.0, -12.0),
+            (15.0, 12.0, 12.0),
+            "radial sesamoid and the radial palmar base of the proximal phalanx: palmar, mostly radial",
+        ),
         "origin (flexor retinaculum, trapezium tubercle) on the carpus, joined to the trapezium proxy; insertion "
         "on the proximal phalanx: crosses CMC and MCP",
     ),
     "OPP": MuscleSetup(
         "OPP",
         PointRegion("trapezium", (0.0, -15.0, -10.0), (25.0, 25.0, 30.0), _THENAR),
-        PointRegion("firstmc", (-4.0, -2.0, 5.0), (15.0, 15.0, 38.0),
-                    "the radial border and radial half of the palmar surface of the first metacarpal shaft, base "
-                    "(5 mm) to head (the MCP centre is 35.9 mm distal)"),
+        PointRegion(
+            "firstmc",
+            (-4.0, -2.0, 5.0),
+            (15.0, 15.0, 38.0),
+            "the radial border and radial half of the palmar surface of the first metacarpal shaft, base "
+            "(5 mm) to head (the MCP centre is 35.9 mm distal)",
+        ),
         "origin (flexor retinaculum, trapezium tubercle) on the carpus, joined to the trapezium proxy; insertion "
         "on the first metacarpal: crosses the CMC only",
     ),
     "ADPo": MuscleSetup(
         "ADPo",
         PointRegion("capitate", (-15.0, -20.0, 0.0), (20.0, 25.0, 55.0), _WEB),
-        PointRegion("proximal_thumb", (-8.0, -15.0, -12.0), (15.0, 0.0, 12.0),
-                    "ulnar sesamoid, ulnar base of the proximal phalanx and the extensor hood: ulnar half"),
+        PointRegion(
+            "proximal_thumb",
+            (-8.0, -15.0, -12.0),
+            (15.0, 0.0, 12.0),
+            "ulnar sesamoid, ulnar base of the proximal phalanx and the extensor hood: ulnar half",
+        ),
         "origin on the capitate (anchor), insertion on the proximal phalanx: crosses CMC and MCP",
         ANCHORS["ADPo"],
     ),
     "ADPt": MuscleSetup(
         "ADPt",
         PointRegion("thirdmc", (-15.0, -20.0, 0.0), (20.0, 25.0, 55.0), _WEB),
-        PointRegion("proximal_thumb", (-8.0, -15.0, -12.0), (15.0, 0.0, 12.0),
-                    "ulnar sesamoid, ulnar base of the proximal phalanx and the extensor hood: ulnar half"),
+        PointRegion(
+            "proximal_thumb",
+            (-8.0, -15.0, -12.0),
+            (15.0, 0.0, 12.0),
+            "ulnar sesamoid, ulnar base of the proximal phalanx and the extensor hood: ulnar half",
+        ),
         "origin on the 3rd metacarpal (anchor), insertion on the proximal phalanx: crosses CMC and MCP",
         ANCHORS["ADPt"],
     ),
@@ -210,14 +244,22 @@ def anatomical_frame(spec: ModelSpec, body: str) -> AnatomicalFrame:
         R, p = _body_in_base(spec, body) if body != spec.base_body else (np.eye(3), np.zeros(3))
         origin = -R.T @ p  # the base origin (CMC centre) in this body's frame
         rot = R.T @ CARPAL_AXES  # palmar, radial, distal of the base frame, in this body's frame
-        return AnatomicalFrame(body, "carpal", vec3(origin), tuple(vec3(r) for r in rot),
-                               "hand axes of the Holzbaur 2005 carpal frame (+x radial, +y proximal, +z dorsal), origin at "
-                               f"the CMC centre (origin of {spec.base_body!r})")
+        return AnatomicalFrame(
+            body,
+            "carpal",
+            vec3(origin),
+            tuple(vec3(r) for r in rot),
+            "hand axes of the Holzbaur 2005 carpal frame (+x radial, +y proximal, +z dorsal), origin at "
+            f"the CMC centre (origin of {spec.base_body!r})",
+        )
     b = spec.body(body)
     children = [(c, c.joint) for c in spec.bodies if c.parent == body and c.joint is not None]
     if len(children) != 1:
-        raise SpecError(f"body {body!r} needs exactly one child joint for an anatomical frame", key=f"body {body!r}",
-                        accepted="a thumb bone of the chain with a distal joint")
+        raise SpecError(
+            f"body {body!r} needs exactly one child joint for an anatomical frame",
+            key=f"body {body!r}",
+            accepted="a thumb bone of the chain with a distal joint",
+        )
     child, joint = children[0]
     origin = np.array(b.child_offset_m, dtype=float)  # the proximal joint centre in the body frame
     d = np.asarray(child.parent_offset_m, dtype=float) - origin
@@ -230,9 +272,14 @@ def anatomical_frame(spec: ModelSpec, body: str) -> AnatomicalFrame:
     palmar /= np.linalg.norm(palmar)
     radial = np.cross(d, palmar)
     R = np.stack([palmar, radial, d], axis=1)
-    return AnatomicalFrame(body, "bone", vec3(origin), tuple(vec3(r) for r in R),
-                           f"origin at the proximal joint centre of {body!r}; distal toward joint {joint.name!r}; "
-                           f"palmar = motion under anatomical flexion of {joint.coordinate!r}")
+    return AnatomicalFrame(
+        body,
+        "bone",
+        vec3(origin),
+        tuple(vec3(r) for r in R),
+        f"origin at the proximal joint centre of {body!r}; distal toward joint {joint.name!r}; "
+        f"palmar = motion under anatomical flexion of {joint.coordinate!r}",
+    )
 
 
 def _moves(spec: ModelSpec, body: str) -> bool:

@@ -34,23 +34,46 @@ from thumbopt.model.thumb import ThumbModel
 from thumbopt.model.validation import EndpointComparison, compare_model
 
 POSTURES = ("lateral", "opposition")
-CSV_COLUMNS = ("muscle", "posture", "fit_palmar_N", "fit_ulnar_N", "fit_proximal_N", "target_palmar_N", "target_ulnar_N",
-               "target_proximal_N", "magnitude_error_pct", "direction_error_deg")
+CSV_COLUMNS = (
+    "muscle",
+    "posture",
+    "fit_palmar_N",
+    "fit_ulnar_N",
+    "fit_proximal_N",
+    "target_palmar_N",
+    "target_ulnar_N",
+    "target_proximal_N",
+    "magnitude_error_pct",
+    "direction_error_deg",
+)
 #: The three DOFs of the seed's Fig. 4 (anatomical names of literature.smutz_moment_arms).
 FIG4_DOFS = ("CMC_flexion", "CMC_abduction", "MP_flexion")
-DOF_LABEL = {"CMC_flexion": "CMC flexion (+) / extension", "CMC_abduction": "CMC abduction (+) / adduction",
-             "MP_flexion": "MCP flexion (+) / extension"}
+DOF_LABEL = {
+    "CMC_flexion": "CMC flexion (+) / extension",
+    "CMC_abduction": "CMC abduction (+) / adduction",
+    "MP_flexion": "MCP flexion (+) / extension",
+}
 #: Moment arms whose sign the seed reports opposite to Smutz 1998 (section 3, Fig. 4).
-SEED_SIGN_MISMATCHES = (("FPB", "CMC_abduction", "lateral"), ("FPB", "CMC_abduction", "opposition"),
-                        ("OPP", "CMC_abduction", "lateral"), ("ADPt", "MP_flexion", "lateral"))
+SEED_SIGN_MISMATCHES = (
+    ("FPB", "CMC_abduction", "lateral"),
+    ("FPB", "CMC_abduction", "opposition"),
+    ("OPP", "CMC_abduction", "lateral"),
+    ("ADPt", "MP_flexion", "lateral"),
+)
 SEED_SMUTZ_RATIO = "nearly 4"
 #: "At the mean" (the seed says ADPo, ADPt and APB "matched the mean"; read here as within 5 % of
 #: the magnitude): the whole vector error within this percentage of Pearlman's magnitude, which
 #: bounds the magnitude error and the direction error.
 AT_MEAN_PCT = 5.0
 #: Okabe-Ito colour-blind-safe palette.
-COLOURS = {"fit": "#0072B2", "target": "#000000", "sd": "#E69F00", "smutz": "#999999", "arms": "#009E73",
-           "seed": "#D55E00"}
+COLOURS = {
+    "fit": "#0072B2",
+    "target": "#000000",
+    "sd": "#E69F00",
+    "smutz": "#999999",
+    "arms": "#009E73",
+    "seed": "#D55E00",
+}
 SMALL_MOMENT_ARM_MM = 0.5  # below this a sign is reported but flagged as not meaningful
 
 
@@ -82,8 +105,14 @@ class ForceRow:
 
     def csv_row(self) -> list[object]:
         c = self.comparison
-        return [c.muscle, c.posture, *[float(v) for v in c.model_force_N], *[float(v) for v in c.target_force_N],
-                float(c.magnitude_error_pct), float(c.angle_deg)]
+        return [
+            c.muscle,
+            c.posture,
+            *[float(v) for v in c.model_force_N],
+            *[float(v) for v in c.target_force_N],
+            float(c.magnitude_error_pct),
+            float(c.angle_deg),
+        ]
 
 
 @dataclass(frozen=True)
@@ -104,8 +133,12 @@ class MomentArmRow:
 
     @property
     def arms_sign_opposite(self) -> bool:
-        return (self.smutz_mean_mm is not None and self.arms_mm is not None and self.smutz_mean_mm != 0.0
-                and self.arms_mm * self.smutz_mean_mm < 0)
+        return (
+            self.smutz_mean_mm is not None
+            and self.arms_mm is not None
+            and self.smutz_mean_mm != 0.0
+            and self.arms_mm * self.smutz_mean_mm < 0
+        )
 
 
 @dataclass(frozen=True)
@@ -156,8 +189,9 @@ def smutz_check(model: ThumbModel, muscles: tuple[str, ...] = INTRINSIC) -> Smut
     """The seed's discussion claim: endpoint forces with Smutz 1998 moment arms (via the model's
     table, ``moment_arm_table = "smutz1998"``) in the model's kinematics, at Pearlman's load."""
     spec = model.spec
-    muscles_tab = tuple(replace(m, points=(), wraps=(), moment_arm_table="smutz1998") if m.name in muscles else m
-                        for m in spec.muscles)
+    muscles_tab = tuple(
+        replace(m, points=(), wraps=(), moment_arm_table="smutz1998") if m.name in muscles else m for m in spec.muscles
+    )
     tab = ThumbModel(replace(spec, muscles=muscles_tab), muscles=model.muscle_names, extensor_hood=False)
     return SmutzCheck(tuple(compare_model(tab, muscles, map="3x3")))
 
@@ -168,8 +202,14 @@ def _force_rows(model: ThumbModel, muscles: tuple[str, ...]) -> tuple[ForceRow, 
     return tuple(ForceRow(c) for c in sorted(rows, key=lambda c: (order[c.muscle], POSTURES.index(c.posture))))
 
 
-def build_report(spec: ModelSpec, *, arms_spec: ModelSpec | None = None, arms_source: str = "",
-                 record: dict | None = None, muscles: tuple[str, ...] = INTRINSIC) -> PathfitReport:
+def build_report(
+    spec: ModelSpec,
+    *,
+    arms_spec: ModelSpec | None = None,
+    arms_source: str = "",
+    record: dict | None = None,
+    muscles: tuple[str, ...] = INTRINSIC,
+) -> PathfitReport:
     """Everything the report shows, from a model (and optionally the ARMS model and a fit record)."""
     model = ThumbModel(spec)
     forces = _force_rows(model, muscles)
@@ -185,13 +225,23 @@ def build_report(spec: ModelSpec, *, arms_spec: ModelSpec | None = None, arms_so
         for dof in FIG4_DOFS:
             for p in POSTURES:
                 e = literature.smutz_moment_arms(p).get((dof, m))
-                rows.append(MomentArmRow(
-                    m, dof, p, ours[p].get((m, dof), 0.0), None if e is None else e.mean_mm, None if e is None else e.sd_mm,
-                    None if arms is None else arms[p].get((m, dof)),
-                ))
+                rows.append(
+                    MomentArmRow(
+                        m,
+                        dof,
+                        p,
+                        ours[p].get((m, dof), 0.0),
+                        None if e is None else e.mean_mm,
+                        None if e is None else e.sd_mm,
+                        None if arms is None else arms[p].get((m, dof)),
+                    )
+                )
     sm = smutz_check(model, muscles)
-    fitted_ratio = float(np.mean([np.linalg.norm(r.comparison.model_force_N) / np.linalg.norm(r.comparison.target_force_N)
-                                  for r in forces]))
+    fitted_ratio = float(
+        np.mean(
+            [np.linalg.norm(r.comparison.model_force_N) / np.linalg.norm(r.comparison.target_force_N) for r in forces]
+        )
+    )
     with_path = tuple(m for m in muscles if spec.muscle(m).has_path)
     return PathfitReport(spec.name, forces, tuple(rows), sm, fitted_ratio, with_path, arms_forces, arms_source, record)
 
@@ -202,17 +252,44 @@ def _vec(v) -> str:
 
 
 def force_table(rows: tuple[ForceRow, ...]) -> tuple[list[str], list[list[object]]]:
-    header = ["muscle", "posture", "fit_N (plm, uln, prx)", "pearlman_N", "vector_error_pct", "magnitude_error_pct",
-              "magnitude_sd_pct", "direction_error_deg", "radial_view_diff_deg", "radial_view_sd_deg", "dorsal_view_diff_deg",
-              "dorsal_view_sd_deg", "at_mean", "within_1sd"]
+    header = [
+        "muscle",
+        "posture",
+        "fit_N (plm, uln, prx)",
+        "pearlman_N",
+        "vector_error_pct",
+        "magnitude_error_pct",
+        "magnitude_sd_pct",
+        "direction_error_deg",
+        "radial_view_diff_deg",
+        "radial_view_sd_deg",
+        "dorsal_view_diff_deg",
+        "dorsal_view_sd_deg",
+        "at_mean",
+        "within_1sd",
+    ]
     out = []
     for r in rows:
         c = r.comparison
         t = float(np.linalg.norm(c.target_force_N))
-        out.append([c.muscle, c.posture, _vec(c.model_force_N), _vec(c.target_force_N), r.vector_error_pct,
-                    float(c.magnitude_error_pct), float(100.0 * c.target_magnitude_sd_N / t), float(c.angle_deg), float(c.radial_view_deg),
-                    float(c.radial_view_sd_deg), float(c.dorsal_view_deg), float(c.dorsal_view_sd_deg),
-                    "yes" if r.at_mean else "no", "yes" if c.within_sd else "no"])
+        out.append(
+            [
+                c.muscle,
+                c.posture,
+                _vec(c.model_force_N),
+                _vec(c.target_force_N),
+                r.vector_error_pct,
+                float(c.magnitude_error_pct),
+                float(100.0 * c.target_magnitude_sd_N / t),
+                float(c.angle_deg),
+                float(c.radial_view_deg),
+                float(c.radial_view_sd_deg),
+                float(c.dorsal_view_deg),
+                float(c.dorsal_view_sd_deg),
+                "yes" if r.at_mean else "no",
+                "yes" if c.within_sd else "no",
+            ]
+        )
     return header, out
 
 
@@ -231,15 +308,30 @@ def markdown(rep: PathfitReport) -> str:
     tabled = [m for m in INTRINSIC if m not in rep.muscles_with_path]
     if tabled:
         out += [f"**Note:** {', '.join(tabled)} have no path in this model (Smutz 1998 moment arms).", ""]
-    out += ["## Endpoint forces against Pearlman et al. 2004", "",
-            ("Tip frame (+palmar, +ulnar, +proximal), N at Pearlman's applied load, seed eq. 2 with the IP joint rigid. "
-             "`vector_error_pct`: |F - F_pearlman| / |F_pearlman|; `at_mean`: that within 5 % (so the magnitude is "
-             "within 5 % and the direction within 2.9 deg); `within_1sd`: magnitude within Pearlman's magnitude SD and "
-             "both view-plane directions (radial view: palmar-proximal plane; dorsal view: ulnar-proximal plane) "
-             "within his SDs (thumbopt.model.validation)."), ""]
+    out += [
+        "## Endpoint forces against Pearlman et al. 2004",
+        "",
+        (
+            "Tip frame (+palmar, +ulnar, +proximal), N at Pearlman's applied load, seed eq. 2 with the IP joint rigid. "
+            "`vector_error_pct`: |F - F_pearlman| / |F_pearlman|; `at_mean`: that within 5 % (so the magnitude is "
+            "within 5 % and the direction within 2.9 deg); `within_1sd`: magnitude within Pearlman's magnitude SD and "
+            "both view-plane directions (radial view: palmar-proximal plane; dorsal view: ulnar-proximal plane) "
+            "within his SDs (thumbopt.model.validation)."
+        ),
+        "",
+    ]
     out += [_md_table(*force_table(rep.forces)), ""]
     out += ["## Moment arms against Smutz et al. 1998 (mm; flexion +, abduction +)", ""]
-    header = ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "within_smutz_sd", "sign_opposite"]
+    header = [
+        "muscle",
+        "dof",
+        "posture",
+        "model_mm",
+        "smutz_mean_mm",
+        "smutz_sd_mm",
+        "within_smutz_sd",
+        "sign_opposite",
+    ]
     if any(r.arms_mm is not None for r in rep.moment_arms):
         header.append("arms_mm")
     rows = []
@@ -248,8 +340,16 @@ def markdown(rep: PathfitReport) -> str:
             within = "-"
         else:
             within = "yes" if abs(r.model_mm - r.smutz_mean_mm) <= r.smutz_sd_mm else "no"
-        row = [r.muscle, r.dof, r.posture, r.model_mm, "-" if r.smutz_mean_mm is None else r.smutz_mean_mm,
-               "-" if r.smutz_sd_mm is None else r.smutz_sd_mm, within, "yes" if r.sign_opposite else "no"]
+        row = [
+            r.muscle,
+            r.dof,
+            r.posture,
+            r.model_mm,
+            "-" if r.smutz_mean_mm is None else r.smutz_mean_mm,
+            "-" if r.smutz_sd_mm is None else r.smutz_sd_mm,
+            within,
+            "yes" if r.sign_opposite else "no",
+        ]
         if "arms_mm" in header:
             row.append("-" if r.arms_mm is None else r.arms_mm)
         rows.append(row)
@@ -261,40 +361,108 @@ def markdown(rep: PathfitReport) -> str:
     for key in sorted(seed | ours, key=lambda k: (INTRINSIC.index(k[0]), FIG4_DOFS.index(k[1]), POSTURES.index(k[2]))):
         r = next(x for x in rep.moment_arms if (x.muscle, x.dof, x.posture) == key)
         small = " (under 0.5 mm)" if abs(r.model_mm) < SMALL_MOMENT_ARM_MM else ""
-        mrows.append([*key, f"{r.model_mm:+.2f}{small}", f"{r.smutz_mean_mm:+.2f}", "yes" if key in seed else "no",
-                      "yes" if key in ours else "no"] + (["yes" if r.arms_sign_opposite else "no"] if r.arms_mm is not None else []))
+        mrows.append(
+            [
+                *key,
+                f"{r.model_mm:+.2f}{small}",
+                f"{r.smutz_mean_mm:+.2f}",
+                "yes" if key in seed else "no",
+                "yes" if key in ours else "no",
+            ]
+            + (["yes" if r.arms_sign_opposite else "no"] if r.arms_mm is not None else [])
+        )
     mh = ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "opposite_in_seed", "opposite_here"]
     if any(r.arms_mm is not None for r in rep.moment_arms):
         mh.append("opposite_in_arms")
     out += [_md_table(mh, mrows), ""]
-    out += ["## The seed's claim: endpoint forces with Smutz 1998 moment arms", "",
-            (f"Mean |F| / |F_pearlman| over the ten muscle-posture pairs with Smutz 1998 moment arms in this model's "
+    out += [
+        "## The seed's claim: endpoint forces with Smutz 1998 moment arms",
+        "",
+        (
+            f"Mean |F| / |F_pearlman| over the ten muscle-posture pairs with Smutz 1998 moment arms in this model's "
             f"kinematics: **{rep.smutz.mean_ratio:.2f}** (the seed: {SEED_SMUTZ_RATIO}); with the model's own moment arms: "
-            f"{rep.fitted_smutz_ratio:.2f}."), ""]
-    srows = [[c.muscle, c.posture, _vec(c.model_force_N), _vec(c.target_force_N),
-              float(np.linalg.norm(c.model_force_N) / np.linalg.norm(c.target_force_N)), float(c.angle_deg)]
-             for c in rep.smutz.comparisons]
-    out += [_md_table(["muscle", "posture", "smutz_moment_arms_N", "pearlman_N", "magnitude_ratio", "direction_error_deg"],
-                      srows), ""]
+            f"{rep.fitted_smutz_ratio:.2f}."
+        ),
+        "",
+    ]
+    srows = [
+        [
+            c.muscle,
+            c.posture,
+            _vec(c.model_force_N),
+            _vec(c.target_force_N),
+            float(np.linalg.norm(c.model_force_N) / np.linalg.norm(c.target_force_N)),
+            float(c.angle_deg),
+        ]
+        for c in rep.smutz.comparisons
+    ]
+    out += [
+        _md_table(
+            ["muscle", "posture", "smutz_moment_arms_N", "pearlman_N", "magnitude_ratio", "direction_error_deg"], srows
+        ),
+        "",
+    ]
     if rep.arms_forces:
-        out += ["## The ARMS hand-wrist model's intrinsic paths (published reference, compared only)", "",
-                (f"Source: {rep.arms_source}. Its own kinematics (the same Holzbaur joints, flexion axes negated) and "
-                "tip point; same map and loads."), "", _md_table(*force_table(rep.arms_forces)), ""]
+        out += [
+            "## The ARMS hand-wrist model's intrinsic paths (published reference, compared only)",
+            "",
+            (
+                f"Source: {rep.arms_source}. Its own kinematics (the same Holzbaur joints, flexion axes negated) and "
+                "tip point; same map and loads."
+            ),
+            "",
+            _md_table(*force_table(rep.arms_forces)),
+            "",
+        ]
     if rep.record:
         out += ["## The fit (record beside the model file)", ""]
         rrows = []
         for m, d in rep.record.get("muscles", {}).items():
             s = d.get("spread", {})
-            rrows.append([m, d["origin_body"], d["insertion_body"], f"{d['residual_N']:.3g}", s.get("n_starts"),
-                          s.get("n_feasible"), s.get("n_equivalent"), float(s.get("origin_spread_mm", float("nan"))),
-                          float(s.get("insertion_spread_mm", float("nan"))), float(s.get("moment_arm_spread_mm", float("nan"))),
-                          f"{s.get('residual_median_N', float('nan')):.3g}", _active_bounds(d), _nearest_bone(d)])
-        out += [_md_table(["muscle", "origin_body", "insertion_body", "residual_N", "starts", "feasible", "equivalent",
-                           "origin_spread_mm", "insertion_spread_mm", "moment_arm_spread_mm", "median_start_residual_N",
-                           "at_bounds", "nearest_bone_mm (lateral; opposition)"], rrows), "",
-                ("`equivalent`: starts within 1e-3 N of the best residual that clear bone; the spreads are the largest "
+            rrows.append(
+                [
+                    m,
+                    d["origin_body"],
+                    d["insertion_body"],
+                    f"{d['residual_N']:.3g}",
+                    s.get("n_starts"),
+                    s.get("n_feasible"),
+                    s.get("n_equivalent"),
+                    float(s.get("origin_spread_mm", float("nan"))),
+                    float(s.get("insertion_spread_mm", float("nan"))),
+                    float(s.get("moment_arm_spread_mm", float("nan"))),
+                    f"{s.get('residual_median_N', float('nan')):.3g}",
+                    _active_bounds(d),
+                    _nearest_bone(d),
+                ]
+            )
+        out += [
+            _md_table(
+                [
+                    "muscle",
+                    "origin_body",
+                    "insertion_body",
+                    "residual_N",
+                    "starts",
+                    "feasible",
+                    "equivalent",
+                    "origin_spread_mm",
+                    "insertion_spread_mm",
+                    "moment_arm_spread_mm",
+                    "median_start_residual_N",
+                    "at_bounds",
+                    "nearest_bone_mm (lateral; opposition)",
+                ],
+                rrows,
+            ),
+            "",
+            (
+                "`equivalent`: starts within 1e-3 N of the best residual that clear bone; the spreads are the largest "
                 "distances of their fitted points (and moment arms) from the chosen solution's. `at_bounds`: fitted "
-                "coordinates on their box bound (o = origin side, i = insertion side)."), ""]
+                "coordinates on their box bound (o = origin side, i = insertion side)."
+            ),
+            "",
+        ]
     return "\n".join(out)
 
 
@@ -312,8 +480,11 @@ def _nearest_bone(d: dict) -> str:
 def _active_bounds(d: dict) -> str:
     names = ["o.palmar", "o.radial", "o.distal", "i.palmar", "i.radial", "i.distal"]
     x, lo, hi = (np.asarray(d[k], dtype=float) for k in ("x_mm", "lower_mm", "upper_mm"))
-    at = [f"{n}={'lo' if abs(v - a) < 1e-6 else 'hi'}" for n, v, a, b in zip(names, x, lo, hi, strict=True)
-          if abs(v - a) < 1e-6 or abs(v - b) < 1e-6]
+    at = [
+        f"{n}={'lo' if abs(v - a) < 1e-6 else 'hi'}"
+        for n, v, a, b in zip(names, x, lo, hi, strict=True)
+        if abs(v - a) < 1e-6 or abs(v - b) < 1e-6
+    ]
     return ", ".join(at) or "-"
 
 
@@ -330,16 +501,29 @@ def _write_rows(path: str | Path, header: list[str], rows) -> None:
 
 
 def write_csv(rep: PathfitReport, path: str | Path) -> None:
-    _write_rows(path, list(CSV_COLUMNS), ([repr(v) if isinstance(v, float) else v for v in r.csv_row()]
-                                          for r in rep.forces))
+    _write_rows(
+        path, list(CSV_COLUMNS), ([repr(v) if isinstance(v, float) else v for v in r.csv_row()] for r in rep.forces)
+    )
 
 
 def write_moment_arm_csv(rep: PathfitReport, path: str | Path) -> None:
-    _write_rows(path, ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "sign_opposite",
-                       "arms_mm"],
-                ([r.muscle, r.dof, r.posture, repr(r.model_mm), "" if r.smutz_mean_mm is None else repr(r.smutz_mean_mm),
-                  "" if r.smutz_sd_mm is None else repr(r.smutz_sd_mm), int(r.sign_opposite),
-                  "" if r.arms_mm is None else repr(r.arms_mm)] for r in rep.moment_arms))
+    _write_rows(
+        path,
+        ["muscle", "dof", "posture", "model_mm", "smutz_mean_mm", "smutz_sd_mm", "sign_opposite", "arms_mm"],
+        (
+            [
+                r.muscle,
+                r.dof,
+                r.posture,
+                repr(r.model_mm),
+                "" if r.smutz_mean_mm is None else repr(r.smutz_mean_mm),
+                "" if r.smutz_sd_mm is None else repr(r.smutz_sd_mm),
+                int(r.sign_opposite),
+                "" if r.arms_mm is None else repr(r.arms_mm),
+            ]
+            for r in rep.moment_arms
+        ),
+    )
 
 
 def write_report(rep: PathfitReport, out_dir: str | Path, figures: bool = True) -> list[Path]:
@@ -370,12 +554,18 @@ def figures(model: ThumbModel) -> list[tuple[str, object, str]]:
 
     rep = build_report(model.spec)
     return [
-        ("fig5_endpoint_forces", figs.fig5_figure(rep),
-         "Seed Fig. 5 analog: tip forces of the fitted intrinsic paths (eq. 2, IP joint rigid) against Pearlman et al. "
-         "2004 mean +- 1 SD (magnitude and radial-view direction), in the proximal-palmar plane, at Pearlman's loads."),
-        ("fig4_moment_arms", figs.fig4_figure(rep),
-         "Seed Fig. 4 analog: moment arms of the fitted intrinsic paths against Smutz et al. 1998 mean +- SD "
-         "(flexion and abduction positive); * marks a sign opposite to Smutz's."),
+        (
+            "fig5_endpoint_forces",
+            figs.fig5_figure(rep),
+            "Seed Fig. 5 analog: tip forces of the fitted intrinsic paths (eq. 2, IP joint rigid) against Pearlman et al. "
+            "2004 mean +- 1 SD (magnitude and radial-view direction), in the proximal-palmar plane, at Pearlman's loads.",
+        ),
+        (
+            "fig4_moment_arms",
+            figs.fig4_figure(rep),
+            "Seed Fig. 4 analog: moment arms of the fitted intrinsic paths against Smutz et al. 1998 mean +- SD "
+            "(flexion and abduction positive); * marks a sign opposite to Smutz's.",
+        ),
     ]
 
 

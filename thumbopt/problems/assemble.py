@@ -45,8 +45,19 @@ def _shape(name: str, a, shape: tuple[int, ...], solver: str) -> np.ndarray:
     return arr
 
 
-def _batch(problem: CompiledProblem, data: TaskData, activations, objective, certificate, *, solver: str, status,
-           seconds, warnings, fallbacks) -> SolutionBatch:
+def _batch(
+    problem: CompiledProblem,
+    data: TaskData,
+    activations,
+    objective,
+    certificate,
+    *,
+    solver: str,
+    status,
+    seconds,
+    warnings,
+    fallbacks,
+) -> SolutionBatch:
     status = np.asarray(status, dtype=object).astype(str)
     has = np.isin(status, HAS_POINT) & np.isfinite(activations).all(axis=1)
     a = np.where(has[:, None], activations, np.nan)
@@ -56,16 +67,32 @@ def _batch(problem: CompiledProblem, data: TaskData, activations, objective, cer
     for arr in (primal, dual, gap):
         arr[~has] = np.inf
     return SolutionBatch(
-        solver=solver, status=status, objective=np.where(has, objective, np.nan), activations=a,
-        force_N=wrench[:, :3], torque_Nm=wrench[:, 3:], primal_residual=primal, dual_residual=dual, gap=gap,
+        solver=solver,
+        status=status,
+        objective=np.where(has, objective, np.nan),
+        activations=a,
+        force_N=wrench[:, :3],
+        torque_Nm=wrench[:, 3:],
+        primal_residual=primal,
+        dual_residual=dual,
+        gap=gap,
         seconds=np.broadcast_to(np.asarray(seconds, dtype=float), (data.N,)).copy(),
-        muscle_names=problem.muscle_names, torque_names=problem.torque_names, fallbacks=int(fallbacks),
+        muscle_names=problem.muscle_names,
+        torque_names=problem.torque_names,
+        fallbacks=int(fallbacks),
         warnings=tuple(warnings),
     )
 
 
-def from_arrays(problem: CompiledProblem, data: TaskData, lowered: Lowered, arrays: StandardLP | StandardQP,
-                answer: LPAnswer | QPAnswer, *, solver: str) -> SolutionBatch:
+def from_arrays(
+    problem: CompiledProblem,
+    data: TaskData,
+    lowered: Lowered,
+    arrays: StandardLP | StandardQP,
+    answer: LPAnswer | QPAnswer,
+    *,
+    solver: str,
+) -> SolutionBatch:
     """The SolutionBatch of an LP or QP answer (``arrays``: what the backend received)."""
     x = _shape("x", answer.x, (arrays.N, arrays.n), solver)
     if answer.certificate is not None:
@@ -79,19 +106,35 @@ def from_arrays(problem: CompiledProblem, data: TaskData, lowered: Lowered, arra
             y, nu = reconstruct_multipliers(arrays, x)
         else:
             y, nu = answer.y, nu_given
-        certificate = qp_certificate(arrays, x, _shape("y", y, (arrays.N, arrays.m), solver),
-                                     _shape("nu", nu, (arrays.N, arrays.p), solver))
-    return _batch(problem, data, x[:, : problem.shape.n_muscles], lowered.objective_value(x), certificate,
-                  solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
-                  fallbacks=answer.fallbacks)
+        certificate = qp_certificate(
+            arrays, x, _shape("y", y, (arrays.N, arrays.m), solver), _shape("nu", nu, (arrays.N, arrays.p), solver)
+        )
+    return _batch(
+        problem,
+        data,
+        x[:, : problem.shape.n_muscles],
+        lowered.objective_value(x),
+        certificate,
+        solver=solver,
+        status=answer.status,
+        seconds=answer.seconds,
+        warnings=answer.warnings,
+        fallbacks=answer.fallbacks,
+    )
 
 
-def from_activations(problem: CompiledProblem, data: TaskData, answer: ActivationAnswer, *,
-                     solver: str) -> SolutionBatch:
+def from_activations(
+    problem: CompiledProblem, data: TaskData, answer: ActivationAnswer, *, solver: str
+) -> SolutionBatch:
     """The SolutionBatch of activations alone (N, n_muscles), e.g. from the CVXPY backend."""
     a = _shape("activations", answer.activations, (data.N, problem.shape.n_muscles), solver)
-    common: dict[str, Any] = dict(solver=solver, status=answer.status, seconds=answer.seconds, warnings=answer.warnings,
-                  fallbacks=answer.fallbacks)
+    common: dict[str, Any] = dict(
+        solver=solver,
+        status=answer.status,
+        seconds=answer.seconds,
+        warnings=answer.warnings,
+        fallbacks=answer.fallbacks,
+    )
     if problem.kind == "conic":
         primal = constraint_violations(problem.spec, problem.shape, data, a)
         objective = evaluate(problem.spec.objective, problem.spec, problem.shape, data, a)[:, 0]

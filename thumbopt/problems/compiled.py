@@ -140,8 +140,9 @@ class CompiledProblem:
     def dpp_batch(self, data: TaskData) -> DPPBatch:
         """The batch for a CVXPY (DPP) backend: the compiled problem and how to load sample i."""
         self.check_data(data)
-        return DPPBatch(self.cvx.problem, self.cvx.activation, lambda i: self.set_parameters(data, i), data.N,
-                        self.kind)
+        return DPPBatch(
+            self.cvx.problem, self.cvx.activation, lambda i: self.set_parameters(data, i), data.N, self.kind
+        )
 
     # -- lowerings (numpy, vectorized over the batch) -------------------------------------------
     def lowered(self, data: TaskData) -> Lowered:
@@ -274,5 +275,8 @@ def compile_problem(spec: ProblemSpec, output_names, muscle_names) -> CompiledPr
     try:
         return _compile(spec, ProblemShape(tuple(output_names), tuple(muscle_names)))
     except RecursionError:
-        raise SpecError(f"{spec.name!r}: the expressions nest too deeply to be compiled", file=spec.file,
-                        accepted="expressions of moderate depth (see docs/problems.md)") from None
+        raise SpecError(
+            f"{spec.name!r}: the expressions nest too deeply to be compiled",
+            file=spec.file,
+            accepted="expressions of moderate depth (see docs/problems.md)",
+        ) from None

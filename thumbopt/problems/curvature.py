@@ -67,8 +67,12 @@ def _constant(sign: Sign) -> Dcp:
 def _compose(fn_convex: bool, fn_concave: bool, args: list[Dcp], mono) -> tuple[bool, bool]:
     """(convex, concave) of a function of ``args`` by the DCP rule: each argument affine, or convex
     where the function increases in it, or concave where it decreases (mirrored for concave)."""
-    convex = fn_convex and all(a.affine or (a.convex and m[0]) or (a.concave and m[1]) for a, m in zip(args, mono, strict=True))
-    concave = fn_concave and all(a.affine or (a.concave and m[0]) or (a.convex and m[1]) for a, m in zip(args, mono, strict=True))
+    convex = fn_convex and all(
+        a.affine or (a.convex and m[0]) or (a.concave and m[1]) for a, m in zip(args, mono, strict=True)
+    )
+    concave = fn_concave and all(
+        a.affine or (a.concave and m[0]) or (a.convex and m[1]) for a, m in zip(args, mono, strict=True)
+    )
     return convex, concave
 
 
@@ -84,7 +88,10 @@ def depends_on_data(node: Node) -> bool:
     for n in node.walk():
         if n.kind == "target":
             return True
-        if n.kind in ("quantity", "component") and (n.value if n.kind == "quantity" else n.args[0].value) in DATA_QUANTITIES:
+        if (
+            n.kind in ("quantity", "component")
+            and (n.value if n.kind == "quantity" else n.args[0].value) in DATA_QUANTITIES
+        ):
             return True
     return False
 
@@ -147,8 +154,9 @@ class Analyzer:
             a, b = args
             if k == "sub":
                 b = Dcp(b.constant, b.concave, b.convex, (b.sign[1], b.sign[0]))
-            return Dcp(a.constant and b.constant, a.convex and b.convex, a.concave and b.concave,
-                       add_sign(a.sign, b.sign))
+            return Dcp(
+                a.constant and b.constant, a.convex and b.convex, a.concave and b.concave, add_sign(a.sign, b.sign)
+            )
         if k in ("mul", "div"):
             a, b = args
             return self._product(a, b, node=node)
@@ -178,4 +186,3 @@ class Analyzer:
             if b.affine and not depends_on_activation(nb) and not depends_on_data(na):
                 return Dcp(False, *_compose(True, True, [a], [b.sign]), sign)
         return Dcp(False, False, False, sign)
-

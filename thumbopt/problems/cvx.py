@@ -139,8 +139,10 @@ class _Builder:
             args = [self.expr(a, memo) for a in node.args]
             out = self._apply(node, args)
             if not _is_expr(out) and not np.all(np.isfinite(out)):
-                raise self.err(f"`{node}` is not a finite number (it overflows or divides by zero)",
-                               accepted="constants of magnitude below 1.7e308")
+                raise self.err(
+                    f"`{node}` is not a finite number (it overflows or divides by zero)",
+                    accepted="constants of magnitude below 1.7e308",
+                )
         memo[id(node)] = out
         return out
 
@@ -202,10 +204,14 @@ class _Builder:
                 if not _is_expr(x):
                     continue
                 incr, decr = mono
-                up, down = (x.is_concave(), x.is_convex()) if fn.curvature == CONCAVE else (x.is_convex(), x.is_concave())
+                up, down = (
+                    (x.is_concave(), x.is_convex()) if fn.curvature == CONCAVE else (x.is_convex(), x.is_concave())
+                )
                 if not (x.is_affine() or (up and incr) or (down and decr)):
-                    return (f"`{node}`: {fn.name} is {fn.curvature} and needs {requirement(fn, mono)}, "
-                            f"but `{a}` is {_curv(x)}")
+                    return (
+                        f"`{node}`: {fn.name} is {fn.curvature} and needs {requirement(fn, mono)}, "
+                        f"but `{a}` is {_curv(x)}"
+                    )
         return f"`{node}` is {_curv(e)}, not DCP"
 
     # -- problem ------------------------------------------------------------------------------
@@ -245,7 +251,10 @@ class _Builder:
             why = self.explain(node, memo)
             if why:
                 raise self.err(f"the constraint is not DCP: {why}")
-            lhs_e, rhs_e = cp.Constant(lhs) if not _is_expr(lhs) else lhs, cp.Constant(rhs) if not _is_expr(rhs) else rhs
+            lhs_e, rhs_e = (
+                cp.Constant(lhs) if not _is_expr(lhs) else lhs,
+                cp.Constant(rhs) if not _is_expr(rhs) else rhs,
+            )
             op = node.value
             if op == "==":
                 if not (lhs_e.is_affine() and rhs_e.is_affine()):

@@ -39,7 +39,9 @@ NAMED_DIRECTIONS: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {
 }
 
 
-def direction_vectors(direction: str | Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, str | None]:
+def direction_vectors(
+    direction: str | Sequence[float] | np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str | None]:
     """``(d, perp1, perp2, name)`` for a named direction or a 3-vector (normalized here).
 
     Each vector has shape (3,); ``name`` is the canonical name (``"medial"`` for ``"ulnar"``) or
@@ -189,8 +191,11 @@ class TaskData:
             raise ValueError("TaskData.concatenate needs at least one part")
         first = parts[0]
         for p in parts[1:]:
-            if (p.output_names, p.muscle_names, set(p.targets)) != (first.output_names, first.muscle_names,
-                                                                    set(first.targets)):
+            if (p.output_names, p.muscle_names, set(p.targets)) != (
+                first.output_names,
+                first.muscle_names,
+                set(first.targets),
+            ):
                 raise ValueError("TaskData.concatenate: the parts differ in output, muscle or target names")
 
         def cat(arrays) -> np.ndarray:

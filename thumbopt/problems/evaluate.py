@@ -38,8 +38,9 @@ def _quantities(data, a: np.ndarray, magnitude: bool):
     return quantity
 
 
-def evaluate(node: Node, spec: ProblemSpec, shape: ProblemShape, data, activations: np.ndarray,
-             *, magnitude: bool = False) -> np.ndarray:
+def evaluate(
+    node: Node, spec: ProblemSpec, shape: ProblemShape, data, activations: np.ndarray, *, magnitude: bool = False
+) -> np.ndarray:
     """(N, k) value of ``node`` (k = 1 for a scalar) at activations (N, n_muscles).
 
     ``magnitude=True``: an upper bound of the magnitude of the value's terms instead (every
@@ -100,8 +101,9 @@ def constraint_violations(spec: ProblemSpec, shape: ProblemShape, data, activati
         for _key, node in spec.constraints:
             lhs = evaluate(node.args[0], spec, shape, data, a)
             rhs = evaluate(node.args[1], spec, shape, data, a)
-            scale = (evaluate(node.args[0], spec, shape, data, u, magnitude=True)
-                     + evaluate(node.args[1], spec, shape, data, u, magnitude=True))
+            scale = evaluate(node.args[0], spec, shape, data, u, magnitude=True) + evaluate(
+                node.args[1], spec, shape, data, u, magnitude=True
+            )
             if node.value == "<=":
                 v = np.maximum(lhs - rhs, 0.0)
             elif node.value == ">=":

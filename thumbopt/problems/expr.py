@@ -70,9 +70,22 @@ MAX_NODES = 2_000
 #: Characters of one number literal (its value must also be a finite float).
 MAX_NUMBER_CHARS = 64
 
-__all__ = ["ACCEPTED_SYNTAX", "COMPARISONS", "DATA_QUANTITIES", "FUNCTIONS", "MAX_DEPTH", "MAX_EXPRESSION_CHARS",
-           "MAX_NODES", "MAX_NUMBER_CHARS", "Node", "QUANTITIES", "VARIABLE_QUANTITIES", "depends_on_activation",
-           "parse_expression", "render"]
+__all__ = [
+    "ACCEPTED_SYNTAX",
+    "COMPARISONS",
+    "DATA_QUANTITIES",
+    "FUNCTIONS",
+    "MAX_DEPTH",
+    "MAX_EXPRESSION_CHARS",
+    "MAX_NODES",
+    "MAX_NUMBER_CHARS",
+    "Node",
+    "QUANTITIES",
+    "VARIABLE_QUANTITIES",
+    "depends_on_activation",
+    "parse_expression",
+    "render",
+]
 
 
 def printable(text: str, limit: int = 80) -> str:
@@ -126,8 +139,10 @@ class _Parser:
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
                 raise self.error(f"`{text[:40]}` is not a number", accepted=ACCEPTED_SYNTAX)
             if len(text) > MAX_NUMBER_CHARS:
-                raise self.error(f"the number `{text[:20]}...` has {len(text)} characters",
-                                 accepted=f"numbers of at most {MAX_NUMBER_CHARS} characters")
+                raise self.error(
+                    f"the number `{text[:20]}...` has {len(text)} characters",
+                    accepted=f"numbers of at most {MAX_NUMBER_CHARS} characters",
+                )
             try:
                 value = float(node.value)
             except OverflowError:
@@ -160,9 +175,7 @@ class _Parser:
                 raise self.error(f"`{text}`: a component is written name.component (e.g. force.x)")
             base = self.convert(node.value)
             if base.kind != "quantity":
-                raise self.error(
-                    f"`{text}`: only quantities have components", accepted=sorted(QUANTITIES)
-                )
+                raise self.error(f"`{text}`: only quantities have components", accepted=sorted(QUANTITIES))
             return Node("component", node.attr, (base,), text=text)
         if isinstance(node, ast.UnaryOp):
             if isinstance(node.op, ast.USub):
@@ -240,12 +253,19 @@ def parse_expression(
     """
     if not isinstance(source, str):
         shown = printable(repr(source), 60)
-        raise SpecError(f"expected an expression in a string, got {type(source).__name__} {shown}", file=file,
-                        key=key, line=line, accepted="a string such as \"dot(force, direction)\"")
+        raise SpecError(
+            f"expected an expression in a string, got {type(source).__name__} {shown}",
+            file=file,
+            key=key,
+            line=line,
+            accepted='a string such as "dot(force, direction)"',
+        )
     p = _Parser(source, names, file=file, key=key, line=line, parameters=parameters)
     if len(source) > MAX_EXPRESSION_CHARS:
-        raise p.error(f"the expression has {len(source)} characters",
-                      accepted=f"expressions of at most {MAX_EXPRESSION_CHARS} characters")
+        raise p.error(
+            f"the expression has {len(source)} characters",
+            accepted=f"expressions of at most {MAX_EXPRESSION_CHARS} characters",
+        )
     text = source.strip()
     shown = printable(text)
     try:

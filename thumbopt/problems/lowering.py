@@ -97,7 +97,9 @@ class Aff:
         return Aff({g: c * s[:, :, None] for g, c in a.coef.items()}, a.const * s)
 
     def sum(self) -> Aff:
-        return Aff({g: c.sum(axis=1, keepdims=True) for g, c in self.coef.items()}, self.const.sum(axis=1, keepdims=True))
+        return Aff(
+            {g: c.sum(axis=1, keepdims=True) for g, c in self.coef.items()}, self.const.sum(axis=1, keepdims=True)
+        )
 
     def dot(self, s: np.ndarray) -> Aff:
         """``self.scale(s).sum()`` (the dot product with data ``s`` of shape (N, k) or (N, 1)) in
@@ -106,8 +108,10 @@ class Aff:
         k = max(self.k, s.shape[1])
         a = self.broadcast(k)
         s = np.broadcast_to(s, (s.shape[0], k))
-        return Aff({g: np.einsum("nkv,nk->nv", c, s)[:, None, :] for g, c in a.coef.items()},
-                   (a.const * s).sum(axis=1, keepdims=True))
+        return Aff(
+            {g: np.einsum("nkv,nk->nv", c, s)[:, None, :] for g, c in a.coef.items()},
+            (a.const * s).sum(axis=1, keepdims=True),
+        )
 
     def index(self, i: int) -> Aff:
         return Aff({g: c[:, i : i + 1] for g, c in self.coef.items()}, self.const[:, i : i + 1])
@@ -537,6 +541,17 @@ def lower(spec: ProblemSpec, shape: ProblemShape, data) -> Lowered:
     lb[:, : sizes[0]] = lo
     ub[:, : sizes[0]] = hi
     return Lowered(
-        P=P, q=q, r=r, G=G, h=-g_const, A=A, b=-a_const, lb=lb, ub=ub, sign=sign,
-        n_activation=sizes[0], epigraph=tuple(lw.epigraph), sizes=sizes,
+        P=P,
+        q=q,
+        r=r,
+        G=G,
+        h=-g_const,
+        A=A,
+        b=-a_const,
+        lb=lb,
+        ub=ub,
+        sign=sign,
+        n_activation=sizes[0],
+        epigraph=tuple(lw.epigraph),
+        sizes=sizes,
     )

@@ -92,8 +92,9 @@ def reference_solver(ref: CompiledProblem) -> str:
     return _reference_backend(ref).name
 
 
-def resolve_targets(problem: CompiledProblem, data: TaskData,
-                    references: Mapping[ProblemSpec, SolutionBatch] | None = None):
+def resolve_targets(
+    problem: CompiledProblem, data: TaskData, references: Mapping[ProblemSpec, SolutionBatch] | None = None
+):
     """``(data, warnings)`` with every target of ``problem`` given a value per sample.
 
     A fraction target solves its reference spec on the same samples (same C, same direction)
@@ -115,8 +116,9 @@ def resolve_targets(problem: CompiledProblem, data: TaskData,
                 ref = compile_problem(target.reference, data.output_names, data.muscle_names)
                 ref_sol = _solve_with(ref, data, _reference_backend(ref))
             elif ref_sol.N != data.N:
-                raise SolverError(f"the reference answer of {target.reference.name!r} has {ref_sol.N} samples, "
-                                  f"the batch {data.N}")
+                raise SolverError(
+                    f"the reference answer of {target.reference.name!r} has {ref_sol.N} samples, the batch {data.N}"
+                )
             ok = ref_sol.is_optimal(REFERENCE_EPS)
             values[name] = np.where(ok, target.fraction * ref_sol.objective, np.nan)
             if not ok.all():
@@ -148,6 +150,7 @@ def solve(problem, data: TaskData, solver: str = DEFAULT_SOLVER, **options) -> S
     elif ok.any():
         sol = _solve_with(compiled, data.take(ok), backend).where(ok)
     else:
-        sol = SolutionBatch.not_solved(data.N, solver=backend.name, muscle_names=compiled.muscle_names,
-                                       torque_names=compiled.torque_names)
+        sol = SolutionBatch.not_solved(
+            data.N, solver=backend.name, muscle_names=compiled.muscle_names, torque_names=compiled.torque_names
+        )
     return replace(sol, warnings=tuple(sol.warnings) + tuple(warnings)) if warnings else sol

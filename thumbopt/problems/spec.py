@@ -44,7 +44,7 @@ SENSES = ("maximize", "minimize")
 TOP_KEYS = ("name", "description", "sense", "objective", "parameters", "targets", "constraints", "bounds")
 BOUND_KEYS = ("activation_min", "activation_max")
 BOUNDS_ACCEPTED = "0 <= activation_min < activation_max <= 1"
-TARGET_ACCEPTED = "a finite number, or { fraction_of_max = 0 < f <= 1, reference = \"spec.toml\" }"
+TARGET_ACCEPTED = 'a finite number, or { fraction_of_max = 0 < f <= 1, reference = "spec.toml" }'
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -107,7 +107,9 @@ class ProblemSpec:
         current = dict(self.parameters)
         for k, v in values.items():
             if k not in current:
-                raise SpecError(f"unknown parameter {k!r}", file=self.file, key=f"parameters.{k}", accepted=sorted(current))
+                raise SpecError(
+                    f"unknown parameter {k!r}", file=self.file, key=f"parameters.{k}", accepted=sorted(current)
+                )
             current[k] = _parameter_value(v, file=self.file, key=f"parameters.{k}", line=None)
         return replace(self, parameters=tuple(current.items()))
 
@@ -151,10 +153,20 @@ def _parameter_value(v: Any, *, file, key, line) -> Any:
         if all(e is not None for e in xs):
             return tuple(xs)
     if isinstance(v, (list, tuple)) and len(v) > MAX_LIST_LENGTH:
-        raise SpecError(f"a list parameter has {len(v)} entries", file=file, key=key, line=line,
-                        accepted=f"lists of at most {MAX_LIST_LENGTH} numbers")
-    raise SpecError(f"a parameter must be a number or a list of numbers, got {_shown(v)}", file=file, key=key,
-                    line=line, accepted=accepted)
+        raise SpecError(
+            f"a list parameter has {len(v)} entries",
+            file=file,
+            key=key,
+            line=line,
+            accepted=f"lists of at most {MAX_LIST_LENGTH} numbers",
+        )
+    raise SpecError(
+        f"a parameter must be a number or a list of numbers, got {_shown(v)}",
+        file=file,
+        key=key,
+        line=line,
+        accepted=accepted,
+    )
 
 
 def _key_lines(text: str) -> dict[str, int]:
@@ -174,8 +186,9 @@ def _key_lines(text: str) -> dict[str, int]:
     return out
 
 
-def load_spec(path: str | Path, parameters: Mapping[str, Any] | None = None, *, _chain: tuple[Path, ...] = ()
-              ) -> ProblemSpec:
+def load_spec(
+    path: str | Path, parameters: Mapping[str, Any] | None = None, *, _chain: tuple[Path, ...] = ()
+) -> ProblemSpec:
     """Read a problem spec from a TOML file, optionally replacing parameter values.
 
     Everything is checked here, before any work: unknown keys, value types, finite numbers,
@@ -187,8 +200,14 @@ def load_spec(path: str | Path, parameters: Mapping[str, Any] | None = None, *, 
 
     path = Path(path)
     mapping, text = load_toml(path, what="problem spec", error=SpecError)
-    spec = spec_from_mapping(mapping, file=str(path), lines=_key_lines(text), default_name=path.stem,
-                             base_dir=path.parent, _chain=(*_chain, path))
+    spec = spec_from_mapping(
+        mapping,
+        file=str(path),
+        lines=_key_lines(text),
+        default_name=path.stem,
+        base_dir=path.parent,
+        _chain=(*_chain, path),
+    )
     if parameters:
         spec = spec.with_parameters(**parameters)
     return spec
@@ -212,8 +231,9 @@ def spec_from_mapping(
 
     def err(message: str, key: str | None = None, accepted=None) -> SpecError:
         line = lines.get(key) if key else None
-        return SpecError(printable(message, 400), file=file, key=printable(key, 80) if key else None, line=line,
-                         accepted=accepted)
+        return SpecError(
+            printable(message, 400), file=file, key=printable(key, 80) if key else None, line=line, accepted=accepted
+        )
 
     if not isinstance(mapping, Mapping):
         raise err(f"a problem spec is a table, got {type(mapping).__name__}")
@@ -267,18 +287,29 @@ def spec_from_mapping(
     lo, hi = float(lo), float(hi)
     if not 0.0 <= lo < hi <= 1.0:
         bad = "activation_min" if not 0.0 <= lo < min(hi, 1.0) else "activation_max"
-        raise err(f"activation bounds [{lo:g}, {hi:g}] are not within [0, 1] with min < max", key=f"bounds.{bad}",
-                  accepted=BOUNDS_ACCEPTED)
+        raise err(
+            f"activation bounds [{lo:g}, {hi:g}] are not within [0, 1] with min < max",
+            key=f"bounds.{bad}",
+            accepted=BOUNDS_ACCEPTED,
+        )
 
     obj_text = mapping["objective"]
-    (objective,) = parse_expression(obj_text, names, constraint=False, file=file, key="objective",
-                                    line=lines.get("objective"), parameters=parameters)
+    (objective,) = parse_expression(
+        obj_text,
+        names,
+        constraint=False,
+        file=file,
+        key="objective",
+        line=lines.get("objective"),
+        parameters=parameters,
+    )
 
     constraints: list[tuple[str, Node]] = []
     for k, v in table("constraints").items():
         key = printable(f"constraints.{k}", 80)
-        for node in parse_expression(v, names, constraint=True, file=file, key=key, line=lines.get(key),
-                                     parameters=parameters):
+        for node in parse_expression(
+            v, names, constraint=True, file=file, key=key, line=lines.get(key), parameters=parameters
+        ):
             constraints.append((k, node))
 
     return ProblemSpec(
@@ -307,8 +338,11 @@ def _check_name(k: Any, names: Mapping[str, str], err, key: str) -> None:
 def _fraction(frac: Any, err, key: str) -> float:
     f = finite_number(frac)
     if f is None or not 0.0 < f <= 1.0:
-        raise err(f"fraction_of_max must be a number in (0, 1], got {_shown(frac)}", key=key,
-                  accepted="0 < fraction_of_max <= 1")
+        raise err(
+            f"fraction_of_max must be a number in (0, 1], got {_shown(frac)}",
+            key=key,
+            accepted="0 < fraction_of_max <= 1",
+        )
     return f
 
 
@@ -344,14 +378,23 @@ def _target(v: Any, *, err, key: str, base_dir, chain: tuple[Path, ...]) -> Targ
         if _resolved(ref_path) in here:
             start = here.index(_resolved(ref_path))
             cycle = " -> ".join(str(p) for p in (*chain[start:], ref_path))
-            raise err(f"the reference leads back to a spec that needs it: {cycle}", key=key,
-                      accepted="a reference spec without fraction targets")
+            raise err(
+                f"the reference leads back to a spec that needs it: {cycle}",
+                key=key,
+                accepted="a reference spec without fraction targets",
+            )
         if len(chain) > 1:
-            raise err(f"a reference spec may not itself use a fraction target ({chain[-1]} is the reference of "
-                      f"{chain[-2]})", key=key, accepted="a fixed number in a reference spec")
+            raise err(
+                f"a reference spec may not itself use a fraction target ({chain[-1]} is the reference of {chain[-2]})",
+                key=key,
+                accepted="a fixed number in a reference spec",
+            )
         if not ref_path.is_file():
-            raise err(f"the reference {ref!r} is not a file (looked for {ref_path})", key=key,
-                      accepted="a path to a problem spec, relative to this file")
+            raise err(
+                f"the reference {ref!r} is not a file (looked for {ref_path})",
+                key=key,
+                accepted="a path to a problem spec, relative to this file",
+            )
         ref_spec = load_spec(ref_path, _chain=chain)
     else:
         raise err(f"reference must be a path to a spec file, got {_shown(ref)}", key=key, accepted=TARGET_ACCEPTED)

@@ -29,5 +29,12 @@ def synthetic_task_data(N: int, direction="palmar", seed: int = 0, targets=None)
     rng = np.random.default_rng(seed)
     C, F = synthetic_c_matrices(N, rng)
     pcsa = rng.uniform(0.5, 5.0, size=(N, C.shape[2]))
-    return TaskData.build(C, output_names=OUTPUTS, muscle_names=MUSCLES, max_force_N=F, pcsa_cm2=pcsa,
-                          direction=direction, targets=targets)
+    return TaskData.build(
+        C,
+        output_names=OUTPUTS,
+        muscle_names=MUSCLES,
+        max_force_N=F,
+        pcsa_cm2=pcsa,
+        direction=direction,
+        targets=targets,
+    )

@@ -55,8 +55,14 @@ class Task:
         d = direction if direction is not None else self.direction
         if d is None:
             raise ValueError(f"task {self.spec.name!r} has no direction: pass direction=")
-        return TaskData.build(C, output_names=output_names, muscle_names=muscle_names, max_force_N=max_force_N,
-                              pcsa_cm2=pcsa_cm2, direction=d)
+        return TaskData.build(
+            C,
+            output_names=output_names,
+            muscle_names=muscle_names,
+            max_force_N=max_force_N,
+            pcsa_cm2=pcsa_cm2,
+            direction=d,
+        )
 
 
 def max_force_spec(off_axis: float = OFF_AXIS, torque_limit: float | None = TORQUE_LIMIT_NM) -> ProblemSpec:
@@ -107,8 +113,9 @@ def MaxForceFreeTorque(direction=None, off_axis: float = OFF_AXIS) -> Task:
     return Task(max_force_spec(off_axis, None), direction)
 
 
-def _target_task(name: str, sense: str, objective: str, direction, target_fraction, target_N, off_axis,
-                 torque_limit) -> Task:
+def _target_task(
+    name: str, sense: str, objective: str, direction, target_fraction, target_N, off_axis, torque_limit
+) -> Task:
     target: Target
     if target_N is not None:
         target = FixedTarget(float(target_N))
@@ -127,25 +134,64 @@ def _target_task(name: str, sense: str, objective: str, direction, target_fracti
     return Task(spec, direction)
 
 
-def MinStressSquared(direction=None, target_fraction: float = 0.5, target_N: float | None = None,
-                     off_axis: float = OFF_AXIS, torque_limit: float = TORQUE_LIMIT_NM) -> Task:
+def MinStressSquared(
+    direction=None,
+    target_fraction: float = 0.5,
+    target_N: float | None = None,
+    off_axis: float = OFF_AXIS,
+    torque_limit: float = TORQUE_LIMIT_NM,
+) -> Task:
     """QP: least sum of squared muscle stress producing the target force along ``direction``
     (``target_N`` newtons, or ``target_fraction`` of that direction's maximum with every tip
     torque limited), within the off-axis cone and the torque limit on every output tip torque
     (``problems/min_stress_squared.toml``)."""
-    return _target_task("min_stress_squared", "minimize", "sum_squares(stress)", direction, target_fraction,
-                        target_N, off_axis, torque_limit)
+    return _target_task(
+        "min_stress_squared",
+        "minimize",
+        "sum_squares(stress)",
+        direction,
+        target_fraction,
+        target_N,
+        off_axis,
+        torque_limit,
+    )
 
 
-def MinActivationSquared(direction=None, target_fraction: float = 0.5, target_N: float | None = None,
-                         off_axis: float = OFF_AXIS, torque_limit: float = TORQUE_LIMIT_NM) -> Task:
+def MinActivationSquared(
+    direction=None,
+    target_fraction: float = 0.5,
+    target_N: float | None = None,
+    off_axis: float = OFF_AXIS,
+    torque_limit: float = TORQUE_LIMIT_NM,
+) -> Task:
     """QP: least sum of squared activations for the target (``problems/min_activation_squared.toml``)."""
-    return _target_task("min_activation_squared", "minimize", "sum_squares(activation)", direction,
-                        target_fraction, target_N, off_axis, torque_limit)
+    return _target_task(
+        "min_activation_squared",
+        "minimize",
+        "sum_squares(activation)",
+        direction,
+        target_fraction,
+        target_N,
+        off_axis,
+        torque_limit,
+    )
 
 
-def MinMaxActivation(direction=None, target_fraction: float = 0.5, target_N: float | None = None,
-                     off_axis: float = OFF_AXIS, torque_limit: float = TORQUE_LIMIT_NM) -> Task:
+def MinMaxActivation(
+    direction=None,
+    target_fraction: float = 0.5,
+    target_N: float | None = None,
+    off_axis: float = OFF_AXIS,
+    torque_limit: float = TORQUE_LIMIT_NM,
+) -> Task:
     """LP by epigraph: least largest activation for the target (``problems/min_max_activation.toml``)."""
-    return _target_task("min_max_activation", "minimize", "max(activation)", direction, target_fraction,
-                        target_N, off_axis, torque_limit)
+    return _target_task(
+        "min_max_activation",
+        "minimize",
+        "max(activation)",
+        direction,
+        target_fraction,
+        target_N,
+        off_axis,
+        torque_limit,
+    )

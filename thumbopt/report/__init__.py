@@ -30,8 +30,19 @@ from thumbopt.report.pathfit_hook import PathfitFigures, pathfit_figures
 from thumbopt.report.results import StoredResults, load_results
 from thumbopt.study.store import atomic_write_bytes
 
-__all__ = ["Report", "ReportWarning", "StoredResults", "PathfitFigures", "build_report", "load_results",
-           "pathfit_figures", "render_html", "render_markdown", "write_report", "write_files"]
+__all__ = [
+    "Report",
+    "ReportWarning",
+    "StoredResults",
+    "PathfitFigures",
+    "build_report",
+    "load_results",
+    "pathfit_figures",
+    "render_html",
+    "render_markdown",
+    "write_report",
+    "write_files",
+]
 
 #: Lists the figure files a report wrote, so that rewriting it removes figures it no longer has.
 FIGURE_LIST = ".thumbopt-report-figures"
@@ -61,14 +72,21 @@ def write_files(report: Report, out_dir: str | Path) -> Path:
         html_path = out / "report.html"
         atomic_write_bytes(html_path, render_html(report).encode("utf-8"))
     except OSError as exc:
-        raise ResultsError(f"cannot write the report ({exc.strerror or exc})", file=str(exc.filename or out),
-                           key="-o") from None
+        raise ResultsError(
+            f"cannot write the report ({exc.strerror or exc})", file=str(exc.filename or out), key="-o"
+        ) from None
     return html_path
 
 
-def write_report(results_dir: str | Path, out_dir: str | Path | None = None, *,
-                 cells: Sequence[int] | str | None = None, compare: Sequence[str | Path] = (),
-                 strict: bool = False, workers: int | None = None) -> Path:
+def write_report(
+    results_dir: str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    cells: Sequence[int] | str | None = None,
+    compare: Sequence[str | Path] = (),
+    strict: bool = False,
+    workers: int | None = None,
+) -> Path:
     """Write the report of the stored study in ``results_dir``; return the path of report.html.
 
     ``out_dir``: default ``results_dir/report``. ``cells``: the cells (seed Table 3 numbers) that

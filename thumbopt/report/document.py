@@ -44,8 +44,9 @@ class Table:
 
     def numeric(self) -> tuple[bool, ...]:
         num = re.compile(r"^[-+−]?[\d.,]+(\s*±\s*[\d.,]+)?\s*%?$|^-$|^—$")
-        return tuple(all(num.match(r[i].strip() or "-") for r in self.rows) and bool(self.rows)
-                     for i in range(len(self.header)))
+        return tuple(
+            all(num.match(r[i].strip() or "-") for r in self.rows) and bool(self.rows) for i in range(len(self.header))
+        )
 
 
 @dataclass(frozen=True)
@@ -129,8 +130,12 @@ details { margin: 8px 0 16px; } details pre { max-height: 480px; overflow: auto;
 
 def _inline_html(text: str) -> str:
     parts = re.split(r"(`[^`]+`)", text)
-    return "".join(f"<code>{html.escape(p[1:-1])}</code>" if p.startswith("`") and p.endswith("`") and len(p) > 1
-                   else html.escape(p) for p in parts)
+    return "".join(
+        f"<code>{html.escape(p[1:-1])}</code>"
+        if p.startswith("`") and p.endswith("`") and len(p) > 1
+        else html.escape(p)
+        for p in parts
+    )
 
 
 def _html_block(b: Block, report: Report) -> str:
@@ -144,21 +149,32 @@ def _html_block(b: Block, report: Report) -> str:
         cap = f"<caption>{_inline_html(b.caption)}</caption>" if b.caption else ""
         attr = tuple(' class="num"' if n else "" for n in num)
         if not any(h.strip() for h in b.header):  # a key-value table: no header row
-            body = "".join("<tr>" + "".join(f"<{'th' if i == 0 else 'td'}{a}>{_inline_html(c)}</{'th' if i == 0 else 'td'}>"
-                                            for i, (c, a) in enumerate(zip(r, attr, strict=True))) + "</tr>" for r in b.rows)
+            body = "".join(
+                "<tr>"
+                + "".join(
+                    f"<{'th' if i == 0 else 'td'}{a}>{_inline_html(c)}</{'th' if i == 0 else 'td'}>"
+                    for i, (c, a) in enumerate(zip(r, attr, strict=True))
+                )
+                + "</tr>"
+                for r in b.rows
+            )
             return f'<div class="table-wrap"><table class="kv">{cap}<tbody>{body}</tbody></table></div>'
         head = "".join(f"<th{a}>{_inline_html(h)}</th>" for h, a in zip(b.header, attr, strict=True))
-        body = "".join("<tr>" + "".join(f"<td{a}>{_inline_html(c)}</td>" for c, a in zip(r, attr, strict=True)) + "</tr>"
-                       for r in b.rows)
+        body = "".join(
+            "<tr>" + "".join(f"<td{a}>{_inline_html(c)}</td>" for c, a in zip(r, attr, strict=True)) + "</tr>"
+            for r in b.rows
+        )
         return f'<div class="table-wrap"><table>{cap}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
     if isinstance(b, FigureRef):
         f = report.figures[b.name]
         w, h = (round(v * st.DISPLAY_DPI / st.PNG_DPI) for v in f.size_px)
         data = base64.b64encode(f.png).decode("ascii")
-        return (f'<figure id="fig-{html.escape(f.name)}"><img src="data:image/png;base64,{data}" width="{w}" '
-                f'height="{h}" alt="{html.escape(f.alt)}" data-figure="{html.escape(f.name)}">'
-                f"<figcaption>{_inline_html(f.caption)} (files: <code>figures/{html.escape(f.name)}.png</code>, "
-                f"<code>.svg</code>)</figcaption></figure>")
+        return (
+            f'<figure id="fig-{html.escape(f.name)}"><img src="data:image/png;base64,{data}" width="{w}" '
+            f'height="{h}" alt="{html.escape(f.alt)}" data-figure="{html.escape(f.name)}">'
+            f"<figcaption>{_inline_html(f.caption)} (files: <code>figures/{html.escape(f.name)}.png</code>, "
+            f"<code>.svg</code>)</figcaption></figure>"
+        )
     if isinstance(b, Details):
         return f"<details><summary>{_inline_html(b.summary)}</summary><pre>{html.escape(b.text)}</pre></details>"
     raise TypeError(f"unknown block {type(b).__name__}")
@@ -171,14 +187,15 @@ def render_html(report: Report) -> str:
         body.append(f'<section id="{s.id}"><h{s.level}>{html.escape(s.title)}</h{s.level}>')
         body.extend(_html_block(b, report) for b in s.blocks)
         body.append("</section>")
-    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-            "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src data:; "
-            "style-src 'unsafe-inline'\">\n"
-            f"<title>{html.escape(report.title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n"
-            f"<h1>{html.escape(report.title)}</h1>\n<p class=\"subtitle\">{_inline_html(report.subtitle)}</p>\n"
-            f"<nav class=\"toc\"><strong>Contents</strong><ol>{toc}</ol></nav>\n"
-            + "\n".join(body) + "\n</body>\n</html>\n")
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+        '<meta http-equiv="Content-Security-Policy" content="default-src \'none\'; img-src data:; '
+        "style-src 'unsafe-inline'\">\n"
+        f"<title>{html.escape(report.title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n"
+        f'<h1>{html.escape(report.title)}</h1>\n<p class="subtitle">{_inline_html(report.subtitle)}</p>\n'
+        f'<nav class="toc"><strong>Contents</strong><ol>{toc}</ol></nav>\n' + "\n".join(body) + "\n</body>\n</html>\n"
+    )
 
 
 # ------------------------------------------------------------------------------------- Markdown
@@ -209,8 +226,7 @@ def _md_block(b: Block, report: Report, figures_dir: str, link_base: Path | None
     if isinstance(b, FigureRef):
         f = report.figures[b.name]
         alt = f.alt.replace("[", "(").replace("]", ")")
-        return (f"![{alt}]({figures_dir}/{f.name}.png)\n\n*{f.caption}* "
-                f"([SVG]({figures_dir}/{f.name}.svg))")
+        return f"![{alt}]({figures_dir}/{f.name}.png)\n\n*{f.caption}* ([SVG]({figures_dir}/{f.name}.svg))"
     if isinstance(b, Details):
         if b.md_link:
             link = _md_link(b.md_link, link_base)

@@ -56,8 +56,16 @@ def _fig3_panel(ax, rows: list[dict], directions: Sequence[str], *, annotate: bo
     if annotate:
         for i, d in enumerate(directions):
             if d in by and by[d]["n_certified"] < by[d]["n_samples"]:
-                ax.annotate(f"{by[d]['n_certified']}/{by[d]['n_samples']}", (x[i] - w / 2, 0), xytext=(0, 2),
-                            textcoords="offset points", ha="center", va="bottom", fontsize=8, color="white")
+                ax.annotate(
+                    f"{by[d]['n_certified']}/{by[d]['n_samples']}",
+                    (x[i] - w / 2, 0),
+                    xytext=(0, 2),
+                    textcoords="offset points",
+                    ha="center",
+                    va="bottom",
+                    fontsize=8,
+                    color="white",
+                )
     ax.set_xticks(x, directions)
     ax.set_xlabel("force direction at the thumb tip")
     return float(np.nanmax(np.concatenate([sim_m + sim_s, hum_m + hum_s, [1.0]])))
@@ -88,8 +96,9 @@ def fig3_all_cells(res: StoredResults) -> Figure:
     with st.style():
         height = 1.3 + 1.7 * len(sims)
         fig = st.new_figure(10.0, height, layout=None)  # fixed placement: fast for many panels
-        fig.subplots_adjust(left=0.075, right=0.99, bottom=0.95 / height, top=1 - 0.5 / height, hspace=0.38,
-                            wspace=0.12)
+        fig.subplots_adjust(
+            left=0.075, right=0.99, bottom=0.95 / height, top=1 - 0.5 / height, hspace=0.38, wspace=0.12
+        )
         axes = fig.subplots(len(sims), len(res.postures), squeeze=False)
         tops = [1.0] * len(res.postures)
         for i, sim in enumerate(sims):
@@ -109,8 +118,11 @@ def fig3_all_cells(res: StoredResults) -> Figure:
                 axes[i, j].set_yticks([v for v in ticks if v <= 1.04 * t])
         handles, labels = axes[0, 0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="lower center", ncol=2, frameon=False)
-        fig.suptitle("Thumb-tip force in every cell (simulation in blue, human subjects in grey; ± 1 SD)",
-                     y=1 - 0.12 / height, va="top")
+        fig.suptitle(
+            "Thumb-tip force in every cell (simulation in blue, human subjects in grey; ± 1 SD)",
+            y=1 - 0.12 / height,
+            va="top",
+        )
     return fig
 
 
@@ -129,11 +141,26 @@ def table3_figure(res: StoredResults, published_label: str) -> Figure:
             ax.axhline(1.0, color="#555555", lw=0.8, ls="--", zorder=1)
             ax.errorbar(x - 0.12, ours, yerr=ours_sd, fmt="o", color=st.OURS, capsize=3, label="thumbopt (mean ± SD)")
             if np.isfinite(pub).any():
-                ax.errorbar(x + 0.12, pub, yerr=pub_sd, fmt="s", color=st.PUBLISHED, capsize=3,
-                            label=f"{published_label} (mean ± SD)")
+                ax.errorbar(
+                    x + 0.12,
+                    pub,
+                    yerr=pub_sd,
+                    fmt="s",
+                    color=st.PUBLISHED,
+                    capsize=3,
+                    label=f"{published_label} (mean ± SD)",
+                )
             else:
-                ax.text(0.5, 0.97, f"no published values for {posture}", transform=ax.transAxes, ha="center",
-                        va="top", fontsize=9, color="#555555")
+                ax.text(
+                    0.5,
+                    0.97,
+                    f"no published values for {posture}",
+                    transform=ax.transAxes,
+                    ha="center",
+                    va="top",
+                    fontsize=9,
+                    color="#555555",
+                )
             ax.set_xticks(x, [f"sim {r['simulation']}" for r in rows])
             ax.set_xlim(-0.6, len(rows) - 0.4)
             ax.set_title(f"{posture} pinch")
@@ -149,8 +176,9 @@ def table3_figure(res: StoredResults, published_label: str) -> Figure:
 FACTOR_TITLES = {f: f"{f.replace('_', ' ')}: {a} / {b}" for f, (a, b) in FACTOR_PAIRS.items()}
 
 
-def factor_effects_figure(effects: dict[str, dict[str, float]], seed: dict[str, float],
-                          postures: Sequence[str]) -> Figure:
+def factor_effects_figure(
+    effects: dict[str, dict[str, float]], seed: dict[str, float], postures: Sequence[str]
+) -> Figure:
     """Grouped bars: per factor, our effect per posture and over both, beside the seed's value."""
     factors = [f for f in FACTOR_PAIRS if f in effects]
     groups = list(postures) + ["both"]
@@ -164,11 +192,25 @@ def factor_effects_figure(effects: dict[str, dict[str, float]], seed: dict[str, 
             vals = [effects[f].get(g, np.nan) for f in factors]
             label = f"thumbopt, {g}" + (" postures" if g == "both" else " pinch")
             ax.bar(x - 0.4 + w * (k + 0.5), vals, w, color=st.POSTURE_COLOURS.get(g, st.OURS), label=label)
-        ax.bar(x - 0.4 + w * (n - 0.5), [seed[f] for f in factors], w, color=st.PUBLISHED,
-               label="Wohlman & Murray 2013 (lateral)", hatch="//", edgecolor="white")
+        ax.bar(
+            x - 0.4 + w * (n - 0.5),
+            [seed[f] for f in factors],
+            w,
+            color=st.PUBLISHED,
+            label="Wohlman & Murray 2013 (lateral)",
+            hatch="//",
+            edgecolor="white",
+        )
         for k, f in enumerate(factors):
-            ax.annotate(f"{seed[f]:.1f}", (x[k] - 0.4 + w * (n - 0.5), seed[f]), xytext=(0, 2),
-                        textcoords="offset points", ha="center", va="bottom", fontsize=8)
+            ax.annotate(
+                f"{seed[f]:.1f}",
+                (x[k] - 0.4 + w * (n - 0.5), seed[f]),
+                xytext=(0, 2),
+                textcoords="offset points",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+            )
         ax.axhline(1.0, color="#555555", lw=0.8, ls="--")
         ax.set_xticks(x, [FACTOR_TITLES[f] for f in factors])
         ax.set_ylabel("factor effect (ratio of Table 3 mean ratios)")
@@ -187,7 +229,9 @@ def _thin(n: int, m: int = 400) -> np.ndarray:
     """At most ~m indices of 0..n-1, dense at the start (log-spaced) and even later, always the last."""
     if n <= m:
         return np.arange(n)
-    idx = np.unique(np.concatenate([np.geomspace(1, n, m // 2).astype(int) - 1, np.linspace(0, n - 1, m // 2).astype(int)]))
+    idx = np.unique(
+        np.concatenate([np.geomspace(1, n, m // 2).astype(int) - 1, np.linspace(0, n - 1, m // 2).astype(int)])
+    )
     return idx
 
 
@@ -211,8 +255,12 @@ def certified_forces(res: StoredResults) -> dict[tuple[int, str, str], np.ndarra
     return out
 
 
-def convergence_figure(res: StoredResults, posture: str, forces: dict[tuple[int, str, str], np.ndarray] | None = None,
-                       ylim_pct: float = 30.0) -> Figure:
+def convergence_figure(
+    res: StoredResults,
+    posture: str,
+    forces: dict[tuple[int, str, str], np.ndarray] | None = None,
+    ylim_pct: float = 30.0,
+) -> Figure:
     """Small multiples (rows = cells, columns = directions) of the running mean of the certified
     forces as a percentage of the final mean, with the +- tolerance band and the last-fraction
     window the criterion uses. Panel titles give the criterion's error; red when it fails."""
@@ -226,8 +274,9 @@ def convergence_figure(res: StoredResults, posture: str, forces: dict[tuple[int,
         height = 1.1 + 1.25 * len(sims)
         fig = st.new_figure(10.0, height, layout=None)
         # fixed placement (no layout engine) and fixed title positions: a 40-panel grid draws in a second
-        fig.subplots_adjust(left=0.075, right=0.99, bottom=0.55 / height, top=1 - 0.95 / height, hspace=0.55,
-                            wspace=0.12)
+        fig.subplots_adjust(
+            left=0.075, right=0.99, bottom=0.55 / height, top=1 - 0.95 / height, hspace=0.55, wspace=0.12
+        )
         axes = fig.subplots(len(sims), len(dirs), squeeze=False)  # not shared: sharing 40 axes is slow
         n_max = max((v.size for v in forces.values()), default=1)
         xticks = MaxNLocator(nbins=3, integer=True).tick_values(1, n_max)
@@ -254,24 +303,45 @@ def convergence_figure(res: StoredResults, posture: str, forces: dict[tuple[int,
                     k = max(1, int(round(last * v.size)))
                     ax.axvspan(v.size - k + 1, v.size, color="#cccccc", alpha=0.5, lw=0)
                     tail = 100 * (float(np.mean(v[-k:])) / row["force_mean_N"] - 1)
-                    ax.plot([v.size - k + 1, v.size], [np.clip(tail, -ylim_pct, ylim_pct)] * 2, color=st.FAIL,
-                            lw=2.0, solid_capstyle="butt")
+                    ax.plot(
+                        [v.size - k + 1, v.size],
+                        [np.clip(tail, -ylim_pct, ylim_pct)] * 2,
+                        color=st.FAIL,
+                        lw=2.0,
+                        solid_capstyle="butt",
+                    )
                     ok = row["converged"]
-                    ax.set_title(f"{'ok' if ok else 'NOT converged'}: {100 * row['convergence_error']:.1f} %",
-                                 fontsize=8, color=st.OKABE_ITO["black"] if ok else st.FAIL, pad=2, y=1.0)
+                    ax.set_title(
+                        f"{'ok' if ok else 'NOT converged'}: {100 * row['convergence_error']:.1f} %",
+                        fontsize=8,
+                        color=st.OKABE_ITO["black"] if ok else st.FAIL,
+                        pad=2,
+                        y=1.0,
+                    )
                 else:
                     ax.text(0.5, 0.5, "no certified samples", transform=ax.transAxes, ha="center", fontsize=7)
                 ax.tick_params(labelsize=8)
                 if i == 0:
-                    ax.annotate(d, (0.5, 1.0), xycoords="axes fraction", xytext=(0, 14), textcoords="offset points",
-                                ha="center", fontsize=9, fontweight="bold")
+                    ax.annotate(
+                        d,
+                        (0.5, 1.0),
+                        xycoords="axes fraction",
+                        xytext=(0, 14),
+                        textcoords="offset points",
+                        ha="center",
+                        fontsize=9,
+                        fontweight="bold",
+                    )
                 if j == 0:
                     ax.set_ylabel(f"sim {sim}\n(% of final)", fontsize=8)
         for ax in axes[-1]:
             ax.set_xlabel("certified samples", fontsize=8)
-        fig.suptitle(f"Convergence, {posture} pinch: running mean force minus final mean (% of final mean, black); "
-                     f"band ± {100 * tol:g} %;\ngrey = last {100 * last:g} % of samples, red bar = their mean (the "
-                     "seed's criterion: within the band)", fontsize=10)
+        fig.suptitle(
+            f"Convergence, {posture} pinch: running mean force minus final mean (% of final mean, black); "
+            f"band ± {100 * tol:g} %;\ngrey = last {100 * last:g} % of samples, red bar = their mean (the "
+            "seed's criterion: within the band)",
+            fontsize=10,
+        )
     return fig
 
 
@@ -309,8 +379,9 @@ def activation_heatmap(res: StoredResults, simulation: int) -> Figure:
             ax.set_title(f"{posture} pinch")
             for (k, j), v in np.ndenumerate(A):
                 if np.isfinite(v):
-                    ax.text(j, k, f"{v:.2f}", ha="center", va="center", fontsize=8,
-                            color="black" if v > 0.55 else "white")
+                    ax.text(
+                        j, k, f"{v:.2f}", ha="center", va="center", fontsize=8, color="black" if v > 0.55 else "white"
+                    )
             for s in ax.spines.values():
                 s.set_visible(False)
         if im is not None:

@@ -51,8 +51,9 @@ def _draw_set(ax, panel: SetPanel) -> None:
     V = np.asarray(panel.vertices_N, dtype=float).reshape(-1, 3)
     faces = [V[list(p)] for p in panel.polygons if len(p) >= 3]
     if faces:
-        ax.add_collection3d(Poly3DCollection(faces, facecolor=SET_FACE, edgecolor=SET_EDGE, linewidths=0.35,
-                                             alpha=0.28))
+        ax.add_collection3d(
+            Poly3DCollection(faces, facecolor=SET_FACE, edgecolor=SET_EDGE, linewidths=0.35, alpha=0.28)
+        )
     reach = [np.abs(V).max(initial=0.0)]
     for a in panel.arrows:
         x, y, z = np.asarray(a.vector_N, dtype=float)
@@ -133,8 +134,15 @@ def _edges(centres: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return np.concatenate([[centres[0] - step / 2], centres + step / 2]).clip(lo, hi)
 
 
-def force_map_figure(lon: np.ndarray, lat: np.ndarray, panels: Sequence[MapPanel], marks: Sequence[MapMark] = (),
-                     title: str = "", *, shared_scale: bool = True) -> Figure:
+def force_map_figure(
+    lon: np.ndarray,
+    lat: np.ndarray,
+    panels: Sequence[MapPanel],
+    marks: Sequence[MapMark] = (),
+    title: str = "",
+    *,
+    shared_scale: bool = True,
+) -> Figure:
     """Latitude/longitude heat maps (like vectormap), one per panel, stacked vertically."""
     panels = list(panels)
     with st.style():
@@ -150,11 +158,28 @@ def force_map_figure(lon: np.ndarray, lat: np.ndarray, panels: Sequence[MapPanel
             for m in marks:
                 at_seam = abs(abs(m.lon_deg) - 180.0) < 1e-6  # dorsal: on both edges, labelled on the left
                 lons = [-180.0, 180.0] if at_seam else [m.lon_deg]
-                ax.scatter(lons, [m.lat_deg] * len(lons), s=36, facecolor="none", edgecolor=m.colour, lw=1.4,
-                           zorder=3, clip_on=False)
+                ax.scatter(
+                    lons,
+                    [m.lat_deg] * len(lons),
+                    s=36,
+                    facecolor="none",
+                    edgecolor=m.colour,
+                    lw=1.4,
+                    zorder=3,
+                    clip_on=False,
+                )
                 right = lons[0] > 120  # labels near the right edge go to the left of their mark
-                ax.annotate(m.label, (lons[0], m.lat_deg), xytext=(-5 if right else 5, 4), textcoords="offset points",
-                            fontsize=8, color=m.colour, zorder=4, annotation_clip=False, ha="right" if right else "left")
+                ax.annotate(
+                    m.label,
+                    (lons[0], m.lat_deg),
+                    xytext=(-5 if right else 5, 4),
+                    textcoords="offset points",
+                    fontsize=8,
+                    color=m.colour,
+                    zorder=4,
+                    annotation_clip=False,
+                    ha="right" if right else "left",
+                )
             ax.set_xlim(-180, 180)
             ax.set_ylim(-90, 90)
             ax.set_xticks(np.arange(-180, 181, 45))
@@ -174,10 +199,16 @@ def volume_distribution_figure(groups: dict[str, np.ndarray], title: str = "", u
     with st.style():
         fig = st.new_figure(10.0, 0.9 + 0.32 * max(len(names), 4))
         ax = fig.subplots()
-        data = [np.asarray(groups[n], dtype=float)[np.isfinite(groups[n]) & (np.asarray(groups[n]) > 0)]
-                for n in names]
-        style: dict[str, Any] = dict(whis=(5, 95), showfliers=False, widths=0.6, medianprops={"color": st.OKABE_ITO["vermillion"]},
-                     boxprops={"color": st.OURS}, whiskerprops={"color": st.OURS}, capprops={"color": st.OURS})
+        data = [np.asarray(groups[n], dtype=float)[np.isfinite(groups[n]) & (np.asarray(groups[n]) > 0)] for n in names]
+        style: dict[str, Any] = dict(
+            whis=(5, 95),
+            showfliers=False,
+            widths=0.6,
+            medianprops={"color": st.OKABE_ITO["vermillion"]},
+            boxprops={"color": st.OURS},
+            whiskerprops={"color": st.OURS},
+            capprops={"color": st.OURS},
+        )
         try:  # matplotlib >= 3.10
             ax.boxplot(data, orientation="horizontal", **style)
         except TypeError:

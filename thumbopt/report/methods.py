@@ -40,15 +40,22 @@ HATCHES = ("", "//", "..", "xx")
 #: The agreement line of the objective differences (the certificate's tolerance).
 AGREEMENT = 1e-6
 #: Horizontal box plots: ``orientation`` from matplotlib 3.10 (``vert`` is deprecated there), ``vert`` before.
-HORIZONTAL = ({"orientation": "horizontal"} if tuple(int(x) for x in matplotlib.__version__.split(".")[:2]) >= (3, 10)
-              else {"vert": False})
+HORIZONTAL = (
+    {"orientation": "horizontal"}
+    if tuple(int(x) for x in matplotlib.__version__.split(".")[:2]) >= (3, 10)
+    else {"vert": False}
+)
 #: Files of a comparison directory (a directory holding ``comparison.json`` may be rewritten).
 COMPARE_FILES = ("compare.csv", "methods.csv", "comparison.json")
 
 
 def _style_of(i: int) -> dict[str, Any]:
-    return {"color": METHOD_COLOURS[i % len(METHOD_COLOURS)], "hatch": HATCHES[(i // len(METHOD_COLOURS)) % len(HATCHES)],
-            "edgecolor": "white", "linewidth": 0.3}
+    return {
+        "color": METHOD_COLOURS[i % len(METHOD_COLOURS)],
+        "hatch": HATCHES[(i // len(METHOD_COLOURS)) % len(HATCHES)],
+        "edgecolor": "white",
+        "linewidth": 0.3,
+    }
 
 
 def _short(label: str, n: int = 42) -> str:
@@ -66,8 +73,14 @@ def activation_patterns_figure(cmp: Comparison, simulation: int) -> Figure:
         height = 1.9 * max(1, len(directions)) + 0.6 + 0.22 * legend_rows
         # fixed placement: constrained layout costs seconds on a grid of bar charts
         fig = st.new_figure(6.2 * max(1, len(postures)), height, layout=None)
-        fig.subplots_adjust(left=0.07, right=0.99, top=1 - 0.3 / height, bottom=(0.45 + 0.22 * legend_rows) / height,
-                            hspace=0.45, wspace=0.06)
+        fig.subplots_adjust(
+            left=0.07,
+            right=0.99,
+            top=1 - 0.3 / height,
+            bottom=(0.45 + 0.22 * legend_rows) / height,
+            hspace=0.45,
+            wspace=0.06,
+        )
         axes = fig.subplots(max(1, len(directions)), max(1, len(postures)), squeeze=False, sharex=True, sharey=True)
         x = np.arange(n_m)
         w = 0.84 / max(1, len(labels))
@@ -91,7 +104,7 @@ def differences_figure(cmp: Comparison) -> Figure:
     """Distributions over samples certified by both: relative objective differences of the pairs
     that solve the same problem (log scale), RMS activation differences from the first method."""
     labels = cmp.labels
-    same = [(a, b) for i, a in enumerate(labels) for b in labels[i + 1:] if cmp.info(a).problem == cmp.info(b).problem]
+    same = [(a, b) for i, a in enumerate(labels) for b in labels[i + 1 :] if cmp.info(a).problem == cmp.info(b).problem]
     base = cmp.primary or labels[0]
     others = [b for b in labels if b != base]
     with st.style():
@@ -104,12 +117,14 @@ def differences_figure(cmp: Comparison) -> Figure:
             _boxes(ax_obj, data, [f"{_short(a, 30)} vs {_short(b, 30)}" for a, b in same])
             ax_obj.set_xscale("log")
             ax_obj.axvline(AGREEMENT, color=st.FAIL, linestyle="--", linewidth=1.0)
-            ax_obj.text(AGREEMENT, 1.0, " 1e-6", transform=ax_obj.get_xaxis_transform(), color=st.FAIL, fontsize=8,
-                        va="bottom")
+            ax_obj.text(
+                AGREEMENT, 1.0, " 1e-6", transform=ax_obj.get_xaxis_transform(), color=st.FAIL, fontsize=8, va="bottom"
+            )
             ax_obj.set_xlabel(f"relative objective difference (dimensionless; a difference of 0 is shown at {floor:g})")
         else:
-            ax_obj.text(0.5, 0.5, "no two methods solve the same problem", ha="center", va="center",
-                        transform=ax_obj.transAxes)
+            ax_obj.text(
+                0.5, 0.5, "no two methods solve the same problem", ha="center", va="center", transform=ax_obj.transAxes
+            )
             ax_obj.set_axis_off()
         ax_obj.set_title("the same problem, different solvers: objectives")
         if others:
@@ -126,8 +141,16 @@ def _boxes(ax, data: list[np.ndarray], names: list[str]) -> None:
     """Horizontal boxes (quartiles, whiskers at the 1st and 99th percentiles) with each maximum as a dot."""
     pos = np.arange(len(data))[::-1]
     shown = [d if d.size else np.array([np.nan]) for d in data]
-    ax.boxplot(shown, positions=pos, **HORIZONTAL, whis=(1, 99), showfliers=False, widths=0.6,
-               medianprops={"color": st.OURS}, boxprops={"color": "#333333"})
+    ax.boxplot(
+        shown,
+        positions=pos,
+        **HORIZONTAL,
+        whis=(1, 99),
+        showfliers=False,
+        widths=0.6,
+        medianprops={"color": st.OURS},
+        boxprops={"color": "#333333"},
+    )
     for y, d in zip(pos, data, strict=True):
         if d.size:
             ax.plot([np.nanmax(d)], [y], "o", color=st.FAIL, markersize=3)
@@ -143,59 +166,123 @@ def _f(v, fmt: str = "{:.3g}") -> str:
 def timing_rows(cmp: Comparison) -> tuple[tuple[str, ...], ...]:
     rows = []
     for t in cmp.timings():
-        note = ", ".join(x for x in ("first-order method" if t["first_order"] else "",
-                                     "Table 3" if t["method"] == cmp.primary else "",
-                                     "reference only" if t["role"] == "reference" else "") if x)
-        rows.append((f"`{t['method']}`", t["kind"], f"{t['problems']}", _f(1e6 * t["seconds_per_problem"], "{:.0f}"),
-                     _f(t["problems_per_second"], "{:,.0f}"), f"{100 * t['certified_share']:.2f} %",
-                     str(t["n_not_certified"]), t["statuses"], _f(t["target_max_rel_error"], "{:.1e}"), note or "-"))
+        note = ", ".join(
+            x
+            for x in (
+                "first-order method" if t["first_order"] else "",
+                "Table 3" if t["method"] == cmp.primary else "",
+                "reference only" if t["role"] == "reference" else "",
+            )
+            if x
+        )
+        rows.append(
+            (
+                f"`{t['method']}`",
+                t["kind"],
+                f"{t['problems']}",
+                _f(1e6 * t["seconds_per_problem"], "{:.0f}"),
+                _f(t["problems_per_second"], "{:,.0f}"),
+                f"{100 * t['certified_share']:.2f} %",
+                str(t["n_not_certified"]),
+                t["statuses"],
+                _f(t["target_max_rel_error"], "{:.1e}"),
+                note or "-",
+            )
+        )
     return tuple(rows)
 
 
-TIMING_HEADER = ("method", "kind", "problems", "µs per problem", "problems/s", "certified", "not certified",
-                 "statuses", "target miss (max rel.)", "note")
-PAIR_HEADER = ("method a", "method b", "both certified", "objective max rel. diff", "force max rel. diff",
-               "activation RMS diff")
+TIMING_HEADER = (
+    "method",
+    "kind",
+    "problems",
+    "µs per problem",
+    "problems/s",
+    "certified",
+    "not certified",
+    "statuses",
+    "target miss (max rel.)",
+    "note",
+)
+PAIR_HEADER = (
+    "method a",
+    "method b",
+    "both certified",
+    "objective max rel. diff",
+    "force max rel. diff",
+    "activation RMS diff",
+)
 
 
 def pair_rows(cmp: Comparison) -> tuple[tuple[str, ...], ...]:
-    return tuple((f"`{r['method_a']}`", f"`{r['method_b']}`", f"{r['n_both_certified']} of {r['n_samples']}",
-                  _f(r["objective_max_rel_diff"], "{:.1e}") if r["same_problem"] else "(different problems)",
-                  _f(r["force_max_rel_diff"], "{:.1e}"), _f(r["activation_rms_diff"], "{:.3f}"))
-                 for r in cmp.pair_summary())
+    return tuple(
+        (
+            f"`{r['method_a']}`",
+            f"`{r['method_b']}`",
+            f"{r['n_both_certified']} of {r['n_samples']}",
+            _f(r["objective_max_rel_diff"], "{:.1e}") if r["same_problem"] else "(different problems)",
+            _f(r["force_max_rel_diff"], "{:.1e}"),
+            _f(r["activation_rms_diff"], "{:.3f}"),
+        )
+        for r in cmp.pair_summary()
+    )
 
 
-def methods_blocks(cmp: Comparison, figure: Callable[[str, Callable[[], Figure], str, str], Any],
-                   cells: tuple[int, ...]) -> list:
+def methods_blocks(
+    cmp: Comparison, figure: Callable[[str, Callable[[], Figure], str, str], Any], cells: tuple[int, ...]
+) -> list:
     """The blocks of the report's "Solution methods" section (``figure``: the report's isolated
     figure builder)."""
     if len(cmp.labels) == 1:
-        return [Text(f"One method: `{cmp.labels[0]}` solved every sample. A study spec with several "
-                     "`[[methods]]` (e.g. `studies/methods.toml`) solves each on the same samples; this section then "
-                     "compares them (docs/study.md).")]
+        return [
+            Text(
+                f"One method: `{cmp.labels[0]}` solved every sample. A study spec with several "
+                "`[[methods]]` (e.g. `studies/methods.toml`) solves each on the same samples; this section then "
+                "compares them (docs/study.md)."
+            )
+        ]
     blocks: list = [
-        Text(f"{len(cmp.labels)} methods solved the same samples (each sample's parameters are drawn once per cell "
-             f"and posture). The summaries, Table 3 and the factor effects above are about `{cmp.primary}` (the first "
-             "maximal-force method). A problem with a fraction target is solved at that fraction of the same sample's "
-             "maximal force in the same direction, from its reference method's answer. Seconds are the study's solve "
-             "times on the machine in the manifest; only answers thumbopt certifies count as certified."),
-        Table(TIMING_HEADER, timing_rows(cmp), caption="Methods: speed and certification (a first-order method's "
-              "uncertified answers are counted, not hidden)"),
-        Table(PAIR_HEADER, pair_rows(cmp), caption="Pairs of methods over every cell, posture and direction, on the "
-              "samples both certify (per direction: `thumbopt study compare DIR -o OUT`, compare.csv)"),
-        figure("methods_differences", lambda: differences_figure(cmp),
-               "Distributions over the samples both methods certify: left, the relative objective difference of every "
-               "pair of methods that solve the same problem (log scale; dashed: 1e-6); right, the RMS activation "
-               f"difference of every method from `{cmp.primary}` (fraction of maximal force). Boxes: quartiles; "
-               "whiskers: 1st and 99th percentiles; dots: the largest.",
-               "Box plots of per-sample differences between methods"),
+        Text(
+            f"{len(cmp.labels)} methods solved the same samples (each sample's parameters are drawn once per cell "
+            f"and posture). The summaries, Table 3 and the factor effects above are about `{cmp.primary}` (the first "
+            "maximal-force method). A problem with a fraction target is solved at that fraction of the same sample's "
+            "maximal force in the same direction, from its reference method's answer. Seconds are the study's solve "
+            "times on the machine in the manifest; only answers thumbopt certifies count as certified."
+        ),
+        Table(
+            TIMING_HEADER,
+            timing_rows(cmp),
+            caption="Methods: speed and certification (a first-order method's "
+            "uncertified answers are counted, not hidden)",
+        ),
+        Table(
+            PAIR_HEADER,
+            pair_rows(cmp),
+            caption="Pairs of methods over every cell, posture and direction, on the "
+            "samples both certify (per direction: `thumbopt study compare DIR -o OUT`, compare.csv)",
+        ),
+        figure(
+            "methods_differences",
+            lambda: differences_figure(cmp),
+            "Distributions over the samples both methods certify: left, the relative objective difference of every "
+            "pair of methods that solve the same problem (log scale; dashed: 1e-6); right, the RMS activation "
+            f"difference of every method from `{cmp.primary}` (fraction of maximal force). Boxes: quartiles; "
+            "whiskers: 1st and 99th percentiles; dots: the largest.",
+            "Box plots of per-sample differences between methods",
+        ),
     ]
     sims = sorted({g[0] for g in cmp.groups()})
     for sim in [c for c in cells if c in sims] or sims[:1]:
-        blocks.append(figure(f"methods_activations_sim{sim}", partial(activation_patterns_figure, cmp, sim),
-                             f"Muscle activation patterns by method, sim {sim}: mean activation (fraction of maximal "
-                             "force) of each muscle over the samples every method certifies (n in each panel), per "
-                             "direction (rows) and posture (columns).", f"Grouped bar charts of mean activations per method, sim {sim}"))
+        blocks.append(
+            figure(
+                f"methods_activations_sim{sim}",
+                partial(activation_patterns_figure, cmp, sim),
+                f"Muscle activation patterns by method, sim {sim}: mean activation (fraction of maximal "
+                "force) of each muscle over the samples every method certifies (n in each panel), per "
+                "direction (rows) and posture (columns).",
+                f"Grouped bar charts of mean activations per method, sim {sim}",
+            )
+        )
     return blocks
 
 
@@ -208,8 +295,10 @@ def write_comparison(cmp: Comparison, out_dir: str | Path) -> list[Path]:
     out = Path(out_dir)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     written = []
-    for name, rows, columns in (("compare.csv", cmp.pairs(), cmp.pair_columns()),
-                                ("methods.csv", cmp.timings(), TIMING_COLUMNS)):
+    for name, rows, columns in (
+        ("compare.csv", cmp.pairs(), cmp.pair_columns()),
+        ("methods.csv", cmp.timings(), TIMING_COLUMNS),
+    ):
         atomic_write_text(out / name, write_csv(rows, columns))
         written.append(out / name)
     figures: dict[str, Callable[[], Figure]] = {"differences": partial(differences_figure, cmp)}
@@ -220,10 +309,15 @@ def write_comparison(cmp: Comparison, out_dir: str | Path) -> list[Path]:
         for ext, data in (("png", png), ("svg", svg)):
             atomic_write_bytes(out / "figures" / f"{name}.{ext}", data)
             written.append(out / "figures" / f"{name}.{ext}")
-    record = {"format": "thumbopt-study-compare-1", "directories": list(cmp.directories),
-              "sampling_fingerprint": cmp.sampling_fingerprint, "primary": cmp.primary,
-              "methods": [m.__dict__ for m in cmp.methods], "pairs": cmp.pair_summary(),
-              "files": [str(p.relative_to(out)) for p in written]}
+    record = {
+        "format": "thumbopt-study-compare-1",
+        "directories": list(cmp.directories),
+        "sampling_fingerprint": cmp.sampling_fingerprint,
+        "primary": cmp.primary,
+        "methods": [m.__dict__ for m in cmp.methods],
+        "pairs": cmp.pair_summary(),
+        "files": [str(p.relative_to(out)) for p in written],
+    }
     atomic_write_text(out / "comparison.json", json.dumps(record, indent=2, default=float))
     written.append(out / "comparison.json")
     return written

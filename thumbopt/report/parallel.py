@@ -66,7 +66,9 @@ def _child(fn: Callable[..., Any], args: tuple, conn) -> None:
         data = pickle.dumps(out)
     except Exception:  # noqa: BLE001 - an exception (or a value) that does not pickle: its text
         kind, value = out
-        what = f"{type(value).__name__}: {value}" if kind == "err" else f"a result that cannot be pickled ({type(value)})"
+        what = (
+            f"{type(value).__name__}: {value}" if kind == "err" else f"a result that cannot be pickled ({type(value)})"
+        )
         data = pickle.dumps(("err", RuntimeError(what)))
     conn.send_bytes(data)
     conn.close()

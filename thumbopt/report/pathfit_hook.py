@@ -67,8 +67,10 @@ def _provider() -> tuple[Callable[..., Any] | None, str]:
     except ModuleNotFoundError:
         found = None
     if found is None:
-        return None, (f"`{PROVIDER_MODULE}` is not part of this thumbopt installation, so no path-fit figure function "
-                      "is available")
+        return None, (
+            f"`{PROVIDER_MODULE}` is not part of this thumbopt installation, so no path-fit figure function "
+            "is available"
+        )
     try:
         module = importlib.import_module(PROVIDER_MODULE)
     except Exception as exc:  # a broken provider is reported, not raised into a study run
@@ -93,8 +95,10 @@ def _model_changed(manifest: dict[str, Any]) -> str:
     except OSError:
         return ""
     if stored and stored != now:
-        return ("the model file has changed since the study ran (sha256 differs from the manifest): the path-fit "
-                "figures show the current model, not necessarily the one the study used")
+        return (
+            "the model file has changed since the study ran (sha256 differs from the manifest): the path-fit "
+            "figures show the current model, not necessarily the one the study used"
+        )
     return ""
 
 
@@ -105,23 +109,32 @@ def _load_model(manifest: dict[str, Any]):
     return load_model(None if m == "default" else m)
 
 
-def pathfit_figures(manifest: dict[str, Any], *, provider: Callable[..., Any] | None = None,
-                    model_loader: Callable[[dict[str, Any]], Any] | None = None) -> PathfitFigures:
+def pathfit_figures(
+    manifest: dict[str, Any],
+    *,
+    provider: Callable[..., Any] | None = None,
+    model_loader: Callable[[dict[str, Any]], Any] | None = None,
+) -> PathfitFigures:
     """The path-fit figures for a study's manifest, or the reason they are absent.
 
     ``provider`` and ``model_loader`` replace the hook's function and the model loading (tests).
     """
     sources = (manifest.get("model") or {}).get("moment_arms_of_muscles")
     if not isinstance(sources, dict):
-        return PathfitFigures(absent_reason="the manifest does not record where the model's moment arms come from "
-                                            "(`model.moment_arms_of_muscles`)")
+        return PathfitFigures(
+            absent_reason="the manifest does not record where the model's moment arms come from "
+            "(`model.moment_arms_of_muscles`)"
+        )
     unfitted = [m for m in INTRINSIC if sources.get(m) != "path"]
     if unfitted:
         how = ", ".join(f"{m}: {sources.get(m, 'absent')}" for m in unfitted)
-        return PathfitFigures(absent_reason=(
-            f"the study's model has no fitted path for {len(unfitted)} of the 5 intrinsic muscles ({how}); the "
-            "Fig. 4 and Fig. 5 analogs compare fitted intrinsic paths with Smutz 1998 and Pearlman 2004, so they "
-            "appear once the model carries paths fitted by `thumbopt.pathfit`"))
+        return PathfitFigures(
+            absent_reason=(
+                f"the study's model has no fitted path for {len(unfitted)} of the 5 intrinsic muscles ({how}); the "
+                "Fig. 4 and Fig. 5 analogs compare fitted intrinsic paths with Smutz 1998 and Pearlman 2004, so they "
+                "appear once the model carries paths fitted by `thumbopt.pathfit`"
+            )
+        )
     if provider is None:
         try:
             provider, why = _provider()
@@ -141,10 +154,18 @@ def pathfit_figures(manifest: dict[str, Any], *, provider: Callable[..., Any] | 
         return PathfitFigures(absent_reason=msg, notes=notes, problem=msg)
     good = []
     for item in out:
-        if (not isinstance(item, tuple) or len(item) != 3 or not isinstance(item[0], str)
-                or not NAME_RE.match(item[0]) or not isinstance(item[1], Figure) or not isinstance(item[2], str)):
-            msg = (f"`{PROVIDER_MODULE}.{PROVIDER_FUNCTION}` returned {item!r:.80}, not (name [a-z0-9_-]+, "
-                   "matplotlib Figure, caption)")
+        if (
+            not isinstance(item, tuple)
+            or len(item) != 3
+            or not isinstance(item[0], str)
+            or not NAME_RE.match(item[0])
+            or not isinstance(item[1], Figure)
+            or not isinstance(item[2], str)
+        ):
+            msg = (
+                f"`{PROVIDER_MODULE}.{PROVIDER_FUNCTION}` returned {item!r:.80}, not (name [a-z0-9_-]+, "
+                "matplotlib Figure, caption)"
+            )
             return PathfitFigures(absent_reason=msg, notes=notes, problem=msg)
         good.append(item)
     if not good:

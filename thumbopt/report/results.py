@@ -33,8 +33,18 @@ from thumbopt.study.validity import filter_of_spec
 #: The files every results directory must hold (written by ``thumbopt study run``).
 REQUIRED_FILES = ("samples.parquet", "summary.csv", "table3.csv", "manifest.json")
 #: Columns of samples.parquet that the report reads (besides ``activation_<muscle>``).
-REQUIRED_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "sample",
-                    "force_N", "status", "certified")
+REQUIRED_COLUMNS = (
+    "simulation",
+    "kinematics",
+    "moment_arms",
+    "max_forces",
+    "posture",
+    "direction",
+    "sample",
+    "force_N",
+    "status",
+    "certified",
+)
 #: Columns read when present (studies with several methods; docs/study.md).
 METHOD_COLUMNS = ("method", "problem", "solver", "target_N", "objective")
 #: Manifest keys the report reads.
@@ -97,7 +107,7 @@ class StoredResults:
 
     @property
     def muscles(self) -> tuple[str, ...]:
-        return tuple(c[len("activation_"):] for c in self.table.column_names if c.startswith("activation_"))
+        return tuple(c[len("activation_") :] for c in self.table.column_names if c.startswith("activation_"))
 
     def column(self, name: str) -> np.ndarray:
         """One column of samples.parquet as a numpy array (text as fixed-width str), read once."""
@@ -108,8 +118,11 @@ class StoredResults:
 
     def rows(self, simulation: int, posture: str | None = None) -> list[dict[str, Any]]:
         """Summary rows (per direction) of one cell, optionally one posture."""
-        return [r for r in self.summary.rows
-                if r["simulation"] == simulation and (posture is None or r["posture"] == posture)]
+        return [
+            r
+            for r in self.summary.rows
+            if r["simulation"] == simulation and (posture is None or r["posture"] == posture)
+        ]
 
 
 def cell_label(simulation: int) -> str:
@@ -137,8 +150,12 @@ def _read_csv(path: Path, columns: tuple[str, ...]) -> list[dict[str, str]]:
     missing = [c for c in columns if c not in header]
     if missing:
         more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
-        raise ResultsError(f"missing column {missing[0]!r}{more}: written by another thumbopt version? run the study "
-                           "again with this one", file=str(path), accepted=", ".join(columns))
+        raise ResultsError(
+            f"missing column {missing[0]!r}{more}: written by another thumbopt version? run the study "
+            "again with this one",
+            file=str(path),
+            accepted=", ".join(columns),
+        )
     return rows
 
 
@@ -148,8 +165,9 @@ def _close(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=CONSISTENCY_RTOL, abs_tol=1e-12)
 
 
-def _compare(stored: list[dict[str, str]], recomputed: list[dict], keys: tuple[str, ...], values: tuple[str, ...],
-             file: str) -> list[str]:
+def _compare(
+    stored: list[dict[str, str]], recomputed: list[dict], keys: tuple[str, ...], values: tuple[str, ...], file: str
+) -> list[str]:
     def key_of(r) -> tuple:
         return tuple(str(r[k]) for k in keys)
 
@@ -157,8 +175,10 @@ def _compare(stored: list[dict[str, str]], recomputed: list[dict], keys: tuple[s
     old = {key_of(r): r for r in stored}
     out = []
     if set(new) != set(old):
-        out.append(f"{file} has {len(old)} rows, the samples give {len(new)} "
-                   f"({len(set(old) - set(new))} stored rows unknown to the samples, {len(set(new) - set(old))} missing)")
+        out.append(
+            f"{file} has {len(old)} rows, the samples give {len(new)} "
+            f"({len(set(old) - set(new))} stored rows unknown to the samples, {len(set(new) - set(old))} missing)"
+        )
     bad = []
     for k in sorted(set(new) & set(old)):
         for v in values:
@@ -171,8 +191,10 @@ def _compare(stored: list[dict[str, str]], recomputed: list[dict], keys: tuple[s
                 bad.append((k, v))
     if bad:
         k, v = bad[0]
-        out.append(f"{file}: {len(bad)} values differ from those recomputed from samples.parquet "
-                   f"(first: {v} of {' '.join(k)}); the report shows the recomputed values")
+        out.append(
+            f"{file}: {len(bad)} values differ from those recomputed from samples.parquet "
+            f"(first: {v} of {' '.join(k)}); the report shows the recomputed values"
+        )
     return out
 
 
@@ -180,15 +202,23 @@ def load_results(directory: str | Path) -> StoredResults:
     """Read a results directory written by ``thumbopt study run`` (see the module docstring)."""
     d = Path(directory)
     if not d.exists():
-        raise ResultsError("no such results directory", file=str(d), accepted="a directory written by thumbopt study run")
+        raise ResultsError(
+            "no such results directory", file=str(d), accepted="a directory written by thumbopt study run"
+        )
     if not d.is_dir():
         raise ResultsError("not a directory", file=str(d), accepted="a directory written by thumbopt study run")
     for name in REQUIRED_FILES:
         if not (d / name).is_file():
-            hint = " (the study has not finished: continue it with thumbopt study run --resume)" \
-                if (d / "progress.json").exists() else ""
-            raise ResultsError(f"missing {name}: not a complete study results directory{hint}", file=str(d / name),
-                               accepted=", ".join(REQUIRED_FILES))
+            hint = (
+                " (the study has not finished: continue it with thumbopt study run --resume)"
+                if (d / "progress.json").exists()
+                else ""
+            )
+            raise ResultsError(
+                f"missing {name}: not a complete study results directory{hint}",
+                file=str(d / name),
+                accepted=", ".join(REQUIRED_FILES),
+            )
     manifest = _read_json(d / "manifest.json")
     if not isinstance(manifest, dict):
         raise ResultsError("the manifest is not a JSON object", file=str(d / "manifest.json"))
@@ -201,39 +231,60 @@ def load_results(directory: str | Path) -> StoredResults:
     try:
         names = pq.read_schema(d / "samples.parquet").names
         # only what the report reads: the factor levels, keys, force, status and activations
-        table = pq.read_table(d / "samples.parquet", columns=[c for c in names if c in REQUIRED_COLUMNS
-                                                              or c in METHOD_COLUMNS or c.startswith("activation_")])
+        table = pq.read_table(
+            d / "samples.parquet",
+            columns=[c for c in names if c in REQUIRED_COLUMNS or c in METHOD_COLUMNS or c.startswith("activation_")],
+        )
     except (OSError, pa.ArrowException) as exc:
         raise ResultsError(f"cannot read the Parquet table ({exc})", file=str(d / "samples.parquet")) from None
     missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]
     if missing:
-        raise ResultsError(f"missing column {missing[0]!r}", file=str(d / "samples.parquet"),
-                           accepted=", ".join(REQUIRED_COLUMNS))
+        raise ResultsError(
+            f"missing column {missing[0]!r}", file=str(d / "samples.parquet"), accepted=", ".join(REQUIRED_COLUMNS)
+        )
     if table.num_rows == 0:
         raise ResultsError("the samples table has no rows", file=str(d / "samples.parquet"))
     all_methods = table
     labels = method_labels(table)
     method = str((manifest.get("analysis") or {}).get("method") or labels[0])
     if method not in labels:
-        raise ResultsError(f"the manifest's method {method!r} has no rows", file=str(d / "samples.parquet"),
-                           key="analysis.method", accepted=", ".join(labels))
+        raise ResultsError(
+            f"the manifest's method {method!r} has no rows",
+            file=str(d / "samples.parquet"),
+            key="analysis.method",
+            accepted=", ".join(labels),
+        )
     table = method_rows(table, method)
     spec = manifest["spec"]
     postures, directions = tuple(spec["postures"]), tuple(spec["directions"])
     sims = {int(s) for s in np.unique(table.column("simulation").to_numpy())}
     unknown = sims - set(SIMULATION_NUMBER.values())
     if unknown:
-        raise ResultsError(f"unknown simulation number {sorted(unknown)[0]}", file=str(d / "samples.parquet"),
-                           key="simulation", accepted="1-8 (the seed's Table 3 numbering)")
-    summary = summarize(table, directions=directions, postures=postures, last_fraction=float(spec["last_fraction"]),
-                        tolerance=float(spec["tolerance"]), human=spec.get("human", "valero_cuevas_2003"),
-                        published=spec.get("published", "wohlman_2013"),
-                        sample_filter=filter_of_spec(spec.get("analysis") or {},
-                                                     human_forces(spec.get("human", "valero_cuevas_2003"))))
+        raise ResultsError(
+            f"unknown simulation number {sorted(unknown)[0]}",
+            file=str(d / "samples.parquet"),
+            key="simulation",
+            accepted="1-8 (the seed's Table 3 numbering)",
+        )
+    summary = summarize(
+        table,
+        directions=directions,
+        postures=postures,
+        last_fraction=float(spec["last_fraction"]),
+        tolerance=float(spec["tolerance"]),
+        human=spec.get("human", "valero_cuevas_2003"),
+        published=spec.get("published", "wohlman_2013"),
+        sample_filter=filter_of_spec(spec.get("analysis") or {}, human_forces(spec.get("human", "valero_cuevas_2003"))),
+    )
     stored_summary = _read_csv(d / "summary.csv", SUMMARY_COLUMNS)
     stored_t3 = _read_csv(d / "table3.csv", TABLE3_COLUMNS)
-    issues = _compare(stored_summary, summary.rows, ("simulation", "posture", "direction"),
-                      ("force_mean_N", "force_sd_N", "ratio"), "summary.csv")
+    issues = _compare(
+        stored_summary,
+        summary.rows,
+        ("simulation", "posture", "direction"),
+        ("force_mean_N", "force_sd_N", "ratio"),
+        "summary.csv",
+    )
     issues += _compare(stored_t3, summary.table3, ("simulation", "posture"), ("mean_ratio", "sd_ratio"), "table3.csv")
     tasks = {}
     tdir = d / "tasks"
@@ -242,5 +293,13 @@ def load_results(directory: str | Path) -> StoredResults:
             meta = _read_json(p)
             if isinstance(meta, dict):
                 tasks[p.stem] = meta
-    return StoredResults(directory=d, table=table, manifest=manifest, summary=summary, tasks=tasks,
-                         inconsistencies=tuple(issues), all_methods=all_methods, method=method)
+    return StoredResults(
+        directory=d,
+        table=table,
+        manifest=manifest,
+        summary=summary,
+        tasks=tasks,
+        inconsistencies=tuple(issues),
+        all_methods=all_methods,
+        method=method,
+    )

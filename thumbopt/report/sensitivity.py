@@ -33,8 +33,13 @@ from thumbopt.report.content import _Builder, _f, _pm
 from thumbopt.report.document import Bullets, Report, Table, Text
 from thumbopt.report.results import _read_json
 
-KIND_LABELS = {"joint_angles": "joint angles", "moment_arms": "moment arms", "max_forces": "maximal forces",
-               "extensor_hood": "extensor hood", "bone_lengths": "bone lengths"}
+KIND_LABELS = {
+    "joint_angles": "joint angles",
+    "moment_arms": "moment arms",
+    "max_forces": "maximal forces",
+    "extensor_hood": "extensor hood",
+    "bone_lengths": "bone lengths",
+}
 #: The seed's sensitivity factors that are sampled within a cell (kinematics is a model choice).
 SEED_FACTOR_KINDS = ("moment_arms", "max_forces")
 
@@ -70,7 +75,9 @@ class StoredSensitivity:
         return "ST" if self.method == "sobol" else "mu_star"
 
     def select(self, posture: str, direction: str, rows=None) -> list[dict]:
-        return [r for r in (self.rows if rows is None else rows) if r["posture"] == posture and r["direction"] == direction]
+        return [
+            r for r in (self.rows if rows is None else rows) if r["posture"] == posture and r["direction"] == direction
+        ]
 
 
 def _read_rows(path: Path, numeric: tuple[str, ...]) -> tuple[dict, ...]:
@@ -84,7 +91,9 @@ def _read_rows(path: Path, numeric: tuple[str, ...]) -> tuple[dict, ...]:
         try:
             out.append({k: (float(v) if k in numeric else v) for k, v in r.items()})
         except (TypeError, ValueError):
-            raise ResultsError(f"line {i}: a number column holds {r}", file=str(path), accepted=", ".join(numeric)) from None
+            raise ResultsError(
+                f"line {i}: a number column holds {r}", file=str(path), accepted=", ".join(numeric)
+            ) from None
     if not out:
         raise ResultsError("no rows", file=str(path))
     missing = [c for c in numeric if c not in out[0]]
@@ -97,15 +106,23 @@ def load_sensitivity_results(directory: str | Path) -> StoredSensitivity:
     """Read a directory written by ``thumbopt sensitivity run``; ResultsError names what is missing."""
     d = Path(directory)
     if not d.is_dir():
-        raise ResultsError("no such results directory", file=str(d),
-                           accepted="a directory written by thumbopt sensitivity run")
+        raise ResultsError(
+            "no such results directory", file=str(d), accepted="a directory written by thumbopt sensitivity run"
+        )
     if not (d / "manifest.json").is_file():
-        raise ResultsError("missing manifest.json: not a complete sensitivity results directory", file=str(d),
-                           accepted="samples.parquet, sobol.csv or morris.csv, convergence.csv, manifest.json")
+        raise ResultsError(
+            "missing manifest.json: not a complete sensitivity results directory",
+            file=str(d),
+            accepted="samples.parquet, sobol.csv or morris.csv, convergence.csv, manifest.json",
+        )
     m = _read_json(d / "manifest.json")
     if not isinstance(m, dict) or m.get("format") != "thumbopt-sensitivity-manifest-1":
-        raise ResultsError("not the manifest of a sensitivity run", file=str(d / "manifest.json"), key="format",
-                           accepted="thumbopt-sensitivity-manifest-1")
+        raise ResultsError(
+            "not the manifest of a sensitivity run",
+            file=str(d / "manifest.json"),
+            key="format",
+            accepted="thumbopt-sensitivity-manifest-1",
+        )
     method = m.get("method")
     cols = ("S1", "S1_conf", "ST", "ST_conf") if method == "sobol" else ("mu", "mu_star", "mu_star_conf", "sigma")
     for name in (f"{method}.csv", "convergence.csv"):
@@ -119,8 +136,10 @@ def load_sensitivity_results(directory: str | Path) -> StoredSensitivity:
 
 # ---------------------------------------------------------------------------------------- figures
 def _group_order(res: StoredSensitivity, posture: str) -> list[str]:
-    return list((res.manifest.get("groups") or {}).get(posture) or dict.fromkeys(
-        r["parameter"] for r in res.rows if r["posture"] == posture))
+    return list(
+        (res.manifest.get("groups") or {}).get(posture)
+        or dict.fromkeys(r["parameter"] for r in res.rows if r["posture"] == posture)
+    )
 
 
 def _column(rows: dict[str, dict], groups: list[str], key: str) -> np.ndarray:
@@ -142,16 +161,37 @@ def indices_figure(res: StoredSensitivity, posture: str) -> Figure:
             h = 0.4
             err = {"ecolor": "#333333", "capsize": 1.5, "error_kw": {"elinewidth": 0.7}}
             if sobol:
-                ax.barh(y - h / 2, get("S1"), h, xerr=get("S1_conf"), color=st.OKABE_ITO["sky_blue"],
-                        label="S1 (first order) ± 95 % CI", **err)
-                ax.barh(y + h / 2, get("ST"), h, xerr=get("ST_conf"), color=st.OKABE_ITO["vermillion"],
-                        label="ST (total) ± 95 % CI", **err)
+                ax.barh(
+                    y - h / 2,
+                    get("S1"),
+                    h,
+                    xerr=get("S1_conf"),
+                    color=st.OKABE_ITO["sky_blue"],
+                    label="S1 (first order) ± 95 % CI",
+                    **err,
+                )
+                ax.barh(
+                    y + h / 2,
+                    get("ST"),
+                    h,
+                    xerr=get("ST_conf"),
+                    color=st.OKABE_ITO["vermillion"],
+                    label="ST (total) ± 95 % CI",
+                    **err,
+                )
                 ax.axvline(0, color="#555555", lw=0.6)
                 ax.set_xlim(-0.1, 1.0)
                 ax.set_xlabel("index (share of variance)")
             else:
-                ax.barh(y, get("mu_star"), 2 * h, xerr=get("mu_star_conf"), color=st.OKABE_ITO["blue"],
-                        label="mu* ± 95 % CI", **err)
+                ax.barh(
+                    y,
+                    get("mu_star"),
+                    2 * h,
+                    xerr=get("mu_star_conf"),
+                    color=st.OKABE_ITO["blue"],
+                    label="mu* ± 95 % CI",
+                    **err,
+                )
                 ax.plot(get("sigma"), y, "o", ms=3, color=st.OKABE_ITO["orange"], label="sigma")
                 ax.set_xlabel("elementary effect (N)")
             ax.set_title(d)
@@ -176,8 +216,11 @@ def convergence_figure(res: StoredSensitivity, posture: str, k: int = 3) -> Figu
         for ax, d in zip(axes, dirs, strict=True):
             top = sorted(res.select(posture, d), key=lambda r: -r[key])[:k]
             for c, t in zip(colours, top, strict=False):  # more colours than lines
-                pts = sorted((int(r["samples"]), r[key], r[f"{key}_conf"]) for r in res.convergence
-                             if r["posture"] == posture and r["direction"] == d and r["parameter"] == t["parameter"])
+                pts = sorted(
+                    (int(r["samples"]), r[key], r[f"{key}_conf"])
+                    for r in res.convergence
+                    if r["posture"] == posture and r["direction"] == d and r["parameter"] == t["parameter"]
+                )
                 n, v, e = (np.array(z, dtype=float) for z in zip(*pts, strict=True))
                 ax.errorbar(n, v, yerr=e, marker="o", ms=3, capsize=2, color=c, label=t["parameter"])
             ax.set_xscale("log", base=2)
@@ -213,43 +256,83 @@ class _SensitivityBuilder(_Builder):
         rows = [
             ("spec", f"`{r.spec.get('path', '?')}` (fingerprint `{m.get('fingerprint', '?')}`)"),
             ("cell", f"{ev.get('cell', '?')} (seed Table 3 simulation {ev.get('simulation', '?')})"),
-            ("method", f"{r.method}: {d.get('base_count', '?')} {'base samples' if r.method == 'sobol' else 'trajectories'}, "
-                       f"seed {s.get('seed', '?')}, grouping {s.get('grouping', '?')}, bootstrap {s.get('bootstrap', '?')} "
-                       f"resamples, {100 * float(s.get('confidence', 0.95)):g} % intervals"),
+            (
+                "method",
+                f"{r.method}: {d.get('base_count', '?')} {'base samples' if r.method == 'sobol' else 'trajectories'}, "
+                f"seed {s.get('seed', '?')}, grouping {s.get('grouping', '?')}, bootstrap {s.get('bootstrap', '?')} "
+                f"resamples, {100 * float(s.get('confidence', 0.95)):g} % intervals",
+            ),
             ("groups", "; ".join(f"{p}: {len(g)}" for p, g in groups.items())),
-            ("design rows", "; ".join(f"{p}: {n}" for p, n in (d.get("rows_per_posture") or {}).items())
-             + f" (each solved in {len(r.directions)} directions)"),
-            ("sampling", f"{ev.get('distribution', '?')} distributions, joint angles out of range: "
-                         f"{ev.get('truncation', '?')}; varied: {', '.join(ev.get('vary', []))}"
-                         + (f"; extensor-hood fractions uniform over nominal × (1 ± {ev['extensor_hood_half_width']:g})"
-                            if ev.get("extensor_hood_half_width") else "")),
+            (
+                "design rows",
+                "; ".join(f"{p}: {n}" for p, n in (d.get("rows_per_posture") or {}).items())
+                + f" (each solved in {len(r.directions)} directions)",
+            ),
+            (
+                "sampling",
+                f"{ev.get('distribution', '?')} distributions, joint angles out of range: "
+                f"{ev.get('truncation', '?')}; varied: {', '.join(ev.get('vary', []))}"
+                + (
+                    f"; extensor-hood fractions uniform over nominal × (1 ± {ev['extensor_hood_half_width']:g})"
+                    if ev.get("extensor_hood_half_width")
+                    else ""
+                ),
+            ),
             ("problem, solver", f"`{Path(str(ev.get('problem', '?'))).name}`, `{ev.get('solver', '?')}`"),
-            ("certification", f"{blocks - dropped} of {blocks} (posture, direction, block) sets kept; {dropped} dropped "
-                              "for an uncertified or singular row"),
-            ("wall time", f"{_f((m.get('timings_s') or {}).get('this_run_wall'), '{:.1f}')} s for the design rows (C matrices and LPs), "
-                          f"{_f((m.get('timings_s') or {}).get('analysis'), '{:.1f}')} s for the indices"),
+            (
+                "certification",
+                f"{blocks - dropped} of {blocks} (posture, direction, block) sets kept; {dropped} dropped "
+                "for an uncertified or singular row",
+            ),
+            (
+                "wall time",
+                f"{_f((m.get('timings_s') or {}).get('this_run_wall'), '{:.1f}')} s for the design rows (C matrices and LPs), "
+                f"{_f((m.get('timings_s') or {}).get('analysis'), '{:.1f}')} s for the indices",
+            ),
         ]
         out: list = [Table(("", ""), tuple(rows))]
         if dropped:
-            out.append(Text(f"{dropped} blocks were dropped: the indices rest on the remaining base samples "
-                            "(docs/sensitivity.md, “Certification”).", "warning"))
-        out.append(Text(f"Made from the stored results in `{r.directory}` (nothing was rerun); remake it with "
-                        f"`thumbopt sensitivity report {r.directory}`.", "note"))
+            out.append(
+                Text(
+                    f"{dropped} blocks were dropped: the indices rest on the remaining base samples "
+                    "(docs/sensitivity.md, “Certification”).",
+                    "warning",
+                )
+            )
+        out.append(
+            Text(
+                f"Made from the stored results in `{r.directory}` (nothing was rerun); remake it with "
+                f"`thumbopt sensitivity report {r.directory}`.",
+                "note",
+            )
+        )
         return out
 
     def indices(self) -> list:
         r = self.res
         blocks: list = []
-        what = ("S1 is the share of the force's variance a group explains alone; ST adds every interaction it "
-                "takes part in. Bars show the 95 % bootstrap intervals.") if r.method == "sobol" else (
-            "mu* is the mean absolute elementary effect of a group (N of force per design step), sigma their SD "
-            "(non-linearity and interactions).")
+        what = (
+            (
+                "S1 is the share of the force's variance a group explains alone; ST adds every interaction it "
+                "takes part in. Bars show the 95 % bootstrap intervals."
+            )
+            if r.method == "sobol"
+            else (
+                "mu* is the mean absolute elementary effect of a group (N of force per design step), sigma their SD "
+                "(non-linearity and interactions)."
+            )
+        )
         blocks.append(Text(what))
         for p in r.postures:
-            blocks.append(self.figure(f"indices_{p}", partial(indices_figure, r, p),
-                                      f"{'Sobol’ indices' if r.method == 'sobol' else 'Morris screening'}, {p} pinch: "
-                                      "one panel per force direction, one row per parameter group.",
-                                      f"Bar charts of sensitivity indices per group, {p} pinch"))
+            blocks.append(
+                self.figure(
+                    f"indices_{p}",
+                    partial(indices_figure, r, p),
+                    f"{'Sobol’ indices' if r.method == 'sobol' else 'Morris screening'}, {p} pinch: "
+                    "one panel per force direction, one row per parameter group.",
+                    f"Bar charts of sensitivity indices per group, {p} pinch",
+                )
+            )
         return blocks
 
     def top(self) -> list:
@@ -259,15 +342,27 @@ class _SensitivityBuilder(_Builder):
             for d in r.directions:
                 top = sorted(r.select(p, d), key=lambda x: -x[key])[:3]
                 if r.method == "sobol":
-                    rows.append((p, d) + tuple(f"{t['parameter']} ({_pm(t['ST'], t['ST_conf'])}; S1 "
-                                               f"{_pm(t['S1'], t['S1_conf'])})" for t in top))
+                    rows.append(
+                        (p, d)
+                        + tuple(
+                            f"{t['parameter']} ({_pm(t['ST'], t['ST_conf'])}; S1 {_pm(t['S1'], t['S1_conf'])})"
+                            for t in top
+                        )
+                    )
                 else:
-                    rows.append((p, d) + tuple(f"{t['parameter']} ({_pm(t['mu_star'], t['mu_star_conf'], '{:.1f}')} N)"
-                                               for t in top))
+                    rows.append(
+                        (p, d)
+                        + tuple(f"{t['parameter']} ({_pm(t['mu_star'], t['mu_star_conf'], '{:.1f}')} N)" for t in top)
+                    )
         label = "ST ± CI; S1 ± CI" if r.method == "sobol" else "mu* ± CI"
-        return [Table(("posture", "direction", "1st", "2nd", "3rd"), tuple(rows),
-                      caption=f"The three groups with the largest {'total index' if r.method == 'sobol' else 'mu*'} "
-                              f"({label})")]
+        return [
+            Table(
+                ("posture", "direction", "1st", "2nd", "3rd"),
+                tuple(rows),
+                caption=f"The three groups with the largest {'total index' if r.method == 'sobol' else 'mu*'} "
+                f"({label})",
+            )
+        ]
 
     def kinds(self) -> list:
         r = self.res
@@ -278,26 +373,43 @@ class _SensitivityBuilder(_Builder):
         for p in r.postures:
             for d in r.directions:
                 by = {k["kind"]: k for k in r.by_kind if k["posture"] == p and k["direction"] == d}
-                rows.append((p, d) + tuple(f"{by[k]['sum_S1']:.2f} / {by[k]['sum_ST']:.2f}" if k in by else "-"
-                                           for k in kinds))
+                rows.append(
+                    (p, d) + tuple(f"{by[k]['sum_S1']:.2f} / {by[k]['sum_ST']:.2f}" if k in by else "-" for k in kinds)
+                )
         seed = [k for k in kinds if k in SEED_FACTOR_KINDS]
-        return [Text("Per kind of parameter: the sum of its groups’ S1 (a lower bound of the kind’s own first-order "
-                     "index) / the sum of their ST (an upper bound of its total index). The seed’s factors sampled "
-                     f"within a cell are {', '.join(KIND_LABELS[k] for k in seed)}; the joint axes (kinematics) are a "
-                     "model choice between cells and cannot appear here."),
-                Table(("posture", "direction") + tuple(KIND_LABELS.get(k, k) for k in kinds), tuple(rows),
-                      caption="Sum of S1 / sum of ST per kind")]
+        return [
+            Text(
+                "Per kind of parameter: the sum of its groups’ S1 (a lower bound of the kind’s own first-order "
+                "index) / the sum of their ST (an upper bound of its total index). The seed’s factors sampled "
+                f"within a cell are {', '.join(KIND_LABELS[k] for k in seed)}; the joint axes (kinematics) are a "
+                "model choice between cells and cannot appear here."
+            ),
+            Table(
+                ("posture", "direction") + tuple(KIND_LABELS.get(k, k) for k in kinds),
+                tuple(rows),
+                caption="Sum of S1 / sum of ST per kind",
+            ),
+        ]
 
     def convergence(self) -> list:
         r, key = self.res, self.res.key
         counts = sorted({int(x["samples"]) for x in r.convergence})
-        blocks: list = [Text(f"The indices recomputed on the first {', '.join(map(str, counts))} base samples (the "
-                             "first blocks of a Sobol’ sequence of 2^m points are themselves a balanced design).")]
+        blocks: list = [
+            Text(
+                f"The indices recomputed on the first {', '.join(map(str, counts))} base samples (the "
+                "first blocks of a Sobol’ sequence of 2^m points are themselves a balanced design)."
+            )
+        ]
         for p in r.postures:
-            blocks.append(self.figure(f"convergence_{p}", partial(convergence_figure, r, p),
-                                      f"Convergence, {p} pinch: {key} of each direction's top three groups (at the "
-                                      "full N) against the number of base samples, with 95 % intervals.",
-                                      f"Convergence of the top groups' indices, {p} pinch"))
+            blocks.append(
+                self.figure(
+                    f"convergence_{p}",
+                    partial(convergence_figure, r, p),
+                    f"Convergence, {p} pinch: {key} of each direction's top three groups (at the "
+                    "full N) against the number of base samples, with 95 % intervals.",
+                    f"Convergence of the top groups' indices, {p} pinch",
+                )
+            )
         half, full = (counts[-2], counts[-1]) if len(counts) > 1 else (counts[-1], counts[-1])
         rows, same_top = [], 0
         for p in r.postures:
@@ -308,9 +420,19 @@ class _SensitivityBuilder(_Builder):
                 same_top += ta["parameter"] == tb["parameter"]
                 dmax = max(abs(b[g][key] - a[g][key]) for g in b if g in a)
                 rows.append((p, d, tb["parameter"], "yes" if ta["parameter"] == tb["parameter"] else "no", _f(dmax)))
-        blocks.append(Table(("posture", "direction", f"top group at N = {full}", f"same top at N = {half}",
-                             f"max |Δ{key}| N/2 → N"), tuple(rows),
-                            caption=f"Top group at N/2 and N: the same in {same_top} of {len(rows)}"))
+        blocks.append(
+            Table(
+                (
+                    "posture",
+                    "direction",
+                    f"top group at N = {full}",
+                    f"same top at N = {half}",
+                    f"max |Δ{key}| N/2 → N",
+                ),
+                tuple(rows),
+                caption=f"Top group at N/2 and N: the same in {same_top} of {len(rows)}",
+            )
+        )
         return blocks
 
     def checks(self) -> list:
@@ -325,15 +447,43 @@ class _SensitivityBuilder(_Builder):
             bad += not ok
             mo = moments.get(k) or {}
             low = min(c.get("interval_gap") or [float("nan")])
-            rows.append((*k.split(" ", 1), _pm(c.get("sum_S1"), c.get("sum_S1_conf")), _f(low),
-                         "yes" if ok else "NO", f"{cert.get(k, {}).get('kept', '?')}/{cert.get(k, {}).get('blocks', '?')}",
-                         _pm(mo.get("mean"), mo.get("sd"), "{:.1f}"), _f(mo.get("cv"))))
-        out: list = [Text("ST ≥ S1 within the intervals (for every group, the upper end of ST’s interval is at least the "
-                          "lower end of S1’s) and the S1 of a direction sum to at most 1 within the interval of the sum."),
-                     Table(("posture", "direction", "sum S1 ± CI", "min interval gap", "consistent", "blocks kept",
-                            "force mean ± SD (N)", "CV"), tuple(rows), caption="Consistency and the force's spread")]
-        out.append(Text(f"{len(rows) - bad} of {len(rows)} (posture, direction) pass both checks.",
-                        "note" if not bad else "warning"))
+            rows.append(
+                (
+                    *k.split(" ", 1),
+                    _pm(c.get("sum_S1"), c.get("sum_S1_conf")),
+                    _f(low),
+                    "yes" if ok else "NO",
+                    f"{cert.get(k, {}).get('kept', '?')}/{cert.get(k, {}).get('blocks', '?')}",
+                    _pm(mo.get("mean"), mo.get("sd"), "{:.1f}"),
+                    _f(mo.get("cv")),
+                )
+            )
+        out: list = [
+            Text(
+                "ST ≥ S1 within the intervals (for every group, the upper end of ST’s interval is at least the "
+                "lower end of S1’s) and the S1 of a direction sum to at most 1 within the interval of the sum."
+            ),
+            Table(
+                (
+                    "posture",
+                    "direction",
+                    "sum S1 ± CI",
+                    "min interval gap",
+                    "consistent",
+                    "blocks kept",
+                    "force mean ± SD (N)",
+                    "CV",
+                ),
+                tuple(rows),
+                caption="Consistency and the force's spread",
+            ),
+        ]
+        out.append(
+            Text(
+                f"{len(rows) - bad} of {len(rows)} (posture, direction) pass both checks.",
+                "note" if not bad else "warning",
+            )
+        )
         return out
 
     def reading(self) -> list:
@@ -346,9 +496,13 @@ class _SensitivityBuilder(_Builder):
                 top = sorted(r.select(p, d), key=lambda x: -x["ST"])[:2]
                 by = {k["kind"]: k for k in r.by_kind if k["posture"] == p and k["direction"] == d}
                 lead = max(by.values(), key=lambda k: k["sum_ST"]) if by else None
-                items.append(f"{p} {d}: {top[0]['parameter']} (ST {top[0]['ST']:.2f}), then {top[1]['parameter']} "
-                             f"(ST {top[1]['ST']:.2f}); by kind, {KIND_LABELS.get(lead['kind'], lead['kind'])} lead "
-                             f"(sum ST {lead['sum_ST']:.2f})" if lead else f"{p} {d}: {top[0]['parameter']}")
+                items.append(
+                    f"{p} {d}: {top[0]['parameter']} (ST {top[0]['ST']:.2f}), then {top[1]['parameter']} "
+                    f"(ST {top[1]['ST']:.2f}); by kind, {KIND_LABELS.get(lead['kind'], lead['kind'])} lead "
+                    f"(sum ST {lead['sum_ST']:.2f})"
+                    if lead
+                    else f"{p} {d}: {top[0]['parameter']}"
+                )
         return [Bullets(tuple(items))]
 
 
@@ -367,14 +521,22 @@ def build_sensitivity_report(results: StoredSensitivity | str | Path, *, strict:
     ]
     sections = b.with_problems_first(b.collect(sections))
     v = (res.manifest.get("versions") or {}).get("thumbopt", "?")
-    subtitle = (f"thumbopt {v} · {res.method} · {len(res.postures)} posture(s) × {len(res.directions)} directions · "
-                f"results: `{res.directory}`")
-    return Report(title=f"Sensitivity report: {res.manifest.get('study', '?')}", subtitle=subtitle,
-                  sections=tuple(sections), figures=dict(b.figures), problems=tuple(b.problems))
+    subtitle = (
+        f"thumbopt {v} · {res.method} · {len(res.postures)} posture(s) × {len(res.directions)} directions · "
+        f"results: `{res.directory}`"
+    )
+    return Report(
+        title=f"Sensitivity report: {res.manifest.get('study', '?')}",
+        subtitle=subtitle,
+        sections=tuple(sections),
+        figures=dict(b.figures),
+        problems=tuple(b.problems),
+    )
 
 
-def write_sensitivity_report(results_dir: str | Path, out_dir: str | Path | None = None, *,
-                             strict: bool = False) -> Path:
+def write_sensitivity_report(
+    results_dir: str | Path, out_dir: str | Path | None = None, *, strict: bool = False
+) -> Path:
     """Write the report of the sensitivity run in ``results_dir``; return the path of report.html."""
     import warnings
 

@@ -33,9 +33,18 @@ SIMULATION = OKABE_ITO["blue"]
 HUMAN = "#999999"  # grey, as the seed's Fig. 3 shows the human data
 PUBLISHED = "#999999"
 OURS = OKABE_ITO["blue"]
-POSTURE_COLOURS = {"lateral": OKABE_ITO["blue"], "opposition": OKABE_ITO["vermillion"], "both": OKABE_ITO["bluish_green"]}
-DIRECTION_COLOURS = {"palmar": OKABE_ITO["blue"], "dorsal": OKABE_ITO["orange"], "distal": OKABE_ITO["bluish_green"],
-                     "medial": OKABE_ITO["vermillion"], "lateral": OKABE_ITO["reddish_purple"]}
+POSTURE_COLOURS = {
+    "lateral": OKABE_ITO["blue"],
+    "opposition": OKABE_ITO["vermillion"],
+    "both": OKABE_ITO["bluish_green"],
+}
+DIRECTION_COLOURS = {
+    "palmar": OKABE_ITO["blue"],
+    "dorsal": OKABE_ITO["orange"],
+    "distal": OKABE_ITO["bluish_green"],
+    "medial": OKABE_ITO["vermillion"],
+    "lateral": OKABE_ITO["reddish_purple"],
+}
 BAND = OKABE_ITO["sky_blue"]
 FAIL = OKABE_ITO["vermillion"]
 #: Sequential map for activations: cividis is designed to read the same with colour-vision deficiency.
@@ -74,7 +83,12 @@ def style():
         yield
 
 
-def new_figure(width_in: float, height_in: float, layout: Literal["constrained", "compressed", "tight"] | None = "constrained", **kwargs) -> Figure:
+def new_figure(
+    width_in: float,
+    height_in: float,
+    layout: Literal["constrained", "compressed", "tight"] | None = "constrained",
+    **kwargs,
+) -> Figure:
     """A figure not attached to pyplot (rendered by Agg / the SVG backend on save).
 
     ``layout=None`` for large small-multiple grids: the caller places the axes (constrained layout

@@ -16,6 +16,21 @@ from thumbopt.sensitivity.run import Plan, SensitivityResult, run_design, run_se
 from thumbopt.sensitivity.space import Parameter, ParameterSpace, standard_quantile, thumb_space
 from thumbopt.sensitivity.spec import DesignSettings, SensitivitySpec, load_sensitivity
 
-__all__ = ["DesignSettings", "Evaluation", "Evaluator", "Ishigami", "Parameter", "ParameterSpace", "Plan",
-           "SensitivityResult", "SensitivitySpec", "ThumbEvaluator", "ishigami_indices", "load_sensitivity",
-           "run_design", "run_sensitivity", "standard_quantile", "thumb_space"]
+__all__ = [
+    "DesignSettings",
+    "Evaluation",
+    "Evaluator",
+    "Ishigami",
+    "Parameter",
+    "ParameterSpace",
+    "Plan",
+    "SensitivityResult",
+    "SensitivitySpec",
+    "ThumbEvaluator",
+    "ishigami_indices",
+    "load_sensitivity",
+    "run_design",
+    "run_sensitivity",
+    "standard_quantile",
+    "thumb_space",
+]

@@ -62,12 +62,25 @@ def kept_blocks(certified: np.ndarray, block_size: int) -> np.ndarray:
 
 
 def _problem(groups: Sequence[str]) -> dict:
-    return {"num_vars": len(groups), "names": [f"p{i}" for i in range(len(groups))],
-            "bounds": [[0.0, 1.0]] * len(groups), "groups": list(groups)}
+    return {
+        "num_vars": len(groups),
+        "names": [f"p{i}" for i in range(len(groups))],
+        "bounds": [[0.0, 1.0]] * len(groups),
+        "groups": list(groups),
+    }
 
 
-def sobol_output(groups: Sequence[str], y: np.ndarray, certified: np.ndarray, settings: DesignSettings, *,
-                 n_blocks: int, seed: int, context: str, output: str) -> OutputIndices:
+def sobol_output(
+    groups: Sequence[str],
+    y: np.ndarray,
+    certified: np.ndarray,
+    settings: DesignSettings,
+    *,
+    n_blocks: int,
+    seed: int,
+    context: str,
+    output: str,
+) -> OutputIndices:
     """Sobol' indices of one output from the first ``n_blocks`` blocks of its design rows."""
     from SALib.analyze import sobol
 
@@ -79,28 +92,56 @@ def sobol_output(groups: Sequence[str], y: np.ndarray, certified: np.ndarray, se
     _check_dropped(keep, settings, context, output)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        S = sobol.analyze(_problem(groups), Y.ravel(), calc_second_order=False, num_resamples=settings.bootstrap,
-                          conf_level=settings.confidence, keep_resamples=True, seed=seed)
+        S = sobol.analyze(
+            _problem(groups),
+            Y.ravel(),
+            calc_second_order=False,
+            num_resamples=settings.bootstrap,
+            conf_level=settings.confidence,
+            keep_resamples=True,
+            seed=seed,
+        )
     z = norm.ppf(0.5 + settings.confidence / 2)
     s1, st = np.asarray(S["S1"]), np.asarray(S["ST"])
     s1c, stc = np.asarray(S["S1_conf"]), np.asarray(S["ST_conf"])
     checks: dict[str, Any] = {
-        "sum_S1": float(s1.sum()), "sum_S1_conf": float(z * np.std(np.asarray(S["S1_conf_all"]).sum(axis=1), ddof=1)),
+        "sum_S1": float(s1.sum()),
+        "sum_S1_conf": float(z * np.std(np.asarray(S["S1_conf_all"]).sum(axis=1), ddof=1)),
         "ST_minus_S1": [float(v) for v in st - s1],
         "interval_gap": [float(v) for v in (st + stc) - (s1 - s1c)],
     }
     checks["sum_S1_ok"] = bool(checks["sum_S1"] - checks["sum_S1_conf"] <= 1.0)
     checks["ST_ge_S1_ok"] = bool(min(checks["interval_gap"]) >= 0.0)
-    out = tuple({"posture": context, "direction": output, "parameter": g, "S1": float(S["S1"][j]),
-                 "S1_conf": float(S["S1_conf"][j]), "ST": float(S["ST"][j]), "ST_conf": float(S["ST_conf"][j])}
-                for j, g in enumerate(names))
+    out = tuple(
+        {
+            "posture": context,
+            "direction": output,
+            "parameter": g,
+            "S1": float(S["S1"][j]),
+            "S1_conf": float(S["S1_conf"][j]),
+            "ST": float(S["ST"][j]),
+            "ST_conf": float(S["ST_conf"][j]),
+        }
+        for j, g in enumerate(names)
+    )
     ab = Y[:, [0, size - 1]]
-    return OutputIndices(context, output, n_blocks, int(keep.sum()), out, checks, float(ab.mean()),
-                         float(ab.std(ddof=1)))
+    return OutputIndices(
+        context, output, n_blocks, int(keep.sum()), out, checks, float(ab.mean()), float(ab.std(ddof=1))
+    )
 
 
-def morris_output(groups: Sequence[str], unit: np.ndarray, y: np.ndarray, certified: np.ndarray,
-                  settings: DesignSettings, *, n_blocks: int, seed: int, context: str, output: str) -> OutputIndices:
+def morris_output(
+    groups: Sequence[str],
+    unit: np.ndarray,
+    y: np.ndarray,
+    certified: np.ndarray,
+    settings: DesignSettings,
+    *,
+    n_blocks: int,
+    seed: int,
+    context: str,
+    output: str,
+) -> OutputIndices:
     """Morris elementary effects (mu, mu*, sigma; mu* with a bootstrap interval) of one output."""
     from SALib.analyze import morris
 
@@ -113,11 +154,27 @@ def morris_output(groups: Sequence[str], unit: np.ndarray, y: np.ndarray, certif
     Y = np.asarray(y[rows], dtype=float).reshape(n_blocks, size)[keep].ravel()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        S = morris.analyze(_problem(groups), X, Y, num_resamples=settings.bootstrap, conf_level=settings.confidence,
-                           num_levels=settings.levels, seed=seed)
-    out = tuple({"posture": context, "direction": output, "parameter": g, "mu": float(S["mu"][j]),
-                 "mu_star": float(S["mu_star"][j]), "mu_star_conf": float(S["mu_star_conf"][j]),
-                 "sigma": float(S["sigma"][j])} for j, g in enumerate(names))
+        S = morris.analyze(
+            _problem(groups),
+            X,
+            Y,
+            num_resamples=settings.bootstrap,
+            conf_level=settings.confidence,
+            num_levels=settings.levels,
+            seed=seed,
+        )
+    out = tuple(
+        {
+            "posture": context,
+            "direction": output,
+            "parameter": g,
+            "mu": float(S["mu"][j]),
+            "mu_star": float(S["mu_star"][j]),
+            "mu_star_conf": float(S["mu_star_conf"][j]),
+            "sigma": float(S["sigma"][j]),
+        }
+        for j, g in enumerate(names)
+    )
     return OutputIndices(context, output, n_blocks, int(keep.sum()), out, {}, float(Y.mean()), float(Y.std(ddof=1)))
 
 
@@ -127,7 +184,9 @@ def _check_dropped(keep: np.ndarray, settings: DesignSettings, context: str, out
         raise ResultsError(
             f"{dropped} of {keep.size} blocks of {context} {output} hold an uncertified or singular row, more than "
             f"max_dropped_fraction = {settings.max_dropped_fraction:g} allows: indices of such a censored sample are "
-            "not reported (samples.parquet keeps every row and its status)", key="design.max_dropped_fraction")
+            "not reported (samples.parquet keeps every row and its status)",
+            key="design.max_dropped_fraction",
+        )
 
 
 def convergence_counts(n: int) -> tuple[int, ...]:
@@ -135,9 +194,20 @@ def convergence_counts(n: int) -> tuple[int, ...]:
     return tuple(dict.fromkeys(c for c in (n // 4, n // 2, n) if c >= 1))
 
 
-def analyze_context(method: str, groups: Sequence[str], unit: np.ndarray, values: dict[str, np.ndarray],
-                    certified: dict[str, np.ndarray], settings: DesignSettings, *, context: str,
-                    context_index: int, stream: int, outputs: Sequence[str], n_blocks: int) -> dict[int, list]:
+def analyze_context(
+    method: str,
+    groups: Sequence[str],
+    unit: np.ndarray,
+    values: dict[str, np.ndarray],
+    certified: dict[str, np.ndarray],
+    settings: DesignSettings,
+    *,
+    context: str,
+    context_index: int,
+    stream: int,
+    outputs: Sequence[str],
+    n_blocks: int,
+) -> dict[int, list]:
     """{n: [OutputIndices per output]} at each convergence count n (design rows in order)."""
     out: dict[int, list] = {}
     for n in convergence_counts(n_blocks):
@@ -145,11 +215,25 @@ def analyze_context(method: str, groups: Sequence[str], unit: np.ndarray, values
         for i, o in enumerate(outputs):
             seed = stream_seed(settings.seed, stream, context_index, 1 + i, n)
             if method == "sobol":
-                res.append(sobol_output(groups, values[o], certified[o], settings, n_blocks=n, seed=seed,
-                                        context=context, output=o))
+                res.append(
+                    sobol_output(
+                        groups, values[o], certified[o], settings, n_blocks=n, seed=seed, context=context, output=o
+                    )
+                )
             else:
-                res.append(morris_output(groups, unit, values[o], certified[o], settings, n_blocks=n, seed=seed,
-                                         context=context, output=o))
+                res.append(
+                    morris_output(
+                        groups,
+                        unit,
+                        values[o],
+                        certified[o],
+                        settings,
+                        n_blocks=n,
+                        seed=seed,
+                        context=context,
+                        output=o,
+                    )
+                )
         out[n] = res
     return out
 
@@ -157,8 +241,9 @@ def analyze_context(method: str, groups: Sequence[str], unit: np.ndarray, values
 def top_groups(indices: Sequence[OutputIndices], method: str, k: int = 3) -> dict[str, list[str]]:
     """{"posture direction": the k groups with the largest ST (Sobol) or mu* (Morris)}."""
     key = "ST" if method == "sobol" else "mu_star"
-    return {f"{r.context} {r.output}": [x["parameter"] for x in sorted(r.rows, key=lambda x: -x[key])[:k]]
-            for r in indices}
+    return {
+        f"{r.context} {r.output}": [x["parameter"] for x in sorted(r.rows, key=lambda x: -x[key])[:k]] for r in indices
+    }
 
 
 def by_kind(rows: Sequence[dict], kinds: dict[str, str]) -> list[dict]:
@@ -167,8 +252,9 @@ def by_kind(rows: Sequence[dict], kinds: dict[str, str]) -> list[dict]:
     acc: dict[tuple[str, str, str], dict] = {}
     for r in rows:
         k = (r["posture"], r["direction"], kinds.get(r["parameter"], r["parameter"]))
-        a = acc.setdefault(k, {"posture": k[0], "direction": k[1], "kind": k[2], "sum_S1": 0.0, "sum_ST": 0.0,
-                               "groups": 0})
+        a = acc.setdefault(
+            k, {"posture": k[0], "direction": k[1], "kind": k[2], "sum_S1": 0.0, "sum_ST": 0.0, "groups": 0}
+        )
         a["sum_S1"] += r["S1"]
         a["sum_ST"] += r["ST"]
         a["groups"] += 1

@@ -66,8 +66,12 @@ def make_design(space: ParameterSpace, settings: DesignSettings, seed: int) -> D
         n = settings.trajectories
     if unit.shape[0] != n * size:  # SALib's layout, relied on for blocks and dropping
         raise RuntimeError(f"unexpected SALib design of {unit.shape[0]} rows for {n} blocks of {size}")
-    return Design(unit=np.asarray(unit, dtype=float), block=np.repeat(np.arange(n), size),
-                  role=np.tile(roles, n).astype(str), block_size=size)
+    return Design(
+        unit=np.asarray(unit, dtype=float),
+        block=np.repeat(np.arange(n), size),
+        role=np.tile(roles, n).astype(str),
+        block_size=size,
+    )
 
 
 def morris_unit(unit: np.ndarray, levels: int) -> np.ndarray:

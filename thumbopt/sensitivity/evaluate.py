@@ -105,17 +105,28 @@ class ThumbEvaluator:
         from thumbopt.study.sampling import task_distributions
 
         s = self.spec
-        return task_distributions(s.study, s.cell, posture, cached_model(s.study.model), hood_half_width=s.hood_half_width)
+        return task_distributions(
+            s.study, s.cell, posture, cached_model(s.study.model), hood_half_width=s.hood_half_width
+        )
 
     def space(self, context: str) -> ParameterSpace:
         return thumb_space(self.distributions(context), self.spec.design.grouping)
 
     def describe(self) -> dict:
         s = self.spec
-        return {"kind": "thumb", "cell": s.cell.key, "simulation": s.cell.simulation, "model": s.study.model,
-                "problem": s.study.problem, "solver": s.study.solver, "muscles": list(s.study.muscles),
-                "distribution": s.study.distribution, "truncation": s.study.truncation, "vary": list(s.study.vary),
-                "extensor_hood_half_width": s.hood_half_width}
+        return {
+            "kind": "thumb",
+            "cell": s.cell.key,
+            "simulation": s.cell.simulation,
+            "model": s.study.model,
+            "problem": s.study.problem,
+            "solver": s.study.solver,
+            "muscles": list(s.study.muscles),
+            "distribution": s.study.distribution,
+            "truncation": s.study.truncation,
+            "vary": list(s.study.vary),
+            "extensor_hood_half_width": s.hood_half_width,
+        }
 
     def manifest_extra(self) -> dict:
         """The model and data-source records of a study manifest, for this cell's run."""
@@ -125,9 +136,15 @@ class ThumbEvaluator:
         model = self.spec.study.model
         mspec = load_spec(None if model == "default" else model)
         paths = {m.name: ("path" if m.has_path else f"table:{m.moment_arm_table}") for m in mspec.muscles}
-        return {"model": {"name": mspec.name, "source": mspec.source, "moment_arms_of_muscles": paths,
-                          "notes": list(mspec.notes)},
-                "data_sources": _data_sources(self.spec.study) | {"sensitivity": _sha(self.spec.path)}}
+        return {
+            "model": {
+                "name": mspec.name,
+                "source": mspec.source,
+                "moment_arms_of_muscles": paths,
+                "notes": list(mspec.notes),
+            },
+            "data_sources": _data_sources(self.spec.study) | {"sensitivity": _sha(self.spec.path)},
+        }
 
     def evaluate(self, context: str, unit: np.ndarray) -> Evaluation:
         from thumbopt.problems import TaskData, solve
@@ -145,9 +162,19 @@ class ThumbEvaluator:
         ok = ~s.singular
         C = np.where(ok[:, None, None], s.C, 0.0)
         problem = cached_problem(self.spec.study.problem, s.output_names, s.muscle_names)
-        data = TaskData.concatenate([
-            TaskData.build(C, output_names=s.output_names, muscle_names=s.muscle_names, max_force_N=s.max_force_N,
-                           pcsa_cm2=s.pcsa_cm2, direction=d) for d in self.outputs])
+        data = TaskData.concatenate(
+            [
+                TaskData.build(
+                    C,
+                    output_names=s.output_names,
+                    muscle_names=s.muscle_names,
+                    max_force_N=s.max_force_N,
+                    pcsa_cm2=s.pcsa_cm2,
+                    direction=d,
+                )
+                for d in self.outputs
+            ]
+        )
         sol = solve(problem, data, solver=self.spec.study.solver)
         cert = sol.is_optimal(CERTIFY_EPS)
         values, certified, status, cols = {}, {}, {}, _parameter_columns(s, dists, variates)
@@ -159,10 +186,15 @@ class ThumbEvaluator:
             for name in ("primal_residual", "dual_residual", "gap"):
                 cols[f"{d}_{name}"] = np.where(ok, getattr(sol, name)[sl], np.nan)
         t2 = time.perf_counter()
-        return Evaluation(values, certified, status, cols,
-                          seconds={"sampling_and_C": t1 - t0, "solving": t2 - t1, "total": t2 - t0,
-                                   "lps": n * len(self.outputs)},
-                          notes=dict(s.notes) | {"fallbacks": int(sol.fallbacks)}, warnings=tuple(sol.warnings))
+        return Evaluation(
+            values,
+            certified,
+            status,
+            cols,
+            seconds={"sampling_and_C": t1 - t0, "solving": t2 - t1, "total": t2 - t0, "lps": n * len(self.outputs)},
+            notes=dict(s.notes) | {"fallbacks": int(sol.fallbacks)},
+            warnings=tuple(sol.warnings),
+        )
 
 
 def _sha(path: str) -> dict:
@@ -226,8 +258,10 @@ class Ishigami:
 
     def space(self, context: str) -> ParameterSpace:
         kinds = {"x1": "x13", "x2": "x2", "x3": "x13"}
-        return ParameterSpace(tuple(Parameter(x, kinds[x], x, "x", (i,), "uniform")
-                                    for i, x in enumerate(("x1", "x2", "x3"))), self.grouping)
+        return ParameterSpace(
+            tuple(Parameter(x, kinds[x], x, "x", (i,), "uniform") for i, x in enumerate(("x1", "x2", "x3"))),
+            self.grouping,
+        )
 
     def describe(self) -> dict:
         return {"kind": "ishigami", "a": self.a, "b": self.b, "grouping": self.grouping}
@@ -236,5 +270,10 @@ class Ishigami:
         x = math.pi * self.space(context).standard(unit)  # mean 0, "SD" pi: uniform on [-pi, pi]
         f = np.sin(x[:, 0]) + self.a * np.sin(x[:, 1]) ** 2 + self.b * x[:, 2] ** 4 * np.sin(x[:, 0])
         n = f.size
-        return Evaluation({"f": f}, {"f": np.isfinite(f)}, {"f": np.full(n, "optimal")},
-                          {f"x{i + 1}": x[:, i] for i in range(3)}, seconds={"total": 0.0, "lps": n})
+        return Evaluation(
+            {"f": f},
+            {"f": np.isfinite(f)},
+            {"f": np.full(n, "optimal")},
+            {f"x{i + 1}": x[:, i] for i in range(3)},
+            seconds={"total": 0.0, "lps": n},
+        )

@@ -107,8 +107,12 @@ def run_chunk(plan: Plan, chunk: Chunk, context: str) -> ChunkResult:
     unit = design.unit[rows]
     res = ev.evaluate(context, morris_unit(unit, plan.settings.levels) if plan.settings.method == "morris" else unit)
     n = unit.shape[0]
-    cols: dict = {"posture": [context] * n, "row": np.arange(rows.start, rows.stop, dtype=np.int32),
-                  "block": design.block[rows].astype(np.int32), "role": design.role[rows].tolist()}
+    cols: dict = {
+        "posture": [context] * n,
+        "row": np.arange(rows.start, rows.stop, dtype=np.int32),
+        "block": design.block[rows].astype(np.int32),
+        "role": design.role[rows].tolist(),
+    }
     for o in ev.outputs:
         cols[f"{o}_{ev.value_label}"] = res.values[o]
         cols[f"{o}_certified"] = res.certified[o]
@@ -116,10 +120,18 @@ def run_chunk(plan: Plan, chunk: Chunk, context: str) -> ChunkResult:
     cols.update(res.columns)
     for j, name in enumerate(space.names):
         cols[f"u_{name}"] = unit[:, j]
-    meta = {"chunk": chunk.key, "posture": context, "blocks": [chunk.start, chunk.stop], "rows": [rows.start, rows.stop],
-            "design_seed": plan.design_seed(ev.contexts.index(context)), "seconds": res.seconds | {
-                "task": time.perf_counter() - t0}, "notes": res.notes, "warnings": list(res.warnings),
-            "n_certified": {o: int(np.sum(res.certified[o])) for o in ev.outputs}, "fallbacks": res.notes.get("fallbacks", 0)}
+    meta = {
+        "chunk": chunk.key,
+        "posture": context,
+        "blocks": [chunk.start, chunk.stop],
+        "rows": [rows.start, rows.stop],
+        "design_seed": plan.design_seed(ev.contexts.index(context)),
+        "seconds": res.seconds | {"task": time.perf_counter() - t0},
+        "notes": res.notes,
+        "warnings": list(res.warnings),
+        "n_certified": {o: int(np.sum(res.certified[o])) for o in ev.outputs},
+        "fallbacks": res.notes.get("fallbacks", 0),
+    }
     return ChunkResult(chunk, context, pa.table(cols), meta)
 
 
@@ -174,8 +186,14 @@ class SensitivityResult:
         return [x for r in self.final for x in r.rows]
 
 
-def run_design(plan: Plan, out_dir: str | Path, *, resume: bool = False, workers: int = 1,
-               on_progress: Callable[[ChunkResult], None] | None = None) -> SensitivityResult:
+def run_design(
+    plan: Plan,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    workers: int = 1,
+    on_progress: Callable[[ChunkResult], None] | None = None,
+) -> SensitivityResult:
     """Run (or continue) ``plan`` into ``out_dir``; write samples, indices and the manifest."""
     store = SensitivityStore(out_dir, plan)  # type: ignore[arg-type]  # see SensitivityStore
     todo = store.open(resume)
@@ -193,8 +211,17 @@ def run_design(plan: Plan, out_dir: str | Path, *, resume: bool = False, workers
     t1 = time.perf_counter()
     result = analyze_table(plan, table, workers=workers)
     t_analysis = time.perf_counter() - t1
-    write_outputs(plan, result, Path(out_dir), store, wall=wall, analysis_s=t_analysis, tasks_run=len(todo),
-                  workers=workers, resume=resume)
+    write_outputs(
+        plan,
+        result,
+        Path(out_dir),
+        store,
+        wall=wall,
+        analysis_s=t_analysis,
+        tasks_run=len(todo),
+        workers=workers,
+        resume=resume,
+    )
     return result
 
 
@@ -226,8 +253,19 @@ def _analyze_context(plan: Plan, context_index: int, context: str, sub: pa.Table
     unit = np.stack([sub.column(f"u_{n}").to_numpy() for n in space.names], axis=1)
     values = {o: sub.column(f"{o}_{ev.value_label}").to_numpy(zero_copy_only=False) for o in ev.outputs}
     cert = {o: sub.column(f"{o}_certified").to_numpy(zero_copy_only=False).astype(bool) for o in ev.outputs}
-    idx = analyze_context(s.method, space.groups, unit, values, cert, s, context=context, context_index=context_index,
-                          stream=ev.stream, outputs=ev.outputs, n_blocks=s.base_count)
+    idx = analyze_context(
+        s.method,
+        space.groups,
+        unit,
+        values,
+        cert,
+        s,
+        context=context,
+        context_index=context_index,
+        stream=ev.stream,
+        outputs=ev.outputs,
+        n_blocks=s.base_count,
+    )
     return idx, space.group_names, space.group_kinds()
 
 
@@ -235,8 +273,18 @@ def _columns(method: str) -> tuple[str, ...]:
     return SOBOL_COLUMNS if method == "sobol" else MORRIS_COLUMNS
 
 
-def write_outputs(plan: Plan, result: SensitivityResult, d: Path, store: SensitivityStore, *, wall: float,
-                  analysis_s: float, tasks_run: int, workers: int, resume: bool) -> None:
+def write_outputs(
+    plan: Plan,
+    result: SensitivityResult,
+    d: Path,
+    store: SensitivityStore,
+    *,
+    wall: float,
+    analysis_s: float,
+    tasks_run: int,
+    workers: int,
+    resume: bool,
+) -> None:
     from thumbopt.assumptions import as_records
     from thumbopt.machine import machine_info
     from thumbopt.study.run import _versions
@@ -248,8 +296,12 @@ def write_outputs(plan: Plan, result: SensitivityResult, d: Path, store: Sensiti
     atomic_write_text(d / "convergence.csv", format_csv(conv, ("samples",) + cols))
     outputs = ["samples.parquet", f"{s.method}.csv", "convergence.csv", "manifest.json"]
     if s.method == "sobol":
-        atomic_write_text(d / "by_kind.csv", format_csv(by_kind(result.rows, result.kinds),
-                                                        ("posture", "direction", "kind", "groups", "sum_S1", "sum_ST")))
+        atomic_write_text(
+            d / "by_kind.csv",
+            format_csv(
+                by_kind(result.rows, result.kinds), ("posture", "direction", "kind", "groups", "sum_S1", "sum_ST")
+            ),
+        )
         outputs.insert(3, "by_kind.csv")
     meta = store.load_task_metadata()
     ev = plan.evaluator
@@ -267,36 +319,77 @@ def write_outputs(plan: Plan, result: SensitivityResult, d: Path, store: Sensiti
         "spec": plan.spec_record or {"path": plan.path},
         "fingerprint": plan.fingerprint(),
         "method": s.method,
-        "design": {"settings": {k: getattr(s, k) for k in ("method", "samples", "trajectories", "seed", "grouping",
-                                                            "chunk", "bootstrap", "confidence", "levels",
-                                                            "max_dropped_fraction")},
-                   "base_count": s.base_count,
-                   "rows_per_posture": {c: s.base_count * (len(spaces[c].group_names) + (2 if s.method == "sobol" else 1))
-                                        for c in ev.contexts},
-                   "seeds": {c: plan.design_seed(i) for i, c in enumerate(ev.contexts)},
-                   "scheme": "SALib sample.sobol (scrambled Sobol', calc_second_order=False) or sample.morris, seed "
-                             "SeedSequence(seed, spawn_key=(simulation, posture index, 0)); bootstrap seeds "
-                             "spawn_key=(simulation, posture index, 1 + direction index, N)"},
-        "seeds": {"seed": s.seed, "streams": {c: plan.design_seed(i) for i, c in enumerate(ev.contexts)},
-                  "scheme": "SALib design seed = SeedSequence(seed, spawn_key=(simulation, posture index, 0)) + 1"},
+        "design": {
+            "settings": {
+                k: getattr(s, k)
+                for k in (
+                    "method",
+                    "samples",
+                    "trajectories",
+                    "seed",
+                    "grouping",
+                    "chunk",
+                    "bootstrap",
+                    "confidence",
+                    "levels",
+                    "max_dropped_fraction",
+                )
+            },
+            "base_count": s.base_count,
+            "rows_per_posture": {
+                c: s.base_count * (len(spaces[c].group_names) + (2 if s.method == "sobol" else 1)) for c in ev.contexts
+            },
+            "seeds": {c: plan.design_seed(i) for i, c in enumerate(ev.contexts)},
+            "scheme": "SALib sample.sobol (scrambled Sobol', calc_second_order=False) or sample.morris, seed "
+            "SeedSequence(seed, spawn_key=(simulation, posture index, 0)); bootstrap seeds "
+            "spawn_key=(simulation, posture index, 1 + direction index, N)",
+        },
+        "seeds": {
+            "seed": s.seed,
+            "streams": {c: plan.design_seed(i) for i, c in enumerate(ev.contexts)},
+            "scheme": "SALib design seed = SeedSequence(seed, spawn_key=(simulation, posture index, 0)) + 1",
+        },
         "evaluator": ev.describe(),
-        "parameters": {c: [{"name": p.name, "group": p.group(s.grouping), "kind": p.kind, "distribution": p.distribution,
-                            "lo": p.lo, "hi": p.hi, "truncation": p.truncation} for p in sp.parameters]
-                       for c, sp in spaces.items()},
+        "parameters": {
+            c: [
+                {
+                    "name": p.name,
+                    "group": p.group(s.grouping),
+                    "kind": p.kind,
+                    "distribution": p.distribution,
+                    "lo": p.lo,
+                    "hi": p.hi,
+                    "truncation": p.truncation,
+                }
+                for p in sp.parameters
+            ]
+            for c, sp in spaces.items()
+        },
         "groups": {c: list(g) for c, g in result.groups.items()},
-        "certification": {f"{r.context} {r.output}": {"blocks": r.n_blocks, "kept": r.n_kept, "dropped": r.dropped}
-                          for r in result.final},
+        "certification": {
+            f"{r.context} {r.output}": {"blocks": r.n_blocks, "kept": r.n_kept, "dropped": r.dropped}
+            for r in result.final
+        },
         "checks": {f"{r.context} {r.output}": r.checks for r in result.final},
-        "output_moments": {f"{r.context} {r.output}": {"mean": r.mean, "sd": r.sd,
-                                                        "cv": r.sd / r.mean if r.mean else None} for r in result.final},
+        "output_moments": {
+            f"{r.context} {r.output}": {"mean": r.mean, "sd": r.sd, "cv": r.sd / r.mean if r.mean else None}
+            for r in result.final
+        },
         "top_groups": top_groups(result.final, s.method),
         "versions": versions,
         "machine": machine_info(),
         "executor": {"kind": "process" if workers > 1 else "inprocess", "workers": workers, "resumed": resume},
-        "solver": {"name": ev.describe().get("solver"), "fallbacks": sum(int(v.get("fallbacks", 0)) for v in meta.values()),
-                   "warnings": sorted({w for v in meta.values() for w in v["warnings"]})},
-        "timings_s": {"this_run_wall": wall, "analysis": analysis_s, "tasks_run_now": tasks_run,
-                      "per_task": {k: v["seconds"] for k, v in meta.items()}},
+        "solver": {
+            "name": ev.describe().get("solver"),
+            "fallbacks": sum(int(v.get("fallbacks", 0)) for v in meta.values()),
+            "warnings": sorted({w for v in meta.values() for w in v["warnings"]}),
+        },
+        "timings_s": {
+            "this_run_wall": wall,
+            "analysis": analysis_s,
+            "tasks_run_now": tasks_run,
+            "per_task": {k: v["seconds"] for k, v in meta.items()},
+        },
         "sampling": {k: v["notes"] for k, v in meta.items()},
         "assumptions": as_records(),
         "outputs": outputs,
@@ -304,8 +397,14 @@ def write_outputs(plan: Plan, result: SensitivityResult, d: Path, store: Sensiti
     atomic_write_text(d / "manifest.json", json.dumps(manifest, indent=2, default=float))
 
 
-def run_sensitivity(spec: SensitivitySpec, out_dir: str | Path, *, resume: bool = False, workers: int = 1,
-                    on_progress: Callable[[ChunkResult], None] | None = None) -> SensitivityResult:
+def run_sensitivity(
+    spec: SensitivitySpec,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    workers: int = 1,
+    on_progress: Callable[[ChunkResult], None] | None = None,
+) -> SensitivityResult:
     """Run (or continue) the sensitivity spec ``spec`` into ``out_dir``."""
     from thumbopt.solvers import get_backend
 

@@ -33,8 +33,13 @@ from thumbopt.study.sampling import POSITIVE_FLOOR, BaseVariates, TaskDistributi
 
 KINDS = ("joint_angles", "moment_arms", "max_forces", "extensor_hood", "bone_lengths")
 #: Group-name prefix of each kind under the ``muscle`` grouping.
-MEMBER_PREFIX = {"joint_angles": "joint_angle", "moment_arms": "moment_arms", "max_forces": "max_force",
-                 "extensor_hood": "extensor_hood", "bone_lengths": "bone_length"}
+MEMBER_PREFIX = {
+    "joint_angles": "joint_angle",
+    "moment_arms": "moment_arms",
+    "max_forces": "max_force",
+    "extensor_hood": "extensor_hood",
+    "bone_lengths": "bone_length",
+}
 BONES = ("metacarpal", "proximal_phalanx", "distal_phalanx")
 #: Unit values are kept in [U_EPS, 1 - U_EPS] (a Sobol' point or a Morris level may be exactly 0).
 U_EPS = 1e-12
@@ -97,31 +102,53 @@ class ParameterSpace:
         """The SALib problem: every parameter on [0, 1] (mapped by :meth:`to_variates`), grouped."""
         if not self.parameters:
             raise SpecError("nothing varies: every parameter of this design has SD 0", key="sampling.vary")
-        return {"num_vars": len(self.parameters), "names": list(self.names), "bounds": [[0.0, 1.0]] * len(self.parameters),
-                "groups": list(self.groups)}
+        return {
+            "num_vars": len(self.parameters),
+            "names": list(self.names),
+            "bounds": [[0.0, 1.0]] * len(self.parameters),
+            "groups": list(self.groups),
+        }
 
     def standard(self, unit: np.ndarray) -> np.ndarray:
         """(n, P) standard variates z of the design's unit values ``unit`` (n, P)."""
         unit = np.asarray(unit, dtype=float)
         if unit.ndim != 2 or unit.shape[1] != len(self.parameters):
             raise ValueError(f"unit values must have shape (n, {len(self.parameters)}), got {unit.shape}")
-        return np.stack([standard_quantile(unit[:, j], p.distribution, p.lo, p.hi, p.truncation)
-                         for j, p in enumerate(self.parameters)], axis=1) if self.parameters else unit
+        return (
+            np.stack(
+                [
+                    standard_quantile(unit[:, j], p.distribution, p.lo, p.hi, p.truncation)
+                    for j, p in enumerate(self.parameters)
+                ],
+                axis=1,
+            )
+            if self.parameters
+            else unit
+        )
 
     def to_variates(self, unit: np.ndarray, nominal: BaseVariates) -> BaseVariates:
         """``nominal`` (every variate at its mean) with the design's parameters set from ``unit`` (n, P)."""
         z = self.standard(unit)
-        blocks = {b: np.array(v, dtype=float) for b in ("joint_angles", "moment_arms", "pcsa", "bone_lengths",
-                                                        "extensor_hood") if (v := getattr(nominal, b)) is not None}
+        blocks = {
+            b: np.array(v, dtype=float)
+            for b in ("joint_angles", "moment_arms", "pcsa", "bone_lengths", "extensor_hood")
+            if (v := getattr(nominal, b)) is not None
+        }
         for j, p in enumerate(self.parameters):
             where: tuple[slice | int, ...] = (slice(None), *p.index)
             blocks[p.block][where] = z[:, j]  # (a parameter's block is one the nominal variates have)
-        return BaseVariates(blocks["joint_angles"], blocks["moment_arms"], blocks["pcsa"], blocks.get("bone_lengths"),
-                            blocks.get("extensor_hood"))
+        return BaseVariates(
+            blocks["joint_angles"],
+            blocks["moment_arms"],
+            blocks["pcsa"],
+            blocks.get("bone_lengths"),
+            blocks.get("extensor_hood"),
+        )
 
 
-def standard_quantile(u: np.ndarray, distribution: str, lo: float = -np.inf, hi: float = np.inf,
-                      truncation: str = "resample") -> np.ndarray:
+def standard_quantile(
+    u: np.ndarray, distribution: str, lo: float = -np.inf, hi: float = np.inf, truncation: str = "resample"
+) -> np.ndarray:
     """The quantile at u (n,) of a standard variate (``normal``, or ``uniform`` on [-1, 1]),
     truncated to [lo, hi] with ``truncation = "resample"`` (with ``"clip"`` the untruncated one)."""
     u = np.clip(np.asarray(u, dtype=float), U_EPS, 1.0 - U_EPS)
@@ -158,8 +185,9 @@ def thumb_space(dists: TaskDistributions, grouping: str) -> ParameterSpace:
         for k, m in enumerate(dists.muscles):
             for i in dists.moment_arm_rows:
                 if dists.moment_arm_sd_m[i, k] > 0:
-                    out.append(Parameter(f"moment_arm_{ANATOMICAL_DOFS[i]}_{m}", "moment_arms", m, "moment_arms",
-                                         (i, k), dist))
+                    out.append(
+                        Parameter(f"moment_arm_{ANATOMICAL_DOFS[i]}_{m}", "moment_arms", m, "moment_arms", (i, k), dist)
+                    )
     for k, m in enumerate(dists.muscles):
         sd = dists.pcsa_sd_cm2[k]
         if sd > 0:

@@ -59,7 +59,8 @@ class DesignSettings:
     def answers_key(self) -> dict[str, Any]:
         """What changes the design rows (so the LP answers), not the analysis."""
         return {k: getattr(self, k) for k in ("method", "base_count", "seed", "grouping", "chunk")} | (
-            {"levels": self.levels} if self.method == "morris" else {})
+            {"levels": self.levels} if self.method == "morris" else {}
+        )
 
 
 @dataclass(frozen=True)
@@ -76,8 +77,14 @@ class SensitivitySpec:
     hood_half_width: float = HOOD_HALF_WIDTH
     description: str = ""
 
-    def with_overrides(self, *, seed: int | None = None, samples: int | None = None, method: str | None = None,
-                       grouping: str | None = None) -> SensitivitySpec:
+    def with_overrides(
+        self,
+        *,
+        seed: int | None = None,
+        samples: int | None = None,
+        method: str | None = None,
+        grouping: str | None = None,
+    ) -> SensitivitySpec:
         d = self.design
         if method is not None:
             if method not in METHODS:
@@ -100,18 +107,34 @@ class SensitivitySpec:
         return replace(self, design=d)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "path": self.path, "description": self.description, "study": self.study.path,
-                "simulation": self.cell.simulation, "cell": asdict(self.cell), "postures": list(self.postures),
-                "directions": list(self.directions), "design": asdict(self.design),
-                "extensor_hood_half_width": self.hood_half_width, "solver": self.study.solver,
-                "problem": self.study.problem, "model": self.study.model}
+        return {
+            "name": self.name,
+            "path": self.path,
+            "description": self.description,
+            "study": self.study.path,
+            "simulation": self.cell.simulation,
+            "cell": asdict(self.cell),
+            "postures": list(self.postures),
+            "directions": list(self.directions),
+            "design": asdict(self.design),
+            "extensor_hood_half_width": self.hood_half_width,
+            "solver": self.study.solver,
+            "problem": self.study.problem,
+            "model": self.study.model,
+        }
 
     def fingerprint(self) -> str:
         """Hash of everything that determines the LP answers (the study's results fingerprint, its
         solver included; not the analysis)."""
-        d = {"study": self.study.fingerprint(), "cell": asdict(self.cell), "postures": list(self.postures),
-             "directions": list(self.directions), "design": self.design.answers_key(),
-             "hood_half_width": self.hood_half_width, "SALib": _salib_version()}
+        d = {
+            "study": self.study.fingerprint(),
+            "cell": asdict(self.cell),
+            "postures": list(self.postures),
+            "directions": list(self.directions),
+            "design": self.design.answers_key(),
+            "hood_half_width": self.hood_half_width,
+            "SALib": _salib_version(),
+        }
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -124,8 +147,11 @@ def _salib_version() -> str:
 
 def _check_count(method: str, n: int, err) -> None:
     if method == "sobol" and (n < 16 or n & (n - 1)):
-        raise err(f"Sobol base samples must be a power of 2 of at least 16 (the Sobol' sequence's balance; the "
-                  f"convergence check uses N/4), got {n}", "16, 32, 64, ..., 1024, ...")
+        raise err(
+            f"Sobol base samples must be a power of 2 of at least 16 (the Sobol' sequence's balance; the "
+            f"convergence check uses N/4), got {n}",
+            "16, 32, 64, ..., 1024, ...",
+        )
     if method == "morris" and n < 4:
         raise err(f"Morris needs at least 4 trajectories, got {n}", ">= 4")
 
@@ -148,7 +174,7 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
 
     def typed(table: dict, key: str, kind, default, prefix: str = ""):
         v = table.get(key, default)
-        if v is ... :
+        if v is ...:
             raise err("missing key", prefix + key)
         ok = isinstance(v, kind) and not (isinstance(v, bool) and kind is not bool)
         if not ok:
@@ -167,10 +193,19 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
     cell = Cell(*levels[sim])
     for fname, level in zip(("kinematics", "moment_arms", "max_forces"), levels[sim], strict=True):
         if level not in study.factors[fname]:
-            raise err(f"simulation {sim} needs {fname} = {level!r}, which {study_path.name} does not list",
-                      "simulation", accepted=", ".join(str(c.simulation) for c in study.cells))
-    study = replace(study, factors={"kinematics": (cell.kinematics,), "moment_arms": (cell.moment_arms,),
-                                    "max_forces": (cell.max_forces,)})
+            raise err(
+                f"simulation {sim} needs {fname} = {level!r}, which {study_path.name} does not list",
+                "simulation",
+                accepted=", ".join(str(c.simulation) for c in study.cells),
+            )
+    study = replace(
+        study,
+        factors={
+            "kinematics": (cell.kinematics,),
+            "moment_arms": (cell.moment_arms,),
+            "max_forces": (cell.max_forces,),
+        },
+    )
 
     def names(key: str, allowed, default, aliases=None):
         v = d.get(key, list(default))
@@ -187,14 +222,32 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
     postures = names("postures", POSTURES, study.postures)
     directions = names("directions", tuple(DIRECTIONS), study.directions, DIRECTION_ALIASES)
     dd = typed(d, "design", dict, {})
-    dknown = {"method", "samples", "trajectories", "seed", "grouping", "chunk", "bootstrap", "confidence", "levels",
-              "max_dropped_fraction"}
+    dknown = {
+        "method",
+        "samples",
+        "trajectories",
+        "seed",
+        "grouping",
+        "chunk",
+        "bootstrap",
+        "confidence",
+        "levels",
+        "max_dropped_fraction",
+    }
     for k in dd:
         if k not in dknown:
             raise err(f"unknown key {k!r}", f"design.{k}", accepted=sorted(dknown))
     base = DesignSettings(seed=study.seed)
-    get = {k: typed(dd, k, type(getattr(base, k)) if k not in ("confidence", "max_dropped_fraction") else (int, float),
-                    getattr(base, k), "design.") for k in dknown}
+    get = {
+        k: typed(
+            dd,
+            k,
+            type(getattr(base, k)) if k not in ("confidence", "max_dropped_fraction") else (int, float),
+            getattr(base, k),
+            "design.",
+        )
+        for k in dknown
+    }
     if get["method"] not in METHODS:
         raise err(f"unknown method {get['method']!r}", "design.method", accepted=METHODS)
     if get["grouping"] not in GROUPINGS:
@@ -203,17 +256,24 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
     _check_count("morris", get["trajectories"], lambda m, a: err(m, "design.trajectories", a))
     for k, lo, hi in (("seed", 0, 2**32 - 1), ("chunk", 1, None), ("bootstrap", 10, None), ("levels", 2, None)):
         if get[k] < lo or (hi is not None and get[k] > hi):
-            raise err(f"{k} must lie in {lo}..{hi if hi is not None else ''}", f"design.{k}",
-                      accepted=f"{lo}..{hi}" if hi is not None else f">= {lo}")
+            raise err(
+                f"{k} must lie in {lo}..{hi if hi is not None else ''}",
+                f"design.{k}",
+                accepted=f"{lo}..{hi}" if hi is not None else f">= {lo}",
+            )
     if get["levels"] % 2:
-        raise err("Morris levels must be even (SALib's step of levels / (2 (levels - 1)))", "design.levels",
-                  accepted="2, 4, 6, ...")
+        raise err(
+            "Morris levels must be even (SALib's step of levels / (2 (levels - 1)))",
+            "design.levels",
+            accepted="2, 4, 6, ...",
+        )
     if not 0 < get["confidence"] < 1:
         raise err("confidence must lie in (0, 1)", "design.confidence", accepted="e.g. 0.95")
     if not 0 <= get["max_dropped_fraction"] < 1:
         raise err("max_dropped_fraction must lie in [0, 1)", "design.max_dropped_fraction")
-    values: dict[str, Any] = {k: (float(v) if k in ("confidence", "max_dropped_fraction") else v)
-                              for k, v in get.items()}
+    values: dict[str, Any] = {
+        k: (float(v) if k in ("confidence", "max_dropped_fraction") else v) for k, v in get.items()
+    }
     design = DesignSettings(**values)
     hd = typed(d, "extensor_hood", dict, {})
     for k in hd:
@@ -222,8 +282,20 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
     vary_hood = typed(hd, "vary", bool, True, "extensor_hood.")
     half = float(typed(hd, "half_width", (int, float), HOOD_HALF_WIDTH, "extensor_hood."))
     if not 0 < half <= 0.2:
-        raise err("half_width must lie in (0, 0.2]: the ADPo fraction (0.819) times 1.2 is the largest below 1 "
-                  "(all of its tension)", "extensor_hood.half_width", accepted="(0, 0.2]")
-    return SensitivitySpec(name=typed(d, "name", str, p.stem), path=file, study=study, cell=cell, postures=postures,
-                           directions=directions, design=design, hood_half_width=half if vary_hood else 0.0,
-                           description=typed(d, "description", str, ""))
+        raise err(
+            "half_width must lie in (0, 0.2]: the ADPo fraction (0.819) times 1.2 is the largest below 1 "
+            "(all of its tension)",
+            "extensor_hood.half_width",
+            accepted="(0, 0.2]",
+        )
+    return SensitivitySpec(
+        name=typed(d, "name", str, p.stem),
+        path=file,
+        study=study,
+        cell=cell,
+        postures=postures,
+        directions=directions,
+        design=design,
+        hood_half_width=half if vary_hood else 0.0,
+        description=typed(d, "description", str, ""),
+    )

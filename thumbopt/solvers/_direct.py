@@ -18,5 +18,10 @@ def dense_csc(M: np.ndarray) -> sparse.csc_matrix:
 def answer_buffers(N: int, n: int, m: int, p: int):
     """``(x, y, nu, status, seconds)`` for N problems: NaN points and multipliers, status ``failed``
     until a sample is solved, zero seconds."""
-    return (np.full((N, n), np.nan), np.full((N, m), np.nan), np.full((N, p), np.nan),
-            np.full(N, "failed", dtype=object), np.zeros(N))
+    return (
+        np.full((N, n), np.nan),
+        np.full((N, m), np.nan),
+        np.full((N, p), np.nan),
+        np.full(N, "failed", dtype=object),
+        np.zeros(N),
+    )

@@ -120,8 +120,17 @@ def lp_certificate(lp: StandardLP, x: np.ndarray, y: np.ndarray) -> tuple[np.nda
 
 
 #: The per-sample fields of a SolutionBatch (each has the batch as its first axis).
-SAMPLE_FIELDS = ("status", "objective", "activations", "force_N", "torque_Nm", "primal_residual", "dual_residual",
-                 "gap", "seconds")
+SAMPLE_FIELDS = (
+    "status",
+    "objective",
+    "activations",
+    "force_N",
+    "torque_Nm",
+    "primal_residual",
+    "dual_residual",
+    "gap",
+    "seconds",
+)
 
 
 @dataclass(frozen=True)
@@ -183,11 +192,21 @@ class SolutionBatch:
     def not_solved(cls, N: int, *, solver: str, muscle_names, torque_names, warnings=()) -> SolutionBatch:
         """N samples that were never attempted: status ``not_solved``, NaN values, inf residuals."""
         nan, inf = np.full(N, np.nan), np.full(N, np.inf)
-        return cls(solver=solver, status=np.full(N, "not_solved", dtype="<U16"), objective=nan,
-                   activations=np.full((N, len(muscle_names)), np.nan), force_N=np.full((N, 3), np.nan),
-                   torque_Nm=np.full((N, len(torque_names)), np.nan), primal_residual=inf, dual_residual=inf.copy(),
-                   gap=inf.copy(), seconds=np.zeros(N), muscle_names=tuple(muscle_names),
-                   torque_names=tuple(torque_names), warnings=tuple(warnings))
+        return cls(
+            solver=solver,
+            status=np.full(N, "not_solved", dtype="<U16"),
+            objective=nan,
+            activations=np.full((N, len(muscle_names)), np.nan),
+            force_N=np.full((N, 3), np.nan),
+            torque_Nm=np.full((N, len(torque_names)), np.nan),
+            primal_residual=inf,
+            dual_residual=inf.copy(),
+            gap=inf.copy(),
+            seconds=np.zeros(N),
+            muscle_names=tuple(muscle_names),
+            torque_names=tuple(torque_names),
+            warnings=tuple(warnings),
+        )
 
     def take(self, index) -> SolutionBatch:
         """The sub-batch ``index`` (index array, boolean mask or slice over N); ``fallbacks`` and
@@ -207,8 +226,13 @@ class SolutionBatch:
         N = mask.shape[0]
         if self.N not in (N, int(mask.sum())):
             raise ValueError(f"SolutionBatch.where: {self.N} rows for a mask of {N} with {int(mask.sum())} true")
-        base = other if other is not None else SolutionBatch.not_solved(
-            N, solver=self.solver, muscle_names=self.muscle_names, torque_names=self.torque_names)
+        base = (
+            other
+            if other is not None
+            else SolutionBatch.not_solved(
+                N, solver=self.solver, muscle_names=self.muscle_names, torque_names=self.torque_names
+            )
+        )
         if base.N != N or (base.muscle_names, base.torque_names) != (self.muscle_names, self.torque_names):
             raise ValueError("SolutionBatch.where: the other batch differs in size, muscle or torque names")
         fields: dict[str, Any] = {}  # (the per-sample arrays, by field name)
@@ -217,8 +241,12 @@ class SolutionBatch:
             out = np.array(theirs, dtype=np.result_type(mine, theirs), copy=True)
             out[mask] = mine[mask] if self.N == N else mine
             fields[f] = out
-        return replace(self, fallbacks=self.fallbacks + base.fallbacks,
-                       warnings=tuple(dict.fromkeys(self.warnings + base.warnings)), **fields)
+        return replace(
+            self,
+            fallbacks=self.fallbacks + base.fallbacks,
+            warnings=tuple(dict.fromkeys(self.warnings + base.warnings)),
+            **fields,
+        )
 
     @classmethod
     def concatenate(cls, parts: Sequence[SolutionBatch]) -> SolutionBatch:
@@ -231,9 +259,13 @@ class SolutionBatch:
             if (p.muscle_names, p.torque_names) != (first.muscle_names, first.torque_names):
                 raise ValueError("SolutionBatch.concatenate: the parts differ in muscle or torque names")
         arrays: dict[str, Any] = {f: np.concatenate([getattr(p, f) for p in parts]) for f in SAMPLE_FIELDS}
-        return replace(first, solver="+".join(dict.fromkeys(p.solver for p in parts)),
-                       fallbacks=sum(p.fallbacks for p in parts),
-                       warnings=tuple(dict.fromkeys(w for p in parts for w in p.warnings)), **arrays)
+        return replace(
+            first,
+            solver="+".join(dict.fromkeys(p.solver for p in parts)),
+            fallbacks=sum(p.fallbacks for p in parts),
+            warnings=tuple(dict.fromkeys(w for p in parts for w in p.warnings)),
+            **arrays,
+        )
 
 
 _REGISTRY: dict[str, Callable[..., Backend]] = {}

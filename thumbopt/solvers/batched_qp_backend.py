@@ -31,8 +31,9 @@ class BatchedQPBackend:
 
     name = NAME
 
-    def __init__(self, tol: float = DEFAULT_TOL, fallback: bool = True, workers: int = 1,
-                 chunk_size: int = DEFAULT_CHUNK) -> None:
+    def __init__(
+        self, tol: float = DEFAULT_TOL, fallback: bool = True, workers: int = 1, chunk_size: int = DEFAULT_CHUNK
+    ) -> None:
         self.tol = tol
         self.fallback = fallback
         self.workers = workers
@@ -49,12 +50,15 @@ class BatchedQPBackend:
         """Solve every problem of ``qp``; per-problem trouble is a status, never an exception."""
         if not isinstance(qp, StandardQP):
             raise SolverError(f"{NAME}: expected a StandardQP, got {type(qp).__name__}")
-        res = solve_standard_qp(qp, tol=self.tol, fallback=self.fallback, workers=self.workers,
-                                chunk_size=self.chunk_size)
+        res = solve_standard_qp(
+            qp, tol=self.tol, fallback=self.fallback, workers=self.workers, chunk_size=self.chunk_size
+        )
         warnings = []
         if res.fallbacks:
-            warnings.append(f"{NAME}: {res.fallbacks} of {res.N} samples did not certify from the engine and were "
-                            "re-solved by clarabel")
+            warnings.append(
+                f"{NAME}: {res.fallbacks} of {res.N} samples did not certify from the engine and were "
+                "re-solved by clarabel"
+            )
         n_uncert = int(np.sum(~res.certified))
         if n_uncert:
             warnings.append(f"{NAME}: {n_uncert} of {res.N} samples have no certified answer (see their status)")

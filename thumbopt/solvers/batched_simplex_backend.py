@@ -57,7 +57,12 @@ class BatchedSimplexBackend:
         if not isinstance(lp, StandardLP):
             raise SolverError(f"{NAME}: expected a StandardLP, got {type(lp).__name__}")
         res = solve_standard_lp(
-            lp, chunk_size=self.chunk_size, tol=self.tol, fallback=self.fallback, workers=self.workers, method=self.method
+            lp,
+            chunk_size=self.chunk_size,
+            tol=self.tol,
+            fallback=self.fallback,
+            workers=self.workers,
+            method=self.method,
         )
         warnings = []
         if res.fallbacks:

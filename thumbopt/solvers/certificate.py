@@ -339,8 +339,18 @@ def certificate(P, q, G, h, A, b, lb, ub, x, y, nu) -> tuple[np.ndarray, np.ndar
     else:
         p = np.shape(A)[1]
         A, b, nu = _array(A, (N, p, n)), _array(b, (N, p)), _array(nu, (N, p))
-    args = (_array(q, (N, n)), _array(G, (N, m, n)), _array(h, (N, m)), A, b, _array(lb, (N, n)), _array(ub, (N, n)),
-            _array(x, (N, n)), _array(y, (N, m)), nu)
+    args = (
+        _array(q, (N, n)),
+        _array(G, (N, m, n)),
+        _array(h, (N, m)),
+        A,
+        b,
+        _array(lb, (N, n)),
+        _array(ub, (N, n)),
+        _array(x, (N, n)),
+        _array(y, (N, m)),
+        nu,
+    )
     primal, dual, gap = np.empty(N), np.empty(N), np.empty(N)
     _certify(has_P, P, *args, primal, dual, gap)
     return primal, dual, gap

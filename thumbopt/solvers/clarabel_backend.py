@@ -42,7 +42,6 @@ STATUS_MAP = {
 }
 
 
-
 def _triu_csc(P: np.ndarray) -> sparse.csc_matrix:
     n = P.shape[0]
     cols = [np.arange(j + 1) for j in range(n)]
@@ -94,8 +93,9 @@ class ClarabelBackend:
         Iu[np.arange(fin_u.size), fin_u] = 1.0
         Il = np.zeros((fin_l.size, n))
         Il[np.arange(fin_l.size), fin_l] = -1.0
-        A_all = np.concatenate([qp.A, qp.G, np.broadcast_to(Iu, (N, *Iu.shape)), np.broadcast_to(Il, (N, *Il.shape))],
-                               axis=1)
+        A_all = np.concatenate(
+            [qp.A, qp.G, np.broadcast_to(Iu, (N, *Iu.shape)), np.broadcast_to(Il, (N, *Il.shape))], axis=1
+        )
         b_all = np.concatenate([qp.b, qp.h, qp.ub[:, fin_u], -qp.lb[:, fin_l]], axis=1)
         cones = []
         if p:
@@ -112,11 +112,16 @@ class ClarabelBackend:
             t0 = time.perf_counter()
             try:
                 if solver is None:
-                    solver = clarabel.DefaultSolver(_triu_csc(qp.P[i]), qp.q[i], dense_csc(A_all[i]), b_all[i],
-                                                    cones, settings)
+                    solver = clarabel.DefaultSolver(
+                        _triu_csc(qp.P[i]), qp.q[i], dense_csc(A_all[i]), b_all[i], cones, settings
+                    )
                 else:
-                    solver.update(P=_triu_values(qp.P[i]) if n else None, q=qp.q[i],
-                                  A=np.ascontiguousarray(A_all[i].T).ravel(), b=b_all[i])
+                    solver.update(
+                        P=_triu_values(qp.P[i]) if n else None,
+                        q=qp.q[i],
+                        A=np.ascontiguousarray(A_all[i].T).ravel(),
+                        b=b_all[i],
+                    )
                 sol = solver.solve()
                 st = STATUS_MAP.get(str(sol.status).split(".")[-1], "failed")
                 if st in ("optimal", "inaccurate", "iteration_limit"):

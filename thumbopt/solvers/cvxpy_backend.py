@@ -37,8 +37,24 @@ STATUS_MAP = {
 }
 
 #: CVXPY solvers offered as ``cvxpy:NAME`` when installed (LP/QP/SOCP capable ones).
-KNOWN_SOLVERS = ("CLARABEL", "HIGHS", "OSQP", "SCS", "ECOS", "PIQP", "PROXQP", "DAQP", "CVXOPT", "GUROBI",
-                 "MOSEK", "SCIPY", "GLPK", "COPT", "XPRESS", "CPLEX")
+KNOWN_SOLVERS = (
+    "CLARABEL",
+    "HIGHS",
+    "OSQP",
+    "SCS",
+    "ECOS",
+    "PIQP",
+    "PROXQP",
+    "DAQP",
+    "CVXOPT",
+    "GUROBI",
+    "MOSEK",
+    "SCIPY",
+    "GLPK",
+    "COPT",
+    "XPRESS",
+    "CPLEX",
+)
 
 OSQP_LP_WARNING = (
     "OSQP on an LP: OSQP is a first-order QP method and often stops at its iteration limit or at low "

@@ -54,7 +54,6 @@ DEFAULT_SETTINGS = {"polishing": True}
 FIRST_ORDER = True
 
 
-
 def _triu_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(rows, cols, indptr) of the full upper triangle of an n x n matrix, column by column."""
     rows = np.concatenate([np.arange(j + 1) for j in range(n)]) if n else np.zeros(0, dtype=np.int64)
@@ -94,8 +93,15 @@ class OsqpBackend:
                 if solver is None:
                     solver = osqp.OSQP()
                     P = sparse.csc_matrix((P_vals[i], t_rows, t_ptr), shape=(n, n))
-                    solver.setup(P, np.ascontiguousarray(qp.q[i]), dense_csc(A_all[i]), lower[i], upper[i], verbose=False,
-                                 **self.settings)
+                    solver.setup(
+                        P,
+                        np.ascontiguousarray(qp.q[i]),
+                        dense_csc(A_all[i]),
+                        lower[i],
+                        upper[i],
+                        verbose=False,
+                        **self.settings,
+                    )
                 else:
                     solver.update(q=np.ascontiguousarray(qp.q[i]), l=lower[i], u=upper[i], Px=P_vals[i], Ax=A_vals[i])
                 res = solver.solve(raise_error=False)

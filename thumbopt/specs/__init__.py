@@ -71,5 +71,6 @@ def resolve_spec(spec: str | Path, kind: str, *, key: str | None = None) -> Path
             return shipped
     names = shipped_names(kind)
     what = "no such file" if p.parent != Path(".") else f"no such {kind} spec"
-    raise InputError(f"{what}: {spec}", key=key,
-                     accepted=[*names, "a path to a .toml file"] if names else "a path to a .toml file")
+    raise InputError(
+        f"{what}: {spec}", key=key, accepted=[*names, "a path to a .toml file"] if names else "a path to a .toml file"
+    )

@@ -59,13 +59,47 @@ FACTOR_PAIRS = {
     "moment_arms": ("model", "literature"),
 }
 SEED_FACTOR_EFFECTS = {"kinematics": 3.2, "max_forces": 1.8, "moment_arms": 1.0}
-SUMMARY_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "direction", "n_samples",
-                   "n_certified", "n_failed", "force_mean_N", "force_sd_N", "human_mean_N", "human_sd_N", "ratio",
-                   "last_fraction_mean_N", "convergence_error", "converged", "running_mean_max_deviation",
-                   "running_mean_converged", "n_valid", "sample_set", "tip_torque_magnitude_mean_Nm",
-                   "jacobian_condition_median", "jacobian_condition_max", "published_mean_N", "published_sd_N")
-TABLE3_COLUMNS = ("simulation", "kinematics", "moment_arms", "max_forces", "posture", "mean_ratio", "sd_ratio",
-                  "published_mean_ratio", "published_sd_ratio", "n_samples", "n_valid")
+SUMMARY_COLUMNS = (
+    "simulation",
+    "kinematics",
+    "moment_arms",
+    "max_forces",
+    "posture",
+    "direction",
+    "n_samples",
+    "n_certified",
+    "n_failed",
+    "force_mean_N",
+    "force_sd_N",
+    "human_mean_N",
+    "human_sd_N",
+    "ratio",
+    "last_fraction_mean_N",
+    "convergence_error",
+    "converged",
+    "running_mean_max_deviation",
+    "running_mean_converged",
+    "n_valid",
+    "sample_set",
+    "tip_torque_magnitude_mean_Nm",
+    "jacobian_condition_median",
+    "jacobian_condition_max",
+    "published_mean_N",
+    "published_sd_N",
+)
+TABLE3_COLUMNS = (
+    "simulation",
+    "kinematics",
+    "moment_arms",
+    "max_forces",
+    "posture",
+    "mean_ratio",
+    "sd_ratio",
+    "published_mean_ratio",
+    "published_sd_ratio",
+    "n_samples",
+    "n_valid",
+)
 #: Published references that are Valero-Cuevas 2003 simulations: {name: simulation number}.
 VC2003_SIMULATION = {"valero_cuevas_2003": 1, "valero_cuevas_2003_sim2": 2}
 
@@ -93,7 +127,9 @@ def published_table3(which: str) -> dict[tuple[int, str], tuple[float, float]]:
         by: dict[str, list[float]] = {}
         for r in literature.subject_forces():
             if r["direction"] != "MEAN_RATIO":
-                by.setdefault(r["posture"], []).append(float(r["model_LP_torque_constrained_mean_N"]) / float(r["experiment_mean_N"]))
+                by.setdefault(r["posture"], []).append(
+                    float(r["model_LP_torque_constrained_mean_N"]) / float(r["experiment_mean_N"])
+                )
         for lit, vals in by.items():
             p = {v: k for k, v in LIT_POSTURE.items()}[lit]
             out[(8, p)] = (float(np.mean(vals)), float(np.std(vals, ddof=1)))
@@ -107,17 +143,26 @@ def published_direction_forces(which: str) -> dict[tuple[str, str], tuple[float,
     if which != "valero_cuevas_2003":
         return {}
     inv = {v: k for k, v in LIT_POSTURE.items()}
-    return {(inv[r["posture"]], r["direction"]): (float(r["model_LP_torque_constrained_mean_N"]), float(r["model_sd_N"]))
-            for r in literature.subject_forces() if r["direction"] != "MEAN_RATIO"}
+    return {
+        (inv[r["posture"]], r["direction"]): (float(r["model_LP_torque_constrained_mean_N"]), float(r["model_sd_N"]))
+        for r in literature.subject_forces()
+        if r["direction"] != "MEAN_RATIO"
+    }
 
 
 def vc2003_simulation_results() -> dict[tuple[int, str], tuple[float, float]]:
     """{(simulation, quantity): (mean, sd)} of VC2003's headline results (exp_model_ratio, tip_torque in
     N m, valid_runs_min; sd NaN where none), ``thumbopt/data/valero_cuevas_2003_simulation_results.csv``."""
-    text = resources.files("thumbopt.data").joinpath("valero_cuevas_2003_simulation_results.csv").read_text(encoding="utf-8")
+    text = (
+        resources.files("thumbopt.data")
+        .joinpath("valero_cuevas_2003_simulation_results.csv")
+        .read_text(encoding="utf-8")
+    )
     rows = csv.DictReader(io.StringIO("\n".join(ln for ln in text.splitlines() if not ln.startswith("#"))))
-    return {(int(r["simulation"]), r["quantity"]): (float(r["mean"]), float(r["sd"]) if r["sd"] else float("nan"))
-            for r in rows}
+    return {
+        (int(r["simulation"]), r["quantity"]): (float(r["mean"]), float(r["sd"]) if r["sd"] else float("nan"))
+        for r in rows
+    }
 
 
 @dataclass(frozen=True)
@@ -192,9 +237,17 @@ def sample_validity(table: pa.Table, sample_filter: SampleFilter) -> np.ndarray:
     return out
 
 
-def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[str, ...], last_fraction: float,
-              tolerance: float, human: str = "valero_cuevas_2003", published: str = "wohlman_2013",
-              sample_filter: SampleFilter | None = None) -> Summary:
+def summarize(
+    table: pa.Table,
+    *,
+    directions: tuple[str, ...],
+    postures: tuple[str, ...],
+    last_fraction: float,
+    tolerance: float,
+    human: str = "valero_cuevas_2003",
+    published: str = "wohlman_2013",
+    sample_filter: SampleFilter | None = None,
+) -> Summary:
     """Summaries of ``table`` (samples.parquet); ``sample_filter`` picks the samples averaged
     (default every certified one; :func:`thumbopt.study.validity.sample_filter`)."""
     sample_filter = sample_filter or CertifiedSamples()
@@ -224,8 +277,13 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
         d_i = k % len(d_names)
         p_i = (k // len(d_names)) % len(p_names)
         groups.append((k // (len(d_names) * len(p_names)), str(p_names[p_i]), str(d_names[d_i]), order[a:b]))
-    groups.sort(key=lambda g: (g[0], postures.index(g[1]) if g[1] in postures else 9,
-                               directions.index(g[2]) if g[2] in directions else 9))
+    groups.sort(
+        key=lambda g: (
+            g[0],
+            postures.index(g[1]) if g[1] in postures else 9,
+            directions.index(g[2]) if g[2] in directions else 9,
+        )
+    )
     rows: list[dict[str, Any]] = []
     for sim_n, posture, direction, idx in groups:
         cert = certified[idx]
@@ -240,31 +298,62 @@ def summarize(table: pa.Table, *, directions: tuple[str, ...], postures: tuple[s
         cond = condition[idx]
         cond_known = cond[~np.isnan(cond)]
         kin, ma, mf = sim_levels[sim_n]
-        rows.append({
-            "simulation": sim_n, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,
-            "direction": direction, "n_samples": n, "n_certified": int(cert.sum()), "n_failed": int(n - cert.sum()),
-            "force_mean_N": mean, "force_sd_N": sd, "human_mean_N": hm, "human_sd_N": hs, "ratio": mean / hm,
-            "last_fraction_mean_N": last, "convergence_error": err, "converged": bool(err <= tolerance),
-            "running_mean_max_deviation": run_dev, "running_mean_converged": bool(run_dev <= tolerance),
-            "n_valid": int(use.sum()), "sample_set": sample_set,
-            "tip_torque_magnitude_mean_Nm": float(np.mean(torque_mag[idx][use])) if use.any() else float("nan"),
-            "jacobian_condition_median": float(np.median(cond_known)) if cond_known.size else float("nan"),
-            "jacobian_condition_max": float(np.max(cond_known)) if cond_known.size else float("nan"),
-            "published_mean_N": pm_, "published_sd_N": ps_,
-        })
+        rows.append(
+            {
+                "simulation": sim_n,
+                "kinematics": kin,
+                "moment_arms": ma,
+                "max_forces": mf,
+                "posture": posture,
+                "direction": direction,
+                "n_samples": n,
+                "n_certified": int(cert.sum()),
+                "n_failed": int(n - cert.sum()),
+                "force_mean_N": mean,
+                "force_sd_N": sd,
+                "human_mean_N": hm,
+                "human_sd_N": hs,
+                "ratio": mean / hm,
+                "last_fraction_mean_N": last,
+                "convergence_error": err,
+                "converged": bool(err <= tolerance),
+                "running_mean_max_deviation": run_dev,
+                "running_mean_converged": bool(run_dev <= tolerance),
+                "n_valid": int(use.sum()),
+                "sample_set": sample_set,
+                "tip_torque_magnitude_mean_Nm": float(np.mean(torque_mag[idx][use])) if use.any() else float("nan"),
+                "jacobian_condition_median": float(np.median(cond_known)) if cond_known.size else float("nan"),
+                "jacobian_condition_max": float(np.max(cond_known)) if cond_known.size else float("nan"),
+                "published_mean_N": pm_,
+                "published_sd_N": ps_,
+            }
+        )
     table3 = []
-    for sim, posture in sorted({(r["simulation"], r["posture"]) for r in rows},
-                               key=lambda k: (k[0], postures.index(k[1]) if k[1] in postures else 9)):
+    for sim, posture in sorted(
+        {(r["simulation"], r["posture"]) for r in rows},
+        key=lambda k: (k[0], postures.index(k[1]) if k[1] in postures else 9),
+    ):
         ratios = np.array([r["ratio"] for r in rows if r["simulation"] == sim and r["posture"] == posture])
         kin, ma, mf = sim_levels[sim]
         pm, ps = pub.get((sim, posture), (float("nan"), float("nan")))
         here = (sim_col == sim) & (p_code == list(p_names).index(posture))
         n_rows = np.bincount(sample[here])  # rows (directions) per sample
         n_counted = np.bincount(sample[here], weights=counted[here], minlength=n_rows.size)
-        table3.append({"simulation": sim, "kinematics": kin, "moment_arms": ma, "max_forces": mf, "posture": posture,
-                       "mean_ratio": float(np.mean(ratios)), "sd_ratio": float(np.std(ratios, ddof=1)) if ratios.size > 1 else float("nan"),
-                       "published_mean_ratio": pm, "published_sd_ratio": ps, "n_samples": int((n_rows > 0).sum()),
-                       "n_valid": int(((n_rows > 0) & (n_counted == n_rows)).sum())})
+        table3.append(
+            {
+                "simulation": sim,
+                "kinematics": kin,
+                "moment_arms": ma,
+                "max_forces": mf,
+                "posture": posture,
+                "mean_ratio": float(np.mean(ratios)),
+                "sd_ratio": float(np.std(ratios, ddof=1)) if ratios.size > 1 else float("nan"),
+                "published_mean_ratio": pm,
+                "published_sd_ratio": ps,
+                "n_samples": int((n_rows > 0).sum()),
+                "n_valid": int(((n_rows > 0) & (n_counted == n_rows)).sum()),
+            }
+        )
     return Summary(rows, table3, factor_effects(table3, postures), headline(rows), sample_filter.describe())
 
 
@@ -279,8 +368,13 @@ def headline(rows: list[dict]) -> dict[str, float]:
         return (float(np.mean(x)) if x.size else float("nan"), float(np.std(x, ddof=1)) if x.size > 1 else float("nan"))
 
     (em_m, em_s), (tq_m, tq_s) = msd(em), msd(tq)
-    return {"exp_model_mean": em_m, "exp_model_sd": em_s, "tip_torque_mean_Nm": tq_m, "tip_torque_sd_Nm": tq_s,
-            "n_means": int(em.size)}
+    return {
+        "exp_model_mean": em_m,
+        "exp_model_sd": em_s,
+        "tip_torque_mean_Nm": tq_m,
+        "tip_torque_sd_Nm": tq_s,
+        "n_means": int(em.size),
+    }
 
 
 def convergence(vals: np.ndarray, last_fraction: float) -> tuple[float, float, float]:

@@ -38,18 +38,80 @@ from thumbopt.errors import ResultsError
 from thumbopt.study.methods import default_label, is_first_order
 
 #: samples.parquet columns the comparison reads (besides ``activation_<muscle>``).
-COMPARE_INPUT_COLUMNS = ("simulation", "posture", "direction", "sample", "method", "problem", "solver", "target_N",
-                         "force_N", "objective", "status", "certified")
-METHODS_SUMMARY_COLUMNS = ("method", "problem", "solver", "simulation", "kinematics", "moment_arms", "max_forces",
-                           "posture", "direction", "n_samples", "n_singular", "n_certified", "certified_share",
-                           "force_mean_N", "force_sd_N", "objective_mean", "target_mean_N", "target_max_rel_error")
-PAIR_COLUMNS = ("simulation", "posture", "direction", "method_a", "problem_a", "solver_a", "method_b", "problem_b",
-                "solver_b", "n_samples", "n_certified_a", "n_certified_b", "n_both_certified",
-                "objective_max_rel_diff", "force_max_rel_diff", "activation_rms_diff", "objective_max_abs_diff",
-                "force_max_abs_diff_N")
-TIMING_COLUMNS = ("method", "directory", "problem", "solver", "kind", "role", "first_order", "problems",
-                  "seconds_solving", "seconds_per_problem", "problems_per_second", "n_singular", "n_certified",
-                  "certified_share", "n_not_certified", "statuses", "fallbacks", "target_max_rel_error")
+COMPARE_INPUT_COLUMNS = (
+    "simulation",
+    "posture",
+    "direction",
+    "sample",
+    "method",
+    "problem",
+    "solver",
+    "target_N",
+    "force_N",
+    "objective",
+    "status",
+    "certified",
+)
+METHODS_SUMMARY_COLUMNS = (
+    "method",
+    "problem",
+    "solver",
+    "simulation",
+    "kinematics",
+    "moment_arms",
+    "max_forces",
+    "posture",
+    "direction",
+    "n_samples",
+    "n_singular",
+    "n_certified",
+    "certified_share",
+    "force_mean_N",
+    "force_sd_N",
+    "objective_mean",
+    "target_mean_N",
+    "target_max_rel_error",
+)
+PAIR_COLUMNS = (
+    "simulation",
+    "posture",
+    "direction",
+    "method_a",
+    "problem_a",
+    "solver_a",
+    "method_b",
+    "problem_b",
+    "solver_b",
+    "n_samples",
+    "n_certified_a",
+    "n_certified_b",
+    "n_both_certified",
+    "objective_max_rel_diff",
+    "force_max_rel_diff",
+    "activation_rms_diff",
+    "objective_max_abs_diff",
+    "force_max_abs_diff_N",
+)
+TIMING_COLUMNS = (
+    "method",
+    "directory",
+    "problem",
+    "solver",
+    "kind",
+    "role",
+    "first_order",
+    "problems",
+    "seconds_solving",
+    "seconds_per_problem",
+    "problems_per_second",
+    "n_singular",
+    "n_certified",
+    "certified_share",
+    "n_not_certified",
+    "statuses",
+    "fallbacks",
+    "target_max_rel_error",
+)
 
 
 def _col(table: pa.Table, name: str) -> np.ndarray:
@@ -126,11 +188,17 @@ def methods_summary(table: pa.Table) -> list[dict[str, Any]]:
     none = (np.zeros(n, dtype=np.int64), [""])
     label, posture, direction = (_codes(table, c) if c in names else none for c in ("method", "posture", "direction"))
     sim = _codes(table, "simulation")
-    force, cert, status = _col(table, "force_N").astype(float), _col(table, "certified").astype(bool), _codes(table, "status")
+    force, cert, status = (
+        _col(table, "force_N").astype(float),
+        _col(table, "certified").astype(bool),
+        _codes(table, "status"),
+    )
     objective = _col(table, "objective").astype(float) if "objective" in names else force
     target = _col(table, "target_N").astype(float) if "target_N" in names else np.full(force.size, np.nan)
-    levels = {c: _codes(table, c) if c in names else none for c in ("kinematics", "moment_arms", "max_forces", "problem",
-                                                                   "solver")}
+    levels = {
+        c: _codes(table, c) if c in names else none
+        for c in ("kinematics", "moment_arms", "max_forces", "problem", "solver")
+    }
     singular_code = status[1].index("singular") if "singular" in status[1] else -1
     # nested order of first appearance: methods, then within each its cells, postures, directions
     levels_codes = [label[0], sim[0], posture[0], direction[0]]
@@ -155,19 +223,28 @@ def methods_summary(table: pa.Table) -> list[dict[str, Any]]:
         singular = int((status[0][idx] == singular_code).sum())
         vals = force[idx][c]
         row = int(idx[0])  # the group's first row
-        out.append({
-            "method": _word(label, row), "problem": _word(levels["problem"], row), "solver": _word(levels["solver"], row),
-            "simulation": int(_word(sim, row)), **{k: _word(levels[k], row) for k in ("kinematics", "moment_arms", "max_forces")},
-            "posture": _word(posture, row), "direction": _word(direction, row), "n_samples": int(idx.size), "n_singular": singular,
-            "n_certified": int(c.sum()),
-            "certified_share": float(c.sum() / max(1, idx.size - singular)),
-            "force_mean_N": float(np.mean(vals)) if vals.size else float("nan"),
-            "force_sd_N": float(np.std(vals, ddof=1)) if vals.size > 1 else float("nan"),
-            "objective_mean": float(np.mean(objective[idx][c])) if c.any() else float("nan"),
-            "target_mean_N": float(np.nanmean(target[idx][c])) if np.isfinite(target[idx][c]).any()
-            else float("nan"),
-            "target_max_rel_error": _target_error(force[idx], target[idx], c),
-        })
+        out.append(
+            {
+                "method": _word(label, row),
+                "problem": _word(levels["problem"], row),
+                "solver": _word(levels["solver"], row),
+                "simulation": int(_word(sim, row)),
+                **{k: _word(levels[k], row) for k in ("kinematics", "moment_arms", "max_forces")},
+                "posture": _word(posture, row),
+                "direction": _word(direction, row),
+                "n_samples": int(idx.size),
+                "n_singular": singular,
+                "n_certified": int(c.sum()),
+                "certified_share": float(c.sum() / max(1, idx.size - singular)),
+                "force_mean_N": float(np.mean(vals)) if vals.size else float("nan"),
+                "force_sd_N": float(np.std(vals, ddof=1)) if vals.size > 1 else float("nan"),
+                "objective_mean": float(np.mean(objective[idx][c])) if c.any() else float("nan"),
+                "target_mean_N": float(np.nanmean(target[idx][c]))
+                if np.isfinite(target[idx][c]).any()
+                else float("nan"),
+                "target_max_rel_error": _target_error(force[idx], target[idx], c),
+            }
+        )
     return out
 
 
@@ -247,8 +324,10 @@ class Comparison:
             parts = [self.differences(a, b, g) for g in self.groups()]
             if not parts:
                 return self._differences_in(a, b, None)
-            return {k: (np.sum([p[k] for p in parts]) if k.startswith("n_") else np.concatenate([p[k] for p in parts]))
-                    for k in parts[0]}
+            return {
+                k: (np.sum([p[k] for p in parts]) if k.startswith("n_") else np.concatenate([p[k] for p in parts]))
+                for k in parts[0]
+            }
         return self._differences_in(a, b, group)
 
     def _differences_in(self, a: str, b: str, group: tuple[int, str, str] | None) -> dict[str, np.ndarray]:
@@ -266,13 +345,20 @@ class Comparison:
         nan = np.full(ja.size, np.nan)
         oa, ob = ra.objective[ja], rb.objective[jb]
         act = np.sqrt(np.mean((ra.activations[ja] - rb.activations[jb]) ** 2, axis=1)) if ja.size else np.zeros(0)
-        return {"objective_rel": _rel(oa, ob) if same_problem else nan,
-                "objective_abs": np.abs(oa - ob) if same_problem else nan,
-                "force_rel": _rel(ra.force[ja], rb.force[jb]), "force_abs": np.abs(ra.force[ja] - rb.force[jb]),
-                "activation_rms": act, "activations_a": ra.activations[ja], "activations_b": rb.activations[jb],
-                "direction": ra.direction[ja], "posture": ra.posture[ja],
-                "n_samples": np.array(ia.size), "n_certified_a": np.array(int(ra.certified[ia].sum())),
-                "n_certified_b": np.array(int(rb.certified[ib].sum()))}
+        return {
+            "objective_rel": _rel(oa, ob) if same_problem else nan,
+            "objective_abs": np.abs(oa - ob) if same_problem else nan,
+            "force_rel": _rel(ra.force[ja], rb.force[jb]),
+            "force_abs": np.abs(ra.force[ja] - rb.force[jb]),
+            "activation_rms": act,
+            "activations_a": ra.activations[ja],
+            "activations_b": rb.activations[jb],
+            "direction": ra.direction[ja],
+            "posture": ra.posture[ja],
+            "n_samples": np.array(ia.size),
+            "n_certified_a": np.array(int(ra.certified[ia].sum())),
+            "n_certified_b": np.array(int(rb.certified[ib].sum())),
+        }
 
     def pairs(self) -> list[dict[str, Any]]:
         """The rows of ``compare.csv``: per (simulation, posture, direction) and pair of methods (in
@@ -286,11 +372,20 @@ class Comparison:
                     continue
                 ia, ib = self.info(a), self.info(b)
                 n = diff["force_rel"].size
-                row = {"simulation": group[0], "posture": group[1], "direction": group[2],
-                       "method_a": a, "problem_a": ia.problem, "solver_a": ia.solver,
-                       "method_b": b, "problem_b": ib.problem, "solver_b": ib.solver,
-                       "n_certified_a": int(diff["n_certified_a"]), "n_certified_b": int(diff["n_certified_b"]),
-                       **_pair_numbers(diff)}
+                row = {
+                    "simulation": group[0],
+                    "posture": group[1],
+                    "direction": group[2],
+                    "method_a": a,
+                    "problem_a": ia.problem,
+                    "solver_a": ia.solver,
+                    "method_b": b,
+                    "problem_b": ib.problem,
+                    "solver_b": ib.solver,
+                    "n_certified_a": int(diff["n_certified_a"]),
+                    "n_certified_b": int(diff["n_certified_b"]),
+                    **_pair_numbers(diff),
+                }
                 for k, m in enumerate(self.muscles):
                     row[f"mean_activation_{m}_a"] = float(np.mean(diff["activations_a"][:, k])) if n else float("nan")
                     row[f"mean_activation_{m}_b"] = float(np.mean(diff["activations_b"][:, k])) if n else float("nan")
@@ -303,8 +398,14 @@ class Comparison:
         out = []
         for a, b in combinations(self.labels, 2):
             diff = self.differences(a, b)
-            out.append({"method_a": a, "method_b": b, "same_problem": self.info(a).problem == self.info(b).problem,
-                        **_pair_numbers(diff)})
+            out.append(
+                {
+                    "method_a": a,
+                    "method_b": b,
+                    "same_problem": self.info(a).problem == self.info(b).problem,
+                    **_pair_numbers(diff),
+                }
+            )
         return out
 
     def pair_columns(self) -> tuple[str, ...]:
@@ -337,17 +438,35 @@ class Comparison:
             names, counts = np.unique(r.status, return_counts=True)
             n_cert = int(r.certified.sum())
             per = m.seconds_solving / m.problems if m.problems else float("nan")
-            out.append({"method": m.label, "directory": m.directory, "problem": m.problem, "solver": m.solver,
-                        "kind": m.kind, "role": m.role, "first_order": m.first_order, "problems": m.problems,
-                        "seconds_solving": m.seconds_solving, "seconds_per_problem": per,
-                        "problems_per_second": 1.0 / per if per and np.isfinite(per) and per > 0 else float("nan"),
-                        "n_singular": singular, "n_certified": n_cert,
-                        "certified_share": n_cert / max(1, r.certified.size - singular),
-                        "n_not_certified": int(r.certified.size - singular - n_cert),
-                        "statuses": "; ".join(f"{k} {v}" for k, v in sorted(zip(names.tolist(), counts.tolist(), strict=True),
-                                                                            key=lambda kv: -kv[1])),
-                        "fallbacks": m.fallbacks, "target_max_rel_error": _max(np.array([_target_error(*(x[g] for x in (r.force, r.target, r.certified)))
-                                                                for g in _group_masks(r)]))})
+            out.append(
+                {
+                    "method": m.label,
+                    "directory": m.directory,
+                    "problem": m.problem,
+                    "solver": m.solver,
+                    "kind": m.kind,
+                    "role": m.role,
+                    "first_order": m.first_order,
+                    "problems": m.problems,
+                    "seconds_solving": m.seconds_solving,
+                    "seconds_per_problem": per,
+                    "problems_per_second": 1.0 / per if per and np.isfinite(per) and per > 0 else float("nan"),
+                    "n_singular": singular,
+                    "n_certified": n_cert,
+                    "certified_share": n_cert / max(1, r.certified.size - singular),
+                    "n_not_certified": int(r.certified.size - singular - n_cert),
+                    "statuses": "; ".join(
+                        f"{k} {v}"
+                        for k, v in sorted(zip(names.tolist(), counts.tolist(), strict=True), key=lambda kv: -kv[1])
+                    ),
+                    "fallbacks": m.fallbacks,
+                    "target_max_rel_error": _max(
+                        np.array(
+                            [_target_error(*(x[g] for x in (r.force, r.target, r.certified))) for g in _group_masks(r)]
+                        )
+                    ),
+                }
+            )
         return out
 
 
@@ -355,10 +474,15 @@ def _pair_numbers(diff: dict[str, np.ndarray]) -> dict[str, Any]:
     """The counts and largest differences of one pair (:meth:`Comparison.differences`)."""
     n = diff["force_rel"].size
     rms = float(np.sqrt(np.mean((diff["activations_a"] - diff["activations_b"]) ** 2))) if n else float("nan")
-    return {"n_samples": int(diff["n_samples"]), "n_both_certified": n,
-            "objective_max_rel_diff": _max(diff["objective_rel"]), "force_max_rel_diff": _max(diff["force_rel"]),
-            "objective_max_abs_diff": _max(diff["objective_abs"]), "force_max_abs_diff_N": _max(diff["force_abs"]),
-            "activation_rms_diff": rms}
+    return {
+        "n_samples": int(diff["n_samples"]),
+        "n_both_certified": n,
+        "objective_max_rel_diff": _max(diff["objective_rel"]),
+        "force_max_rel_diff": _max(diff["force_rel"]),
+        "objective_max_abs_diff": _max(diff["objective_abs"]),
+        "force_max_abs_diff_N": _max(diff["force_abs"]),
+        "activation_rms_diff": rms,
+    }
 
 
 def _max(x: np.ndarray) -> float:
@@ -368,16 +492,27 @@ def _max(x: np.ndarray) -> float:
 
 def _group_masks(r: _Rows) -> list[np.ndarray]:
     """Boolean masks of the rows of each (simulation, posture, direction) group of ``r``."""
-    return [(r.simulation == s) & (r.posture == p) & (r.direction == d) for s, p, d in zip(*_group_starts(r), strict=True)]
+    return [
+        (r.simulation == s) & (r.posture == p) & (r.direction == d) for s, p, d in zip(*_group_starts(r), strict=True)
+    ]
 
 
 def _group_starts(r: _Rows):
     if r.key.size == 0:
         return [], [], []
-    change = np.concatenate([[True], (r.simulation[1:] != r.simulation[:-1]) | (r.posture[1:] != r.posture[:-1])
-                             | (r.direction[1:] != r.direction[:-1])])
-    return ([int(x) for x in r.simulation[change]], [str(x) for x in r.posture[change]],
-            [str(x) for x in r.direction[change]])
+    change = np.concatenate(
+        [
+            [True],
+            (r.simulation[1:] != r.simulation[:-1])
+            | (r.posture[1:] != r.posture[:-1])
+            | (r.direction[1:] != r.direction[:-1]),
+        ]
+    )
+    return (
+        [int(x) for x in r.simulation[change]],
+        [str(x) for x in r.posture[change]],
+        [str(x) for x in r.direction[change]],
+    )
 
 
 def _read_manifest(d: Path) -> dict[str, Any]:
@@ -385,8 +520,11 @@ def _read_manifest(d: Path) -> dict[str, Any]:
     try:
         m = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ResultsError("missing manifest.json: not a complete study results directory", file=str(path),
-                           accepted="a directory written by thumbopt study run") from None
+        raise ResultsError(
+            "missing manifest.json: not a complete study results directory",
+            file=str(path),
+            accepted="a directory written by thumbopt study run",
+        ) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ResultsError(f"cannot read the manifest ({type(exc).__name__})", file=str(path)) from None
     if not isinstance(m, dict) or not isinstance(m.get("spec"), dict):
@@ -409,8 +547,9 @@ def _labels_of(cols: dict[str, np.ndarray], n: int) -> np.ndarray:
     return cols["method"] if "method" in cols else np.full(n, "")
 
 
-def _methods_of(manifest: dict[str, Any], cols: dict[str, np.ndarray], labels: tuple[str, ...],
-                directory: str) -> list[MethodInfo]:
+def _methods_of(
+    manifest: dict[str, Any], cols: dict[str, np.ndarray], labels: tuple[str, ...], directory: str
+) -> list[MethodInfo]:
     """The methods of one directory: the manifest's ``methods`` records (older one-method results:
     the spec's problem and solver, the tasks' solving times)."""
     recorded = {m.get("label"): m for m in manifest.get("methods") or [] if isinstance(m, dict)}
@@ -425,19 +564,30 @@ def _methods_of(manifest: dict[str, Any], cols: dict[str, np.ndarray], labels: t
         rec = recorded.get(label)
         if rec is None:
             per_task = ((manifest.get("timings_s") or {}).get("per_task") or {}).values()
-            rec = {"problems": sum(int(v.get("lps", 0)) for v in per_task),
-                   "seconds_solving": sum(float(v.get("solving", 0.0)) for v in per_task)}
-        out.append(MethodInfo(label=label or default_label(problem, solver), directory=directory, problem=problem,
-                              solver=solver, kind=str(rec.get("kind", "?")), role=str(rec.get("role", "method")),
-                              first_order=bool(rec.get("first_order", is_first_order(solver))),
-                              problems=int(rec.get("problems", 0)),
-                              seconds_solving=float(rec.get("seconds_solving", float("nan"))),
-                              fallbacks=int(rec.get("fallbacks", 0))))
+            rec = {
+                "problems": sum(int(v.get("lps", 0)) for v in per_task),
+                "seconds_solving": sum(float(v.get("solving", 0.0)) for v in per_task),
+            }
+        out.append(
+            MethodInfo(
+                label=label or default_label(problem, solver),
+                directory=directory,
+                problem=problem,
+                solver=solver,
+                kind=str(rec.get("kind", "?")),
+                role=str(rec.get("role", "method")),
+                first_order=bool(rec.get("first_order", is_first_order(solver))),
+                problems=int(rec.get("problems", 0)),
+                seconds_solving=float(rec.get("seconds_solving", float("nan"))),
+                fallbacks=int(rec.get("fallbacks", 0)),
+            )
+        )
     return out
 
 
-def _rows_of(cols: dict[str, np.ndarray], label: str, muscles: tuple[str, ...], postures: list[str],
-             directions: list[str]) -> _Rows:
+def _rows_of(
+    cols: dict[str, np.ndarray], label: str, muscles: tuple[str, ...], postures: list[str], directions: list[str]
+) -> _Rows:
     n = len(cols["sample"])
     m = _labels_of(cols, n) == label
     sim = cols["simulation"][m].astype(np.int64)
@@ -456,11 +606,23 @@ def _rows_of(cols: dict[str, np.ndarray], label: str, muscles: tuple[str, ...], 
     force = cols["force_N"][m].astype(float)
     objective = cols["objective"][m].astype(float) if "objective" in cols else force
     target = cols["target_N"][m].astype(float) if "target_N" in cols else np.full(force.size, np.nan)
-    acts = np.stack([cols[f"activation_{x}"][m].astype(float) for x in muscles], axis=1) if muscles \
+    acts = (
+        np.stack([cols[f"activation_{x}"][m].astype(float) for x in muscles], axis=1)
+        if muscles
         else np.zeros((force.size, 0))
-    return _Rows(key[order], sim[order], posture[order], direction[order], objective[order], force[order],
-                 target[order], cols["certified"][m].astype(bool)[order], cols["status"][m].astype(str)[order],
-                 acts[order])
+    )
+    return _Rows(
+        key[order],
+        sim[order],
+        posture[order],
+        direction[order],
+        objective[order],
+        force[order],
+        target[order],
+        cols["certified"][m].astype(bool)[order],
+        cols["status"][m].astype(str)[order],
+        acts[order],
+    )
 
 
 def comparison_of(tables: list[tuple[str, pa.Table, dict[str, Any]]]) -> Comparison:
@@ -472,18 +634,21 @@ def comparison_of(tables: list[tuple[str, pa.Table, dict[str, Any]]]) -> Compari
     for d, _, m in tables[1:]:
         other = sampling_fingerprint_of(m)
         if not fp or other != fp:
-            raise ResultsError(f"the samples of {d} and {first_dir} are not the same draws (sampling fingerprints "
-                               f"{other} and {fp}): their methods cannot be compared sample by sample",
-                               file=str(Path(d) / "manifest.json"), key="DIR",
-                               accepted="results directories of specs with the same model, samples, seed, postures, "
-                                        "factors and sampling")
+            raise ResultsError(
+                f"the samples of {d} and {first_dir} are not the same draws (sampling fingerprints "
+                f"{other} and {fp}): their methods cannot be compared sample by sample",
+                file=str(Path(d) / "manifest.json"),
+                key="DIR",
+                accepted="results directories of specs with the same model, samples, seed, postures, "
+                "factors and sampling",
+            )
     muscles = None
     postures: list[str] = []
     directions: list[str] = []
     methods: list[MethodInfo] = []
     rows: dict[str, _Rows] = {}
     for d, table, manifest in tables:
-        ms = tuple(c[len("activation_"):] for c in table.column_names if c.startswith("activation_"))
+        ms = tuple(c[len("activation_") :] for c in table.column_names if c.startswith("activation_"))
         if muscles is None:
             muscles = ms
         elif ms != muscles:
@@ -506,8 +671,16 @@ def comparison_of(tables: list[tuple[str, pa.Table, dict[str, Any]]]) -> Compari
             methods.append(replace(info, label=name))
     primary = str((first_m.get("analysis") or {}).get("method") or "")
     names = [m.label for m in methods]
-    return Comparison(tuple(d for d, _, _ in tables), fp or "", tuple(methods), muscles or (), rows,
-                      tuple(postures), tuple(directions), primary if primary in names else names[0])
+    return Comparison(
+        tuple(d for d, _, _ in tables),
+        fp or "",
+        tuple(methods),
+        muscles or (),
+        rows,
+        tuple(postures),
+        tuple(directions),
+        primary if primary in names else names[0],
+    )
 
 
 def load_comparison(directories: list[str | Path]) -> Comparison:
@@ -518,22 +691,31 @@ def load_comparison(directories: list[str | Path]) -> Comparison:
     for d in directories:
         d = Path(d)
         if not d.is_dir():
-            raise ResultsError("not a results directory", file=str(d), key="DIR",
-                               accepted="a directory written by thumbopt study run")
+            raise ResultsError(
+                "not a results directory", file=str(d), key="DIR", accepted="a directory written by thumbopt study run"
+            )
         manifest = _read_manifest(d)
         path = d / "samples.parquet"
         try:
             names = pq.read_schema(path).names
-            table = pq.read_table(path, columns=[c for c in names if c in COMPARE_INPUT_COLUMNS
-                                                 or c.startswith("activation_")])
+            table = pq.read_table(
+                path, columns=[c for c in names if c in COMPARE_INPUT_COLUMNS or c.startswith("activation_")]
+            )
         except FileNotFoundError:
-            raise ResultsError("missing samples.parquet: not a complete study results directory", file=str(path),
-                               accepted="a directory written by thumbopt study run") from None
+            raise ResultsError(
+                "missing samples.parquet: not a complete study results directory",
+                file=str(path),
+                accepted="a directory written by thumbopt study run",
+            ) from None
         except (OSError, pa.ArrowException) as exc:
-            raise ResultsError(f"cannot read the Parquet table ({' '.join(str(exc).split()[:12])})",
-                               file=str(path)) from None
-        missing = [c for c in ("simulation", "posture", "direction", "sample", "force_N", "status", "certified")
-                   if c not in table.column_names]
+            raise ResultsError(
+                f"cannot read the Parquet table ({' '.join(str(exc).split()[:12])})", file=str(path)
+            ) from None
+        missing = [
+            c
+            for c in ("simulation", "posture", "direction", "sample", "force_N", "status", "certified")
+            if c not in table.column_names
+        ]
         if missing:
             raise ResultsError(f"missing column {missing[0]!r}", file=str(path))
         tables.append((str(d), table, manifest))

@@ -179,10 +179,19 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     C = np.where(~samples.singular[:, None, None], samples.C, 0.0)
     # All directions in one batch (per-sample direction vectors), through the problem layer's one
     # solve path: targets resolved by resolve_targets, then solve (lowering, backend, certificate).
-    data = TaskData.concatenate([
-        TaskData.build(C, output_names=samples.output_names, muscle_names=samples.muscle_names,
-                       max_force_N=samples.max_force_N, pcsa_cm2=samples.pcsa_cm2, direction=d)
-        for d in spec.directions])
+    data = TaskData.concatenate(
+        [
+            TaskData.build(
+                C,
+                output_names=samples.output_names,
+                muscle_names=samples.muscle_names,
+                max_force_N=samples.max_force_N,
+                pcsa_cm2=samples.pcsa_cm2,
+                direction=d,
+            )
+            for d in spec.directions
+        ]
+    )
     solutions: dict[str, SolutionBatch] = {}
     results = {}
     warnings: list[str] = []
@@ -201,14 +210,27 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
         warnings.extend(f"{pm.label}: {w}" for w in method_warnings)
         nan1 = np.where(ok, 1.0, np.nan)
         results[pm.label] = MethodResult(
-            label=pm.label, problem=pm.compiled.spec.name, solver=sol.solver, role=pm.method.role, kind=pm.kind,
+            label=pm.label,
+            problem=pm.compiled.spec.name,
+            solver=sol.solver,
+            role=pm.method.role,
+            kind=pm.kind,
             objective=sol.objective * nan1,
             force_along_N=np.einsum("nk,nk->n", sol.force_N, data.direction) * nan1,
-            force_N=sol.force_N * nan1[:, None], torque_Nm=sol.torque_Nm * nan1[:, None],
-            activations=sol.activations * nan1[:, None], target_N=np.where(ok, target, np.nan),
-            status=np.where(ok, sol.status.astype("<U16"), "singular"), certified=sol.is_optimal(CERTIFY_EPS) & ok,
-            primal_residual=sol.primal_residual * nan1, dual_residual=sol.dual_residual * nan1, gap=sol.gap * nan1,
-            seconds=seconds, problems=data.N, fallbacks=int(sol.fallbacks), warnings=method_warnings)
+            force_N=sol.force_N * nan1[:, None],
+            torque_Nm=sol.torque_Nm * nan1[:, None],
+            activations=sol.activations * nan1[:, None],
+            target_N=np.where(ok, target, np.nan),
+            status=np.where(ok, sol.status.astype("<U16"), "singular"),
+            certified=sol.is_optimal(CERTIFY_EPS) & ok,
+            primal_residual=sol.primal_residual * nan1,
+            dual_residual=sol.dual_residual * nan1,
+            gap=sol.gap * nan1,
+            seconds=seconds,
+            problems=data.N,
+            fallbacks=int(sol.fallbacks),
+            warnings=method_warnings,
+        )
     t_solve = time.perf_counter() - t1
     ordered = tuple(results[label] for label in plan.labels)
     fsets = None
@@ -216,16 +238,29 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
         from thumbopt.forcesets.study import task_forcesets
 
         lp = results[plan.primary]  # the maximal-force LP the summaries are about
-        lp_force = {d: np.where(lp.certified[i * N:(i + 1) * N, None], lp.force_N[i * N:(i + 1) * N], np.nan)
-                    for i, d in enumerate(spec.directions)}
+        lp_force = {
+            d: np.where(lp.certified[i * N : (i + 1) * N, None], lp.force_N[i * N : (i + 1) * N], np.nan)
+            for i, d in enumerate(spec.directions)
+        }
         fsets = task_forcesets(spec, cell, posture, samples, lp_force, model)
     return TaskResult(
         forcesets=fsets,
-        cell=cell, posture=posture, samples=samples, directions=spec.directions, methods=ordered,
-        primary=plan.primary, torque_names=tuple(solutions[plan.primary].torque_names), warnings=tuple(warnings),
-        seconds={"sampling_and_C": t_sample, "solving": t_solve, "total": time.perf_counter() - t0,
-                 "lps": N * D * len(ordered), "phases": timing.since(phases),
-                 "phases_cpu": timing.since(phases_cpu, cpu=True)},
+        cell=cell,
+        posture=posture,
+        samples=samples,
+        directions=spec.directions,
+        methods=ordered,
+        primary=plan.primary,
+        torque_names=tuple(solutions[plan.primary].torque_names),
+        warnings=tuple(warnings),
+        seconds={
+            "sampling_and_C": t_sample,
+            "solving": t_solve,
+            "total": time.perf_counter() - t0,
+            "lps": N * D * len(ordered),
+            "phases": timing.since(phases),
+            "phases_cpu": timing.since(phases_cpu, cpu=True),
+        },
         spawn_key=tuple(task_seed(spec, cell, posture).spawn_key),
     )
 
@@ -267,8 +302,9 @@ def worker_init(parent_pid: int | None = None) -> None:
             pass
     if parent_pid is not None and first_parent != parent_pid:  # the parent died before prctl
         os._exit(1)
-    threading.Thread(target=_exit_when_orphaned, args=(first_parent,), name="thumbopt-parent-watch",
-                     daemon=True).start()
+    threading.Thread(
+        target=_exit_when_orphaned, args=(first_parent,), name="thumbopt-parent-watch", daemon=True
+    ).start()
 
 
 def _exit_when_orphaned(parent: int) -> None:
@@ -290,19 +326,18 @@ def check_executor(executor: str, workers: int, scheduler: str | None) -> str:
     if executor not in EXECUTORS:
         raise InputError(f"unknown executor {executor!r}", key="--executor", accepted=EXECUTORS)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise InputError(f"the worker count must be an integer >= 1, got {workers!r}", key="--workers",
-                         accepted=">= 1")
+        raise InputError(f"the worker count must be an integer >= 1, got {workers!r}", key="--workers", accepted=">= 1")
     if executor == "inprocess" and workers > 1:
         executor = "process"
     if executor == "dask":
         if not scheduler:
-            raise InputError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)",
-                             key="--scheduler")
+            raise InputError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)", key="--scheduler")
         try:
             import dask.distributed  # noqa: F401
         except ImportError as exc:
-            raise InputError(f"dask.distributed is not installed ({exc}); pip install 'thumbopt[dask]'",
-                             key="--executor") from None
+            raise InputError(
+                f"dask.distributed is not installed ({exc}); pip install 'thumbopt[dask]'", key="--executor"
+            ) from None
     return executor
 
 
@@ -335,8 +370,9 @@ def execute(
             on_result(run_task(spec, cell, posture))
         return
     if executor == "process":
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(), initializer=worker_init,
-                                 initargs=(os.getpid(),)) as pool:
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=_pool_context(), initializer=worker_init, initargs=(os.getpid(),)
+        ) as pool:
             pending = {pool.submit(run_task, spec, c, p) for c, p in tasks}
             try:
                 while pending:

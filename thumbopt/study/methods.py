@@ -87,8 +87,13 @@ class Method:
         return is_first_order(self.solver)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"label": self.label, "problem": self.problem, "solver": self.solver, "options": dict(self.options),
-                "role": self.role}
+        return {
+            "label": self.label,
+            "problem": self.problem,
+            "solver": self.solver,
+            "options": dict(self.options),
+            "role": self.role,
+        }
 
 
 def default_label(problem_name: str, solver: str) -> str:
@@ -97,7 +102,9 @@ def default_label(problem_name: str, solver: str) -> str:
 
 def _table_lines(text: str, name: str) -> list[int]:
     """1-based line numbers of each ``[[name]]`` header in ``text``."""
-    return [text.count("\n", 0, m.start()) + 1 for m in re.finditer(rf"^\s*\[\[\s*{re.escape(name)}\s*\]\]", text, re.M)]
+    return [
+        text.count("\n", 0, m.start()) + 1 for m in re.finditer(rf"^\s*\[\[\s*{re.escape(name)}\s*\]\]", text, re.M)
+    ]
 
 
 def _key_line(text: str, start: int | None, key: str) -> int | None:
@@ -131,8 +138,11 @@ def parse_methods(value: Any, *, file: str, text: str, base: Path, default_solve
         return SpecError(msg, file=file, key=where, line=line, accepted=accepted)
 
     if not isinstance(value, list) or not value or not all(isinstance(v, dict) for v in value):
-        raise err("expected an array of tables ([[methods]] with problem and solver)", None,
-                  accepted="[[methods]] tables with problem = \"...\", solver = \"...\"")
+        raise err(
+            "expected an array of tables ([[methods]] with problem and solver)",
+            None,
+            accepted='[[methods]] tables with problem = "...", solver = "..."',
+        )
     if len(value) > MAX_METHODS:
         raise err(f"{len(value)} methods is above the limit of {MAX_METHODS}", None, accepted=f"1..{MAX_METHODS}")
     out: list[Method] = []
@@ -142,8 +152,12 @@ def parse_methods(value: Any, *, file: str, text: str, base: Path, default_solve
                 raise err(f"unknown key {k!r}", i, k, accepted=METHOD_KEYS)
         rel = table.get("problem")
         if not isinstance(rel, str) or not rel.strip():
-            raise err("missing or empty problem (the path of a problem spec, relative to the study spec)", i,
-                      "problem" if "problem" in table else None, accepted="a path such as \"../problems/max_force.toml\"")
+            raise err(
+                "missing or empty problem (the path of a problem spec, relative to the study spec)",
+                i,
+                "problem" if "problem" in table else None,
+                accepted='a path such as "../problems/max_force.toml"',
+            )
         path = Path(rel) if Path(rel).is_absolute() else (base / rel).resolve()
         if not path.is_file():
             raise err(f"problem spec not found: {rel} (resolved to {path})", i, "problem")
@@ -153,22 +167,39 @@ def parse_methods(value: Any, *, file: str, text: str, base: Path, default_solve
             raise err(f"expected a solver name, got {solver!r}", i, "solver")
         options = table.get("options", {})
         if not isinstance(options, dict):
-            raise err(f"expected a table of backend options, got {type(options).__name__}", i, "options",
-                      accepted="options = { name = value, ... }")
+            raise err(
+                f"expected a table of backend options, got {type(options).__name__}",
+                i,
+                "options",
+                accepted="options = { name = value, ... }",
+            )
         for k, v in options.items():
             if not isinstance(v, (bool, int, float, str)):
-                raise err(f"option {k!r}: expected a number, a string or a boolean, got {type(v).__name__}", i,
-                          "options")
+                raise err(
+                    f"option {k!r}: expected a number, a string or a boolean, got {type(v).__name__}", i, "options"
+                )
         label = table.get("label", default_label(problem.name, solver))
         if not isinstance(label, str) or not label.strip() or not label.isprintable() or len(label) > MAX_LABEL:
             raise err(f"a label is one printable line of 1 to {MAX_LABEL} characters, got {label!r}", i, "label")
         if any(m.label == label for m in out):
-            raise err(f"two methods are labelled {label!r}: give each a different label", i,
-                      "label" if "label" in table else None, accepted="unique labels")
+            raise err(
+                f"two methods are labelled {label!r}: give each a different label",
+                i,
+                "label" if "label" in table else None,
+                accepted="unique labels",
+            )
         start = starts[i] if i < len(starts) else None
         lines = tuple((k, ln) for k in METHOD_KEYS if (ln := _key_line(text, start, k)) is not None)
-        out.append(Method(label=label, problem=str(path), solver=solver, options=tuple(sorted(options.items())),
-                          key=f"methods[{i}]", lines=lines))
+        out.append(
+            Method(
+                label=label,
+                problem=str(path),
+                solver=solver,
+                options=tuple(sorted(options.items())),
+                key=f"methods[{i}]",
+                lines=lines,
+            )
+        )
     return tuple(out)
 
 
@@ -219,8 +250,9 @@ def _problem_spec(path: str):
     return load_spec(path)
 
 
-def method_plan(methods: tuple[Method, ...], output_names: tuple[str, ...], muscle_names: tuple[str, ...]
-                ) -> MethodPlan:
+def method_plan(
+    methods: tuple[Method, ...], output_names: tuple[str, ...], muscle_names: tuple[str, ...]
+) -> MethodPlan:
     """The methods of a task with these outputs and muscles, compiled, with the references their
     fraction targets need (listed ones reused, missing ones added with role ``reference``)."""
     from thumbopt.problems import FractionOfMax, compile_problem, reference_solver
@@ -237,12 +269,21 @@ def method_plan(methods: tuple[Method, ...], output_names: tuple[str, ...], musc
             ref_c = compile_problem(target.reference, output_names, muscle_names)
             solver = reference_solver(ref_c)
             reference_solvers[target.reference.name] = solver
-            match = next((x for x in all_methods if x.solver == solver and not x.options
-                          and compiled[x.label].spec == target.reference), None)
+            match = next(
+                (
+                    x
+                    for x in all_methods
+                    if x.solver == solver and not x.options and compiled[x.label].spec == target.reference
+                ),
+                None,
+            )
             if match is None:
                 if not target.reference.file:
-                    raise SpecError(f"the reference {target.reference.name!r} of target {name!r} has no file",
-                                    file=m.problem, key=f"targets.{name}")
+                    raise SpecError(
+                        f"the reference {target.reference.name!r} of target {name!r} has no file",
+                        file=m.problem,
+                        key=f"targets.{name}",
+                    )
                 label = default_label(target.reference.name, solver)
                 while any(x.label == label for x in all_methods):
                     label += " (reference)"
@@ -267,8 +308,9 @@ def primary_method(planned) -> str:
     return planned[0].label
 
 
-def check_methods(methods: tuple[Method, ...], shapes: list[tuple[tuple[str, ...], tuple[str, ...]]], *,
-                  file: str) -> None:
+def check_methods(
+    methods: tuple[Method, ...], shapes: list[tuple[tuple[str, ...], tuple[str, ...]]], *, file: str
+) -> None:
     """Refuse, before any work, what cannot run: an unknown solver, options the backend does not
     take, a problem that does not compile for the study's outputs, a solver that cannot solve its
     problem, a reference no backend can solve. ``shapes``: the (output names, muscle names) of the
@@ -277,16 +319,19 @@ def check_methods(methods: tuple[Method, ...], shapes: list[tuple[tuple[str, ...
     from thumbopt.solvers import available_backends, get_backend
 
     for m in methods:
+
         def err(msg: str, key: str, accepted=None, m=m) -> SpecError:
             on_command_line = m.key.startswith("--") and key == "solver"
-            return SpecError(msg, file=None if on_command_line else file, key=m.key_of(key), line=m.line_of(key),
-                             accepted=accepted)
+            return SpecError(
+                msg, file=None if on_command_line else file, key=m.key_of(key), line=m.line_of(key), accepted=accepted
+            )
 
         try:
             backend = get_backend(m.solver, **m.options_dict)
         except SolverError:
-            raise err(f"unknown or unavailable solver backend {m.solver!r}", "solver",
-                      accepted=available_backends()) from None
+            raise err(
+                f"unknown or unavailable solver backend {m.solver!r}", "solver", accepted=available_backends()
+            ) from None
         except TypeError as exc:
             raise err(f"solver {m.solver!r} does not take these options: {exc}", "options") from None
         for outputs, muscles in shapes:
@@ -294,8 +339,11 @@ def check_methods(methods: tuple[Method, ...], shapes: list[tuple[tuple[str, ...
             reason = unsupported_reason(backend, compiled)
             if reason is not None:
                 able = [name for name in available_backends() if _can_solve(name, compiled)]
-                raise err(f"backend {m.solver!r} cannot solve {compiled.spec.name!r} ({compiled.kind}): {reason}",
-                          "solver", accepted=able)
+                raise err(
+                    f"backend {m.solver!r} cannot solve {compiled.spec.name!r} ({compiled.kind}): {reason}",
+                    "solver",
+                    accepted=able,
+                )
     for outputs, muscles in shapes:
         try:
             method_plan(methods, outputs, muscles)

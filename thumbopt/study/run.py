@@ -41,10 +41,16 @@ from thumbopt.study.store import ResultsStore, atomic_write_text
 from thumbopt.study.validity import filter_of_spec
 
 PACKAGES = ("numpy", "scipy", "cvxpy", "highspy", "clarabel", "osqp", "pyarrow", "matplotlib", "dask", "distributed")
-DATA_FILES = ("holzbaur2005_thumb.toml", "smutz_1998_moment_arms.csv", "muscle_parameters.csv",
-              "valero_cuevas_2003_subject_forces.csv", "valero_cuevas_2003_kinematic_params.csv",
-              "wohlman_2013_table3.csv", "pearlman_2004_endpoint_forces.csv",
-              "valero_cuevas_2003_simulation_results.csv")
+DATA_FILES = (
+    "holzbaur2005_thumb.toml",
+    "smutz_1998_moment_arms.csv",
+    "muscle_parameters.csv",
+    "valero_cuevas_2003_subject_forces.csv",
+    "valero_cuevas_2003_kinematic_params.csv",
+    "wohlman_2013_table3.csv",
+    "pearlman_2004_endpoint_forces.csv",
+    "valero_cuevas_2003_simulation_results.csv",
+)
 
 
 class _Progress:
@@ -95,8 +101,10 @@ def _data_sources(spec: StudySpec) -> dict[str, Any]:
 
 
 #: How a study with several methods picks the one its summaries, Table 3 and factor effects are about.
-PRIMARY_RULE = ("the first method (listed order, then added references) whose problem maximizes and has no "
-                "targets (a maximal-force problem, as the seed's LP); else the first listed method")
+PRIMARY_RULE = (
+    "the first method (listed order, then added references) whose problem maximizes and has no "
+    "targets (a maximal-force problem, as the seed's LP); else the first listed method"
+)
 
 
 def _methods_record(plan, meta: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
@@ -112,14 +120,23 @@ def _methods_record(plan, meta: dict[str, dict[str, Any]]) -> list[dict[str, Any
                 statuses[k] = statuses.get(k, 0) + int(n)
         problems = sum(int(r["problems"]) for r in rec)
         seconds = sum(float(r["seconds"]) for r in rec)
-        out.append(dict(pm.method.to_dict(), problem_name=pm.compiled.spec.name, kind=pm.kind,
-                        first_order=pm.method.first_order, primary=label == plan.primary,
-                        references={name: ref for name, ref in pm.references},
-                        problems=problems, seconds_solving=seconds,
-                        seconds_per_problem=seconds / problems if problems else float("nan"),
-                        n_certified=sum(int(r["n_certified"]) for r in rec), statuses=statuses,
-                        fallbacks=sum(int(r["fallbacks"]) for r in rec),
-                        warnings=sorted({w for r in rec for w in r["warnings"]})))
+        out.append(
+            dict(
+                pm.method.to_dict(),
+                problem_name=pm.compiled.spec.name,
+                kind=pm.kind,
+                first_order=pm.method.first_order,
+                primary=label == plan.primary,
+                references={name: ref for name, ref in pm.references},
+                problems=problems,
+                seconds_solving=seconds,
+                seconds_per_problem=seconds / problems if problems else float("nan"),
+                n_certified=sum(int(r["n_certified"]) for r in rec),
+                statuses=statuses,
+                fallbacks=sum(int(r["fallbacks"]) for r in rec),
+                warnings=sorted({w for r in rec for w in r["warnings"]}),
+            )
+        )
     return out
 
 
@@ -187,12 +204,23 @@ def run_study(
                 bar.close()
             wall = time.perf_counter() - t0
             try:
-                return _finish(spec, store, wall=wall, tasks_run=len(todo), executor=executor, workers=workers,
-                               scheduler=scheduler, resume=resume)
+                return _finish(
+                    spec,
+                    store,
+                    wall=wall,
+                    tasks_run=len(todo),
+                    executor=executor,
+                    workers=workers,
+                    scheduler=scheduler,
+                    resume=resume,
+                )
             except OSError as exc:
-                raise ResultsError(f"cannot write the study's outputs: {os_error_words(exc)}; every task is stored: "
-                                   "free space and run the same command with --resume to write them",
-                                   file=str(exc.filename or out_dir), key="--resume") from None
+                raise ResultsError(
+                    f"cannot write the study's outputs: {os_error_words(exc)}; every task is stored: "
+                    "free space and run the same command with --resume to write them",
+                    file=str(exc.filename or out_dir),
+                    key="--resume",
+                ) from None
     finally:
         if client is not None:
             client.close()
@@ -219,24 +247,37 @@ def check_memory(spec: StudySpec, executor: str, workers: int, tasks: int) -> No
         return
     at_once = min(workers, tasks) if executor == "process" else 1
     forked = "fork" in multiprocessing.get_all_start_methods()
-    need = limits.study_memory_bytes(spec.samples, at_once, workers=at_once if executor == "process" else 0,
-                                     forked=forked)
+    need = limits.study_memory_bytes(
+        spec.samples, at_once, workers=at_once if executor == "process" else 0, forked=forked
+    )
     have = limits.available_memory_bytes()
     if have is not None and need > have:
         per = f"{at_once} tasks at once (--workers {workers})" if at_once > 1 else "one task at a time"
         raise InputError(
             f"{spec.samples} samples per task need about {_size(need)} ({per}, about "
             f"{limits.STUDY_BYTES_PER_SAMPLE // 1000} kB per sample at a task's peak); this machine has "
-            f"{_size(have)} available", file=spec.key_of("samples")[0], key=spec.key_of("samples")[1],
-            accepted="fewer samples or fewer --workers")
+            f"{_size(have)} available",
+            file=spec.key_of("samples")[0],
+            key=spec.key_of("samples")[1],
+            accepted="fewer samples or fewer --workers",
+        )
 
 
 def _size(n: int) -> str:
     return f"{n / 2**30:.1f} GiB" if n >= 2**30 else f"{n / 2**20:.0f} MiB"
 
 
-def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int, executor: str, workers: int,
-            scheduler: str | None, resume: bool) -> Summary:
+def _finish(
+    spec: StudySpec,
+    store: ResultsStore,
+    *,
+    wall: float,
+    tasks_run: int,
+    executor: str,
+    workers: int,
+    scheduler: str | None,
+    resume: bool,
+) -> Summary:
     """samples.parquet, summary.csv, table3.csv, methods_summary.csv and manifest.json from the
     stored tasks (the summaries of the method Table 3 is about)."""
     from thumbopt.solvers import registered_backends
@@ -246,9 +287,16 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
     with timing.phase("storage"):
         table = store.assemble(wait=False)  # samples.parquet is written by a thread while the summaries are made
         forcesets = store.assemble_forcesets()
-    summary = summarize(method_rows(table, plan.primary), directions=spec.directions, postures=spec.postures,
-                        last_fraction=spec.last_fraction, tolerance=spec.tolerance, human=spec.human,
-                        published=spec.published, sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)))
+    summary = summarize(
+        method_rows(table, plan.primary),
+        directions=spec.directions,
+        postures=spec.postures,
+        last_fraction=spec.last_fraction,
+        tolerance=spec.tolerance,
+        human=spec.human,
+        published=spec.published,
+        sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)),
+    )
     d = store.dir
     atomic_write_text(d / "summary.csv", write_csv(summary.rows, SUMMARY_COLUMNS))
     atomic_write_text(d / "table3.csv", write_csv(summary.table3, TABLE3_COLUMNS))
@@ -270,41 +318,75 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
         "methods": _methods_record(plan, meta),
         "versions": _versions(),
         "machine": machine_info(),
-        "seeds": {"seed": spec.seed, "streams": {k: v["spawn_key"] for k, v in meta.items()},
-                  "scheme": "numpy SeedSequence(seed, spawn_key=(simulation, posture index)), PCG64"},
-        "solver": {"name": plan[plan.primary].method.solver,
-                   "solved_by": sorted({str(v.get("solver")) for v in meta.values()}),
-                   "registered": list(registered_backends()), "reference_solvers": plan.reference_solvers,
-                   "fallbacks": sum(v["fallbacks"] for v in meta.values()),
-                   "fallbacks_per_task": {k: v["fallbacks"] for k, v in meta.items()},
-                   "warnings": sorted({w for v in meta.values() for w in v["warnings"]})},
-        "timings_s": {"this_run_wall": wall, "tasks_run_now": tasks_run,
-                      "per_task": {k: v["seconds"] for k, v in meta.items()}},
-        "executor": {"kind": executor, "workers": workers, "scheduler": scheduler, "resumed": resume,
-                     "rerun_on_resume": store.notes},
+        "seeds": {
+            "seed": spec.seed,
+            "streams": {k: v["spawn_key"] for k, v in meta.items()},
+            "scheme": "numpy SeedSequence(seed, spawn_key=(simulation, posture index)), PCG64",
+        },
+        "solver": {
+            "name": plan[plan.primary].method.solver,
+            "solved_by": sorted({str(v.get("solver")) for v in meta.values()}),
+            "registered": list(registered_backends()),
+            "reference_solvers": plan.reference_solvers,
+            "fallbacks": sum(v["fallbacks"] for v in meta.values()),
+            "fallbacks_per_task": {k: v["fallbacks"] for k, v in meta.items()},
+            "warnings": sorted({w for v in meta.values() for w in v["warnings"]}),
+        },
+        "timings_s": {
+            "this_run_wall": wall,
+            "tasks_run_now": tasks_run,
+            "per_task": {k: v["seconds"] for k, v in meta.items()},
+        },
+        "executor": {
+            "kind": executor,
+            "workers": workers,
+            "scheduler": scheduler,
+            "resumed": resume,
+            "rerun_on_resume": store.notes,
+        },
         "sampling": {k: v["notes"] for k, v in meta.items()},
-        "model": {"name": mspec.name, "source": mspec.source, "moment_arms_of_muscles": intrinsic_paths,
-                  "notes": list(mspec.notes)},
+        "model": {
+            "name": mspec.name,
+            "source": mspec.source,
+            "moment_arms_of_muscles": intrinsic_paths,
+            "notes": list(mspec.notes),
+        },
         "data_sources": dict(_data_sources(spec), problem_files=store.inputs.get("problem_files", {})),
         "assumptions": as_records(),
-        "convergence": {"criterion": f"mean of the last {spec.last_fraction:.0%} of certified samples within "
-                                     f"{spec.tolerance:.0%} of the final mean", "all_converged": summary.all_converged(),
-                        "failed": [f"sim{r['simulation']} {r['posture']} {r['direction']}" for r in summary.rows
-                                   if not r["converged"]],
-                        "running_mean_criterion": "the running mean within the tolerance of the final mean over the "
-                                                  "last fraction of samples (Valero-Cuevas 2003's wording)",
-                        "running_mean_failed": [f"sim{r['simulation']} {r['posture']} {r['direction']}"
-                                                for r in summary.rows if not r["running_mean_converged"]],
-                        "same_in_every_sample": [f"sim{r['simulation']} {r['posture']} {r['direction']}"
-                                                 for r in summary.rows if constant_mean(r)],
-                        "undefined": [f"sim{r['simulation']} {r['posture']} {r['direction']}" for r in summary.rows
-                                      if math.isnan(r["convergence_error"])]},
+        "convergence": {
+            "criterion": f"mean of the last {spec.last_fraction:.0%} of certified samples within "
+            f"{spec.tolerance:.0%} of the final mean",
+            "all_converged": summary.all_converged(),
+            "failed": [
+                f"sim{r['simulation']} {r['posture']} {r['direction']}" for r in summary.rows if not r["converged"]
+            ],
+            "running_mean_criterion": "the running mean within the tolerance of the final mean over the "
+            "last fraction of samples (Valero-Cuevas 2003's wording)",
+            "running_mean_failed": [
+                f"sim{r['simulation']} {r['posture']} {r['direction']}"
+                for r in summary.rows
+                if not r["running_mean_converged"]
+            ],
+            "same_in_every_sample": [
+                f"sim{r['simulation']} {r['posture']} {r['direction']}" for r in summary.rows if constant_mean(r)
+            ],
+            "undefined": [
+                f"sim{r['simulation']} {r['posture']} {r['direction']}"
+                for r in summary.rows
+                if math.isnan(r["convergence_error"])
+            ],
+        },
         "factor_effects": summary.factor_effects,
-        "analysis": {"method": plan.primary, "method_rule": PRIMARY_RULE,
-                     "sample_set": summary.sample_set, "headline": summary.headline,
-                     "samples_averaged": {f"sim{r['simulation']}_{r['posture']}": {"n_samples": r["n_samples"],
-                                                                                  "n_valid": r["n_valid"]}
-                                          for r in summary.table3}},
+        "analysis": {
+            "method": plan.primary,
+            "method_rule": PRIMARY_RULE,
+            "sample_set": summary.sample_set,
+            "headline": summary.headline,
+            "samples_averaged": {
+                f"sim{r['simulation']}_{r['posture']}": {"n_samples": r["n_samples"], "n_valid": r["n_valid"]}
+                for r in summary.table3
+            },
+        },
         "outputs": ["samples.parquet", "summary.csv", "table3.csv", "methods_summary.csv", "manifest.json"],
     }
     if forcesets is not None:
@@ -312,6 +394,9 @@ def _finish(spec: StudySpec, store: ResultsStore, *, wall: float, tasks_run: int
         manifest["outputs"] += forcesets["outputs"]
     atomic_write_text(d / "manifest.json", json.dumps(manifest, indent=2, default=float))
     now = timing.clock()  # summaries: the time of _finish that is not storage
-    timing.add("summaries", now[0] - start[0] - timing.since(at_start).get("storage", 0.0),
-               now[1] - start[1] - timing.since(at_start_cpu, cpu=True).get("storage", 0.0))
+    timing.add(
+        "summaries",
+        now[0] - start[0] - timing.since(at_start).get("storage", 0.0),
+        now[1] - start[1] - timing.since(at_start_cpu, cpu=True).get("storage", 0.0),
+    )
     return summary

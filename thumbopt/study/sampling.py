@@ -179,9 +179,13 @@ class BaseVariates:
     def nominal(dists: TaskDistributions, N: int) -> BaseVariates:
         """Every variate 0 (every parameter at its mean), hood fractions nominal."""
         nm = len(dists.muscles)
-        return BaseVariates(np.zeros((N, len(dists.angle_dofs))), np.zeros((N, 5, nm)), np.zeros((N, nm)),
-                            None if dists.bone_mean_m is None else np.zeros((N, 3)),
-                            None if dists.hood_nominal is None else np.zeros((N, nm)))
+        return BaseVariates(
+            np.zeros((N, len(dists.angle_dofs))),
+            np.zeros((N, 5, nm)),
+            np.zeros((N, nm)),
+            None if dists.bone_mean_m is None else np.zeros((N, 3)),
+            None if dists.hood_nominal is None else np.zeros((N, nm)),
+        )
 
 
 def task_seed(spec: StudySpec, cell: Cell, posture: str) -> np.random.SeedSequence:
@@ -240,8 +244,9 @@ def smutz_table(posture: str, muscles: tuple[str, ...]) -> tuple[np.ndarray, np.
     return mean, sd
 
 
-def task_distributions(spec: StudySpec, cell: Cell, posture: str, model: ThumbModel, *,
-                       hood_half_width: float = 0.0) -> TaskDistributions:
+def task_distributions(
+    spec: StudySpec, cell: Cell, posture: str, model: ThumbModel, *, hood_half_width: float = 0.0
+) -> TaskDistributions:
     """The distributions of (cell, posture)'s parameters under ``spec`` (see the module docstring).
 
     ``hood_half_width`` > 0 makes the extensor-hood fractions parameters (sensitivity designs);
@@ -259,29 +264,58 @@ def task_distributions(spec: StudySpec, cell: Cell, posture: str, model: ThumbMo
     lit_mean, lit_sd = smutz_table(posture, muscles)
     pcsa_mean, pcsa_sd = literature.pcsa_cm2(muscles)
     pcsa_sd = pcsa_sd * (1.0 if "max_forces" in vary else 0.0)
-    common: dict[str, Any] = dict(cell=cell, posture=posture, muscles=muscles, distribution=spec.distribution,
-                  truncation=spec.truncation, moment_arm_scale=1.0 if "moment_arms" in vary else 0.0,
-                  moment_arm_mean_m=lit_mean, moment_arm_sd_m=lit_sd, pcsa_mean_cm2=pcsa_mean, pcsa_sd_cm2=pcsa_sd,
-                  holzbaur_dofs=h_dofs, hood_half_width=float(hood_half_width), orthogonal=spec.orthogonal)
+    common: dict[str, Any] = dict(
+        cell=cell,
+        posture=posture,
+        muscles=muscles,
+        distribution=spec.distribution,
+        truncation=spec.truncation,
+        moment_arm_scale=1.0 if "moment_arms" in vary else 0.0,
+        moment_arm_mean_m=lit_mean,
+        moment_arm_sd_m=lit_sd,
+        pcsa_mean_cm2=pcsa_mean,
+        pcsa_sd_cm2=pcsa_sd,
+        holzbaur_dofs=h_dofs,
+        hood_half_width=float(hood_half_width),
+        orthogonal=spec.orthogonal,
+    )
     if hood_half_width > 0 and (cell.kinematics == "experimental" or spec.orthogonal.hood == "linear"):
         fractions = hood_fractions()
         common["hood_nominal"] = np.array([fractions.get(HOOD_ALIAS.get(m, m), 0.0) for m in muscles])
     if cell.kinematics == "experimental":
-        return TaskDistributions(coordinate_names=model.coordinate_names, angle_dofs=h_dofs, angle_mean_deg=h_mean,
-                                 angle_sd_deg=h_sd, angle_lo_deg=h_lo, angle_hi_deg=h_hi, bone_mean_m=None,
-                                 bone_sd_m=None, **common)
+        return TaskDistributions(
+            coordinate_names=model.coordinate_names,
+            angle_dofs=h_dofs,
+            angle_mean_deg=h_mean,
+            angle_sd_deg=h_sd,
+            angle_lo_deg=h_lo,
+            angle_hi_deg=h_hi,
+            bone_mean_m=None,
+            bone_sd_m=None,
+            **common,
+        )
     o_mean, _ = posture_deg(posture)
     bl_mean, bl_sd = bone_lengths_m()
     holzbaur: dict[str, Any] = {}
     if cell.moment_arms == "model":
-        holzbaur = dict(holzbaur_angle_mean_deg=h_mean, holzbaur_angle_sd_deg=h_sd, holzbaur_angle_lo_deg=h_lo,
-                        holzbaur_angle_hi_deg=h_hi)
+        holzbaur = dict(
+            holzbaur_angle_mean_deg=h_mean,
+            holzbaur_angle_sd_deg=h_sd,
+            holzbaur_angle_lo_deg=h_lo,
+            holzbaur_angle_hi_deg=h_hi,
+        )
     return TaskDistributions(
-        coordinate_names=ORTHOGONAL_COORDINATES, angle_dofs=ANATOMICAL_DOFS, angle_mean_deg=o_mean,
+        coordinate_names=ORTHOGONAL_COORDINATES,
+        angle_dofs=ANATOMICAL_DOFS,
+        angle_mean_deg=o_mean,
         angle_sd_deg=sd_anat,
         angle_lo_deg=np.array([ranges_h.get(d, (-np.inf, np.inf))[0] for d in ANATOMICAL_DOFS]),
         angle_hi_deg=np.array([ranges_h.get(d, (-np.inf, np.inf))[1] for d in ANATOMICAL_DOFS]),
-        bone_mean_m=bl_mean, bone_sd_m=bl_sd * (1.0 if "bone_lengths" in spec.vary else 0.0), **holzbaur, **common)
+        bone_mean_m=bl_mean,
+        bone_sd_m=bl_sd * (1.0 if "bone_lengths" in spec.vary else 0.0),
+        **holzbaur,
+        **common,
+    )
 
 
 def draw_variates(dists: TaskDistributions, rng: np.random.Generator, N: int) -> BaseVariates:
@@ -289,16 +323,19 @@ def draw_variates(dists: TaskDistributions, rng: np.random.Generator, N: int) ->
     arms, PCSA, bone lengths); truncation by resampling draws from the same stream."""
     dist, trunc = dists.distribution, dists.truncation
     nm = len(dists.muscles)
-    z_q, redrawn = _truncated_variates(rng, dists.angle_mean_deg, dists.angle_sd_deg, dists.angle_lo_deg,
-                                       dists.angle_hi_deg, N, dist, trunc)
+    z_q, redrawn = _truncated_variates(
+        rng, dists.angle_mean_deg, dists.angle_sd_deg, dists.angle_lo_deg, dists.angle_hi_deg, N, dist, trunc
+    )
     z_r = _draw(rng, (N, 5, nm), dist)
     floor = np.full(nm, POSITIVE_FLOOR)
-    z_p, _ = _truncated_variates(rng, dists.pcsa_mean_cm2, dists.pcsa_sd_cm2, floor, np.full(nm, np.inf), N, dist,
-                                 "resample")
+    z_p, _ = _truncated_variates(
+        rng, dists.pcsa_mean_cm2, dists.pcsa_sd_cm2, floor, np.full(nm, np.inf), N, dist, "resample"
+    )
     z_b = None
     if dists.bone_mean_m is not None:
-        z_b, _ = _truncated_variates(rng, dists.bone_mean_m, dists.bone_sd_m, np.full(3, POSITIVE_FLOOR),
-                                     np.full(3, np.inf), N, dist, "resample")
+        z_b, _ = _truncated_variates(
+            rng, dists.bone_mean_m, dists.bone_sd_m, np.full(3, POSITIVE_FLOOR), np.full(3, np.inf), N, dist, "resample"
+        )
     return BaseVariates(z_q, z_r, z_p, z_b, joint_angle_redraws=redrawn)
 
 
@@ -315,7 +352,9 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
     sign_h = model.anatomical_sign
     h_dofs = dists.holzbaur_dofs
     anat = np.clip(dists.angle_mean_deg + dists.angle_sd_deg * v.joint_angles, dists.angle_lo_deg, dists.angle_hi_deg)
-    notes["joint_angle_mean_anatomical_deg"] = dict(zip(dists.angle_dofs, anat.mean(axis=0).round(3).tolist(), strict=True))
+    notes["joint_angle_mean_anatomical_deg"] = dict(
+        zip(dists.angle_dofs, anat.mean(axis=0).round(3).tolist(), strict=True)
+    )
     if cell.kinematics == "experimental":
         q = np.radians(anat) * sign_h
         q_h = q
@@ -325,9 +364,11 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
         if cell.moment_arms == "model":
             o_mean, sd_anat = dists.angle_mean_deg, dists.angle_sd_deg
             z = (anat - o_mean) / np.where(sd_anat > 0, sd_anat, 1.0)  # the same draws, on the Holzbaur posture
-            h_anat = np.clip(dists.holzbaur_angle_mean_deg
-                             + dists.holzbaur_angle_sd_deg * z[:, [ANAT_INDEX[d] for d in h_dofs]],
-                             dists.holzbaur_angle_lo_deg, dists.holzbaur_angle_hi_deg)
+            h_anat = np.clip(
+                dists.holzbaur_angle_mean_deg + dists.holzbaur_angle_sd_deg * z[:, [ANAT_INDEX[d] for d in h_dofs]],
+                dists.holzbaur_angle_lo_deg,
+                dists.holzbaur_angle_hi_deg,
+            )
             q_h = np.radians(h_anat) * sign_h
     notes["joint_angle_redraws"] = int(v.joint_angle_redraws)
     notes["joint_angle_truncation"] = dists.truncation
@@ -380,8 +421,25 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
     notes["jacobian_condition_median"] = float(f"{np.median(cond):.4g}")
     notes["jacobian_condition_max"] = float(f"{np.max(cond):.4g}")
     timing.add_since("c_matrix", c_start)
-    return TaskSamples(cell, posture, tuple(dists.coordinate_names), tuple(out_names), muscles, q, q_h, R, F, pcsa,
-                       bones, C, singular, tuple(dists.angle_dofs), anat, notes, cond)
+    return TaskSamples(
+        cell,
+        posture,
+        tuple(dists.coordinate_names),
+        tuple(out_names),
+        muscles,
+        q,
+        q_h,
+        R,
+        F,
+        pcsa,
+        bones,
+        C,
+        singular,
+        tuple(dists.angle_dofs),
+        anat,
+        notes,
+        cond,
+    )
 
 
 def _with_hood(R: np.ndarray, dists: TaskDistributions, v: BaseVariates, ip_row: int | None) -> np.ndarray:

@@ -95,8 +95,12 @@ class OrthogonalOptions:
 
     def model_options(self) -> dict[str, Any]:
         """Keyword arguments of :class:`~thumbopt.model.orthogonal.OrthogonalThumbModel`."""
-        return {"torque_components": self.torque_components, "cmc_order": self.cmc_order,
-                "mp_order": self.mp_order, "abduction_moves_tip": self.abduction_moves_tip}
+        return {
+            "torque_components": self.torque_components,
+            "cmc_order": self.cmc_order,
+            "mp_order": self.mp_order,
+            "abduction_moves_tip": self.abduction_moves_tip,
+        }
 
 
 @dataclass(frozen=True)
@@ -147,6 +151,7 @@ class StudySpec:
     def key_of(self, key: str) -> tuple[str | None, str]:
         """``(file, key)`` an error about ``key`` names: the option if it was overridden."""
         return (None, f"--{key}") if key in self.overridden else (self.path, key)
+
     #: thumbopt.forcesets.study.ForceSetOptions when the spec has a [forcesets] table (or
     #: ``--forcesets``): per-sample feasible-set summaries are stored beside the LPs.
     forcesets: Any = None
@@ -158,8 +163,14 @@ class StudySpec:
             return self.methods
         from thumbopt.problems import load_spec
 
-        return (Method(default_label(load_spec(self.problem).name, self.solver), self.problem, self.solver,
-                       key="--solver" if "solver" in self.overridden else ""),)
+        return (
+            Method(
+                default_label(load_spec(self.problem).name, self.solver),
+                self.problem,
+                self.solver,
+                key="--solver" if "solver" in self.overridden else "",
+            ),
+        )
 
     @property
     def cells(self) -> tuple[Cell, ...]:
@@ -170,8 +181,9 @@ class StudySpec:
         """(cell, posture) pairs: the unit of work, of random streams and of stored results."""
         return tuple((c, p) for c in self.cells for p in self.postures)
 
-    def with_overrides(self, *, samples: int | None = None, solver: str | None = None,
-                       forcesets: bool = False) -> StudySpec:
+    def with_overrides(
+        self, *, samples: int | None = None, solver: str | None = None, forcesets: bool = False
+    ) -> StudySpec:
         """The spec with ``--samples`` / ``--solver`` given on the command line (checked as the spec's keys)
         and, with ``forcesets``, the [forcesets] option (its defaults) when the spec has none."""
         out = self
@@ -188,9 +200,12 @@ class StudySpec:
             if not isinstance(solver, str) or not solver.strip():
                 raise SpecError(f"expected a solver name, got {solver!r}", key="--solver")
             if self.methods:
-                raise SpecError(f"--solver overrides the solver of a one-method spec; {self.path} lists its methods "
-                                f"({len(self.methods)} in [[methods]]), each with its solver", key="--solver",
-                                accepted="a spec with problem and solver keys, or edit [[methods]]")
+                raise SpecError(
+                    f"--solver overrides the solver of a one-method spec; {self.path} lists its methods "
+                    f"({len(self.methods)} in [[methods]]), each with its solver",
+                    key="--solver",
+                    accepted="a spec with problem and solver keys, or edit [[methods]]",
+                )
             out = replace(out, solver=solver, overridden=out.overridden + ("solver",))
         return out
 
@@ -248,13 +263,28 @@ class StudySpec:
         fingerprints mean the same samples, whatever problems and solvers solved them
         (``thumbopt study compare`` checks it)."""
         inputs = self.fingerprint_inputs() if inputs is None else inputs
-        return _digest({"spec": {k: v for k, v in inputs["spec"].items() if k in SAMPLING_KEYS},
-                        "data": inputs["data"], "thumbopt": inputs["thumbopt"]})
+        return _digest(
+            {
+                "spec": {k: v for k, v in inputs["spec"].items() if k in SAMPLING_KEYS},
+                "data": inputs["data"],
+                "thumbopt": inputs["thumbopt"],
+            }
+        )
 
 
 #: The spec values the sampled parameters depend on (:meth:`StudySpec.sampling_fingerprint`).
-SAMPLING_KEYS = ("model", "muscles", "samples", "seed", "postures", "factors", "distribution", "truncation", "vary",
-                 "orthogonal")
+SAMPLING_KEYS = (
+    "model",
+    "muscles",
+    "samples",
+    "seed",
+    "postures",
+    "factors",
+    "distribution",
+    "truncation",
+    "vary",
+    "orthogonal",
+)
 
 
 def _digest(inputs: dict[str, Any]) -> str:
@@ -272,8 +302,9 @@ def _problem_files(spec: StudySpec) -> dict[str, str]:
     of every problem spec they reference."""
     from thumbopt.problems import FractionOfMax, load_spec
 
-    paths = [str(spec.problem)] + [str(m.problem) for m in getattr(spec, "methods", ()) or ()
-                                   if getattr(m, "problem", None)]
+    paths = [str(spec.problem)] + [
+        str(m.problem) for m in getattr(spec, "methods", ()) or () if getattr(m, "problem", None)
+    ]
     out: dict[str, str] = {}
     while paths:
         path = paths.pop()
@@ -291,8 +322,11 @@ def _data_hashes() -> dict[str, str]:
     from importlib import resources
 
     root = resources.files("thumbopt.data")
-    return {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted(root.iterdir(), key=lambda f: f.name)
-            if f.is_file() and not f.name.endswith((".py", ".pyc"))}
+    return {
+        f.name: hashlib.sha256(f.read_bytes()).hexdigest()
+        for f in sorted(root.iterdir(), key=lambda f: f.name)
+        if f.is_file() and not f.name.endswith((".py", ".pyc"))
+    }
 
 
 def _sample_count_problem(n: Any) -> str | None:
@@ -302,14 +336,22 @@ def _sample_count_problem(n: Any) -> str | None:
     if n < 10:
         return f"{n} samples is below 10 (the convergence check needs a last fraction of several samples)"
     if n > MAX_STUDY_SAMPLES:
-        return (f"{n} samples is above the limit of {MAX_STUDY_SAMPLES} (memory: a task holds all its samples, "
-                f"about {STUDY_BYTES_PER_SAMPLE // 1000} kB each at its peak)")
+        return (
+            f"{n} samples is above the limit of {MAX_STUDY_SAMPLES} (memory: a task holds all its samples, "
+            f"about {STUDY_BYTES_PER_SAMPLE // 1000} kB each at its peak)"
+        )
     return None
 
 
 def _type_name(v: Any) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
-            dict: "a table"}.get(type(v), type(v).__name__)
+    return {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "a table",
+    }.get(type(v), type(v).__name__)
 
 
 def _line_of(text: str, key: str) -> int | None:
@@ -335,9 +377,30 @@ def load_study(path: str | Path) -> StudySpec:
             if k not in allowed:
                 raise err(f"unknown key {k!r}", f"{where}.{k}" if where else k, accepted=sorted(allowed))
 
-    known_keys(d, "", {"name", "description", "model", "problem", "solver", "methods", "samples", "seed", "postures",
-                       "directions", "muscles", "factors", "sampling", "reference", "convergence", "orthogonal",
-                       "analysis", "forcesets"})
+    known_keys(
+        d,
+        "",
+        {
+            "name",
+            "description",
+            "model",
+            "problem",
+            "solver",
+            "methods",
+            "samples",
+            "seed",
+            "postures",
+            "directions",
+            "muscles",
+            "factors",
+            "sampling",
+            "reference",
+            "convergence",
+            "orthogonal",
+            "analysis",
+            "forcesets",
+        },
+    )
     kinds = {str: "a string", int: "an integer", list: "a list", dict: "a table"}
 
     def get(key: str, kind, default=..., table: dict | None = None, where: str = ""):
@@ -379,28 +442,37 @@ def load_study(path: str | Path) -> StudySpec:
         raise err(problem, "samples", accepted=f"10..{MAX_STUDY_SAMPLES}")
     seed = get("seed", int)
     if not 0 <= seed <= MAX_SEED:
-        raise err(f"seed {seed} is outside 0..{MAX_SEED} (an unsigned 32-bit integer)", "seed",
-                  accepted=f"0..{MAX_SEED}")
+        raise err(
+            f"seed {seed} is outside 0..{MAX_SEED} (an unsigned 32-bit integer)", "seed", accepted=f"0..{MAX_SEED}"
+        )
     methods: tuple[Method, ...] = ()
     if "methods" in d:
         if "problem" in d:
-            raise err("a spec names its problem either with problem (one method) or in [[methods]], not both",
-                      "problem", accepted="problem and solver, or [[methods]] tables")
-        methods = parse_methods(d["methods"], file=file, text=text, base=p.parent,
-                                default_solver=get("solver", str, DEFAULT_SOLVER))
+            raise err(
+                "a spec names its problem either with problem (one method) or in [[methods]], not both",
+                "problem",
+                accepted="problem and solver, or [[methods]] tables",
+            )
+        methods = parse_methods(
+            d["methods"], file=file, text=text, base=p.parent, default_solver=get("solver", str, DEFAULT_SOLVER)
+        )
         problem_path = Path(methods[0].problem)
     else:
         problem_rel = get("problem", str)
         problem_path = _input_file(p, problem_rel)
         if not _is_file(problem_path):
-            raise err(f"problem spec not found: {problem_rel} (resolved to {problem_path})", "problem",
-                      accepted="a problem spec file, relative to the study spec")
+            raise err(
+                f"problem spec not found: {problem_rel} (resolved to {problem_path})",
+                "problem",
+                accepted="a problem spec file, relative to the study spec",
+            )
     model = get("model", str, "default")
     if model != "default":
         mp = _input_file(p, model)
         if not _is_file(mp):
-            raise err(f"model file not found: {model} (resolved to {mp})", "model",
-                      accepted="default, a .toml or .osim path")
+            raise err(
+                f"model file not found: {model} (resolved to {mp})", "model", accepted="default, a .toml or .osim path"
+            )
         model = str(mp)
     solver = methods[0].solver if methods else get("solver", str, DEFAULT_SOLVER)
     if not solver.strip():
@@ -437,8 +509,7 @@ def load_study(path: str | Path) -> StudySpec:
             raise err("missing factor", f"factors.{fname}", accepted=levels)
         v = fd[fname]
         if not isinstance(v, list) or not v:
-            raise err(f"expected a non-empty list of levels, got {_type_name(v)}", f"factors.{fname}",
-                      accepted=levels)
+            raise err(f"expected a non-empty list of levels, got {_type_name(v)}", f"factors.{fname}", accepted=levels)
         for lv in v:
             if not isinstance(lv, str) or lv not in levels:
                 raise err(f"unknown level {lv!r} of factor {fname!r}", f"factors.{fname}", accepted=levels)
@@ -446,8 +517,11 @@ def load_study(path: str | Path) -> StudySpec:
             raise err("a level is listed twice", f"factors.{fname}")
         factors[fname] = tuple(v)
     if "ADD" in muscles and "model" in factors["moment_arms"]:
-        raise err("ADD has no muscle path: use moment_arms = ['literature'] with the eight-muscle set",
-                  "factors.moment_arms", accepted="literature")
+        raise err(
+            "ADD has no muscle path: use moment_arms = ['literature'] with the eight-muscle set",
+            "factors.moment_arms",
+            accepted="literature",
+        )
     if "ADD" in muscles and "imaging" in factors["max_forces"]:
         raise err("ADD has no imaging-based maximal force", "factors.max_forces", accepted="cadaveric")
     sd = get("sampling", dict, {})
@@ -477,10 +551,27 @@ def load_study(path: str | Path) -> StudySpec:
         forcesets = parse_options(d["forcesets"], err)
     return StudySpec(
         forcesets=forcesets,
-        name=name, path=file, model=model, problem=str(problem_path), solver=solver, samples=samples, seed=seed,
-        postures=postures, directions=directions, factors=factors, muscles=muscles, distribution=distribution,
-        truncation=truncation, vary=tuple(vary), human=human, published=published, last_fraction=last_fraction,
-        tolerance=tolerance, orthogonal=orthogonal, analysis=analysis, description=get("description", str, ""),
+        name=name,
+        path=file,
+        model=model,
+        problem=str(problem_path),
+        solver=solver,
+        samples=samples,
+        seed=seed,
+        postures=postures,
+        directions=directions,
+        factors=factors,
+        muscles=muscles,
+        distribution=distribution,
+        truncation=truncation,
+        vary=tuple(vary),
+        human=human,
+        published=published,
+        last_fraction=last_fraction,
+        tolerance=tolerance,
+        orthogonal=orthogonal,
+        analysis=analysis,
+        description=get("description", str, ""),
         methods=methods,
     )
 
@@ -501,8 +592,12 @@ def _input_file(spec_path: Path, value: str) -> Path:
 
 
 def _orthogonal_options(od: dict, err) -> OrthogonalOptions:
-    choices = {"cmc_order": JOINT_ORDERS, "mp_order": JOINT_ORDERS, "abduction_moves_tip": ABDUCTION_SIDES,
-               "hood": HOOD_VARIANTS}
+    choices = {
+        "cmc_order": JOINT_ORDERS,
+        "mp_order": JOINT_ORDERS,
+        "abduction_moves_tip": ABDUCTION_SIDES,
+        "hood": HOOD_VARIANTS,
+    }
     for k in od:
         if k not in ("torque_components", *choices):
             raise err(f"unknown key {k!r}", f"orthogonal.{k}", accepted=["torque_components", *choices])
@@ -511,8 +606,11 @@ def _orthogonal_options(od: dict, err) -> OrthogonalOptions:
         v = od["torque_components"]
         pair = tuple(v) if isinstance(v, list) else ()
         if pair not in TORQUE_PAIRS:
-            raise err(f"unknown tip torque pair {v!r}", "orthogonal.torque_components",
-                      accepted=[str(list(p)).replace("'", '"') for p in TORQUE_PAIRS])
+            raise err(
+                f"unknown tip torque pair {v!r}",
+                "orthogonal.torque_components",
+                accepted=[str(list(p)).replace("'", '"') for p in TORQUE_PAIRS],
+            )
         out["torque_components"] = pair
     for k, accepted in choices.items():
         if k in od:
@@ -540,6 +638,9 @@ def _analysis_options(ad: dict, err, directions: tuple[str, ...]) -> AnalysisOpt
     if validity != "none":
         missing = [d for d in DIRECTIONS if d not in directions]
         if missing:
-            raise err(f"the {validity} validity filter needs all five directions; missing {', '.join(missing)}",
-                      "analysis.validity", accepted="directions = all five, or validity = \"none\"")
+            raise err(
+                f"the {validity} validity filter needs all five directions; missing {', '.join(missing)}",
+                "analysis.validity",
+                accepted='directions = all five, or validity = "none"',
+            )
     return AnalysisOptions(**out)

@@ -129,14 +129,17 @@ def task_table(res: TaskResult) -> pa.Table:
     rep = lambda a: np.tile(np.asarray(a), D * M)  # noqa: E731 - per-sample values, every block alike
     per = lambda field: np.concatenate([getattr(m, field) for m in res.methods])  # noqa: E731
     each = lambda value: _words([getattr(m, value) for m in res.methods]).take(  # noqa: E731
-        _numbers(np.repeat(np.arange(M, dtype=np.int32), N * D)))
+        _numbers(np.repeat(np.arange(M, dtype=np.int32), N * D))
+    )
     cols: dict[str, Any] = {
         "simulation": np.full(R, s.cell.simulation, dtype=np.int8),
         "kinematics": _repeated(s.cell.kinematics, R),
         "moment_arms": _repeated(s.cell.moment_arms, R),
         "max_forces": _repeated(s.cell.max_forces, R),
         "posture": _repeated(s.posture, R),
-        "direction": _words(list(res.directions)).take(_numbers(np.tile(np.repeat(np.arange(D, dtype=np.int32), N), M))),
+        "direction": _words(list(res.directions)).take(
+            _numbers(np.tile(np.repeat(np.arange(D, dtype=np.int32), N), M))
+        ),
         "sample": rep(np.arange(N, dtype=np.int32)),
         "method": each("label"),
         "problem": each("problem"),
@@ -170,8 +173,9 @@ def task_table(res: TaskResult) -> pa.Table:
         cols[f"bone_{b}_m"] = rep(bones[:, i])
     cond = s.jacobian_condition if s.jacobian_condition is not None else np.full(N, np.nan)
     cols["jacobian_condition"] = rep(cond)
-    return pa.Table.from_arrays([v if isinstance(v, pa.Array) else _numbers(v) for v in cols.values()],
-                                names=list(cols))
+    return pa.Table.from_arrays(
+        [v if isinstance(v, pa.Array) else _numbers(v) for v in cols.values()], names=list(cols)
+    )
 
 
 def task_metadata(res: TaskResult) -> dict[str, Any]:
@@ -183,17 +187,32 @@ def task_metadata(res: TaskResult) -> dict[str, Any]:
     methods = {}
     for m in res.methods:
         names, counts = np.unique(m.status, return_counts=True)
-        methods[m.label] = {"problem": m.problem, "solver": m.solver, "role": m.role, "kind": m.kind,
-                            "seconds": m.seconds, "problems": m.problems, "fallbacks": m.fallbacks,
-                            "warnings": list(m.warnings), "n_certified": int(m.certified.sum()),
-                            "statuses": {str(k): int(v) for k, v in zip(names, counts, strict=True)}}
+        methods[m.label] = {
+            "problem": m.problem,
+            "solver": m.solver,
+            "role": m.role,
+            "kind": m.kind,
+            "seconds": m.seconds,
+            "problems": m.problems,
+            "fallbacks": m.fallbacks,
+            "warnings": list(m.warnings),
+            "n_certified": int(m.certified.sum()),
+            "statuses": {str(k): int(v) for k, v in zip(names, counts, strict=True)},
+        }
     return {
-        "cell": res.cell.key, "simulation": res.cell.simulation, "posture": res.posture,
-        "solver": primary.solver, "fallbacks": res.fallbacks, "seconds": res.seconds, "warnings": list(res.warnings),
-        "spawn_key": list(res.spawn_key), "notes": res.samples.notes,
+        "cell": res.cell.key,
+        "simulation": res.cell.simulation,
+        "posture": res.posture,
+        "solver": primary.solver,
+        "fallbacks": res.fallbacks,
+        "seconds": res.seconds,
+        "warnings": list(res.warnings),
+        "spawn_key": list(res.spawn_key),
+        "notes": res.samples.notes,
         "n_singular": int(res.samples.singular.sum()),
-        "n_certified": {d: int(primary.certified[i * N:(i + 1) * N].sum()) for i, d in enumerate(res.directions)},
-        "primary": res.primary, "methods": methods,
+        "n_certified": {d: int(primary.certified[i * N : (i + 1) * N].sum()) for i, d in enumerate(res.directions)},
+        "primary": res.primary,
+        "methods": methods,
     }
 
 
@@ -212,9 +231,15 @@ class Plan:
 def _methods_differ(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> str:
     """The ``[[methods]]`` that differ, by label (``methods: removed A; added B; changed C``)."""
     a, b = ({m.get("label"): m for m in x if isinstance(m, dict)} for x in (old, new))
-    parts = [f"{what} {', '.join(str(x) for x in labels)}" for what, labels in (
-        ("removed", [k for k in a if k not in b]), ("added", [k for k in b if k not in a]),
-        ("changed", [k for k in a if k in b and a[k] != b[k]])) if labels]
+    parts = [
+        f"{what} {', '.join(str(x) for x in labels)}"
+        for what, labels in (
+            ("removed", [k for k in a if k not in b]),
+            ("added", [k for k in b if k not in a]),
+            ("changed", [k for k in a if k in b and a[k] != b[k]]),
+        )
+        if labels
+    ]
     return "methods: " + ("; ".join(parts) if parts else "their order")
 
 
@@ -283,8 +308,10 @@ class ResultsStore:
     # ------------------------------------------------------------------ deciding (no writes)
     def _stale_tmp(self) -> list[Path]:
         """Temporary files of the store's own writers (a run killed while writing leaves them)."""
-        ours = {"": set(TOP_FILES), "tasks": {f"{task_name(c, p)}.{ext}" for c, p in self.spec.tasks()
-                                              for ext in ("parquet", "json")}}
+        ours = {
+            "": set(TOP_FILES),
+            "tasks": {f"{task_name(c, p)}.{ext}" for c, p in self.spec.tasks() for ext in ("parquet", "json")},
+        }
         out = []
         for sub, names in ours.items():
             d = self.dir / sub if sub else self.dir
@@ -303,8 +330,9 @@ class ResultsStore:
         """Only a progress.json and an empty tasks/: a run that stopped before its first task."""
         if not set(entries) <= {"progress.json", "tasks"}:
             return False
-        return not self.tasks_dir.exists() or (self.tasks_dir.is_dir() and not any(
-            f for f in self.tasks_dir.iterdir() if not _TMP.match(f.name)))
+        return not self.tasks_dir.exists() or (
+            self.tasks_dir.is_dir() and not any(f for f in self.tasks_dir.iterdir() if not _TMP.match(f.name))
+        )
 
     def check(self, resume: bool) -> Plan:
         """May this run use the directory, and which tasks remain? Writes nothing (see the module
@@ -314,32 +342,51 @@ class ResultsStore:
             exists = self.dir.is_dir()
             entries = self._entries() if exists else []
         except OSError as exc:
-            raise ResultsError(f"cannot read the results directory: {os_error_words(exc)}", file=str(self.dir),
-                               key="-o") from None
+            raise ResultsError(
+                f"cannot read the results directory: {os_error_words(exc)}", file=str(self.dir), key="-o"
+            ) from None
         if not entries:
             return Plan(all_tasks, [])
         prog = self.dir / "progress.json"
         if "progress.json" not in entries:
             if resume:
-                raise ResultsError("not a thumbopt results directory (it has no progress.json), so --resume would "
-                                   "write among files it did not make", file=str(self.dir), key="--resume",
-                                   accepted="a directory written by thumbopt study run, or a new or empty directory")
-            raise ResultsError("the output directory exists and is not empty", file=str(self.dir), key="-o",
-                               accepted="a new or empty directory, or --resume into a thumbopt results directory")
+                raise ResultsError(
+                    "not a thumbopt results directory (it has no progress.json), so --resume would "
+                    "write among files it did not make",
+                    file=str(self.dir),
+                    key="--resume",
+                    accepted="a directory written by thumbopt study run, or a new or empty directory",
+                )
+            raise ResultsError(
+                "the output directory exists and is not empty",
+                file=str(self.dir),
+                key="-o",
+                accepted="a new or empty directory, or --resume into a thumbopt results directory",
+            )
         old = self._read_progress(prog, "--resume" if resume else "-o")
         if self._is_stub(entries):
-            return Plan(all_tasks, [], notes=[f"{prog} lists no finished task (a run that stopped before its first "
-                                               "task): starting over"])
+            return Plan(
+                all_tasks,
+                [],
+                notes=[f"{prog} lists no finished task (a run that stopped before its first task): starting over"],
+            )
         if not resume:
-            raise ResultsError("this directory already holds study results; use --resume to continue them or "
-                               "choose a new directory", file=str(self.dir), key="-o")
+            raise ResultsError(
+                "this directory already holds study results; use --resume to continue them or choose a new directory",
+                file=str(self.dir),
+                key="-o",
+            )
         if old.get("results_fingerprint") != self.fingerprint:
             what = _inputs_differ(old.get("fingerprint_inputs") or {}, self.inputs) or [
-                f"fingerprint {old.get('results_fingerprint')} -> {self.fingerprint}"]
+                f"fingerprint {old.get('results_fingerprint')} -> {self.fingerprint}"
+            ]
             raise ResultsError(
                 f"the results here were made by a different run ({'; '.join(what)}): resuming would mix their "
                 "answers with this run's; use a new directory, or resume with the spec and options they were made "
-                "with", file=str(prog), key="--resume")
+                "with",
+                file=str(prog),
+                key="--resume",
+            )
         return self._verify_tasks(old)
 
     def _read_progress(self, prog: Path, key: str) -> dict[str, Any]:
@@ -347,19 +394,29 @@ class ResultsStore:
             old = json.loads(prog.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             why = os_error_words(exc) if isinstance(exc, OSError) else "not valid JSON"
-            raise ResultsError(f"cannot read progress.json ({why}), so this directory cannot be trusted as thumbopt "
-                               "results", file=str(prog), key=key,
-                               accepted="a directory written by thumbopt study run, or a new or empty directory") from None
+            raise ResultsError(
+                f"cannot read progress.json ({why}), so this directory cannot be trusted as thumbopt results",
+                file=str(prog),
+                key=key,
+                accepted="a directory written by thumbopt study run, or a new or empty directory",
+            ) from None
         fmt = old.get("format") if isinstance(old, dict) else None
         if fmt == FORMAT:
             return old
         if isinstance(fmt, str) and fmt.startswith("thumbopt-study-"):
-            raise ResultsError(f"these results have the format {fmt!r} of another thumbopt version (this one writes "
-                               f"{FORMAT!r}, with a fingerprint and checksum per task); they cannot be resumed: run "
-                               "into a new directory", file=str(prog), key="--resume")
-        raise ResultsError("progress.json has no thumbopt format tag: not a thumbopt results directory",
-                           file=str(prog), key=key,
-                           accepted="a directory written by thumbopt study run, or a new or empty directory")
+            raise ResultsError(
+                f"these results have the format {fmt!r} of another thumbopt version (this one writes "
+                f"{FORMAT!r}, with a fingerprint and checksum per task); they cannot be resumed: run "
+                "into a new directory",
+                file=str(prog),
+                key="--resume",
+            )
+        raise ResultsError(
+            "progress.json has no thumbopt format tag: not a thumbopt results directory",
+            file=str(prog),
+            key=key,
+            accepted="a directory written by thumbopt study run, or a new or empty directory",
+        )
 
     def _verify_tasks(self, old: dict[str, Any]) -> Plan:
         listed = set(old.get("done") or []) if isinstance(old.get("done"), list) else set()
@@ -378,8 +435,9 @@ class ResultsStore:
                 plan.notes.append(f"re-running task {name}: {why}")
                 plan.remove += [p for p in (pq_path, js_path) if p.exists()]
             elif name in listed:
-                plan.notes.append(f"re-running task {name}: progress.json lists it as finished but its files are "
-                                  "missing")
+                plan.notes.append(
+                    f"re-running task {name}: progress.json lists it as finished but its files are missing"
+                )
         return plan
 
     def _task_problem(self, name: str, pq_path: Path, js_path: Path) -> str | None:
@@ -401,7 +459,10 @@ class ResultsStore:
             raise ResultsError(
                 f"task {name} was made by a different run (results fingerprint {rec['results_fingerprint']}, this run "
                 f"{self.fingerprint}, as progress.json says): the directory mixes results of different runs and cannot "
-                "be resumed; use a new directory", file=str(js_path), key="--resume")
+                "be resumed; use a new directory",
+                file=str(js_path),
+                key="--resume",
+            )
         try:
             if _file_sha256(pq_path) != rec.get("parquet_sha256"):
                 return f"{pq_path.name} differs from what was stored (sha256 checksum: truncated or changed)"
@@ -442,8 +503,11 @@ class ResultsStore:
             self._write_progress()
         except OSError as exc:
             self.rollback()
-            raise ResultsError(f"cannot prepare the results directory: {os_error_words(exc)}",
-                               file=str(exc.filename or self.dir), key="-o") from None
+            raise ResultsError(
+                f"cannot prepare the results directory: {os_error_words(exc)}",
+                file=str(exc.filename or self.dir),
+                key="-o",
+            ) from None
         except BaseException:
             self.rollback()
             raise
@@ -460,8 +524,12 @@ class ResultsStore:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise ResultsError("another thumbopt run is writing into this directory now", file=str(self.dir),
-                               key="-o", accepted="a directory no other run uses") from None
+            raise ResultsError(
+                "another thumbopt run is writing into this directory now",
+                file=str(self.dir),
+                key="-o",
+                accepted="a directory no other run uses",
+            ) from None
         self._lock_fd = fd
 
     def close(self) -> None:
@@ -509,9 +577,20 @@ class ResultsStore:
 
     def _write_progress(self) -> None:
         done = [task_name(c, p) for c, p in self.spec.tasks() if self.is_done(c, p)]
-        atomic_write_text(self.dir / "progress.json", json.dumps(
-            {"format": FORMAT, "study": self.spec.name, "results_fingerprint": self.fingerprint,
-             "fingerprint_inputs": self.inputs, "done": done, "total": len(self.spec.tasks())}, indent=2))
+        atomic_write_text(
+            self.dir / "progress.json",
+            json.dumps(
+                {
+                    "format": FORMAT,
+                    "study": self.spec.name,
+                    "results_fingerprint": self.fingerprint,
+                    "fingerprint_inputs": self.inputs,
+                    "done": done,
+                    "total": len(self.spec.tasks()),
+                },
+                indent=2,
+            ),
+        )
 
     def save(self, res: TaskResult) -> None:
         """Store one finished study task (see :meth:`store_task`); with the [forcesets] option its
@@ -529,15 +608,18 @@ class ResultsStore:
         the file; every task stored before it is kept."""
         name = task_name(cell, posture)
         pq_path, js_path = self.task_paths(cell, posture)
-        table = table.replace_schema_metadata({FINGERPRINT_KEY: self.fingerprint.encode(),
-                                               b"thumbopt.task": name.encode()})
+        table = table.replace_schema_metadata(
+            {FINGERPRINT_KEY: self.fingerprint.encode(), b"thumbopt.task": name.encode()}
+        )
         digest: dict[str, str] = {}
         try:
             self.tasks_dir.mkdir(exist_ok=True)
-            atomic_write_table(pq_path, table, check=lambda tmp: digest.setdefault("sha256", _file_sha256(tmp)),
-                               fast=True)
-            record = dict(record, results_fingerprint=self.fingerprint, rows=table.num_rows,
-                          parquet_sha256=digest["sha256"])
+            atomic_write_table(
+                pq_path, table, check=lambda tmp: digest.setdefault("sha256", _file_sha256(tmp)), fast=True
+            )
+            record = dict(
+                record, results_fingerprint=self.fingerprint, rows=table.num_rows, parquet_sha256=digest["sha256"]
+            )
             atomic_write_text(js_path, json.dumps(record, indent=2, default=float))
             self._stored += 1
             self._write_progress()
@@ -548,9 +630,13 @@ class ResultsStore:
             kept = self._stored
             raise ResultsError(
                 f"cannot store task {name}: {os_error_words(exc)}; "
-                + (f"the {kept} tasks finished before it are kept in {self.dir}: free space and continue with --resume"
-                   if kept else "no task had finished before it"),
-                file=str(exc.filename or pq_path)) from None
+                + (
+                    f"the {kept} tasks finished before it are kept in {self.dir}: free space and continue with --resume"
+                    if kept
+                    else "no task had finished before it"
+                ),
+                file=str(exc.filename or pq_path),
+            ) from None
 
     def load_task_metadata(self) -> dict[str, dict[str, Any]]:
         out = {}
@@ -566,12 +652,15 @@ class ResultsStore:
         waits for it and raises what the write raised."""
         missing = [task_name(c, p) for c, p in self.spec.tasks() if not self.is_done(c, p)]
         if missing:
-            raise ResultsError(f"{len(missing)} tasks have no results yet ({missing[0]}, ...)", file=str(self.dir),
-                               key="--resume")
-        tables = [self._tables.get(task_name(c, p)) or pq.read_table(self.task_paths(c, p)[0])
-                  for c, p in self.spec.tasks()]
+            raise ResultsError(
+                f"{len(missing)} tasks have no results yet ({missing[0]}, ...)", file=str(self.dir), key="--resume"
+            )
+        tables = [
+            self._tables.get(task_name(c, p)) or pq.read_table(self.task_paths(c, p)[0]) for c, p in self.spec.tasks()
+        ]
         table = pa.concat_tables(tables, promote_options="default").replace_schema_metadata(
-            {FINGERPRINT_KEY: self.fingerprint.encode()})
+            {FINGERPRINT_KEY: self.fingerprint.encode()}
+        )
         if wait:
             atomic_write_table(self.dir / "samples.parquet", table)
             return table

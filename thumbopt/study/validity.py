@@ -109,12 +109,15 @@ class ValeroCuevas2003Validity:
         return f"valid:{self.name}:range_sd={self.range_sd:g}:nonzero_N={self.nonzero_N:g}"
 
     def describe(self) -> str:
-        return (f"valid samples (Valero-Cuevas 2003: all five forces > {self.nonzero_N:g} N, palmar, dorsal, lateral "
-                f"and medial / distal within the subjects' mean +- {self.range_sd:g} SD ranges)")
+        return (
+            f"valid samples (Valero-Cuevas 2003: all five forces > {self.nonzero_N:g} N, palmar, dorsal, lateral "
+            f"and medial / distal within the subjects' mean +- {self.range_sd:g} SD ranges)"
+        )
 
 
-def sample_filter(name: str, *, human: dict[tuple[str, str], tuple[float, float]], range_sd: float = 1.0,
-                  nonzero_N: float = 0.01) -> SampleFilter:
+def sample_filter(
+    name: str, *, human: dict[tuple[str, str], tuple[float, float]], range_sd: float = 1.0, nonzero_N: float = 0.01
+) -> SampleFilter:
     """The filter called ``name`` (``none`` or ``valero_cuevas_2003``; the spec validates the name)."""
     if name == "valero_cuevas_2003":
         return ValeroCuevas2003Validity(human=human, range_sd=range_sd, nonzero_N=nonzero_N)
@@ -126,5 +129,9 @@ def filter_of_spec(analysis: dict | object, human: dict[tuple[str, str], tuple[f
     :class:`~thumbopt.study.spec.AnalysisOptions` or its dict (a manifest's ``spec.analysis``;
     absent keys take the defaults, so results written before the option existed read as ``none``)."""
     get = analysis.get if isinstance(analysis, dict) else lambda k, d: getattr(analysis, k, d)
-    return sample_filter(str(get("validity", "none")), human=human, range_sd=float(get("validity_range_sd", 1.0)),
-                         nonzero_N=float(get("validity_nonzero_N", 0.01)))
+    return sample_filter(
+        str(get("validity", "none")),
+        human=human,
+        range_sd=float(get("validity_range_sd", 1.0)),
+        nonzero_N=float(get("validity_nonzero_N", 0.01)),
+    )

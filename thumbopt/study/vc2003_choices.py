@@ -67,8 +67,16 @@ AXES: dict[str, tuple] = {
     "direction_constraint": ("box", "cone"),
 }
 #: Validity filters: None (off) or (range_sd, nonzero_N); (1.0, 0.01) is the shipped one (S10).
-FILTERS: tuple[tuple[float, float] | None, ...] = (None, (0.5, 0.01), (1.0, 0.01), (1.35, 0.01), (2.0, 0.01),
-                                                   (1.0, 1e-6), (1.0, 0.1), (1.0, 1.0))
+FILTERS: tuple[tuple[float, float] | None, ...] = (
+    None,
+    (0.5, 0.01),
+    (1.0, 0.01),
+    (1.35, 0.01),
+    (2.0, 0.01),
+    (1.0, 1e-6),
+    (1.0, 0.1),
+    (1.0, 1.0),
+)
 #: Simulation 2 passes when exp:model and the tip torque are each within this fraction of VC2003's.
 SIM2_TOLERANCE = 0.25
 
@@ -85,13 +93,23 @@ class Configuration:
     direction_constraint: str
 
     def orthogonal(self) -> OrthogonalOptions:
-        return OrthogonalOptions(torque_components=self.torque_components, cmc_order=self.cmc_order,
-                                 mp_order=self.mp_order, abduction_moves_tip=self.abduction_moves_tip, hood=self.hood)
+        return OrthogonalOptions(
+            torque_components=self.torque_components,
+            cmc_order=self.cmc_order,
+            mp_order=self.mp_order,
+            abduction_moves_tip=self.abduction_moves_tip,
+            hood=self.hood,
+        )
 
     def labels(self) -> dict[str, str]:
-        return {"torque_components": "".join(self.torque_components), "cmc_order": self.cmc_order,
-                "mp_order": self.mp_order, "abduction_moves_tip": self.abduction_moves_tip, "hood": self.hood,
-                "direction_constraint": self.direction_constraint}
+        return {
+            "torque_components": "".join(self.torque_components),
+            "cmc_order": self.cmc_order,
+            "mp_order": self.mp_order,
+            "abduction_moves_tip": self.abduction_moves_tip,
+            "hood": self.hood,
+            "direction_constraint": self.direction_constraint,
+        }
 
 
 def configurations(axes: dict[str, tuple] | None = None) -> list[Configuration]:
@@ -105,8 +123,12 @@ def _cone_problem(problem: str) -> str:
     p = Path(problem)
     cone = p.with_name(f"{p.stem}_cone.toml")
     if not cone.exists():
-        raise SpecError(f"the cone variant of {p.name} is missing: {cone}", file=str(p), key="problem",
-                        accepted=f"{cone.name} beside the problem")
+        raise SpecError(
+            f"the cone variant of {p.name} is missing: {cone}",
+            file=str(p),
+            key="problem",
+            accepted=f"{cone.name} beside the problem",
+        )
     return str(cone)
 
 
@@ -120,8 +142,9 @@ def _solve_table(spec: StudySpec) -> pa.Table:
     from thumbopt.study.execute import run_task
     from thumbopt.study.store import task_table
 
-    return pa.concat_tables([task_table(run_task(spec, cell, posture)) for cell, posture in spec.tasks()],
-                            promote_options="default")
+    return pa.concat_tables(
+        [task_table(run_task(spec, cell, posture)) for cell, posture in spec.tasks()], promote_options="default"
+    )
 
 
 def _filter(f: tuple[float, float] | None, human) -> SampleFilter:
@@ -132,8 +155,9 @@ def _log_error(ours: float, theirs: float) -> float:
     return abs(math.log(ours / theirs)) if ours > 0 and theirs > 0 and math.isfinite(ours) else float("inf")
 
 
-def score_configuration(sim1: StudySpec, sim2: StudySpec, config: Configuration,
-                        filters: tuple = FILTERS) -> list[dict[str, Any]]:
+def score_configuration(
+    sim1: StudySpec, sim2: StudySpec, config: Configuration, filters: tuple = FILTERS
+) -> list[dict[str, Any]]:
     """One row per filter: the configuration's levels, its simulation 1 and 2 scores, valid shares
     and the simulation 1 means per (posture, direction)."""
     human = human_forces(sim1.human)
@@ -145,20 +169,31 @@ def score_configuration(sim1: StudySpec, sim2: StudySpec, config: Configuration,
     out = []
     for f in filters:
         flt = _filter(f, human)
-        row: dict[str, Any] = {**config.labels(), "validity": "off" if f is None else "valero_cuevas_2003",
-                               "validity_range_sd": float("nan") if f is None else f[0],
-                               "validity_nonzero_N": float("nan") if f is None else f[1]}
+        row: dict[str, Any] = {
+            **config.labels(),
+            "validity": "off" if f is None else "valero_cuevas_2003",
+            "validity_range_sd": float("nan") if f is None else f[0],
+            "validity_nonzero_N": float("nan") if f is None else f[1],
+        }
         for name, spec in (("sim1", sim1), ("sim2", sim2)):
-            s = summarize(tables[name], directions=spec.directions, postures=spec.postures,
-                          last_fraction=spec.last_fraction, tolerance=spec.tolerance, human=spec.human,
-                          published=spec.published, sample_filter=flt)
+            s = summarize(
+                tables[name],
+                directions=spec.directions,
+                postures=spec.postures,
+                last_fraction=spec.last_fraction,
+                tolerance=spec.tolerance,
+                human=spec.human,
+                published=spec.published,
+                sample_filter=flt,
+            )
             for t in s.table3:
                 row[f"{name}_valid_{t['posture']}"] = t["n_valid"]
             if name == "sim1":
                 errs = [_log_error(r["force_mean_N"], r["published_mean_N"]) for r in s.rows]
                 row["sim1_score"] = float(np.mean(errs))
-                row["sim1_within_1sd"] = int(sum(abs(r["force_mean_N"] - r["published_mean_N"]) <= r["published_sd_N"]
-                                                 for r in s.rows))
+                row["sim1_within_1sd"] = int(
+                    sum(abs(r["force_mean_N"] - r["published_mean_N"]) <= r["published_sd_N"] for r in s.rows)
+                )
                 row["sim1_exp_model"] = s.headline["exp_model_mean"]
                 for r in s.rows:
                     row[f"sim1_{r['posture']}_{r['direction']}_N"] = r["force_mean_N"]
@@ -167,8 +202,9 @@ def score_configuration(sim1: StudySpec, sim2: StudySpec, config: Configuration,
                 row["sim2_exp_model"] = em
                 row["sim2_tip_torque_Nm"] = tq
                 row["sim2_score"] = (_log_error(em, em_pub) + _log_error(tq, tq_pub)) / 2
-                row["sim2_within_25pct"] = bool(abs(em / em_pub - 1) <= SIM2_TOLERANCE
-                                                and abs(tq / tq_pub - 1) <= SIM2_TOLERANCE)
+                row["sim2_within_25pct"] = bool(
+                    abs(em / em_pub - 1) <= SIM2_TOLERANCE and abs(tq / tq_pub - 1) <= SIM2_TOLERANCE
+                )
         row["jacobian_condition_median"] = float(np.median(cond))
         row["jacobian_condition_max"] = float(np.max(cond))
         out.append(row)
@@ -178,15 +214,24 @@ def score_configuration(sim1: StudySpec, sim2: StudySpec, config: Configuration,
 def _check(spec: StudySpec, simulation: int) -> None:
     if VC2003_SIMULATION.get(spec.published) != simulation:
         want = [k for k, v in VC2003_SIMULATION.items() if v == simulation][0]
-        raise SpecError(f"expected a VC2003 simulation {simulation} spec (published = {want!r}), got "
-                        f"{spec.published!r}", file=spec.path, key="reference.published", accepted=want)
+        raise SpecError(
+            f"expected a VC2003 simulation {simulation} spec (published = {want!r}), got {spec.published!r}",
+            file=spec.path,
+            key="reference.published",
+            accepted=want,
+        )
     if any(c.kinematics != "orthogonal" for c in spec.cells):
-        raise SpecError("the enumeration varies the orthogonal kinematics: every cell must be orthogonal",
-                        file=spec.path, key="factors.kinematics", accepted="orthogonal")
+        raise SpecError(
+            "the enumeration varies the orthogonal kinematics: every cell must be orthogonal",
+            file=spec.path,
+            key="factors.kinematics",
+            accepted="orthogonal",
+        )
     missing = [d for d in ALL_FIVE if d not in spec.directions]
     if missing:
-        raise SpecError(f"the scores need all five directions; missing {', '.join(missing)}", file=spec.path,
-                        key="directions")
+        raise SpecError(
+            f"the scores need all five directions; missing {', '.join(missing)}", file=spec.path, key="directions"
+        )
 
 
 def _init_worker() -> None:
@@ -195,8 +240,15 @@ def _init_worker() -> None:
     worker_init()
 
 
-def enumerate_choices(sim1: StudySpec, sim2: StudySpec, *, axes: dict[str, tuple] | None = None,
-                      filters: tuple = FILTERS, workers: int = 1, progress=None) -> list[dict[str, Any]]:
+def enumerate_choices(
+    sim1: StudySpec,
+    sim2: StudySpec,
+    *,
+    axes: dict[str, tuple] | None = None,
+    filters: tuple = FILTERS,
+    workers: int = 1,
+    progress=None,
+) -> list[dict[str, Any]]:
     """Score every configuration of ``axes`` (default :data:`AXES`) with every filter; rows in
     configuration order. ``progress(done, total)`` is called as configurations finish."""
     _check(sim1, 1)
@@ -230,11 +282,18 @@ def axis_summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         for level in levels:
             sub = [r for r in rows if str(r[axis]) == level]
             s1 = np.array([r["sim1_score"] for r in sub])
-            out.append({"axis": axis, "level": level, "rows": len(sub), "sim1_score_best": float(np.min(s1)),
-                        "sim1_score_median": float(np.median(s1)),
-                        "sim1_within_1sd_max": int(max(r["sim1_within_1sd"] for r in sub)),
-                        "sim2_within_25pct": int(sum(r["sim2_within_25pct"] for r in sub)),
-                        "sim2_score_best": float(min(r["sim2_score"] for r in sub))})
+            out.append(
+                {
+                    "axis": axis,
+                    "level": level,
+                    "rows": len(sub),
+                    "sim1_score_best": float(np.min(s1)),
+                    "sim1_score_median": float(np.median(s1)),
+                    "sim1_within_1sd_max": int(max(r["sim1_within_1sd"] for r in sub)),
+                    "sim2_within_25pct": int(sum(r["sim2_within_25pct"] for r in sub)),
+                    "sim2_score_best": float(min(r["sim2_score"] for r in sub)),
+                }
+            )
     return out
 
 
@@ -259,16 +318,18 @@ def write(rows: list[dict[str, Any]], out_dir: Path, meta: dict[str, Any]) -> No
     atomic_write_text(out_dir / "vc2003_choices.json", json.dumps(meta, indent=2, default=str))
 
 
-def run(sim1_path: str, sim2_path: str, out_dir: str, *, samples: int | None = None, workers: int = 1,
-        quiet: bool = False) -> list[dict[str, Any]]:
+def run(
+    sim1_path: str, sim2_path: str, out_dir: str, *, samples: int | None = None, workers: int = 1, quiet: bool = False
+) -> list[dict[str, Any]]:
     """Load both specs, enumerate, write DIR/vc2003_choices.csv (+ _axes.csv, .json); return the rows."""
     from thumbopt.files import output_dir
     from thumbopt.study.run import _versions
 
     out = output_dir(out_dir, what="output directory", key="-o")
     if (out / "vc2003_choices.csv").exists():
-        raise InputError("the output directory already holds vc2003_choices.csv; choose a new directory",
-                         file=str(out), key="-o")
+        raise InputError(
+            "the output directory already holds vc2003_choices.csv; choose a new directory", file=str(out), key="-o"
+        )
     if workers < 1:
         raise InputError("--workers must be >= 1", key="--workers")
     sim1 = load_study(sim1_path).with_overrides(samples=samples)
@@ -281,13 +342,20 @@ def run(sim1_path: str, sim2_path: str, out_dir: str, *, samples: int | None = N
 
     rows = enumerate_choices(sim1, sim2, workers=workers, progress=progress)
     seconds = time.perf_counter() - t0
-    meta = {"format": "thumbopt-vc2003-choices-1", "seconds": seconds, "workers": workers,
-            "samples": sim1.samples, "axes": {k: ["".join(v) if isinstance(v, tuple) else v for v in lv]
-                                              for k, lv in AXES.items()},
-            "filters": [None if f is None else {"range_sd": f[0], "nonzero_N": f[1]} for f in FILTERS],
-            "specs": {name: {"path": s.path, "sha256": hashlib.sha256(Path(s.path).read_bytes()).hexdigest(),
-                             "spec": s.to_dict()} for name, s in (("sim1", sim1), ("sim2", sim2))},
-            "versions": _versions(), "rows": len(rows)}
+    meta = {
+        "format": "thumbopt-vc2003-choices-1",
+        "seconds": seconds,
+        "workers": workers,
+        "samples": sim1.samples,
+        "axes": {k: ["".join(v) if isinstance(v, tuple) else v for v in lv] for k, lv in AXES.items()},
+        "filters": [None if f is None else {"range_sd": f[0], "nonzero_N": f[1]} for f in FILTERS],
+        "specs": {
+            name: {"path": s.path, "sha256": hashlib.sha256(Path(s.path).read_bytes()).hexdigest(), "spec": s.to_dict()}
+            for name, s in (("sim1", sim1), ("sim2", sim2))
+        },
+        "versions": _versions(),
+        "rows": len(rows),
+    }
     write(rows, out, meta)
     return rows
 
@@ -296,14 +364,40 @@ def print_report(rows: list[dict[str, Any]], out_dir: str) -> None:
     """The shipped configuration, the best by each score, and the per-axis summary."""
     from thumbopt.commands._table import format_table
 
-    keys = ["torque_components", "cmc_order", "mp_order", "abduction_moves_tip", "hood", "direction_constraint",
-            "validity_range_sd", "validity_nonzero_N"]
-    show = keys + ["sim1_score", "sim1_within_1sd", "sim1_valid_lateral", "sim1_valid_opposition", "sim2_exp_model",
-                   "sim2_tip_torque_Nm", "sim2_within_25pct"]
-    shipped = [r for r in rows if all(r[k] == v for k, v in (("torque_components", "xy"), ("cmc_order", "flexion_first"),
-                                                              ("mp_order", "flexion_first"), ("hood", "linear"),
-                                                              ("abduction_moves_tip", "radial"),
-                                                              ("direction_constraint", "box")))]
+    keys = [
+        "torque_components",
+        "cmc_order",
+        "mp_order",
+        "abduction_moves_tip",
+        "hood",
+        "direction_constraint",
+        "validity_range_sd",
+        "validity_nonzero_N",
+    ]
+    show = keys + [
+        "sim1_score",
+        "sim1_within_1sd",
+        "sim1_valid_lateral",
+        "sim1_valid_opposition",
+        "sim2_exp_model",
+        "sim2_tip_torque_Nm",
+        "sim2_within_25pct",
+    ]
+    shipped = [
+        r
+        for r in rows
+        if all(
+            r[k] == v
+            for k, v in (
+                ("torque_components", "xy"),
+                ("cmc_order", "flexion_first"),
+                ("mp_order", "flexion_first"),
+                ("hood", "linear"),
+                ("abduction_moves_tip", "radial"),
+                ("direction_constraint", "box"),
+            )
+        )
+    ]
     best = sorted(rows, key=lambda r: (r["sim1_score"], -r["sim1_within_1sd"]))[:10]
     print(f"{len(rows)} rows ({len(rows) // len(FILTERS)} configurations x {len(FILTERS)} filters)")
     print("\nthe shipped configuration, every filter:")
@@ -320,15 +414,30 @@ def print_report(rows: list[dict[str, Any]], out_dir: str) -> None:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from thumbopt.commands._args import MAX_STUDY_SAMPLES, MAX_WORKERS, integer
 
-    p.add_argument("sim1", metavar="SIM1", nargs="?", default="valero_cuevas2003",
-                   help="VC2003 simulation 1 spec, a path or a shipped name (default: valero_cuevas2003)")
-    p.add_argument("sim2", metavar="SIM2", nargs="?", default="valero_cuevas2003_sim2",
-                   help="VC2003 simulation 2 spec, a path or a shipped name (default: valero_cuevas2003_sim2)")
+    p.add_argument(
+        "sim1",
+        metavar="SIM1",
+        nargs="?",
+        default="valero_cuevas2003",
+        help="VC2003 simulation 1 spec, a path or a shipped name (default: valero_cuevas2003)",
+    )
+    p.add_argument(
+        "sim2",
+        metavar="SIM2",
+        nargs="?",
+        default="valero_cuevas2003_sim2",
+        help="VC2003 simulation 2 spec, a path or a shipped name (default: valero_cuevas2003_sim2)",
+    )
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory (new, or without results)")
-    p.add_argument("--samples", type=integer(10, MAX_STUDY_SAMPLES, why="memory: a task holds all its samples"),
-                   default=None, help=f"samples per posture, 10..{MAX_STUDY_SAMPLES} (overrides the specs' 5000)")
-    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=1,
-                   help=f"worker processes, 1..{MAX_WORKERS} (default 1)")
+    p.add_argument(
+        "--samples",
+        type=integer(10, MAX_STUDY_SAMPLES, why="memory: a task holds all its samples"),
+        default=None,
+        help=f"samples per posture, 10..{MAX_STUDY_SAMPLES} (overrides the specs' 5000)",
+    )
+    p.add_argument(
+        "--workers", type=integer(1, MAX_WORKERS), default=1, help=f"worker processes, 1..{MAX_WORKERS} (default 1)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress line")
 
 

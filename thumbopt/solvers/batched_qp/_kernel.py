@@ -623,10 +623,29 @@ def _solve_one(P, q, G, h, A, b, lb, ub, x, y, nu, wrow, W, params):
 @njit(**_OPTS)
 def _work(n, m, p):
     nc = p + m + 2 * n
-    return Work(np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n),
-                np.zeros(n + 1), np.zeros(n + 1), np.zeros(n), np.zeros(n), np.ones(nc),
-                np.zeros(n + 1, dtype=np.int64), np.ones(n + 1), np.zeros(nc, dtype=np.bool_), np.zeros(n),
-                np.zeros(n + 1), np.zeros(n), np.zeros(n + 1), np.zeros(n), np.zeros(n + 1), np.zeros(n))
+    return Work(
+        np.zeros((n, n)),
+        np.zeros((n, n)),
+        np.zeros((n, n)),
+        np.zeros((n, n)),
+        np.zeros(n),
+        np.zeros(n),
+        np.zeros(n + 1),
+        np.zeros(n + 1),
+        np.zeros(n),
+        np.zeros(n),
+        np.ones(nc),
+        np.zeros(n + 1, dtype=np.int64),
+        np.ones(n + 1),
+        np.zeros(nc, dtype=np.bool_),
+        np.zeros(n),
+        np.zeros(n + 1),
+        np.zeros(n),
+        np.zeros(n + 1),
+        np.zeros(n),
+        np.zeros(n + 1),
+        np.zeros(n),
+    )
 
 
 @njit(**_OPTS)

@@ -22,8 +22,9 @@ from thumbopt.solvers.qp import StandardQP
 
 def take(qp: StandardQP, index) -> StandardQP:
     """The sub-batch ``index`` (index array, boolean mask or slice) of ``qp``."""
-    return StandardQP(qp.P[index], qp.q[index], qp.G[index], qp.h[index], qp.A[index], qp.b[index], qp.lb[index],
-                      qp.ub[index])
+    return StandardQP(
+        qp.P[index], qp.q[index], qp.G[index], qp.h[index], qp.A[index], qp.b[index], qp.lb[index], qp.ub[index]
+    )
 
 
 def farkas_rows(qp: StandardQP, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -163,8 +163,12 @@ def solve_standard_qp(
     work = qp if ok.size == N else take(qp, ok)
 
     params = np.array([CHOL_TOL, 1e-3 * tol, 1e-4 * tol, float(regularization), float(max_iter), float(max_prox)])
-    work = StandardQP(*(np.ascontiguousarray(a, dtype=float) for a in (work.P, work.q, work.G, work.h, work.A,
-                                                                        work.b, work.lb, work.ub)))
+    work = StandardQP(
+        *(
+            np.ascontiguousarray(a, dtype=float)
+            for a in (work.P, work.q, work.G, work.h, work.A, work.b, work.lb, work.ub)
+        )
+    )
     res = _solve_all(work, params, tol, chunk_size, workers)
     if ok.size == N:
         out.update(res)
@@ -206,10 +210,19 @@ def _solve_all(work: StandardQP, params: np.ndarray, tol: float, chunk_size: int
     ``fallback``).
     """
     N, n, m, p = work.N, work.n, work.m, work.p
-    k: dict[str, np.ndarray] = dict(x=np.empty((N, n)), y=np.empty((N, m)), nu=np.empty((N, p)), wrow=np.empty((N, m + p)),
-             obj=np.empty(N), code=np.zeros(N, dtype=np.int8), iters=np.zeros(N, dtype=np.int64),
-             primal=np.full(N, np.inf), dual=np.full(N, np.inf), gap=np.full(N, np.inf),
-             certified=np.zeros(N, dtype=bool))
+    k: dict[str, np.ndarray] = dict(
+        x=np.empty((N, n)),
+        y=np.empty((N, m)),
+        nu=np.empty((N, p)),
+        wrow=np.empty((N, m + p)),
+        obj=np.empty(N),
+        code=np.zeros(N, dtype=np.int8),
+        iters=np.zeros(N, dtype=np.int64),
+        primal=np.full(N, np.inf),
+        dual=np.full(N, np.inf),
+        gap=np.full(N, np.inf),
+        certified=np.zeros(N, dtype=bool),
+    )
     chunks = [(a, min(N, a + chunk_size)) for a in range(0, N, chunk_size)]
     if workers == 1 or len(chunks) <= 1:
         for a, b in chunks:
@@ -240,8 +253,28 @@ def _solve_all(work: StandardQP, params: np.ndarray, tol: float, chunk_size: int
 
 def _solve_chunk(work: StandardQP, a: int, b: int, params: np.ndarray, tol: float, k: dict) -> None:
     """Kernel, test hook and certificates for QPs ``a:b`` of ``work``, into rows ``a:b`` of ``k``."""
-    _jit.first_call("the QP kernel", _kernel.solve_block, work.P, work.q, work.G, work.h, work.A, work.b, work.lb,
-                    work.ub, a, b, params, k["x"], k["y"], k["nu"], k["wrow"], k["obj"], k["code"], k["iters"])
+    _jit.first_call(
+        "the QP kernel",
+        _kernel.solve_block,
+        work.P,
+        work.q,
+        work.G,
+        work.h,
+        work.A,
+        work.b,
+        work.lb,
+        work.ub,
+        a,
+        b,
+        params,
+        k["x"],
+        k["y"],
+        k["nu"],
+        k["wrow"],
+        k["obj"],
+        k["code"],
+        k["iters"],
+    )
     s = slice(a, b)
     x, y, nu, code = k["x"][s], k["y"][s], k["nu"][s], k["code"][s]
     sub = take(work, s)

@@ -124,8 +124,16 @@ def _setup(lp: StandardLP, chunk_size: int):
     return data, Answers(lp.N, lp.n, lp.m), [(a, min(lp.N, a + chunk_size)) for a in range(0, lp.N, chunk_size)]
 
 
-def _solve_chunks(lp: StandardLP, ans: Answers, data, opts, chunks, chunk_size: int, tol: float,
-                  timings: dict[str, float] | None = None) -> None:
+def _solve_chunks(
+    lp: StandardLP,
+    ans: Answers,
+    data,
+    opts,
+    chunks,
+    chunk_size: int,
+    tol: float,
+    timings: dict[str, float] | None = None,
+) -> None:
     """Solve and certify the chunks ``[(a, b), ...]`` of the batch, one after the other (the
     certificate reads each chunk's data while they are still in cache). With ``timings``, the
     seconds spent in the kernel and in the certificate are added to its ``"kernel"`` and

@@ -242,8 +242,7 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
     than the simplex itself on the seed LP. The scans over rows and columns are written so that
     they compile to selects rather than branches.
     """
-    (T, Gs, prow, hs, rs, xb, lob, upb, tolb, wm, wm2,
-     xn, lon, upn, toln, sn, rngn, freen, wn, cost, z) = FS
+    (T, Gs, prow, hs, rs, xb, lob, upb, tolb, wm, wm2, xn, lon, upn, toln, sn, rngn, freen, wn, cost, z) = FS
     vn, vb, flips = IS
     n = c.shape[1]
     m = h.shape[1]
@@ -566,7 +565,9 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                 at_lo = wm[r] > 0.0
             else:
                 at_lo = T[r, q] * delta > 0.0
-            _exchange(T, prow, r, q, delta * tmin, at_lo, xb, lob, upb, tolb, xn, lon, upn, toln, sn, rngn, freen, vn, vb)
+            _exchange(
+                T, prow, r, q, delta * tmin, at_lo, xb, lob, upb, tolb, xn, lon, upn, toln, sn, rngn, freen, vn, vb
+            )
             it += 1
             fresh = False
             deg = deg + 1 if tmin <= DEGENERATE_STEP else 0
@@ -615,39 +616,55 @@ def scratch_sizes(n, m):
     return (m + 1) * n + m * n + 10 * m + 9 * n + (n + m) * 2, 2 * n + m
 
 
-
-
 @kernel_jit
-def solve_block(a0, a1, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, F, I,
-                code, iters, objective, x, y, farkas, ray):
+def solve_block(
+    a0, a1, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, F, I, code, iters, objective, x, y, farkas, ray
+):
     """:func:`solve_one` on LPs ``a0:a1`` with the scratch buffers F, I (:func:`scratch_sizes`)."""
     n = c.shape[1]
     m = h.shape[1]
     K = n + m
     o = 0
-    T = F[o:o + (m + 1) * n].reshape((m + 1, n))
+    T = F[o : o + (m + 1) * n].reshape((m + 1, n))
     o += (m + 1) * n
-    Gs = F[o:o + m * n].reshape((m, n))
+    Gs = F[o : o + m * n].reshape((m, n))
     o += m * n
-    mv = F[o:o + 10 * m]
+    mv = F[o : o + 10 * m]
     o += 10 * m
-    hs, rs, xb, lob, upb, tolb, wm, wm2 = (mv[0:m], mv[m:2 * m], mv[2 * m:3 * m], mv[3 * m:4 * m],
-                                           mv[4 * m:5 * m], mv[5 * m:6 * m], mv[6 * m:7 * m], mv[7 * m:8 * m])
-    nv = F[o:o + 9 * n]
+    hs, rs, xb, lob, upb, tolb, wm, wm2 = (
+        mv[0:m],
+        mv[m : 2 * m],
+        mv[2 * m : 3 * m],
+        mv[3 * m : 4 * m],
+        mv[4 * m : 5 * m],
+        mv[5 * m : 6 * m],
+        mv[6 * m : 7 * m],
+        mv[7 * m : 8 * m],
+    )
+    nv = F[o : o + 9 * n]
     o += 9 * n
-    prow, xn, lon, upn, toln, sn, rngn, freen, wn = (nv[0:n], nv[n:2 * n], nv[2 * n:3 * n], nv[3 * n:4 * n],
-                                                     nv[4 * n:5 * n], nv[5 * n:6 * n], nv[6 * n:7 * n],
-                                                     nv[7 * n:8 * n], nv[8 * n:9 * n])
-    cost = F[o:o + K]
-    z = F[o + K:o + 2 * K]
+    prow, xn, lon, upn, toln, sn, rngn, freen, wn = (
+        nv[0:n],
+        nv[n : 2 * n],
+        nv[2 * n : 3 * n],
+        nv[3 * n : 4 * n],
+        nv[4 * n : 5 * n],
+        nv[5 * n : 6 * n],
+        nv[6 * n : 7 * n],
+        nv[7 * n : 8 * n],
+        nv[8 * n : 9 * n],
+    )
+    cost = F[o : o + K]
+    z = F[o + K : o + 2 * K]
     vn = I[0:n]
-    flips = I[n:2 * n]
-    vb = I[2 * n:2 * n + m]
+    flips = I[n : 2 * n]
+    vb = I[2 * n : 2 * n + m]
     FS = (T, Gs, prow, hs, rs, xb, lob, upb, tolb, wm, wm2, xn, lon, upn, toln, sn, rngn, freen, wn, cost, z)
     IS = (vn, vb, flips)
     for k in range(a0, a1):
-        cd, itn, ob = solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS, IS,
-                                x, y, farkas, ray)
+        cd, itn, ob = solve_one(
+            k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS, IS, x, y, farkas, ray
+        )
         code[k] = cd
         iters[k] = itn
         objective[k] = ob

@@ -66,9 +66,19 @@ class Answers:
 
     def result(self, tol: float, seconds: float) -> BatchedLPResult:
         return BatchedLPResult(
-            status=self.status, x=self.x, y=self.y, objective=self.objective, iterations=self.iterations,
-            certified=self.certified, fallback=self.fallback, primal_residual=self.primal_residual,
-            dual_residual=self.dual_residual, gap=self.gap, farkas=self.farkas, ray=self.ray, tol=tol,
+            status=self.status,
+            x=self.x,
+            y=self.y,
+            objective=self.objective,
+            iterations=self.iterations,
+            certified=self.certified,
+            fallback=self.fallback,
+            primal_residual=self.primal_residual,
+            dual_residual=self.dual_residual,
+            gap=self.gap,
+            farkas=self.farkas,
+            ray=self.ray,
+            tol=tol,
             seconds=seconds,
         )
 
