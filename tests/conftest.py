@@ -14,8 +14,9 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
-#: fixtures shared by several test modules: ``fake_model`` (the FakeModel in place of the embedded thumb)
-pytest_plugins = ["support.fake_model"]
+#: fixtures shared by several test modules: ``fake_model`` (the FakeModel in place of the embedded thumb);
+#: every lowering checked against the reference lowering (support/lowering_check.py)
+pytest_plugins = ["support.fake_model", "support.lowering_check"]
 
 
 def _reference_dir() -> Path | None:

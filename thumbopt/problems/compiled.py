@@ -28,7 +28,7 @@ from thumbopt.errors import SolverError, SpecError
 from thumbopt.problems.curvature import Analyzer
 from thumbopt.problems.data import TaskData
 from thumbopt.problems.expr import depends_on_activation
-from thumbopt.problems.lowering import Lowered, NotLowerable, lower
+from thumbopt.problems.lowering import Lowered, LoweringPlan, NotLowerable, plan_lowering
 from thumbopt.problems.shape import ProblemShape, check_lengths
 from thumbopt.problems.spec import ProblemSpec
 from thumbopt.solvers.base import StandardLP
@@ -86,6 +86,10 @@ class CompiledProblem:
     m: int
     p: int
     _cvx: _LazyCvx = field(compare=False, repr=False)
+    #: lowering plans (:class:`~thumbopt.problems.lowering.LoweringPlan`), built once: the first on
+    #: the probe data; another only for a batch whose data-valued weights fail every plan's guards
+    _plans: list[LoweringPlan] = field(default_factory=list, compare=False, repr=False)
+    _plans_lock: threading.Lock = field(default_factory=threading.Lock, compare=False, repr=False)
 
     @property
     def cvx(self) -> CvxBuild:
@@ -150,7 +154,16 @@ class CompiledProblem:
         if self.kind == "conic":
             raise SolverError(f"{self.spec.name!r} has no LP/QP lowering: {self.reason}")
         self.check_data(data)
-        return lower(self.spec, self.shape, data)
+        for plan in list(self._plans):
+            out = plan.lower(data)
+            if out is not None:
+                return out
+        plan = plan_lowering(self.spec, self.shape, data)
+        with self._plans_lock:
+            self._plans.append(plan)
+        out = plan.lower(data)
+        assert out is not None  # the plan's guards were taken on this data
+        return out
 
     def standard_lp(self, data: TaskData) -> StandardLP:
         """The batch as :class:`StandardLP` (maximize c.x s.t. G x <= h, lb <= x <= ub).
@@ -256,14 +269,18 @@ def _compile(spec: ProblemSpec, shape: ProblemShape) -> CompiledProblem:
     if not builds_without_error(spec, shape):
         lazy.get()  # CVXPY decides now (and raises its SpecError for a spec it refuses)
     probe = _probe_data(shape, spec)
+    plans = []
     try:
-        lw = lower(spec, shape, probe)
+        plan = plan_lowering(spec, shape, probe)
+        lw = plan.lower(probe)
+        assert lw is not None  # the plan's guards were taken on the probe
+        plans.append(plan)
         kind = "QP" if lw.P is not None else "LP"
         reason = None if kind == "LP" else f"the objective `{spec.objective}` is quadratic"
         n, m, p = lw.n, lw.G.shape[1], lw.A.shape[1]
     except NotLowerable as exc:
         kind, reason, n, m, p = "conic", str(exc), 0, 0, 0
-    return CompiledProblem(spec=spec, shape=shape, kind=kind, reason=reason, n=n, m=m, p=p, _cvx=lazy)
+    return CompiledProblem(spec=spec, shape=shape, kind=kind, reason=reason, n=n, m=m, p=p, _cvx=lazy, _plans=plans)
 
 
 def compile_problem(spec: ProblemSpec, output_names, muscle_names) -> CompiledProblem:
