@@ -423,7 +423,11 @@ class _Evaluator:
         monos: dict[Monomial, int] = {}
         entries: dict[int, tuple[list[int], list[float]]] = {}
         off = 0
+        self.offsets: list[int] = []  # of each polynomial with terms among the evaluated rows
         for p in polys:
+            self.offsets.append(off)
+            if not p.terms:
+                continue
             for m, c in p.terms.items():
                 j = monos.setdefault(m, len(monos))
                 flat = np.ravel(c)
@@ -459,21 +463,35 @@ class _Evaluator:
     def run(self, rows: np.ndarray, data=None) -> list[np.ndarray]:
         """The polynomials' values, each (N, *shape), on the (n_features, N) ``rows`` (and the
         batch ``data`` for its C when polynomials were factored)."""
+        N = rows.shape[1]
         res = self._run(rows)
-        for split in self.splits:
+        out: list[np.ndarray] = []
+        for i in range(self.n_out):
+            split = self.splits[i] if self.splits else None
+            base = res[i]
             if split is None:
+                out.append(np.zeros((N, *self.shapes[i])) if base is None else base)
                 continue
-            i, lc, lm, ls = split
-            act = res[i][:, :, : self.n_act]
+            _i, lc, lm, ls = split
+            terms = []
+            # (the weight polynomials were added only with terms: their values are not None)
             if lc >= 0:
-                act += np.matmul(res[lc], data.C)
+                terms.append(np.matmul(np.asarray(res[lc]), data.C))
             for at, name in ((lm, "max_force_N"), (ls, "stress")):
                 if at >= 0:
                     a, b = self.blocks[name]
-                    act += res[at] * rows[a:b].T[:, None, :]
-        return res[: self.n_out]
+                    terms.append(np.asarray(res[at]) * rows[a:b].T[:, None, :])
+            if base is None and len(terms) == 1 and self.shapes[i][1] == self.n_act:
+                out.append(terms[0])  # the product itself: no zero fill
+                continue
+            full = np.zeros((N, *self.shapes[i])) if base is None else base
+            for t in terms:
+                full[:, :, : self.n_act] += t
+            out.append(full)
+        return out
 
-    def _run(self, rows: np.ndarray) -> list[np.ndarray]:
+    def _run(self, rows: np.ndarray) -> list[np.ndarray | None]:
+        """The values of the polynomials with terms (None for the others)."""
         N = rows.shape[1]
         mono = np.empty((len(self.monos), N))
         mono[self.deg0] = 1.0
@@ -490,12 +508,10 @@ class _Evaluator:
                 np.multiply(mono[cols[0]], vals[0], out=out[e])
             else:
                 np.dot(vals, mono[cols], out=out[e])
-        res, off = [], 0
-        for shape, filled in zip(self.shapes, self.filled, strict=True):
+        res: list[np.ndarray | None] = []
+        for shape, filled, off in zip(self.shapes, self.filled, self.offsets, strict=True):
             size = int(np.prod(shape, dtype=int))
-            block = out[off : off + size].T if filled else np.zeros((N, size))
-            res.append(np.ascontiguousarray(block).reshape((N, *shape)))
-            off += size
+            res.append(np.ascontiguousarray(out[off : off + size].T).reshape((N, *shape)) if filled else None)
         return res
 
 
