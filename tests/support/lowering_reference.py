@@ -1,11 +1,11 @@
 """The lowering as it was before plans (tests only): each call evaluated the spec's affine
 structure numerically on the batch. Kept as the reference that the planned lowering
-(:mod:`thumbopt.problems.lowering`) must reproduce (see support/lowering_check.py)."""
+(:mod:`thumbopt.problems.lowering`) must reproduce (see support/lowering_check.py). It returns
+the package's :class:`Lowered` (with its own :class:`Aff` pieces)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -13,14 +13,9 @@ from thumbopt.errors import SolverError
 from thumbopt.problems.curvature import Analyzer
 from thumbopt.problems.expr import Node, depends_on_activation
 from thumbopt.problems.functions import CONVEX, FUNCTIONS, Cone, Linear, PiecewiseLinear, Product, Quadratic
+from thumbopt.problems.lowering import EpigraphVar, Lowered, NotLowerable
 from thumbopt.problems.shape import ProblemShape, component_index
 from thumbopt.problems.spec import ProblemSpec
-from thumbopt.solvers.base import StandardLP
-from thumbopt.solvers.qp import StandardQP
-
-
-class NotLowerable(Exception):
-    """The spec is not an LP or a QP with linear constraints (it needs a cone)."""
 
 
 class Aff:
@@ -103,80 +98,6 @@ class Aff:
         for g, c in self.coef.items():
             out += np.einsum("nkv,nv->nk", c, xs[g])
         return out
-
-
-@dataclass(frozen=True)
-class EpigraphVar:
-    """Epigraph variables of group ``group``: the max (``mode="max"``) or min of ``pieces``."""
-
-    group: int
-    mode: str
-    pieces: tuple[Aff, ...]
-
-
-@dataclass(frozen=True)
-class Lowered:
-    """A spec lowered on a batch.
-
-    Attributes
-    ----------
-    P : (N, n, n) or None (no quadratic part); q : (N, n); r : (N,) (minimized objective f).
-    G : (N, m, n), h : (N, m) inequality rows; A : (N, p, n), b : (N, p) equality rows.
-    lb, ub : (N, n) bounds (activation bounds, then -inf/inf for epigraph variables).
-    sign : spec objective = sign * f(x) (-1 when the spec maximizes).
-    n_activation : the first n_activation entries of x are the activations.
-    epigraph : how to complete x from the activations.
-    sizes : sizes of the variable groups (group 0: activations).
-    """
-
-    P: np.ndarray | None
-    q: np.ndarray
-    r: np.ndarray
-    G: np.ndarray
-    h: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
-    sign: float
-    n_activation: int
-    epigraph: tuple[EpigraphVar, ...]
-    sizes: tuple[int, ...]
-
-    @property
-    def n(self) -> int:
-        return self.q.shape[1]
-
-    def complete_x(self, activations: np.ndarray) -> np.ndarray:
-        """(N, n) full variable vector from (N, n_activation) activations (epigraph values filled)."""
-        N = activations.shape[0]
-        xs: list[np.ndarray] = [np.asarray(activations, dtype=float)]
-        xs += [np.full((N, s), np.nan) for s in self.sizes[1:]]
-        for ev in self.epigraph:  # in creation order: inner variables first
-            vals = np.stack([p.evaluate(xs) for p in ev.pieces])
-            xs[ev.group] = vals.max(axis=0) if ev.mode == "max" else vals.min(axis=0)
-        return np.concatenate(xs, axis=1)
-
-    def objective_value(self, x: np.ndarray) -> np.ndarray:
-        """(N,) spec objective at x (N, n)."""
-        with np.errstate(invalid="ignore", over="ignore"):
-            f = np.einsum("nv,nv->n", self.q, x) + self.r
-            if self.P is not None:
-                f = f + 0.5 * np.einsum("nv,nvw,nw->n", x, self.P, x)
-        return self.sign * f
-
-    def standard_lp(self) -> StandardLP:
-        """maximize c.x s.t. G x <= h, lb <= x <= ub: the inequality rows, then each equality row
-        as ``a.x <= b`` and, after all of them, ``-a.x <= -b`` (LP specs only: P is None)."""
-        G = np.concatenate([self.G, self.A, -self.A], axis=1)
-        h = np.concatenate([self.h, self.b, -self.b], axis=1)
-        return StandardLP(c=-self.q, G=G, h=h, lb=self.lb, ub=self.ub)
-
-    def standard_qp(self) -> StandardQP:
-        """minimize 1/2 x'Px + q.x s.t. G x <= h, A x == b, lb <= x <= ub (P = 0 for an LP)."""
-        N, n = self.q.shape
-        P = self.P if self.P is not None else np.zeros((N, n, n))
-        return StandardQP(P=P, q=self.q, G=self.G, h=self.h, A=self.A, b=self.b, lb=self.lb, ub=self.ub)
 
 
 class _Lowerer:
