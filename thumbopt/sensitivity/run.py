@@ -37,7 +37,7 @@ from thumbopt.sensitivity.analysis import (
 )
 from thumbopt.sensitivity.design import make_design, morris_unit, stream_seed
 from thumbopt.sensitivity.evaluate import Evaluator, ThumbEvaluator
-from thumbopt.sensitivity.spec import DesignSettings, SensitivitySpec
+from thumbopt.sensitivity.spec import DESIGN_KEYS, DesignSettings, SensitivitySpec
 from thumbopt.study.store import ResultsStore, atomic_write_text
 
 FORMAT = "thumbopt-sensitivity-1"
@@ -320,21 +320,7 @@ def write_outputs(
         "fingerprint": plan.fingerprint(),
         "method": s.method,
         "design": {
-            "settings": {
-                k: getattr(s, k)
-                for k in (
-                    "method",
-                    "samples",
-                    "trajectories",
-                    "seed",
-                    "grouping",
-                    "chunk",
-                    "bootstrap",
-                    "confidence",
-                    "levels",
-                    "max_dropped_fraction",
-                )
-            },
+            "settings": {k: getattr(s, k) for k in DESIGN_KEYS},
             "base_count": s.base_count,
             "rows_per_posture": {
                 c: s.base_count * (len(spaces[c].group_names) + (2 if s.method == "sobol" else 1)) for c in ev.contexts

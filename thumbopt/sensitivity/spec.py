@@ -138,6 +138,21 @@ class SensitivitySpec:
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
+#: The keys of a sensitivity spec's [design] table (the run manifest records each one's value).
+DESIGN_KEYS = (
+    "method",
+    "samples",
+    "trajectories",
+    "seed",
+    "grouping",
+    "chunk",
+    "bootstrap",
+    "confidence",
+    "levels",
+    "max_dropped_fraction",
+)
+
+
 def _salib_version() -> str:
     try:
         return metadata.version("SALib")
@@ -222,18 +237,7 @@ def load_sensitivity(path: str | Path) -> SensitivitySpec:
     postures = names("postures", POSTURES, study.postures)
     directions = names("directions", tuple(DIRECTIONS), study.directions, DIRECTION_ALIASES)
     dd = typed(d, "design", dict, {})
-    dknown = {
-        "method",
-        "samples",
-        "trajectories",
-        "seed",
-        "grouping",
-        "chunk",
-        "bootstrap",
-        "confidence",
-        "levels",
-        "max_dropped_fraction",
-    }
+    dknown = set(DESIGN_KEYS)
     for k in dd:
         if k not in dknown:
             raise err(f"unknown key {k!r}", f"design.{k}", accepted=sorted(dknown))
