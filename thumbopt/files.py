@@ -121,6 +121,18 @@ def read_text(
     return text.removeprefix("\ufeff")
 
 
+def toml_type_name(v: Any) -> str:
+    """What a TOML value is, for a message ("a string", "a table", ...; other types by name)."""
+    return {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "a table",
+    }.get(type(v), type(v).__name__)
+
+
 def load_toml(
     path: str | os.PathLike, *, what: str, error: type[InputError] = InputError, key: str | None = None
 ) -> tuple[dict[str, Any], str]:

@@ -21,6 +21,7 @@ import numpy as np
 import tomli_w
 
 from thumbopt.errors import ModelFormatError
+from thumbopt.files import toml_type_name
 from thumbopt.model.functions import FUNCTION_TYPES, Function, function_from_dict
 
 #: The nine thumb muscles, in the column order of every C matrix.
@@ -398,17 +399,6 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _type_name(v: Any) -> str:
-    return {
-        bool: "a boolean",
-        int: "an integer",
-        float: "a number",
-        str: "a string",
-        list: "a list",
-        dict: "a table",
-    }.get(type(v), type(v).__name__)
-
-
 def _short(v: Any, width: int = 40) -> str:
     text = repr(v)
     return text if len(text) <= width else text[: width - 3] + "..."
@@ -430,7 +420,7 @@ class _Reader:
     def table(self, v: Any, where: str, kind: str) -> dict[str, Any]:
         """``v`` as a table of the format's ``kind``, refusing keys the kind does not have."""
         if not isinstance(v, dict):
-            raise self.fail(f"expected a table, got {_type_name(v)}", where or "(document)")
+            raise self.fail(f"expected a table, got {toml_type_name(v)}", where or "(document)")
         unknown = [k for k in v if k not in KEYS[kind]]
         if unknown:
             raise self.fail(f"unknown key {unknown[0]!r}", self._key(where, unknown[0]), accepted=KEYS[kind])
@@ -462,7 +452,7 @@ class _Reader:
                 "list": "a list",
                 "table": "a table",
             }[kind]
-            raise self.fail(f"expected {want}, got {_type_name(v)}", k)
+            raise self.fail(f"expected {want}, got {toml_type_name(v)}", k)
         return v
 
     def tables(self, d: dict[str, Any], key: str, where: str, kind: str, required: bool = True) -> list[dict[str, Any]]:
@@ -478,7 +468,7 @@ class _Reader:
     def numbers(self, v: Any, key: str, n: int | None = None) -> tuple[float, ...]:
         if not isinstance(v, list) or (n is not None and len(v) != n) or not all(_is_number(x) for x in v):
             size = "numbers" if n is None else f"{n} numbers"
-            got = _type_name(v) if not isinstance(v, list) else f"{len(v)} items: {_short(v)}"
+            got = toml_type_name(v) if not isinstance(v, list) else f"{len(v)} items: {_short(v)}"
             raise self.fail(f"expected a list of {size}, got {got}", key)
         return tuple(float(x) for x in v)
 
@@ -499,7 +489,7 @@ class _Reader:
         v = d[key]
         k = self._key(where, key)
         if not isinstance(v, list) or len(v) != 3:
-            raise self.fail(f"expected a 3x3 rotation matrix (three rows of three numbers), got {_type_name(v)}", k)
+            raise self.fail(f"expected a 3x3 rotation matrix (three rows of three numbers), got {toml_type_name(v)}", k)
         R = tuple(self.numbers(row, f"{k}[{i}]", 3) for i, row in enumerate(v))
         a = np.array(R)
         if np.isfinite(a).all() and not np.allclose(a @ a.T, np.eye(3), atol=1e-6):
@@ -588,7 +578,7 @@ def spec_from_dict(d: dict[str, Any], file: str = "<dict>") -> ModelSpec:
     notes = r.get(m, "notes", "model", "list", [])
     for i, n in enumerate(notes):
         if not isinstance(n, str):
-            raise r.fail(f"expected a string, got {_type_name(n)}", f"model.notes[{i}]")
+            raise r.fail(f"expected a string, got {toml_type_name(n)}", f"model.notes[{i}]")
     spec = ModelSpec(
         name=r.get(m, "name", "model", "str"),
         base_body=base,

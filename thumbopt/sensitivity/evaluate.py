@@ -147,8 +147,8 @@ class ThumbEvaluator:
         }
 
     def evaluate(self, context: str, unit: np.ndarray) -> Evaluation:
-        from thumbopt.problems import TaskData, solve
-        from thumbopt.study.execute import CERTIFY_EPS, cached_model, cached_problem
+        from thumbopt.problems import solve
+        from thumbopt.study.execute import CERTIFY_EPS, cached_model, cached_problem, directions_batch
         from thumbopt.study.sampling import BaseVariates, samples_from_variates
 
         t0 = time.perf_counter()
@@ -160,21 +160,8 @@ class ThumbEvaluator:
         s = samples_from_variates(dists, variates, model)
         t1 = time.perf_counter()
         ok = ~s.singular
-        C = np.where(ok[:, None, None], s.C, 0.0)
         problem = cached_problem(self.spec.study.problem, s.output_names, s.muscle_names)
-        data = TaskData.concatenate(
-            [
-                TaskData.build(
-                    C,
-                    output_names=s.output_names,
-                    muscle_names=s.muscle_names,
-                    max_force_N=s.max_force_N,
-                    pcsa_cm2=s.pcsa_cm2,
-                    direction=d,
-                )
-                for d in self.outputs
-            ]
-        )
+        data = directions_batch(s, tuple(self.outputs))
         sol = solve(problem, data, solver=self.spec.study.solver)
         cert = sol.is_optimal(CERTIFY_EPS)
         values, certified, status, cols = {}, {}, {}, _parameter_columns(s, dists, variates)

@@ -160,11 +160,33 @@ def study_plan(spec: StudySpec):
     return method_plan(spec.study_methods(), outputs, muscles)
 
 
+def directions_batch(samples: TaskSamples, directions: tuple[str, ...]):
+    """The :class:`~thumbopt.problems.TaskData` of ``samples`` in every direction, one after the
+    other (N x len(directions) problems, direction-major); singular postures get C = 0 (their
+    rows are marked ``singular`` by the caller, whatever the solver says of them)."""
+    from thumbopt.problems import TaskData
+
+    C = np.where(~samples.singular[:, None, None], samples.C, 0.0)
+    return TaskData.concatenate(
+        [
+            TaskData.build(
+                C,
+                output_names=samples.output_names,
+                muscle_names=samples.muscle_names,
+                max_force_N=samples.max_force_N,
+                pcsa_cm2=samples.pcsa_cm2,
+                direction=d,
+            )
+            for d in directions
+        ]
+    )
+
+
 def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     """Sample (cell, posture) once, build its C matrices and solve every method of the study on
     them, in every direction (references first: a fraction target is a fraction of that sample's
     reference answer in that direction)."""
-    from thumbopt.problems import TaskData, resolve_targets, solve
+    from thumbopt.problems import resolve_targets, solve
     from thumbopt.study.methods import method_plan
 
     t0 = time.perf_counter()
@@ -176,22 +198,9 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     plan = method_plan(spec.study_methods(), samples.output_names, samples.muscle_names)
     N, D = spec.samples, len(spec.directions)
     ok = np.tile(~samples.singular, D)
-    C = np.where(~samples.singular[:, None, None], samples.C, 0.0)
     # All directions in one batch (per-sample direction vectors), through the problem layer's one
     # solve path: targets resolved by resolve_targets, then solve (lowering, backend, certificate).
-    data = TaskData.concatenate(
-        [
-            TaskData.build(
-                C,
-                output_names=samples.output_names,
-                muscle_names=samples.muscle_names,
-                max_force_N=samples.max_force_N,
-                pcsa_cm2=samples.pcsa_cm2,
-                direction=d,
-            )
-            for d in spec.directions
-        ]
-    )
+    data = directions_batch(samples, spec.directions)
     solutions: dict[str, SolutionBatch] = {}
     results = {}
     warnings: list[str] = []

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from thumbopt.errors import SpecError
+from thumbopt.files import toml_type_name
 from thumbopt.limits import MAX_SEED, MAX_STUDY_SAMPLES, STUDY_BYTES_PER_SAMPLE
 from thumbopt.model.orthogonal import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS, TORQUE_PAIRS
 from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS, POSTURES_ANATOMICAL_DEG
@@ -332,7 +333,7 @@ def _data_hashes() -> dict[str, str]:
 def _sample_count_problem(n: Any) -> str | None:
     """Why ``n`` is not an accepted sample count (None if it is)."""
     if isinstance(n, bool) or not isinstance(n, int):
-        return f"expected an integer, got {_type_name(n)}"
+        return f"expected an integer, got {toml_type_name(n)}"
     if n < 10:
         return f"{n} samples is below 10 (the convergence check needs a last fraction of several samples)"
     if n > MAX_STUDY_SAMPLES:
@@ -341,17 +342,6 @@ def _sample_count_problem(n: Any) -> str | None:
             f"about {STUDY_BYTES_PER_SAMPLE // 1000} kB each at its peak)"
         )
     return None
-
-
-def _type_name(v: Any) -> str:
-    return {
-        bool: "a boolean",
-        int: "an integer",
-        float: "a number",
-        str: "a string",
-        list: "a list",
-        dict: "a table",
-    }.get(type(v), type(v).__name__)
 
 
 def _line_of(text: str, key: str) -> int | None:
@@ -412,7 +402,7 @@ def load_study(path: str | Path) -> StudySpec:
             return default
         v = table[key]
         if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
-            raise err(f"expected {kinds[kind]}, got {_type_name(v)}", full)
+            raise err(f"expected {kinds[kind]}, got {toml_type_name(v)}", full)
         return v
 
     def choice(table: dict, where: str, key: str, accepted, default: str) -> str:
@@ -426,7 +416,7 @@ def load_study(path: str | Path) -> StudySpec:
         v = table.get(key, default)
         accepted = "a number 0 < x < 1" if upper_open else "a number 0 < x <= 1"
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise err(f"expected a number, got {_type_name(v)}", full, accepted=accepted)
+            raise err(f"expected a number, got {toml_type_name(v)}", full, accepted=accepted)
         if not math.isfinite(v) or not (0 < v < 1 if upper_open else 0 < v <= 1):
             raise err(f"{key} = {v!r} is outside (0, {'1)' if upper_open else '1]'}", full, accepted=accepted)
         return float(v)
@@ -485,7 +475,7 @@ def load_study(path: str | Path) -> StudySpec:
         out = []
         for x in v:
             if not isinstance(x, str):
-                raise err(f"expected names, got {_type_name(x)} {x!r}", key, accepted=allowed)
+                raise err(f"expected names, got {toml_type_name(x)} {x!r}", key, accepted=allowed)
             x = (aliases or {}).get(x, x)
             if x not in allowed:
                 raise err(f"unknown {key[:-1] if key.endswith('s') else key} {x!r}", key, accepted=allowed)
@@ -509,7 +499,9 @@ def load_study(path: str | Path) -> StudySpec:
             raise err("missing factor", f"factors.{fname}", accepted=levels)
         v = fd[fname]
         if not isinstance(v, list) or not v:
-            raise err(f"expected a non-empty list of levels, got {_type_name(v)}", f"factors.{fname}", accepted=levels)
+            raise err(
+                f"expected a non-empty list of levels, got {toml_type_name(v)}", f"factors.{fname}", accepted=levels
+            )
         for lv in v:
             if not isinstance(lv, str) or lv not in levels:
                 raise err(f"unknown level {lv!r} of factor {fname!r}", f"factors.{fname}", accepted=levels)
