@@ -72,7 +72,7 @@ SOLVER_MODULES = ("cvxpy", "highspy", "clarabel", "osqp")
 WRITE_AND_LIST_IMPORTS = f"""
 import json, sys
 import thumbopt.report as r
-path = r.write_report(sys.argv[1], strict=True)
+path = r.write_report(sys.argv[1], strict=True, svg=True)
 bad = sorted(m for m in sys.modules if m.split('.')[0] in {SOLVER_MODULES!r}
              or m.startswith(('thumbopt.solvers', 'thumbopt.problems')))
 print(json.dumps({{"path": str(path), "imported": bad}}))
@@ -98,8 +98,8 @@ def study(tmp_path_factory) -> Path:
 def fast_render(monkeypatch):
     """Figures are still built, but rendered to a constant tiny PNG/SVG (for tests of options, not pixels)."""
     fig = Figure(figsize=(0.1, 0.1))
-    png, svg, size = style_mod.render(fig)
-    monkeypatch.setattr(style_mod, "render", lambda f: (png, svg, size))
+    png, vector, size = style_mod.render(fig)
+    monkeypatch.setattr(style_mod, "render", lambda f, svg=True: (png, vector if svg else None, size))
 
 
 def figure_names(report_dir: Path) -> set[str]:

@@ -228,7 +228,7 @@ def test_compare_command_writes_the_comparison(methods_run, tmp_path, capsys, mo
     from thumbopt.report import style
 
     tiny = style.render(Figure(figsize=(0.1, 0.1)))
-    monkeypatch.setattr(style, "render", lambda fig: tiny)  # the rest checks files, not pixels
+    monkeypatch.setattr(style, "render", lambda fig, svg=True: tiny)  # the rest checks files, not pixels
     assert run(capsys, "study", "compare", str(out), "-o", str(dest))[0] == 0  # an earlier comparison: rewritten
     foreign = tmp_path / "foreign"
     foreign.mkdir()
@@ -267,7 +267,7 @@ def test_the_report_has_a_solution_methods_section(methods_run, monkeypatch):
     from thumbopt.report import build_report, style
 
     tiny = style.render(Figure(figsize=(0.1, 0.1)))  # figures are built, but not rendered at full size
-    monkeypatch.setattr(style, "render", lambda fig: tiny)
+    monkeypatch.setattr(style, "render", lambda fig, svg=True: tiny)
 
     _, out, _ = methods_run
     rep = build_report(out, strict=True)

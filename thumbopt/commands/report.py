@@ -1,6 +1,6 @@
 """``thumbopt report DIR [-o OUT] [--cell N ... | --cell all] [--compare DIR2 ...]``.
 
-Writes OUT/report.html (self-contained), OUT/report.md and OUT/figures/*.png, *.svg from the
+Writes OUT/report.html (self-contained), OUT/report.md and OUT/figures/*.png (*.svg with ``--svg``) from the
 stored study results in DIR (default OUT = DIR/report); never reruns the study. See
 docs/report.md. A part of the report that cannot be made is named in the page and on stderr
 (exit status 1); ``thumbopt --debug report ...`` stops at it with the traceback instead.
@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from thumbopt.commands._args import cell
+from thumbopt.commands._args import cell, integer
 from thumbopt.errors import InputError, ResultsError
 
 
@@ -34,6 +34,14 @@ def register(sub) -> None:
         default=[],
         metavar="DIR2",
         help="results of the same spec with another --solver: compare forces sample by sample",
+    )
+    p.add_argument("--svg", action="store_true", help="also write figures/<name>.svg beside each PNG (and link it)")
+    p.add_argument(
+        "--timeout",
+        type=integer(1, 86400, why="a day"),
+        default=None,
+        metavar="S",
+        help="seconds a figure may take in its process before it is reported as failed (default 120)",
     )
     p.set_defaults(func=cmd_report)
 
@@ -85,10 +93,18 @@ def check_paths(results: str, compare: list[str], output: str | None) -> Path:
 
 def cmd_report(args) -> int:
     from thumbopt.report import build_report, write_files
+    from thumbopt.report.parallel import DEFAULT_TIMEOUT_S
 
     cells = _cells(args.cell)
     out = check_paths(args.results, args.compare, args.output)
-    report = build_report(args.results, cells=cells, compare=args.compare, strict=bool(getattr(args, "debug", False)))
+    report = build_report(
+        args.results,
+        cells=cells,
+        compare=args.compare,
+        strict=bool(getattr(args, "debug", False)),
+        svg=args.svg,
+        timeout_s=DEFAULT_TIMEOUT_S if args.timeout is None else float(args.timeout),
+    )
     path = write_files(report, out)
     print(f"report: {path} (and report.md, figures/ beside it)")
     if report.problems:

@@ -9,7 +9,7 @@ PosixPath('results/quick/report/report.html')
 - ``report.html``: one self-contained page (inline CSS, figures as data URIs, no script, no
   network);
 - ``report.md``: the same content, figures referenced as ``figures/<name>.png``;
-- ``figures/<name>.png`` and ``figures/<name>.svg``.
+- ``figures/<name>.png`` (and ``figures/<name>.svg`` with ``svg=True``).
 
 The report reads ``samples.parquet``, ``summary.csv``, ``table3.csv``, ``manifest.json`` (and
 ``tasks/*.json`` when present) and recomputes its summaries with
@@ -26,6 +26,7 @@ from pathlib import Path
 from thumbopt.errors import ResultsError
 from thumbopt.report.content import build_report
 from thumbopt.report.document import Report, render_html, render_markdown
+from thumbopt.report.parallel import DEFAULT_TIMEOUT_S
 from thumbopt.report.pathfit_hook import PathfitFigures, pathfit_figures
 from thumbopt.report.results import StoredResults, load_results
 from thumbopt.study.store import atomic_write_bytes
@@ -63,8 +64,9 @@ def write_files(report: Report, out_dir: str | Path) -> Path:
         new = set()
         for f in report.figures.values():
             for ext, data in (("png", f.png), ("svg", f.svg)):
-                atomic_write_bytes(fig_dir / f"{f.name}.{ext}", data)
-                new.add(f"{f.name}.{ext}")
+                if data is not None:  # (an SVG only when asked for; one a previous report wrote is removed)
+                    atomic_write_bytes(fig_dir / f"{f.name}.{ext}", data)
+                    new.add(f"{f.name}.{ext}")
         for stale in sorted(old - new):
             (fig_dir / stale).unlink(missing_ok=True)
         atomic_write_bytes(listing, ("\n".join(sorted(new)) + "\n").encode())
@@ -86,6 +88,8 @@ def write_report(
     compare: Sequence[str | Path] = (),
     strict: bool = False,
     workers: int | None = None,
+    svg: bool = False,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
 ) -> Path:
     """Write the report of the stored study in ``results_dir``; return the path of report.html.
 
@@ -95,13 +99,17 @@ def write_report(
     with another solver (solver comparison on the same samples). ``strict``: raise on the first
     section or figure that fails instead of reporting it in the page (and as a
     :class:`ReportWarning`). ``workers``: processes that render the figures (default: the cores this
-    process may use; 1: all in this process).
+    process may use; 1: all in this process). ``svg``: write ``figures/<name>.svg`` beside each PNG
+    (and link it). ``timeout_s``: seconds a figure's process may take before the figure is reported
+    as failed.
 
     Raises :class:`~thumbopt.errors.ResultsError` for a missing or malformed results file (named
     in the message), an unknown cell, a comparison of different specs, or an unwritable
     ``out_dir``. It never reruns a study.
     """
-    report = build_report(results_dir, cells=cells, compare=compare, strict=strict, workers=workers)
+    report = build_report(
+        results_dir, cells=cells, compare=compare, strict=strict, workers=workers, svg=svg, timeout_s=timeout_s
+    )
     path = write_files(report, Path(results_dir) / "report" if out_dir is None else out_dir)
     for p in report.problems:
         warnings.warn(f"report {path}: {p}", ReportWarning, stacklevel=2)

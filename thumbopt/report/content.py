@@ -21,6 +21,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -30,11 +31,11 @@ from thumbopt.report import figures as figs
 from thumbopt.report.document import Bullets, Details, FigureRef, RenderedFigure, Report, Section, Table, Text
 from thumbopt.report.forcesets_section import forcesets_blocks
 from thumbopt.report.methods import methods_blocks
-from thumbopt.report.parallel import FigurePool, Rendered
+from thumbopt.report.parallel import DEFAULT_TIMEOUT_S, FigurePool, FigureTimeout, Rendered
 from thumbopt.report.pathfit_hook import PROVIDER_FUNCTION, PROVIDER_MODULE, PathfitFigures, pathfit_figures
-from thumbopt.report.results import StoredResults, cell_label, load_results
+from thumbopt.report.results import StoredResults, cell_label, load_results, read_manifest
 from thumbopt.study.analysis import FACTOR_PAIRS, SEED_FACTOR_EFFECTS, factor_effects, published_table3
-from thumbopt.study.compare import Comparison, comparison_of, sampling_fingerprint_of
+from thumbopt.study.compare import Comparison, comparison_of, method_infos, sampling_fingerprint_of
 from thumbopt.study.spec import SIMULATION_NUMBER
 
 PUBLISHED_LABEL = {
@@ -53,15 +54,38 @@ SEED_SIM1 = (
 
 #: The path-fit figures as renderings: (name, a function giving PNG, SVG and size or raising, caption).
 RenderedPathfit = tuple[tuple[str, Callable[[], Rendered], str], ...]
+#: Seconds each figure takes to build and render as PNG for a study of the seed's size (400 000
+#: rows; this machine, docs/report.md), by name prefix: the order in which queued figures start
+#: (the costliest first, so that the children end together). Not a limit; a figure not named: 0.3.
+FIGURE_COST_S = {
+    "convergence_": 0.7,
+    "fig3_all_cells": 0.7,
+    "activations_": 0.5,
+    "methods_": 0.6,
+    "forceset_": 0.5,
+    "pathfit": 2.5,  # (both path-fit figures, drawn together in one child from the start)
+}
 
 
-def _pathfit_rendered(manifest: dict, pool: FigurePool | None = None) -> tuple[PathfitFigures, RenderedPathfit]:
+def figure_cost(name: str) -> float:
+    """The expected seconds of figure ``name`` (:data:`FIGURE_COST_S`)."""
+    return next((v for k, v in FIGURE_COST_S.items() if name.startswith(k)), 0.3)
+
+
+def _pathfit_rendered(
+    manifest: dict, pool: FigurePool | None = None, svg: bool = True
+) -> tuple[PathfitFigures, RenderedPathfit]:
     """:func:`pathfit_figures` (without its figures) and its figures rendered: in a child, the whole of
     it; here, each figure through ``pool``."""
     out = pathfit_figures(manifest)
     pool = pool or FigurePool(1)
-    rendered = tuple((name, pool.render(partial(_drawn, fig)), caption) for name, fig, caption in out.figures)
+    rendered = tuple((name, pool.render(partial(_drawn, fig), svg=svg), caption) for name, fig, caption in out.figures)
     return dataclasses.replace(out, figures=()), rendered
+
+
+def start_pathfit(pool: FigurePool, manifest: dict, svg: bool) -> Callable[[], Any] | None:
+    """The path-fit figures started in a child of ``pool`` (None when it makes none)."""
+    return pool.call(_pathfit_rendered, manifest, None, svg, cost=figure_cost("pathfit"))
 
 
 def _isnan(v) -> bool:
@@ -106,18 +130,24 @@ class _Builder:
         compare: tuple[StoredResults, ...],
         strict: bool,
         pool: FigurePool | None = None,
+        svg: bool = True,
+        pathfit: Callable[[], Any] | None = None,
     ):
+        """``svg``: render each figure as SVG too; ``pathfit``: the path-fit figures started already
+        (:func:`start_pathfit`), else they are started here."""
         self.res = res
         self.cells = cells
         self.compare = compare
         self.strict = strict
+        self.svg = svg
         self.pool = pool or FigurePool(1)
         self.figures: dict[str, RenderedFigure] = {}
         self.problems: list[str] = []
         #: figures being made: (name, rendering, caption, alt, the number of problems before it)
         self._pending: list[tuple[str, Callable[[], Rendered], str, str, int]] = []
         self._methods_cmp: Comparison | None = None
-        self._pathfit = self.pool.call(_pathfit_rendered, res.manifest)  # drawn beside this process meanwhile
+        # drawn beside this process meanwhile
+        self._pathfit = pathfit if pathfit is not None else start_pathfit(self.pool, res.manifest, svg)
 
     # -- isolation ------------------------------------------------------------------------------
     def _failed(self, what: str, exc: BaseException) -> Text:
@@ -128,7 +158,7 @@ class _Builder:
     def figure(self, name: str, build: Callable[[], Figure], caption: str, alt: str) -> FigureRef:
         """Start making figure ``name`` (built and rendered beside this process, :mod:`thumbopt.report.parallel`);
         :meth:`collect` puts a warning in its place if it fails."""
-        return self._add(name, self.pool.render(build), caption, alt)
+        return self._add(name, self.pool.render(build, svg=self.svg, cost=figure_cost(name)), caption, alt)
 
     def _add(self, name: str, rendered: Callable[[], Rendered], caption: str, alt: str) -> FigureRef:
         self._pending.append((name, rendered, caption, alt, len(self.problems)))
@@ -188,9 +218,19 @@ class _Builder:
     def comparison(self) -> Comparison:
         """Every method of the study on its samples (:mod:`thumbopt.study.compare`), made once."""
         if self._methods_cmp is None:
-            table = self.res.all_methods if self.res.all_methods is not None else self.res.table
-            self._methods_cmp = comparison_of([(str(self.res.directory), table, self.res.manifest)])
+            self._methods_cmp = comparison_of([(str(self.res.directory), self._all_rows, self.res.manifest)])
         return self._methods_cmp
+
+    @property
+    def _all_rows(self):
+        return self.res.all_methods if self.res.all_methods is not None else self.res.table
+
+    @property
+    def method_labels(self) -> tuple[str, ...]:
+        """The study's methods as the comparison names them (without making it: a one-method study needs none)."""
+        if self._methods_cmp is not None:
+            return self._methods_cmp.labels
+        return tuple(m.label for m in method_infos(str(self.res.directory), self._all_rows, self.res.manifest))
 
     @property
     def spec(self) -> dict:
@@ -231,11 +271,11 @@ class _Builder:
                 (
                     (
                         "methods",
-                        f"{len(self.comparison.labels)} on the same samples (section “Solution methods”); the "
+                        f"{len(self.method_labels)} on the same samples (section “Solution methods”); the "
                         f"sections before it are about `{r.method}`",
                     ),
                 )
-                if len(self.comparison.labels) > 1
+                if len(self.method_labels) > 1
                 else ()
             ),
             ("model", f"{(m.get('model') or {}).get('name', spec.get('model', '?'))}"),
@@ -705,16 +745,19 @@ class _Builder:
         return blocks
 
     def methods(self) -> list:
-        return methods_blocks(self.comparison, self.figure, self.cells)
+        return methods_blocks(self.method_labels, lambda: self.comparison, self.figure, self.cells)
 
     def pathfit(self) -> list:
         made = None
         if self._pathfit is not None:
             try:
                 made = self._pathfit()
+            except FigureTimeout as exc:  # not drawn again here: it would hang this process instead
+                why = f"drawing them took too long: {exc}"
+                made = (PathfitFigures(absent_reason=why, problem=why), ())
             except Exception:  # noqa: BLE001 - (a child that died) drawn here instead
                 made = None
-        out, rendered = made if made is not None else _pathfit_rendered(self.res.manifest, self.pool)
+        out, rendered = made if made is not None else _pathfit_rendered(self.res.manifest, self.pool, self.svg)
         blocks: list = []
         if out.problem:
             if self.strict:
@@ -964,22 +1007,27 @@ def build_report(
     compare: Sequence[StoredResults | str | Path] = (),
     strict: bool = False,
     workers: int | None = None,
+    svg: bool = False,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
 ) -> Report:
     """The report of a stored study (see the module docstring). ``workers``: processes that render
-    the figures (default: the cores this process may use; 1: all in this process)."""
-    res = results if isinstance(results, StoredResults) else load_results(results)
-    others = tuple(c if isinstance(c, StoredResults) else load_results(c) for c in compare)
-    for o in others:  # refuse a comparison of different draws before any work
-        _check_same_spec(res, o)
-    cells_ = resolve_cells(res, cells)
-    with FigurePool(workers) as pool:
-        return _build(res, cells_, others, strict, pool)
+    the figures (default: the cores this process may use; 1: all in this process); ``svg``: render
+    each figure as SVG too (PNG always); ``timeout_s``: seconds a figure's process may take before
+    it is stopped and the figure reported as failed."""
+    with FigurePool(workers, timeout_s=timeout_s) as pool:
+        pathfit = None
+        if not isinstance(results, StoredResults):  # the path-fit figures need only the manifest: start them first
+            pathfit = start_pathfit(pool, read_manifest(results), svg)
+        res = results if isinstance(results, StoredResults) else load_results(results)
+        others = tuple(c if isinstance(c, StoredResults) else load_results(c) for c in compare)
+        for o in others:  # refuse a comparison of different draws before any work
+            _check_same_spec(res, o)
+        cells_ = resolve_cells(res, cells)
+        return _build(_Builder(res, cells_, others, strict, pool, svg, pathfit))
 
 
-def _build(
-    res: StoredResults, cells: tuple[int, ...], others: tuple[StoredResults, ...], strict: bool, pool: FigurePool
-) -> Report:
-    b = _Builder(res, cells, others, strict, pool)
+def _build(b: _Builder) -> Report:
+    res = b.res
     sections = [
         b.section("overview", "Study", b.overview),
         b.section("fig3", "Force in five directions (Fig. 3 analog)", b.fig3),

@@ -78,11 +78,12 @@ class Section:
 
 @dataclass(frozen=True)
 class RenderedFigure:
-    """One figure: ``png`` and ``svg`` bytes, PNG ``size_px`` (width, height), caption, alt text."""
+    """One figure: ``png`` and ``svg`` bytes (None: no SVG asked for), PNG ``size_px`` (width,
+    height), caption, alt text."""
 
     name: str
     png: bytes
-    svg: bytes
+    svg: bytes | None
     size_px: tuple[int, int]
     caption: str
     alt: str
@@ -172,8 +173,9 @@ def _html_block(b: Block, report: Report) -> str:
         return (
             f'<figure id="fig-{html.escape(f.name)}"><img src="data:image/png;base64,{data}" width="{w}" '
             f'height="{h}" alt="{html.escape(f.alt)}" data-figure="{html.escape(f.name)}">'
-            f"<figcaption>{_inline_html(f.caption)} (files: <code>figures/{html.escape(f.name)}.png</code>, "
-            f"<code>.svg</code>)</figcaption></figure>"
+            f"<figcaption>{_inline_html(f.caption)} (files: <code>figures/{html.escape(f.name)}.png</code>"
+            + (", <code>.svg</code>" if f.svg is not None else "")
+            + ")</figcaption></figure>"
         )
     if isinstance(b, Details):
         return f"<details><summary>{_inline_html(b.summary)}</summary><pre>{html.escape(b.text)}</pre></details>"
@@ -226,7 +228,8 @@ def _md_block(b: Block, report: Report, figures_dir: str, link_base: Path | None
     if isinstance(b, FigureRef):
         f = report.figures[b.name]
         alt = f.alt.replace("[", "(").replace("]", ")")
-        return f"![{alt}]({figures_dir}/{f.name}.png)\n\n*{f.caption}* ([SVG]({figures_dir}/{f.name}.svg))"
+        svg = f" ([SVG]({figures_dir}/{f.name}.svg))" if f.svg is not None else ""
+        return f"![{alt}]({figures_dir}/{f.name}.png)\n\n*{f.caption}*{svg}"
     if isinstance(b, Details):
         if b.md_link:
             link = _md_link(b.md_link, link_base)

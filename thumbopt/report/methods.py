@@ -229,18 +229,23 @@ def pair_rows(cmp: Comparison) -> tuple[tuple[str, ...], ...]:
 
 
 def methods_blocks(
-    cmp: Comparison, figure: Callable[[str, Callable[[], Figure], str, str], Any], cells: tuple[int, ...]
+    labels: tuple[str, ...],
+    comparison: Callable[[], Comparison],
+    figure: Callable[[str, Callable[[], Figure], str, str], Any],
+    cells: tuple[int, ...],
 ) -> list:
-    """The blocks of the report's "Solution methods" section (``figure``: the report's isolated
-    figure builder)."""
-    if len(cmp.labels) == 1:
+    """The blocks of the report's "Solution methods" section: ``labels``, the study's methods;
+    ``comparison`` makes their :class:`Comparison` (asked only with several methods); ``figure``:
+    the report's isolated figure builder."""
+    if len(labels) == 1:
         return [
             Text(
-                f"One method: `{cmp.labels[0]}` solved every sample. A study spec with several "
+                f"One method: `{labels[0]}` solved every sample. A study spec with several "
                 "`[[methods]]` (e.g. `studies/methods.toml`) solves each on the same samples; this section then "
                 "compares them (docs/study.md)."
             )
         ]
+    cmp = comparison()
     blocks: list = [
         Text(
             f"{len(cmp.labels)} methods solved the same samples (each sample's parameters are drawn once per cell "
@@ -307,8 +312,9 @@ def write_comparison(cmp: Comparison, out_dir: str | Path) -> list[Path]:
     for name, build in figures.items():
         png, svg, _ = st.render(build())
         for ext, data in (("png", png), ("svg", svg)):
-            atomic_write_bytes(out / "figures" / f"{name}.{ext}", data)
-            written.append(out / "figures" / f"{name}.{ext}")
+            if data is not None:
+                atomic_write_bytes(out / "figures" / f"{name}.{ext}", data)
+                written.append(out / "figures" / f"{name}.{ext}")
     record = {
         "format": "thumbopt-study-compare-1",
         "directories": list(cmp.directories),

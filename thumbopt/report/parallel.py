@@ -9,6 +9,11 @@ SVG bytes come back), starts in milliseconds, and never re-runs the caller's ``_
 ``spawn``/``forkserver`` worker would, breaking a script without a main guard). The child renders
 with :func:`thumbopt.report.style.render`: the same rcParams, the same bytes as in this process.
 
+Jobs wait in a queue until a child is free and the longest first (by the ``cost`` each is given,
+seconds measured on a study of the seed's size) takes it, so that two children end at about the
+same time. A child that has not answered within ``timeout_s`` seconds is killed and its job fails
+with :class:`FigureTimeout` (a hung figure never hangs the report).
+
 Everything stays in this process with one worker and where ``fork`` is not the safe default (other
 systems than Linux). A failure in a child is raised where the result is asked for, as the same
 exception (or a RuntimeError with its text if it cannot be pickled).
@@ -20,15 +25,24 @@ import multiprocessing as mp
 import os
 import pickle
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from multiprocessing.connection import wait
 from typing import Any
 
 from matplotlib.figure import Figure
 
 from thumbopt.report import style as st
 
-Rendered = tuple[bytes, bytes, tuple[int, int]]
+#: (PNG bytes, SVG bytes or None when no SVG was asked for, PNG size in pixels)
+Rendered = tuple[bytes, bytes | None, tuple[int, int]]
+#: Seconds a child may take for one job before it is killed (figures take about a second each).
+DEFAULT_TIMEOUT_S = 120.0
+
+
+class FigureTimeout(RuntimeError):
+    """A job's child did not answer within the pool's timeout (it was killed)."""
 
 
 def default_workers() -> int:
@@ -39,9 +53,9 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def render_built(build: Callable[[], Figure]) -> Rendered:
-    """Build the figure and render it (PNG, SVG, PNG size)."""
-    return st.render(build())
+def render_built(build: Callable[[], Figure], svg: bool = True) -> Rendered:
+    """Build the figure and render it (PNG, SVG or None without ``svg``, PNG size)."""
+    return st.render(build(), svg=svg)
 
 
 @dataclass(frozen=True)
@@ -75,25 +89,46 @@ def _child(fn: Callable[..., Any], args: tuple, conn) -> None:
 
 
 class _Job:
-    """A function running in a forked child; :meth:`result` waits for it."""
+    """A function to run in a forked child: queued, then :meth:`start`-ed, then :meth:`receive`-d
+    (or :meth:`stop`-ped at its deadline)."""
 
-    def __init__(self, ctx, fn: Callable[..., Any], args: tuple) -> None:
-        self.conn, child_end = ctx.Pipe(duplex=False)
-        self.proc = ctx.Process(target=_child, args=(fn, args, child_end), daemon=True)
-        self.proc.start()
-        child_end.close()
+    def __init__(self, pool: FigurePool, fn: Callable[..., Any], args: tuple, cost: float) -> None:
+        self.pool, self.fn, self.args, self.cost = pool, fn, args, cost
+        self.conn: Any = None
+        self.proc: Any = None
+        self.deadline = float("inf")
         self._out: tuple[str, Any] | None = None
 
-    def finish(self) -> tuple[str, Any]:
-        """Wait for the child; ("ok", value) or ("err", exception)."""
-        if self._out is None:
-            try:
-                self._out = pickle.loads(self.conn.recv_bytes())
-            except (EOFError, OSError):
-                self.proc.join()
-                self._out = ("err", RuntimeError(f"the process making it ended with exit code {self.proc.exitcode}"))
-            self.conn.close()
+    def start(self) -> None:
+        ctx = mp.get_context("fork")
+        self.conn, child_end = ctx.Pipe(duplex=False)
+        self.proc = ctx.Process(target=_child, args=(self.fn, self.args, child_end), daemon=True)
+        self.proc.start()
+        child_end.close()
+        self.deadline = time.monotonic() + self.pool.timeout_s
+
+    def receive(self) -> None:
+        """The child's answer (its conn is readable: it answered or ended)."""
+        try:
+            self._out = pickle.loads(self.conn.recv_bytes())
+        except (EOFError, OSError):
             self.proc.join()
+            self._out = ("err", RuntimeError(f"the process making it ended with exit code {self.proc.exitcode}"))
+        self.conn.close()
+        self.proc.join()
+
+    def stop(self, why: BaseException) -> None:
+        """Kill the child (if started) and fail with ``why``."""
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.join()
+            self.conn.close()
+        self._out = ("err", why)
+
+    def finish(self) -> tuple[str, Any]:
+        """Wait for the job (starting it when its turn comes); ("ok", value) or ("err", exception)."""
+        while self._out is None:
+            self.pool._step()
         return self._out
 
     def result(self) -> Any:
@@ -105,43 +140,83 @@ class _Job:
 
 class FigurePool:
     """Runs figure builds (:meth:`render`) and other jobs (:meth:`call`) in at most ``workers``
-    forked children at a time."""
+    forked children at a time, the longest queued job first, each within ``timeout_s`` seconds."""
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(self, workers: int | None = None, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
         self.workers = default_workers() if workers is None else max(1, int(workers))
+        self.timeout_s = float(timeout_s)
+        self._queued: list[_Job] = []
         self._running: list[_Job] = []
 
     @property
     def parallel(self) -> bool:
         return self.workers > 1 and sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
 
-    def _start(self, fn: Callable[..., Any], args: tuple) -> _Job:
-        while len(self._running) >= self.workers:  # wait for the oldest (they take about as long)
-            self._running.pop(0).finish()
-        job = _Job(mp.get_context("fork"), fn, args)
-        self._running.append(job)
+    def _fill(self) -> None:
+        """Start queued jobs, the costliest first, while a child is free."""
+        while self._queued and len(self._running) < self.workers:
+            job = max(self._queued, key=lambda j: j.cost)  # (the first of equal costs)
+            self._queued.remove(job)
+            job.start()
+            self._running.append(job)
+
+    def _step(self) -> None:
+        """Start what can start, then wait for a running job to answer or pass its deadline."""
+        self._fill()
+        if not self._running:
+            return
+        now = time.monotonic()
+        ready = wait([j.conn for j in self._running], timeout=max(0.0, min(j.deadline for j in self._running) - now))
+        now = time.monotonic()
+        for job in list(self._running):
+            if job.conn in ready:
+                job.receive()
+            elif now >= job.deadline:
+                job.stop(FigureTimeout(f"the process making it did not finish within {self.timeout_s:g} s (stopped)"))
+            else:
+                continue
+            self._running.remove(job)
+
+    def _submit(self, fn: Callable[..., Any], args: tuple, cost: float, start: bool) -> _Job:
+        job = _Job(self, fn, args, cost)
+        self._queued.append(job)
+        if start:
+            self._fill()
         return job
 
-    def render(self, build: Callable[[], Figure]) -> Callable[[], Rendered]:
-        """Start building and rendering a figure; the returned function gives (PNG, SVG, PNG size) or raises."""
+    def render(self, build: Callable[[], Figure], *, svg: bool = True, cost: float = 1.0) -> Callable[[], Rendered]:
+        """Queue building and rendering a figure (``cost``: its expected seconds, for the order); the
+        returned function waits for (PNG, SVG or None, PNG size) or raises. Queued jobs start when a
+        result is asked for, so the costliest of them goes first."""
         if self.parallel:
-            return self._start(render_built, (build,)).result
+            return self._submit(render_built, (build, svg), cost, start=False).result
         try:
-            return Outcome(render_built(build))
+            return Outcome(render_built(build, svg))
         except Exception as exc:  # noqa: BLE001 - raised where the result is asked for, as in a child
             return Outcome(error=exc)
 
-    def call(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any] | None:
-        """``fn(*args)`` started in a child (its result picklable), or None when not parallel."""
-        return self._start(fn, args).result if self.parallel else None
+    def call(self, fn: Callable[..., Any], *args: Any, cost: float = 1.0) -> Callable[[], Any] | None:
+        """``fn(*args)`` started in a child now (its result picklable), or None when not parallel."""
+        return self._submit(fn, args, cost, start=True).result if self.parallel else None
 
     def close(self) -> None:
+        """Wait for the running jobs; queued ones nobody asked for are dropped."""
+        self._queued.clear()
+        while self._running:
+            self._step()
+
+    def terminate(self) -> None:
+        """Kill the running jobs and drop the queued ones."""
+        self._queued.clear()
         for job in self._running:
-            job.finish()
+            job.stop(RuntimeError("stopped: the report failed"))
         self._running.clear()
 
     def __enter__(self) -> FigurePool:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.terminate()

@@ -26,7 +26,7 @@ import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
 from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize
-from thumbopt.study.compare import method_labels, method_rows
+from thumbopt.study.compare import method_labels, method_rows, numpy_column
 from thumbopt.study.spec import SIMULATION_NUMBER
 from thumbopt.study.validity import filter_of_spec
 
@@ -112,8 +112,7 @@ class StoredResults:
     def column(self, name: str) -> np.ndarray:
         """One column of samples.parquet as a numpy array (text as fixed-width str), read once."""
         if name not in self._columns:
-            a = self.table.column(name).to_numpy(zero_copy_only=False)
-            self._columns[name] = a.astype(str) if a.dtype == object else a
+            self._columns[name] = numpy_column(self.table, name)
         return self._columns[name]
 
     def rows(self, simulation: int, posture: str | None = None) -> list[dict[str, Any]]:
@@ -198,8 +197,9 @@ def _compare(
     return out
 
 
-def load_results(directory: str | Path) -> StoredResults:
-    """Read a results directory written by ``thumbopt study run`` (see the module docstring)."""
+def read_manifest(directory: str | Path) -> dict[str, Any]:
+    """The manifest of a results directory, after checking that the directory holds every file
+    :func:`load_results` reads and that the manifest has the keys the report reads."""
     d = Path(directory)
     if not d.exists():
         raise ResultsError(
@@ -228,13 +228,19 @@ def load_results(directory: str | Path) -> StoredResults:
     for k in REQUIRED_SPEC_KEYS:
         if k not in manifest["spec"]:
             raise ResultsError(f"missing key {k!r}", file=str(d / "manifest.json"), key=f"spec.{k}")
+    return manifest
+
+
+def load_results(directory: str | Path) -> StoredResults:
+    """Read a results directory written by ``thumbopt study run`` (see the module docstring)."""
+    d = Path(directory)
+    manifest = read_manifest(d)
     try:
-        names = pq.read_schema(d / "samples.parquet").names
-        # only what the report reads: the factor levels, keys, force, status and activations
-        table = pq.read_table(
-            d / "samples.parquet",
-            columns=[c for c in names if c in REQUIRED_COLUMNS or c in METHOD_COLUMNS or c.startswith("activation_")],
-        )
+        with pq.ParquetFile(d / "samples.parquet") as parquet:  # (not read_table: its dataset layer imports pandas)
+            names = parquet.schema_arrow.names
+            # only what the report reads: the factor levels, keys, force, status and activations
+            wanted = [c for c in names if c in REQUIRED_COLUMNS or c in METHOD_COLUMNS or c.startswith("activation_")]
+            table = parquet.read(columns=wanted)
     except (OSError, pa.ArrowException) as exc:
         raise ResultsError(f"cannot read the Parquet table ({exc})", file=str(d / "samples.parquet")) from None
     missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]

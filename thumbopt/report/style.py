@@ -96,12 +96,15 @@ def new_figure(
     return Figure(figsize=(width_in, height_in), layout=layout, **kwargs)
 
 
-def render(fig: Figure) -> tuple[bytes, bytes, tuple[int, int]]:
-    """(PNG bytes, SVG bytes, PNG size in pixels) of ``fig``."""
+def render(fig: Figure, svg: bool = True) -> tuple[bytes, bytes | None, tuple[int, int]]:
+    """(PNG bytes, SVG bytes or None without ``svg``, PNG size in pixels) of ``fig``."""
     with style():
         png = io.BytesIO()
         fig.savefig(png, format="png", dpi=PNG_DPI, metadata={"Software": None})
-        svg = io.BytesIO()
-        fig.savefig(svg, format="svg", metadata={"Date": None, "Creator": "thumbopt"})
+        vector = None
+        if svg:
+            buf = io.BytesIO()
+            fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": "thumbopt"})
+            vector = buf.getvalue()
     w, h = fig.get_size_inches()
-    return png.getvalue(), svg.getvalue(), (int(round(w * PNG_DPI)), int(round(h * PNG_DPI)))
+    return png.getvalue(), vector, (int(round(w * PNG_DPI)), int(round(h * PNG_DPI)))

@@ -114,8 +114,16 @@ TIMING_COLUMNS = (
 )
 
 
-def _col(table: pa.Table, name: str) -> np.ndarray:
-    a = table.column(name).to_numpy(zero_copy_only=False)
+def numpy_column(table: pa.Table, name: str) -> np.ndarray:
+    """One column as a numpy array; text as fixed-width str, through pyarrow's dictionary encoding
+    (a few distinct words over many rows: several times faster than converting row by row)."""
+    col = table.column(name)
+    arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
+    if pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type):
+        enc = arr.dictionary_encode()
+        words = np.asarray(enc.dictionary.to_pylist(), dtype=str)
+        return words[np.asarray(enc.indices, dtype=np.int64)] if words.size else np.empty(len(arr), dtype=str)
+    a = arr.to_numpy(zero_copy_only=False)
     return a.astype(str) if a.dtype == object else a
 
 
@@ -189,12 +197,12 @@ def methods_summary(table: pa.Table) -> list[dict[str, Any]]:
     label, posture, direction = (_codes(table, c) if c in names else none for c in ("method", "posture", "direction"))
     sim = _codes(table, "simulation")
     force, cert, status = (
-        _col(table, "force_N").astype(float),
-        _col(table, "certified").astype(bool),
+        numpy_column(table, "force_N").astype(float),
+        numpy_column(table, "certified").astype(bool),
         _codes(table, "status"),
     )
-    objective = _col(table, "objective").astype(float) if "objective" in names else force
-    target = _col(table, "target_N").astype(float) if "target_N" in names else np.full(force.size, np.nan)
+    objective = numpy_column(table, "objective").astype(float) if "objective" in names else force
+    target = numpy_column(table, "target_N").astype(float) if "target_N" in names else np.full(force.size, np.nan)
     levels = {
         c: _codes(table, c) if c in names else none
         for c in ("kinematics", "moment_arms", "max_forces", "problem", "solver")
@@ -540,7 +548,7 @@ def sampling_fingerprint_of(manifest: dict[str, Any]) -> str | None:
 
 def _columns(table: pa.Table) -> dict[str, np.ndarray]:
     """Every column of ``table`` as a numpy array (text as str), converted once."""
-    return {name: _col(table, name) for name in table.column_names}
+    return {name: numpy_column(table, name) for name in table.column_names}
 
 
 def _labels_of(cols: dict[str, np.ndarray], n: int) -> np.ndarray:
@@ -583,6 +591,15 @@ def _methods_of(
             )
         )
     return out
+
+
+def method_infos(directory: str, table: pa.Table, manifest: dict[str, Any]) -> tuple[MethodInfo, ...]:
+    """The methods of one results directory, named as :func:`comparison_of` names them, from the
+    first row of each (without converting the table's columns: cheap, for a one-method study)."""
+    labels = method_labels(table)
+    first = [pc.index(table.column("method"), x).as_py() for x in labels] if "method" in table.column_names else [0]
+    head = table.select([c for c in ("sample", "method", "problem", "solver") if c in table.column_names]).take(first)
+    return tuple(_methods_of(manifest, _columns(head), labels, directory))
 
 
 def _rows_of(
