@@ -237,21 +237,18 @@ def _thin(n: int, m: int = 400) -> np.ndarray:
 
 def certified_forces(res: StoredResults) -> dict[tuple[int, str, str], np.ndarray]:
     """{(simulation, posture, direction): certified force_N in draw order} (the summaries' samples)."""
-    sim = res.column("simulation").astype(int)
-    post = res.column("posture").astype(str)
-    dirn = res.column("direction").astype(str)
-    sample = res.column("sample")
-    force = res.column("force_N").astype(float)
-    cert = res.column("certified").astype(bool)
+    sim = res.column("simulation").astype(np.int64)
+    post, post_words = res.codes("posture")
+    dirn, dirn_words = res.codes("direction")
+    group = (sim * len(post_words) + post) * len(dirn_words) + dirn  # (rows,) one integer per group
+    order = np.lexsort((res.column("sample"), group))
+    group, force = group[order], res.column("force_N").astype(float)[order]
+    cert = res.column("certified").astype(bool)[order]
+    bounds = [*np.flatnonzero(np.diff(group)) + 1, group.size]
     out = {}
-    order = np.lexsort((sample, dirn, post, sim))
-    sim, post, dirn, force, cert = sim[order], post[order], dirn[order], force[order], cert[order]
-    keys = np.char.add(np.char.add(sim.astype(str), "|" + post), "|" + dirn)
-    uniq, start = np.unique(keys, return_index=True)
-    bounds = list(np.sort(start)) + [keys.size]
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        k = (int(sim[a]), str(post[a]), str(dirn[a]))
-        out[k] = force[a:b][cert[a:b]]
+    for a, b in zip([0, *bounds[:-1]], bounds, strict=True):
+        first = order[a]
+        out[(int(sim[first]), str(post_words[post[first]]), str(dirn_words[dirn[first]]))] = force[a:b][cert[a:b]]
     return out
 
 

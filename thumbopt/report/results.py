@@ -16,6 +16,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,7 +28,7 @@ import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
 from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize
-from thumbopt.study.compare import method_labels, method_rows, numpy_column
+from thumbopt.study.compare import column_codes, method_labels, method_rows, numpy_column
 from thumbopt.study.spec import SIMULATION_NUMBER
 from thumbopt.study.validity import filter_of_spec
 
@@ -115,6 +117,10 @@ class StoredResults:
             self._columns[name] = numpy_column(self.table, name)
         return self._columns[name]
 
+    def codes(self, name: str) -> tuple[np.ndarray, list]:
+        """``(codes, values)`` of one column: per row the index of its value in ``values``."""
+        return column_codes(self.table, name)
+
     def rows(self, simulation: int, posture: str | None = None) -> list[dict[str, Any]]:
         """Summary rows (per direction) of one cell, optionally one posture."""
         return [
@@ -197,6 +203,21 @@ def _compare(
     return out
 
 
+@contextmanager
+def system_memory_pool() -> Iterator[None]:
+    """Arrow allocates from the C library's allocator meanwhile (and from the previous pool after).
+
+    Reading the seed-size samples table through pyarrow's default pool (mimalloc) cost 0.5 to 1.5 s
+    of system time on the project's 2-core virtual machine, through the system pool 0.1 s
+    (docs/report.md, "Measured"); the arrays read stay valid after the pool is switched back."""
+    previous = pa.default_memory_pool()
+    pa.set_memory_pool(pa.system_memory_pool())
+    try:
+        yield
+    finally:
+        pa.set_memory_pool(previous)
+
+
 def read_manifest(directory: str | Path) -> dict[str, Any]:
     """The manifest of a results directory, after checking that the directory holds every file
     :func:`load_results` reads and that the manifest has the keys the report reads."""
@@ -236,7 +257,8 @@ def load_results(directory: str | Path) -> StoredResults:
     d = Path(directory)
     manifest = read_manifest(d)
     try:
-        with pq.ParquetFile(d / "samples.parquet") as parquet:  # (not read_table: its dataset layer imports pandas)
+        # (not read_table: its dataset layer imports pandas)
+        with system_memory_pool(), pq.ParquetFile(d / "samples.parquet") as parquet:
             names = parquet.schema_arrow.names
             # only what the report reads: the factor levels, keys, force, status and activations
             wanted = [c for c in names if c in REQUIRED_COLUMNS or c in METHOD_COLUMNS or c.startswith("activation_")]

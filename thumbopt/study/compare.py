@@ -127,7 +127,7 @@ def numpy_column(table: pa.Table, name: str) -> np.ndarray:
     return a.astype(str) if a.dtype == object else a
 
 
-def _codes(table: pa.Table, name: str) -> tuple[np.ndarray, list]:
+def column_codes(table: pa.Table, name: str) -> tuple[np.ndarray, list]:
     """``(codes, values)`` of a column: per row the index of its value in ``values`` (string
     columns through pyarrow's dictionary encoding, far faster than numpy strings)."""
     col = table.column(name)
@@ -140,7 +140,7 @@ def _codes(table: pa.Table, name: str) -> tuple[np.ndarray, list]:
 
 
 def _word(col: tuple[np.ndarray, list], row: int) -> Any:
-    """The value of a coded column ``(codes, values)`` (:func:`_codes`) at ``row``."""
+    """The value of a coded column ``(codes, values)`` (:func:`column_codes`) at ``row``."""
     return col[1][col[0][row]]
 
 
@@ -194,17 +194,19 @@ def methods_summary(table: pa.Table) -> list[dict[str, Any]]:
     n = table.num_rows
     names = table.column_names
     none = (np.zeros(n, dtype=np.int64), [""])
-    label, posture, direction = (_codes(table, c) if c in names else none for c in ("method", "posture", "direction"))
-    sim = _codes(table, "simulation")
+    label, posture, direction = (
+        column_codes(table, c) if c in names else none for c in ("method", "posture", "direction")
+    )
+    sim = column_codes(table, "simulation")
     force, cert, status = (
         numpy_column(table, "force_N").astype(float),
         numpy_column(table, "certified").astype(bool),
-        _codes(table, "status"),
+        column_codes(table, "status"),
     )
     objective = numpy_column(table, "objective").astype(float) if "objective" in names else force
     target = numpy_column(table, "target_N").astype(float) if "target_N" in names else np.full(force.size, np.nan)
     levels = {
-        c: _codes(table, c) if c in names else none
+        c: column_codes(table, c) if c in names else none
         for c in ("kinematics", "moment_arms", "max_forces", "problem", "solver")
     }
     singular_code = status[1].index("singular") if "singular" in status[1] else -1
