@@ -16,6 +16,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "thumbopt.bench.qp",
     "thumbopt.bench.study",
     "thumbopt.bench.forcesets",
+    "thumbopt.bench.report",
 )
 
 
