@@ -151,7 +151,7 @@ def test_report_files(study):
         "forceset_map_sim1_lateral",
         "forceset_map_sim1_opposition",
     } <= names
-    for n in names:
+    for n in names:  # (the fixture's report was written with svg=True)
         assert (study / "report" / "figures" / f"{n}.svg").read_bytes().lstrip().startswith((b"<?xml", b"<svg"))
         assert (study / "report" / "figures" / f"{n}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -257,6 +257,53 @@ def test_cell_selection_and_stale_figures(study, tmp_path, fast_render):
     with pytest.raises(ResultsError, match="simulation 5 is not in this study"):
         build_report(study, cells=[5])
     assert main(["report", str(study), "-o", str(tmp_path / "x"), "--cell", "7"]) == 2
+
+
+def test_svg_files_are_written_and_linked_exactly_when_asked_for(study, tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert main(["report", str(study), "-o", str(out)]) == 0
+    pngs = figure_names(out)
+    assert pngs and not list((out / "figures").glob("*.svg"))
+    html_text, md = (out / "report.html").read_text(), (out / "report.md").read_text()
+    assert ".svg" not in html_text and ".svg" not in md
+    assert main(["report", str(study), "-o", str(out), "--svg"]) == 0
+    assert {p.stem for p in (out / "figures").glob("*.svg")} == pngs == figure_names(out)
+    html_text, md = (out / "report.html").read_text(), (out / "report.md").read_text()
+    assert html_text.count("<code>.svg</code>") == len(pngs)
+    linked = set(re.findall(r"\(figures/([a-z0-9_-]+)\.svg\)", md))
+    assert linked == pngs
+    for n in linked:
+        assert (out / "figures" / f"{n}.svg").read_bytes().lstrip().startswith((b"<?xml", b"<svg"))
+    assert main(["report", str(study), "-o", str(out)]) == 0  # without --svg again: the SVGs it wrote are removed
+    assert not list((out / "figures").glob("*.svg")) and figure_names(out) == pngs
+    assert ".svg" not in (out / "report.md").read_text()
+
+
+def _sleeps(*a, **k):
+    import time
+
+    time.sleep(60)
+
+
+@pytest.mark.skipif(not content_mod.FigurePool(2).parallel, reason="figures are made in this process here")
+def test_a_figure_that_hangs_is_stopped_and_reported(study, tmp_path, monkeypatch, capsys, fast_render):
+    import time
+
+    monkeypatch.setattr(figures_mod, "activation_heatmap", _sleeps)
+    monkeypatch.setattr(content_mod, "pathfit_figures", lambda m: pathfit_hook.PathfitFigures(absent_reason="a test"))
+    t = time.monotonic()
+    assert main(["report", str(study), "-o", str(tmp_path / "rep"), "--timeout", "5"]) == 1
+    assert time.monotonic() - t < 45  # not the minute the figure sleeps
+    err = capsys.readouterr().err
+    problems = [line for line in err.splitlines() if line.startswith("thumbopt: report problem:")]
+    assert len(problems) == 1 and re.fullmatch(
+        r"thumbopt: report problem: figure `activations_sim1` could not be made: (thumbopt\.report\.parallel\.)?"
+        r"FigureTimeout: the process making it did not finish within 5 s \(stopped\)",
+        problems[0],
+    ), problems
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "activations_sim1" not in figure_names(tmp_path / "rep") and "did not finish within 5 s" in page
+    assert "fig3_sim1" in figure_names(tmp_path / "rep")
 
 
 def test_solver_comparison_on_the_same_samples(study, tmp_path, fast_render):

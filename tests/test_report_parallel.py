@@ -5,11 +5,12 @@ dies reported, not hung on. A whole report made both ways: tests/test_report.py.
 from __future__ import annotations
 
 import os
+import time
 
 import pytest
 from matplotlib.figure import Figure
 
-from thumbopt.report.parallel import FigurePool, Outcome, render_built
+from thumbopt.report.parallel import FigurePool, FigureTimeout, Outcome, render_built
 
 FORKS = FigurePool(2).parallel  # Linux: figures are made in children
 
@@ -66,3 +67,38 @@ def test_in_one_process_a_failure_is_an_outcome():
     assert isinstance(out, Outcome)
     with pytest.raises(ValueError):
         out()
+
+
+def _sleep_then(seconds: float, value: str) -> str:
+    time.sleep(seconds)
+    return value
+
+
+@pytest.mark.skipif(not FORKS, reason="figures are made in this process here")
+def test_a_child_past_its_timeout_is_killed_and_fails_with_a_clear_error():
+    t = time.monotonic()
+    with FigurePool(2, timeout_s=1.0) as pool:
+        hung, quick = pool.submit(_sleep_then, 60.0, "late"), pool.submit(_sleep_then, 0.0, "done")
+        with pytest.raises(FigureTimeout, match="did not finish within 1 s"):
+            hung()
+        assert quick() == "done"
+    assert time.monotonic() - t < 30
+
+
+@pytest.mark.skipif(not FORKS, reason="figures are made in this process here")
+def test_queued_jobs_start_longest_first_and_no_more_than_workers_at_once():
+    with FigurePool(2) as pool:
+        jobs = [pool.submit(os.getpid, cost=c) for c in (0.1, 0.5, 0.3)]
+        pool._fill()  # what asking for a result does first
+        assert [j.cost for j in pool._running] == [0.5, 0.3] and [j.cost for j in pool._queued] == [0.1]
+        pids = [j() for j in jobs]
+    assert len(set(pids)) == 3 and os.getpid() not in pids
+
+
+def test_a_failed_report_stops_its_children():
+    with pytest.raises(KeyError), FigurePool(2, timeout_s=600) as pool:
+        started = pool.call(_sleep_then, 60.0, "late")
+        if not pool.parallel:
+            raise KeyError("nothing started")
+        raise KeyError("the report failed")
+    assert started is None or not pool._running

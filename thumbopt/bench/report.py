@@ -11,7 +11,7 @@ forked children). Phases, measured in the child: ``import`` (the interpreter's s
 command), ``load`` (samples.parquet and the summaries), ``build`` (the sections and the wait for
 the figures), ``write`` (report.html, report.md, figures/). Per figure (from the one-process run,
 where each is built and rendered in turn): its seconds; the path-fit figures are one job (the
-provider draws both).
+provider draws both), and so are the convergence grids (drawn on one figure).
 
 Without ``--results`` a ``studies/quick.toml`` study is run into a temporary directory first (a few
 seconds); the target is stated for the full ``studies/wohlman2013.toml`` results (400,000 rows):
@@ -103,6 +103,16 @@ def _child(argv: list[str]) -> int:
         finally:
             figures["pathfit (both figures, one job)"] = time.perf_counter() - t
 
+    real_convergence = content.figs.render_convergence_figures
+
+    def render_convergence(*a, **k):
+        t = time.perf_counter()
+        try:
+            return real_convergence(*a, **k)
+        finally:
+            figures["convergence_* (every posture, one job)"] = time.perf_counter() - t
+
+    content.figs.render_convergence_figures = render_convergence
     content.load_results = load_results
     content._Builder.figure = figure  # type: ignore[method-assign]
     content._pathfit_rendered = pathfit_rendered

@@ -106,6 +106,11 @@ def _pct(v: float) -> str:
     return "-" if _isnan(v) or math.isinf(v) else f"{100 * v:.1f} %"
 
 
+def _item(rendered: Callable[[], Any], k: int) -> Any:
+    """Item ``k`` of a job's result (a job that renders several figures)."""
+    return rendered()[k]
+
+
 def _drawn(fig: Figure) -> Figure:
     """A figure drawn already (the path-fit provider's), as a figure builder's result."""
     return fig
@@ -534,12 +539,20 @@ class _Builder:
                 f"{len(r.summary.rows)} means pass it."
             )
         ]
-        forces = figs.certified_forces(r)
-        for p in r.postures:
+        # both postures' grids drawn in one job, on one figure (its axes made once)
+        rendered = self.pool.submit(
+            figs.render_convergence_figures,
+            r,
+            r.postures,
+            figs.certified_forces(r),
+            self.svg,
+            cost=figure_cost("convergence_") * len(r.postures),
+        )
+        for k, p in enumerate(r.postures):
             blocks.append(
-                self.figure(
+                self._add(
                     f"convergence_{p}",
-                    partial(figs.convergence_figure, r, p, forces),
+                    partial(_item, rendered, k),
                     f"Convergence, {p} pinch: running mean of the certified forces against the number of samples, as a "
                     f"difference from the final mean (% of the final mean; clipped at ± 30 %), per cell (rows) and "
                     f"direction (columns). Blue band: ± {100 * tol:g} %; grey: the last {100 * last:g} % of samples; red bar: "

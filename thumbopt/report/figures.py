@@ -262,101 +262,157 @@ def convergence_figure(
     forces as a percentage of the final mean, with the +- tolerance band and the last-fraction
     window the criterion uses. Panel titles give the criterion's error; red when it fails."""
     forces = certified_forces(res) if forces is None else forces
+    with st.style():
+        fig, axes = _convergence_grid(res, forces, ylim_pct)
+        _convergence_panels(fig, axes, res, posture, forces, ylim_pct)
+    return fig
+
+
+def render_convergence_figures(
+    res: StoredResults,
+    postures: Sequence[str],
+    forces: dict[tuple[int, str, str], np.ndarray] | None = None,
+    svg: bool = True,
+    ylim_pct: float = 30.0,
+) -> list[tuple[bytes, bytes | None, tuple[int, int]]]:
+    """:func:`convergence_figure` of each posture rendered (:func:`thumbopt.report.style.render`),
+    drawn on one figure: its grid of axes, ticks and labels (most of the drawing time) is made once,
+    and each posture's curves, bars and titles replace the previous one's (the same pixels as a
+    figure made for the posture alone)."""
+    forces = certified_forces(res) if forces is None else forces
+    out = []
+    with st.style():
+        fig, axes = _convergence_grid(res, forces, ylim_pct)
+        for posture in postures:
+            added = _convergence_panels(fig, axes, res, posture, forces, ylim_pct)
+            out.append(st.render(fig, svg=svg))
+            for artist in added:
+                artist.remove()
+    return out
+
+
+def _convergence_grid(
+    res: StoredResults, forces: dict[tuple[int, str, str], np.ndarray], ylim_pct: float
+) -> tuple[Figure, np.ndarray]:
+    """The figure and its (cells, directions) axes with what every posture shares: limits, ticks,
+    the tolerance band, the zero line, the direction and cell labels."""
     tol = float(res.spec["tolerance"])
-    last = float(res.spec["last_fraction"])
     sims = res.simulations
     dirs = res.directions
+    height = 1.1 + 1.25 * len(sims)
+    fig = st.new_figure(10.0, height, layout=None)
+    # fixed placement (no layout engine) and fixed title positions: a 40-panel grid draws in a second
+    fig.subplots_adjust(left=0.075, right=0.99, bottom=0.55 / height, top=1 - 0.95 / height, hspace=0.55, wspace=0.12)
+    axes = fig.subplots(len(sims), len(dirs), squeeze=False)  # not shared: sharing 40 axes is slow
+    n_max = max((v.size for v in forces.values()), default=1)
+    xticks = MaxNLocator(nbins=3, integer=True).tick_values(1, n_max)
+    xticks = [t for t in xticks if 0 <= t <= n_max]
+    for i, sim in enumerate(sims):
+        for j, d in enumerate(dirs):
+            ax = axes[i, j]
+            ax.grid(False)
+            ax.set_xlim(0, n_max + 1)
+            ax.set_ylim(-ylim_pct, ylim_pct)
+            ax.set_autoscale_on(False)
+            # ticks only on the outer panels (every panel has the same limits)
+            ax.set_xticks(xticks if i == len(sims) - 1 else [])
+            ax.set_yticks([-ylim_pct, -10, 0, 10, ylim_pct] if j == 0 else [])
+            ax.axhspan(-100 * tol, 100 * tol, color=st.BAND, alpha=0.35, lw=0)
+            ax.axhline(0, color="#555555", lw=0.6)
+            ax.tick_params(labelsize=8)
+            if i == 0:
+                ax.annotate(
+                    d,
+                    (0.5, 1.0),
+                    xycoords="axes fraction",
+                    xytext=(0, 14),
+                    textcoords="offset points",
+                    ha="center",
+                    fontsize=9,
+                    fontweight="bold",
+                )
+            if j == 0:
+                ax.set_ylabel(f"sim {sim}\n(% of final)", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("certified samples", fontsize=8)
+    return fig, axes
+
+
+def _convergence_panels(
+    fig: Figure,
+    axes: np.ndarray,
+    res: StoredResults,
+    posture: str,
+    forces: dict[tuple[int, str, str], np.ndarray],
+    ylim_pct: float,
+) -> list:
+    """One posture's running means, last-fraction windows, their means and the panel titles (and
+    the suptitle) on the grid of :func:`_convergence_grid`; the artists added (to remove them)."""
+    tol = float(res.spec["tolerance"])
+    last = float(res.spec["last_fraction"])
     verdict = {(r["simulation"], r["posture"], r["direction"]): r for r in res.summary.rows}
-    with st.style():
-        height = 1.1 + 1.25 * len(sims)
-        fig = st.new_figure(10.0, height, layout=None)
-        # fixed placement (no layout engine) and fixed title positions: a 40-panel grid draws in a second
-        fig.subplots_adjust(
-            left=0.075, right=0.99, bottom=0.55 / height, top=1 - 0.95 / height, hspace=0.55, wspace=0.12
-        )
-        axes = fig.subplots(len(sims), len(dirs), squeeze=False)  # not shared: sharing 40 axes is slow
-        n_max = max((v.size for v in forces.values()), default=1)
-        xticks = MaxNLocator(nbins=3, integer=True).tick_values(1, n_max)
-        xticks = [t for t in xticks if 0 <= t <= n_max]
-        for i, sim in enumerate(sims):
-            for j, d in enumerate(dirs):
-                ax = axes[i, j]
-                ax.grid(False)
-                ax.set_xlim(0, n_max + 1)
-                ax.set_ylim(-ylim_pct, ylim_pct)
-                ax.set_autoscale_on(False)
-                # ticks only on the outer panels (every panel has the same limits)
-                ax.set_xticks(xticks if i == len(sims) - 1 else [])
-                ax.set_yticks([-ylim_pct, -10, 0, 10, ylim_pct] if j == 0 else [])
-                v = forces.get((sim, posture, d), np.empty(0))
-                row = verdict.get((sim, posture, d))
-                ax.axhspan(-100 * tol, 100 * tol, color=st.BAND, alpha=0.35, lw=0)
-                ax.axhline(0, color="#555555", lw=0.6)
-                if v.size and row is not None and row["force_mean_N"] != 0:
-                    rm = running_mean(v)
-                    idx = _thin(v.size)
-                    pct = 100 * (rm[idx] / row["force_mean_N"] - 1)
-                    ax.plot(idx + 1, np.clip(pct, -ylim_pct, ylim_pct), color=st.OKABE_ITO["black"], lw=0.9)
-                    k = max(1, int(round(last * v.size)))
-                    ax.axvspan(v.size - k + 1, v.size, color="#cccccc", alpha=0.5, lw=0)
-                    tail = 100 * (float(np.mean(v[-k:])) / row["force_mean_N"] - 1)
-                    ax.plot(
-                        [v.size - k + 1, v.size],
-                        [np.clip(tail, -ylim_pct, ylim_pct)] * 2,
-                        color=st.FAIL,
-                        lw=2.0,
-                        solid_capstyle="butt",
-                    )
-                    ok = row["converged"]
-                    ax.set_title(
-                        f"{'ok' if ok else 'NOT converged'}: {100 * row['convergence_error']:.1f} %",
-                        fontsize=8,
-                        color=st.OKABE_ITO["black"] if ok else st.FAIL,
-                        pad=2,
-                        y=1.0,
-                    )
-                else:
-                    ax.text(0.5, 0.5, "no certified samples", transform=ax.transAxes, ha="center", fontsize=7)
-                ax.tick_params(labelsize=8)
-                if i == 0:
-                    ax.annotate(
-                        d,
-                        (0.5, 1.0),
-                        xycoords="axes fraction",
-                        xytext=(0, 14),
-                        textcoords="offset points",
-                        ha="center",
-                        fontsize=9,
-                        fontweight="bold",
-                    )
-                if j == 0:
-                    ax.set_ylabel(f"sim {sim}\n(% of final)", fontsize=8)
-        for ax in axes[-1]:
-            ax.set_xlabel("certified samples", fontsize=8)
-        fig.suptitle(
-            f"Convergence, {posture} pinch: running mean force minus final mean (% of final mean, black); "
-            f"band ± {100 * tol:g} %;\ngrey = last {100 * last:g} % of samples, red bar = their mean (the "
-            "seed's criterion: within the band)",
-            fontsize=10,
-        )
-    return fig
+    added: list = []
+    for i, sim in enumerate(res.simulations):
+        for j, d in enumerate(res.directions):
+            ax = axes[i, j]
+            v = forces.get((sim, posture, d), np.empty(0))
+            row = verdict.get((sim, posture, d))
+            if v.size and row is not None and row["force_mean_N"] != 0:
+                rm = running_mean(v)
+                idx = _thin(v.size)
+                pct = 100 * (rm[idx] / row["force_mean_N"] - 1)
+                added += ax.plot(idx + 1, np.clip(pct, -ylim_pct, ylim_pct), color=st.OKABE_ITO["black"], lw=0.9)
+                k = max(1, int(round(last * v.size)))
+                added.append(ax.axvspan(v.size - k + 1, v.size, color="#cccccc", alpha=0.5, lw=0))
+                tail = 100 * (float(np.mean(v[-k:])) / row["force_mean_N"] - 1)
+                added += ax.plot(
+                    [v.size - k + 1, v.size],
+                    [np.clip(tail, -ylim_pct, ylim_pct)] * 2,
+                    color=st.FAIL,
+                    lw=2.0,
+                    solid_capstyle="butt",
+                )
+                ok = row["converged"]
+                ax.set_title(
+                    f"{'ok' if ok else 'NOT converged'}: {100 * row['convergence_error']:.1f} %",
+                    fontsize=8,
+                    color=st.OKABE_ITO["black"] if ok else st.FAIL,
+                    pad=2,
+                    y=1.0,
+                )
+            else:
+                ax.set_title("")  # (a previous posture's title on a reused grid)
+                added.append(ax.text(0.5, 0.5, "no certified samples", transform=ax.transAxes, ha="center", fontsize=7))
+    fig.suptitle(
+        f"Convergence, {posture} pinch: running mean force minus final mean (% of final mean, black); "
+        f"band ± {100 * tol:g} %;\ngrey = last {100 * last:g} % of samples, red bar = their mean (the "
+        "seed's criterion: within the band)",
+        fontsize=10,
+    )
+    return added
 
 
 def mean_activations(res: StoredResults, simulation: int, posture: str) -> tuple[np.ndarray, tuple[str, ...]]:
     """(n_muscles, n_directions) mean activation over the certified samples, and the muscle names."""
-    sim = res.column("simulation").astype(int)
-    post = res.column("posture").astype(str)
-    dirn = res.column("direction").astype(str)
-    cert = res.column("certified").astype(bool)
     muscles = res.muscles
+    post, post_words = res.codes("posture")
+    dirn, dirn_words = res.codes("direction")
     A = np.full((len(muscles), len(res.directions)), np.nan)
-    base = (sim == simulation) & (post == posture) & cert
+    if posture not in post_words:
+        return A, muscles
+    rows = np.flatnonzero(
+        (res.column("simulation").astype(int) == simulation)
+        & (post == post_words.index(posture))
+        & res.column("certified").astype(bool)
+    )
+    # each row's direction as a column of A (-1: a direction the spec does not list)
+    column = np.array([res.directions.index(d) if d in res.directions else -1 for d in dirn_words], dtype=np.int64)
+    j = column[dirn[rows]] if column.size else np.empty(0, dtype=np.int64)
+    rows, j = rows[j >= 0], j[j >= 0]
+    n = np.bincount(j, minlength=len(res.directions))
     for k, m in enumerate(muscles):
-        a = res.column(f"activation_{m}").astype(float)
-        for j, d in enumerate(res.directions):
-            sel = base & (dirn == d)
-            if sel.any():
-                A[k, j] = float(np.mean(a[sel]))
+        total = np.bincount(j, weights=res.column(f"activation_{m}").astype(float)[rows], minlength=len(res.directions))
+        A[k] = np.where(n > 0, total / np.maximum(n, 1), np.nan)
     return A, muscles
 
 

@@ -188,10 +188,14 @@ class FigurePool:
         """Queue building and rendering a figure (``cost``: its expected seconds, for the order); the
         returned function waits for (PNG, SVG or None, PNG size) or raises. Queued jobs start when a
         result is asked for, so the costliest of them goes first."""
+        return self.submit(render_built, build, svg, cost=cost)
+
+    def submit(self, fn: Callable[..., Any], *args: Any, cost: float = 1.0) -> Callable[[], Any]:
+        """Queue ``fn(*args)`` (its result picklable) like :meth:`render` (here, when not parallel)."""
         if self.parallel:
-            return self._submit(render_built, (build, svg), cost, start=False).result
+            return self._submit(fn, args, cost, start=False).result
         try:
-            return Outcome(render_built(build, svg))
+            return Outcome(fn(*args))
         except Exception as exc:  # noqa: BLE001 - raised where the result is asked for, as in a child
             return Outcome(error=exc)
 
