@@ -86,12 +86,16 @@ def test_a_child_past_its_timeout_is_killed_and_fails_with_a_clear_error():
 
 
 @pytest.mark.skipif(not FORKS, reason="figures are made in this process here")
-def test_queued_jobs_start_longest_first_and_no_more_than_workers_at_once():
+def test_a_job_starts_in_a_free_child_and_queued_ones_longest_first():
     with FigurePool(2) as pool:
-        jobs = [pool.submit(os.getpid, cost=c) for c in (0.1, 0.5, 0.3)]
-        pool._fill()  # what asking for a result does first
-        assert [j.cost for j in pool._running] == [0.5, 0.3] and [j.cost for j in pool._queued] == [0.1]
-        pids = [j() for j in jobs]
+        busy = [pool.submit(_sleep_then, 0.5, "busy") for _ in range(2)]  # started at once: both children busy
+        assert len(pool._running) == 2 and not pool._queued
+        queued = {c: pool.submit(os.getpid, cost=c) for c in (0.1, 0.5, 0.3)}
+        assert [j.cost for j in pool._queued] == [0.1, 0.5, 0.3]
+        pids = [j() for j in queued.values()]
+        assert [b() for b in busy] == ["busy", "busy"]
+        started = {c: job.__self__.deadline for c, job in queued.items()}  # (start + timeout)
+    assert started[0.5] < started[0.3] < started[0.1]
     assert len(set(pids)) == 3 and os.getpid() not in pids
 
 

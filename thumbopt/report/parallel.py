@@ -9,9 +9,9 @@ SVG bytes come back), starts in milliseconds, and never re-runs the caller's ``_
 ``spawn``/``forkserver`` worker would, breaking a script without a main guard). The child renders
 with :func:`thumbopt.report.style.render`: the same rcParams, the same bytes as in this process.
 
-Jobs wait in a queue until a child is free and the longest first (by the ``cost`` each is given,
-seconds measured on a study of the seed's size) takes it, so that two children end at about the
-same time. A child that has not answered within ``timeout_s`` seconds is killed and its job fails
+A job starts at once when a child is free; otherwise it waits in a queue, and when a child is
+free the longest queued job (by the ``cost`` each is given, seconds measured on a study of the
+seed's size) takes it, so that the children end at about the same time. A child that has not answered within ``timeout_s`` seconds is killed and its job fails
 with :class:`FigureTimeout` (a hung figure never hangs the report).
 
 Everything stays in this process with one worker and where ``fork`` is not the safe default (other
@@ -160,13 +160,15 @@ class FigurePool:
             job.start()
             self._running.append(job)
 
-    def _step(self) -> None:
-        """Start what can start, then wait for a running job to answer or pass its deadline."""
+    def _step(self, block: bool = True) -> None:
+        """Start what can start, then wait (``block``; else only look) for running jobs to answer or
+        pass their deadline, and start what can start then."""
         self._fill()
         if not self._running:
             return
         now = time.monotonic()
-        ready = wait([j.conn for j in self._running], timeout=max(0.0, min(j.deadline for j in self._running) - now))
+        timeout = max(0.0, min(j.deadline for j in self._running) - now) if block else 0.0
+        ready = wait([j.conn for j in self._running], timeout=timeout)
         now = time.monotonic()
         for job in list(self._running):
             if job.conn in ready:
@@ -176,24 +178,25 @@ class FigurePool:
             else:
                 continue
             self._running.remove(job)
+        self._fill()
 
-    def _submit(self, fn: Callable[..., Any], args: tuple, cost: float, start: bool) -> _Job:
+    def _submit(self, fn: Callable[..., Any], args: tuple, cost: float) -> _Job:
+        """Queue a job; it starts now if a child is free (after collecting those that have ended)."""
         job = _Job(self, fn, args, cost)
         self._queued.append(job)
-        if start:
-            self._fill()
+        self._step(block=False)
         return job
 
     def render(self, build: Callable[[], Figure], *, svg: bool = True, cost: float = 1.0) -> Callable[[], Rendered]:
-        """Queue building and rendering a figure (``cost``: its expected seconds, for the order); the
-        returned function waits for (PNG, SVG or None, PNG size) or raises. Queued jobs start when a
-        result is asked for, so the costliest of them goes first."""
+        """Start building and rendering a figure in a free child, or queue it (``cost``: its expected
+        seconds: of the queued jobs, the costliest starts first when a child is free); the returned
+        function waits for (PNG, SVG or None, PNG size) or raises."""
         return self.submit(render_built, build, svg, cost=cost)
 
     def submit(self, fn: Callable[..., Any], *args: Any, cost: float = 1.0) -> Callable[[], Any]:
         """Queue ``fn(*args)`` (its result picklable) like :meth:`render` (here, when not parallel)."""
         if self.parallel:
-            return self._submit(fn, args, cost, start=False).result
+            return self._submit(fn, args, cost).result
         try:
             return Outcome(fn(*args))
         except Exception as exc:  # noqa: BLE001 - raised where the result is asked for, as in a child
@@ -201,7 +204,7 @@ class FigurePool:
 
     def call(self, fn: Callable[..., Any], *args: Any, cost: float = 1.0) -> Callable[[], Any] | None:
         """``fn(*args)`` started in a child now (its result picklable), or None when not parallel."""
-        return self._submit(fn, args, cost, start=True).result if self.parallel else None
+        return self._submit(fn, args, cost).result if self.parallel else None
 
     def close(self) -> None:
         """Wait for the running jobs; queued ones nobody asked for are dropped."""
