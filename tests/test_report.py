@@ -512,3 +512,29 @@ def test_report_renders_in_headless_chromium(study, tmp_path):
     assert check["sections"] == len(SECTION_IDS)
     assert check["resources"] == []  # nothing fetched: every figure is inline
     assert_images_decoded(check, report_dir)
+
+
+# ----------------------------------------------------------------------------------- the benchmark
+def test_bench_report_times_both_ways_and_each_figure(study, capsys):
+    from thumbopt.bench.report import PHASES, TARGET_S, format_report
+
+    assert main(["bench", "report", "--results", str(study), "--repeat", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rows"] == load_results(study).table.num_rows and out["target_seconds"] == TARGET_S
+    for key in ("one_process", "parallel"):
+        (run,) = out[key]["runs"]
+        assert set(run["phases_seconds"]) == set(PHASES) and all(v >= 0.0 for v in run["phases_seconds"].values())
+        assert sum(run["phases_seconds"].values()) <= run["wall_seconds"] and run["cpu_seconds"] > 0.0
+        assert run["files_mb"] > 0.0
+    figs = out["one_process"]["runs"][0]["figures_seconds"]
+    assert {"fig3_sim1", "activations_sim1", "convergence_* (every posture, one job)"} <= set(figs)
+    assert "pathfit (both figures, one job)" in figs and out["parallel"]["runs"][0]["figures_seconds"] == {}
+    assert out["meets_target"] == (out["parallel"]["best_wall_seconds"] < TARGET_S)
+    text = format_report(out)
+    assert "target: thumbopt report on these results" in text and ("NOT met" in text) != out["meets_target"]
+
+
+def test_bench_report_refuses_a_directory_without_results(tmp_path, capsys):
+    assert main(["bench", "report", "--results", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "samples.parquet" in err

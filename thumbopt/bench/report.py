@@ -68,7 +68,6 @@ def _child(argv: list[str]) -> int:
     t_import = time.time()
     from thumbopt import cli
     from thumbopt.report import content
-    from thumbopt.report import results as results_mod
 
     marks: dict[str, float] = {"import_done": time.time()}
     figures: dict[str, float] = {}
@@ -119,7 +118,6 @@ def _child(argv: list[str]) -> int:
     import thumbopt.report as report_pkg
 
     report_pkg.build_report = build_report
-    del results_mod
     argv = ["report", results, "-o", out] + (["--svg"] if svg == "1" else [])
     with open(os.devnull, "w") as devnull:
         stdout, sys.stdout = sys.stdout, devnull
