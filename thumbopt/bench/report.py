@@ -22,15 +22,17 @@ seconds); the target is stated for the full ``studies/wohlman2013.toml`` results
 from __future__ import annotations
 
 import json
-import os
 import resource
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+from thumbopt.bench.fresh import quiet_cli, run_fresh
 from thumbopt.commands._args import integer
 from thumbopt.machine import machine_info
 
@@ -61,18 +63,29 @@ def register(sub) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- child
+def _timed(fn: Callable[..., Any], record: Callable[[tuple, float], None]) -> Callable[..., Any]:
+    """``fn`` that gives its arguments and its seconds to ``record`` after each call."""
+
+    def timed(*a: Any, **k: Any) -> Any:
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            record(a, time.perf_counter() - t)
+
+    return timed
+
+
 def _child(argv: list[str]) -> int:
     """In the child interpreter: ``thumbopt report DIR -o OUT`` with ``workers`` and the phase and
     per-figure times written to ``RESULT``."""
     results, out, workers, svg, result = argv
-    t_import = time.time()
-    from thumbopt import cli
+    import thumbopt.report as report_pkg
     from thumbopt.report import content
 
-    marks: dict[str, float] = {"import_done": time.time()}
+    marks: dict[str, float] = {"load": 0.0}
     figures: dict[str, float] = {}
-    real_build, real_load, real_figure = content.build_report, content.load_results, content._Builder.figure
-    real_pathfit = content._pathfit_rendered
+    real_build = content.build_report
 
     def build_report(*a, **k):
         marks["build_start"] = time.time()
@@ -81,56 +94,23 @@ def _child(argv: list[str]) -> int:
         finally:
             marks["build_end"] = time.time()
 
-    def load_results(*a, **k):
-        t = time.time()
-        try:
-            return real_load(*a, **k)
-        finally:
-            marks["load"] = marks.get("load", 0.0) + time.time() - t
-
-    def figure(self, name, build, caption, alt):  # with one worker the figure is made in this call
-        t = time.perf_counter()
-        try:
-            return real_figure(self, name, build, caption, alt)
-        finally:
-            figures[name] = time.perf_counter() - t
-
-    def pathfit_rendered(*a, **k):
-        t = time.perf_counter()
-        try:
-            return real_pathfit(*a, **k)
-        finally:
-            figures["pathfit (both figures, one job)"] = time.perf_counter() - t
-
-    real_convergence = content.figs.render_convergence_figures
-
-    def render_convergence(*a, **k):
-        t = time.perf_counter()
-        try:
-            return real_convergence(*a, **k)
-        finally:
-            figures["convergence_* (every posture, one job)"] = time.perf_counter() - t
-
-    content.figs.render_convergence_figures = render_convergence
-    content.load_results = load_results
-    content._Builder.figure = figure  # type: ignore[method-assign]
-    content._pathfit_rendered = pathfit_rendered
-    import thumbopt.report as report_pkg
+    def job(name: str) -> Callable[[tuple, float], None]:
+        return lambda a, seconds: figures.__setitem__(name, seconds)
 
     report_pkg.build_report = build_report
-    argv = ["report", results, "-o", out] + (["--svg"] if svg == "1" else [])
-    with open(os.devnull, "w") as devnull:
-        stdout, sys.stdout = sys.stdout, devnull
-        try:
-            code = cli.main(argv)
-        finally:
-            sys.stdout = stdout
+    content.load_results = _timed(content.load_results, lambda a, s: marks.__setitem__("load", marks["load"] + s))
+    # with one worker each figure is made in the call that starts it
+    content._Builder.figure = _timed(content._Builder.figure, lambda a, s: figures.__setitem__(a[1], s))  # type: ignore[method-assign]
+    content._pathfit_rendered = _timed(content._pathfit_rendered, job("pathfit (both figures, one job)"))
+    content.figs.render_convergence_figures = _timed(
+        content.figs.render_convergence_figures, job("convergence_* (every posture, one job)")
+    )
+    code = quiet_cli(["report", results, "-o", out] + (["--svg"] if svg == "1" else []))
     marks["end"] = time.time()
     Path(result).write_text(
         json.dumps(
             {
                 "code": code,
-                "t_import": t_import,
                 **marks,
                 "figures": figures if int(workers) == 1 else {},
                 "peak_rss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
@@ -142,38 +122,20 @@ def _child(argv: list[str]) -> int:
 
 def _run_child(results: str, out: Path, workers: int, svg: bool) -> dict:
     """One ``thumbopt report`` in a fresh interpreter: wall and CPU time, phases, figures, memory."""
-    result = out.parent / f"{out.name}.json"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.time()
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "thumbopt.bench.report",
-            results,
-            str(out),
-            str(workers),
-            "1" if svg else "0",
-            str(result),
-        ],
-        capture_output=True,
-        text=True,
+    run = run_fresh(
+        "thumbopt.bench.report",
+        [results, str(out), str(workers), "1" if svg else "0"],
+        out.parent / f"{out.name}.json",
+        "the report",
     )
-    t1 = time.time()
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode != 0 or not result.exists():
-        raise RuntimeError(f"the report failed: {proc.stderr.strip()[-2000:]}")
-    r = json.loads(result.read_text())
-    if r["code"] != 0:
-        raise RuntimeError(f"the report exited with {r['code']}: {proc.stderr.strip()[-2000:]}")
-    load = r.get("load", 0.0)
+    r, load = run.result, run.result["load"]
     return {
         "workers": workers,
-        "wall_seconds": t1 - t0,
-        "cpu_seconds": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+        "wall_seconds": run.wall_seconds,
+        "cpu_seconds": run.cpu_seconds,
         "peak_memory_mb": r["peak_rss_kb"] / 1024.0,
         "phases_seconds": {
-            "import": r["build_start"] - t0,
+            "import": r["build_start"] - run.started,
             "load": load,
             "build": r["build_end"] - r["build_start"] - load,
             "write": r["end"] - r["build_end"],

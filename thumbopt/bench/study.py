@@ -36,6 +36,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from thumbopt.bench.fresh import quiet_cli, run_fresh
 from thumbopt.commands._args import MAX_WORKERS, integer
 from thumbopt.machine import machine_info
 
@@ -84,7 +85,7 @@ def _child(argv: list[str]) -> int:
     --solver S`` with the study's start and end times and its phase sums written to ``RESULT``."""
     spec, out, workers, solver, samples, result = argv
     import thumbopt.study as study_pkg
-    from thumbopt import cli, timing
+    from thumbopt import timing
 
     real = study_pkg.run_study
     marks: dict[str, float] = {}
@@ -112,12 +113,7 @@ def _child(argv: list[str]) -> int:
         "--samples",
         samples,
     ]
-    with open(os.devnull, "w") as devnull:
-        stdout, sys.stdout = sys.stdout, devnull
-        try:
-            code = cli.main(argv)
-        finally:
-            sys.stdout = stdout
+    code = quiet_cli(argv)
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     Path(result).write_text(
@@ -136,21 +132,13 @@ def _child(argv: list[str]) -> int:
 
 def _run_child(spec: str, out: Path, workers: int, solver: str, samples: int) -> dict:
     """One study run in a fresh interpreter: wall and CPU time, phases, peak memory."""
-    result = out.parent / f"{out.name}.json"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.time()
-    proc = subprocess.run(
-        [sys.executable, "-m", "thumbopt.bench.study", spec, str(out), str(workers), solver, str(samples), str(result)],
-        capture_output=True,
-        text=True,
+    run = run_fresh(
+        "thumbopt.bench.study",
+        [spec, str(out), str(workers), solver, str(samples)],
+        out.parent / f"{out.name}.json",
+        "the study run",
     )
-    t1 = time.time()
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode != 0 or not result.exists():
-        raise RuntimeError(f"the study run failed: {proc.stderr.strip()[-2000:]}")
-    r = json.loads(result.read_text())
-    if r["code"] != 0:
-        raise RuntimeError(f"the study run exited with {r['code']}: {proc.stderr.strip()[-2000:]}")
+    r, t0, t1 = run.result, run.started, run.ended
     manifest = json.loads((out / "manifest.json").read_text())
     per_task = manifest["timings_s"]["per_task"]
     task = {k: 0.0 for k in TASK_PHASES}
@@ -181,8 +169,8 @@ def _run_child(spec: str, out: Path, workers: int, solver: str, samples: int) ->
     table = pq.read_table(out / "samples.parquet", columns=["certified"])
     return {
         "workers": workers,
-        "wall_seconds": t1 - t0,
-        "cpu_seconds": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+        "wall_seconds": run.wall_seconds,
+        "cpu_seconds": run.cpu_seconds,
         "peak_memory_mb": r["peak_rss_kb"] / 1024.0,
         "phases_seconds": phases,
         "phases_cpu_seconds": phases_cpu,
