@@ -538,3 +538,21 @@ def test_bench_report_refuses_a_directory_without_results(tmp_path, capsys):
     assert main(["bench", "report", "--results", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "samples.parquet" in err
+
+
+def test_the_path_fit_figures_import_no_fit():
+    code = (
+        "import sys\n"
+        "import thumbopt.pathfit.report, thumbopt.pathfit.figures\n"
+        "from thumbopt.pathfit import PathfitReport, build_report\n"
+        "before = {m for m in ('scipy.optimize', 'scipy.stats', 'thumbopt.pathfit.fit') if m in sys.modules}\n"
+        "from thumbopt.pathfit import run_fit, FitOptions\n"
+        "print(sorted(before), 'scipy.optimize' in sys.modules, callable(run_fit))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split() == ["[]", "True", "True"]
+    import thumbopt.pathfit as pathfit
+
+    with pytest.raises(AttributeError, match="no_such_name"):
+        pathfit.no_such_name  # noqa: B018

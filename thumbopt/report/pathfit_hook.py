@@ -14,7 +14,7 @@ The report includes them when both hold:
 - ``model`` is the study's model, loaded with :func:`thumbopt.model.load_model` from the
   manifest's ``spec.model`` (``default`` = the embedded model).
 - ``name``: a file stem, ``[a-z0-9_-]+`` (e.g. ``fig4_moment_arms``, ``fig5_endpoint_forces``);
-  the report writes ``figures/pathfit_<name>.png`` and ``.svg``.
+  the report writes ``figures/pathfit_<name>.png`` (and ``.svg`` when asked for).
 - ``caption``: plain text (`backticks` for code); say what is drawn and from which data.
 - The function draws from the model's stored paths and the shipped literature data: it must not
   refit, must not import the solver or problem layers, and should build figures as
