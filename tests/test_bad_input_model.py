@@ -212,6 +212,8 @@ CASES = [
     Case("pathfit-starts", ("pathfit", "run", "--starts", "0"), "argument --starts"),
     Case("pathfit-seed", ("pathfit", "run", "--seed", "-1"), "argument --seed: -1 is below 0"),
     Case("report-cell", ("report", "{tmp}", "--cell", "first"), "not a cell number"),
+    Case("report-timeout", ("report", "{tmp}", "--timeout", "0"), "argument --timeout: 0 is below 1"),
+    Case("bench-report-repeat", ("bench", "report", "--repeat", "0"), "argument --repeat"),
     Case("unknown-option", ("model", "show", "--bogus"), "unrecognized arguments: --bogus"),
     Case("missing-subcommand", ("model",), "required: SUBCOMMAND"),
     Case("bad-choice", ("model", "endpoint-forces", "--posture", "fist"), "invalid choice: 'fist'"),
