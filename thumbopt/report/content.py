@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 from matplotlib.figure import Figure
 
 from thumbopt.errors import ResultsError
@@ -54,16 +55,17 @@ SEED_SIM1 = (
 
 #: The path-fit figures as renderings: (name, a function giving PNG, SVG and size or raising, caption).
 RenderedPathfit = tuple[tuple[str, Callable[[], Rendered], str], ...]
-#: Seconds each figure takes to build and render as PNG for a study of the seed's size (400 000
-#: rows; this machine, docs/report.md), by name prefix: the order in which queued figures start
-#: (the costliest first, so that the children end together). Not a limit; a figure not named: 0.3.
+#: Seconds each figure takes to build and render as PNG for the Wohlman results (400 000 rows;
+#: `thumbopt bench report`, docs/report.md), by name prefix: the order in which queued figures
+#: start (the costliest first, so that the children end together). Not a limit; a figure not
+#: named: 0.3. (``methods_`` and ``forceset_``: estimates; those figures are not in that study.)
 FIGURE_COST_S = {
-    "convergence_": 0.7,
-    "fig3_all_cells": 0.7,
-    "activations_": 0.5,
+    "convergence_": 0.55,  # (per posture; the grids are one job)
+    "fig3_all_cells": 0.65,
+    "activations_": 0.4,
     "methods_": 0.6,
     "forceset_": 0.5,
-    "pathfit": 2.5,  # (both path-fit figures, drawn together in one child from the start)
+    "pathfit": 1.8,  # (both path-fit figures, drawn together in one child from the start)
 }
 
 
@@ -227,7 +229,7 @@ class _Builder:
         return self._methods_cmp
 
     @property
-    def _all_rows(self):
+    def _all_rows(self) -> pa.Table:
         return self.res.all_methods if self.res.all_methods is not None else self.res.table
 
     @property

@@ -11,8 +11,9 @@ with :func:`thumbopt.report.style.render`: the same rcParams, the same bytes as 
 
 A job starts at once when a child is free; otherwise it waits in a queue, and when a child is
 free the longest queued job (by the ``cost`` each is given, seconds measured on a study of the
-seed's size) takes it, so that the children end at about the same time. A child that has not answered within ``timeout_s`` seconds is killed and its job fails
-with :class:`FigureTimeout` (a hung figure never hangs the report).
+seed's size) takes it, so that the children end at about the same time. A child that has not
+answered within ``timeout_s`` seconds is killed and its job fails with :class:`FigureTimeout` (a
+hung figure never hangs the report).
 
 Everything stays in this process with one worker and where ``fork`` is not the safe default (other
 systems than Linux). A failure in a child is raised where the result is asked for, as the same
