@@ -76,10 +76,10 @@ _OPTIONS: dict[str, Any] = dict(nogil=True, error_model="numpy")
 
 @njit(nrt=False, inline="always", **_OPTIONS)
 def _max(a, b):
-    """The larger of a and b; NaN if either is NaN (as ``np.maximum``)."""
-    if a != a or b != b:
-        return a + b
-    return a if a > b else b
+    """The larger of a and b; NaN if either is NaN (as ``np.maximum``). Two selects, no branch:
+    ``a > b`` is false where b is NaN, which then comes out; a NaN a is passed on by the second."""
+    r = a if a > b else b
+    return r if a == a else a
 
 
 @njit(nrt=False, inline="always", **_OPTIONS)
@@ -121,6 +121,10 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
     mscale = np.empty(n)
     rowmag = np.empty(max(m, p))
     yp = np.empty(m)
+    rowv = np.empty(m)
+    rowm = np.empty(m)
+    colv = np.empty(n)
+    colm = np.empty(n)
     nuf = np.empty(p)
     for k in range(N):
         ok = True
@@ -188,15 +192,21 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
             bmax = _max(bmax, box[j])
 
         # primal: rows, equality rows, bounds
+        # (each row's sums run over j in order as one accumulator per row, all rows at once: the
+        # same additions in the same order as row by row, without one long chain of dependent adds)
+        for i in range(m):
+            rowv[i] = 0.0
+            rowm[i] = 0.0
+        for j in range(n):
+            xj = xf[j]
+            uj = u[j]
+            for i in range(m):
+                gij = G[k, i, j]
+                rowv[i] += gij * xj
+                rowm[i] += abs(gij) * uj
         pr = 0.0
         for i in range(m):
-            gx = 0.0
-            mag = 0.0
-            for j in range(n):
-                gij = G[k, i, j]
-                gx += gij * xf[j]
-                mag += abs(gij) * u[j]
-            pr = _max(pr, _ratio(_max(gx - h[k, i], 0.0), mag + abs(h[k, i])))
+            pr = _max(pr, _ratio(_max(rowv[i] - h[k, i], 0.0), rowm[i] + abs(h[k, i])))
         bv = 0.0
         for j in range(n):
             bv = _max(bv, _max(_max(lb[k, j] - xf[j], 0.0), _max(xf[j] - ub[k, j], 0.0)))
@@ -210,7 +220,17 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
                 mag += abs(aij) * u[j]
             pr = _max(pr, _ratio(abs(axv - b[k, i]), mag + abs(b[k, i])))
 
-        # dual: stationarity with y+ and the best bound multipliers
+        # dual: stationarity with y+ and the best bound multipliers (G'y+ and |G|'y+ summed over
+        # i in order, one accumulator per column, as above)
+        for j in range(n):
+            colv[j] = 0.0
+            colm[j] = 0.0
+        for i in range(m):
+            yi = yp[i]
+            for j in range(n):
+                gij = G[k, i, j]
+                colv[j] += gij * yi
+                colm[j] += abs(gij) * yi
         for j in range(n):
             gj = q[k, j]
             sj = abs(q[k, j])
@@ -222,12 +242,8 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
                     ts += abs(P[k, j, w]) * u[w]
                 gj = gj + t
                 sj = sj + ts
-            gy = 0.0
-            ms = 0.0
-            for i in range(m):
-                gij = G[k, i, j]
-                gy += gij * yp[i]
-                ms += abs(gij) * yp[i]
+            gy = colv[j]
+            ms = colm[j]
             rj = -(gj + gy)
             if p:
                 an = 0.0
@@ -311,13 +327,28 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
 
 
 def _array(a, shape: tuple[int, ...]) -> np.ndarray:
-    """``a`` as a C-contiguous, writable float64 array of ``shape`` (broadcast; copied only if needed)."""
+    """``a`` as a C-contiguous float64 array of ``shape``, read-only (broadcast; copied only where
+    the dtype, shape or layout needs it).
+
+    Read-only views, also of writable arrays: :func:`_certify` only reads its inputs, and numba
+    compiles one version of it per combination of writable and read-only arguments; this way
+    there is one, and a read-only input (a :class:`~thumbopt.solvers.base.StandardLP`'s broadcast
+    bounds, a chunk of a frozen batch) is not copied on every call."""
+    return read_only(a, shape)
+
+
+def read_only(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """A read-only, C-contiguous float64 view of ``a`` (broadcast to ``shape`` if given; a copy
+    only where the dtype or the layout needs one). Compiled functions that take their data this
+    way are compiled once, whatever the writability of the caller's arrays."""
     a = np.asarray(a, dtype=np.float64)
-    if a.shape != shape:
+    if shape is not None and a.shape != shape:
         a = np.broadcast_to(a, shape)
-    if not (a.flags.c_contiguous and a.flags.writeable):
+    if not a.flags.c_contiguous:
         a = np.array(a, dtype=np.float64, order="C")
-    return a
+    v = a.view()
+    v.flags.writeable = False
+    return v
 
 
 def certificate(P, q, G, h, A, b, lb, ub, x, y, nu) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -18,6 +18,7 @@ import numpy as np
 from thumbopt import _jit, timing
 from thumbopt.errors import SolverError
 from thumbopt.solvers.base import StandardLP
+from thumbopt.solvers.certificate import read_only
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.certify import certify_chunk, certify_highs
 from thumbopt.solvers.batched_simplex.result import Answers, BatchedLPResult, default_chunk_size
@@ -118,9 +119,9 @@ def solve_standard_lp(
 
 
 def _setup(lp: StandardLP, chunk_size: int):
-    """``(data, answers, chunks)``: the batch's arrays as the kernel reads them (C-contiguous
-    float64 c, G, h, lb, ub), the empty :class:`Answers`, and the chunks ``[(a, b), ...]``."""
-    data = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (lp.c, lp.G, lp.h, lp.lb, lp.ub))
+    """``(data, answers, chunks)``: the batch's arrays as the kernel reads them (read-only
+    C-contiguous float64 c, G, h, lb, ub: one compiled version of the kernel for every caller), the empty :class:`Answers`, and the chunks ``[(a, b), ...]``."""
+    data = tuple(read_only(a) for a in (lp.c, lp.G, lp.h, lp.lb, lp.ub))
     return data, Answers(lp.N, lp.n, lp.m), [(a, min(lp.N, a + chunk_size)) for a in range(0, lp.N, chunk_size)]
 
 
