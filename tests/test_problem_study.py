@@ -83,3 +83,19 @@ def test_a_qp_with_fraction_targets_runs_in_a_study(tmp_path):
     np.testing.assert_allclose(column(a, "force_N")[ref][ok], maxima[ok], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(column(a, "target_N")[qp][ok], 0.5 * maxima[ok], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(column(a, "force_N")[qp][ok], 0.5 * maxima[ok], rtol=1e-6, atol=1e-9)
+
+
+def test_references_are_found_after_an_equal_spec_without_a_file_was_compiled(tmp_path):
+    """compile_problem caches on spec equality, which ignores the file: a study's fraction targets
+    must still find their reference's file when the same problem was compiled from code first."""
+    from thumbopt import problems
+    from thumbopt.problems.compiled import _compile
+    from thumbopt.study.methods import method_plan
+
+    _compile.cache_clear()  # (the order of this process's compilations is what matters here)
+    spec = qp_study(tmp_path)
+    model = cached_model(spec.model)
+    samples = sample_task(spec, *spec.tasks()[0], model)
+    problems.compile_problem(problems.MinStressSquared("palmar").spec, samples.output_names, samples.muscle_names)
+    plan = method_plan(spec.study_methods(), samples.output_names, samples.muscle_names)
+    assert sorted(m.method.role for m in plan.methods) == ["method", "reference"]

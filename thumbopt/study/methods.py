@@ -257,13 +257,16 @@ def method_plan(
     fraction targets need (listed ones reused, missing ones added with role ``reference``)."""
     from thumbopt.problems import FractionOfMax, compile_problem, reference_solver
 
-    compiled = {m.label: compile_problem(_problem_spec(m.problem), output_names, muscle_names) for m in methods}
+    # (the targets are read from the specs as loaded: compile_problem's cache may return a problem
+    # compiled from an equal spec built elsewhere, whose references name no file)
+    specs = {m.label: _problem_spec(m.problem) for m in methods}
+    compiled = {m.label: compile_problem(specs[m.label], output_names, muscle_names) for m in methods}
     all_methods = list(methods)
     refs: dict[str, tuple[tuple[str, str], ...]] = {}
     reference_solvers: dict[str, str] = {}
     for m in methods:
         links = []
-        for name, target in compiled[m.label].spec.targets:
+        for name, target in specs[m.label].targets:
             if not isinstance(target, FractionOfMax):
                 continue
             ref_c = compile_problem(target.reference, output_names, muscle_names)
