@@ -41,7 +41,7 @@ def solve_standard_lp(
     method: str = "auto",
     max_iter: int | None = None,
     bland_after: int = 10,
-    refine: bool = True,
+    refine: bool | str = "auto",
 ) -> BatchedLPResult:
     """Solve the N LPs of ``lp``; certify each answer; re-solve uncertified ones by HiGHS.
 
@@ -64,8 +64,13 @@ def solve_standard_lp(
         elsewhere) or ``"primal"`` (primal simplex for every LP).
     max_iter : iteration cap per LP (default ``50 * (n + m) + 100``).
     bland_after : consecutive degenerate steps after which an LP uses Bland's rule.
-    refine : refine x and y from the final basis and the original data (one step of iterative
-        refinement, in float64); False reports the tableau's values.
+    refine : ``"auto"`` (default): the tableau's x and y where they certify, and where they do
+        not, the LP solved again and its answer refined from the final basis and the original
+        data (one step of iterative refinement, in float64) before it is certified again;
+        True: every answer refined; False: the tableau's values only. The certificate is the
+        same in every mode, so every reported optimum is within ``tol`` whichever it is; the
+        refined answers are usually accurate to about 1e-12 relative, the tableau's to about
+        1e-10 (the seed LPs; refinement costs about 15 % of the kernel's time).
 
     LPs whose data are not finite (NaN anywhere, or infinite c, G, h) are not attempted:
     status ``failed``. LPs whose bounds cross (``lb > ub``, ``lb = +inf`` or ``ub = -inf``)
@@ -95,7 +100,9 @@ def solve_standard_lp(
         raise SolverError(f"batched-simplex: method must be 'auto' or 'primal', got {method!r}")
 
     data, ans, chunks = _setup(lp, chunk_size)
-    opts = (method == "primal", max_iter, int(bland_after), bool(refine))
+    if refine not in (True, False, "auto"):
+        raise SolverError(f"batched-simplex: refine must be True, False or 'auto', got {refine!r}")
+    opts = (method == "primal", max_iter, int(bland_after), refine)
     k = max(1, min(workers, _jit.max_threads(), len(chunks)))
     if k == 1:
         _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol)
@@ -143,16 +150,26 @@ def _solve_chunks(
     nf, ni = kernel.scratch_sizes(n, m)
     scratch = (np.empty(nf), np.empty(ni, dtype=np.int64))
     outs = (ans.code, ans.iterations, ans.objective, ans.x, ans.y, ans.farkas, ans.ray)
+    primal_only, max_iter, bland_after, refine = opts
+    auto = refine == "auto"
+    kopts = (primal_only, max_iter, bland_after, bool(refine) and not auto)
     hook = _test_hook()
     for a, b in chunks:
         c0 = timing.clock()
         t0 = c0[0]
-        _jit.first_call("the LP kernel", kernel.solve_block, a, b, *data, *opts, *scratch, *outs)
+        _jit.first_call("the LP kernel", kernel.solve_block, a, b, *data, *kopts, *scratch, *outs)
         c1 = timing.add_since("lp_kernel", c0)
         t1 = c1[0]
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b)
         _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
+        if auto:  # the optima whose tableau values did not certify: solved again, refined
+            for k in a + np.flatnonzero(~ans.certified[a:b] & (ans.code[a:b] == kernel.OPTIMAL)):
+                k = int(k)
+                kernel.solve_block(k, k + 1, *data, primal_only, max_iter, bland_after, True, *scratch, *outs)
+                if hook is not None:
+                    _apply_hook(hook, ans, data[0], k, k + 1)
+                certify_chunk(lp, ans, k, k + 1, data, tol)
         t2 = timing.add_since("certificate", c1)[0]
         if timings is not None:
             timings["kernel"] = timings.get("kernel", 0.0) + t1 - t0
@@ -164,7 +181,7 @@ def time_parts(lp: StandardLP, *, chunk_size: int | None = None, tol: float = 1e
     on one thread (for ``thumbopt bench lp``; no fallback). Keys ``kernel``, ``certificate``."""
     chunk_size = default_chunk_size(lp.n, lp.m) if chunk_size is None else int(chunk_size)
     data, ans, chunks = _setup(lp, chunk_size)
-    opts = (False, 50 * (lp.n + lp.m) + 100, 10, True)
+    opts = (False, 50 * (lp.n + lp.m) + 100, 10, "auto")
     timings: dict[str, float] = {}
     _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol, timings)
     return timings
