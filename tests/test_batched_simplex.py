@@ -140,6 +140,22 @@ def test_general_lps_cover_every_status():
     res = solve_standard_lp(lp, fallback=False)
     assert set(res.status) == {"optimal", "infeasible", "unbounded"}
     assert res.certified.all()
+    # each LP's Farkas vector and ray are where its status has one (from every chunk), NaN elsewhere
+    for chunk_size in (None, 7, 64):
+        r = solve_standard_lp(lp, fallback=False, chunk_size=chunk_size)
+        assert np.isfinite(r.farkas).all(axis=1).tolist() == (r.status == "infeasible").tolist()
+        assert np.isfinite(r.ray).all(axis=1).tolist() == (r.status == "unbounded").tolist()
+        assert np.isnan(r.farkas[r.status != "infeasible"]).all() and np.isnan(r.ray[r.status != "unbounded"]).all()
+        np.testing.assert_array_equal(r.farkas, res.farkas)
+        np.testing.assert_array_equal(r.ray, res.ray)
+
+
+def test_a_batch_without_infeasible_or_unbounded_lps_has_nan_farkas_and_ray():
+    lp = seed_lp_batch(50, seed=2)
+    res = solve_standard_lp(lp)
+    assert (res.status == "optimal").all()
+    assert res.farkas.shape == (50, 6) and res.ray.shape == (50, 9)
+    assert np.isnan(res.farkas).all() and np.isnan(res.ray).all()
 
 
 # ---------------------------------------------------------------------------------------------

@@ -180,8 +180,7 @@ def certify_chunk(lp: StandardLP, ans: Answers, a: int, b: int, data, tol: float
         ans.objective[ii] = np.nan
         ans.x[ii] = np.nan
         ans.y[ii] = np.nan
-        ans.farkas[ii] = np.nan
-        ans.ray[ii] = np.nan
+        ans.mask_special(ii)
     keep_y = ~(opt & cert)
     if keep_y.any():  # a certified unbounded LP keeps its point x, but has no multipliers
         ans.y[a + np.flatnonzero(keep_y)] = np.nan

@@ -149,7 +149,9 @@ def _solve_chunks(
     n, m = lp.n, lp.m
     nf, ni = kernel.scratch_sizes(n, m)
     scratch = (np.empty(nf), np.empty(ni, dtype=np.int64))
-    outs = (ans.code, ans.iterations, ans.objective, ans.x, ans.y, ans.farkas, ans.ray)
+    # Farkas vectors and rays go to block buffers first and are kept only where an LP has one
+    fbuf, rbuf = np.empty((chunk_size, m)), np.empty((chunk_size, n))
+    outs = (ans.code, ans.iterations, ans.objective, ans.x, ans.y, fbuf, rbuf)
     primal_only, max_iter, bland_after, refine = opts
     auto = refine == "auto"
     kopts = (primal_only, max_iter, bland_after, bool(refine) and not auto)
@@ -160,6 +162,7 @@ def _solve_chunks(
         _jit.first_call("the LP kernel", kernel.solve_block, a, b, *data, *kopts, *scratch, *outs)
         c1 = timing.add_since("lp_kernel", c0)
         t1 = c1[0]
+        ans.keep_special(a, ans.code[a:b], fbuf, rbuf)
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b)
         _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
@@ -167,6 +170,7 @@ def _solve_chunks(
             for k in a + np.flatnonzero(~ans.certified[a:b] & (ans.code[a:b] == kernel.OPTIMAL)):
                 k = int(k)
                 kernel.solve_block(k, k + 1, *data, primal_only, max_iter, bland_after, True, *scratch, *outs)
+                ans.keep_special(k, ans.code[k : k + 1], fbuf, rbuf)
                 if hook is not None:
                     _apply_hook(hook, ans, data[0], k, k + 1)
                 certify_chunk(lp, ans, k, k + 1, data, tol)

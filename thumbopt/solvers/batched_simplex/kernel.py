@@ -223,15 +223,16 @@ def _exchange(T, prow, r, q, dz, to_lower, xb, lob, upb, tolb, xn, lon, upn, tol
 
 
 @kernel_inline
-def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS, IS, x, y, farkas, ray):
+def solve_one(k, kw, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS, IS, x, y, farkas, ray):
     """Solve LP ``k`` of the batch; returns ``(code, iterations, objective)`` and writes its answer.
 
     Data (the whole batch; LP k is read): c (N, n), G (N, m, n), h (N, m), lb, ub (N, n).
     Options: ``primal_only`` (primal simplex even where the dual could start), ``max_iter``,
     ``bland_after``, ``refine``. Scratch (any contents): the tuples ``FS`` and ``IS`` of
     :func:`solve_block`. Answer, row k of: x (N, n) (optimal: the solution; unbounded: a
-    feasible point), y (N, m) row multipliers (optimal), farkas (N, m) Farkas multipliers
-    (infeasible), ray (N, n) improving ray (unbounded); NaN where the status has none. Codes:
+    feasible point), y (N, m) row multipliers (optimal); row kw of: farkas (., m) Farkas
+    multipliers (infeasible), ray (., n) improving ray (unbounded) (block-local buffers: few LPs
+    have either); NaN where the status has none. Codes:
     :data:`OPTIMAL`, :data:`INFEASIBLE`, :data:`UNBOUNDED`, :data:`ITERLIMIT`, :data:`FAILED`
     (a numerical dead end), :data:`BAD_DATA` (NaN or infinite c, G, h, or a NaN bound: not
     attempted), :data:`CROSSED` (a lower bound above its upper bound: infeasible by the bounds
@@ -248,9 +249,9 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
     m = h.shape[1]
     nan = math.nan
     for j in range(n):
-        ray[k, j] = nan
+        ray[kw, j] = nan
     for i in range(m):
-        farkas[k, i] = nan
+        farkas[kw, i] = nan
 
     # ---- the data (finite c, G, h; no NaN bound; bounds that do not cross) and the scales ----
     # Rows are divided by the power of two above max(|h_i|, |G_ij| s_j), s_j = max(1, |finite
@@ -295,15 +296,6 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
         return CROSSED, 0, nan
     cs = _pow2_above(cmax)
     ics = 1.0 / cs
-    for i in range(m):
-        p = _pow2_above(rs[i])
-        rs[i] = p
-        ip = 1.0 / p
-        hs[i] = h[k, i] * ip
-        for j in range(n):
-            g = G[k, i, j] * ip
-            Gs[i, j] = g
-            T[i, j] = g
 
     # ---- the slack basis; nonbasic x at the bound the method's start asks for ----
     # Dual simplex where that start is dual feasible (a finite upper bound where c_j > 0, a finite
@@ -338,16 +330,26 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
             sn[j] = 0.0
         if lj == uj:
             sn[j] = 0.0
+    # the scaled rows (into the tableau and the copy kept for refinement) and, in the same pass,
+    # the slacks' values h - G x at the start
     for i in range(m):
+        p = _pow2_above(rs[i])
+        rs[i] = p
+        ip = 1.0 / p
+        sh = h[k, i] * ip
+        hs[i] = sh
+        s = sh
+        for j in range(n):
+            g = G[k, i, j] * ip
+            Gs[i, j] = g
+            T[i, j] = g
+            s -= g * xn[j]
+        xb[i] = s
         cost[n + i] = 0.0
         vb[i] = n + i
         lob[i] = 0.0
         upb[i] = _INF
         tolb[i] = FEAS_TOL
-        s = hs[i]
-        for j in range(n):
-            s -= Gs[i, j] * xn[j]
-        xb[i] = s
 
     it = 0
     deg = 0
@@ -386,7 +388,12 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
             ptol = PIVOT_TOL * amax
             # dual ratios |d_j| / |a_rj| of the variables that move the leaving row toward its
             # bound (inf for the others); reduced costs below DUAL_TOL count as 0
+            # (the smallest ratio, its position and the second smallest are found in the same
+            # pass, for the first round of the ratio test below)
             nc = 0
+            rmin = _INF
+            rsec = _INF
+            q = -1
             for j in range(n):
                 a = T[r, j]
                 aa = abs(a)
@@ -394,8 +401,13 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                 ok = (a * s * sigma > ptol) | ((freen[j] != 0.0) & (aa > ptol))
                 d = max(-T[m, j] * s, 0.0) + freen[j] * abs(T[m, j])
                 d = 0.0 if d < DUAL_TOL else d
-                wn[j] = d / aa if ok else _INF
+                v = d / aa if ok else _INF
+                wn[j] = v
                 nc += ok
+                rsec = min(rsec, max(v, rmin))
+                better = v < rmin
+                rmin = v if better else rmin
+                q = j if better else q
             if nc == 0:
                 if not fresh:  # the violation may be rounding: recompute and look again
                     _refresh(T, Gs, hs, xn, xb, vn, vb, n, z, wm)
@@ -406,7 +418,7 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                 wm2[r] = sigma
                 _btsolve(T, vn, vb, n, wm2, wm)
                 for i in range(m):
-                    farkas[k, i] = wm[i] / rs[i]
+                    farkas[kw, i] = wm[i] / rs[i]
                 code = INFEASIBLE
                 break
             # bound-flipping ratio test: boxed candidates are passed (flipped) in order of their
@@ -415,15 +427,16 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
             left = nc
             nflip = 0
             while True:
-                rmin = _INF  # smallest ratio, its position, and the second smallest
-                rsec = _INF
-                q = -1
-                for j in range(n):
-                    v = wn[j]
-                    rsec = min(rsec, max(v, rmin))
-                    better = v < rmin
-                    rmin = v if better else rmin
-                    q = j if better else q
+                if nflip:  # after a pass: the smallest remaining ratio, its position, the second smallest
+                    rmin = _INF
+                    rsec = _INF
+                    q = -1
+                    for j in range(n):
+                        v = wn[j]
+                        rsec = min(rsec, max(v, rmin))
+                        better = v < rmin
+                        rmin = v if better else rmin
+                        q = j if better else q
                 lim = rmin * (1.0 + TIE_TOL)
                 if rsec <= lim:  # ties: the larger pivot (Bland: the smaller index)
                     q = _among_ties(wn, T[r], vn, lim, q, bland)
@@ -496,7 +509,7 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                     continue
                 _btsolve(T, vn, vb, n, wm, wm2)  # Farkas: the phase-1 costs through B^-T
                 for i in range(m):
-                    farkas[k, i] = wm2[i] / rs[i]
+                    farkas[kw, i] = wm2[i] / rs[i]
                 code = INFEASIBLE
                 break
             if it >= max_iter:
@@ -551,13 +564,13 @@ def solve_one(k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS
                 _values(z, xn, xb, vn, vb)
                 for j in range(n):
                     x[k, j] = z[j]
-                    ray[k, j] = 0.0
+                    ray[kw, j] = 0.0
                 kq = vn[q]
                 if kq < n:
-                    ray[k, kq] = delta
+                    ray[kw, kq] = delta
                 for i in range(m):
                     if vb[i] < n:
-                        ray[k, vb[i]] = -T[i, q] * delta
+                        ray[kw, vb[i]] = -T[i, q] * delta
                 for i in range(m):
                     y[k, i] = nan
                 return UNBOUNDED, it, _INF
@@ -620,7 +633,10 @@ def scratch_sizes(n, m):
 def solve_block(
     a0, a1, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, F, I, code, iters, objective, x, y, farkas, ray
 ):
-    """:func:`solve_one` on LPs ``a0:a1`` with the scratch buffers F, I (:func:`scratch_sizes`)."""
+    """:func:`solve_one` on LPs ``a0:a1`` with the scratch buffers F, I (:func:`scratch_sizes`).
+
+    code, iters, objective (N,), x (N, n), y (N, m): the batch's; farkas (a1 - a0, m) and ray
+    (a1 - a0, n): the block's (row ``k - a0`` for LP k)."""
     n = c.shape[1]
     m = h.shape[1]
     K = n + m
@@ -663,7 +679,7 @@ def solve_block(
     IS = (vn, vb, flips)
     for k in range(a0, a1):
         cd, itn, ob = solve_one(
-            k, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS, IS, x, y, farkas, ray
+            k, k - a0, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine, FS, IS, x, y, farkas, ray
         )
         code[k] = cd
         iters[k] = itn

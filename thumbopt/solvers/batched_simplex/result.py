@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,8 @@ class Answers:
     """The per-LP arrays of one solve while it is being made (kernel, certificate, fallback).
 
     ``code`` (N,) int8 kernel codes; ``iterations`` (N,) int64; ``objective`` (N,); ``x``
-    (N, n); ``y`` (N, m); ``farkas`` (N, m); ``ray`` (N, n); ``certified``, ``fallback``
+    (N, n); ``y`` (N, m); ``farkas`` (N, m) and ``ray`` (N, n) (made when first used);
+    ``certified``, ``fallback``
     (N,) bool; ``primal_residual``, ``dual_residual``, ``gap`` (N,); ``status`` (N,) str once
     :meth:`words` has run. The kernel writes every entry of the first seven.
     """
@@ -47,14 +49,51 @@ class Answers:
         self.objective = np.empty(N)
         self.x = np.empty((N, n))
         self.y = np.empty((N, m))
-        self.farkas = np.empty((N, m))
-        self.ray = np.empty((N, n))
+        self.N, self.n, self.m = N, n, m
+        self._farkas: np.ndarray | None = None  # made when the first LP needs one (few do)
+        self._ray: np.ndarray | None = None
+        self._lock = threading.Lock()
         self.certified = np.zeros(N, dtype=bool)
         self.fallback = np.zeros(N, dtype=bool)
         self.primal_residual = np.empty(N)
         self.dual_residual = np.empty(N)
         self.gap = np.empty(N)
         self.status = np.empty(N, dtype="<U16")
+
+    @property
+    def farkas(self) -> np.ndarray:
+        """(N, m), NaN rows but where an LP has a Farkas vector (made on first use)."""
+        self._make_special()
+        assert self._farkas is not None
+        return self._farkas
+
+    @property
+    def ray(self) -> np.ndarray:
+        """(N, n), NaN rows but where an LP has an improving ray (made on first use)."""
+        self._make_special()
+        assert self._ray is not None
+        return self._ray
+
+    def _make_special(self) -> None:
+        if self._farkas is None:
+            with self._lock:
+                if self._farkas is None:
+                    self._ray = np.full((self.N, self.n), np.nan)
+                    self._farkas = np.full((self.N, self.m), np.nan)
+
+    def keep_special(self, a: int, codes: np.ndarray, farkas: np.ndarray, ray: np.ndarray) -> None:
+        """Copy the Farkas vectors and rays of LPs ``a : a + len(codes)`` out of the kernel's
+        block buffers (rows ``0 : len(codes)``), where the codes say there are any."""
+        has = np.flatnonzero((codes == kernel.INFEASIBLE) | (codes == kernel.UNBOUNDED))
+        if has.size:
+            self.farkas[a + has] = farkas[has]
+            self.ray[a + has] = ray[has]
+
+    def mask_special(self, index: np.ndarray) -> None:
+        """NaN as the Farkas vectors and rays of LPs ``index`` (where any were kept)."""
+        if self._farkas is not None and self._ray is not None:
+            self._farkas[index] = np.nan
+            self._ray[index] = np.nan
 
     def words(self) -> None:
         """Fill ``status`` with the word of each kernel code (a fill and a patch: several times
@@ -76,8 +115,9 @@ class Answers:
             primal_residual=self.primal_residual,
             dual_residual=self.dual_residual,
             gap=self.gap,
-            farkas=self.farkas,
-            ray=self.ray,
+            # (without an infeasible or unbounded LP: read-only NaN arrays that take no memory)
+            farkas=self._farkas if self._farkas is not None else np.broadcast_to(np.nan, (self.N, self.m)),
+            ray=self._ray if self._ray is not None else np.broadcast_to(np.nan, (self.N, self.n)),
             tol=tol,
             seconds=seconds,
         )
@@ -105,8 +145,10 @@ class BatchedLPResult:
     fallback : (N,) bool, the LP was re-solved by HiGHS alone.
     primal_residual, dual_residual, gap : (N,) from :func:`~thumbopt.solvers.base.lp_certificate`
         (``inf`` where there is no optimal answer).
-    farkas : (N, m) the Farkas multipliers ``w`` for ``infeasible`` LPs; NaN otherwise.
-    ray : (N, n) the improving ray for ``unbounded`` LPs; NaN otherwise.
+    farkas : (N, m) the Farkas multipliers ``w`` for ``infeasible`` LPs; NaN otherwise (a
+        read-only NaN array, taking no memory, when no LP of the batch is infeasible).
+    ray : (N, n) the improving ray for ``unbounded`` LPs; NaN otherwise (read-only NaN when no
+        LP of the batch is unbounded).
     tol : the certification tolerance used.
     seconds : wall time of the whole call.
     """
