@@ -192,18 +192,24 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
             bmax = _max(bmax, box[j])
 
         # primal: rows, equality rows, bounds
-        # (each row's sums run over j in order as one accumulator per row, all rows at once: the
-        # same additions in the same order as row by row, without one long chain of dependent adds)
-        for i in range(m):
-            rowv[i] = 0.0
-            rowm[i] = 0.0
+        # One pass over G for the row sums (G x, |G| u: over j in order, one accumulator per row)
+        # and the column sums the dual needs below (G'y+, |G|'y+: over i in order, one per
+        # column): the same additions in the same order as row by row and column by column.
         for j in range(n):
-            xj = xf[j]
-            uj = u[j]
-            for i in range(m):
+            colv[j] = 0.0
+            colm[j] = 0.0
+        for i in range(m):
+            yi = yp[i]
+            gx = 0.0
+            mag = 0.0
+            for j in range(n):
                 gij = G[k, i, j]
-                rowv[i] += gij * xj
-                rowm[i] += abs(gij) * uj
+                gx += gij * xf[j]
+                mag += abs(gij) * u[j]
+                colv[j] += gij * yi
+                colm[j] += abs(gij) * yi
+            rowv[i] = gx
+            rowm[i] = mag
         pr = 0.0
         for i in range(m):
             pr = _max(pr, _ratio(_max(rowv[i] - h[k, i], 0.0), rowm[i] + abs(h[k, i])))
@@ -220,17 +226,7 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
                 mag += abs(aij) * u[j]
             pr = _max(pr, _ratio(abs(axv - b[k, i]), mag + abs(b[k, i])))
 
-        # dual: stationarity with y+ and the best bound multipliers (G'y+ and |G|'y+ summed over
-        # i in order, one accumulator per column, as above)
-        for j in range(n):
-            colv[j] = 0.0
-            colm[j] = 0.0
-        for i in range(m):
-            yi = yp[i]
-            for j in range(n):
-                gij = G[k, i, j]
-                colv[j] += gij * yi
-                colm[j] += abs(gij) * yi
+        # dual: stationarity with y+ and the best bound multipliers
         for j in range(n):
             gj = q[k, j]
             sj = abs(q[k, j])
