@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from thumbopt.bench.lp import max_force_lp, seed_lp_batch, synthetic_c_matrices
+from thumbopt.errors import SolverError
 from thumbopt.solvers import batched_simplex as bsx
 from thumbopt.solvers._highs_single import HighsSingle
 from thumbopt.solvers.base import StandardLP, lp_certificate
@@ -433,6 +434,22 @@ def test_refine_off_is_still_certified():
     ref = solve_standard_lp(lp)
     assert rel_diff(res.objective, ref.objective).max() <= TOL_OBJ
     assert ref.gap.max() <= res.gap.max() or ref.gap.max() <= 1e-12
+
+
+def test_refine_auto_refines_exactly_the_answers_that_do_not_certify_unrefined():
+    # a tolerance tighter than the tableau's values meet on some LPs, met by every refined answer
+    lp = seed_lp_batch(300, seed=4)
+    tol = 1e-13
+    raw = solve_standard_lp(lp, refine=False, fallback=False, tol=tol)
+    refined = solve_standard_lp(lp, refine=True, fallback=False, tol=tol)
+    auto = solve_standard_lp(lp, refine="auto", fallback=False, tol=tol)
+    assert 0 < (~raw.certified).sum() and refined.certified.all()
+    assert auto.certified.all() and auto.fallbacks == 0
+    np.testing.assert_array_equal(auto.x[raw.certified], raw.x[raw.certified])
+    np.testing.assert_array_equal(auto.x[~raw.certified], refined.x[~raw.certified])
+    np.testing.assert_array_equal(auto.y[~raw.certified], refined.y[~raw.certified])
+    with pytest.raises(SolverError, match="refine"):
+        solve_standard_lp(lp, refine="sometimes")
 
 
 @pytest.mark.slow

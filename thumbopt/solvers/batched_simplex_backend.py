@@ -25,8 +25,8 @@ class BatchedSimplexBackend:
 
     Parameters (stored, nothing else happens in the constructor)
     ----------
-    chunk_size, tol, fallback, workers, method : passed to ``solve_standard_lp``
-        (``None`` chunk size: the engine's default).
+    chunk_size, tol, fallback, workers, method, refine : passed to ``solve_standard_lp``
+        (``None`` chunk size: the engine's default; ``refine`` ``"auto"``, True or False).
     """
 
     name = NAME
@@ -38,12 +38,14 @@ class BatchedSimplexBackend:
         fallback: bool = True,
         workers: int = 1,
         method: str = "auto",
+        refine: bool | str = "auto",
     ) -> None:
         self.chunk_size = chunk_size
         self.tol = tol
         self.fallback = fallback
         self.workers = workers
         self.method = method
+        self.refine = refine
 
     def unsupported_reason(self, problem: ProblemInfo) -> str | None:
         """None for an LP; otherwise why this backend cannot solve ``problem``."""
@@ -63,6 +65,7 @@ class BatchedSimplexBackend:
             fallback=self.fallback,
             workers=self.workers,
             method=self.method,
+            refine=self.refine,
         )
         warnings = []
         if res.fallbacks:

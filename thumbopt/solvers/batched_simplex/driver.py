@@ -18,10 +18,10 @@ import numpy as np
 from thumbopt import _jit, timing
 from thumbopt.errors import SolverError
 from thumbopt.solvers.base import StandardLP
-from thumbopt.solvers.certificate import read_only
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.certify import certify_chunk, certify_highs
 from thumbopt.solvers.batched_simplex.result import Answers, BatchedLPResult, default_chunk_size
+from thumbopt.solvers.certificate import read_only
 
 METHODS = ("auto", "primal")
 
@@ -155,6 +155,7 @@ def _solve_chunks(
     primal_only, max_iter, bland_after, refine = opts
     auto = refine == "auto"
     kopts = (primal_only, max_iter, bland_after, bool(refine) and not auto)
+    refined = (primal_only, max_iter, bland_after, True)
     hook = _test_hook()
     for a, b in chunks:
         c0 = timing.clock()
@@ -169,7 +170,7 @@ def _solve_chunks(
         if auto:  # the optima whose tableau values did not certify: solved again, refined
             for k in a + np.flatnonzero(~ans.certified[a:b] & (ans.code[a:b] == kernel.OPTIMAL)):
                 k = int(k)
-                kernel.solve_block(k, k + 1, *data, primal_only, max_iter, bland_after, True, *scratch, *outs)
+                kernel.solve_block(k, k + 1, *data, *refined, *scratch, *outs)
                 ans.keep_special(k, ans.code[k : k + 1], fbuf, rbuf)
                 if hook is not None:
                     _apply_hook(hook, ans, data[0], k, k + 1)
