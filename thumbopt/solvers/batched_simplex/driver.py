@@ -170,7 +170,7 @@ def _solve_chunks(
         if auto:  # the optima whose tableau values did not certify: solved again, refined
             for k in a + np.flatnonzero(~ans.certified[a:b] & (ans.code[a:b] == kernel.OPTIMAL)):
                 k = int(k)
-                kernel.solve_block(k, k + 1, *data, *refined, *scratch, *outs)
+                _jit.first_call("the LP kernel", kernel.solve_block, k, k + 1, *data, *refined, *scratch, *outs)
                 ans.keep_special(k, ans.code[k : k + 1], fbuf, rbuf)
                 if hook is not None:
                     _apply_hook(hook, ans, data[0], k, k + 1)
