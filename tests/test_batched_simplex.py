@@ -436,18 +436,23 @@ def test_refine_off_is_still_certified():
     assert ref.gap.max() <= res.gap.max() or ref.gap.max() <= 1e-12
 
 
-def test_refine_auto_refines_exactly_the_answers_that_do_not_certify_unrefined():
-    # a tolerance tighter than the tableau's values meet on some LPs, met by every refined answer
+def test_refine_auto_refines_exactly_the_answers_not_well_inside_the_certificate():
+    from thumbopt.solvers.batched_simplex.driver import AUTO_REFINE_LEVEL
+
     lp = seed_lp_batch(300, seed=4)
-    tol = 1e-13
-    raw = solve_standard_lp(lp, refine=False, fallback=False, tol=tol)
-    refined = solve_standard_lp(lp, refine=True, fallback=False, tol=tol)
-    auto = solve_standard_lp(lp, refine="auto", fallback=False, tol=tol)
-    assert 0 < (~raw.certified).sum() and refined.certified.all()
-    assert auto.certified.all() and auto.fallbacks == 0
-    np.testing.assert_array_equal(auto.x[raw.certified], raw.x[raw.certified])
-    np.testing.assert_array_equal(auto.x[~raw.certified], refined.x[~raw.certified])
-    np.testing.assert_array_equal(auto.y[~raw.certified], refined.y[~raw.certified])
+    for tol in (1e-9, 1e-11):  # the default, and one that some tableau answers do not meet
+        raw = solve_standard_lp(lp, refine=False, fallback=False, tol=tol)
+        refined = solve_standard_lp(lp, refine=True, fallback=False, tol=tol)
+        auto = solve_standard_lp(lp, refine="auto", fallback=False, tol=tol)
+        worst = np.maximum(np.maximum(raw.primal_residual, raw.dual_residual), raw.gap)
+        kept = raw.certified & (worst <= AUTO_REFINE_LEVEL * tol)
+        assert kept.sum() > 200 and refined.certified.all()
+        assert auto.certified.all() and auto.fallbacks == 0
+        np.testing.assert_array_equal(auto.x[kept], raw.x[kept])
+        np.testing.assert_array_equal(auto.x[~kept], refined.x[~kept])
+        np.testing.assert_array_equal(auto.y[~kept], refined.y[~kept])
+        assert rel_diff(auto.objective, refined.objective).max() <= 1e-11
+    assert (~kept).sum() > 0  # (at tol 1e-11 some answers are refined)
     with pytest.raises(SolverError, match="refine"):
         solve_standard_lp(lp, refine="sometimes")
 

@@ -24,6 +24,11 @@ from thumbopt.solvers.batched_simplex.result import Answers, BatchedLPResult, de
 from thumbopt.solvers.certificate import read_only
 
 METHODS = ("auto", "primal")
+#: With ``refine="auto"``, an optimal answer read off the tableau is kept as it is only if its
+#: residuals and gap are all at most this fraction of the certification tolerance (1e-12 for the
+#: default 1e-9: about 1000 times inside the certificate); any other is solved again and refined.
+#: On the 200,000 model LPs of ``thumbopt bench lp`` 5 answers are refined.
+AUTO_REFINE_LEVEL = 1e-3
 
 
 def _test_hook():
@@ -64,13 +69,13 @@ def solve_standard_lp(
         elsewhere) or ``"primal"`` (primal simplex for every LP).
     max_iter : iteration cap per LP (default ``50 * (n + m) + 100``).
     bland_after : consecutive degenerate steps after which an LP uses Bland's rule.
-    refine : ``"auto"`` (default): the tableau's x and y where they certify, and where they do
-        not, the LP solved again and its answer refined from the final basis and the original
-        data (one step of iterative refinement, in float64) before it is certified again;
-        True: every answer refined; False: the tableau's values only. The certificate is the
-        same in every mode, so every reported optimum is within ``tol`` whichever it is; the
-        refined answers are usually accurate to about 1e-12 relative, the tableau's to about
-        1e-10 (the seed LPs; refinement costs about 15 % of the kernel's time).
+    refine : ``"auto"`` (default): the tableau's x and y where their residuals and gap are all
+        at most :data:`AUTO_REFINE_LEVEL` times ``tol``; elsewhere the LP is solved again and
+        its answer refined from the final basis and the original data (one step of iterative
+        refinement, in float64) and certified again. True: every answer refined; False: the
+        tableau's values only. The certificate is the same in every mode, so every reported
+        optimum is within ``tol`` whichever it is (refinement costs about 15 % of the kernel's
+        time on the seed LPs, and changes their kept objectives by at most 3e-12 relative).
 
     LPs whose data are not finite (NaN anywhere, or infinite c, G, h) are not attempted:
     status ``failed``. LPs whose bounds cross (``lb > ub``, ``lb = +inf`` or ``ub = -inf``)
@@ -167,8 +172,11 @@ def _solve_chunks(
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b)
         _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
-        if auto:  # the optima whose tableau values did not certify: solved again, refined
-            for k in a + np.flatnonzero(~ans.certified[a:b] & (ans.code[a:b] == kernel.OPTIMAL)):
+        if auto:  # the optima whose tableau values are not well inside the certificate: solved again, refined
+            sl = slice(a, b)
+            loose = np.maximum(np.maximum(ans.primal_residual[sl], ans.dual_residual[sl]), ans.gap[sl])
+            again = (ans.code[sl] == kernel.OPTIMAL) & (~ans.certified[sl] | ~(loose <= AUTO_REFINE_LEVEL * tol))
+            for k in a + np.flatnonzero(again):
                 k = int(k)
                 _jit.first_call("the LP kernel", kernel.solve_block, k, k + 1, *data, *refined, *scratch, *outs)
                 ans.keep_special(k, ans.code[k : k + 1], fbuf, rbuf)
