@@ -165,10 +165,11 @@ def _solve_chunks(
     for a, b in chunks:
         c0 = timing.clock()
         t0 = c0[0]
-        _jit.first_call("the LP kernel", kernel.solve_block, a, b, *data, *kopts, *scratch, *outs)
+        special = _jit.first_call("the LP kernel", kernel.solve_block, a, b, *data, *kopts, *scratch, *outs)
         c1 = timing.add_since("lp_kernel", c0)
         t1 = c1[0]
-        ans.keep_special(a, ans.code[a:b], fbuf, rbuf)
+        if special:
+            ans.keep_special(a, ans.code[a:b], fbuf, rbuf)
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b)
         _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
@@ -178,8 +179,8 @@ def _solve_chunks(
             again = (ans.code[sl] == kernel.OPTIMAL) & (~ans.certified[sl] | ~(loose <= AUTO_REFINE_LEVEL * tol))
             for k in a + np.flatnonzero(again):
                 k = int(k)
-                _jit.first_call("the LP kernel", kernel.solve_block, k, k + 1, *data, *refined, *scratch, *outs)
-                ans.keep_special(k, ans.code[k : k + 1], fbuf, rbuf)
+                if _jit.first_call("the LP kernel", kernel.solve_block, k, k + 1, *data, *refined, *scratch, *outs):
+                    ans.keep_special(k, ans.code[k : k + 1], fbuf, rbuf)
                 if hook is not None:
                     _apply_hook(hook, ans, data[0], k, k + 1)
                 certify_chunk(lp, ans, k, k + 1, data, tol)

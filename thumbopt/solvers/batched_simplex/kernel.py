@@ -636,7 +636,8 @@ def solve_block(
     """:func:`solve_one` on LPs ``a0:a1`` with the scratch buffers F, I (:func:`scratch_sizes`).
 
     code, iters, objective (N,), x (N, n), y (N, m): the batch's; farkas (a1 - a0, m) and ray
-    (a1 - a0, n): the block's (row ``k - a0`` for LP k)."""
+    (a1 - a0, n): the block's (row ``k - a0`` for LP k). Returns the number of LPs of the block
+    that are infeasible or unbounded (those that have a Farkas vector or a ray)."""
     n = c.shape[1]
     m = h.shape[1]
     K = n + m
@@ -675,6 +676,7 @@ def solve_block(
     vn = I[0:n]
     flips = I[n : 2 * n]
     vb = I[2 * n : 2 * n + m]
+    special = 0
     FS = (T, Gs, prow, hs, rs, xb, lob, upb, tolb, wm, wm2, xn, lon, upn, toln, sn, rngn, freen, wn, cost, z)
     IS = (vn, vb, flips)
     for k in range(a0, a1):
@@ -684,3 +686,5 @@ def solve_block(
         code[k] = cd
         iters[k] = itn
         objective[k] = ob
+        special += (cd == INFEASIBLE) | (cd == UNBOUNDED)
+    return special
