@@ -1,5 +1,5 @@
 import sys
 
-from thumbopt.cli import main
+from thumbopt.cli import program
 
-sys.exit(main())
+sys.exit(program())

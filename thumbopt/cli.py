@@ -18,6 +18,7 @@ Errors, always one line on stderr (``--debug`` shows the traceback instead):
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import sys
 import warnings
@@ -71,6 +72,36 @@ def _warning_line(message, category, filename, lineno, file=None, line=None) -> 
     print(f"thumbopt: warning: {_one_line(message)}", file=sys.stderr if file is None else file)
 
 
+def program() -> int:
+    """The ``thumbopt`` program (the console script and ``python -m thumbopt``): :func:`main` on
+    ``sys.argv``, then :func:`prepare_exit`; returns the exit status."""
+    code = main()
+    prepare_exit()
+    return code
+
+
+def prepare_exit() -> None:
+    """Ready the process to exit (the last call of the program, nothing is written after it).
+
+    The standard streams are flushed and every object alive is frozen out of the garbage collector
+    (``gc.freeze``), so the interpreter's teardown does not traverse them: after a study the process
+    holds about 150,000 tracked objects (numba's type system, the loaded kernels, pyarrow, the
+    model), and the collections of the teardown took 0.2-0.25 s of the 0.25-0.3 s the process
+    needed to exit (measured; 0.05 s with the freeze). The teardown itself still runs: atexit
+    handlers, module clean-up, objects freed by their reference counts, the streams flushed again.
+    Only reference cycles alive at this point are not collected (their memory goes back with the
+    process); every file thumbopt writes is closed by then (written through
+    :func:`thumbopt.files.atomic_write`, closed before its rename), which the tests check on the
+    program's outputs.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    gc.freeze()
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     with warnings.catch_warnings():
@@ -112,4 +143,4 @@ def _run(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(program())

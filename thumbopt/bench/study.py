@@ -127,6 +127,7 @@ def _child(argv: list[str]) -> int:
             }
         )
     )
+    cli.prepare_exit()  # as the thumbopt program does
     return 0
 
 

@@ -8,6 +8,7 @@ continued with ``resume=True`` and repeats no finished task.
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import json
 import math
@@ -25,6 +26,7 @@ from thumbopt.assumptions import as_records
 from thumbopt.errors import InputError, ResultsError, SolverError, SpecError
 from thumbopt.files import os_error_words
 from thumbopt.machine import machine_info
+from thumbopt.pages import small_pages
 from thumbopt.study.analysis import (
     SUMMARY_COLUMNS,
     TABLE3_COLUMNS,
@@ -162,6 +164,22 @@ def run_study(
     Every method of the spec is checked with the rest (:func:`~thumbopt.study.execute.check_study_methods`),
     and the summary is that of the method Table 3 is about (:func:`thumbopt.study.methods.primary_method`).
     """
+    with small_pages():  # the tasks' fresh large arrays in 4 KiB pages (thumbopt.pages)
+        return _run_study(
+            spec, out_dir, resume=resume, executor=executor, workers=workers, scheduler=scheduler, progress=progress
+        )
+
+
+def _run_study(
+    spec: StudySpec,
+    out_dir: str | Path,
+    *,
+    resume: bool,
+    executor: str,
+    workers: int,
+    scheduler: str | None,
+    progress: bool | None,
+) -> Summary:
     from thumbopt.files import output_dir
 
     executor = check_executor(executor, workers, scheduler)
@@ -184,6 +202,7 @@ def run_study(
         if executor == "dask":
             assert scheduler is not None  # check_executor refuses a dask run without one
             client = connect(scheduler)
+    gc.freeze()  # the objects of the set-up (modules, kernels, model) are not collected again during the run
     try:
         todo = store.open(plan)
         with store:  # the lock is held until the outputs are written; nothing is left if no task is stored
@@ -222,6 +241,7 @@ def run_study(
                     key="--resume",
                 ) from None
     finally:
+        gc.unfreeze()
         if client is not None:
             client.close()
 

@@ -1,0 +1,80 @@
+"""The study's process: huge-page advice off during a run (restored after), and the program's exit
+(:func:`thumbopt.cli.prepare_exit`: the garbage collector frozen before the interpreter's teardown)
+loses nothing: every output is complete, verifies on resume and equals an in-process run."""
+
+from __future__ import annotations
+
+import csv
+import gc
+import json
+import math
+import subprocess
+import sys
+
+import pyarrow.parquet as pq
+import pytest
+
+from test_study import same_table
+from test_study_resume import SOLVER, reference, write_spec  # noqa: F401 - the fixture
+from thumbopt import pages
+from thumbopt.cli import prepare_exit
+from thumbopt.study.store import ResultsStore
+
+
+def same_csv(a, b, rel: float = 1e-9) -> bool:
+    """The two CSV files have the same cells: numbers within ``rel``, words equal."""
+    rows_a, rows_b = (list(csv.reader(p.open())) for p in (a, b))
+    if len(rows_a) != len(rows_b):
+        return False
+    for ra, rb in zip(rows_a, rows_b, strict=True):
+        for x, y in zip(ra, rb, strict=True):
+            try:
+                fx, fy = float(x), float(y)
+            except ValueError:
+                if x != y:
+                    return False
+                continue
+            if not (fx == fy or (math.isnan(fx) and math.isnan(fy)) or math.isclose(fx, fy, rel_tol=rel)):
+                return False
+    return True
+
+
+def test_small_pages_switches_the_advice_off_and_restores_it():
+    switch = pages._switch()
+    if switch is None:
+        pytest.skip("this numpy has no huge-page advice switch")
+    before = switch(True)
+    try:
+        with pages.small_pages():
+            assert switch(False) is False  # (reads the setting: it was off)
+        assert switch(True) is True  # restored
+    finally:
+        switch(before)
+
+
+def test_prepare_exit_freezes_the_collector():
+    try:
+        prepare_exit()
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+
+
+def test_the_program_exits_with_every_output_complete(reference, tmp_path):  # noqa: F811
+    spec, ref_out = reference
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "thumbopt", "study", "run", str(write_spec(tmp_path / "s.toml")), "-o", str(out)]
+        + ["--solver", SOLVER, "--quiet", "--no-report"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.rstrip().endswith("manifest.json")  # stdout flushed to its last line
+    assert same_table(pq.read_table(out / "samples.parquet"), pq.read_table(ref_out / "samples.parquet"))
+    for name in ("summary.csv", "table3.csv", "methods_summary.csv"):
+        assert same_csv(out / name, ref_out / name), name
+    assert json.loads((out / "manifest.json").read_text())["outputs"]
+    plan = ResultsStore(out, spec).check(True)  # every task verifies (sha256, rows, fingerprint)
+    assert plan.todo == [] and plan.notes == []
+    assert not list(out.rglob("*.tmp"))
