@@ -11,6 +11,8 @@ import math
 import subprocess
 import sys
 
+import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -18,6 +20,7 @@ from test_study import same_table
 from test_study_resume import SOLVER, reference, write_spec  # noqa: F401 - the fixture
 from thumbopt import pages
 from thumbopt.cli import prepare_exit
+from thumbopt.study.columns import numbers
 from thumbopt.study.store import ResultsStore
 
 
@@ -78,3 +81,26 @@ def test_the_program_exits_with_every_output_complete(reference, tmp_path):  # n
     plan = ResultsStore(out, spec).check(True)  # every task verifies (sha256, rows, fingerprint)
     assert plan.todo == [] and plan.notes == []
     assert not list(out.rglob("*.tmp"))
+
+
+def test_columns_read_from_the_buffers_equal_pyarrows_conversion():
+    t = pa.concat_tables(
+        [pa.table({"i": np.arange(7, dtype=np.int8), "b": np.arange(7) % 3 == 0, "f": np.linspace(0, 1, 7)})] * 3
+    )
+    with_nulls = pa.table({"f": pa.array([1.0, None, 3.0])})
+    for tab in (t, t.slice(3, 11), t.slice(5, 1), with_nulls):
+        for name in tab.column_names:
+            got = numbers(tab, name)
+            want = tab.column(name).to_numpy()
+            assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True), name
+
+
+def test_a_study_run_does_not_import_pandas(tmp_path):
+    code = (
+        "import sys; from thumbopt.cli import main; "
+        f"code = main(['study', 'run', {str(write_spec(tmp_path / 's.toml', samples=10))!r}, '-o', "
+        f"{str(tmp_path / 'out')!r}, '--solver', {SOLVER!r}, '--quiet', '--no-report']); "
+        "print(code, 'pandas' in sys.modules)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.stdout.split()[-2:] == ["0", "False"], proc.stderr

@@ -49,6 +49,7 @@ import numpy as np
 import pyarrow as pa
 
 from thumbopt.model import literature
+from thumbopt.study.columns import array_numbers, numbers
 from thumbopt.study.spec import SIMULATION_NUMBER
 from thumbopt.study.validity import ALL_FIVE, CertifiedSamples, SampleFilter
 
@@ -182,7 +183,7 @@ def _column(table: pa.Table, name: str) -> np.ndarray:
     """A float column, or NaN where the table (older results) lacks it."""
     if name not in table.column_names:
         return np.full(table.num_rows, np.nan)
-    return table.column(name).to_numpy(zero_copy_only=False).astype(float)
+    return numbers(table, name).astype(float)
 
 
 def _unique_strings(table: pa.Table, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -195,7 +196,7 @@ def _unique_strings(table: pa.Table, name: str) -> tuple[np.ndarray, np.ndarray]
     order = np.argsort(words, kind="stable")
     rank = np.empty(order.size, dtype=np.int64)
     rank[order] = np.arange(order.size)
-    return words[order], rank[np.asarray(enc.indices, dtype=np.int64)]
+    return words[order], rank[array_numbers(enc.indices).astype(np.int64)]
 
 
 def tip_torque_magnitude(table: pa.Table) -> np.ndarray:
@@ -215,12 +216,13 @@ def sample_validity(table: pa.Table, sample_filter: SampleFilter) -> np.ndarray:
     """
     if isinstance(sample_filter, CertifiedSamples):
         return np.ones(table.num_rows, dtype=bool)
-    sim = table.column("simulation").to_numpy(zero_copy_only=False).astype(np.int64)
-    posture = table.column("posture").to_numpy(zero_copy_only=False).astype(str)
-    direction = table.column("direction").to_numpy(zero_copy_only=False).astype(str)
-    sample = table.column("sample").to_numpy(zero_copy_only=False).astype(np.int64)
-    force = table.column("force_N").to_numpy(zero_copy_only=False).astype(float)
-    certified = table.column("certified").to_numpy(zero_copy_only=False).astype(bool)
+    sim = numbers(table, "simulation").astype(np.int64)
+    p_words, p_code = _unique_strings(table, "posture")
+    d_words, d_code = _unique_strings(table, "direction")
+    posture, direction = p_words[p_code], d_words[d_code]
+    sample = numbers(table, "sample").astype(np.int64)
+    force = numbers(table, "force_N").astype(float)
+    certified = numbers(table, "certified").astype(bool)
     out = np.zeros(table.num_rows, dtype=bool)
     for s_ in np.unique(sim):
         for p in np.unique(posture[sim == s_]):
@@ -251,10 +253,10 @@ def summarize(
     """Summaries of ``table`` (samples.parquet); ``sample_filter`` picks the samples averaged
     (default every certified one; :func:`thumbopt.study.validity.sample_filter`)."""
     sample_filter = sample_filter or CertifiedSamples()
-    sim_col = table.column("simulation").to_numpy(zero_copy_only=False).astype(np.int64)
-    sample = table.column("sample").to_numpy(zero_copy_only=False).astype(np.int64)
-    force = table.column("force_N").to_numpy(zero_copy_only=False)
-    certified = table.column("certified").to_numpy(zero_copy_only=False).astype(bool)
+    sim_col = numbers(table, "simulation").astype(np.int64)
+    sample = numbers(table, "sample").astype(np.int64)
+    force = numbers(table, "force_N")
+    certified = numbers(table, "certified").astype(bool)
     counted = certified & sample_validity(table, sample_filter)
     torque_mag = tip_torque_magnitude(table)
     condition = _column(table, "jacobian_condition")

@@ -35,6 +35,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
+from thumbopt.study.columns import array_numbers
 from thumbopt.study.methods import default_label, is_first_order
 
 #: samples.parquet columns the comparison reads (besides ``activation_<muscle>``).
@@ -122,8 +123,8 @@ def numpy_column(table: pa.Table, name: str) -> np.ndarray:
     if pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type):
         enc = arr.dictionary_encode()
         words = np.asarray(enc.dictionary.to_pylist(), dtype=str)
-        return words[np.asarray(enc.indices, dtype=np.int64)] if words.size else np.empty(len(arr), dtype=str)
-    a = arr.to_numpy(zero_copy_only=False)
+        return words[array_numbers(enc.indices).astype(np.int64)] if words.size else np.empty(len(arr), dtype=str)
+    a = array_numbers(arr)
     return a.astype(str) if a.dtype == object else a
 
 
@@ -134,8 +135,8 @@ def column_codes(table: pa.Table, name: str) -> tuple[np.ndarray, list]:
     arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
     if pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type):
         enc = arr.dictionary_encode()
-        return np.asarray(enc.indices, dtype=np.int64), enc.dictionary.to_pylist()
-    values, codes = np.unique(arr.to_numpy(zero_copy_only=False), return_inverse=True)
+        return array_numbers(enc.indices).astype(np.int64), enc.dictionary.to_pylist()
+    values, codes = np.unique(array_numbers(arr), return_inverse=True)
     return codes.ravel().astype(np.int64), values.tolist()
 
 
