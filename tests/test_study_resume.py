@@ -461,3 +461,97 @@ def test_ctrl_c_says_what_was_kept(tmp_path, capsys, monkeypatch):
     assert capsys.readouterr().err == (
         f"thumbopt: interrupted; 2 finished tasks are kept in {tmp_path / 'out'}: continue with --resume\n"
     )
+
+
+# ---------------------------------------------------------------------- tasks stored by the workers
+def csv_cells(path: Path) -> list[list[str]]:
+    """A CSV's cells with numbers rounded to 9 significant digits (tables compared across runs)."""
+    import csv
+
+    def cell(x: str) -> str:
+        try:
+            return f"{float(x):.9g}"
+        except ValueError:
+            return x
+
+    return [[cell(x) for x in row] for row in csv.reader(path.open())]
+
+
+def test_worker_written_tasks_verify_on_resume(reference, tmp_path, monkeypatch):
+    spec, ref_out = reference
+
+    def parent_writes(*a, **k):
+        raise AssertionError("the parent wrote a task's files")
+
+    monkeypatch.setattr(ResultsStore, "store_task", parent_writes)  # (the workers write through TaskFiles)
+    out = tmp_path / "out"
+    run_study(spec, out, workers=2, progress=False)
+    plan = ResultsStore(out, spec).check(True)
+    assert plan.todo == [] and len(plan.done) == 8 and plan.notes == []
+    assert len(json.loads((out / "progress.json").read_text())["done"]) == 8
+    assert same_table(pq.read_table(out / "samples.parquet"), pq.read_table(ref_out / "samples.parquet"))
+    for name in ("summary.csv", "table3.csv"):
+        assert csv_cells(out / name) == csv_cells(ref_out / name)
+
+
+def _killed_while_writing(what: str):
+    """Patch the store's writers in this (child) process so that it SIGKILLs itself at ``what``."""
+
+    def die() -> None:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    real_text = store_mod.atomic_write_text
+
+    def half_table(path, table, check=None, **options):
+        def write(tmp):
+            pq.write_table(table, tmp)
+            os.truncate(tmp, os.path.getsize(tmp) // 2)
+            die()
+
+        store_mod.atomic_write(path, write, check)
+
+    def record(path, text, check=None):
+        if what == "before the record":
+            die()
+        if what == "in the record":
+
+            def write(tmp):
+                Path(tmp).write_text(text[: len(text) // 2])
+                die()
+
+            store_mod.atomic_write(path, write, check)
+        return real_text(path, text, check)
+
+    if what == "in the table":
+        store_mod.atomic_write_table = half_table
+    store_mod.atomic_write_text = record
+
+
+@pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(), reason="forks a writer")
+@pytest.mark.parametrize("what", ["in the table", "before the record", "in the record"])
+def test_a_worker_killed_while_writing_leaves_no_task_that_verifies(reference, tmp_path, what):
+    import multiprocessing as mp
+
+    spec, _ = reference
+    out = copy_of(reference, tmp_path)
+    store = ResultsStore(out, spec)
+    cell, posture = spec.tasks()[0]
+    for p in store.task_paths(cell, posture):
+        p.unlink()
+    res = execute_mod.run_task(spec, cell, posture)
+
+    def child() -> None:
+        _killed_while_writing(what)
+        store.files.write(res)
+        os._exit(0)  # (not reached: the writer kills the process)
+
+    proc = mp.get_context("fork").Process(target=child)
+    proc.start()
+    proc.join(60)
+    assert proc.exitcode == -signal.SIGKILL
+    assert list(out.rglob(f"*{task_name(cell, posture)}*")), "the writer was killed before it wrote anything"
+    plan = ResultsStore(out, spec).check(True)
+    assert plan.todo == [(cell, posture)] and task_name(cell, posture) not in plan.done
+    notes = resume(spec, out)  # the run says why the task runs again
+    assert notes == plan.notes and len(notes) == 1 and task_name(cell, posture) in notes[0]
+    assert ResultsStore(out, spec).check(True).todo == [] and not list(out.rglob("*.tmp"))

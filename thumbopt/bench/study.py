@@ -13,7 +13,8 @@ is warm (it compiles them after an install; its time is reported apart). Phases:
   table3.csv, methods_summary.csv, manifest.json), ``tasks`` (the wall time of all tasks);
 - summed over the tasks (in the worker processes when there are several): ``sampling`` (draws and
   parameters), ``moment_arms`` (the muscle paths), ``c_matrix`` (Jacobians and C), ``lowering``,
-  ``lp_kernel``, ``certificate``, ``assembly`` (the SolutionBatch).
+  ``lp_kernel``, ``certificate``, ``assembly`` (the SolutionBatch), ``task_files`` (the task's
+  table built and its files written: by the worker with several, inside ``storage`` in one process).
 
 Each phase has its wall time and its CPU time (``phases_seconds``, ``phases_cpu_seconds``; the CPU
 time of the thread that ran it, without the helper threads it starts: the moment arms' thread pool
@@ -46,7 +47,7 @@ TARGET_S = 2.0
 #: Peak resident memory of the run at most this (MiB).
 MEMORY_TARGET_MB = 1024
 #: Phases summed over the tasks (their records), in the order of a task.
-TASK_PHASES = ("sampling", "moment_arms", "c_matrix", "lowering", "lp_kernel", "certificate", "assembly")
+TASK_PHASES = ("sampling", "moment_arms", "c_matrix", "lowering", "lp_kernel", "certificate", "assembly", "task_files")
 #: Phases of the study's own process.
 MAIN_PHASES = ("import", "preflight", "tasks", "storage", "summaries")
 

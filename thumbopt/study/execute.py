@@ -360,6 +360,11 @@ def connect(scheduler: str):
         raise InputError(f"cannot connect to the dask scheduler at {scheduler}: {exc}", key="--scheduler") from None
 
 
+def _run_then(then: Callable[[TaskResult], Any], spec: StudySpec, cell: Cell, posture: str) -> Any:
+    """In a worker: ``then(run_task(spec, cell, posture))``."""
+    return then(run_task(spec, cell, posture))
+
+
 def execute(
     spec: StudySpec,
     tasks: Iterable[tuple[Cell, str]],
@@ -369,9 +374,16 @@ def execute(
     workers: int = 1,
     scheduler: str | None = None,
     client=None,
+    in_worker: Callable[[TaskResult], Any] | None = None,
 ) -> None:
     """Run ``tasks`` and call ``on_result`` in this process as each one finishes (``client``: a
-    connected dask Client, else :func:`connect` is called for ``executor="dask"``)."""
+    connected dask Client, else :func:`connect` is called for ``executor="dask"``).
+
+    ``in_worker`` (picklable): with the process executor, applied to each task's result in the
+    worker that ran it, and ``on_result`` gets what it returns (the study's workers write their
+    task files themselves: :class:`thumbopt.study.store.TaskFiles`); the other executors give
+    ``on_result`` the TaskResult.
+    """
     tasks = list(tasks)
     executor = check_executor(executor, workers, scheduler)
     if executor == "inprocess":
@@ -382,7 +394,10 @@ def execute(
         with ProcessPoolExecutor(
             max_workers=workers, mp_context=_pool_context(), initializer=worker_init, initargs=(os.getpid(),)
         ) as pool:
-            pending = {pool.submit(run_task, spec, c, p) for c, p in tasks}
+            if in_worker is None:
+                pending = {pool.submit(run_task, spec, c, p) for c, p in tasks}
+            else:
+                pending = {pool.submit(_run_then, in_worker, spec, c, p) for c, p in tasks}
             try:
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)

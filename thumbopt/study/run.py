@@ -218,7 +218,19 @@ def _run_study(
                 bar.update(per_task, f"{res.cell.key} {res.posture}")
 
             try:
-                execute(spec, todo, on_result, executor=executor, workers=workers, scheduler=scheduler, client=client)
+                # process workers write their tasks' files (store.files), this process counts them
+                execute(
+                    spec,
+                    todo,
+                    on_result,
+                    executor=executor,
+                    workers=workers,
+                    scheduler=scheduler,
+                    client=client,
+                    in_worker=store.files.write if executor == "process" else None,
+                )
+            except OSError as exc:  # a worker could not write its task's files
+                raise store.store_error(exc) from None
             finally:
                 bar.close()
             wall = time.perf_counter() - t0

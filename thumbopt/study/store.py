@@ -37,6 +37,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from thumbopt import timing
 from thumbopt.errors import ResultsError
 
 # The atomic writers live in thumbopt.files (every layer writes through them); re-exported here.
@@ -214,6 +215,73 @@ def task_metadata(res: TaskResult) -> dict[str, Any]:
         "primary": res.primary,
         "methods": methods,
     }
+
+
+@dataclass(frozen=True)
+class StoredTask:
+    """A task whose files are written: its table (with the fingerprint in its metadata) and record
+    (with fingerprint, row count and sha256), what the parent keeps for samples.parquet and the
+    summaries."""
+
+    cell: Cell
+    posture: str
+    table: pa.Table
+    record: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class TaskFiles:
+    """The writer of a results directory's task files, for any process (picklable): the workers of
+    the process executor store their own tasks with it, the parent then only counts them
+    (:meth:`ResultsStore.stored`), so the tables are built and encoded in parallel.
+
+    Every file is written atomically (a temporary name, then a rename): the table first, then the
+    record that names its sha256 and row count, so a process killed at any point leaves either a
+    temporary file (removed on resume), a table without its record (run again on resume) or both
+    complete files.
+    """
+
+    tasks_dir: Path
+    fingerprint: str
+
+    def write(self, res: TaskResult) -> StoredTask:
+        """Write the files of ``res`` (its feasible-set files first with the [forcesets] option).
+        The record's ``seconds`` get phase ``task_files``: the wall and CPU time of building the
+        table and writing the files up to the record itself."""
+        start = timing.clock()
+        name = task_name(res.cell, res.posture)
+        if res.forcesets is not None:
+            from thumbopt.forcesets.study import save_task
+
+            save_task(self.tasks_dir, name, res.forcesets)
+        record = task_metadata(res)
+        table, record = self.write_table(name, task_table(res), record, start=start)
+        return StoredTask(res.cell, res.posture, table, record)
+
+    def write_table(
+        self, name: str, table: pa.Table, record: dict[str, Any], start: tuple[float, float] | None = None
+    ) -> tuple[pa.Table, dict[str, Any]]:
+        """Task ``name``'s table (the fingerprint in its schema metadata), then its record with the
+        fingerprint, row count and the table's sha256; returns both as written. Raises OSError.
+        ``start`` (a :func:`thumbopt.timing.clock`): the time since goes into the record's
+        ``seconds.phases`` and ``seconds.phases_cpu`` as ``task_files``."""
+        pq_path, js_path = self.tasks_dir / f"{name}.parquet", self.tasks_dir / f"{name}.json"
+        table = table.replace_schema_metadata(
+            {FINGERPRINT_KEY: self.fingerprint.encode(), b"thumbopt.task": name.encode()}
+        )
+        digest: dict[str, str] = {}
+        self.tasks_dir.mkdir(exist_ok=True)
+        atomic_write_table(pq_path, table, check=lambda tmp: digest.setdefault("sha256", _file_sha256(tmp)), fast=True)
+        record = dict(
+            record, results_fingerprint=self.fingerprint, rows=table.num_rows, parquet_sha256=digest["sha256"]
+        )
+        if start is not None and isinstance(record.get("seconds"), dict):
+            now = timing.clock()
+            seconds = record["seconds"] = dict(record["seconds"])
+            for key, i in (("phases", 0), ("phases_cpu", 1)):
+                seconds[key] = dict(seconds.get(key) or {}, task_files=now[i] - start[i])
+        atomic_write_text(js_path, json.dumps(record, indent=2, default=float))
+        return table, record
 
 
 @dataclass
@@ -549,9 +617,14 @@ class ResultsStore:
 
     def rollback(self) -> None:
         """Remove what :meth:`open` made when no task has been stored: progress.json, an empty
-        tasks/, the directories it created. Results of earlier runs are never touched."""
+        tasks/, the directories it created. Results of earlier runs are never touched. Tasks that
+        workers stored before this process counted them keep the directory (progress.json lists
+        them, so it can be resumed)."""
         try:
-            if self._opened and self._stored == 0:
+            on_disk = self._opened and self._stored == 0 and any(self.is_done(c, p) for c, p in self.spec.tasks())
+            if on_disk:
+                self._write_progress()
+            elif self._opened and self._stored == 0:
                 (self.dir / "progress.json").unlink(missing_ok=True)
                 for f in self._stale_tmp():
                     f.unlink(missing_ok=True)
@@ -592,51 +665,60 @@ class ResultsStore:
             ),
         )
 
-    def save(self, res: TaskResult) -> None:
-        """Store one finished study task (see :meth:`store_task`); with the [forcesets] option its
-        files first (the task's own files mark it done)."""
-        if res.forcesets is not None:
-            from thumbopt.forcesets.study import save_task
+    @property
+    def files(self) -> TaskFiles:
+        """The writer of this directory's task files (what a worker process needs to store a task)."""
+        return TaskFiles(self.tasks_dir, self.fingerprint)
 
-            save_task(self.tasks_dir, task_name(res.cell, res.posture), res.forcesets)
-        self.store_task(res.cell, res.posture, task_table(res), task_metadata(res))
+    def save(self, res: TaskResult | StoredTask) -> None:
+        """Store one finished study task (see :meth:`store_task`); with the [forcesets] option its
+        files first (the task's own files mark it done). A :class:`StoredTask` (a worker wrote its
+        files, :meth:`TaskFiles.write`) is only counted (:meth:`stored`)."""
+        if not isinstance(res, StoredTask):
+            try:
+                res = self.files.write(res)
+            except OSError as exc:
+                raise self.store_error(exc, task_name(res.cell, res.posture)) from None
+        self.stored(res)
 
     def store_task(self, cell: Cell, posture: str, table: pa.Table, record: dict[str, Any]) -> None:
-        """Store one finished task: its table (with the results fingerprint in its metadata), then
-        its record with the fingerprint, row count and the table's sha256 (the task counts once both
-        are in place), then progress.json. A failed write (a full disk) is a ResultsError naming
-        the file; every task stored before it is kept."""
+        """Store one finished task: its files (:meth:`TaskFiles.write_table`), then progress.json
+        (:meth:`stored`). A failed write (a full disk) is a ResultsError naming the file; every task
+        stored before it is kept."""
         name = task_name(cell, posture)
-        pq_path, js_path = self.task_paths(cell, posture)
-        table = table.replace_schema_metadata(
-            {FINGERPRINT_KEY: self.fingerprint.encode(), b"thumbopt.task": name.encode()}
-        )
-        digest: dict[str, str] = {}
         try:
-            self.tasks_dir.mkdir(exist_ok=True)
-            atomic_write_table(
-                pq_path, table, check=lambda tmp: digest.setdefault("sha256", _file_sha256(tmp)), fast=True
-            )
-            record = dict(
-                record, results_fingerprint=self.fingerprint, rows=table.num_rows, parquet_sha256=digest["sha256"]
-            )
-            atomic_write_text(js_path, json.dumps(record, indent=2, default=float))
+            table, record = self.files.write_table(name, table, record)
+        except OSError as exc:
+            raise self.store_error(exc, name) from None
+        self.stored(StoredTask(cell, posture, table, record))
+
+    def stored(self, task: StoredTask) -> None:
+        """Count a task whose files are written: progress.json, and its table kept for samples.parquet."""
+        name = task_name(task.cell, task.posture)
+        try:
             self._stored += 1
             self._write_progress()
-            if self._kept + table.nbytes <= KEEP_TABLE_BYTES:
-                self._tables[name] = table
-                self._kept += table.nbytes
         except OSError as exc:
-            kept = self._stored
-            raise ResultsError(
-                f"cannot store task {name}: {os_error_words(exc)}; "
-                + (
-                    f"the {kept} tasks finished before it are kept in {self.dir}: free space and continue with --resume"
-                    if kept
-                    else "no task had finished before it"
-                ),
-                file=str(exc.filename or pq_path),
-            ) from None
+            raise self.store_error(exc, name) from None
+        if self._kept + task.table.nbytes <= KEEP_TABLE_BYTES:
+            self._tables[name] = task.table
+            self._kept += task.table.nbytes
+
+    def store_error(self, exc: OSError, name: str | None = None) -> ResultsError:
+        """The ResultsError of a failed write of task ``name`` (a worker's: named by the file)."""
+        path = Path(exc.filename) if exc.filename else self.tasks_dir
+        if name is None:
+            name = _TMP.sub(r"\g<name>", path.name).rsplit(".", 1)[0]
+        kept = self._stored
+        return ResultsError(
+            f"cannot store task {name}: {os_error_words(exc)}; "
+            + (
+                f"the {kept} tasks finished before it are kept in {self.dir}: free space and continue with --resume"
+                if kept
+                else "no task had finished before it"
+            ),
+            file=str(exc.filename or self.tasks_dir / f"{name}.parquet"),
+        )
 
     def load_task_metadata(self) -> dict[str, dict[str, Any]]:
         out = {}
