@@ -278,21 +278,21 @@ def test_a_full_disk_at_the_end_keeps_the_tasks(reference, tmp_path, monkeypatch
     spec, ref_out = reference
     out = copy_of(reference, tmp_path)
     (out / "samples.parquet").unlink()
-    real = store_mod.atomic_write_table
+    real = store_mod.atomic_write
 
-    def full(path, table, check=None, **options):
-        if path.name == "samples.parquet":
+    def full(path, write, check=None):  # (samples.parquet is written through atomic_write, while the tasks run)
+        if Path(path).name == "samples.parquet":
             raise OSError(errno.EFBIG, os.strerror(errno.EFBIG), str(path))
-        return real(path, table, check, **options)
+        return real(path, write, check)
 
-    monkeypatch.setattr(store_mod, "atomic_write_table", full)
+    monkeypatch.setattr(store_mod, "atomic_write", full)
     with pytest.raises(
         ResultsError,
         match=r"samples.parquet \[--resume\]: cannot write the study's outputs: file too "
         r"large for the file system; every task is stored",
     ):
         run_study(spec, out, resume=True, progress=False)
-    monkeypatch.setattr(store_mod, "atomic_write_table", real)
+    monkeypatch.setattr(store_mod, "atomic_write", real)
     assert not resume(spec, out)
     assert same_table(pq.read_table(out / "samples.parquet"), pq.read_table(ref_out / "samples.parquet"))
 
@@ -555,3 +555,33 @@ def test_a_worker_killed_while_writing_leaves_no_task_that_verifies(reference, t
     notes = resume(spec, out)  # the run says why the task runs again
     assert notes == plan.notes and len(notes) == 1 and task_name(cell, posture) in notes[0]
     assert ResultsStore(out, spec).check(True).todo == [] and not list(out.rglob("*.tmp"))
+
+
+def test_samples_written_while_the_tasks_run_equal_the_whole_table_written_at_the_end(reference, tmp_path):
+    spec, ref_out = reference
+    out = copy_of(reference, tmp_path)
+    (out / "samples.parquet").unlink()
+    ResultsStore(out, spec).assemble(wait=True)  # (no writer started: the whole table at the end)
+    a, b = pq.read_table(ref_out / "samples.parquet"), pq.read_table(out / "samples.parquet")
+    assert same_table(a, b) and a.schema == b.schema
+    assert (
+        a.schema.metadata
+        == b.schema.metadata
+        == {store_mod.FINGERPRINT_KEY: ResultsStore(out, spec).fingerprint.encode()}
+    )
+    assert pq.ParquetFile(ref_out / "samples.parquet").metadata.num_row_groups == 8  # one per task
+
+
+def test_the_samples_writer_gives_up_on_tables_of_other_columns(tmp_path):
+    w = store_mod._SamplesWriter(tmp_path / "samples.parquet", "f")
+    w.put(pa.table({"a": [1.0], "b": [2.0]}))
+    w.put(pa.table({"a": [1.0], "c": [2.0]}))
+    assert w.close() is False and not list(tmp_path.iterdir())
+    w = store_mod._SamplesWriter(tmp_path / "samples.parquet", "f")
+    w.put(pa.table({"a": [1.0], "b": [2.0]}))
+    w.put(pa.table({"b": [4.0], "a": [3.0]}))  # the same columns in another order
+    assert w.close() is True
+    assert pq.read_table(tmp_path / "samples.parquet").to_pydict() == {"a": [1.0, 3.0], "b": [2.0, 4.0]}
+    w = store_mod._SamplesWriter(tmp_path / "x.parquet", "f")
+    w.put(pa.table({"a": [1.0]}))
+    assert w.close(abort=True) is False and sorted(p.name for p in tmp_path.iterdir()) == ["samples.parquet"]

@@ -205,6 +205,7 @@ def _run_study(
     gc.freeze()  # the objects of the set-up (modules, kernels, model) are not collected again during the run
     try:
         todo = store.open(plan)
+        store.write_samples_while_running()
         with store:  # the lock is held until the outputs are written; nothing is left if no task is stored
             for note in plan.notes:  # once the directory is ours: a refused run prints one line only
                 warnings.warn(note, ResultsWarning, stacklevel=2)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import queue
 import re
 import threading
 from dataclasses import dataclass, field
@@ -334,6 +335,82 @@ def _inputs_differ(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     return out
 
 
+class _SamplesWriter:
+    """samples.parquet written by a thread while the tasks run: each task's table goes in as soon
+    as every task before it (in the spec's order) is stored, as one row group, zstd as
+    :func:`atomic_write_table` writes it; through :func:`thumbopt.files.atomic_write`, so the file
+    appears under its name only complete (a killed run leaves a temporary file that resume
+    removes). A table whose columns differ from the first one's (stores of other versions) stops
+    the writer without an error: the caller then writes the file from the whole table
+    (:meth:`ResultsStore.assemble`).
+    """
+
+    _END = object()
+
+    def __init__(self, path: Path, fingerprint: str) -> None:
+        self.path = path
+        self.fingerprint = fingerprint
+        self.items: queue.Queue[Any] = queue.Queue()
+        self.error: list[BaseException] = []
+        self.gave_up = False
+        self.stopped = False  # the caller's close was taken from the queue
+        self.thread = threading.Thread(target=self._run, name="thumbopt-samples-parquet", daemon=True)
+        self.thread.start()
+
+    def put(self, item: pa.Table | Path) -> None:
+        """The next task's table (or its file, for a task of an earlier run)."""
+        self.items.put(item)
+
+    def close(self, abort: bool = False) -> bool:
+        """Wait for the file; ``abort``: remove what was written. True if samples.parquet is written."""
+        self.items.put(_Abort if abort else self._END)
+        self.thread.join()
+        if self.error:
+            raise self.error.pop()
+        return not abort and not self.gave_up
+
+    def _write(self, tmp: str) -> None:
+        writer = None
+        names: list[str] = []
+        schema = pa.schema([])
+        try:
+            while True:
+                item = self.items.get()
+                if item is self._END:
+                    self.stopped = True
+                    break
+                if item is _Abort:
+                    self.stopped = True
+                    raise _Abort()
+                table = item if isinstance(item, pa.Table) else pq.read_table(item)
+                if writer is None:
+                    names = table.column_names
+                    schema = table.schema.with_metadata({FINGERPRINT_KEY: self.fingerprint.encode()})
+                    strings = [f.name for f in schema if pa.types.is_string(f.type)]
+                    writer = pq.ParquetWriter(tmp, schema, compression="zstd", use_dictionary=strings)
+                elif sorted(table.column_names) != sorted(names) or not table.select(names).schema.equals(schema):
+                    self.gave_up = True
+                    raise _Abort()
+                writer.write_table(table.select(names).replace_schema_metadata(schema.metadata))
+        finally:
+            if writer is not None:
+                writer.close()
+
+    def _run(self) -> None:
+        try:
+            atomic_write(self.path, self._write)
+        except BaseException as exc:  # noqa: BLE001 - raised again by close()
+            if not isinstance(exc, _Abort):
+                self.error.append(exc)
+            while not self.stopped:  # the rest of the tables, up to the caller's close
+                item = self.items.get()
+                self.stopped = item is self._END or item is _Abort
+
+
+class _Abort(Exception):
+    """Stops the samples.parquet writer (the run failed, or a table does not fit the first one's columns)."""
+
+
 class ResultsStore:
     """A study's results directory (see the module docstring).
 
@@ -364,6 +441,9 @@ class ResultsStore:
         self._kept = 0
         self._writer: threading.Thread | None = None
         self._write_error: list[BaseException] = []
+        self._samples: _SamplesWriter | None = None  # samples.parquet while the tasks run
+        self._fed = 0  # the tasks (spec order) given to it
+        self._done_before: set[str] = set()  # tasks stored by earlier runs (set by open)
 
     @property
     def tasks_dir(self) -> Path:
@@ -554,6 +634,7 @@ class ResultsStore:
         if not isinstance(plan, Plan):
             plan = self.check(bool(plan))
         self.notes = list(plan.notes)
+        self._done_before = set(plan.done)
         try:
             missing = []
             d = self.dir
@@ -612,6 +693,7 @@ class ResultsStore:
         """Around the run after :meth:`open`: release the lock; after an error, :meth:`rollback`
         (which removes what open made only when no task was stored)."""
         if exc is not None:
+            self.stop_samples()
             self.rollback()
         self.close()
 
@@ -703,6 +785,7 @@ class ResultsStore:
         if self._kept + task.table.nbytes <= KEEP_TABLE_BYTES:
             self._tables[name] = task.table
             self._kept += task.table.nbytes
+        self._feed(name, task.table)
 
     def store_error(self, exc: OSError, name: str | None = None) -> ResultsError:
         """The ResultsError of a failed write of task ``name`` (a worker's: named by the file)."""
@@ -727,6 +810,41 @@ class ResultsStore:
             out[task_name(c, p)] = json.loads(js.read_text())
         return out
 
+    def write_samples_while_running(self) -> None:
+        """Start writing samples.parquet now, by a thread, each task as soon as the tasks before it
+        are stored (:class:`_SamplesWriter`); :meth:`assemble` then only waits for it. Call after
+        :meth:`open`."""
+        self._samples = _SamplesWriter(self.dir / "samples.parquet", self.fingerprint)
+        self._fed = 0
+        self._feed()
+
+    def _feed(self, name: str | None = None, table: pa.Table | None = None) -> None:
+        """Give the writer every task of the stored prefix (spec order) it has not had."""
+        if self._samples is None:
+            return
+        tasks = self.spec.tasks()
+        while self._fed < len(tasks):
+            c, p = tasks[self._fed]
+            n = task_name(c, p)
+            if n == name and table is not None:
+                self._samples.put(table)
+            elif n in self._tables:
+                self._samples.put(self._tables[n])
+            elif n in self._done_before:  # stored by an earlier run
+                self._samples.put(self.task_paths(c, p)[0])
+            else:
+                return
+            self._fed += 1
+
+    def stop_samples(self) -> None:
+        """Stop the samples.parquet writer of a run that failed (its temporary file is removed)."""
+        if self._samples is not None:
+            samples, self._samples = self._samples, None
+            try:
+                samples.close(abort=True)
+            except BaseException:  # noqa: BLE001 - the run's own error is the one to report
+                pass
+
     def assemble(self, wait: bool = True) -> pa.Table:
         """Every task's table, in the spec's order, written as samples.parquet (the tables stored
         by this run from memory, the others read from tasks/). ``wait=False``: the file is written
@@ -743,6 +861,25 @@ class ResultsStore:
         table = pa.concat_tables(tables, promote_options="default").replace_schema_metadata(
             {FINGERPRINT_KEY: self.fingerprint.encode()}
         )
+        samples, self._samples = self._samples, None
+        if samples is not None and self._fed == len(tables):  # written while the tasks ran
+
+            def finish() -> None:
+                try:
+                    if not samples.close():  # the tables did not fit one schema
+                        atomic_write_table(self.dir / "samples.parquet", table)
+                except BaseException as exc:  # noqa: BLE001 - raised again by written()
+                    self._write_error.append(exc)
+
+            if wait:
+                finish()
+                self.written()
+                return table
+            self._writer = threading.Thread(target=finish, name="thumbopt-samples-parquet-end")
+            self._writer.start()
+            return table
+        if samples is not None:
+            samples.close(abort=True)
         if wait:
             atomic_write_table(self.dir / "samples.parquet", table)
             return table
