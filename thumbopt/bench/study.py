@@ -86,7 +86,7 @@ def _child(argv: list[str]) -> int:
     --solver S`` with the study's start and end times and its phase sums written to ``RESULT``."""
     spec, out, workers, solver, samples, result = argv
     import thumbopt.study as study_pkg
-    from thumbopt import timing
+    from thumbopt import cli, timing
 
     real = study_pkg.run_study
     marks: dict[str, float] = {}
