@@ -306,15 +306,13 @@ def test_certificate_failure_falls_back_to_highs(monkeypatch):
     clean = solve_standard_lp(lp)
     assert clean.fallbacks == 0
 
-    def corrupt(x, y, code):  # every third answer is pushed off its optimum
-        x[::3] += 0.25
+    def corrupt(x, y, code, rows):  # every third LP's answer is pushed off its optimum, every time
+        x[rows % 3 == 0] += 0.25
         return x, y, code
 
     monkeypatch.setattr(bsx, "_TEST_HOOK", corrupt)
     res = solve_standard_lp(lp, chunk_size=32)
-    bad = np.zeros(lp.N, dtype=bool)
-    for a in range(0, lp.N, 32):  # the hook sees each chunk
-        bad[a : a + 32][::3] = True
+    bad = np.arange(lp.N) % 3 == 0
     assert res.fallbacks == bad.sum()
     np.testing.assert_array_equal(res.fallback, bad)
     assert (res.status == "optimal").all() and res.certified.all()

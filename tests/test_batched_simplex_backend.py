@@ -36,8 +36,8 @@ def test_solves_an_lp_through_the_contract():
 
 
 def test_fallbacks_are_counted_and_reported(monkeypatch):
-    def corrupt(x, y, code):
-        x[:5] += 0.3
+    def corrupt(x, y, code, rows):
+        x[rows < 5] += 0.3
         return x, y, code
 
     monkeypatch.setattr(bsx, "_TEST_HOOK", corrupt)

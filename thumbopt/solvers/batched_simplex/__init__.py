@@ -37,11 +37,14 @@ __all__ = [
     "ray_check",
 ]
 
-#: Test hook (tests only, never set in library code): ``f(x, y, code) -> (x, y, code)`` applied
-#: to the kernel's raw answers of each chunk (x (k, n), y (k, m), code (k,) int8 kernel codes)
+#: Test hook (tests only, never set in library code): ``f(x, y, code, rows) -> (x, y, code)`` applied
+#: to the kernel's raw answers of each chunk (x (k, n), y (k, m), code (k,) int8 kernel codes,
+#: rows (k,) the LPs' positions in the batch given to ``solve_standard_lp``)
 #: before they are certified, so that the certificate-failure path and the HiGHS fallback can be
 #: exercised on purpose.
-_TEST_HOOK: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+_TEST_HOOK: (
+    Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None
+) = None
 
 
 def register() -> None:

@@ -146,11 +146,13 @@ def _solve_chunks(
     chunk_size: int,
     tol: float,
     timings: dict[str, float] | None = None,
+    rows: np.ndarray | None = None,
 ) -> None:
     """Solve and certify the chunks ``[(a, b), ...]`` of the batch, one after the other (the
     certificate reads each chunk's data while they are still in cache). With ``timings``, the
     seconds spent in the kernel and in the certificate are added to its ``"kernel"`` and
-    ``"certificate"`` entries."""
+    ``"certificate"`` entries. ``rows``: the positions of this batch's LPs in the batch the caller
+    of :func:`solve_standard_lp` gave (None: the same; the test hook is told them)."""
     n, m = lp.n, lp.m
     nf, ni = kernel.scratch_sizes(n, m)
     scratch = (np.empty(nf), np.empty(ni, dtype=np.int64))
@@ -160,7 +162,6 @@ def _solve_chunks(
     primal_only, max_iter, bland_after, refine = opts
     auto = refine == "auto"
     kopts = (primal_only, max_iter, bland_after, bool(refine) and not auto)
-    refined = (primal_only, max_iter, bland_after, True)
     hook = _test_hook()
     for a, b in chunks:
         c0 = timing.clock()
@@ -171,23 +172,43 @@ def _solve_chunks(
         if special:
             ans.keep_special(a, ans.code[a:b], fbuf, rbuf)
         if hook is not None:
-            _apply_hook(hook, ans, data[0], a, b)
+            _apply_hook(hook, ans, data[0], a, b, rows)
         _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
-        if auto:  # the optima whose tableau values are not well inside the certificate: solved again, refined
+        again = None
+        if auto:  # the optima whose tableau values are not well inside the certificate
             sl = slice(a, b)
             loose = np.maximum(np.maximum(ans.primal_residual[sl], ans.dual_residual[sl]), ans.gap[sl])
             again = (ans.code[sl] == kernel.OPTIMAL) & (~ans.certified[sl] | ~(loose <= AUTO_REFINE_LEVEL * tol))
-            for k in a + np.flatnonzero(again):
-                k = int(k)
-                if _jit.first_call("the LP kernel", kernel.solve_block, k, k + 1, *data, *refined, *scratch, *outs):
-                    ans.keep_special(k, ans.code[k : k + 1], fbuf, rbuf)
-                if hook is not None:
-                    _apply_hook(hook, ans, data[0], k, k + 1)
-                certify_chunk(lp, ans, k, k + 1, data, tol)
         t2 = timing.add_since("certificate", c1)[0]
         if timings is not None:
             timings["kernel"] = timings.get("kernel", 0.0) + t1 - t0
             timings["certificate"] = timings.get("certificate", 0.0) + t2 - t1
+        if again is not None and again.any():  # (timed as kernel and certificate by the call itself)
+            _solve_again_refined(lp, ans, a + np.flatnonzero(again), opts, tol, timings, rows)
+
+
+def _solve_again_refined(
+    lp: StandardLP,
+    ans: Answers,
+    index: np.ndarray,
+    opts,
+    tol: float,
+    timings: dict[str, float] | None,
+    rows: np.ndarray | None,
+) -> None:
+    """Solve LPs ``index`` of the batch again, as one sub-batch, with every answer refined; their
+    answers, certificates and statuses replace those in ``ans``."""
+    sub = lp.take(index)
+    data, sans, _ = _setup(sub, index.size)
+    primal_only, max_iter, bland_after, _ = opts
+    sub_rows = index if rows is None else rows[index]
+    refined = (primal_only, max_iter, bland_after, True)
+    _solve_chunks(sub, sans, data, refined, [(0, index.size)], index.size, tol, timings, sub_rows)
+    for name in ("code", "iterations", "objective", "x", "y", "certified", "primal_residual", "dual_residual", "gap"):
+        getattr(ans, name)[index] = getattr(sans, name)
+    if sans.has_special():
+        ans.farkas[index] = sans.farkas
+        ans.ray[index] = sans.ray
 
 
 def time_parts(lp: StandardLP, *, chunk_size: int | None = None, tol: float = 1e-9) -> dict[str, float]:
@@ -201,9 +222,11 @@ def time_parts(lp: StandardLP, *, chunk_size: int | None = None, tol: float = 1e
     return timings
 
 
-def _apply_hook(hook, ans: Answers, c: np.ndarray, a: int, b: int) -> None:
-    """``hook(x, y, code) -> (x, y, code)`` on the raw answers of LPs ``a:b`` (tests only)."""
-    x, y, code = hook(ans.x[a:b].copy(), ans.y[a:b].copy(), ans.code[a:b].copy())
+def _apply_hook(hook, ans: Answers, c: np.ndarray, a: int, b: int, rows: np.ndarray | None) -> None:
+    """``hook(x, y, code, rows) -> (x, y, code)`` on the raw answers of LPs ``a:b`` (tests only;
+    ``rows``: their positions in the caller's batch)."""
+    where = np.arange(a, b) if rows is None else rows[a:b]
+    x, y, code = hook(ans.x[a:b].copy(), ans.y[a:b].copy(), ans.code[a:b].copy(), where)
     ans.x[a:b], ans.y[a:b], ans.code[a:b] = x, y, code
     ans.objective[a:b] = np.einsum("kn,kn->k", c[a:b], ans.x[a:b])
 

@@ -81,6 +81,10 @@ class Answers:
                     self._ray = np.full((self.N, self.n), np.nan)
                     self._farkas = np.full((self.N, self.m), np.nan)
 
+    def has_special(self) -> bool:
+        """Whether any LP of the batch kept a Farkas vector or a ray."""
+        return self._farkas is not None
+
     def keep_special(self, a: int, codes: np.ndarray, farkas: np.ndarray, ray: np.ndarray) -> None:
         """Copy the Farkas vectors and rays of LPs ``a : a + len(codes)`` out of the kernel's
         block buffers (rows ``0 : len(codes)``), where the codes say there are any."""
