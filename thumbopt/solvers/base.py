@@ -116,7 +116,13 @@ def lp_certificate(lp: StandardLP, x: np.ndarray, y: np.ndarray) -> tuple[np.nda
     ``inf`` residuals (never a false certificate). This is the one LP certificate: every
     backend's answers (and the batched engine's, internally) are certified with it.
     """
-    return certificate(None, -lp.c, lp.G, lp.h, None, None, lp.lb, lp.ub, x, y, None)
+    return lp_certificate_arrays(lp.c, lp.G, lp.h, lp.lb, lp.ub, x, y)
+
+
+def lp_certificate_arrays(c, G, h, lb, ub, x, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`lp_certificate` of the LPs given by their arrays (c (N, n), G (N, m, n), h (N, m),
+    lb, ub (N, n)), without building a :class:`StandardLP` (the batched engine's chunks)."""
+    return certificate(None, -c, G, h, None, None, lb, ub, x, y, None)
 
 
 #: The per-sample fields of a SolutionBatch (each has the batch as its first axis).

@@ -337,6 +337,9 @@ def read_only(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
     """A read-only, C-contiguous float64 view of ``a`` (broadcast to ``shape`` if given; a copy
     only where the dtype or the layout needs one). Compiled functions that take their data this
     way are compiled once, whatever the writability of the caller's arrays."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and not a.flags.writeable and a.flags.c_contiguous:
+        if shape is None or a.shape == shape:  # (the common case, as cheap as can be: once per chunk)
+            return a
     a = np.asarray(a, dtype=np.float64)
     if shape is not None and a.shape != shape:
         a = np.broadcast_to(a, shape)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from thumbopt.solvers.base import StandardLP, lp_certificate
+from thumbopt.solvers.base import StandardLP, lp_certificate, lp_certificate_arrays
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.result import Answers
 
@@ -129,7 +129,7 @@ def certify_chunk(lp: StandardLP, ans: Answers, a: int, b: int, data, tol: float
     opt = code == kernel.OPTIMAL
     c, G, h, lb, ub = (d[sl] for d in data)
     # (NaN in x or y, as in the rows that are not optimal, gives inf residuals: no false certificate)
-    pr, du, gp = lp_certificate(StandardLP(c, G, h, lb, ub), ans.x[sl], ans.y[sl])
+    pr, du, gp = lp_certificate_arrays(c, G, h, lb, ub, ans.x[sl], ans.y[sl])
     all_opt = bool(opt.all())
     if not all_opt:
         pr, du, gp = (np.where(opt, v, np.inf) for v in (pr, du, gp))
