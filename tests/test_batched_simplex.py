@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from support.lp_results import RESULT_ARRAYS
 from thumbopt.bench.lp import max_force_lp, seed_lp_batch, synthetic_c_matrices
 from thumbopt.errors import SolverError
 from thumbopt.solvers import batched_simplex as bsx
@@ -26,20 +27,6 @@ from thumbopt.solvers.batched_simplex import (
 
 TOL_OBJ = 1e-9
 METHODS = ("auto", "primal")
-RESULT_ARRAYS = (
-    "status",
-    "x",
-    "y",
-    "objective",
-    "iterations",
-    "certified",
-    "fallback",
-    "primal_residual",
-    "dual_residual",
-    "gap",
-    "farkas",
-    "ray",
-)
 
 _HS = None
 

@@ -12,6 +12,7 @@ import io
 import numpy as np
 import pytest
 
+from support.lp_results import RESULT_ARRAYS
 from test_batched_simplex import highs as _highs
 from test_batched_simplex import rel_diff as rel
 from thumbopt import _jit
@@ -21,21 +22,6 @@ from thumbopt.solvers._highs_single import HighsSingle
 from thumbopt.solvers.base import StandardLP, lp_certificate
 from thumbopt.solvers.batched_simplex import solve_standard_lp
 from thumbopt.solvers.batched_simplex.result import default_chunk_size
-
-RESULT_ARRAYS = (
-    "status",
-    "x",
-    "y",
-    "objective",
-    "iterations",
-    "certified",
-    "fallback",
-    "primal_residual",
-    "dual_residual",
-    "gap",
-    "farkas",
-    "ray",
-)
 
 
 def highs(lp: StandardLP):

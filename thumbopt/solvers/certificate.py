@@ -121,8 +121,6 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
     mscale = np.empty(n)
     rowmag = np.empty(max(m, p))
     yp = np.empty(m)
-    rowv = np.empty(m)
-    rowm = np.empty(m)
     colv = np.empty(n)
     colm = np.empty(n)
     nuf = np.empty(p)
@@ -198,6 +196,7 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
         for j in range(n):
             colv[j] = 0.0
             colm[j] = 0.0
+        pr = 0.0
         for i in range(m):
             yi = yp[i]
             gx = 0.0
@@ -208,11 +207,7 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
                 mag += abs(gij) * u[j]
                 colv[j] += gij * yi
                 colm[j] += abs(gij) * yi
-            rowv[i] = gx
-            rowm[i] = mag
-        pr = 0.0
-        for i in range(m):
-            pr = _max(pr, _ratio(_max(rowv[i] - h[k, i], 0.0), rowm[i] + abs(h[k, i])))
+            pr = _max(pr, _ratio(_max(gx - h[k, i], 0.0), mag + abs(h[k, i])))
         bv = 0.0
         for j in range(n):
             bv = _max(bv, _max(_max(lb[k, j] - xf[j], 0.0), _max(xf[j] - ub[k, j], 0.0)))
@@ -322,21 +317,15 @@ def _certify(has_P, P, q, G, h, A, b, lb, ub, x, y, nu, primal, dual, gap):
         gap[k] = gp if ok and math.isfinite(gp) else math.inf
 
 
-def _array(a, shape: tuple[int, ...]) -> np.ndarray:
-    """``a`` as a C-contiguous float64 array of ``shape``, read-only (broadcast; copied only where
-    the dtype, shape or layout needs it).
-
-    Read-only views, also of writable arrays: :func:`_certify` only reads its inputs, and numba
-    compiles one version of it per combination of writable and read-only arguments; this way
-    there is one, and a read-only input (a :class:`~thumbopt.solvers.base.StandardLP`'s broadcast
-    bounds, a chunk of a frozen batch) is not copied on every call."""
-    return read_only(a, shape)
-
-
 def read_only(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
     """A read-only, C-contiguous float64 view of ``a`` (broadcast to ``shape`` if given; a copy
-    only where the dtype or the layout needs one). Compiled functions that take their data this
-    way are compiled once, whatever the writability of the caller's arrays."""
+    only where the dtype or the layout needs one).
+
+    Compiled functions that take their data this way are compiled once, whatever the writability
+    of the caller's arrays (numba compiles one version per combination of writable and read-only
+    arguments), and a read-only input (a :class:`~thumbopt.solvers.base.StandardLP`'s broadcast
+    bounds, a chunk of a frozen batch) is not copied on every call. :func:`_certify` and the LP
+    kernel take every input this way."""
     if type(a) is np.ndarray and a.dtype == np.float64 and not a.flags.writeable and a.flags.c_contiguous:
         if shape is None or a.shape == shape:  # (the common case, as cheap as can be: once per chunk)
             return a
@@ -363,22 +352,22 @@ def certificate(P, q, G, h, A, b, lb, ub, x, y, nu) -> tuple[np.ndarray, np.ndar
     N, n = q.shape
     m = G.shape[1]
     has_P = P is not None
-    P = _array(P, (N, n, n)) if has_P else np.zeros((0, 0, 0))
+    P = read_only(P, (N, n, n)) if has_P else np.zeros((0, 0, 0))
     if A is None or np.shape(A)[1] == 0:
         A, b, nu = np.zeros((N, 0, n)), np.zeros((N, 0)), np.zeros((N, 0))
     else:
         p = np.shape(A)[1]
-        A, b, nu = _array(A, (N, p, n)), _array(b, (N, p)), _array(nu, (N, p))
+        A, b, nu = read_only(A, (N, p, n)), read_only(b, (N, p)), read_only(nu, (N, p))
     args = (
-        _array(q, (N, n)),
-        _array(G, (N, m, n)),
-        _array(h, (N, m)),
+        read_only(q, (N, n)),
+        read_only(G, (N, m, n)),
+        read_only(h, (N, m)),
         A,
         b,
-        _array(lb, (N, n)),
-        _array(ub, (N, n)),
-        _array(x, (N, n)),
-        _array(y, (N, m)),
+        read_only(lb, (N, n)),
+        read_only(ub, (N, n)),
+        read_only(x, (N, n)),
+        read_only(y, (N, m)),
         nu,
     )
     primal, dual, gap = np.empty(N), np.empty(N), np.empty(N)

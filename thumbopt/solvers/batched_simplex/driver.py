@@ -131,8 +131,9 @@ def solve_standard_lp(
 
 
 def _setup(lp: StandardLP, chunk_size: int):
-    """``(data, answers, chunks)``: the batch's arrays as the kernel reads them (read-only
-    C-contiguous float64 c, G, h, lb, ub: one compiled version of the kernel for every caller), the empty :class:`Answers`, and the chunks ``[(a, b), ...]``."""
+    """``(data, answers, chunks)``: the batch's arrays as the kernel reads them (c, G, h, lb, ub
+    by :func:`~thumbopt.solvers.certificate.read_only`: one compiled version of the kernel for
+    every caller), the empty :class:`Answers`, and the chunks ``[(a, b), ...]``."""
     data = tuple(read_only(a) for a in (lp.c, lp.G, lp.h, lp.lb, lp.ub))
     return data, Answers(lp.N, lp.n, lp.m), [(a, min(lp.N, a + chunk_size)) for a in range(0, lp.N, chunk_size)]
 

@@ -201,6 +201,15 @@ def _among_ties(ratio, pivot, var, lim, best, bland):
 
 
 @kernel_inline
+def _two_smallest(v, j, rmin, rsec, q):
+    """One step of a scan for the smallest value, its position and the second smallest: value v at
+    position j against ``(rmin, rsec, q)`` so far; returns them updated (selects, no branch)."""
+    rsec = min(rsec, max(v, rmin))
+    better = v < rmin
+    return (v if better else rmin), rsec, (j if better else q)
+
+
+@kernel_inline
 def _exchange(T, prow, r, q, dz, to_lower, xb, lob, upb, tolb, xn, lon, upn, toln, sn, rngn, freen, vn, vb):
     """The basis change of one iteration: the entering variable (nonbasic position q) moves by
     ``dz``, the basic values follow, and it takes row r; the leaving variable of row r goes to
@@ -404,10 +413,7 @@ def solve_one(k, kw, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine
                 v = d / aa if ok else _INF
                 wn[j] = v
                 nc += ok
-                rsec = min(rsec, max(v, rmin))
-                better = v < rmin
-                rmin = v if better else rmin
-                q = j if better else q
+                rmin, rsec, q = _two_smallest(v, j, rmin, rsec, q)
             if nc == 0:
                 if not fresh:  # the violation may be rounding: recompute and look again
                     _refresh(T, Gs, hs, xn, xb, vn, vb, n, z, wm)
@@ -432,11 +438,7 @@ def solve_one(k, kw, c, G, h, lb, ub, primal_only, max_iter, bland_after, refine
                     rsec = _INF
                     q = -1
                     for j in range(n):
-                        v = wn[j]
-                        rsec = min(rsec, max(v, rmin))
-                        better = v < rmin
-                        rmin = v if better else rmin
-                        q = j if better else q
+                        rmin, rsec, q = _two_smallest(wn[j], j, rmin, rsec, q)
                 lim = rmin * (1.0 + TIE_TOL)
                 if rsec <= lim:  # ties: the larger pivot (Bland: the smaller index)
                     q = _among_ties(wn, T[r], vn, lim, q, bland)

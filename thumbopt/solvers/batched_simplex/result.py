@@ -38,9 +38,9 @@ class Answers:
 
     ``code`` (N,) int8 kernel codes; ``iterations`` (N,) int64; ``objective`` (N,); ``x``
     (N, n); ``y`` (N, m); ``farkas`` (N, m) and ``ray`` (N, n) (made when first used);
-    ``certified``, ``fallback``
-    (N,) bool; ``primal_residual``, ``dual_residual``, ``gap`` (N,); ``status`` (N,) str once
-    :meth:`words` has run. The kernel writes every entry of the first seven.
+    ``certified``, ``fallback`` (N,) bool; ``primal_residual``, ``dual_residual``, ``gap`` (N,);
+    ``status`` (N,) str once :meth:`words` has run. The kernel writes every entry of the first
+    five; the Farkas vectors and rays it finds are copied in by :meth:`keep_special`.
     """
 
     def __init__(self, N: int, n: int, m: int) -> None:
