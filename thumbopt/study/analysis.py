@@ -50,7 +50,7 @@ import pyarrow as pa
 
 from thumbopt.model import literature
 from thumbopt.study.columns import array_numbers, numbers
-from thumbopt.study.spec import SIMULATION_NUMBER
+from thumbopt.study.spec import SIMULATION_NUMBER, StudySpec
 from thumbopt.study.validity import ALL_FIVE, CertifiedSamples, SampleFilter
 
 LIT_POSTURE = {"lateral": "key", "opposition": "opposition"}
@@ -237,6 +237,26 @@ def sample_validity(table: pa.Table, sample_filter: SampleFilter) -> np.ndarray:
             ok = sample_filter.valid(forces, cert, p)
             out[rows] = ok[sample[rows]]
     return out
+
+
+def summarize_study(table: pa.Table, spec: StudySpec, sample_filter: SampleFilter | None = None) -> Summary:
+    """:func:`summarize` with a study spec's settings (directions, postures, convergence window and
+    tolerance, human and published references); ``sample_filter`` by default the spec's
+    ``[analysis]`` filter (:func:`thumbopt.study.validity.filter_of_spec`)."""
+    from thumbopt.study.validity import filter_of_spec
+
+    if sample_filter is None:
+        sample_filter = filter_of_spec(spec.analysis, human_forces(spec.human))
+    return summarize(
+        table,
+        directions=spec.directions,
+        postures=spec.postures,
+        last_fraction=spec.last_fraction,
+        tolerance=spec.tolerance,
+        human=spec.human,
+        published=spec.published,
+        sample_filter=sample_filter,
+    )
 
 
 def summarize(

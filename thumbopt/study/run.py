@@ -32,15 +32,13 @@ from thumbopt.study.analysis import (
     TABLE3_COLUMNS,
     Summary,
     constant_mean,
-    human_forces,
-    summarize,
+    summarize_study,
     write_csv,
 )
 from thumbopt.study.compare import METHODS_SUMMARY_COLUMNS, method_rows, methods_summary
 from thumbopt.study.execute import check_executor, check_study_methods, connect, execute, preflight, study_plan
 from thumbopt.study.spec import StudySpec
 from thumbopt.study.store import ResultsStore, atomic_write_text
-from thumbopt.study.validity import filter_of_spec
 
 PACKAGES = ("numpy", "scipy", "cvxpy", "highspy", "clarabel", "osqp", "pyarrow", "matplotlib", "dask", "distributed")
 DATA_FILES = (
@@ -320,16 +318,7 @@ def _finish(
     with timing.phase("storage"):
         table = store.assemble(wait=False)  # samples.parquet is written by a thread while the summaries are made
         forcesets = store.assemble_forcesets()
-    summary = summarize(
-        method_rows(table, plan.primary),
-        directions=spec.directions,
-        postures=spec.postures,
-        last_fraction=spec.last_fraction,
-        tolerance=spec.tolerance,
-        human=spec.human,
-        published=spec.published,
-        sample_filter=filter_of_spec(spec.analysis, human_forces(spec.human)),
-    )
+    summary = summarize_study(method_rows(table, plan.primary), spec)
     d = store.dir
     atomic_write_text(d / "summary.csv", write_csv(summary.rows, SUMMARY_COLUMNS))
     atomic_write_text(d / "table3.csv", write_csv(summary.table3, TABLE3_COLUMNS))

@@ -53,7 +53,7 @@ import pyarrow as pa
 
 from thumbopt.errors import InputError, SpecError
 from thumbopt.model.orthogonal import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS
-from thumbopt.study.analysis import VC2003_SIMULATION, human_forces, summarize, vc2003_simulation_results
+from thumbopt.study.analysis import VC2003_SIMULATION, human_forces, summarize_study, vc2003_simulation_results
 from thumbopt.study.spec import OrthogonalOptions, StudySpec, load_study
 from thumbopt.study.validity import ALL_FIVE, CertifiedSamples, SampleFilter, ValeroCuevas2003Validity
 
@@ -176,16 +176,7 @@ def score_configuration(
             "validity_nonzero_N": float("nan") if f is None else f[1],
         }
         for name, spec in (("sim1", sim1), ("sim2", sim2)):
-            s = summarize(
-                tables[name],
-                directions=spec.directions,
-                postures=spec.postures,
-                last_fraction=spec.last_fraction,
-                tolerance=spec.tolerance,
-                human=spec.human,
-                published=spec.published,
-                sample_filter=flt,
-            )
+            s = summarize_study(tables[name], spec, flt)
             for t in s.table3:
                 row[f"{name}_valid_{t['posture']}"] = t["n_valid"]
             if name == "sim1":
