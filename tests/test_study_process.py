@@ -8,6 +8,7 @@ import csv
 import gc
 import json
 import math
+import resource
 import subprocess
 import sys
 
@@ -53,6 +54,35 @@ def test_small_pages_switches_the_advice_off_and_restores_it():
         assert switch(True) is True  # restored
     finally:
         switch(before)
+
+
+def _faults_of_fresh_arrays(times: int, nbytes: int) -> int:
+    """Minor page faults of making, filling and freeing an array of ``nbytes``, ``times`` times."""
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(times):
+        a = np.empty(nbytes // 8)
+        a.fill(1.0)
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+
+def test_reuse_freed_memory_keeps_freed_arrays_for_the_next_ones():
+    if pages._glibc() is None:
+        pytest.skip("the C library is not glibc")
+    pages_per_array = (16 << 20) // resource.getpagesize()
+    with pages.small_pages():  # 4 KiB pages, so that faults count pages
+        with pages.reuse_freed_memory() as kept:
+            assert kept
+            inside = _faults_of_fresh_arrays(4, 16 << 20)
+        after = _faults_of_fresh_arrays(4, 16 << 20)  # glibc's defaults again: each array mapped afresh
+    assert inside < 1.5 * pages_per_array  # the first array's pages only
+    assert after > 3.5 * pages_per_array
+
+
+def test_reuse_freed_memory_does_nothing_without_glibc(monkeypatch):
+    monkeypatch.setattr(pages, "_glibc", lambda: None)
+    with pages.reuse_freed_memory() as kept:
+        assert kept is False
 
 
 def test_prepare_exit_freezes_the_collector():

@@ -1,4 +1,5 @@
-"""Memory pages of the study's large arrays: numpy's transparent-huge-page advice switched off.
+"""Memory pages of the study's large arrays: numpy's transparent-huge-page advice switched off,
+and freed memory kept by the allocator for the next task.
 
 On Linux numpy advises the kernel to back every array of 4 MiB or more with transparent huge
 pages (``madvise(MADV_HUGEPAGE)``; numpy's ``NUMPY_MADVISE_HUGEPAGE``). A study allocates such
@@ -7,12 +8,32 @@ each once; on the development machine (THP ``madvise`` mode, 2 cores shared) the
 made the lowering of the Wohlman study take 0.95-1.21 s instead of 0.33-0.39 s with 4 KiB pages
 (same code, alternating runs, docs/study.md "Speed"). :func:`small_pages` switches the advice off
 for a block and restores it after; the arrays and every result are the same either way.
+
+Each task also allocates and frees the same large arrays as the task before it. glibc's malloc
+gives an array above its mmap threshold (128 KiB at first, raised as such arrays are freed, at
+most 32 MiB) pages of its own and returns them on free, and trims the heap's free top beyond its
+trim threshold: the next task's arrays are then faulted in again, page by page, zero-filled by the
+kernel (the Wohlman study in one process: about 250,000 page faults, 0.8-1.2 s of system time).
+:func:`reuse_freed_memory` keeps freed memory in the process for a block (``mallopt``: arrays up
+to 32 MiB from the heap, no trimming; 80,000 faults, 0.4 s), then restores glibc's defaults and
+hands the free memory back (``malloc_trim``). Where the C library is not glibc it does nothing.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+
+#: glibc's ``mallopt`` parameters (malloc.h) and values: the largest mmap threshold glibc accepts
+#: on 64-bit systems (``HEAP_MAX_SIZE / 2``), the largest trim threshold mallopt can be given (2 GiB), and the
+#: defaults restored after the block (glibc's initial 128 KiB for both).
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+KEEP_MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
+KEEP_TRIM_THRESHOLD_BYTES = 2**31 - 1  # (mallopt takes a C int)
+DEFAULT_THRESHOLD_BYTES = 128 * 1024
 
 
 def _switch():
@@ -37,3 +58,37 @@ def small_pages() -> Iterator[None]:
         yield
     finally:
         switch(before)
+
+
+def _glibc():
+    """The C library with ``mallopt`` and ``malloc_trim`` (glibc on Linux), or None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt, trim = libc.mallopt, libc.malloc_trim
+    except (OSError, AttributeError):  # musl and others: no mallopt/malloc_trim
+        return None
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+    return libc
+
+
+@contextmanager
+def reuse_freed_memory() -> Iterator[bool]:
+    """Freed memory stays in the process for reuse during the block (and in processes forked in
+    it); glibc's default thresholds afterwards and the free memory returned to the system. Yields
+    whether the allocator took the settings (False where it is not glibc)."""
+    libc = _glibc()
+    kept = bool(
+        libc is not None
+        and libc.mallopt(M_MMAP_THRESHOLD, KEEP_MMAP_THRESHOLD_BYTES) == 1
+        and libc.mallopt(M_TRIM_THRESHOLD, KEEP_TRIM_THRESHOLD_BYTES) == 1
+    )
+    try:
+        yield kept
+    finally:
+        if libc is not None:
+            libc.mallopt(M_MMAP_THRESHOLD, DEFAULT_THRESHOLD_BYTES)
+            libc.mallopt(M_TRIM_THRESHOLD, DEFAULT_THRESHOLD_BYTES)
+            libc.malloc_trim(0)

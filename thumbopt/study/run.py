@@ -26,7 +26,7 @@ from thumbopt.assumptions import as_records
 from thumbopt.errors import InputError, ResultsError, SolverError, SpecError
 from thumbopt.files import os_error_words
 from thumbopt.machine import machine_info
-from thumbopt.pages import small_pages
+from thumbopt.pages import reuse_freed_memory, small_pages
 from thumbopt.study.analysis import (
     SUMMARY_COLUMNS,
     TABLE3_COLUMNS,
@@ -162,7 +162,8 @@ def run_study(
     Every method of the spec is checked with the rest (:func:`~thumbopt.study.execute.check_study_methods`),
     and the summary is that of the method Table 3 is about (:func:`thumbopt.study.methods.primary_method`).
     """
-    with small_pages():  # the tasks' fresh large arrays in 4 KiB pages (thumbopt.pages)
+    # the tasks' fresh large arrays in 4 KiB pages, freed ones kept for the next task (thumbopt.pages)
+    with small_pages(), reuse_freed_memory():
         return _run_study(
             spec, out_dir, resume=resume, executor=executor, workers=workers, scheduler=scheduler, progress=progress
         )
