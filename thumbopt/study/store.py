@@ -64,12 +64,14 @@ def task_name(cell: Cell, posture: str) -> str:
     return f"{cell.key}_{posture}"
 
 
-def atomic_write_table(path: Path, table: pa.Table, check=None, *, fast: bool = False) -> None:
-    """``table`` as Parquet at ``path``, atomically. zstd; ``fast``: lz4 and no column statistics
-    (the per-task files: 16 against 26 ms for a 25,000-row task, 3.3 against 2.9 MB)."""
+def atomic_write_table(
+    path: Path, table: pa.Table, check=None, *, fast: bool = False, compression: str = "zstd"
+) -> None:
+    """``table`` as Parquet at ``path``, atomically, with ``compression``; ``fast``: lz4 and no
+    column statistics (the per-task files: 16 against 26 ms for a 25,000-row task, 3.3 against 2.9 MB)."""
     strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
     # dictionary-encode only the label columns: trying it on the float columns costs time
-    options = dict(compression="lz4", write_statistics=False) if fast else dict(compression="zstd")
+    options = dict(compression="lz4", write_statistics=False) if fast else dict(compression=compression)
     atomic_write(path, lambda tmp: pq.write_table(table, tmp, use_dictionary=strings, **options), check)
 
 
@@ -335,10 +337,15 @@ def _inputs_differ(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     return out
 
 
+#: samples.parquet's compression (written while the tasks run; :class:`_SamplesWriter`)
+SAMPLES_COMPRESSION = "lz4"
+
+
 class _SamplesWriter:
     """samples.parquet written by a thread while the tasks run: each task's table goes in as soon
-    as every task before it (in the spec's order) is stored, as one row group, zstd as
-    :func:`atomic_write_table` writes it; through :func:`thumbopt.files.atomic_write`, so the file
+    as every task before it (in the spec's order) is stored, as one row group, lz4 (the thread
+    shares the cores with the workers: 0.25 s of CPU for the Wohlman study's 400,000 rows against
+    zstd's 0.36 s, a file of 54 against 49 MB); through :func:`thumbopt.files.atomic_write`, so the file
     appears under its name only complete (a killed run leaves a temporary file that resume
     removes). A table whose columns differ from the first one's (stores of other versions) stops
     the writer without an error: the caller then writes the file from the whole table
@@ -387,7 +394,7 @@ class _SamplesWriter:
                     names = table.column_names
                     schema = table.schema.with_metadata({FINGERPRINT_KEY: self.fingerprint.encode()})
                     strings = [f.name for f in schema if pa.types.is_string(f.type)]
-                    writer = pq.ParquetWriter(tmp, schema, compression="zstd", use_dictionary=strings)
+                    writer = pq.ParquetWriter(tmp, schema, compression=SAMPLES_COMPRESSION, use_dictionary=strings)
                 elif sorted(table.column_names) != sorted(names) or not table.select(names).schema.equals(schema):
                     self.gave_up = True
                     raise _Abort()
@@ -867,7 +874,7 @@ class ResultsStore:
             def finish() -> None:
                 try:
                     if not samples.close():  # the tables did not fit one schema
-                        atomic_write_table(self.dir / "samples.parquet", table)
+                        atomic_write_table(self.dir / "samples.parquet", table, compression=SAMPLES_COMPRESSION)
                 except BaseException as exc:  # noqa: BLE001 - raised again by written()
                     self._write_error.append(exc)
 
@@ -881,12 +888,12 @@ class ResultsStore:
         if samples is not None:
             samples.close(abort=True)
         if wait:
-            atomic_write_table(self.dir / "samples.parquet", table)
+            atomic_write_table(self.dir / "samples.parquet", table, compression=SAMPLES_COMPRESSION)
             return table
 
         def write() -> None:
             try:
-                atomic_write_table(self.dir / "samples.parquet", table)
+                atomic_write_table(self.dir / "samples.parquet", table, compression=SAMPLES_COMPRESSION)
             except BaseException as exc:  # noqa: BLE001 - raised again by written()
                 self._write_error.append(exc)
 
