@@ -46,18 +46,18 @@ _OPTS: dict[str, Any] = dict(nogil=True, error_model="numpy")
 _INLINE = dict(_OPTS, inline="always")
 
 
-@njit(**_INLINE)
+@njit(nrt=False, **_INLINE)
 def _dsign(x):
     """SIMM's DSIGN: +1 for x >= 0, -1 otherwise."""
     return 1 if x >= 0.0 else -1
 
 
-@njit(**_INLINE)
+@njit(nrt=False, **_INLINE)
 def _norm3(x, y, z):
     return math.sqrt(x * x + y * y + z * z)
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _windings(x1, y1, x2, y2, r, a1, a2, D, s1, s2):
     """Both windings (index 0: w = +1, 1: w = -1) of the shortest path around a circle of radius r
     (centre 0) in a plane: tangent angles a1, a2, arc angle D in [0, 2 pi), straight lengths s1, s2
@@ -79,7 +79,7 @@ def _windings(x1, y1, x2, y2, r, a1, a2, D, s1, s2):
         s2[i] = l2
 
 
-@njit(**_INLINE)
+@njit(nrt=False, **_INLINE)
 def _shorter(l0, l1):
     """np.argmin of (l0, l1): the first of equal values, the first NaN."""
     if l0 != l0:
@@ -87,7 +87,7 @@ def _shorter(l0, l1):
     return 1 if (l1 < l0 or l1 != l1) else 0
 
 
-@njit(**_INLINE)
+@njit(nrt=False, **_INLINE)
 def _choose(shorter, ok0, ok1):
     """The winding whose arc lies on the active side, or the shorter one."""
     if ok0 and not ok1:
@@ -97,7 +97,7 @@ def _choose(shorter, ok0, ok1):
     return shorter
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def could_wrap(kind, ax, ay, az, bx, by, bz, radius, length, dx, dy, dz, axis, sign):
     """Could the segment a -> b (wrap frame) wrap: exactly the segments whose status would be
     WRAPPED or MANDATORY before the tangent-point tests (a cheap exact pre-filter)."""
@@ -137,7 +137,7 @@ def could_wrap(kind, ax, ay, az, bx, by, bz, radius, length, dx, dy, dz, axis, s
     return ok and (not inside) and (not beyond)
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _cylinder(p1, p2, r, length, axis, sign, t1, t2, work):
     """Wrap p1 -> p2 over a cylinder of radius r along the local z axis, centred at z = 0: the
     status; the tangent points t1, t2 (3,) and the surface length (returned) where it wraps."""
@@ -193,7 +193,7 @@ def _cylinder(p1, p2, r, length, axis, sign, t1, t2, work):
     return status, r * D[k] * math.sqrt(1.0 + (dz / Hk) ** 2)
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _unit_cut(ax, ay, az, bx, by, bz):
     """For a -> b scaled to the unit sphere: the status (INSIDE, MANDATORY or NO_WRAP)."""
     ux, uy, uz = bx - ax, by - ay, bz - az
@@ -207,7 +207,7 @@ def _unit_cut(ax, ay, az, bx, by, bz):
     return NO_WRAP
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _sphere(p1, p2, r, axis, sign, t1, t2, work):
     """Wrap p1 -> p2 over a sphere of radius r at the origin (great-circle path)."""
     a1, a2, D, s1, s2 = work[0], work[1], work[2], work[3], work[4]
@@ -260,7 +260,7 @@ def _sphere(p1, p2, r, axis, sign, t1, t2, work):
     return status, r * D[k]
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _planar_ellipse(p1, p2, dims, psi, n0, m0, axis, sign, T1, T2, work):
     """Wrap in the plane through p1, p2 with normal cos(psi) n0 + sin(psi) m0: the total length
     (inf where the plane misses the ellipsoid), the surface length, the tangent points T1, T2 (3,)
@@ -349,7 +349,7 @@ def _planar_ellipse(p1, p2, dims, psi, n0, m0, axis, sign, T1, T2, work):
     return (tot[best] if cuts else math.inf), Sw[best], cuts
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _ellipsoid(p1, p2, dims, axis, sign, t1, t2, work, grid, refine):
     """Wrap p1 -> p2 over an ellipsoid with semi-axes ``dims`` at the origin: the shortest path
     in one plane through the end points, minimized over the plane's angle (``grid`` angles, then
@@ -417,7 +417,7 @@ def _ellipsoid(p1, p2, dims, axis, sign, t1, t2, work, grid, refine):
     return status, S
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def wrap_segment(kind, p1, p2, radius, length, dims, axis, sign, t1, t2, work, grid, refine):
     """Wrap the segment p1 -> p2 (wrap frame, (3,) each) over one surface: ``(status, surface
     length)``, the tangent points in t1, t2 (NaN where it does not wrap). ``work``: (12, 3) floats
@@ -449,14 +449,14 @@ def wrap_segments(kind, p1, p2, radius, length, dims, axis, sign, grid, refine, 
             t2[k, i] = tb[i]
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _body_point(R, p, n, b, lx, ly, lz, x):
     """x = R_b l + p_b (posture n)."""
     for i in range(3):
         x[i] = R[n, b, i, 0] * lx + R[n, b, i, 1] * ly + R[n, b, i, 2] * lz + p[n, b, i]
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _point_jacobian(axis, centre, anc, n, b, x, jac, slot):
     """jac[slot, j] = axis_j x (x - centre_j) for the joints j between the base and body b, else 0."""
     nq = axis.shape[1]
@@ -473,7 +473,7 @@ def _point_jacobian(axis, centre, anc, n, b, x, jac, slot):
             jac[slot, j, 2] = 0.0
 
 
-@njit(**_OPTS)
+@njit(nrt=False, **_OPTS)
 def _stable_order(keys, order, M):
     """order[:M] = the indices of keys[:M] sorted by key, ties in index order (an insertion sort)."""
     for i in range(M):
@@ -528,7 +528,7 @@ def evaluate_path(
     """Length L (N,), moment arms r (N, nq) (``-dL/dq``), wrapped (N, W) and passes (N,) of one
     muscle's path at N postures (:class:`thumbopt.model.paths.MusclePath` has the method).
 
-    Pose: R (N, B, 3, 3), p (N, B, 3) of the path's bodies; axis, centre (N, nq, 3); q (N, nq);
+    Pose: R (N, B, 3, 3), p (N, B, 3) of the chain's bodies; axis, centre (N, nq, 3); q (N, nq);
     anc (B, nq): joints between the base and each body. Points (P): kind, body, location (P, 3),
     the coordinate and range of a conditional point, the moving points' locations and their
     derivatives (N, P_m, 3), (N, P_m, nq, 3) by ``mov_index`` (-1 for the others). Wraps (W): kind,
@@ -565,6 +565,136 @@ def evaluate_path(
     before = np.empty(6)
     work = np.empty((12, 3))
     c = np.empty((M, 3))
+    _evaluate_path(
+        R,
+        p,
+        axis,
+        centre,
+        q,
+        anc,
+        pt_kind,
+        pt_body,
+        pt_loc,
+        pt_coord,
+        pt_lo,
+        pt_hi,
+        mov_index,
+        mov_loc,
+        mov_dloc,
+        w_kind,
+        w_body,
+        w_R,
+        w_t,
+        w_first,
+        w_last,
+        w_radius,
+        w_length,
+        w_dims,
+        w_axis,
+        w_sign,
+        owner,
+        max_passes,
+        grid,
+        refine,
+        L,
+        r,
+        wrapped,
+        passes,
+        pos,
+        jac,
+        active,
+        key,
+        surface,
+        stale,
+        k0,
+        k1,
+        Rw,
+        pw,
+        kk,
+        order,
+        valid,
+        ls,
+        cand_gw,
+        x,
+        a,
+        b,
+        ta,
+        tb,
+        best1,
+        best2,
+        before,
+        work,
+        c,
+    )
+
+
+@njit(nrt=False, **_OPTS)
+def _evaluate_path(
+    R,
+    p,
+    axis,
+    centre,
+    q,
+    anc,
+    pt_kind,
+    pt_body,
+    pt_loc,
+    pt_coord,
+    pt_lo,
+    pt_hi,
+    mov_index,
+    mov_loc,
+    mov_dloc,
+    w_kind,
+    w_body,
+    w_R,
+    w_t,
+    w_first,
+    w_last,
+    w_radius,
+    w_length,
+    w_dims,
+    w_axis,
+    w_sign,
+    owner,
+    max_passes,
+    grid,
+    refine,
+    L,
+    r,
+    wrapped,
+    passes,
+    pos,
+    jac,
+    active,
+    key,
+    surface,
+    stale,
+    k0,
+    k1,
+    Rw,
+    pw,
+    kk,
+    order,
+    valid,
+    ls,
+    cand_gw,
+    x,
+    a,
+    b,
+    ta,
+    tb,
+    best1,
+    best2,
+    before,
+    work,
+    c,
+):
+    """:func:`evaluate_path` with its work arrays given (compiled without reference counting)."""
+    N, nq = q.shape
+    P = pt_kind.shape[0]
+    W = w_kind.shape[0]
+    M = P + 2 * W
     straight_path = M == P
     for n in range(N):
         # ---- the original points: positions, Jacobians, presence
@@ -829,3 +959,90 @@ def evaluate_path(
                 continue
             for j in range(nq):
                 r[n, j] -= c[m, 0] * jac[m, j, 0] + c[m, 1] * jac[m, j, 1] + c[m, 2] * jac[m, j, 2]
+
+
+@njit(**_OPTS)
+def evaluate_paths(
+    R,
+    p,
+    axis,
+    centre,
+    q,
+    anc,
+    pt_off,
+    pt_kind,
+    pt_body,
+    pt_loc,
+    pt_coord,
+    pt_lo,
+    pt_hi,
+    mov_index,
+    mov_loc,
+    mov_dloc,
+    w_off,
+    w_kind,
+    w_body,
+    w_R,
+    w_t,
+    w_first,
+    w_last,
+    w_radius,
+    w_length,
+    w_dims,
+    w_axis,
+    w_sign,
+    owner_off,
+    owner,
+    max_passes,
+    grid,
+    refine,
+    L,
+    r,
+    wrapped,
+    passes,
+):
+    """:func:`evaluate_path` for K muscles in one call: their point, wrap and owner tables
+    concatenated, muscle k's rows ``pt_off[k]:pt_off[k + 1]`` (and ``w_off``, ``owner_off``;
+    ``mov_index`` into the concatenated moving points). Writes L (N, K), r (N, K, nq), wrapped
+    (N, W_total) and passes (N, K)."""
+    K = pt_off.shape[0] - 1
+    for k in range(K):
+        a, b = pt_off[k], pt_off[k + 1]
+        c, d = w_off[k], w_off[k + 1]
+        e, f = owner_off[k], owner_off[k + 1]
+        evaluate_path(
+            R,
+            p,
+            axis,
+            centre,
+            q,
+            anc,
+            pt_kind[a:b],
+            pt_body[a:b],
+            pt_loc[a:b],
+            pt_coord[a:b],
+            pt_lo[a:b],
+            pt_hi[a:b],
+            mov_index[a:b],
+            mov_loc,
+            mov_dloc,
+            w_kind[c:d],
+            w_body[c:d],
+            w_R[c:d],
+            w_t[c:d],
+            w_first[c:d],
+            w_last[c:d],
+            w_radius[c:d],
+            w_length[c:d],
+            w_dims[c:d],
+            w_axis[c:d],
+            w_sign[c:d],
+            owner[e:f],
+            max_passes,
+            grid,
+            refine,
+            L[:, k],
+            r[:, k, :],
+            wrapped[:, c:d],
+            passes[:, k],
+        )

@@ -12,23 +12,29 @@ smallest singular value of the row-normalized matrix (1 for orthonormal rows, in
 The near-singular flag of ``thumb.wrench_matrix`` (status ``singular``) is a separate, older
 test on the 1-norm condition number in SI units (threshold 1e8); this number is what studies
 report (``jacobian_condition`` in ``samples.parquet``, docs/study.md).
+
+The singular values are computed by one-sided Jacobi rotations in a compiled loop over the
+samples (:func:`thumbopt.model._sample_kernel.unit_free_condition`): columns of the scaled matrix
+are rotated in pairs until all are orthogonal to float precision, and the singular values are
+their lengths. Jacobi computes the small singular values to high relative accuracy; it agrees
+with LAPACK's SVD (``numpy.linalg.svd``) to about float epsilon times the condition number,
+which is LAPACK's own error in the smallest singular value (tests/test_model_sample_kernel.py).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from thumbopt import _jit
+from thumbopt.model import _sample_kernel
+
 
 def jacobian_condition(Js: np.ndarray) -> np.ndarray:
     """(N,) 2-norm condition number of J_s (N, n, n) with each row scaled to unit length; inf
     where J_s is singular (or has a zero row)."""
-    Js = np.asarray(Js, dtype=float)
-    with np.errstate(all="ignore"):
-        norms = np.linalg.norm(Js, axis=-1, keepdims=True)
-        scaled = Js / np.where(norms > 0, norms, np.nan)
-        ok = np.isfinite(scaled).all(axis=(-2, -1))
-        cond = np.full(Js.shape[:-2], np.inf)
-        if ok.any():
-            s = np.linalg.svd(scaled[ok], compute_uv=False)
-            cond[ok] = np.where(s[..., -1] > 0, s[..., 0] / s[..., -1], np.inf)
+    Js = np.ascontiguousarray(Js, dtype=float)
+    cond = np.empty(Js.shape[:-2])
+    flat = Js.reshape((-1,) + Js.shape[-2:])
+    pairs = _sample_kernel.sweep_order(Js.shape[-1])
+    _jit.first_call("the condition numbers", _sample_kernel.unit_free_condition, flat, pairs, cond.reshape(-1))
     return cond

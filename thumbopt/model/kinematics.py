@@ -3,7 +3,9 @@
 Every body is fixed in its parent or moves through one revolute joint; the base body is the
 identity frame. For joint angles ``q`` of shape (N, n_q) (radians, model coordinates) the chain
 gives each body's pose in the base frame, each joint's axis and centre in the base frame, and
-Jacobians of body-fixed points. No Python loop over N.
+Jacobians of body-fixed points. No Python loop over N: the poses are one compiled loop over the
+samples (:func:`thumbopt.model._sample_kernel.chain_pose`, the bodies' fixed transforms and
+joints tabulated here once per chain).
 """
 
 from __future__ import annotations
@@ -12,8 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from thumbopt import _jit
 from thumbopt.errors import ModelFormatError
-from thumbopt.model import spatial
+from thumbopt.model import _sample_kernel, spatial
 from thumbopt.model.spec import ModelSpec
 
 
@@ -25,12 +28,17 @@ class Pose:
     p : dict body -> (N, 3) origin of the body frame in the base frame (m).
     axis : (N, n_q, 3) unit joint axes in the base frame, already scaled by d(angle)/dq.
     centre : (N, n_q, 3) a point on each joint axis in the base frame (m).
+    R_all, p_all : (N, B, 3, 3) and (N, B, 3), every body's R and p stacked in the order of
+        :attr:`Chain.body_index` (the arrays the dicts' entries are views of; None for a pose
+        built from dicts alone).
     """
 
     R: dict[str, np.ndarray]
     p: dict[str, np.ndarray]
     axis: np.ndarray
     centre: np.ndarray
+    R_all: np.ndarray | None = None
+    p_all: np.ndarray | None = None
 
 
 class Chain:
@@ -70,48 +78,81 @@ class Chain:
         for name in self.order:
             b = by_name[name]
             self.rigid_group[name] = name if b.joint is not None else self.rigid_group[b.parent]
-        self._fixed = {}
+        #: Index of each body in the stacked pose arrays (``Pose.R_all``): the base 0, then ``order``.
+        self.body_index: dict[str, int] = {self.base: 0, **{name: k + 1 for k, name in enumerate(self.order)}}
+        B = len(self.order) + 1
+        #: (B, n_q) bool: the joints between the base and each body (rows by ``body_index``).
+        self.ancestor_table = np.zeros((B, len(self.coordinate_names)), dtype=np.bool_)
+        for name, k in self.body_index.items():
+            self.ancestor_table[k, list(self.ancestors[name])] = True
+        # the kernel's tables, rows by body_index (row 0, the base, is never read)
+        t = dict(
+            parent=np.zeros(B, dtype=np.int64),
+            coord=np.full(B, -1, dtype=np.int64),
+            axis=np.zeros((B, 3)),
+            slope=np.zeros(B),
+            intercept=np.zeros(B),
+            Rpf=np.zeros((B, 3, 3)),
+            ppf=np.zeros((B, 3)),
+            Rmb=np.zeros((B, 3, 3)),
+            pmb=np.zeros((B, 3)),
+            K=np.zeros((B, 3, 3)),
+            KK=np.zeros((B, 3, 3)),
+        )
         for name in self.order:
             b = by_name[name]
-            Rpf = np.array(b.parent_offset_rotation)
-            ppf = np.array(b.parent_offset_m)
-            Rbm = np.array(b.child_offset_rotation)
-            pbm = np.array(b.child_offset_m)
-            Rmb, pmb = spatial.invert(Rbm, pbm)
-            self._fixed[name] = (Rpf, ppf, Rmb, pmb)
+            k = self.body_index[name]
+            t["parent"][k] = self.body_index[b.parent]
+            t["Rpf"][k] = np.array(b.parent_offset_rotation)
+            t["ppf"][k] = np.array(b.parent_offset_m)
+            t["Rmb"][k], t["pmb"][k] = spatial.invert(np.array(b.child_offset_rotation), np.array(b.child_offset_m))
+            if b.joint is not None:
+                ax = np.asarray(b.joint.axis, dtype=float)
+                ax = ax / np.linalg.norm(ax)
+                t["coord"][k] = self._index[b.joint.coordinate]
+                t["axis"][k] = ax
+                t["slope"][k] = b.joint.slope
+                t["intercept"][k] = b.joint.intercept
+                t["K"][k], t["KK"][k] = spatial.cross_matrices(ax)
+        self._tables = t
 
     def coordinate_index(self, name: str) -> int:
         return self._index[name]
 
     def pose(self, q: np.ndarray) -> Pose:
         """Poses at ``q`` (N, n_q) radians."""
-        q = np.atleast_2d(np.asarray(q, dtype=float))
+        q = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=float)))
         N, nq = q.shape
         if nq != len(self.coordinate_names):
             raise ValueError(f"q must have shape (N, {len(self.coordinate_names)}), got {q.shape}")
-        R = {self.base: np.broadcast_to(np.eye(3), (N, 3, 3))}
-        p = {self.base: np.zeros((N, 3))}
+        B = len(self.body_index)
+        R = np.empty((N, B, 3, 3))
+        p = np.empty((N, B, 3))
         axis = np.zeros((N, nq, 3))
         centre = np.zeros((N, nq, 3))
-        for name in self.order:
-            b = self.bodies[name]
-            Rpf, ppf, Rmb, pmb = self._fixed[name]
-            RP, pP = R[b.parent], p[b.parent]
-            RF = RP @ Rpf  # joint frame F in base
-            pF = pP + RP @ ppf
-            if b.joint is not None:
-                j = self._index[b.joint.coordinate]
-                ax = np.asarray(b.joint.axis, dtype=float)
-                ax = ax / np.linalg.norm(ax)
-                angle = b.joint.slope * q[:, j] + b.joint.intercept
-                RM = RF @ spatial.axis_angle(ax, angle)
-                axis[:, j] = b.joint.slope * (RF @ ax)
-                centre[:, j] = pF
-            else:
-                RM = RF
-            R[name] = RM @ Rmb
-            p[name] = pF + RM @ pmb
-        return Pose(R, p, axis, centre)
+        t = self._tables
+        _jit.first_call(
+            "the model's kinematics",
+            _sample_kernel.chain_pose,
+            q,
+            t["parent"],
+            t["coord"],
+            t["axis"],
+            t["slope"],
+            t["intercept"],
+            t["Rpf"],
+            t["ppf"],
+            t["Rmb"],
+            t["pmb"],
+            t["K"],
+            t["KK"],
+            R,
+            p,
+            axis,
+            centre,
+        )
+        names = self.body_index
+        return Pose({b: R[:, k] for b, k in names.items()}, {b: p[:, k] for b, k in names.items()}, axis, centre, R, p)
 
     def point_jacobian(self, pose: Pose, body: str, x_base: np.ndarray) -> np.ndarray:
         """d x / d q for points fixed on ``body`` at base-frame positions ``x_base`` (N, ..., 3).

@@ -33,10 +33,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from thumbopt import _jit
 from thumbopt.errors import InputError
-from thumbopt.model import literature
+from thumbopt.model import _sample_kernel, literature
 from thumbopt.model.conditioning import jacobian_condition
-from thumbopt.model.spatial import axis_angle
+from thumbopt.model.spatial import axis_angle, cross_matrices
 from thumbopt.model.spec import THUMB_MUSCLES
 
 COORDINATES = ("cmc_flexion", "cmc_abduction", "mp_flexion", "mp_abduction", "ip_flexion")
@@ -178,11 +179,33 @@ class OrthogonalThumbModel:
         return axes, centres, p, R
 
     def tip_jacobian(self, q: np.ndarray, bone_lengths: np.ndarray | None = None) -> np.ndarray:
-        """(N, 6, 5): (v; w) of the tip per unit q in the tip frame (= the distal phalanx frame)."""
-        axes, centres, tip, R = self.frames(q, bone_lengths)
-        Jv = np.cross(axes, tip[:, None, :] - centres)  # (N, 5, 3)
-        Rt = np.swapaxes(R, -1, -2)
-        return np.concatenate([Rt @ np.swapaxes(Jv, -1, -2), Rt @ np.swapaxes(axes, -1, -2)], axis=1)
+        """(N, 6, 5): (v; w) of the tip per unit q in the tip frame (= the distal phalanx frame).
+
+        Column j is (axis_j x (tip - centre_j); axis_j) of :meth:`frames`, rotated into the tip
+        frame; computed in one compiled loop over the samples
+        (:func:`thumbopt.model._sample_kernel.orthogonal_jacobian`)."""
+        q = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=float)))
+        if q.shape[1] != 5:
+            raise InputError(f"q must have shape (N, 5), got {q.shape}", key="q")
+        N = q.shape[0]
+        L = np.ascontiguousarray(self._lengths(bone_lengths, N))
+        plan = self._plan()
+        K, KK = zip(*(cross_matrices(ax) for _, ax, _ in plan), strict=True)
+        J = np.empty((N, 6, 5))
+        _jit.first_call(
+            "the model's kinematics",
+            _sample_kernel.orthogonal_jacobian,
+            q,
+            L,
+            np.array([j for j, _, _ in plan], dtype=np.int64),
+            np.array([ax / np.linalg.norm(ax) for _, ax, _ in plan], dtype=float),
+            np.array([-1 if b is None else b for _, _, b in plan], dtype=np.int64),
+            np.array(K),
+            np.array(KK),
+            DISTAL,
+            J,
+        )
+        return J
 
     @property
     def selected_rows(self) -> list[int]:
@@ -213,18 +236,14 @@ class OrthogonalThumbModel:
         ``moment_arms`` (N, 5, n_muscles) m, anatomical signs; ``max_force_N`` (n_muscles,) or
         (N, n_muscles). There is no path geometry here: moment arms are always given.
         """
-        from thumbopt.model.thumb import ThumbModel
+        from thumbopt.model.thumb import wrench_matrix
 
         q = np.atleast_2d(np.asarray(q, dtype=float))
         N = q.shape[0]
         R = np.broadcast_to(np.asarray(moment_arms, dtype=float), (N, 5, len(self.muscles)))
         F = np.broadcast_to(np.asarray(max_force_N, dtype=float), (N, len(self.muscles)))
         Js = self.selected_jacobian(q, bone_lengths)
-        inv, cond = ThumbModel._inverse_and_condition(np.swapaxes(Js, -1, -2))
-        out = np.full((N, 5, len(self.muscles)), np.nan)
-        good = cond < self.singular_condition
-        out[good] = inv[good] @ (R[good] * F[good, None, :])
-        return out
+        return wrench_matrix(Js, R * F[:, None, :], self.singular_condition)[0]
 
     def jacobian_condition(self, q: np.ndarray, bone_lengths: np.ndarray | None = None) -> np.ndarray:
         """(N,) unit-free condition number of J_s (:func:`thumbopt.model.conditioning.jacobian_condition`);

@@ -16,8 +16,11 @@ the exact derivative of the path length (tested against central differences of `
 
 The evaluation is compiled (:func:`thumbopt.model._path_kernel.evaluate_path`, one posture at a
 time, every muscle's path built exactly as described here); this module prepares the arrays it
-reads: the pose of the path's bodies, the moving points' locations (their functions of the
-coordinates are evaluated here, vectorized), and the points' and wrap objects' tables.
+reads: the chain's stacked pose (``Pose.R_all``, ``Pose.p_all``), the moving points' locations
+(their functions of the coordinates are evaluated here, vectorized), and the points' and wrap
+objects' tables. :class:`PathSet` evaluates several muscles in one compiled call
+(:func:`thumbopt.model._path_kernel.evaluate_paths`, their tables concatenated), as
+``ThumbModel.geometric_moment_arms`` does for all of a model's paths.
 """
 
 from __future__ import annotations
@@ -82,14 +85,8 @@ class MusclePath:
         self.M = P + 2 * W
         self.owner = np.array([-1] * P + [w for w in range(W) for _ in (0, 1)], dtype=np.int64)
         self._idx = {c: i for i, c in enumerate(spec.coordinate_names)}
-        nq = len(spec.coordinate_names)
-        # the bodies the path reads, and the tables of its points and wrap objects (kernel layout)
-        bodies = list(dict.fromkeys([pt.body for pt in self.points] + [w.obj.body for w in self.wraps]))
-        self.bodies = tuple(bodies)
-        bi = {b: i for i, b in enumerate(bodies)}
-        self.anc = np.zeros((len(bodies), nq), dtype=np.bool_)
-        for b in bodies:
-            self.anc[bi[b], list(chain.ancestors[b])] = True
+        # the tables of its points and wrap objects (kernel layout; bodies by the chain's body_index)
+        bi = chain.body_index
         self.pt_kind = np.array([_POINT_KINDS[pt.kind] for pt in self.points], dtype=np.int64)
         self.pt_body = np.array([bi[pt.body] for pt in self.points], dtype=np.int64)
         self.pt_loc = np.array([pt.location_m for pt in self.points], dtype=float).reshape(P, 3)
@@ -137,45 +134,99 @@ class MusclePath:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, pose: Pose, q: np.ndarray) -> PathResult:
+        L, r, wrapped, passes = PathSet((self,)).evaluate(pose, q)
+        return PathResult(L[:, 0], r[:, 0], wrapped, int(passes.max(initial=0)))
+
+
+_POINT_TABLES = ("pt_kind", "pt_body", "pt_loc", "pt_coord", "pt_lo", "pt_hi")
+_WRAP_TABLES = (
+    "w_kind",
+    "w_body",
+    "w_R",
+    "w_t",
+    "w_first",
+    "w_last",
+    "w_radius",
+    "w_length",
+    "w_dims",
+    "w_axis",
+    "w_sign",
+)
+
+
+class PathSet:
+    """Several muscles' paths on one chain, evaluated in one compiled call (their tables
+    concatenated, :func:`thumbopt.model._path_kernel.evaluate_paths`)."""
+
+    def __init__(self, paths: tuple[MusclePath, ...]) -> None:
+        self.paths = tuple(paths)
+        if not self.paths:
+            raise ValueError("a PathSet needs at least one path")
+        self.chain = self.paths[0].chain
+
+        def offsets(sizes: list[int]) -> np.ndarray:
+            return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+        self.pt_off = offsets([m.P for m in self.paths])
+        self.w_off = offsets([len(m.wraps) for m in self.paths])
+        self.owner_off = offsets([m.M for m in self.paths])
+        self.tables = {
+            name: np.ascontiguousarray(np.concatenate([getattr(m, name) for m in self.paths]))
+            for name in _POINT_TABLES + _WRAP_TABLES
+        }
+        self.owner = np.ascontiguousarray(np.concatenate([m.owner for m in self.paths]))
+        n_moving = offsets([len(m.moving) for m in self.paths])
+        self.n_moving = int(n_moving[-1])
+        self.mov_index = np.ascontiguousarray(
+            np.concatenate(
+                [np.where(m.mov_index >= 0, m.mov_index + n_moving[k], -1) for k, m in enumerate(self.paths)]
+            )
+        )
+
+    def _moving(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        parts = [m._moving(q) for m in self.paths if m.moving]
+        if not parts:
+            N, nq = q.shape
+            return np.zeros((N, 0, 3)), np.zeros((N, 0, nq, 3))
+        return (
+            np.ascontiguousarray(np.concatenate([a for a, _ in parts], axis=1)),
+            np.ascontiguousarray(np.concatenate([b for _, b in parts], axis=1)),
+        )
+
+    def evaluate(self, pose: Pose, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(length_m (N, K), moment_arm_m (N, K, n_q), wrapped (N, W_total), passes (N, K)) of the
+        K paths at ``q`` (N, n_q) and its ``pose``; wrapped columns are each path's wraps in turn."""
         q = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=float)))
         N, nq = q.shape
-        W = len(self.wraps)
-        R = np.ascontiguousarray(np.stack([np.broadcast_to(pose.R[b], (N, 3, 3)) for b in self.bodies], axis=1))
-        p = np.ascontiguousarray(np.stack([np.broadcast_to(pose.p[b], (N, 3)) for b in self.bodies], axis=1))
+        R, p = pose.R_all, pose.p_all
+        if R is None or p is None:  # a pose made from dicts: stack its bodies in the chain's order
+            names = self.chain.body_index
+            R = np.stack([np.broadcast_to(pose.R[b], (N, 3, 3)) for b in names], axis=1)
+            p = np.stack([np.broadcast_to(pose.p[b], (N, 3)) for b in names], axis=1)
         loc, dloc = self._moving(q)
-        L = np.empty(N)
-        r = np.empty((N, nq))
-        wrapped = np.empty((N, W), dtype=np.bool_)
-        passes = np.empty(N, dtype=np.int64)
+        K_ = len(self.paths)
+        L = np.empty((N, K_))
+        r = np.empty((N, K_, nq))
+        wrapped = np.empty((N, int(self.w_off[-1])), dtype=np.bool_)
+        passes = np.empty((N, K_), dtype=np.int64)
+        t = self.tables
         _jit.first_call(
             "the muscle-path kernel",
-            K.evaluate_path,
-            R,
-            p,
+            K.evaluate_paths,
+            np.ascontiguousarray(R, dtype=float),
+            np.ascontiguousarray(p, dtype=float),
             np.ascontiguousarray(pose.axis, dtype=float),
             np.ascontiguousarray(pose.centre, dtype=float),
             q,
-            self.anc,
-            self.pt_kind,
-            self.pt_body,
-            self.pt_loc,
-            self.pt_coord,
-            self.pt_lo,
-            self.pt_hi,
+            self.chain.ancestor_table,
+            self.pt_off,
+            *(t[name] for name in _POINT_TABLES),
             self.mov_index,
             loc,
             dloc,
-            self.w_kind,
-            self.w_body,
-            self.w_R,
-            self.w_t,
-            self.w_first,
-            self.w_last,
-            self.w_radius,
-            self.w_length,
-            self.w_dims,
-            self.w_axis,
-            self.w_sign,
+            self.w_off,
+            *(t[name] for name in _WRAP_TABLES),
+            self.owner_off,
             self.owner,
             MAX_PASSES,
             ELLIPSOID_GRID,
@@ -185,4 +236,4 @@ class MusclePath:
             wrapped,
             passes,
         )
-        return PathResult(L, r, wrapped, int(passes.max(initial=0)))
+        return L, r, wrapped, passes

@@ -10,15 +10,22 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 
-def axis_angle(axis: ArrayLike, angle: ArrayLike) -> np.ndarray:
-    """Rotation matrices about unit ``axis`` (3,) by ``angle`` (...,) radians -> (..., 3, 3)."""
+def cross_matrices(axis: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """(K, K @ K) (3, 3) each: the cross-product matrix of ``axis`` (3,) made unit, and its square
+    (Rodrigues' formula, :func:`axis_angle`: R = I + sin(a) K + (1 - cos(a)) K^2)."""
     k = np.asarray(axis, dtype=float)
     k = k / np.linalg.norm(k)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return K, K @ K
+
+
+def axis_angle(axis: ArrayLike, angle: ArrayLike) -> np.ndarray:
+    """Rotation matrices about unit ``axis`` (3,) by ``angle`` (...,) radians -> (..., 3, 3)."""
+    K, KK = cross_matrices(axis)
     a = np.asarray(angle, dtype=float)
     c = np.cos(a)[..., None, None]
     s = np.sin(a)[..., None, None]
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    return np.eye(3) + s * K + (1.0 - c) * KK
 
 
 def body_fixed_xyz(angles: np.ndarray) -> np.ndarray:

@@ -28,10 +28,11 @@ from functools import cached_property
 
 import numpy as np
 
+from thumbopt import _jit
 from thumbopt.errors import InputError, ModelFormatError, NearSingularWarning
-from thumbopt.model import literature, spatial
+from thumbopt.model import _sample_kernel, literature, spatial
 from thumbopt.model.kinematics import Chain, Pose
-from thumbopt.model.paths import MusclePath
+from thumbopt.model.paths import MusclePath, PathSet
 from thumbopt.model.spec import THUMB_MUSCLES, ModelSpec
 
 #: Batches at least this large evaluate muscle paths in threads (THUMBOPT_THREADS, default: cores).
@@ -77,13 +78,28 @@ HOOD_ANGLES_DEG = {"alpha": 35.0, "gamma": 30.0, "theta": 15.0, "beta": 25.0}
 HOOD_ALIAS = {"ADD": "ADPo"}
 
 
+def _pose_rows(pose: Pose, a: int, b: int) -> tuple[Pose, int, int]:
+    """(the pose of samples a:b, a, b): views of its stacked arrays."""
+    assert pose.R_all is not None and pose.p_all is not None
+    sub = Pose(
+        {k: v[a:b] for k, v in pose.R.items()},
+        {k: v[a:b] for k, v in pose.p.items()},
+        pose.axis[a:b],
+        pose.centre[a:b],
+        pose.R_all[a:b],
+        pose.p_all[a:b],
+    )
+    return sub, a, b
+
+
 def hood_fractions(angles_deg: dict[str, float] = HOOD_ANGLES_DEG) -> dict[str, float]:
     a, g, t, b = (math.radians(angles_deg[k]) for k in ("alpha", "gamma", "theta", "beta"))
     return {"APB": math.sin(b) * math.cos(g) / math.sin(t + b), "ADPo": math.cos(a)}
 
 
-def extensor_hood(R: np.ndarray, muscles: tuple[str, ...], ip_row: int | None) -> np.ndarray:
-    """Copy of moment arms R (N, n_q, n_muscles) with the hood's IP moment arms added.
+def extensor_hood(R: np.ndarray, muscles: tuple[str, ...], ip_row: int | None, *, copy: bool = True) -> np.ndarray:
+    """Copy of moment arms R (N, n_q, n_muscles) with the hood's IP moment arms added (R itself,
+    changed in place, with ``copy=False``).
 
     The hood transmits a fixed fraction of APB and ADPo (and ADD, as its oblique head) tension
     to the EPL at the IP joint, so each gets ``fraction * r_IP(EPL)`` (EPL's IP moment arm, an
@@ -91,7 +107,8 @@ def extensor_hood(R: np.ndarray, muscles: tuple[str, ...], ip_row: int | None) -
     """
     if ip_row is None or "EPL" not in muscles:
         return R
-    R = np.array(R, copy=True)
+    if copy:
+        R = np.array(R, copy=True)
     epl = muscles.index("EPL")
     fractions = hood_fractions()
     for k, m in enumerate(muscles):
@@ -281,13 +298,31 @@ class ThumbModel:
         """(N, 6, n_q): (v; w) of the tip per unit q, expressed in the tip frame."""
         q = self._q(q)
         pose = pose or self.chain.pose(q)
-        tip = self.tip_position(q, pose)
-        Jv = np.swapaxes(self.chain.point_jacobian(pose, self.spec.tip_body, tip), -1, -2)  # (N, 3, n_q)
+        if pose.R_all is None or pose.p_all is None:
+            pose = self.chain.pose(q)
+        assert pose.R_all is not None and pose.p_all is not None
+        J = np.empty((q.shape[0], 6, self.n_q))
+        _jit.first_call(
+            "the model's kinematics",
+            _sample_kernel.tip_jacobian,
+            pose.R_all,
+            pose.p_all,
+            np.ascontiguousarray(pose.axis),
+            np.ascontiguousarray(pose.centre),
+            self.chain.body_index[self.spec.tip_body],
+            np.asarray(self.spec.tip_location_m, dtype=float),
+            np.ascontiguousarray(self.tip_frame),
+            self._tip_mask,
+            J,
+        )
+        return J
+
+    @cached_property
+    def _tip_mask(self) -> np.ndarray:
+        """(n_q,) 1.0 for the joints between the base and the tip body, else 0.0."""
         mask = np.zeros(self.n_q)
         mask[list(self.chain.ancestors[self.spec.tip_body])] = 1.0
-        Jw = np.swapaxes(pose.axis, -1, -2) * mask  # (N, 3, n_q)
-        Rt = np.swapaxes(self.tip_rotation(pose), -1, -2)
-        return np.concatenate([Rt @ Jv, Rt @ Jw], axis=1)
+        return mask
 
     def _selected_rows(self) -> list[int]:
         return [0, 1, 2] + [3 + "xyz".index(c) for c in self.torque_components]
@@ -297,8 +332,9 @@ class ThumbModel:
         return self.tip_jacobian(q, pose)[:, self._selected_rows(), :]
 
     def jacobian_condition(self, q: np.ndarray) -> np.ndarray:
-        """(N,) 1-norm condition number of J_s (inf where singular)."""
-        return self._inverse_and_condition(self.selected_jacobian(q))[1]
+        """(N,) 1-norm condition number of J_s^T (inf where singular)."""
+        Js = self.selected_jacobian(q)
+        return _wrench(Js, np.zeros(Js.shape[:2] + (0,)), math.inf)[2]
 
     # ------------------------------------------------------------------ moment arms
     def path_lengths(self, q: np.ndarray) -> dict[str, np.ndarray]:
@@ -307,20 +343,35 @@ class ThumbModel:
         pose = self.chain.pose(q)
         return {m: p.evaluate(pose, q).length_m for m, p in self.paths.items()}
 
+    @cached_property
+    def _path_set(self) -> PathSet | None:
+        """Every muscle path of the model, evaluated in one compiled call (None without paths)."""
+        return PathSet(tuple(self.paths.values())) if self.paths else None
+
     def geometric_moment_arms(self, q: np.ndarray, pose: Pose | None = None) -> np.ndarray:
-        """(N, n_q, n_muscles) -dL/dq of the paths (m); NaN columns for muscles without a path."""
+        """(N, n_q, n_muscles) -dL/dq of the paths (m); NaN columns for muscles without a path.
+
+        All paths in one compiled call (:class:`thumbopt.model.paths.PathSet`); batches of at
+        least :data:`PARALLEL_MIN_SAMPLES` postures are split over THUMBOPT_THREADS threads
+        (default: the cores; the compiled code releases the GIL; study workers run with 1)."""
         q = self._q(q)
         pose = pose or self.chain.pose(q)
-        R = np.full((q.shape[0], self.n_q, len(self.muscle_names)), np.nan)
-        work = [(k, m) for k, m in enumerate(self.muscle_names) if m in self.paths]
-        if q.shape[0] >= PARALLEL_MIN_SAMPLES and len(work) > 1:
-            # numpy releases the GIL in its array kernels: two threads use both cores.
-            with ThreadPoolExecutor(max_workers=_threads()) as pool:
-                results = list(pool.map(lambda km: self.paths[km[1]].evaluate(pose, q).moment_arm_m, work))
+        N = q.shape[0]
+        R = np.full((N, self.n_q, len(self.muscle_names)), np.nan)
+        paths = self._path_set
+        if paths is None:
+            return R
+        cols = [k for k, m in enumerate(self.muscle_names) if m in self.paths]
+        threads = _threads() if N >= PARALLEL_MIN_SAMPLES else 1
+        if threads > 1:
+            cuts = np.linspace(0, N, threads + 1).astype(int)
+            parts = [_pose_rows(pose, a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+            with ThreadPoolExecutor(max_workers=threads) as pool:
+                rs = list(pool.map(lambda ab: paths.evaluate(ab[0], q[ab[1] : ab[2]])[1], parts))
+            r = np.concatenate(rs, axis=0)
         else:
-            results = [self.paths[m].evaluate(pose, q).moment_arm_m for _, m in work]
-        for (k, _), r in zip(work, results, strict=True):
-            R[:, :, k] = r
+            r = paths.evaluate(pose, q)[1]
+        R[:, :, cols] = np.swapaxes(r, 1, 2)
         return R
 
     def literature_moment_arms(self, posture: str) -> tuple[np.ndarray, np.ndarray]:
@@ -385,25 +436,9 @@ class ThumbModel:
         return out
 
     # ------------------------------------------------------------------ forces
-    @staticmethod
-    def _inverse_and_condition(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Batched inverse of square A (N, n, n) and its 1-norm condition number (inf if singular)."""
-        with np.errstate(all="ignore"):
-            det_ok = np.abs(np.linalg.det(A)) > 0
-            inv = np.full(A.shape, np.nan)
-            if det_ok.any():
-                inv[det_ok] = np.linalg.inv(A[det_ok])
-            cond = np.abs(A).sum(axis=-2).max(axis=-1) * np.abs(inv).sum(axis=-2).max(axis=-1)
-        return inv, np.where(det_ok & np.isfinite(cond), cond, np.inf)
-
     def _solve(self, Js: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """(J_s^T)^-1 tau for each sample, NaN where J_s is near singular (with a warning)."""
-        inv, cond = self._inverse_and_condition(np.swapaxes(Js, -1, -2))
-        bad = ~(cond < self.singular_condition)
-        out = np.full(tau.shape, np.nan)
-        good = ~bad
-        if good.any():
-            out[good] = inv[good] @ tau[good]
+        out, bad = wrench_matrix(Js, tau, self.singular_condition)
         if bad.any():
             warnings.warn(
                 f"{int(bad.sum())} of {bad.size} postures have a near-singular tip Jacobian "
@@ -474,17 +509,30 @@ class ThumbModel:
         return out
 
 
+def _wrench(Js: np.ndarray, tau: np.ndarray, singular_condition: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(C, singular, condition) of :func:`thumbopt.model._sample_kernel.wrench` for Js (N, n, n)
+    and tau (N, n, m) (broadcast to it)."""
+    Js = np.ascontiguousarray(Js, dtype=float)
+    N, n = Js.shape[0], Js.shape[1]
+    tau = np.asarray(tau, dtype=float)
+    tau = np.ascontiguousarray(np.broadcast_to(tau, (N, n, tau.shape[-1])))
+    C = np.empty(tau.shape)
+    singular = np.empty(N, dtype=np.bool_)
+    condition = np.empty(N)
+    _jit.first_call(
+        "the wrench matrix", _sample_kernel.wrench, Js, tau, float(singular_condition), C, singular, condition
+    )
+    return C, singular, condition
+
+
 def wrench_matrix(Js: np.ndarray, tau: np.ndarray, singular_condition: float = 1e8) -> tuple[np.ndarray, np.ndarray]:
     """``((J_s^T)^-1 tau, singular)`` batched: tau (N, n, m) joint torques per unit of each column
-    (e.g. R diag(F_max)); rows of near-singular J_s (1-norm condition above the threshold) are
-    NaN and flagged in ``singular`` (N,). No warning: callers report the flags."""
-    inv, cond = ThumbModel._inverse_and_condition(np.swapaxes(Js, -1, -2))
-    singular = ~(cond < singular_condition)
-    out = np.full(np.shape(tau), np.nan)
-    good = ~singular
-    if good.any():
-        out[good] = inv[good] @ np.asarray(tau)[good]
-    return out, singular
+    (e.g. R diag(F_max)); rows of near-singular J_s (1-norm condition number of J_s^T,
+    ``||J_s^T||_1 ||J_s^-T||_1``, not below the threshold, or J_s singular) are NaN and flagged
+    in ``singular`` (N,). No warning: callers report the flags. Compiled, one LU with partial
+    pivoting per sample (:func:`thumbopt.model._sample_kernel.wrench`)."""
+    C, singular, _ = _wrench(Js, tau, singular_condition)
+    return C, singular
 
 
 # ====================================================================== anatomical signs

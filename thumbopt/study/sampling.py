@@ -201,20 +201,29 @@ def _draw(rng: np.random.Generator, shape, distribution: str) -> np.ndarray:
 def _truncated_variates(rng, mean, sd, lo, hi, N, distribution, truncation) -> tuple[np.ndarray, int]:
     """Standard variates z (N, k) such that mean + sd * z lies in [lo, hi] (redrawn unless
     ``truncation == "clip"``); returns z and the redraw count. A mean outside its range gives up
-    after :data:`MAX_REDRAWS` rounds (the mapping then clips)."""
+    after :data:`MAX_REDRAWS` rounds (the mapping then clips).
+
+    Each round draws one value for every entry still out of range, in row-major order (the
+    stream's order); only those entries are looked at again."""
     z = _draw(rng, (N, len(mean)), distribution)
-    redrawn = 0
     if truncation == "clip":
         return z, 0
+    k = len(mean)
+    mean, sd = np.broadcast_to(mean, (k,)), np.broadcast_to(sd, (k,))
+    lo, hi = np.broadcast_to(lo, (k,)), np.broadcast_to(hi, (k,))
     x = mean + sd * z
+    at = np.flatnonzero((x < lo) | (x > hi))
+    redrawn = 0
+    flat = z.reshape(-1)
     for _ in range(MAX_REDRAWS):
-        bad = (x < lo) | (x > hi)
-        if not bad.any():
+        if at.size == 0:
             break
-        n = int(bad.sum())
-        redrawn += n
-        z[bad] = _draw(rng, n, distribution)
-        x[bad] = np.broadcast_to(mean, x.shape)[bad] + np.broadcast_to(sd, x.shape)[bad] * z[bad]
+        redrawn += at.size
+        new = _draw(rng, at.size, distribution)
+        flat[at] = new
+        col = at % k
+        xn = mean[col] + sd[col] * new
+        at = at[(xn < lo[col]) | (xn > hi[col])]
     return z, redrawn
 
 
@@ -374,17 +383,21 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
     notes["joint_angle_truncation"] = dists.truncation
 
     # ---------------------------------------------------------------- moment arms (anatomical, 5 DOFs)
-    z_r = v.moment_arms * dists.moment_arm_scale
+    z_r = v.moment_arms if dists.moment_arm_scale == 1.0 else v.moment_arms * dists.moment_arm_scale
     lit_mean, lit_sd = dists.moment_arm_mean_m, dists.moment_arm_sd_m
+    R5 = lit_sd[None] * z_r  # the SD x draw part; + the literature mean or the model's moment arm below
+    pose = None
     if cell.moment_arms == "literature":
-        R5 = lit_mean[None] + lit_sd[None] * z_r
+        R5 += lit_mean[None]
     else:
         model_h = model if model.muscle_names == muscles else ThumbModel(model.spec, muscles=muscles)
         with timing.phase("moment_arms"):
-            Rh = model_h.moment_arms(q_h, posture=posture, extensor_hood=False) * sign_h[None, :, None]  # anatomical
-        R5 = lit_mean[None] + lit_sd[None] * z_r  # MP abduction (absent in Holzbaur) stays literature
-        for j, d in enumerate(h_dofs):
-            R5[:, ANAT_INDEX[d]] = Rh[:, j] + lit_sd[None, ANAT_INDEX[d]] * z_r[:, ANAT_INDEX[d]]
+            pose = model_h.pose(q_h)
+            Rh = model_h.moment_arms(q_h, posture=posture, extensor_hood=False, pose=pose)
+            Rh *= sign_h[None, :, None]  # anatomical
+        rows_h = {ANAT_INDEX[d]: j for j, d in enumerate(h_dofs)}
+        for i in range(R5.shape[1]):  # MP abduction (absent in Holzbaur) stays literature
+            R5[:, i] += Rh[:, rows_h[i]] if i in rows_h else lit_mean[None, i]
         notes["model_moment_arms_from_table"] = [m for m in muscles if m not in model_h.paths]
 
     # ---------------------------------------------------------------- PCSA and maximal forces
@@ -402,10 +415,11 @@ def samples_from_variates(dists: TaskDistributions, v: BaseVariates, model: Thum
     # ---------------------------------------------------------------- kinematics and C
     c_start = timing.clock()
     if cell.kinematics == "experimental":
-        R = np.stack([R5[:, ANAT_INDEX[d]] for d in h_dofs], axis=1) * sign_h[None, :, None]
+        R = R5[:, [ANAT_INDEX[d] for d in h_dofs]]
+        R *= sign_h[None, :, None]
         ip_row = model.ip_index
-        R = _with_hood(extensor_hood(R, muscles, ip_row), dists, v, ip_row)
-        Js = model.selected_jacobian(q)
+        R = _with_hood(extensor_hood(R, muscles, ip_row, copy=False), dists, v, ip_row)
+        Js = model.selected_jacobian(q, pose if cell.moment_arms == "model" and model_h is model else None)
         out_names = model.output_names
         bones = None
     else:
