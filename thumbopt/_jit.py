@@ -3,7 +3,9 @@ first-compile notice, threads.
 
 Every numba module of thumbopt (the LP kernel ``thumbopt.solvers.batched_simplex.kernel``, the
 certificate loop in ``thumbopt.solvers.certificate``, the QP kernel
-``thumbopt.solvers.batched_qp._kernel``, the feasible-set kernel ``thumbopt.forcesets._kernel``)
+``thumbopt.solvers.batched_qp._kernel``, the feasible-set kernel ``thumbopt.forcesets._kernel``,
+the model core's muscle-path and per-sample kernels ``thumbopt.model._path_kernel`` and
+``thumbopt.model._sample_kernel``)
 compiles through this module, so that all of them share one cache choice and one notice:
 
 - **Cache.** Functions are compiled with ``cache=True``: the machine code is written once and
