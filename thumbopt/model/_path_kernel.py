@@ -488,148 +488,8 @@ def _stable_order(keys, order, M):
         order[j + 1] = v
 
 
-@njit(**_OPTS)
-def evaluate_path(
-    R,
-    p,
-    axis,
-    centre,
-    q,
-    anc,
-    pt_kind,
-    pt_body,
-    pt_loc,
-    pt_coord,
-    pt_lo,
-    pt_hi,
-    mov_index,
-    mov_loc,
-    mov_dloc,
-    w_kind,
-    w_body,
-    w_R,
-    w_t,
-    w_first,
-    w_last,
-    w_radius,
-    w_length,
-    w_dims,
-    w_axis,
-    w_sign,
-    owner,
-    max_passes,
-    grid,
-    refine,
-    L,
-    r,
-    wrapped,
-    passes,
-):
-    """Length L (N,), moment arms r (N, nq) (``-dL/dq``), wrapped (N, W) and passes (N,) of one
-    muscle's path at N postures (:class:`thumbopt.model.paths.MusclePath` has the method).
-
-    Pose: R (N, B, 3, 3), p (N, B, 3) of the chain's bodies; axis, centre (N, nq, 3); q (N, nq);
-    anc (B, nq): joints between the base and each body. Points (P): kind, body, location (P, 3),
-    the coordinate and range of a conditional point, the moving points' locations and their
-    derivatives (N, P_m, 3), (N, P_m, nq, 3) by ``mov_index`` (-1 for the others). Wraps (W): kind,
-    body, rotation (W, 3, 3) and translation (W, 3) in the body, first and last point index of
-    the range, radius, length, dimensions (W, 3), quadrant axis (-1: all) and sign. owner (M,):
-    the wrap of each node (-1 for an original point), M = P + 2 W.
-    """
-    N, nq = q.shape
-    P = pt_kind.shape[0]
-    W = w_kind.shape[0]
-    M = P + 2 * W
-    pos = np.empty((M, 3))
-    jac = np.empty((M, nq, 3))
-    active = np.empty(M, dtype=np.bool_)
-    key = np.empty(M)
-    surface = np.empty(max(W, 1))
-    stale = np.empty(max(W, 1), dtype=np.bool_)
-    k0 = np.empty(max(W, 1))
-    k1 = np.empty(max(W, 1))
-    Rw = np.empty((max(W, 1), 3, 3))
-    pw = np.empty((max(W, 1), 3))
-    kk = np.empty(M)
-    order = np.empty(M, dtype=np.int64)
-    valid = np.empty(M, dtype=np.bool_)
-    ls = np.empty((M + 1, 3))
-    cand_gw = np.empty(M, dtype=np.int64)
-    x = np.empty(3)
-    a = np.empty(3)
-    b = np.empty(3)
-    ta = np.empty(3)
-    tb = np.empty(3)
-    best1 = np.empty(3)
-    best2 = np.empty(3)
-    before = np.empty(6)
-    work = np.empty((12, 3))
-    c = np.empty((M, 3))
-    _evaluate_path(
-        R,
-        p,
-        axis,
-        centre,
-        q,
-        anc,
-        pt_kind,
-        pt_body,
-        pt_loc,
-        pt_coord,
-        pt_lo,
-        pt_hi,
-        mov_index,
-        mov_loc,
-        mov_dloc,
-        w_kind,
-        w_body,
-        w_R,
-        w_t,
-        w_first,
-        w_last,
-        w_radius,
-        w_length,
-        w_dims,
-        w_axis,
-        w_sign,
-        owner,
-        max_passes,
-        grid,
-        refine,
-        L,
-        r,
-        wrapped,
-        passes,
-        pos,
-        jac,
-        active,
-        key,
-        surface,
-        stale,
-        k0,
-        k1,
-        Rw,
-        pw,
-        kk,
-        order,
-        valid,
-        ls,
-        cand_gw,
-        x,
-        a,
-        b,
-        ta,
-        tb,
-        best1,
-        best2,
-        before,
-        work,
-        c,
-    )
-
-
 @njit(nrt=False, **_OPTS)
-def _evaluate_path(
+def evaluate_path(
     R,
     p,
     axis,
@@ -690,7 +550,19 @@ def _evaluate_path(
     work,
     c,
 ):
-    """:func:`evaluate_path` with its work arrays given (compiled without reference counting)."""
+    """Length L (N,), moment arms r (N, nq) (``-dL/dq``), wrapped (N, W) and passes (N,) of one
+    muscle's path at N postures (:class:`thumbopt.model.paths.MusclePath` has the method).
+
+    Pose: R (N, B, 3, 3), p (N, B, 3) of the chain's bodies; axis, centre (N, nq, 3); q (N, nq);
+    anc (B, nq): joints between the base and each body. Points (P): kind, body, location (P, 3),
+    the coordinate and range of a conditional point, the moving points' locations and their
+    derivatives (N, P_m, 3), (N, P_m, nq, 3) by ``mov_index`` (-1 for the others). Wraps (W): kind,
+    body, rotation (W, 3, 3) and translation (W, 3) in the body, first and last point index of
+    the range, radius, length, dimensions (W, 3), quadrant axis (-1: all) and sign. owner (M,):
+    the wrap of each node (-1 for an original point), M = P + 2 W. The rest: work arrays
+    (:func:`evaluate_paths` makes them); nothing here allocates, and it is compiled without
+    reference counting.
+    """
     N, nq = q.shape
     P = pt_kind.shape[0]
     W = w_kind.shape[0]
@@ -1006,10 +878,39 @@ def evaluate_paths(
     ``mov_index`` into the concatenated moving points). Writes L (N, K), r (N, K, nq), wrapped
     (N, W_total) and passes (N, K)."""
     K = pt_off.shape[0] - 1
+    nq = q.shape[1]
     for k in range(K):
-        a, b = pt_off[k], pt_off[k + 1]
-        c, d = w_off[k], w_off[k + 1]
-        e, f = owner_off[k], owner_off[k + 1]
+        p0, p1 = pt_off[k], pt_off[k + 1]
+        w0, w1 = w_off[k], w_off[k + 1]
+        o0, o1 = owner_off[k], owner_off[k + 1]
+        P = p1 - p0
+        W = w1 - w0
+        M = P + 2 * W
+        pos = np.empty((M, 3))
+        jac = np.empty((M, nq, 3))
+        active = np.empty(M, dtype=np.bool_)
+        key = np.empty(M)
+        surface = np.empty(max(W, 1))
+        stale = np.empty(max(W, 1), dtype=np.bool_)
+        k0 = np.empty(max(W, 1))
+        k1 = np.empty(max(W, 1))
+        Rw = np.empty((max(W, 1), 3, 3))
+        pw = np.empty((max(W, 1), 3))
+        kk = np.empty(M)
+        order = np.empty(M, dtype=np.int64)
+        valid = np.empty(M, dtype=np.bool_)
+        ls = np.empty((M + 1, 3))
+        cand_gw = np.empty(M, dtype=np.int64)
+        x = np.empty(3)
+        a = np.empty(3)
+        b = np.empty(3)
+        ta = np.empty(3)
+        tb = np.empty(3)
+        best1 = np.empty(3)
+        best2 = np.empty(3)
+        before = np.empty(6)
+        work = np.empty((12, 3))
+        c = np.empty((M, 3))
         evaluate_path(
             R,
             p,
@@ -1017,32 +918,57 @@ def evaluate_paths(
             centre,
             q,
             anc,
-            pt_kind[a:b],
-            pt_body[a:b],
-            pt_loc[a:b],
-            pt_coord[a:b],
-            pt_lo[a:b],
-            pt_hi[a:b],
-            mov_index[a:b],
+            pt_kind[p0:p1],
+            pt_body[p0:p1],
+            pt_loc[p0:p1],
+            pt_coord[p0:p1],
+            pt_lo[p0:p1],
+            pt_hi[p0:p1],
+            mov_index[p0:p1],
             mov_loc,
             mov_dloc,
-            w_kind[c:d],
-            w_body[c:d],
-            w_R[c:d],
-            w_t[c:d],
-            w_first[c:d],
-            w_last[c:d],
-            w_radius[c:d],
-            w_length[c:d],
-            w_dims[c:d],
-            w_axis[c:d],
-            w_sign[c:d],
-            owner[e:f],
+            w_kind[w0:w1],
+            w_body[w0:w1],
+            w_R[w0:w1],
+            w_t[w0:w1],
+            w_first[w0:w1],
+            w_last[w0:w1],
+            w_radius[w0:w1],
+            w_length[w0:w1],
+            w_dims[w0:w1],
+            w_axis[w0:w1],
+            w_sign[w0:w1],
+            owner[o0:o1],
             max_passes,
             grid,
             refine,
             L[:, k],
             r[:, k, :],
-            wrapped[:, c:d],
+            wrapped[:, w0:w1],
             passes[:, k],
+            pos,
+            jac,
+            active,
+            key,
+            surface,
+            stale,
+            k0,
+            k1,
+            Rw,
+            pw,
+            kk,
+            order,
+            valid,
+            ls,
+            cand_gw,
+            x,
+            a,
+            b,
+            ta,
+            tb,
+            best1,
+            best2,
+            before,
+            work,
+            c,
         )
