@@ -105,6 +105,9 @@ def test_all_paths_in_one_call_equal_each_path_alone(monkeypatch, threads):
     for k, name in enumerate(model.muscle_names):
         want = ReferencePath(by[name], model.chain, model.spec).evaluate(pose, Q).moment_arm_m
         assert np.all(close(R[:, :, k], want, np.abs(want).max())), name
+        # a pose made of dicts only (no stacked arrays) is stacked for the kernel
+        alone = model.paths[name].evaluate(pose, Q).moment_arm_m
+        assert np.all(close(alone, want, np.abs(want).max())), name
 
 
 def test_wrench_and_conditions_of_special_matrices():
