@@ -31,7 +31,7 @@ from thumbopt.problems.data import TaskData
 from thumbopt.problems.evaluate import constraint_violations, evaluate
 from thumbopt.problems.lowering import Lowered
 from thumbopt.solvers.base import SolutionBatch, StandardLP, lp_certificate
-from thumbopt.solvers.contract import ActivationAnswer, LPAnswer, QPAnswer
+from thumbopt.solvers.contract import ActivationAnswer, LPAnswer, QPAnswer, status_words
 from thumbopt.solvers.qp import StandardQP, qp_certificate, reconstruct_multipliers
 
 #: Statuses whose primal point is reported (and certified); others get NaN rows.
@@ -43,6 +43,14 @@ def _shape(name: str, a, shape: tuple[int, ...], solver: str) -> np.ndarray:
     if arr.shape != shape:
         raise SolverError(f"backend {solver!r} returned {name} of shape {arr.shape}, expected {shape}")
     return arr
+
+
+def _has_point(status: np.ndarray) -> np.ndarray:
+    """(N,) bool: the status words in :data:`HAS_POINT` (one comparison when every row has the
+    first row's word, as when a whole batch is optimal)."""
+    if status.size and bool((status == status[0]).all()):
+        return np.full(status.shape, str(status[0]) in HAS_POINT)
+    return np.isin(status, HAS_POINT)
 
 
 def _batch(
@@ -58,18 +66,20 @@ def _batch(
     warnings,
     fallbacks,
 ) -> SolutionBatch:
-    status = np.asarray(status, dtype=object).astype(str)
-    has = np.isin(status, HAS_POINT) & np.isfinite(activations).all(axis=1)
-    a = np.where(has[:, None], activations, np.nan)
+    status = status_words(status, data.N)
+    has = _has_point(status) & np.isfinite(activations).all(axis=1)
+    every = bool(has.all())  # (then the arrays are kept as they are: no copies)
+    a = np.asarray(activations, dtype=float) if every else np.where(has[:, None], activations, np.nan)
     with np.errstate(invalid="ignore", over="ignore"):
         wrench = np.einsum("nkm,nm->nk", data.C, a)
-    primal, dual, gap = (np.array(c, dtype=float, copy=True) for c in certificate)
-    for arr in (primal, dual, gap):
-        arr[~has] = np.inf
+    primal, dual, gap = (np.asarray(c, dtype=float) if every else np.array(c, dtype=float) for c in certificate)
+    if not every:
+        for arr in (primal, dual, gap):
+            arr[~has] = np.inf
     return SolutionBatch(
         solver=solver,
         status=status,
-        objective=np.where(has, objective, np.nan),
+        objective=np.asarray(objective, dtype=float) if every else np.where(has, objective, np.nan),
         activations=a,
         force_N=wrench[:, :3],
         torque_Nm=wrench[:, 3:],
@@ -141,7 +151,7 @@ def from_activations(
         nan = np.full(data.N, np.nan)
         return _batch(problem, data, a, objective, (primal, nan, nan), **common)
     lw = problem.lowered(data)
-    has = np.isin(answer.status, HAS_POINT) & np.isfinite(a).all(axis=1)
+    has = _has_point(answer.status) & np.isfinite(a).all(axis=1)
     x = np.full((data.N, lw.n), np.nan)
     if has.any():
         x[has] = lw.complete_x(a[has]) if lw.n > problem.shape.n_muscles else a[has]

@@ -70,13 +70,21 @@ def _batch_array(a, N: int, what: str, dtype=float) -> np.ndarray:
     return arr
 
 
+def status_words(status, N: int, what: str = "status") -> np.ndarray:
+    """(N,) status words as a numpy str array (a scalar is broadcast): a str array of that shape
+    is kept as it is (no copy); anything else (a list, objects, bytes) goes through ``str``."""
+    if isinstance(status, np.ndarray) and status.dtype.kind == "U" and status.shape == (N,):
+        return status
+    return _batch_array(status, N, what, object).astype(str)
+
+
 def _normalize(answer, first: str) -> None:
     """Arrays of an answer as float arrays; status (N,) words and seconds (N,) (a scalar is
     broadcast) over the N rows of its first field; warnings a tuple."""
     lead = np.asarray(getattr(answer, first), dtype=float)
     object.__setattr__(answer, first, lead)
     N, name = lead.shape[0], type(answer).__name__
-    object.__setattr__(answer, "status", _batch_array(answer.status, N, f"{name}.status", object).astype(str))
+    object.__setattr__(answer, "status", status_words(answer.status, N, f"{name}.status"))
     object.__setattr__(answer, "seconds", _batch_array(answer.seconds, N, f"{name}.seconds"))
     object.__setattr__(answer, "warnings", tuple(answer.warnings))
 

@@ -111,11 +111,32 @@ def _words(words) -> pa.Array:
     return pa.Array.from_buffers(pa.string(), len(data), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(data))])
 
 
+def word_codes(values) -> tuple[list[str], np.ndarray]:
+    """``(words, codes)`` of a (rows,) array of words: the distinct words, sorted (as
+    ``np.unique``), and each row's index into them (int32). Made for columns where one word is
+    most rows (statuses: all ``optimal`` but a few): one comparison with the first row's word,
+    and ``np.unique`` only of the rows that differ from it."""
+    values = np.asarray(values)
+    if values.dtype.kind != "U":
+        values = values.astype(str)
+    values = values.ravel()
+    if not values.size:
+        return [], np.zeros(0, dtype=np.int32)
+    first = values[0]
+    other = np.flatnonzero(values != first)
+    if not other.size:
+        return [str(first)], np.zeros(values.size, dtype=np.int32)
+    words = np.unique(np.concatenate([values[:1], values[other]]))
+    codes = np.full(values.size, int(np.searchsorted(words, first)), dtype=np.int32)
+    codes[other] = np.searchsorted(words, values[other])
+    return words.tolist(), codes
+
+
 def _strings(values) -> pa.Array:
     """A pyarrow string array of ``values`` (a numpy array of str, or a list), through the codes of
     its distinct words (far faster than a Python list of strings, and without pandas)."""
-    words, codes = np.unique(np.asarray(values, dtype=str), return_inverse=True)
-    return _words(words.tolist()).take(_numbers(codes.astype(np.int32).ravel()))
+    words, codes = word_codes(values)
+    return _words(words).take(_numbers(codes))
 
 
 def _repeated(word: str, n: int) -> pa.Array:
@@ -190,7 +211,8 @@ def task_metadata(res: TaskResult) -> dict[str, Any]:
     primary = res.method(res.primary)
     methods = {}
     for m in res.methods:
-        names, counts = np.unique(m.status, return_counts=True)
+        names, codes = word_codes(m.status)
+        counts = np.bincount(codes, minlength=len(names))
         methods[m.label] = {
             "problem": m.problem,
             "solver": m.solver,
