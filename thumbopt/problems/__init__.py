@@ -20,7 +20,14 @@ from thumbopt.problems.expr import QUANTITIES, Node, parse_expression
 from thumbopt.problems.functions import FUNCTIONS, Function
 from thumbopt.problems.shape import ProblemShape
 from thumbopt.problems.solve import DEFAULT_SOLVER, reference_solver, resolve_targets, solve, unsupported_reason
-from thumbopt.problems.spec import FixedTarget, FractionOfMax, ProblemSpec, load_spec, spec_from_mapping
+from thumbopt.problems.spec import (
+    FixedTarget,
+    FractionOfMax,
+    ProblemSpec,
+    load_spec,
+    load_spec_cached,
+    spec_from_mapping,
+)
 from thumbopt.problems.tasks import (
     MaxForce,
     MaxForceFreeTorque,
@@ -52,6 +59,7 @@ __all__ = [
     "FractionOfMax",
     "ProblemSpec",
     "load_spec",
+    "load_spec_cached",
     "spec_from_mapping",
     "MaxForce",
     "MaxForceFreeTorque",

@@ -29,8 +29,11 @@ TOML layout::
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 import re
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -210,6 +213,51 @@ def load_spec(
     )
     if parameters:
         spec = spec.with_parameters(**parameters)
+    return spec
+
+
+#: Specs read by :func:`load_spec_cached`: (path as given, absolute path) -> (spec, the sha256 of
+#: every file it was read from: its own and its fraction targets' references).
+_LOADED: dict[tuple[str, str], tuple[ProblemSpec, tuple[tuple[str, bytes], ...]]] = {}
+_LOADED_LOCK = threading.Lock()
+_LOADED_MAX = 64
+
+
+def _spec_files(spec: ProblemSpec) -> list[str]:
+    """The files ``spec`` was read from: its own, then its references' (recursively)."""
+    out = [spec.file] if spec.file else []
+    for _name, target in spec.targets:
+        if isinstance(target, FractionOfMax):
+            out += [f for f in _spec_files(target.reference) if f not in out]
+    return out
+
+
+def _digests(files) -> tuple[tuple[str, bytes], ...] | None:
+    """(file, sha256 of its bytes) for each file; None when one cannot be read."""
+    try:
+        return tuple((f, hashlib.sha256(Path(f).read_bytes()).digest()) for f in files)
+    except OSError:
+        return None
+
+
+def load_spec_cached(path: str | Path) -> ProblemSpec:
+    """:func:`load_spec` of ``path``, read once per process while its content stays the same: a
+    later call returns the spec read before if that file and every problem file it references
+    (fraction targets) still have the same sha256, and reads the file again otherwise (the
+    study's tasks ask for their problem specs in every task). Raises what :func:`load_spec` raises."""
+    key = (str(path), os.path.abspath(path))
+    with _LOADED_LOCK:
+        hit = _LOADED.get(key)
+    if hit is not None and _digests(f for f, _d in hit[1]) == hit[1]:
+        return hit[0]
+    before = _digests([str(Path(path))])
+    spec = load_spec(path)
+    digests = _digests(_spec_files(spec))
+    if digests is not None and before is not None and digests[:1] == before:  # (not changed while read)
+        with _LOADED_LOCK:
+            if len(_LOADED) >= _LOADED_MAX:
+                _LOADED.pop(next(iter(_LOADED)))
+            _LOADED[key] = (spec, digests)
     return spec
 
 

@@ -245,9 +245,9 @@ class MethodPlan:
 
 
 def _problem_spec(path: str):
-    from thumbopt.problems import load_spec
+    from thumbopt.problems import load_spec_cached
 
-    return load_spec(path)
+    return load_spec_cached(path)  # (read again only when the file changed: every task asks)
 
 
 def method_plan(

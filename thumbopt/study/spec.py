@@ -162,11 +162,11 @@ class StudySpec:
         (``problem`` and ``solver`` are the first method's in a ``[[methods]]`` spec)."""
         if self.methods:
             return self.methods
-        from thumbopt.problems import load_spec
+        from thumbopt.problems import load_spec_cached
 
         return (
             Method(
-                default_label(load_spec(self.problem).name, self.solver),
+                default_label(load_spec_cached(self.problem).name, self.solver),
                 self.problem,
                 self.solver,
                 key="--solver" if "solver" in self.overridden else "",
