@@ -274,8 +274,11 @@ class Lowered:
     def standard_lp(self) -> StandardLP:
         """maximize c.x s.t. G x <= h, lb <= x <= ub: the inequality rows, then each equality row
         as ``a.x <= b`` and, after all of them, ``-a.x <= -b`` (LP specs only: P is None)."""
-        G = np.concatenate([self.G, self.A, -self.A], axis=1)
-        h = np.concatenate([self.h, self.b, -self.b], axis=1)
+        if self.A.shape[1]:
+            G = np.concatenate([self.G, self.A, -self.A], axis=1)
+            h = np.concatenate([self.h, self.b, -self.b], axis=1)
+        else:  # no equality rows: the inequality rows themselves (not copied)
+            G, h = self.G, self.h
         return StandardLP(c=-self.q, G=G, h=h, lb=self.lb, ub=self.ub)
 
     def standard_qp(self) -> StandardQP:
@@ -385,6 +388,11 @@ def _factor(p: Poly, feat: _Features, n: int) -> tuple[Poly, Poly, Poly, Poly]:
     )
 
 
+#: :meth:`_Evaluator.run` evaluates the weights once per run of equal samples when the runs are
+#: at most this fraction of the samples (a study's batch of D directions has D runs).
+MAX_RUN_FRACTION = 1 / 16
+
+
 class _Evaluator:
     """Evaluates polynomials on feature rows: the monomials once, then each output entry as a
     weighted sum of its monomials. With ``factor`` = (features, n), the polynomials numbered in
@@ -447,6 +455,8 @@ class _Evaluator:
         self.deg2 = np.array([j for j, d in enumerate(deg) if d == 2], dtype=int)
         self.deg2_f = np.array([self.monos[j] for j in self.deg2], dtype=int).reshape(-1, 2)
         self.higher = [j for j, d in enumerate(deg) if d > 2]
+        #: the feature ids the monomials read (the samples of a run agree on these)
+        self.mono_features = np.array(sorted({i for m in self.monos for i in m}), dtype=int)
 
     @property
     def used(self) -> set[int]:
@@ -460,31 +470,75 @@ class _Evaluator:
                     out |= set(range(*self.blocks[name]))
         return out
 
+    def runs(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(starts, counts)`` of the runs of consecutive samples whose monomials read the same
+        feature values (a study's batch: one run per direction), or None when there are more than
+        :data:`MAX_RUN_FRACTION` of the samples (then every sample is evaluated)."""
+        N = rows.shape[1]
+        if N < 2:
+            return None
+        f = rows[self.mono_features]
+        change = np.flatnonzero((f[:, 1:] != f[:, :-1]).any(axis=0)) + 1
+        if change.size + 1 > MAX_RUN_FRACTION * N:
+            return None
+        starts = np.concatenate([[0], change])
+        return starts, np.diff(np.append(starts, N))
+
     def run(self, rows: np.ndarray, data=None) -> list[np.ndarray]:
         """The polynomials' values, each (N, *shape), on the (n_features, N) ``rows`` (and the
-        batch ``data`` for its C when polynomials were factored)."""
+        batch ``data`` for its C when polynomials were factored).
+
+        Where the samples come in runs of equal weights (:meth:`runs`), each run's values are
+        evaluated once and repeated over its samples, and each run's weights multiply its
+        samples' C in one broadcast product (the same numbers, without an (N, m, n_out) array of
+        weights)."""
         N = rows.shape[1]
-        res = self._run(rows)
+        runs = self.runs(rows)
+        if runs is None:
+            res = self._run(rows)
+
+            def expand(v: np.ndarray) -> np.ndarray:
+                return v
+
+            def times_C(w: np.ndarray) -> np.ndarray:
+                return np.matmul(w, data.C)
+
+        else:
+            starts, counts = runs
+            res = self._run(rows[:, starts])
+            bounds = np.append(starts, N)
+
+            def expand(v: np.ndarray) -> np.ndarray:
+                return np.repeat(v, counts, axis=0)
+
+            def times_C(w: np.ndarray) -> np.ndarray:
+                C = data.C
+                out = np.empty((N, w.shape[1], C.shape[2]))
+                for r in range(len(counts)):
+                    a, b = int(bounds[r]), int(bounds[r + 1])
+                    np.matmul(w[r], C[a:b], out=out[a:b])
+                return out
+
         out: list[np.ndarray] = []
         for i in range(self.n_out):
             split = self.splits[i] if self.splits else None
             base = res[i]
             if split is None:
-                out.append(np.zeros((N, *self.shapes[i])) if base is None else base)
+                out.append(np.zeros((N, *self.shapes[i])) if base is None else expand(base))
                 continue
             _i, lc, lm, ls = split
             terms = []
             # (the weight polynomials were added only with terms: their values are not None)
             if lc >= 0:
-                terms.append(np.matmul(np.asarray(res[lc]), data.C))
+                terms.append(times_C(np.asarray(res[lc])))
             for at, name in ((lm, "max_force_N"), (ls, "stress")):
                 if at >= 0:
                     a, b = self.blocks[name]
-                    terms.append(np.asarray(res[at]) * rows[a:b].T[:, None, :])
+                    terms.append(expand(np.asarray(res[at])) * rows[a:b].T[:, None, :])
             if base is None and len(terms) == 1 and self.shapes[i][1] == self.n_act:
                 out.append(terms[0])  # the product itself: no zero fill
                 continue
-            full = np.zeros((N, *self.shapes[i])) if base is None else base
+            full = np.zeros((N, *self.shapes[i])) if base is None else expand(base)
             for t in terms:
                 full[:, :, : self.n_act] += t
             out.append(full)
