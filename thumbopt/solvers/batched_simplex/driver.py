@@ -110,16 +110,18 @@ def solve_standard_lp(
     opts = (method == "primal", max_iter, int(bland_after), refine)
     k = max(1, min(workers, _jit.max_threads(), len(chunks)))
     if k == 1:
-        _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol)
+        again = _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol)
     else:  # the kernel releases the GIL, and numpy does in the certificate's array operations
         from concurrent.futures import ThreadPoolExecutor
 
-        _solve_chunks(lp, ans, data, opts, chunks[:1], chunk_size, tol)  # (loads or compiles the kernel once)
+        again = _solve_chunks(lp, ans, data, opts, chunks[:1], chunk_size, tol)  # (loads or compiles the kernel once)
         per = -(-(len(chunks) - 1) // k)
         parts = [chunks[1 + i * per : 1 + (i + 1) * per] for i in range(k)]
         with ThreadPoolExecutor(max_workers=k) as pool:
             for f in [pool.submit(_solve_chunks, lp, ans, data, opts, part, chunk_size, tol) for part in parts]:
-                f.result()
+                again = np.concatenate([again, f.result()])
+    if again.size:  # (timed as kernel and certificate by the call itself)
+        _solve_again_refined(lp, ans, np.sort(again), opts, tol, None, None)
     ans.words()
     bad = np.flatnonzero(~ans.certified & (ans.code != kernel.BAD_DATA))  # (bad data is not attempted)
     if bad.size and fallback:
@@ -148,12 +150,17 @@ def _solve_chunks(
     tol: float,
     timings: dict[str, float] | None = None,
     rows: np.ndarray | None = None,
-) -> None:
+) -> np.ndarray:
     """Solve and certify the chunks ``[(a, b), ...]`` of the batch, one after the other (the
     certificate reads each chunk's data while they are still in cache). With ``timings``, the
     seconds spent in the kernel and in the certificate are added to its ``"kernel"`` and
     ``"certificate"`` entries. ``rows``: the positions of this batch's LPs in the batch the caller
-    of :func:`solve_standard_lp` gave (None: the same; the test hook is told them)."""
+    of :func:`solve_standard_lp` gave (None: the same; the test hook is told them).
+
+    Returns the LPs (positions in this batch) to solve again refined (``refine="auto"``: the
+    optima whose tableau values are not well inside the certificate), which the caller solves
+    together (:func:`_solve_again_refined`: one sub-batch for the whole batch, not one per chunk;
+    each LP's answer is the same either way)."""
     n, m = lp.n, lp.m
     nf, ni = kernel.scratch_sizes(n, m)
     scratch = (np.empty(nf), np.empty(ni, dtype=np.int64))
@@ -164,6 +171,7 @@ def _solve_chunks(
     auto = refine == "auto"
     kopts = (primal_only, max_iter, bland_after, bool(refine) and not auto)
     hook = _test_hook()
+    again_all: list[np.ndarray] = []
     for a, b in chunks:
         c0 = timing.clock()
         t0 = c0[0]
@@ -184,8 +192,9 @@ def _solve_chunks(
         if timings is not None:
             timings["kernel"] = timings.get("kernel", 0.0) + t1 - t0
             timings["certificate"] = timings.get("certificate", 0.0) + t2 - t1
-        if again is not None and again.any():  # (timed as kernel and certificate by the call itself)
-            _solve_again_refined(lp, ans, a + np.flatnonzero(again), opts, tol, timings, rows)
+        if again is not None and again.any():
+            again_all.append(a + np.flatnonzero(again))
+    return np.concatenate(again_all) if again_all else np.zeros(0, dtype=np.int64)
 
 
 def _solve_again_refined(
@@ -200,11 +209,12 @@ def _solve_again_refined(
     """Solve LPs ``index`` of the batch again, as one sub-batch, with every answer refined; their
     answers, certificates and statuses replace those in ``ans``."""
     sub = lp.take(index)
-    data, sans, _ = _setup(sub, index.size)
+    size = min(index.size, default_chunk_size(lp.n, lp.m))
+    data, sans, chunks = _setup(sub, size)
     primal_only, max_iter, bland_after, _ = opts
     sub_rows = index if rows is None else rows[index]
     refined = (primal_only, max_iter, bland_after, True)
-    _solve_chunks(sub, sans, data, refined, [(0, index.size)], index.size, tol, timings, sub_rows)
+    _solve_chunks(sub, sans, data, refined, chunks, size, tol, timings, sub_rows)  # (refined: none again)
     for name in ("code", "iterations", "objective", "x", "y", "certified", "primal_residual", "dual_residual", "gap"):
         getattr(ans, name)[index] = getattr(sans, name)
     if sans.has_special():
@@ -219,7 +229,9 @@ def time_parts(lp: StandardLP, *, chunk_size: int | None = None, tol: float = 1e
     data, ans, chunks = _setup(lp, chunk_size)
     opts = (False, 50 * (lp.n + lp.m) + 100, 10, "auto")
     timings: dict[str, float] = {}
-    _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol, timings)
+    again = _solve_chunks(lp, ans, data, opts, chunks, chunk_size, tol, timings)
+    if again.size:
+        _solve_again_refined(lp, ans, again, opts, tol, timings, None)
     return timings
 
 
