@@ -163,22 +163,36 @@ def study_plan(spec: StudySpec):
 def directions_batch(samples: TaskSamples, directions: tuple[str, ...]):
     """The :class:`~thumbopt.problems.TaskData` of ``samples`` in every direction, one after the
     other (N x len(directions) problems, direction-major); singular postures get C = 0 (their
-    rows are marked ``singular`` by the caller, whatever the solver says of them)."""
-    from thumbopt.problems import TaskData
+    rows are marked ``singular`` by the caller, whatever the solver says of them).
 
-    C = np.where(~samples.singular[:, None, None], samples.C, 0.0)
-    return TaskData.concatenate(
-        [
-            TaskData.build(
-                C,
-                output_names=samples.output_names,
-                muscle_names=samples.muscle_names,
-                max_force_N=samples.max_force_N,
-                pcsa_cm2=samples.pcsa_cm2,
-                direction=d,
-            )
-            for d in directions
-        ]
+    Equal to ``TaskData.concatenate`` of one ``TaskData.build`` per direction, made in one copy
+    of each array (the per-sample arrays tiled, the direction vectors repeated)."""
+    from thumbopt.problems import TaskData
+    from thumbopt.problems.data import direction_vectors
+
+    C = np.asarray(samples.C, dtype=float)
+    if samples.singular.any():
+        C = np.where(~samples.singular[:, None, None], C, 0.0)
+    N, D, n_m = C.shape[0], len(directions), C.shape[2]
+    vectors = [direction_vectors(d) for d in directions]
+    names = {v[3] for v in vectors}
+
+    def tiled(a) -> np.ndarray:
+        return np.tile(np.broadcast_to(np.asarray(a, dtype=float), (N, n_m)), (D, 1))
+
+    def repeated(i: int) -> np.ndarray:
+        return np.repeat(np.stack([v[i] for v in vectors]), N, axis=0)
+
+    return TaskData(
+        C=np.tile(C, (D, 1, 1)),
+        output_names=tuple(samples.output_names),
+        muscle_names=tuple(samples.muscle_names),
+        max_force_N=tiled(samples.max_force_N),
+        pcsa_cm2=tiled(samples.pcsa_cm2),
+        direction=repeated(0),
+        perp1=repeated(1),
+        perp2=repeated(2),
+        direction_name=names.pop() if len(names) == 1 else None,
     )
 
 
@@ -198,6 +212,12 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
     plan = method_plan(spec.study_methods(), samples.output_names, samples.muscle_names)
     N, D = spec.samples, len(spec.directions)
     ok = np.tile(~samples.singular, D)
+    every = bool(ok.all())  # no singular posture: the answers are kept as they are (no copies)
+
+    def rows_ok(a: np.ndarray) -> np.ndarray:
+        """``a`` (rows, ...) with NaN on the rows of singular postures."""
+        return a if every else np.where(ok.reshape(-1, *[1] * (a.ndim - 1)), a, np.nan)
+
     # All directions in one batch (per-sample direction vectors), through the problem layer's one
     # solve path: targets resolved by resolve_targets, then solve (lowering, backend, certificate).
     data = directions_batch(samples, spec.directions)
@@ -217,24 +237,23 @@ def run_task(spec: StudySpec, cell: Cell, posture: str) -> TaskResult:
         target = data_m.targets[names[0]] if names else np.full(data.N, np.nan)
         method_warnings = tuple(dict.fromkeys(tuple(notes) + tuple(sol.warnings)))
         warnings.extend(f"{pm.label}: {w}" for w in method_warnings)
-        nan1 = np.where(ok, 1.0, np.nan)
         results[pm.label] = MethodResult(
             label=pm.label,
             problem=pm.compiled.spec.name,
             solver=sol.solver,
             role=pm.method.role,
             kind=pm.kind,
-            objective=sol.objective * nan1,
-            force_along_N=np.einsum("nk,nk->n", sol.force_N, data.direction) * nan1,
-            force_N=sol.force_N * nan1[:, None],
-            torque_Nm=sol.torque_Nm * nan1[:, None],
-            activations=sol.activations * nan1[:, None],
-            target_N=np.where(ok, target, np.nan),
-            status=np.where(ok, sol.status.astype("<U16"), "singular"),
+            objective=rows_ok(sol.objective),
+            force_along_N=rows_ok(np.einsum("nk,nk->n", sol.force_N, data.direction)),
+            force_N=rows_ok(sol.force_N),
+            torque_Nm=rows_ok(sol.torque_Nm),
+            activations=rows_ok(sol.activations),
+            target_N=rows_ok(target),
+            status=sol.status if every else np.where(ok, sol.status, "singular"),
             certified=sol.is_optimal(CERTIFY_EPS) & ok,
-            primal_residual=sol.primal_residual * nan1,
-            dual_residual=sol.dual_residual * nan1,
-            gap=sol.gap * nan1,
+            primal_residual=rows_ok(sol.primal_residual),
+            dual_residual=rows_ok(sol.dual_residual),
+            gap=rows_ok(sol.gap),
             seconds=seconds,
             problems=data.N,
             fallbacks=int(sol.fallbacks),
