@@ -56,6 +56,9 @@ TOP_FILES = ("progress.json", "samples.parquet", "summary.csv", "table3.csv", "m
 #: Task tables kept in memory after they are stored, for samples.parquet (not read back from
 #: tasks/), up to this many bytes in all; beyond it, and for tasks of an earlier run, they are read.
 KEEP_TABLE_BYTES = 1 << 29
+#: Rows the Parquet writer takes at a time in a per-task file (:func:`atomic_write_table` ``fast``;
+#: pyarrow's default is 1024).
+FAST_BATCH_ROWS = 1 << 16
 #: What :func:`thumbopt.files.atomic_write` names a temporary file: ``.<name>.<random>.tmp``.
 _TMP = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
 
@@ -66,13 +69,31 @@ def task_name(cell: Cell, posture: str) -> str:
 
 def atomic_write_table(
     path: Path, table: pa.Table, check=None, *, fast: bool = False, compression: str = "zstd"
-) -> None:
-    """``table`` as Parquet at ``path``, atomically, with ``compression``; ``fast``: lz4 and no
-    column statistics (the per-task files: 16 against 26 ms for a 25,000-row task, 3.3 against 2.9 MB)."""
-    strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
-    # dictionary-encode only the label columns: trying it on the float columns costs time
-    options = dict(compression="lz4", write_statistics=False) if fast else dict(compression=compression)
-    atomic_write(path, lambda tmp: pq.write_table(table, tmp, use_dictionary=strings, **options), check)
+) -> str | None:
+    """``table`` as Parquet at ``path``, atomically, with ``compression``, the label columns
+    dictionary-encoded. ``fast`` (the per-task files): lz4, no column statistics, no dictionaries,
+    encoded in memory and written in one piece; returns the sha256 (hex) of the file's bytes (None
+    without ``fast``). Every column reads back the same either way."""
+    if not fast:
+        strings = [f.name for f in table.schema if pa.types.is_string(f.type)]
+        # dictionary-encode only the label columns: trying it on the float columns costs time
+        atomic_write(
+            path, lambda tmp: pq.write_table(table, tmp, use_dictionary=strings, compression=compression), check
+        )
+        return None
+    sink = pa.BufferOutputStream()
+    pq.write_table(
+        table, sink, compression="lz4", write_statistics=False, use_dictionary=False, write_batch_size=FAST_BATCH_ROWS
+    )
+    data = sink.getvalue()
+    digest = hashlib.sha256(data).hexdigest()
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+
+    atomic_write(path, write, check)
+    return digest
 
 
 def _file_sha256(path: str | Path) -> str:
@@ -136,11 +157,27 @@ def _strings(values) -> pa.Array:
     """A pyarrow string array of ``values`` (a numpy array of str, or a list), through the codes of
     its distinct words (far faster than a Python list of strings, and without pandas)."""
     words, codes = word_codes(values)
+    if len(words) == 1:
+        return _runs(words, [codes.size])
     return _words(words).take(_numbers(codes))
 
 
+def _runs(words: list[str], counts: list[int]) -> pa.Array:
+    """A pyarrow string array of ``words[i]`` repeated ``counts[i]`` times, one after the other,
+    made from its buffers (offsets and bytes; no take)."""
+    data = [w.encode() for w in words]
+    total = sum(len(d) * c for d, c in zip(data, counts, strict=True))
+    if total >= 2**31:  # (beyond the int32 offsets of a string array: through its codes)
+        codes = np.repeat(np.arange(len(words), dtype=np.int32), counts)
+        return _words(words).take(_numbers(codes))
+    offsets = np.zeros(sum(counts) + 1, dtype=np.int32)
+    np.cumsum(np.repeat(np.array([len(d) for d in data], dtype=np.int32), counts), out=offsets[1:])
+    joined = b"".join(d * c for d, c in zip(data, counts, strict=True))
+    return pa.Array.from_buffers(pa.string(), len(offsets) - 1, [None, pa.py_buffer(offsets), pa.py_buffer(joined)])
+
+
 def _repeated(word: str, n: int) -> pa.Array:
-    return _words([word]).take(_numbers(np.zeros(n, dtype=np.int32)))
+    return _runs([word], [n])
 
 
 def task_table(res: TaskResult) -> pa.Table:
@@ -151,20 +188,25 @@ def task_table(res: TaskResult) -> pa.Table:
     D = len(res.directions)
     M = len(res.methods)
     R = N * D * M
-    rep = lambda a: np.tile(np.asarray(a), D * M)  # noqa: E731 - per-sample values, every block alike
-    per = lambda field: np.concatenate([getattr(m, field) for m in res.methods])  # noqa: E731
-    each = lambda value: _words([getattr(m, value) for m in res.methods]).take(  # noqa: E731
-        _numbers(np.repeat(np.arange(M, dtype=np.int32), N * D))
-    )
+
+    def rep(a) -> pa.ChunkedArray:
+        """Per-sample values, every (method, direction) block alike: one chunk per block, each
+        the same buffer (not D x M copies)."""
+        one = _numbers(a)
+        return pa.chunked_array([one] * (D * M), type=one.type)
+
+    def per(field: str) -> np.ndarray:
+        arrays = [getattr(m, field) for m in res.methods]
+        return arrays[0] if M == 1 else np.concatenate(arrays)
+
+    each = lambda value: _runs([getattr(m, value) for m in res.methods], [N * D] * M)  # noqa: E731
     cols: dict[str, Any] = {
         "simulation": np.full(R, s.cell.simulation, dtype=np.int8),
         "kinematics": _repeated(s.cell.kinematics, R),
         "moment_arms": _repeated(s.cell.moment_arms, R),
         "max_forces": _repeated(s.cell.max_forces, R),
         "posture": _repeated(s.posture, R),
-        "direction": _words(list(res.directions)).take(
-            _numbers(np.tile(np.repeat(np.arange(D, dtype=np.int32), N), M))
-        ),
+        "direction": _runs(list(res.directions) * M, [N] * (D * M)),
         "sample": rep(np.arange(N, dtype=np.int32)),
         "method": each("label"),
         "problem": each("problem"),
@@ -199,7 +241,7 @@ def task_table(res: TaskResult) -> pa.Table:
     cond = s.jacobian_condition if s.jacobian_condition is not None else np.full(N, np.nan)
     cols["jacobian_condition"] = rep(cond)
     return pa.Table.from_arrays(
-        [v if isinstance(v, pa.Array) else _numbers(v) for v in cols.values()], names=list(cols)
+        [v if isinstance(v, (pa.Array, pa.ChunkedArray)) else _numbers(v) for v in cols.values()], names=list(cols)
     )
 
 
@@ -294,12 +336,11 @@ class TaskFiles:
         table = table.replace_schema_metadata(
             {FINGERPRINT_KEY: self.fingerprint.encode(), b"thumbopt.task": name.encode()}
         )
-        digest: dict[str, str] = {}
         self.tasks_dir.mkdir(exist_ok=True)
-        atomic_write_table(pq_path, table, check=lambda tmp: digest.setdefault("sha256", _file_sha256(tmp)), fast=True)
-        record = dict(
-            record, results_fingerprint=self.fingerprint, rows=table.num_rows, parquet_sha256=digest["sha256"]
-        )
+        digest = atomic_write_table(pq_path, table, fast=True)  # (the sha256 of the bytes it wrote)
+        if digest is None:  # (a writer that does not say: read back)
+            digest = _file_sha256(pq_path)
+        record = dict(record, results_fingerprint=self.fingerprint, rows=table.num_rows, parquet_sha256=digest)
         if start is not None and isinstance(record.get("seconds"), dict):
             now = timing.clock()
             seconds = record["seconds"] = dict(record["seconds"])
