@@ -490,3 +490,29 @@ def test_rounding_level_entries_do_not_spoil_farkas_or_ray_proofs():
         res = solve_standard_lp(lp, fallback=False)
         assert res.status.tolist() == [word] and res.certified.all()
         assert_matches_highs(lp, res)
+
+
+def test_auto_refine_solves_the_loose_answers_of_every_chunk_as_one_sub_batch(monkeypatch):
+    # With the level at 0 every optimal answer whose residuals and gap are not all exactly zero is
+    # loose, so refine="auto" solves it again refined: the LPs of all chunks go to one sub-batch,
+    # and each LP's answer is the one it gets in a single chunk (exact on purpose: the same LPs on
+    # the same machine).
+    from thumbopt.solvers.batched_simplex import driver
+
+    lp = seed_lp_batch(300, seed=14)
+    calls = []
+    real = driver._solve_again_refined
+
+    def spy(lp_, ans, index, *args):
+        calls.append(index.size)
+        return real(lp_, ans, index, *args)
+
+    monkeypatch.setattr(driver, "AUTO_REFINE_LEVEL", 0.0)
+    monkeypatch.setattr(driver, "_solve_again_refined", spy)
+    one = solve_standard_lp(lp, refine="auto", chunk_size=10_000)
+    res = solve_standard_lp(lp, refine="auto", chunk_size=32)
+    assert len(calls) == 2 and calls[0] == calls[1] > 32  # (more than a chunk's worth, in one call)
+    plain = solve_standard_lp(lp, refine=False, chunk_size=32)
+    assert not np.array_equal(plain.x, res.x)  # (the refined answers are in the result)
+    for name in RESULT_ARRAYS:
+        np.testing.assert_array_equal(getattr(res, name), getattr(one, name), err_msg=name)

@@ -102,3 +102,50 @@ def test_a_plan_reads_only_the_features_it_needs_and_no_C_entries_one_by_one():
     c_ids = set(plan.features.ids["C"].ravel().tolist())
     assert not plan.used & c_ids
     assert plan.guards == ()
+
+
+DIRECTIONS = ("palmar", "dorsal", "distal", "medial", "lateral")
+
+
+def _slice(lw, a: int, b: int):
+    """The Lowered of samples a:b of ``lw`` (its arrays sliced)."""
+    from dataclasses import replace
+
+    cut = {k: getattr(lw, k)[a:b] for k in ("q", "r", "G", "h", "A", "b", "lb", "ub")}
+    return replace(lw, P=None if lw.P is None else lw.P[a:b], **cut)
+
+
+@pytest.mark.parametrize("name", ["max_force_tip_torques", "max_force", "min_activation_squared", "min_stress_squared"])
+def test_a_direction_major_batch_lowers_as_each_direction_alone(name, monkeypatch):
+    # A study's batch: the same samples in every direction, one block after the other. The plan
+    # evaluates its weights once per block (one run each) and multiplies each block's C by them;
+    # every block lowers as that direction alone (through the reference) and as the per-sample
+    # evaluation of the same batch.
+    from thumbopt.problems import lowering
+
+    path = next(p for p in PROBLEMS if p.stem == name)
+    spec = load_spec(path)
+    cp = compile_problem(spec, OUTPUTS, MUSCLES)
+    targets = {t: 3.0 for t in spec.target_names}
+    parts = [_data(OUTPUTS, d, 5, targets) for d in DIRECTIONS]
+    batch = TaskData.concatenate(parts)
+    plan = cp._plans[0]
+    runs = plan.evaluator.runs(plan._rows(batch))
+    assert runs is not None and runs[0].tolist() == [k * parts[0].N for k in range(len(DIRECTIONS))]
+    lw = cp.lowered(batch)
+    N = parts[0].N
+    for k, part in enumerate(parts):
+        assert_same_lowering(_slice(lw, k * N, (k + 1) * N), lowering_reference.lower(spec, cp.shape, part))
+    monkeypatch.setattr(lowering, "MAX_RUN_FRACTION", 0.0)  # every sample evaluated
+    assert plan.evaluator.runs(plan._rows(batch)) is None
+    assert_same_lowering(lw, cp.lowered(batch))
+
+
+def test_samples_of_varying_weights_are_evaluated_one_by_one():
+    # Per-sample directions: no runs, each sample's own weights.
+    spec = load_spec(next(p for p in PROBLEMS if p.stem == "max_force_tip_torques"))
+    cp = compile_problem(spec, OUTPUTS, MUSCLES)
+    data = _data(OUTPUTS, "random", 6)
+    plan = cp._plans[0]
+    assert plan.evaluator.runs(plan._rows(data)) is None
+    assert_same_lowering(cp.lowered(data), lowering_reference.lower(spec, cp.shape, data))

@@ -206,3 +206,39 @@ def test_chained_comparison_splits(tmp_path):
     )
     assert [k for k, _ in spec.constraints] == ["band", "band"]
     assert [n.value for _, n in spec.constraints] == ["<=", "<="]
+
+
+def test_a_cached_spec_is_read_again_when_its_file_or_a_reference_changes(tmp_path):
+    from thumbopt.problems import load_spec_cached
+
+    ref = write(tmp_path, BASE.format(constraint='ok = "abs(torque.z) <= 0.05"'), "ref.toml")
+    task = write(
+        tmp_path,
+        """\
+        sense = "minimize"
+        objective = "sum_squares(activation)"
+
+        [targets]
+        target_N = { fraction_of_max = 0.5, reference = "ref.toml" }
+
+        [constraints]
+        reach = "dot(force, direction) >= target_N"
+        """,
+    )
+    first = load_spec_cached(task)
+    assert load_spec_cached(task) is first  # unchanged: not read again
+    ref.write_text(ref.read_text().replace("0.05", "0.07"))  # the reference's content changes
+    second = load_spec_cached(task)
+    assert (
+        second is not first and second.targets[0][1].reference.constraints != first.targets[0][1].reference.constraints
+    )
+    assert load_spec_cached(task) is second
+    task.write_text(task.read_text().replace("0.5", "0.25"))  # the file itself changes
+    third = load_spec_cached(task)
+    assert third.targets[0][1].fraction == 0.25 and load_spec_cached(task) is third
+    task.write_text("sense = ")  # now broken: the error load_spec gives, not the old spec
+    with pytest.raises(SpecError):
+        load_spec_cached(task)
+    task.unlink()
+    with pytest.raises(SpecError):
+        load_spec_cached(task)

@@ -63,3 +63,18 @@ def test_concatenate_joins_in_order(sol):
         )
     with pytest.raises(ValueError, match="at least one part"):
         SolutionBatch.concatenate([])
+
+
+def test_status_words_keep_a_str_array_and_convert_anything_else():
+    from thumbopt.solvers.contract import LPAnswer, status_words
+
+    words = np.array(["optimal", "infeasible"], dtype="<U16")
+    assert status_words(words, 2) is words
+    for given in (["optimal", "infeasible"], np.array(["optimal", "infeasible"], dtype=object)):
+        out = status_words(given, 2)
+        assert out.dtype.kind == "U" and out.tolist() == ["optimal", "infeasible"]
+    assert status_words("failed", 3).tolist() == ["failed"] * 3
+    with pytest.raises(ValueError, match="status"):
+        status_words(words, 3)
+    answer = LPAnswer(x=np.zeros((2, 1)), y=None, status=[b"optimal", "failed"], seconds=0.0)
+    assert answer.status.tolist() == ["optimal", "failed"]  # (numpy's str of each, as before)

@@ -176,12 +176,14 @@ def directions_batch(samples: TaskSamples, directions: tuple[str, ...]):
     N, D, n_m = C.shape[0], len(directions), C.shape[2]
     vectors = [direction_vectors(d) for d in directions]
     names = {v[3] for v in vectors}
+    # direction, perp1, perp2: (D, 3) each
+    axes = (np.stack([v[0] for v in vectors]), np.stack([v[1] for v in vectors]), np.stack([v[2] for v in vectors]))
 
     def tiled(a) -> np.ndarray:
         return np.tile(np.broadcast_to(np.asarray(a, dtype=float), (N, n_m)), (D, 1))
 
     def repeated(i: int) -> np.ndarray:
-        return np.repeat(np.stack([v[i] for v in vectors]), N, axis=0)
+        return np.repeat(axes[i], N, axis=0)
 
     return TaskData(
         C=np.tile(C, (D, 1, 1)),

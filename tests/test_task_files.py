@@ -1,0 +1,113 @@
+"""The pieces of a study task's table and files: status words as codes, label columns from their
+buffers, per-sample columns shared over the blocks, the file read back as it was kept, the
+directions batch of a task."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import replace
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from test_study import same_table
+from test_study_resume import spec_of
+from thumbopt.problems import TaskData
+from thumbopt.study import execute as execute_mod
+from thumbopt.study.store import TaskFiles, _runs, _strings, task_name, task_table, word_codes
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        ["optimal"] * 5,
+        ["optimal", "infeasible", "optimal", "failed", "infeasible"],
+        ["singular", "optimal", "optimal"],  # (the first word is not the most common one)
+        ["b"],
+        [],
+    ],
+)
+def test_word_codes_give_back_every_row_and_the_sorted_distinct_words(values):
+    for given in (values, np.array(values, dtype="<U16"), np.array(values, dtype=object)):
+        words, codes = word_codes(given)
+        assert words == sorted(set(values)) and codes.dtype == np.int32 and codes.shape == (len(values),)
+        assert [words[c] for c in codes] == list(values)
+        assert _strings(given).equals(pa.array(list(values), type=pa.string()))
+
+
+def test_runs_of_words_are_the_words_repeated():
+    words, counts = ["palmar", "", "distal", "palmar"], [3, 2, 0, 4]
+    expected = [w for w, c in zip(words, counts, strict=True) for _ in range(c)]
+    assert _runs(words, counts).equals(pa.array(expected, type=pa.string()))
+    assert _runs(["x"], [0]).equals(pa.array([], type=pa.string()))
+
+
+@pytest.fixture(scope="module")
+def one_task(tmp_path_factory):
+    spec = spec_of(tmp_path_factory.mktemp("spec"))
+    cell, posture = spec.tasks()[0]
+    return spec, execute_mod.run_task(spec, cell, posture)
+
+
+def test_the_task_table_has_every_block_of_samples(one_task):
+    spec, res = one_task
+    table = task_table(res)
+    N, D, M = spec.samples, len(spec.directions), len(res.methods)
+    assert table.num_rows == N * D * M
+    assert table.column("direction").to_pylist() == [d for _m in range(M) for d in spec.directions for _ in range(N)]
+    assert table.column("method").to_pylist() == [m.label for m in res.methods for _ in range(N * D)]
+    assert table.column("status").to_pylist() == list(np.concatenate([m.status for m in res.methods]))
+    np.testing.assert_array_equal(table.column("sample").to_numpy(), np.tile(np.arange(N), D * M))
+    name = f"max_force_{res.samples.muscle_names[0]}_N"
+    np.testing.assert_array_equal(table.column(name).to_numpy(), np.tile(res.samples.max_force_N[:, 0], D * M))
+
+
+def test_a_task_file_reads_back_as_the_table_kept_and_its_checksum_is_of_its_bytes(one_task, tmp_path):
+    spec, res = one_task
+    stored = TaskFiles(tmp_path / "tasks", "fp").write(res)
+    name = task_name(res.cell, res.posture)
+    path = tmp_path / "tasks" / f"{name}.parquet"
+    back = pq.read_table(path)
+    assert back.schema.equals(stored.table.schema, check_metadata=True)  # (types and the fingerprint)
+    assert same_table(back, stored.table) and same_table(back, task_table(res))
+    record = json.loads((tmp_path / "tasks" / f"{name}.json").read_text())
+    assert record["parquet_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert record["rows"] == back.num_rows
+    assert record["methods"][res.primary]["statuses"] == {
+        str(k): int(v) for k, v in zip(*np.unique(res.method(res.primary).status, return_counts=True), strict=True)
+    }
+
+
+@pytest.mark.parametrize("singular", [False, True])
+def test_the_directions_batch_is_each_direction_built_and_joined(one_task, singular):
+    spec, res = one_task
+    samples = res.samples
+    if singular:
+        mask = np.zeros(samples.C.shape[0], dtype=bool)
+        mask[::3] = True
+        samples = replace(samples, singular=mask, C=np.where(mask[:, None, None], np.nan, samples.C))
+    C = np.where(~samples.singular[:, None, None], samples.C, 0.0)
+    parts = [
+        TaskData.build(
+            C,
+            output_names=samples.output_names,
+            muscle_names=samples.muscle_names,
+            max_force_N=samples.max_force_N,
+            pcsa_cm2=samples.pcsa_cm2,
+            direction=d,
+        )
+        for d in spec.directions
+    ]
+    expected, got = TaskData.concatenate(parts), execute_mod.directions_batch(samples, spec.directions)
+    for field in ("C", "max_force_N", "pcsa_cm2", "direction", "perp1", "perp2"):
+        np.testing.assert_array_equal(getattr(got, field), getattr(expected, field), err_msg=field)
+    assert (got.output_names, got.muscle_names, got.direction_name) == (
+        expected.output_names,
+        expected.muscle_names,
+        expected.direction_name,
+    )
+    one = execute_mod.directions_batch(samples, spec.directions[:1])
+    assert one.direction_name == spec.directions[0] and one.N == samples.C.shape[0]
