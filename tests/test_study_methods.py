@@ -13,9 +13,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from support.directions import joined_directions
 from support.fake_model import run_cli as run
 from thumbopt.errors import ResultsError, SpecError
-from thumbopt.problems import TaskData, load_spec, solve
+from thumbopt.problems import load_spec, solve
 from thumbopt.study import load_study, run_study
 from thumbopt.study.compare import PAIR_COLUMNS, load_comparison
 from thumbopt.study.execute import cached_model
@@ -105,19 +106,7 @@ def test_a_study_and_problems_solve_give_the_same_answers(methods_run):
     spec, _, table = methods_run
     cell, posture = spec.tasks()[1]
     s = sample_task(spec, cell, posture, cached_model(spec.model))
-    data = TaskData.concatenate(
-        [
-            TaskData.build(
-                s.C,
-                output_names=s.output_names,
-                muscle_names=s.muscle_names,
-                max_force_N=s.max_force_N,
-                pcsa_cm2=s.pcsa_cm2,
-                direction=d,
-            )
-            for d in spec.directions
-        ]
-    )
+    data = joined_directions(s, spec.directions)
     here = (column(table, "simulation") == cell.simulation) & (column(table, "posture") == posture)
     ok = np.tile(~s.singular, len(spec.directions))
     for m in spec.study_methods():

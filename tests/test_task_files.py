@@ -13,9 +13,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from support.directions import joined_directions
 from test_study import same_table
 from test_study_resume import spec_of
-from thumbopt.problems import TaskData
 from thumbopt.study import execute as execute_mod
 from thumbopt.study.store import TaskFiles, _runs, _strings, task_name, task_table, word_codes
 
@@ -90,18 +90,8 @@ def test_the_directions_batch_is_each_direction_built_and_joined(one_task, singu
         mask[::3] = True
         samples = replace(samples, singular=mask, C=np.where(mask[:, None, None], np.nan, samples.C))
     C = np.where(~samples.singular[:, None, None], samples.C, 0.0)
-    parts = [
-        TaskData.build(
-            C,
-            output_names=samples.output_names,
-            muscle_names=samples.muscle_names,
-            max_force_N=samples.max_force_N,
-            pcsa_cm2=samples.pcsa_cm2,
-            direction=d,
-        )
-        for d in spec.directions
-    ]
-    expected, got = TaskData.concatenate(parts), execute_mod.directions_batch(samples, spec.directions)
+    expected = joined_directions(samples, spec.directions, C)
+    got = execute_mod.directions_batch(samples, spec.directions)
     for field in ("C", "max_force_N", "pcsa_cm2", "direction", "perp1", "perp2"):
         np.testing.assert_array_equal(getattr(got, field), getattr(expected, field), err_msg=field)
     assert (got.output_names, got.muscle_names, got.direction_name) == (
