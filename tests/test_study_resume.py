@@ -343,7 +343,11 @@ def test_a_second_run_into_a_directory_in_use_is_refused(tmp_path):
 def test_resume_removes_stale_temporary_files_of_the_store_only(reference, tmp_path):
     spec, _ = reference
     out = copy_of(reference, tmp_path)
-    stale = [out / ".progress.json.abcd1234.tmp", out / "tasks" / f".{TASK}.parquet.x_y_z_12.tmp"]
+    stale = [
+        out / ".progress.json.abcd1234.tmp",
+        out / "tasks" / f".{TASK}.parquet.x_y_z_12.tmp",
+        out / "tasks" / f".{TASK}.arrow.q1w2e3r4.tmp",  # (a table on its way from a worker to its parent)
+    ]
     keep = [out / ".notes.abcd1234.tmp", out / "tasks" / ".other.parquet.abcd1234.tmp"]
     for p in stale + keep:
         p.write_text("partial")

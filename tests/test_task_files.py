@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import pickle
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -17,7 +19,17 @@ from support.directions import joined_directions
 from test_study import same_table
 from test_study_resume import spec_of
 from thumbopt.study import execute as execute_mod
-from thumbopt.study.store import TaskFiles, _runs, _strings, task_name, task_table, word_codes
+from thumbopt.study import store as store_mod
+from thumbopt.study.store import (
+    HandedTask,
+    StoredTask,
+    TaskFiles,
+    _runs,
+    _strings,
+    task_name,
+    task_table,
+    word_codes,
+)
 
 
 @pytest.mark.parametrize(
@@ -79,6 +91,41 @@ def test_a_task_file_reads_back_as_the_table_kept_and_its_checksum_is_of_its_byt
     assert record["methods"][res.primary]["statuses"] == {
         str(k): int(v) for k, v in zip(*np.unique(res.method(res.primary).status, return_counts=True), strict=True)
     }
+
+
+def test_a_handed_task_reaches_the_parent_as_the_stored_table_and_leaves_no_file(one_task, tmp_path):
+    spec, res = one_task
+    files = TaskFiles(tmp_path / "tasks", "fp")
+    handed = files.write_and_hand_over(res)
+    assert isinstance(handed, HandedTask) and Path(handed.table_file).parent == tmp_path / "tasks"
+    assert store_mod._TMP.match(Path(handed.table_file).name)  # (a name resume removes)
+    received = pickle.loads(pickle.dumps(handed)).receive()  # (as the process executor sends it)
+    assert not Path(handed.table_file).exists()
+    assert isinstance(received, StoredTask) and received.record == handed.record
+    back = pq.read_table(handed.task_file)
+    assert received.table.schema.equals(back.schema, check_metadata=True) and same_table(received.table, back)
+
+
+def test_a_handed_task_whose_ipc_file_is_gone_is_read_from_its_task_file(one_task, tmp_path):
+    spec, res = one_task
+    handed = TaskFiles(tmp_path / "tasks", "fp").write_and_hand_over(res)
+    Path(handed.table_file).unlink()
+    received = handed.receive()
+    assert same_table(received.table, pq.read_table(handed.task_file))
+
+
+def test_the_table_goes_in_the_pickle_when_the_ipc_file_cannot_be_written(one_task, tmp_path, monkeypatch):
+    spec, res = one_task
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(store_mod.pa, "OSFile", full_disk)
+    got = TaskFiles(tmp_path / "tasks", "fp").write_and_hand_over(res)
+    assert isinstance(got, StoredTask) and same_table(got.table, task_table(res))
+    assert sorted(f.name for f in (tmp_path / "tasks").iterdir()) == sorted(
+        f"{task_name(res.cell, res.posture)}.{ext}" for ext in ("json", "parquet")
+    )  # (no temporary file left)
 
 
 @pytest.mark.parametrize("singular", [False, True])

@@ -227,7 +227,7 @@ def _run_study(
                     workers=workers,
                     scheduler=scheduler,
                     client=client,
-                    in_worker=store.files.write if executor == "process" else None,
+                    in_worker=store.files.write_and_hand_over if executor == "process" else None,
                 )
             except OSError as exc:  # a worker could not write its task's files
                 raise store.store_error(exc) from None

@@ -29,6 +29,7 @@ import json
 import os
 import queue
 import re
+import tempfile
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -297,6 +298,36 @@ class StoredTask:
 
 
 @dataclass(frozen=True)
+class HandedTask:
+    """A task a worker stored, on its way to the parent: its record, and its table in an Arrow IPC
+    file beside the task's files (``.<task>.arrow.XXXXXXXX.tmp``, a name resume removes), which
+    :meth:`receive` maps into memory and removes.
+
+    A worker returns this instead of the table itself: a pickled table (12 MB for a Wohlman task)
+    is written into the pipe by the worker's own thread, which then waits for the parent to read
+    it (20-80 ms a task on the development machine, beside the parent's other threads); the IPC
+    file is written in a few milliseconds and read without a copy."""
+
+    cell: Cell
+    posture: str
+    table_file: str
+    task_file: str  # the task's Parquet file (read instead if the IPC file cannot be)
+    record: dict[str, Any]
+
+    def receive(self) -> StoredTask:
+        """The StoredTask, its table mapped from the IPC file (which is removed; the mapping stays
+        valid); from the task's Parquet file if the IPC file cannot be read."""
+        try:
+            try:
+                table = pa.ipc.open_file(pa.memory_map(self.table_file)).read_all()
+            finally:
+                os.unlink(self.table_file)
+        except (OSError, pa.ArrowInvalid):
+            table = pq.read_table(self.task_file)
+        return StoredTask(self.cell, self.posture, table, self.record)
+
+
+@dataclass(frozen=True)
 class TaskFiles:
     """The writer of a results directory's task files, for any process (picklable): the workers of
     the process executor store their own tasks with it, the parent then only counts them
@@ -324,6 +355,27 @@ class TaskFiles:
         record = task_metadata(res)
         table, record = self.write_table(name, task_table(res), record, start=start)
         return StoredTask(res.cell, res.posture, table, record)
+
+    def write_and_hand_over(self, res: TaskResult) -> HandedTask | StoredTask:
+        """:meth:`write`, then the table as an Arrow IPC file for the parent (:class:`HandedTask`);
+        the StoredTask itself (its table pickled) if that file cannot be written (a full disk:
+        the task's own files are written, which is what counts)."""
+        stored = self.write(res)
+        name = task_name(res.cell, res.posture)
+        tmp = None
+        try:
+            fd, tmp = tempfile.mkstemp(dir=self.tasks_dir, prefix=f".{name}.arrow.", suffix=".tmp")
+            os.close(fd)
+            with pa.OSFile(tmp, "wb") as sink, pa.ipc.new_file(sink, stored.table.schema) as writer:
+                writer.write_table(stored.table)
+        except OSError:
+            if tmp is not None:
+                try:
+                    os.unlink(tmp)
+                except OSError:
+                    pass
+            return stored
+        return HandedTask(res.cell, res.posture, tmp, str(self.tasks_dir / f"{name}.parquet"), stored.record)
 
     def write_table(
         self, name: str, table: pa.Table, record: dict[str, Any], start: tuple[float, float] | None = None
@@ -528,7 +580,7 @@ class ResultsStore:
         """Temporary files of the store's own writers (a run killed while writing leaves them)."""
         ours = {
             "": set(TOP_FILES),
-            "tasks": {f"{task_name(c, p)}.{ext}" for c, p in self.spec.tasks() for ext in ("parquet", "json")},
+            "tasks": {f"{task_name(c, p)}.{ext}" for c, p in self.spec.tasks() for ext in ("parquet", "json", "arrow")},
         }
         out = []
         for sub, names in ours.items():
@@ -822,10 +874,13 @@ class ResultsStore:
         """The writer of this directory's task files (what a worker process needs to store a task)."""
         return TaskFiles(self.tasks_dir, self.fingerprint)
 
-    def save(self, res: TaskResult | StoredTask) -> None:
+    def save(self, res: TaskResult | StoredTask | HandedTask) -> None:
         """Store one finished study task (see :meth:`store_task`); with the [forcesets] option its
-        files first (the task's own files mark it done). A :class:`StoredTask` (a worker wrote its
-        files, :meth:`TaskFiles.write`) is only counted (:meth:`stored`)."""
+        files first (the task's own files mark it done). A :class:`StoredTask` or
+        :class:`HandedTask` (a worker wrote its files, :meth:`TaskFiles.write_and_hand_over`) is
+        only counted (:meth:`stored`)."""
+        if isinstance(res, HandedTask):
+            res = res.receive()
         if not isinstance(res, StoredTask):
             try:
                 res = self.files.write(res)
