@@ -47,10 +47,29 @@ class SetPanel:
     arrows: Sequence[Arrow] = ()
 
 
+def padded_faces(V: np.ndarray, polygons: Sequence[Sequence[int]]) -> np.ma.MaskedArray | None:
+    """(faces, most vertices, 3) N: the polygons of at least 3 vertices, each padded to the longest
+    one with copies of its last vertex, the padding masked (None for no polygon).
+
+    matplotlib (3.11) keeps polygons of different vertex counts in an array made by ``np.empty``
+    and takes the axes' limits from all of it, its padding included: whatever that memory held
+    (now and then numbers near the float64 maximum) made the limits overflow, and a report's
+    3-D figure failed at random ("Axis limits cannot be NaN or Inf"; matplotlib issue #32272).
+    Given this masked array it keeps these values, finite and on the set, for the limits, and
+    draws each polygon without its masked vertices."""
+    faces = [list(p) for p in polygons if len(p) >= 3]
+    if not faces:
+        return None
+    longest = max(len(f) for f in faces)
+    index = np.array([f + [f[-1]] * (longest - len(f)) for f in faces], dtype=np.intp)
+    mask = np.arange(longest)[None, :] >= np.array([len(f) for f in faces])[:, None]
+    return np.ma.MaskedArray(V[index], mask=np.broadcast_to(mask[:, :, None], (*mask.shape, 3)).copy())
+
+
 def _draw_set(ax, panel: SetPanel) -> None:
     V = np.asarray(panel.vertices_N, dtype=float).reshape(-1, 3)
-    faces = [V[list(p)] for p in panel.polygons if len(p) >= 3]
-    if faces:
+    faces = padded_faces(V, panel.polygons)
+    if faces is not None:
         ax.add_collection3d(
             Poly3DCollection(faces, facecolor=SET_FACE, edgecolor=SET_EDGE, linewidths=0.35, alpha=0.28)
         )
