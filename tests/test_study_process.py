@@ -70,19 +70,22 @@ def test_reuse_freed_memory_keeps_freed_arrays_for_the_next_ones():
     if pages._glibc() is None:
         pytest.skip("the C library is not glibc")
     pages_per_array = (16 << 20) // resource.getpagesize()
+    before_pool = pa.default_memory_pool().backend_name
     with pages.small_pages():  # 4 KiB pages, so that faults count pages
         with pages.reuse_freed_memory() as kept:
-            assert kept
+            assert kept and pa.default_memory_pool().backend_name == "system"  # (pyarrow's buffers too)
             inside = _faults_of_fresh_arrays(4, 16 << 20)
         after = _faults_of_fresh_arrays(4, 16 << 20)  # glibc's defaults again: each array mapped afresh
+    assert pa.default_memory_pool().backend_name == before_pool
     assert inside < 1.5 * pages_per_array  # the first array's pages only
     assert after > 3.5 * pages_per_array
 
 
 def test_reuse_freed_memory_does_nothing_without_glibc(monkeypatch):
     monkeypatch.setattr(pages, "_glibc", lambda: None)
+    pool = pa.default_memory_pool().backend_name
     with pages.reuse_freed_memory() as kept:
-        assert kept is False
+        assert kept is False and pa.default_memory_pool().backend_name == pool
 
 
 def test_prepare_exit_freezes_the_collector():

@@ -17,6 +17,13 @@ kernel (the Wohlman study in one process: about 250,000 page faults, 0.8-1.2 s o
 :func:`reuse_freed_memory` keeps freed memory in the process for a block (``mallopt``: arrays up
 to 32 MiB from the heap, no trimming; 80,000 faults, 0.4 s), then restores glibc's defaults and
 hands the free memory back (``malloc_trim``). Where the C library is not glibc it does nothing.
+
+pyarrow allocates its buffers (the task tables, their Parquet encoding) from its own pool,
+mimalloc by default, which hands freed pages back to the system within milliseconds; each task's
+buffers then cost system calls and fresh pages again (the Wohlman study: 0.7-1.2 s of system time
+with 2 workers against 0.5-0.6 s with pyarrow on the system allocator, 2.80-3.25 against
+2.58-2.96 s wall, alternating runs). In the block pyarrow's default pool is the system allocator
+(glibc's malloc, which then keeps freed memory as above); the previous pool afterwards.
 """
 
 from __future__ import annotations
@@ -77,17 +84,29 @@ def _glibc():
 @contextmanager
 def reuse_freed_memory() -> Iterator[bool]:
     """Freed memory stays in the process for reuse during the block (and in processes forked in
-    it); glibc's default thresholds afterwards and the free memory returned to the system. Yields
-    whether the allocator took the settings (False where it is not glibc)."""
+    it), pyarrow's buffers included (its default pool is the system allocator in the block);
+    glibc's default thresholds and pyarrow's pool afterwards, and the free memory returned to the
+    system. Yields whether the allocator took the settings (False where it is not glibc: then
+    nothing is changed)."""
     libc = _glibc()
     kept = bool(
         libc is not None
         and libc.mallopt(M_MMAP_THRESHOLD, KEEP_MMAP_THRESHOLD_BYTES) == 1
         and libc.mallopt(M_TRIM_THRESHOLD, KEEP_TRIM_THRESHOLD_BYTES) == 1
     )
+    arrow_pool = None
+    if kept:
+        import pyarrow as pa
+
+        arrow_pool = pa.default_memory_pool()
+        pa.set_memory_pool(pa.system_memory_pool())
     try:
         yield kept
     finally:
+        if arrow_pool is not None:
+            import pyarrow as pa
+
+            pa.set_memory_pool(arrow_pool)
         if libc is not None:
             libc.mallopt(M_MMAP_THRESHOLD, DEFAULT_THRESHOLD_BYTES)
             libc.mallopt(M_TRIM_THRESHOLD, DEFAULT_THRESHOLD_BYTES)
