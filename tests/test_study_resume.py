@@ -490,6 +490,7 @@ def test_worker_written_tasks_verify_on_resume(reference, tmp_path, monkeypatch)
     monkeypatch.setattr(ResultsStore, "store_task", parent_writes)  # (the workers write through TaskFiles)
     out = tmp_path / "out"
     run_study(spec, out, workers=2, progress=False)
+    assert not list(out.rglob("*.tmp"))  # (the tables the workers handed over are gone)
     plan = ResultsStore(out, spec).check(True)
     assert plan.todo == [] and len(plan.done) == 8 and plan.notes == []
     assert len(json.loads((out / "progress.json").read_text())["done"]) == 8

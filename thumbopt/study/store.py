@@ -318,12 +318,13 @@ class HandedTask:
         """The StoredTask, its table mapped from the IPC file (which is removed; the mapping stays
         valid); from the task's Parquet file if the IPC file cannot be read."""
         try:
-            try:
-                table = pa.ipc.open_file(pa.memory_map(self.table_file)).read_all()
-            finally:
-                os.unlink(self.table_file)
+            table = pa.ipc.open_file(pa.memory_map(self.table_file)).read_all()
         except (OSError, pa.ArrowInvalid):
             table = pq.read_table(self.task_file)
+        try:
+            os.unlink(self.table_file)
+        except OSError:  # (gone already; or a system that keeps a mapped file: resume removes it)
+            pass
         return StoredTask(self.cell, self.posture, table, self.record)
 
 
