@@ -152,13 +152,17 @@ def study_samples(repo_dir):
 
 @pytest.mark.numerics
 def test_study_c_matrices_equal_the_numpy_solve(study_samples):
+    # Two LU solves of J_s^T C = tau (the kernel's and LAPACK's, whose kernels differ per CPU) agree
+    # to within their rounding, about eps x condition x scale. Cell by cell to RTOL where that
+    # rounding is at most a tenth of RTOL (condition <= ~450, half the samples); within the
+    # rounding bound everywhere.
     n_ill = 0
     for s, Js, tau, C0, singular0, cond1, _ in study_samples:
         assert np.array_equal(s.singular, singular0)
         scale = np.nanmax(np.abs(C0), axis=(1, 2), initial=0.0)[:, None, None]
         ok = close(s.C, C0, scale)
-        well = cond1 < 1e6
-        n_ill += int((~well).sum())
+        well = EPS * cond1 <= 0.1 * RTOL
+        n_ill += int((cond1 >= 1e6).sum())
         assert ok[well].all(), f"{s.cell} {s.posture}: {int((~ok[well]).sum())} cells"
         # everywhere: within the rounding bound of an LU solve, eps x condition x scale
         bound = EPS * cond1[:, None, None] * scale
@@ -187,7 +191,7 @@ def test_study_condition_numbers_equal_the_svd(study_samples):
     for s, Js, _, _, _, _, cond0 in study_samples:
         got = s.jacobian_condition
         assert got is not None
-        well = cond0 < 1e3
+        well = EPS * cond0 <= 0.1 * RTOL  # (to RTOL where the SVD's own rounding is far below it)
         assert np.all(close(got, cond0, 0.0)[well]), f"{s.cell} {s.posture}"
         # everywhere: LAPACK's own error in the smallest singular value is about eps x condition
         # (and the study's J_s, from the compiled kinematics, differs from Js in its last bits)
