@@ -15,9 +15,38 @@ from __future__ import annotations
 
 import numpy as np
 
+from thumbopt._jit import njit
 from thumbopt.solvers.base import StandardLP, lp_certificate, lp_certificate_arrays
 from thumbopt.solvers.batched_simplex import kernel
 from thumbopt.solvers.batched_simplex.result import Answers
+
+_OPTIMAL = kernel.OPTIMAL
+
+
+@njit(nrt=False, nogil=True, error_model="numpy")
+def _verdicts(code, pr, du, gp, tol, level, cert, again):
+    """Per LP of a chunk, in one pass (was a dozen array operations a chunk): the residuals of an
+    LP the kernel did not call optimal set to inf (no certificate of optimality); ``cert``: optimal
+    with primal, dual and gap all at most ``tol``; ``again``: optimal and not (certified with all
+    three at most ``level``), the tableau answers ``refine="auto"`` solves again (NaN compares
+    false: a NaN residual is neither certified nor within ``level``). Returns (how many are not
+    certified, how many again)."""
+    bad = 0
+    n_again = 0
+    for k in range(code.shape[0]):
+        opt = code[k] == _OPTIMAL
+        if not opt:
+            pr[k] = np.inf
+            du[k] = np.inf
+            gp[k] = np.inf
+        p, d, g = pr[k], du[k], gp[k]
+        c = opt and p <= tol and d <= tol and g <= tol
+        a = opt and not (c and p <= level and d <= level and g <= level)
+        cert[k] = c
+        again[k] = a
+        bad += 0 if c else 1
+        n_again += 1 if a else 0
+    return bad, n_again
 
 
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
@@ -117,27 +146,38 @@ def ray_check(lp: StandardLP, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(bad, np.inf, v), np.where(bad, -np.inf, gain)
 
 
-def certify_chunk(lp: StandardLP, ans: Answers, a: int, b: int, data, tol: float) -> None:
+def certify_chunk(
+    lp: StandardLP, ans: Answers, a: int, b: int, data, tol: float, level: float = -np.inf
+) -> np.ndarray | None:
     """Certify the kernel's answers of LPs ``a:b`` of ``lp`` in ``ans`` and mask what fails.
 
     Sets ``certified``, the residuals and the objective of those rows; x, y, farkas and ray stay
     only where they back a certified status. ``data``: the batch's (c, G, h, lb, ub) as the kernel
-    read them (C-contiguous float64: the chunk's rows are views, not copies).
+    read them (C-contiguous float64: the chunk's rows are views, not copies). Returns the optima
+    (positions in the chunk, a bool mask) that are not certified with every residual and the gap
+    at most ``level`` (``refine="auto"``: solved again refined), or None where there is none.
     """
     sl = slice(a, b)
     code = ans.code[sl]
-    opt = code == kernel.OPTIMAL
     c, G, h, lb, ub = (d[sl] for d in data)
     # (NaN in x or y, as in the rows that are not optimal, gives inf residuals: no false certificate)
     pr, du, gp = lp_certificate_arrays(c, G, h, lb, ub, ans.x[sl], ans.y[sl])
-    all_opt = bool(opt.all())
-    if not all_opt:
-        pr, du, gp = (np.where(opt, v, np.inf) for v in (pr, du, gp))
-    cert = opt & (pr <= tol) & (du <= tol) & (gp <= tol)
+    cert = np.empty(b - a, dtype=bool)
+    again = np.empty(b - a, dtype=bool)
+    bad, n_again = _verdicts(code, pr, du, gp, float(tol), float(level), cert, again)
     ans.primal_residual[sl], ans.dual_residual[sl], ans.gap[sl] = pr, du, gp
-    if all_opt and cert.all():  # the common case: nothing to mask
+    if not bad:  # the common case: nothing to mask
         ans.certified[sl] = True
-        return
+        return again if n_again else None
+    _mask_uncertified(lp, ans, a, b, code, cert, tol)
+    return again if n_again else None
+
+
+def _mask_uncertified(lp: StandardLP, ans: Answers, a: int, b: int, code, cert, tol: float) -> None:
+    """The rest of :func:`certify_chunk` where some LP of the chunk is not certified optimal:
+    Farkas vectors and rays checked, what fails masked."""
+    sl = slice(a, b)
+    opt = code == kernel.OPTIMAL
     inf_ = code == kernel.INFEASIBLE
     if inf_.any():
         ii = np.flatnonzero(inf_)

@@ -170,6 +170,7 @@ def _solve_chunks(
     primal_only, max_iter, bland_after, refine = opts
     auto = refine == "auto"
     kopts = (primal_only, max_iter, bland_after, bool(refine) and not auto)
+    level = AUTO_REFINE_LEVEL * tol if auto else -np.inf  # (-inf: every optimum "again", none asked for)
     hook = _test_hook()
     again_all: list[np.ndarray] = []
     for a, b in chunks:
@@ -182,17 +183,13 @@ def _solve_chunks(
             ans.keep_special(a, ans.code[a:b], fbuf, rbuf)
         if hook is not None:
             _apply_hook(hook, ans, data[0], a, b, rows)
-        _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol)
-        again = None
-        if auto:  # the optima whose tableau values are not well inside the certificate
-            sl = slice(a, b)
-            loose = np.maximum(np.maximum(ans.primal_residual[sl], ans.dual_residual[sl]), ans.gap[sl])
-            again = (ans.code[sl] == kernel.OPTIMAL) & (~ans.certified[sl] | ~(loose <= AUTO_REFINE_LEVEL * tol))
+        # with "auto": the optima whose tableau values are not well inside the certificate
+        again = _jit.first_call("the certificate", certify_chunk, lp, ans, a, b, data, tol, level)
         t2 = timing.add_since("certificate", c1)[0]
         if timings is not None:
             timings["kernel"] = timings.get("kernel", 0.0) + t1 - t0
             timings["certificate"] = timings.get("certificate", 0.0) + t2 - t1
-        if again is not None and again.any():
+        if auto and again is not None:
             again_all.append(a + np.flatnonzero(again))
     return np.concatenate(again_all) if again_all else np.zeros(0, dtype=np.int64)
 
