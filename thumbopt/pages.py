@@ -32,7 +32,7 @@ import ctypes
 import ctypes.util
 import sys
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 #: glibc's ``mallopt`` parameters (malloc.h) and values: the largest mmap threshold glibc accepts
 #: on 64-bit systems (``HEAP_MAX_SIZE / 2``), the largest trim threshold mallopt can be given (2 GiB), and the
@@ -94,20 +94,30 @@ def reuse_freed_memory() -> Iterator[bool]:
         and libc.mallopt(M_MMAP_THRESHOLD, KEEP_MMAP_THRESHOLD_BYTES) == 1
         and libc.mallopt(M_TRIM_THRESHOLD, KEEP_TRIM_THRESHOLD_BYTES) == 1
     )
-    arrow_pool = None
-    if kept:
-        import pyarrow as pa
-
-        arrow_pool = pa.default_memory_pool()
-        pa.set_memory_pool(pa.system_memory_pool())
     try:
-        yield kept
+        with system_memory_pool() if kept else nullcontext():
+            yield kept
     finally:
-        if arrow_pool is not None:
-            import pyarrow as pa
-
-            pa.set_memory_pool(arrow_pool)
         if libc is not None:
             libc.mallopt(M_MMAP_THRESHOLD, DEFAULT_THRESHOLD_BYTES)
             libc.mallopt(M_TRIM_THRESHOLD, DEFAULT_THRESHOLD_BYTES)
             libc.malloc_trim(0)
+
+
+@contextmanager
+def system_memory_pool() -> Iterator[None]:
+    """pyarrow allocates from the C library's allocator meanwhile (and from the previous pool after;
+    arrays made meanwhile stay valid).
+
+    Its default pool (mimalloc) hands freed pages back within milliseconds: reading the seed-size
+    samples table through it cost 0.5 to 1.5 s of system time on the project's 2-core virtual
+    machine, through the system pool 0.1 s (docs/report.md, "Measured"); a study's task tables
+    likewise (:func:`reuse_freed_memory`)."""
+    import pyarrow as pa
+
+    previous = pa.default_memory_pool()
+    pa.set_memory_pool(pa.system_memory_pool())
+    try:
+        yield
+    finally:
+        pa.set_memory_pool(previous)

@@ -16,8 +16,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +25,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
+from thumbopt.pages import system_memory_pool
 from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize
 from thumbopt.study.compare import column_codes, method_labels, method_rows, numpy_column
 from thumbopt.study.spec import SIMULATION_NUMBER
@@ -201,21 +200,6 @@ def _compare(
             f"(first: {v} of {' '.join(k)}); the report shows the recomputed values"
         )
     return out
-
-
-@contextmanager
-def system_memory_pool() -> Iterator[None]:
-    """Arrow allocates from the C library's allocator meanwhile (and from the previous pool after).
-
-    Reading the seed-size samples table through pyarrow's default pool (mimalloc) cost 0.5 to 1.5 s
-    of system time on the project's 2-core virtual machine, through the system pool 0.1 s
-    (docs/report.md, "Measured"); the arrays read stay valid after the pool is switched back."""
-    previous = pa.default_memory_pool()
-    pa.set_memory_pool(pa.system_memory_pool())
-    try:
-        yield
-    finally:
-        pa.set_memory_pool(previous)
 
 
 def read_manifest(directory: str | Path) -> dict[str, Any]:
