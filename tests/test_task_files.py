@@ -102,6 +102,7 @@ def test_a_handed_task_reaches_the_parent_as_the_stored_table_and_leaves_no_file
     received = pickle.loads(pickle.dumps(handed)).receive()  # (as the process executor sends it)
     assert not Path(handed.table_file).exists()
     assert isinstance(received, StoredTask) and received.record == handed.record
+    assert handed.task_file == tmp_path / "tasks" / f"{task_name(res.cell, res.posture)}.parquet"
     back = pq.read_table(handed.task_file)
     assert received.table.schema.equals(back.schema, check_metadata=True) and same_table(received.table, back)
 

@@ -311,8 +311,12 @@ class HandedTask:
     cell: Cell
     posture: str
     table_file: str
-    task_file: str  # the task's Parquet file (read instead if the IPC file cannot be)
     record: dict[str, Any]
+
+    @property
+    def task_file(self) -> Path:
+        """The task's Parquet file (beside the IPC file; read instead if that one cannot be)."""
+        return Path(self.table_file).parent / f"{task_name(self.cell, self.posture)}.parquet"
 
     def receive(self) -> StoredTask:
         """The StoredTask, its table mapped from the IPC file (which is removed; the mapping stays
@@ -376,7 +380,7 @@ class TaskFiles:
                 except OSError:
                     pass
             return stored
-        return HandedTask(res.cell, res.posture, tmp, str(self.tasks_dir / f"{name}.parquet"), stored.record)
+        return HandedTask(res.cell, res.posture, tmp, stored.record)
 
     def write_table(
         self, name: str, table: pa.Table, record: dict[str, Any], start: tuple[float, float] | None = None
