@@ -33,6 +33,20 @@ JACOBI_TOL = 2.220446049250313e-16
 JACOBI_SWEEPS = 40
 
 
+@njit(inline="always", **_OPTS)
+def _rotated(R, K, KK, k, angle, A, out):
+    """out = R A (3 x 3), A the rotation by ``angle`` about the unit axis whose cross-product matrix
+    and its square are K[k], KK[k] (Rodrigues: I + sin K + (1 - cos) KK; A (3, 3): scratch)."""
+    c = math.cos(angle)
+    s = math.sin(angle)
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = ((1.0 if i == j else 0.0) + s * K[k, i, j]) + (1.0 - c) * KK[k, i, j]
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = R[i, 0] * A[0, j] + R[i, 1] * A[1, j] + R[i, 2] * A[2, j]
+
+
 @njit(**_OPTS)
 def chain_pose(q, parent, coord, axis, slope, intercept, Rpf, ppf, Rmb, pmb, K, KK, R, p, jaxis, centre):
     """Poses at q (N, nq) of B bodies (index 0 the base; parent (B,) before child).
@@ -64,14 +78,8 @@ def chain_pose(q, parent, coord, axis, slope, intercept, Rpf, ppf, Rmb, pmb, K, 
             j0 = coord[b]
             if j0 >= 0:
                 angle = slope[b] * q[n, j0] + intercept[b]
-                c = math.cos(angle)
-                s = math.sin(angle)
+                _rotated(RF, K, KK, b, angle, A, RM)
                 for i in range(3):
-                    for j in range(3):
-                        A[i, j] = ((1.0 if i == j else 0.0) + s * K[b, i, j]) + (1.0 - c) * KK[b, i, j]
-                for i in range(3):
-                    for j in range(3):
-                        RM[i, j] = RF[i, 0] * A[0, j] + RF[i, 1] * A[1, j] + RF[i, 2] * A[2, j]
                     jaxis[n, j0, i] = slope[b] * (RF[i, 0] * axis[b, 0] + RF[i, 1] * axis[b, 1] + RF[i, 2] * axis[b, 2])
                     centre[n, j0, i] = pF[i]
             else:
@@ -146,14 +154,7 @@ def orthogonal_jacobian(q, lengths, plan_coord, plan_axis, plan_bone, K, KK, dis
             for i in range(3):
                 axes[jq, i] = Rc[i, 0] * plan_axis[k, 0] + Rc[i, 1] * plan_axis[k, 1] + Rc[i, 2] * plan_axis[k, 2]
                 centres[jq, i] = pc[i]
-            c = math.cos(q[n, jq])
-            s = math.sin(q[n, jq])
-            for i in range(3):
-                for j in range(3):
-                    A[i, j] = ((1.0 if i == j else 0.0) + s * K[k, i, j]) + (1.0 - c) * KK[k, i, j]
-            for i in range(3):
-                for j in range(3):
-                    Rn[i, j] = Rc[i, 0] * A[0, j] + Rc[i, 1] * A[1, j] + Rc[i, 2] * A[2, j]
+            _rotated(Rc, K, KK, k, q[n, jq], A, Rn)
             for i in range(3):
                 for j in range(3):
                     Rc[i, j] = Rn[i, j]
