@@ -32,7 +32,7 @@ from thumbopt.commands._args import angles_deg
 from thumbopt.commands._table import format_csv, format_table
 from thumbopt.errors import InputError
 from thumbopt.model.checks import RANGE_TOLERANCE
-from thumbopt.model.thumb import POSTURES_ANATOMICAL_DEG
+from thumbopt.model.constants import POSTURES_ANATOMICAL_DEG
 
 _ALLOW_HELP = "accept joint angles outside the model's coordinate ranges (a note names them); default: refuse them"
 

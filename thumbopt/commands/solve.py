@@ -27,7 +27,7 @@ import numpy as np
 
 from thumbopt.errors import InputError
 from thumbopt.model import load_model
-from thumbopt.model.thumb import DIRECTION_NAMES, POSTURES_ANATOMICAL_DEG
+from thumbopt.model.constants import DIRECTION_NAMES, POSTURES_ANATOMICAL_DEG
 
 # The problem and solver layers (and CVXPY with them) are imported by the handlers, not here:
 # building the parser for any command (`thumbopt model show`, `--help`) should not pay for them.

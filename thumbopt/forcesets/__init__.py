@@ -16,27 +16,34 @@ and never imports the problem layer. Plots: :mod:`thumbopt.forcesets.plot`; the 
 :mod:`thumbopt.forcesets.study`.
 """
 
-from thumbopt.forcesets.directions import (
-    FIXED_NAMES,
-    FIXED_UNIT,
-    SEED_DIRECTIONS,
-    SEED_VECTORS,
-    cone_axes,
-    grid_directions,
-    lonlat_grid,
-    lonlat_to_vectors,
-    vectors_to_lonlat,
-)
-from thumbopt.forcesets.sets import (
-    STATUS_WORDS,
-    TORQUE_LIMIT_NM,
-    ForceSet,
-    ForceSets,
-    feasible_sets,
-    support_function,
-    torque_limits,
-    unit_directions,
-)
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from thumbopt._lazy import lazy_names
+
+if TYPE_CHECKING:
+    from thumbopt.forcesets.directions import (
+        FIXED_NAMES,
+        FIXED_UNIT,
+        SEED_DIRECTIONS,
+        SEED_VECTORS,
+        cone_axes,
+        grid_directions,
+        lonlat_grid,
+        lonlat_to_vectors,
+        vectors_to_lonlat,
+    )
+    from thumbopt.forcesets.sets import (
+        STATUS_WORDS,
+        TORQUE_LIMIT_NM,
+        ForceSet,
+        ForceSets,
+        feasible_sets,
+        support_function,
+        torque_limits,
+        unit_directions,
+    )
 
 __all__ = [
     "FIXED_NAMES",
@@ -57,3 +64,28 @@ __all__ = [
     "unit_directions",
     "vectors_to_lonlat",
 ]
+
+#: The package's names, each imported from its module when first used (PEP 562): the directions
+#: (numpy only) without the set construction's compiled kernels.
+_LAZY = {
+    "FIXED_NAMES": "thumbopt.forcesets.directions",
+    "FIXED_UNIT": "thumbopt.forcesets.directions",
+    "SEED_DIRECTIONS": "thumbopt.forcesets.directions",
+    "SEED_VECTORS": "thumbopt.forcesets.directions",
+    "cone_axes": "thumbopt.forcesets.directions",
+    "grid_directions": "thumbopt.forcesets.directions",
+    "lonlat_grid": "thumbopt.forcesets.directions",
+    "lonlat_to_vectors": "thumbopt.forcesets.directions",
+    "vectors_to_lonlat": "thumbopt.forcesets.directions",
+    "STATUS_WORDS": "thumbopt.forcesets.sets",
+    "TORQUE_LIMIT_NM": "thumbopt.forcesets.sets",
+    "ForceSet": "thumbopt.forcesets.sets",
+    "ForceSets": "thumbopt.forcesets.sets",
+    "feasible_sets": "thumbopt.forcesets.sets",
+    "support_function": "thumbopt.forcesets.sets",
+    "torque_limits": "thumbopt.forcesets.sets",
+    "unit_directions": "thumbopt.forcesets.sets",
+}
+
+
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__)

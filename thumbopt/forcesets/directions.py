@@ -13,7 +13,7 @@ from itertools import product
 import numpy as np
 
 from thumbopt.errors import InputError
-from thumbopt.model.thumb import DIRECTIONS
+from thumbopt.model.constants import DIRECTIONS
 
 #: The seed's five directions (names of thumbopt.model.thumb.DIRECTIONS), as (5, 3).
 SEED_DIRECTIONS = tuple(DIRECTIONS)

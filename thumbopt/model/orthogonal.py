@@ -37,11 +37,17 @@ from thumbopt import _jit
 from thumbopt.errors import InputError
 from thumbopt.model import _sample_kernel, literature
 from thumbopt.model.conditioning import jacobian_condition
+from thumbopt.model.constants import (
+    ABDUCTION_SIDES,
+    ANATOMICAL_DOFS,
+    COORDINATES,
+    HOOD_VARIANTS,
+    JOINT_ORDERS,
+    TORQUE_PAIRS,
+)
 from thumbopt.model.spatial import axis_angle, cross_matrices
 from thumbopt.model.spec import THUMB_MUSCLES
 
-COORDINATES = ("cmc_flexion", "cmc_abduction", "mp_flexion", "mp_abduction", "ip_flexion")
-ANATOMICAL_DOFS = ("CMC_flexion", "CMC_abduction", "MP_flexion", "MP_abduction", "IP_flexion")
 FLEXION_AXIS = np.array([0.0, -1.0, 0.0])
 ABDUCTION_AXIS = np.array([-1.0, 0.0, 0.0])
 DISTAL = np.array([0.0, 0.0, -1.0])
@@ -64,16 +70,6 @@ def posture_deg(name: str) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"unknown posture {name!r}", key="posture", accepted=sorted(POSTURE_NAMES)) from None
     vals = [literature.kinematic_parameter("joint_angle", d, lit) for d in ANATOMICAL_DOFS]
     return np.array([v[0] for v in vals]), np.array([v[1] for v in vals])
-
-
-#: Tip torque pairs J_s may keep (the third torque is assumed zero); x and y is the default (A6).
-TORQUE_PAIRS = (("x", "y"), ("y", "z"), ("x", "z"))
-#: Rotation order within the CMC and the MP joint.
-JOINT_ORDERS = ("flexion_first", "abduction_first")
-#: Where positive abduction moves the tip, in the distal phalanx frame (A11: radial).
-ABDUCTION_SIDES = ("radial", "ulnar")
-#: Extensor-mechanism variants of :func:`hood_moment_arms`.
-HOOD_VARIANTS = ("linear", "none", "full")
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,14 @@ import numpy as np
 from thumbopt import _jit
 from thumbopt.errors import InputError, ModelFormatError, NearSingularWarning
 from thumbopt.model import _sample_kernel, literature, spatial
+from thumbopt.model.constants import (  # noqa: F401  (kernel-free names, offered here as before)
+    DIRECTION_ALIASES,
+    DIRECTION_NAMES,
+    DIRECTIONS,
+    POSTURE_SOURCE,
+    POSTURES_ANATOMICAL_DEG,
+    resolve_direction,
+)
 from thumbopt.model.kinematics import Chain, Pose
 from thumbopt.model.paths import MusclePath, PathSet
 from thumbopt.model.spec import THUMB_MUSCLES, ModelSpec
@@ -45,27 +53,6 @@ def _threads() -> int:
     except ValueError:
         return os.cpu_count() or 1
 
-
-#: Seed Table 1 postures in anatomical angles (deg; flexion +, abduction +). The seed states them
-#: in the Holzbaur convention (positive = extension or abduction): lateral CMC flexion 20, CMC
-#: abduction -25, MCP flexion -45, IP flexion -10; opposition 20, 20, -10, -45.
-POSTURES_ANATOMICAL_DEG = {
-    "lateral": {"CMC_flexion": -20.0, "CMC_abduction": -25.0, "MP_flexion": 45.0, "IP_flexion": 10.0},
-    "opposition": {"CMC_flexion": -20.0, "CMC_abduction": 20.0, "MP_flexion": 10.0, "IP_flexion": 45.0},
-}
-POSTURE_SOURCE = "Wohlman & Murray 2013 Table 1 (Holzbaur et al. 2005 generalized coordinates)"
-
-#: Named tip directions in the tip frame (+x palmar, +y ulnar, +z proximal).
-DIRECTIONS = {
-    "palmar": (1.0, 0.0, 0.0),
-    "dorsal": (-1.0, 0.0, 0.0),
-    "medial": (0.0, 1.0, 0.0),
-    "lateral": (0.0, -1.0, 0.0),
-    "distal": (0.0, 0.0, -1.0),
-}
-DIRECTION_ALIASES = {"ulnar": "medial", "radial": "lateral"}
-#: Every name a direction may be given by: the five, then the aliases.
-DIRECTION_NAMES = tuple(DIRECTIONS) + tuple(DIRECTION_ALIASES)
 
 #: Extensor hood (Valero-Cuevas et al. 2003 section 1d angles): fraction of APB and ADPo tension
 #: that reaches the IP joint as EPL (extensor) tension. APB bifurcates at theta (medial) and
@@ -116,13 +103,6 @@ def extensor_hood(R: np.ndarray, muscles: tuple[str, ...], ip_row: int | None, *
         if frac is not None:
             R[:, ip_row, k] += frac * R[:, ip_row, epl]
     return R
-
-
-def resolve_direction(direction: str) -> str:
-    d = DIRECTION_ALIASES.get(direction, direction)
-    if d not in DIRECTIONS:
-        raise InputError(f"unknown direction {direction!r}", key="direction", accepted=DIRECTION_NAMES)
-    return d
 
 
 @dataclass(frozen=True)

@@ -24,12 +24,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from thumbopt.errors import ResultsError
+from thumbopt.files import atomic_write_bytes
 from thumbopt.report.content import build_report
 from thumbopt.report.document import Report, render_html, render_markdown
 from thumbopt.report.parallel import DEFAULT_TIMEOUT_S
 from thumbopt.report.pathfit_hook import PathfitFigures, pathfit_figures
 from thumbopt.report.results import StoredResults, load_results
-from thumbopt.study.store import atomic_write_bytes
 
 __all__ = [
     "Report",

@@ -26,8 +26,15 @@ from typing import Any
 from thumbopt.errors import SpecError
 from thumbopt.files import toml_type_name
 from thumbopt.limits import MAX_SEED, MAX_STUDY_SAMPLES, STUDY_BYTES_PER_SAMPLE
-from thumbopt.model.orthogonal import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS, TORQUE_PAIRS
-from thumbopt.model.thumb import DIRECTION_ALIASES, DIRECTIONS, POSTURES_ANATOMICAL_DEG
+from thumbopt.model.constants import (
+    ABDUCTION_SIDES,
+    DIRECTION_ALIASES,
+    DIRECTIONS,
+    HOOD_VARIANTS,
+    JOINT_ORDERS,
+    POSTURES_ANATOMICAL_DEG,
+    TORQUE_PAIRS,
+)
 from thumbopt.study.methods import DEFAULT_SOLVER, Method, default_label, parse_methods
 
 FACTORS = {

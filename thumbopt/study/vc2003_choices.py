@@ -52,7 +52,7 @@ import numpy as np
 import pyarrow as pa
 
 from thumbopt.errors import InputError, SpecError
-from thumbopt.model.orthogonal import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS
+from thumbopt.model.constants import ABDUCTION_SIDES, HOOD_VARIANTS, JOINT_ORDERS
 from thumbopt.study.analysis import VC2003_SIMULATION, human_forces, summarize_study, vc2003_simulation_results
 from thumbopt.study.spec import OrthogonalOptions, StudySpec, load_study
 from thumbopt.study.validity import ALL_FIVE, CertifiedSamples, SampleFilter, ValeroCuevas2003Validity
