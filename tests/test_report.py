@@ -68,14 +68,23 @@ def tiny_spec(tmp: Path) -> Path:
 
 
 SOLVER_MODULES = ("cvxpy", "highspy", "clarabel", "osqp")
-#: Writes the report in a fresh interpreter and prints the solver/problem modules it imported.
+#: What a report's own process never needs: numba and what it loads (the model's compiled kernels, which
+#: only the path-fit figures use, in their own child), scipy, and the study runner.
+KERNEL_MODULES = ("numba", "llvmlite", "scipy")
+KERNEL_THUMBOPT_MODULES = ("thumbopt._jit", "thumbopt.model.thumb", "thumbopt.study.run", "thumbopt.forcesets.sets")
+#: Writes the report in a fresh interpreter (with two workers: the path-fit figures and the others in
+#: forked children, on any number of cores) through the command line's parser, and prints the
+#: solver/problem modules and the kernel modules it imported.
 WRITE_AND_LIST_IMPORTS = f"""
 import json, sys
-import thumbopt.report as r
-path = r.write_report(sys.argv[1], strict=True, svg=True)
+import thumbopt.cli, thumbopt.report as r
+from thumbopt.report.parallel import FigurePool
+thumbopt.cli.build_parser()
+path = r.write_report(sys.argv[1], strict=True, svg=True, workers=2)
 bad = sorted(m for m in sys.modules if m.split('.')[0] in {SOLVER_MODULES!r}
              or m.startswith(('thumbopt.solvers', 'thumbopt.problems')))
-print(json.dumps({{"path": str(path), "imported": bad}}))
+kernels = sorted(m for m in sys.modules if m.split('.')[0] in {KERNEL_MODULES!r} or m in {KERNEL_THUMBOPT_MODULES!r})
+print(json.dumps({{"path": str(path), "imported": bad, "kernels": kernels, "forked": FigurePool(2).parallel}}))
 """
 
 
@@ -342,6 +351,20 @@ def test_report_never_imports_solvers_or_problems(study):
             )
             for n in names:
                 assert not n.startswith(("thumbopt.solvers", "thumbopt.problems") + SOLVER_MODULES), (path, n)
+
+
+def test_report_process_never_imports_numba(study):
+    """The report's own process reads the results, builds the sections and writes the files without
+    numba (nor the model's kernels, scipy or the study runner): only the path-fit figures use the
+    model's compiled path kernel, and they are drawn in a forked child."""
+    record = json.loads((study.parent / "imports.json").read_text())
+    if not record["forked"]:
+        pytest.skip(
+            "figures are made in forked children on Linux only; here the path-fit figures load numba in-process"
+        )
+    assert (study / "report" / "figures" / "pathfit_fig4_moment_arms.png").exists()  # the child loaded the model
+    assert record["kernels"] == []
+    assert not {"numba", "cvxpy", "thumbopt.solvers"} & set(record["imported"] + record["kernels"])
 
 
 def test_figures_never_use_pyplot():
