@@ -69,8 +69,9 @@ def tiny_spec(tmp: Path) -> Path:
 
 SOLVER_MODULES = ("cvxpy", "highspy", "clarabel", "osqp")
 #: What a report's own process never needs: numba and what it loads (the model's compiled kernels, which
-#: only the path-fit figures use, in their own child), scipy, and the study runner.
-KERNEL_MODULES = ("numba", "llvmlite", "scipy")
+#: only the path-fit figures use, in their own child), scipy, the study runner, and pandas (which pyarrow
+#: imports when a Python value is converted to Arrow or a column by its own ``to_numpy``).
+KERNEL_MODULES = ("numba", "llvmlite", "scipy", "pandas")
 KERNEL_THUMBOPT_MODULES = ("thumbopt._jit", "thumbopt.model.thumb", "thumbopt.study.run", "thumbopt.forcesets.sets")
 #: Writes the report in a fresh interpreter (with two workers: the path-fit figures and the others in
 #: forked children, on any number of cores) through the command line's parser, and prints the
@@ -355,8 +356,8 @@ def test_report_never_imports_solvers_or_problems(study):
 
 def test_report_process_never_imports_numba(study):
     """The report's own process reads the results, builds the sections and writes the files without
-    numba (nor the model's kernels, scipy or the study runner): only the path-fit figures use the
-    model's compiled path kernel, and they are drawn in a forked child."""
+    numba (nor the model's kernels, scipy, the study runner or pandas): only the path-fit figures use
+    the model's compiled path kernel, and they are drawn in a forked child."""
     record = json.loads((study.parent / "imports.json").read_text())
     if not record["forked"]:
         pytest.skip(

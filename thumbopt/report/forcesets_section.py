@@ -22,6 +22,7 @@ from thumbopt.report import style as st
 from thumbopt.report.document import Table, Text
 from thumbopt.report.results import cell_label
 from thumbopt.study.analysis import human_forces
+from thumbopt.study.compare import numpy_column
 
 SAMPLES_FILE = "forcesets.parquet"
 MAP_FILE = "forcesets_map.parquet"
@@ -29,14 +30,14 @@ SETS_FILE = "forcesets_sets.json"
 
 
 def _columns(path: Path, names=None) -> dict[str, np.ndarray]:
+    """The columns ``names`` (None: all) of a Parquet file as numpy (text as str; neither the file's
+    reading nor the conversion goes through pyarrow's pandas layers, which import pandas)."""
     try:
-        t = pq.read_table(path, columns=names)
+        with pq.ParquetFile(path) as parquet:
+            t = parquet.read(columns=names)
     except (OSError, ValueError) as exc:  # ArrowInvalid derives from ValueError
         raise ResultsError(f"cannot read the Parquet table ({exc})", file=str(path)) from None
-    return {
-        k: (lambda a: a.astype(str) if a.dtype == object else a)(t.column(k).to_numpy(zero_copy_only=False))
-        for k in t.column_names
-    }
+    return {k: numpy_column(t, k) for k in t.column_names}
 
 
 def _fmt(v: float, fmt: str = "{:.1f}") -> str:

@@ -27,6 +27,7 @@ import pyarrow.parquet as pq
 from thumbopt.errors import ResultsError
 from thumbopt.pages import system_memory_pool
 from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize
+from thumbopt.study.columns import numbers
 from thumbopt.study.compare import column_codes, method_labels, method_rows, numpy_column
 from thumbopt.study.spec import SIMULATION_NUMBER
 from thumbopt.study.validity import filter_of_spec
@@ -269,7 +270,7 @@ def load_results(directory: str | Path) -> StoredResults:
     table = method_rows(table, method)
     spec = manifest["spec"]
     postures, directions = tuple(spec["postures"]), tuple(spec["directions"])
-    sims = {int(s) for s in np.unique(table.column("simulation").to_numpy())}
+    sims = {int(s) for s in np.unique(numbers(table, "simulation"))}  # (pyarrow's to_numpy imports pandas)
     unknown = sims - set(SIMULATION_NUMBER.values())
     if unknown:
         raise ResultsError(

@@ -600,8 +600,12 @@ def method_infos(directory: str, table: pa.Table, manifest: dict[str, Any]) -> t
     """The methods of one results directory, named as :func:`comparison_of` names them, from the
     first row of each (without converting the table's columns: cheap, for a one-method study)."""
     labels = method_labels(table)
-    first = [pc.index(table.column("method"), x).as_py() for x in labels] if "method" in table.column_names else [0]
-    head = table.select([c for c in ("sample", "method", "problem", "solver") if c in table.column_names]).take(first)
+    col = table.column("method") if "method" in table.column_names else None
+    # (searched for as Arrow scalars and taken as slices: converting a Python value or list to Arrow
+    # imports pandas, 0.15-0.4 s, which a report never needs otherwise)
+    first = [0] if col is None else [pc.index(col, value).as_py() for value in pc.unique(col)]
+    cols = table.select([c for c in ("sample", "method", "problem", "solver") if c in table.column_names])
+    head = pa.concat_tables([cols.slice(i, 1) for i in first])
     return tuple(_methods_of(manifest, _columns(head), labels, directory))
 
 
