@@ -261,7 +261,8 @@ class _Builder:
     def overview(self) -> list:
         r, spec, m = self.res, self.spec, self.res.manifest
         cert = r.column("certified").astype(bool)
-        status = Counter(r.column("status").astype(str).tolist())
+        codes, words = r.codes("status")  # (words in the order of first appearance, as Counter counts them)
+        status = Counter(dict(zip(map(str, words), np.bincount(codes, minlength=len(words)).tolist(), strict=True)))
         n = cert.size
         blocks: list = []
         if spec.get("description"):
@@ -701,10 +702,12 @@ class _Builder:
         cert = r.column("certified").astype(bool)
         if not keys:
             return float(cert.mean())
-        sim, post = r.column("simulation").astype(int), r.column("posture").astype(str)
-        sel = np.zeros(cert.size, bool)
+        (sim, sims), (post, posts) = r.codes("simulation"), r.codes("posture")
+        cell = np.zeros((len(sims), len(posts)), bool)  # the tasks' (simulation, posture) by codes
         for s, p in keys:
-            sel |= (sim == s) & (post == p)
+            if s in sims and p in posts:
+                cell[sims.index(s), posts.index(p)] = True
+        sel = cell[sim, post]
         return float(cert[sel].mean()) if sel.any() else float("nan")
 
     def _comparison(self) -> list:

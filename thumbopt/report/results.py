@@ -78,6 +78,7 @@ class StoredResults:
     all_methods: pa.Table | None = None
     method: str = ""
     _columns: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+    _codes: dict[str, tuple[np.ndarray, list]] = field(default_factory=dict, repr=False, compare=False)
 
     # --- the spec, as stored -------------------------------------------------------------------
     @property
@@ -118,8 +119,12 @@ class StoredResults:
         return self._columns[name]
 
     def codes(self, name: str) -> tuple[np.ndarray, list]:
-        """``(codes, values)`` of one column: per row the index of its value in ``values``."""
-        return column_codes(self.table, name)
+        """``(codes, values)`` of one column: per row the index of its value in ``values`` (text:
+        in the order of first appearance; numbers: ascending), made once (a figure's child forked
+        after the first use has them)."""
+        if name not in self._codes:
+            self._codes[name] = column_codes(self.table, name)
+        return self._codes[name]
 
     def rows(self, simulation: int, posture: str | None = None) -> list[dict[str, Any]]:
         """Summary rows (per direction) of one cell, optionally one posture."""
