@@ -548,7 +548,9 @@ def test_bench_report_times_both_ways_and_each_figure(study, capsys):
     for key in ("one_process", "parallel"):
         (run,) = out[key]["runs"]
         assert set(run["phases_seconds"]) == set(PHASES) and all(v >= 0.0 for v in run["phases_seconds"].values())
-        assert sum(run["phases_seconds"].values()) <= run["wall_seconds"] and run["cpu_seconds"] > 0.0
+        # (the phases, exit included, divide the wall time between them)
+        assert sum(run["phases_seconds"].values()) == pytest.approx(run["wall_seconds"], rel=1e-9)
+        assert run["cpu_seconds"] > 0.0
         assert run["files_mb"] > 0.0
     figs = out["one_process"]["runs"][0]["figures_seconds"]
     assert {"fig3_sim1", "activations_sim1", "convergence_* (every posture, one job)"} <= set(figs)

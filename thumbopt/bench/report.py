@@ -9,7 +9,9 @@ process) and the default (one forked child per figure, at most one per core, the
 A run's CPU time is the user plus system time of the child and everything it waited for (its
 forked children). Phases, measured in the child: ``import`` (the interpreter's start up to the
 command), ``load`` (samples.parquet and the summaries), ``build`` (the sections and the wait for
-the figures), ``write`` (report.html, report.md, figures/). Per figure (from the one-process run,
+the figures), ``write`` (report.html, report.md, figures/), ``exit`` (from there to the end of the
+process, the interpreter's teardown after :func:`thumbopt.cli.prepare_exit`, as the ``thumbopt``
+program ends). Per figure (from the one-process run,
 where each is built and rendered in turn): its seconds; the path-fit figures are one job (the
 provider draws both), and so are the convergence grids (drawn on one figure).
 
@@ -40,7 +42,7 @@ from thumbopt.machine import machine_info
 #: (best run with the figures in parallel) on the 2-core development machine.
 TARGET_S = 4.0
 #: Phases of the report's process.
-PHASES = ("import", "load", "build", "write")
+PHASES = ("import", "load", "build", "write", "exit")
 
 
 def register(sub) -> None:
@@ -81,6 +83,7 @@ def _child(argv: list[str]) -> int:
     per-figure times written to ``RESULT``."""
     results, out, workers, svg, result = argv
     import thumbopt.report as report_pkg
+    from thumbopt import cli
     from thumbopt.report import content
 
     marks: dict[str, float] = {"load": 0.0}
@@ -117,6 +120,7 @@ def _child(argv: list[str]) -> int:
             }
         )
     )
+    cli.prepare_exit()  # as the thumbopt program does
     return 0
 
 
@@ -139,6 +143,7 @@ def _run_child(results: str, out: Path, workers: int, svg: bool) -> dict:
             "load": load,
             "build": r["build_end"] - r["build_start"] - load,
             "write": r["end"] - r["build_end"],
+            "exit": run.ended - r["end"],
         },
         "figures_seconds": r["figures"],
         "files_mb": sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1e6,
