@@ -21,7 +21,7 @@ from test_study import same_table
 from test_study_resume import SOLVER, reference, write_spec  # noqa: F401 - the fixture
 from thumbopt import pages
 from thumbopt.cli import prepare_exit
-from thumbopt.study.columns import numbers
+from thumbopt.study.columns import is_text, numbers, text_codes
 from thumbopt.study.store import ResultsStore
 
 
@@ -126,6 +126,28 @@ def test_columns_read_from_the_buffers_equal_pyarrows_conversion():
             got = numbers(tab, name)
             want = tab.column(name).to_numpy()
             assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True), name
+
+
+def test_text_codes_of_plain_and_dictionary_columns_agree():
+    """A text column's codes and words, plain or dictionary-encoded (as the report reads them, with
+    chunks of other dictionaries, words in another order and words no row has): the words in the
+    order of their first row, and each row's word the same."""
+    words = ["lateral", "opposition", "lateral", "key", "opposition", "lateral"]
+    plain = pa.chunked_array([pa.array(words[:3]), pa.array(words[3:])])
+    dictionary = pa.chunked_array(
+        [
+            pa.DictionaryArray.from_arrays(
+                pa.array([1, 2, 1], pa.int32()), pa.array(["unused", "lateral", "opposition"])
+            ),
+            pa.DictionaryArray.from_arrays(pa.array([0, 1, 2], pa.int32()), pa.array(["key", "opposition", "lateral"])),
+        ]
+    )
+    for col in (plain, dictionary, plain.combine_chunks(), dictionary.combine_chunks()):
+        assert is_text(col)
+        codes, values = text_codes(col)
+        assert values == ["lateral", "opposition", "key"] and codes.dtype == np.int64
+        assert [values[c] for c in codes] == words
+    assert not is_text(pa.array([1, 2]))
 
 
 def test_a_study_run_does_not_import_pandas(tmp_path):

@@ -27,7 +27,7 @@ import pyarrow.parquet as pq
 from thumbopt.errors import ResultsError
 from thumbopt.pages import system_memory_pool
 from thumbopt.study.analysis import SUMMARY_COLUMNS, TABLE3_COLUMNS, Summary, human_forces, summarize
-from thumbopt.study.columns import numbers
+from thumbopt.study.columns import is_text, numbers
 from thumbopt.study.compare import column_codes, method_labels, method_rows, numpy_column
 from thumbopt.study.spec import SIMULATION_NUMBER
 from thumbopt.study.validity import filter_of_spec
@@ -248,11 +248,17 @@ def load_results(directory: str | Path) -> StoredResults:
     manifest = read_manifest(d)
     try:
         # (not read_table: its dataset layer imports pandas)
-        with system_memory_pool(), pq.ParquetFile(d / "samples.parquet") as parquet:
-            names = parquet.schema_arrow.names
+        with system_memory_pool():
+            schema = pq.read_schema(d / "samples.parquet")
             # only what the report reads: the factor levels, keys, force, status and activations
-            wanted = [c for c in names if c in REQUIRED_COLUMNS or c in METHOD_COLUMNS or c.startswith("activation_")]
-            table = parquet.read(columns=wanted)
+            wanted = [
+                c for c in schema.names if c in REQUIRED_COLUMNS or c in METHOD_COLUMNS or c.startswith("activation_")
+            ]
+            # text as the file stores it, dictionary-encoded (a few words over 400,000 rows): half the
+            # memory of the plain strings, whose making was most of the reading's time
+            text = [c for c in wanted if is_text(schema.field(c))]
+            with pq.ParquetFile(d / "samples.parquet", read_dictionary=text) as parquet:
+                table = parquet.read(columns=wanted)
     except (OSError, pa.ArrowException) as exc:
         raise ResultsError(f"cannot read the Parquet table ({exc})", file=str(d / "samples.parquet")) from None
     missing = [c for c in REQUIRED_COLUMNS if c not in table.column_names]

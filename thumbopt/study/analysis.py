@@ -49,7 +49,7 @@ import numpy as np
 import pyarrow as pa
 
 from thumbopt.model import literature
-from thumbopt.study.columns import array_numbers, numbers
+from thumbopt.study.columns import numbers, text_codes
 from thumbopt.study.spec import SIMULATION_NUMBER, StudySpec
 from thumbopt.study.validity import ALL_FIVE, CertifiedSamples, SampleFilter
 
@@ -187,16 +187,15 @@ def _column(table: pa.Table, name: str) -> np.ndarray:
 
 
 def _unique_strings(table: pa.Table, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """``np.unique(column as str, return_inverse=True)`` of a string column: its sorted distinct
-    values and each row's index among them, through pyarrow's dictionary encoding (the strings
+    """``np.unique(column as str, return_inverse=True)`` of a text column (plain or dictionary): its
+    sorted distinct values and each row's index among them, from :func:`text_codes` (the strings
     themselves never become Python or numpy strings row by row)."""
-    col = table.column(name)
-    enc = (col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col).dictionary_encode()
-    words = np.asarray(enc.dictionary.to_pylist(), dtype=str)
+    codes, values = text_codes(table.column(name))
+    words = np.asarray(values, dtype=str)
     order = np.argsort(words, kind="stable")
     rank = np.empty(order.size, dtype=np.int64)
     rank[order] = np.arange(order.size)
-    return words[order], rank[array_numbers(enc.indices).astype(np.int64)]
+    return words[order], rank[codes]
 
 
 def tip_torque_magnitude(table: pa.Table) -> np.ndarray:

@@ -35,7 +35,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from thumbopt.errors import ResultsError
-from thumbopt.study.columns import array_numbers
+from thumbopt.study.columns import array_numbers, is_text, text_codes
 from thumbopt.study.methods import default_label, is_first_order
 
 #: samples.parquet columns the comparison reads (besides ``activation_<muscle>``).
@@ -119,11 +119,11 @@ def numpy_column(table: pa.Table, name: str) -> np.ndarray:
     """One column as a numpy array; text as fixed-width str, through pyarrow's dictionary encoding
     (a few distinct words over many rows: several times faster than converting row by row)."""
     col = table.column(name)
+    if is_text(col):
+        codes, values = text_codes(col)
+        words = np.asarray(values, dtype=str)
+        return words[codes] if words.size else np.empty(len(codes), dtype=str)
     arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
-    if pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type):
-        enc = arr.dictionary_encode()
-        words = np.asarray(enc.dictionary.to_pylist(), dtype=str)
-        return words[array_numbers(enc.indices).astype(np.int64)] if words.size else np.empty(len(arr), dtype=str)
     a = array_numbers(arr)
     return a.astype(str) if a.dtype == object else a
 
@@ -132,10 +132,9 @@ def column_codes(table: pa.Table, name: str) -> tuple[np.ndarray, list]:
     """``(codes, values)`` of a column: per row the index of its value in ``values`` (string
     columns through pyarrow's dictionary encoding, far faster than numpy strings)."""
     col = table.column(name)
+    if is_text(col):
+        return text_codes(col)
     arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
-    if pa.types.is_string(arr.type) or pa.types.is_large_string(arr.type):
-        enc = arr.dictionary_encode()
-        return array_numbers(enc.indices).astype(np.int64), enc.dictionary.to_pylist()
     values, codes = np.unique(array_numbers(arr), return_inverse=True)
     return codes.ravel().astype(np.int64), values.tolist()
 
@@ -602,8 +601,9 @@ def method_infos(directory: str, table: pa.Table, manifest: dict[str, Any]) -> t
     labels = method_labels(table)
     col = table.column("method") if "method" in table.column_names else None
     # (searched for as Arrow scalars and taken as slices: converting a Python value or list to Arrow
-    # imports pandas, 0.15-0.4 s, which a report never needs otherwise)
-    first = [0] if col is None else [pc.index(col, value).as_py() for value in pc.unique(col)]
+    # imports pandas, 0.15-0.4 s, which a report never needs otherwise; pc.index has no kernel for a
+    # dictionary column)
+    first = [0] if col is None else [pc.indices_nonzero(pc.equal(col, value))[0].as_py() for value in pc.unique(col)]
     cols = table.select([c for c in ("sample", "method", "problem", "solver") if c in table.column_names])
     head = pa.concat_tables([cols.slice(i, 1) for i in first])
     return tuple(_methods_of(manifest, _columns(head), labels, directory))
