@@ -109,14 +109,15 @@ class _Job:
         self.deadline = time.monotonic() + self.pool.timeout_s
 
     def receive(self) -> None:
-        """The child's answer (its conn is readable: it answered or ended)."""
+        """The child's answer (its conn is readable: it answered or ended). A child that answered is
+        reaped later (:meth:`FigurePool._reap`): its exit (0.05 s each, measured on the Wohlman
+        results) overlaps the next job and the report's own work instead of delaying them."""
         try:
             self._out = pickle.loads(self.conn.recv_bytes())
         except (EOFError, OSError):
             self.proc.join()
             self._out = ("err", RuntimeError(f"the process making it ended with exit code {self.proc.exitcode}"))
         self.conn.close()
-        self.proc.join()
 
     def stop(self, why: BaseException) -> None:
         """Kill the child (if started) and fail with ``why``."""
@@ -148,6 +149,7 @@ class FigurePool:
         self.timeout_s = float(timeout_s)
         self._queued: list[_Job] = []
         self._running: list[_Job] = []
+        self._ended: list[_Job] = []  # answered, their processes not yet reaped
 
     @property
     def parallel(self) -> bool:
@@ -179,7 +181,17 @@ class FigurePool:
             else:
                 continue
             self._running.remove(job)
+            self._ended.append(job)
         self._fill()
+        self._reap(block=False)
+
+    def _reap(self, block: bool = True) -> None:
+        """Join the children that have answered (``block``: wait for each; else only those that
+        have exited)."""
+        for job in list(self._ended):
+            job.proc.join(None if block else 0)
+            if job.proc.exitcode is not None:
+                self._ended.remove(job)
 
     def _submit(self, fn: Callable[..., Any], args: tuple, cost: float) -> _Job:
         """Queue a job; it starts now if a child is free (after collecting those that have ended)."""
@@ -212,6 +224,7 @@ class FigurePool:
         self._queued.clear()
         while self._running:
             self._step()
+        self._reap()
 
     def terminate(self) -> None:
         """Kill the running jobs and drop the queued ones."""
@@ -219,6 +232,7 @@ class FigurePool:
         for job in self._running:
             job.stop(RuntimeError("stopped: the report failed"))
         self._running.clear()
+        self._reap()
 
     def __enter__(self) -> FigurePool:
         return self
