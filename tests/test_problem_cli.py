@@ -7,7 +7,10 @@ Most run on a small fake model with the model's API (``posture``, ``c_matrix``, 
 
 from __future__ import annotations
 
+import argparse
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -174,3 +177,30 @@ def test_the_solver_default_in_help_is_the_problem_layers():
     assert args.solver is None  # resolved by the handler, so the parser needs no solver import
     solve_cmd._default_solver(args)
     assert args.solver == DEFAULT_SOLVER
+
+
+def test_a_command_line_builds_only_its_commands_parser():
+    """``thumbopt report DIR`` registers (and imports) the report command alone; its help is the
+    same as from the whole parser; no command, or an unknown one, builds every parser."""
+    whole = cli.build_parser()
+    sub = next(a for a in whole._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(cli.COMMANDS) == set(sub.choices)  # every command is mapped to the module that registers it
+    for command in cli.COMMANDS:
+        one = cli.build_parser(command)
+        (one_sub,) = [a for a in one._actions if isinstance(a, argparse._SubParsersAction)]
+        assert command in one_sub.choices
+        assert one_sub.choices[command].format_help() == sub.choices[command].format_help()
+    assert cli.command_of(["--debug", "report", "DIR", "-o", "OUT"]) == "report"
+    assert cli.command_of(["--help"]) is None
+    only = next(a for a in cli.build_parser("report")._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(only.choices) == {"report"}
+    for argv in ([], ["--bogus"], ["reprt"]):
+        parser = cli.build_parser(cli.command_of(argv))
+        (every,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        assert set(every.choices) == set(cli.COMMANDS)
+    code = (
+        "import sys; from thumbopt.cli import build_parser; build_parser('report'); "
+        "print(sorted(m for m in sys.modules if m.startswith('thumbopt.commands.') and m != 'thumbopt.commands._args'))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "['thumbopt.commands.report']"
