@@ -155,10 +155,12 @@ def method_rows(table: pa.Table, label: str) -> pa.Table:
     """The rows of method ``label`` (the whole table when it has a single method, or no column)."""
     if "method" not in table.column_names or len(method_labels(table)) == 1:
         return table
-    mask = pc.equal(table.column("method"), label)
-    if not pc.any(mask).as_py():
+    col = table.column("method")
+    # (compared with the column's own Arrow value: a Python str converted to Arrow imports pandas)
+    value = next((v for v in pc.unique(col) if v.as_py() == label), None)
+    if value is None:
         raise ResultsError(f"no rows of method {label!r}", key="method", accepted=", ".join(method_labels(table)))
-    return table.filter(mask)
+    return table.filter(pc.equal(col, value))
 
 
 #: Relative differences are over max(|a|, |b|, FLOOR x the largest max(|a|, |b|) of the values
