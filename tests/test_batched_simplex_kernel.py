@@ -237,3 +237,42 @@ def test_cache_directory_of_a_read_only_install(monkeypatch, tmp_path):
     assert _jit._choose_cache_dir() == str(tmp_path)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert _jit._user_cache_dir() == tmp_path / "xdg" / "thumbopt" / "numba"
+
+
+_BLAS_PROBE = """
+import sys
+import numpy as np
+from thumbopt import _jit
+from thumbopt.solvers.base import StandardLP, lp_certificate
+lp = StandardLP(np.ones((1, 2)), np.ones((1, 1, 2)), np.ones((1, 1)), np.zeros((1, 2)), np.ones((1, 2)))
+lp_certificate(lp, np.array([[0.5, 0.5]]), np.array([[1.0]]))  # a compiled function, from the cache
+print(_jit.BLAS_CHECK_DEFERRED, "scipy.linalg" in sys.modules)
+import numba.np.arraymath as arraymath, numba.np.linalg as linalg
+print(arraymath.ensure_blas is linalg.ensure_blas, linalg.ensure_blas.__module__, arraymath._HAVE_BLAS)
+@_jit.numba.njit(cache=False)
+def product(a, b):
+    return np.dot(a, b)
+a = np.arange(6.0).reshape(2, 3)
+print(np.array_equal(product(a, a.T), a @ a.T), "scipy.linalg" in sys.modules)
+"""
+
+
+def test_loading_kernels_skips_numbas_blas_import_and_blas_still_works():
+    """numba's numpy support is loaded without its import-time ``scipy.linalg`` import (0.2 s of a
+    study's start), numba's own check is back in place afterwards, and numba code that uses BLAS
+    still compiles, imports scipy's BLAS then and computes the right product. A fresh interpreter:
+    this one has loaded numba's numpy support long ago."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _BLAS_PROBE], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:3] == ["True False", "True numba.np.linalg True", "True True"], out.stderr
+
+
+def test_blas_check_is_left_alone_once_numpy_support_is_loaded():
+    import numba.np.arraymath  # (loaded already in this process)
+    import numba.np.linalg
+
+    check = numba.np.linalg.ensure_blas
+    assert _jit._load_numpy_support_without_blas_check() is False
+    assert numba.np.linalg.ensure_blas is check

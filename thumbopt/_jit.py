@@ -21,6 +21,9 @@ compiles through this module, so that all of them share one cache choice and one
   that call compiles (a cache miss) and stderr is a terminal, one line says so on stderr
   (:func:`notice`). Nothing is printed when stderr is not a terminal or when the code comes from
   the cache.
+- **Start-up.** numba's numpy support is imported without its import-time BLAS check, which
+  imports ``scipy.linalg`` (0.2 s of every process that loads a kernel); the check is back in
+  place for anything that uses BLAS (:func:`_load_numpy_support_without_blas_check`).
 - **Threads.** :func:`max_threads`: the most threads a solve uses (``NUMBA_NUM_THREADS``, by
   default the number of cores); the drivers run compiled code on their own threads (it releases
   the GIL), not in numba's thread pool.
@@ -28,6 +31,7 @@ compiles through this module, so that all of them share one cache choice and one
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import sys
 from collections.abc import Callable
@@ -91,6 +95,48 @@ from numba.extending import intrinsic  # noqa: E402
 # numba's config module sets its settings at import (from the environment): mypy does not see them.
 if CACHE_DIR is not None and _numba_config.CACHE_DIR != CACHE_DIR:  # type: ignore[attr-defined]  # numba imported earlier
     _numba_config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]
+
+
+def _load_numpy_support_without_blas_check() -> bool:
+    """Import numba's numpy support (``numba.np.arraymath``) with its import-time BLAS check
+    skipped; returns whether it was skipped.
+
+    numba loads that module when it first compiles or loads a function in a process, and the
+    module asks at import whether BLAS is available by importing ``scipy.linalg`` (0.22 s on the
+    development machine: scipy.linalg's ``__init__`` and its array-API layer, which walks numpy's
+    namespace). None of thumbopt's kernels calls BLAS. The check only picks how numba compiles
+    ``np.vdot``-style inner products, and scipy is a dependency of thumbopt, so its answer is
+    known ("available"). Anything that really uses BLAS or LAPACK still runs numba's own check
+    (with its integer-width guard): that check is put back as soon as the module is loaded.
+
+    This leans on numba internals (``numba.np.linalg.ensure_blas``, imported by name into
+    ``numba.np.arraymath``): where they are not as expected, or the module was imported already,
+    it does nothing and numba behaves as it always does."""
+    if "numba.np.arraymath" in sys.modules:
+        return False
+    try:
+        import numba.np.linalg as linalg
+    except ImportError:  # pragma: no cover  (a numba without it: nothing to skip)
+        return False
+    check = getattr(linalg, "ensure_blas", None)
+    if check is None or importlib.util.find_spec("scipy") is None:  # pragma: no cover
+        return False
+    linalg.ensure_blas = _blas_available
+    try:
+        import numba.np.arraymath as arraymath
+    finally:
+        linalg.ensure_blas = check
+    if getattr(arraymath, "ensure_blas", None) is _blas_available:
+        arraymath.ensure_blas = check
+    return True
+
+
+def _blas_available() -> None:
+    """Stands in for numba's BLAS check while :func:`_load_numpy_support_without_blas_check` runs."""
+
+
+#: Whether numba's numpy support was loaded without its import-time BLAS check (see above).
+BLAS_CHECK_DEFERRED = _load_numpy_support_without_blas_check()
 
 
 def _no_refcount_option() -> dict[str, bool]:
