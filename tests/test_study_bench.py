@@ -8,7 +8,7 @@ import threading
 import time
 
 from thumbopt import timing
-from thumbopt.bench.study import MAIN_PHASES, TASK_PHASES, format_report, verdicts
+from thumbopt.bench.study import MAIN_PHASES, TASK_PHASES, format_report, middle_run, verdicts
 from thumbopt.cli import main
 
 
@@ -60,6 +60,8 @@ def test_bench_study_reports_every_phase_and_its_verdicts(capsys):
                 "1",
                 "--cvxpy-subsample",
                 "0",
+                "--repeat",
+                "2",
                 "--json",
             ]
         )
@@ -68,6 +70,9 @@ def test_bench_study_reports_every_phase_and_its_verdicts(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["lps"] == 16 * 10 * 5 and out["best_workers"] == 1 and set(out["runs"]) == {"1"}
     r = out["runs"]["1"]
+    walls = r["wall_seconds_runs"]  # both runs, the faster of the two reported (the middle of an even count)
+    assert len(walls) == 2 and r["wall_seconds"] == r["wall_seconds_min"] == min(walls) == out["wall_seconds"]
+    assert out["machine"]["writes_bytecode"] in (True, False)
     assert set(r["phases_seconds"]) == set(MAIN_PHASES) | set(TASK_PHASES) | {"exit"}
     assert all(v >= 0.0 for v in r["phases_seconds"].values())
     for k in ("import", "tasks", "lp_kernel", "certificate", "lowering", "moment_arms", "c_matrix"):
@@ -109,3 +114,12 @@ def test_verdicts_follow_the_measured_numbers():
     out["runs"]["2"]["certified"] = 399_999
     out["runs"]["1"]["peak_memory_mb"] = 1100.0
     assert [ok for _, ok in verdicts(out)] == [False, False, False]
+
+
+def test_middle_run_is_a_run_that_happened():
+    runs = [{"wall_seconds": w, "tag": i} for i, w in enumerate((3.0, 1.0, 2.0))]
+    mid = middle_run(runs)
+    assert mid["tag"] == 2 and mid["wall_seconds"] == 2.0  # the median run itself, with its own phases
+    assert mid["wall_seconds_runs"] == [3.0, 1.0, 2.0] and mid["wall_seconds_min"] == 1.0
+    assert middle_run(runs[:2])["tag"] == 1  # an even count: the faster of the two middle ones
+    assert middle_run(runs[:1])["wall_seconds_runs"] == [3.0]

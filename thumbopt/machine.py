@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import platform
+import sys
 
 
 def machine_info() -> dict[str, object]:
@@ -40,4 +41,6 @@ def machine_info() -> dict[str, object]:
         "platform": platform.platform(),
         "load_average": load,
         "loadavg_1_5_15": " ".join(f"{x:.2f}" for x in load) if load else "unknown",
+        # False under PYTHONDONTWRITEBYTECODE: modules without a .pyc are compiled at every start
+        "writes_bytecode": not sys.dont_write_bytecode,
     }

@@ -16,6 +16,11 @@ is warm (it compiles them after an install; its time is reported apart). Phases:
   ``lp_kernel``, ``certificate``, ``assembly`` (the SolutionBatch), ``task_files`` (the task's
   table built and its files written: by the worker with several, inside ``storage`` in one process).
 
+Each worker count is run ``--repeat`` times (default 3), the counts alternating; the run of the
+median wall time is reported with its phases (``wall_seconds_runs`` has every run's, in order), and
+the best worker count is the one whose median run is fastest: on a shared machine one run says
+little.
+
 Each phase has its wall time and its CPU time (``phases_seconds``, ``phases_cpu_seconds``; the CPU
 time of the thread that ran it, without the helper threads it starts: the moment arms' thread pool
 is not counted, so their CPU time is a lower bound; ``import``'s is the process's up to the
@@ -75,6 +80,12 @@ def register(sub) -> None:
         type=integer(0, 10_000, why="about 5 ms per LP"),
         default=40,
         help="samples per direction for the CVXPY loop, 0..10000 (default 40; 0: no CVXPY loop)",
+    )
+    p.add_argument(
+        "--repeat",
+        type=integer(1, 20),
+        default=3,
+        help="runs of each worker count, alternating, 1..20 (default 3; each count's middle run is reported)",
     )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
@@ -183,6 +194,15 @@ def _run_child(spec: str, out: Path, workers: int, solver: str, samples: int) ->
     }
 
 
+def middle_run(runs: list[dict]) -> dict:
+    """The run of the median wall time (for an even count the faster of the two middle ones: a run
+    that happened, with its own phases), with every run's wall time in ``wall_seconds_runs`` (in the
+    order they ran) and the fastest in ``wall_seconds_min``."""
+    ordered = sorted(runs, key=lambda r: r["wall_seconds"])
+    walls = [r["wall_seconds"] for r in runs]
+    return dict(ordered[(len(ordered) - 1) // 2], wall_seconds_runs=walls, wall_seconds_min=min(walls))
+
+
 # ---------------------------------------------------------------------------------------------- CVXPY
 def _cvxpy_loop(spec, k: int) -> tuple[str, float, int]:
     """The CVXPY Parameter loop on the first ``k`` samples of one task per kinematics, every direction:
@@ -251,8 +271,15 @@ def format_report(out: dict) -> str:
     for w, r in out["runs"].items():
         ph = r["phases_seconds"]
         where = "in this process" if int(w) == 1 else f"summed over the {w} workers"
+        walls = r.get("wall_seconds_runs") or [r["wall_seconds"]]
         lines.append(
-            f"  {w} worker{'s' if int(w) > 1 else ' '}  wall {r['wall_seconds']:6.2f} s   CPU {r['cpu_seconds']:6.2f} s"
+            f"  {w} worker{'s' if int(w) > 1 else ' '}  wall {r['wall_seconds']:6.2f} s"
+            + (
+                f" (middle of {len(walls)} runs: " + ", ".join(f"{v:.2f}" for v in walls) + ")"
+                if len(walls) > 1
+                else ""
+            )
+            + f"   CPU {r['cpu_seconds']:6.2f} s"
             f"   peak memory {r['peak_memory_mb']:5.0f} MiB   certified {r['certified']:,}/{r['rows']:,}"
             f"   fallbacks {r['fallbacks']}"
         )
@@ -276,6 +303,11 @@ def format_report(out: dict) -> str:
         f"  machine: {m['cpu']}, {m['cores']} cores, load average {m['loadavg_1_5_15']} (1/5/15 min); "
         "times are wall time of a shared machine unless marked CPU"
     )
+    if m.get("writes_bytecode") is False:
+        lines.append(
+            "  PYTHONDONTWRITEBYTECODE is set: every run compiles the modules that have no .pyc file yet "
+            "(part of import)"
+        )
     return "\n".join(lines)
 
 
@@ -313,8 +345,13 @@ def run(args) -> int:
             text=True,
         )
         warm_s = time.perf_counter() - t
-        for w in counts:
-            runs[str(w)] = _run_child(str(spec_path), Path(tmp) / f"out{w}", w, args.solver, spec.samples)
+        every: dict[str, list[dict]] = {str(w): [] for w in counts}
+        for i in range(args.repeat):  # (alternating: a slow minute of a shared machine hits each count alike)
+            for w in counts:
+                every[str(w)].append(
+                    _run_child(str(spec_path), Path(tmp) / f"out{w}_{i}", w, args.solver, spec.samples)
+                )
+        runs = {w: middle_run(rs) for w, rs in every.items()}
     best_w = min(runs, key=lambda w: runs[w]["wall_seconds"])
     out = {
         "spec": str(spec_path),
