@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import pickle
 from dataclasses import replace
 from pathlib import Path
@@ -93,21 +94,61 @@ def test_a_task_file_reads_back_as_the_table_kept_and_its_checksum_is_of_its_byt
     }
 
 
-def test_a_handed_task_reaches_the_parent_as_the_stored_table_and_leaves_no_file(one_task, tmp_path):
+@pytest.fixture
+def ram_dir(tmp_path, monkeypatch):
+    """A directory standing in for the RAM file system of hand-over files."""
+    d = tmp_path / "shm"
+    d.mkdir()
+    monkeypatch.setattr(store_mod, "HANDOVER_RAM_DIR", d)
+    monkeypatch.setattr(store_mod, "HANDOVER_RAM_RESERVE_BYTES", 0)
+    return d
+
+
+@pytest.mark.parametrize("where", ["ram", "ram without room", "no ram file system"])
+def test_a_handed_task_reaches_the_parent_as_the_stored_table_and_leaves_no_file(
+    one_task, tmp_path, ram_dir, monkeypatch, where
+):
     spec, res = one_task
+    if where == "ram without room":
+        monkeypatch.setattr(store_mod, "HANDOVER_RAM_RESERVE_BYTES", 1 << 62)
+    elif where == "no ram file system":
+        monkeypatch.setattr(store_mod, "HANDOVER_RAM_DIR", tmp_path / "none")
     files = TaskFiles(tmp_path / "tasks", "fp")
     handed = files.write_and_hand_over(res)
-    assert isinstance(handed, HandedTask) and Path(handed.table_file).parent == tmp_path / "tasks"
-    assert store_mod._TMP.match(Path(handed.table_file).name)  # (a name resume removes)
+    assert isinstance(handed, HandedTask)
+    name = Path(handed.table_file).name
+    if where == "ram":  # named after the study's process (which made the writer), which removes it
+        assert Path(handed.table_file).parent == ram_dir and store_mod._HANDOVER.match(name)
+        assert int(store_mod._HANDOVER.match(name).group("pid")) == files.owner_pid == os.getpid()
+    else:
+        assert Path(handed.table_file).parent == tmp_path / "tasks" and store_mod._TMP.match(
+            name
+        )  # (resume removes it)
     received = pickle.loads(pickle.dumps(handed)).receive()  # (as the process executor sends it)
-    assert not Path(handed.table_file).exists()
+    assert not Path(handed.table_file).exists() and not any(ram_dir.iterdir())
     assert isinstance(received, StoredTask) and received.record == handed.record
-    assert handed.task_file == tmp_path / "tasks" / f"{task_name(res.cell, res.posture)}.parquet"
+    assert Path(handed.task_file) == tmp_path / "tasks" / f"{task_name(res.cell, res.posture)}.parquet"
     back = pq.read_table(handed.task_file)
     assert received.table.schema.equals(back.schema, check_metadata=True) and same_table(received.table, back)
 
 
-def test_a_handed_task_whose_ipc_file_is_gone_is_read_from_its_task_file(one_task, tmp_path):
+def test_stale_handover_files_of_processes_that_are_gone_are_removed(ram_dir):
+    import subprocess
+    import sys
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead, alive = int(gone.stdout), os.getpid()
+    names = [f"thumbopt-handover.{pid}.sim1_x_lateral.abcd1234.arrow" for pid in (dead, alive)]
+    other = "thumbopt-handover.notapid.x.arrow"  # (not one of ours: never touched)
+    for n in [*names, other]:
+        (ram_dir / n).write_bytes(b"x")
+    assert store_mod.remove_stale_handover_files() == [names[0]]
+    assert sorted(f.name for f in ram_dir.iterdir()) == sorted([names[1], other])
+    assert store_mod.remove_stale_handover_files(alive) == [names[1]]  # (a process's own, after its workers)
+    assert [f.name for f in ram_dir.iterdir()] == [other]
+
+
+def test_a_handed_task_whose_ipc_file_is_gone_is_read_from_its_task_file(one_task, tmp_path, ram_dir):
     spec, res = one_task
     handed = TaskFiles(tmp_path / "tasks", "fp").write_and_hand_over(res)
     Path(handed.table_file).unlink()

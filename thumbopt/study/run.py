@@ -13,6 +13,7 @@ import hashlib
 import json
 import math
 import multiprocessing
+import os
 import platform
 import sys
 import time
@@ -38,7 +39,7 @@ from thumbopt.study.analysis import (
 from thumbopt.study.compare import METHODS_SUMMARY_COLUMNS, method_rows, methods_summary
 from thumbopt.study.execute import check_executor, check_study_methods, connect, execute, preflight, study_plan
 from thumbopt.study.spec import StudySpec
-from thumbopt.study.store import ResultsStore, atomic_write_text
+from thumbopt.study.store import ResultsStore, atomic_write_text, remove_stale_handover_files
 
 PACKAGES = ("numpy", "scipy", "cvxpy", "highspy", "clarabel", "osqp", "pyarrow", "matplotlib", "dask", "distributed")
 DATA_FILES = (
@@ -217,6 +218,8 @@ def _run_study(
                     store.save(res)
                 bar.update(per_task, f"{res.cell.key} {res.posture}")
 
+            if executor == "process":  # (hand-over files a killed run left in the RAM file system)
+                remove_stale_handover_files()
             try:
                 # process workers write their tasks' files (store.files), this process counts them
                 execute(
@@ -233,6 +236,8 @@ def _run_study(
                 raise store.store_error(exc) from None
             finally:
                 bar.close()
+                if executor == "process":  # (the workers are gone: what a failed run did not receive)
+                    remove_stale_handover_files(os.getpid())
             wall = time.perf_counter() - t0
             try:
                 return _finish(
