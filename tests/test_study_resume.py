@@ -488,9 +488,17 @@ def test_worker_written_tasks_verify_on_resume(reference, tmp_path, monkeypatch)
         raise AssertionError("the parent wrote a task's files")
 
     monkeypatch.setattr(ResultsStore, "store_task", parent_writes)  # (the workers write through TaskFiles)
+    ram = tmp_path / "ram"  # (standing in for /dev/shm, inherited by the forked workers)
+    ram.mkdir()
+    monkeypatch.setattr(store_mod, "HANDOVER_RAM_DIR", ram)
+    monkeypatch.setattr(store_mod, "HANDOVER_RAM_RESERVE_BYTES", 0)
+    received = []
+    receive = store_mod.HandedTask.receive
+    monkeypatch.setattr(store_mod.HandedTask, "receive", lambda self: received.append(self.table_file) or receive(self))
     out = tmp_path / "out"
     run_study(spec, out, workers=2, progress=False)
-    assert not list(out.rglob("*.tmp"))  # (the tables the workers handed over are gone)
+    assert len(received) == 8 and all(Path(f).parent == ram for f in received)
+    assert not list(out.rglob("*.tmp")) and not list(ram.iterdir())  # (the tables the workers handed over are gone)
     plan = ResultsStore(out, spec).check(True)
     assert plan.todo == [] and len(plan.done) == 8 and plan.notes == []
     assert len(json.loads((out / "progress.json").read_text())["done"]) == 8
