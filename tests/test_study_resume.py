@@ -430,6 +430,8 @@ def test_sigkill_leaves_no_workers_and_resume_equals_an_uninterrupted_run(refere
     )
     assert same_table(pq.read_table(out / "samples.parquet"), pq.read_table(ref_out / "samples.parquet"))
     assert not list(out.rglob("*.tmp"))
+    # (tables the killed run's workers were handing over: removed by the next run, in one process too)
+    assert not list(store_mod.HANDOVER_RAM_DIR.glob(f"{store_mod.HANDOVER_PREFIX}{proc.pid}.*"))
 
 
 def test_fresh_results_are_verified_and_readable(reference):

@@ -218,8 +218,7 @@ def _run_study(
                     store.save(res)
                 bar.update(per_task, f"{res.cell.key} {res.posture}")
 
-            if executor == "process":  # (hand-over files a killed run left in the RAM file system)
-                remove_stale_handover_files()
+            remove_stale_handover_files()  # (what workers of a killed run left in the RAM file system)
             try:
                 # process workers write their tasks' files (store.files), this process counts them
                 execute(
