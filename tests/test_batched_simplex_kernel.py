@@ -276,3 +276,65 @@ def test_blas_check_is_left_alone_once_numpy_support_is_loaded():
     check = numba.np.linalg.ensure_blas
     assert _jit._load_numpy_support_without_blas_check() is False
     assert numba.np.linalg.ensure_blas is check
+
+
+def test_kernel_sources_name_every_module_that_compiles_through_jit():
+    import re
+
+    compiles = re.compile(r"^from thumbopt\._jit import .*\b(njit|kernel_jit|kernel_inline)\b", re.M)
+    found = {
+        p.relative_to(_jit.PACKAGE_DIR).as_posix()
+        for p in _jit.PACKAGE_DIR.rglob("*.py")
+        if compiles.search(p.read_text(encoding="utf-8"))
+    }
+    assert found and set(_jit.KERNEL_SOURCES) == found | {"_jit.py"}
+
+
+def test_thumbopt_kernels_are_cached_with_every_kernel_source_in_their_stamp():
+    from thumbopt.solvers.batched_simplex import certify
+
+    assert _jit.KERNEL_STAMPS
+    locator = certify._verdicts._cache._impl.locator
+    assert isinstance(locator, _jit.KernelSourcesStamp)
+    own, kernels = locator.get_source_stamp()
+    assert kernels == _jit.kernel_sources_digest() and isinstance(own, bytes)
+
+
+_STALE_PROBE = """
+import importlib.util, sys
+from pathlib import Path
+from thumbopt import _jit
+pkg = Path(sys.argv[1])
+_jit.PACKAGE_DIR = pkg  # (a package of two files: a compiled module and a kernel source it uses)
+_jit.KERNEL_SOURCES = ("mod.py", "dep.py")
+spec = importlib.util.spec_from_file_location("mod", pkg / "mod.py")
+mod = sys.modules["mod"] = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(mod)
+assert isinstance(mod.f._cache._impl.locator, _jit.KernelSourcesStamp)
+print(mod.f(2.0), "hit" if mod.f.stats.cache_hits else "compiled")
+"""
+
+
+def test_a_changed_kernel_source_recompiles_the_kernels_that_did_not_change(tmp_path):
+    """numba's own stamp is the function's file: a cached kernel would outlive a change of the
+    module whose intrinsic or constant it uses. Here mod.py is never touched; changing dep.py
+    (a kernel source) makes the next process compile f again, and the one after loads it."""
+    import subprocess
+    import sys
+
+    (tmp_path / "mod.py").write_text(
+        "from thumbopt._jit import njit\n\n@njit()\ndef f(x):\n    return x + 1.0\n", encoding="utf-8"
+    )
+    (tmp_path / "dep.py").write_text("K = 1\n", encoding="utf-8")
+
+    def run() -> str:
+        out = subprocess.run(
+            [sys.executable, "-c", _STALE_PROBE, str(tmp_path)], capture_output=True, text=True, check=True
+        )
+        return out.stdout.strip()
+
+    assert run() == "3.0 compiled"
+    assert run() == "3.0 hit"
+    (tmp_path / "dep.py").write_text("K = 22\n", encoding="utf-8")
+    assert run() == "3.0 compiled"
+    assert run() == "3.0 hit"

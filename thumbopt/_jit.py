@@ -14,7 +14,9 @@ compiles through this module, so that all of them share one cache choice and one
   set ``NUMBA_CACHE_DIR`` themselves, this module sets ``NUMBA_CACHE_DIR`` to
   :data:`USER_CACHE_DIR` (``$XDG_CACHE_HOME/thumbopt/numba``, default
   ``~/.cache/thumbopt/numba``) before numba compiles anything. It must therefore be imported
-  before any compiled module is (each of them imports its decorators from here).
+  before any compiled module is (each of them imports its decorators from here). A cached
+  function of thumbopt is stale when any of its compiled modules or this one changed, not only
+  its own file (:class:`KernelSourcesStamp`, :data:`KERNEL_SOURCES`).
 - **Decorators.** :func:`njit` (numba's, with ``cache=True`` and ``_nrt`` where this numba has
   it); :data:`kernel_jit` and :data:`kernel_inline` with the LP kernel's options.
 - **Notice.** :func:`first_call` runs the first call of a compiled function of this process; if
@@ -31,6 +33,8 @@ compiles through this module, so that all of them share one cache choice and one
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import importlib.util
 import os
 import sys
@@ -137,6 +141,94 @@ def _blas_available() -> None:
 
 #: Whether numba's numpy support was loaded without its import-time BLAS check (see above).
 BLAS_CHECK_DEFERRED = _load_numpy_support_without_blas_check()
+
+#: The sources of thumbopt's compiled code, relative to the package directory: every module with
+#: compiled functions, and this one (decorators, options, intrinsics). A compiled function's
+#: machine code depends on more than its own file (the kernel's intrinsics and options come from
+#: here, the certificate verdicts take the kernel's status codes), so a cached function of
+#: thumbopt is stale when any of these files changed, not only its own (:func:`kernel_sources_digest`).
+#: ``tests/test_batched_simplex_kernel.py`` checks that the list names every module that
+#: compiles through this one.
+KERNEL_SOURCES = (
+    "_jit.py",
+    "forcesets/_kernel.py",
+    "model/_path_kernel.py",
+    "model/_sample_kernel.py",
+    "solvers/batched_qp/_kernel.py",
+    "solvers/batched_simplex/certify.py",
+    "solvers/batched_simplex/kernel.py",
+    "solvers/certificate.py",
+)
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+@functools.cache
+def _file_digest(path: str, mtime_ns: int, size: int) -> bytes:
+    """sha256 of a file's bytes (kept per mtime and size: a file changed meanwhile is read again)."""
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).digest()
+
+
+def kernel_sources_digest() -> bytes:
+    """sha256 over the contents of :data:`KERNEL_SOURCES` (a missing file counts as empty)."""
+    h = hashlib.sha256()
+    for rel in KERNEL_SOURCES:
+        path = PACKAGE_DIR / rel
+        h.update(rel.encode() + b"\0")
+        try:
+            st = os.stat(path)
+        except OSError:
+            continue
+        h.update(_file_digest(str(path), st.st_mtime_ns, st.st_size))
+    return h.digest()
+
+
+def _in_package(py_file: str) -> bool:
+    try:
+        return Path(py_file).resolve().is_relative_to(PACKAGE_DIR)
+    except (OSError, ValueError):
+        return False
+
+
+class KernelSourcesStamp:
+    """The part of thumbopt's numba cache locators that differs from numba's own: they serve only
+    functions of thumbopt's package, and their source stamp is numba's (the content hash of the
+    function's file) together with :func:`kernel_sources_digest`, so that editing or updating any
+    kernel source (a ``git pull`` into an editable install changes only some files) recompiles
+    every thumbopt kernel once instead of loading stale machine code."""
+
+    def get_source_stamp(self) -> Any:
+        return (super().get_source_stamp(), kernel_sources_digest())  # type: ignore[misc]
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> Any:
+        if not _in_package(py_file):
+            return None
+        return super().from_function(py_func, py_file)  # type: ignore[misc]
+
+
+def _install_cache_locators() -> bool:
+    """Put a :class:`KernelSourcesStamp` version of each of numba's three source-file locators
+    (a user-given ``NUMBA_CACHE_DIR``, ``__pycache__`` beside the module, the user-wide cache)
+    in front of numba's list, in numba's order; returns whether it could (numba's internals as
+    expected). Functions outside thumbopt get numba's own locators."""
+    try:
+        from numba.core import caching
+
+        impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # type: ignore[attr-defined]  # (the older name)
+        bases = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator)
+        classes = impl._locator_classes
+    except (ImportError, AttributeError):  # pragma: no cover  (another numba: its own stamps)
+        return False
+    if any(isinstance(c, type) and issubclass(c, KernelSourcesStamp) for c in classes):
+        return True
+    ours = [type(f"Thumbopt{b.__name__}", (KernelSourcesStamp, b), {}) for b in bases]
+    classes[:0] = ours
+    return True
+
+
+#: Whether thumbopt's functions are cached with :class:`KernelSourcesStamp` stamps.
+KERNEL_STAMPS = _install_cache_locators()
 
 
 def _no_refcount_option() -> dict[str, bool]:
