@@ -385,7 +385,13 @@ def test_sigkill_leaves_no_workers_and_resume_equals_an_uninterrupted_run(refere
     out = tmp_path / "out"
     # parent-poll: prctl made a no-op (option 0), so only the portable fallback thread can end the workers
     pre = "import thumbopt.study.execute as e; e._PR_SET_PDEATHSIG = 0; " if how == "parent-poll" else ""
-    code = pre + "import sys; from thumbopt.cli import main; sys.exit(main(sys.argv[1:]))"
+    # each task 0.15 s longer (in the forked workers too), so that the parent is killed with tasks to go
+    # (the 8 tasks of 20 samples take a few ms each, less than finding the first record and the workers)
+    slow = (
+        "import time, thumbopt.study.execute as e; _run = e.run_task; "
+        "e.run_task = lambda *a, **k: (time.sleep(0.15), _run(*a, **k))[1]; "
+    )
+    code = pre + slow + "import sys; from thumbopt.cli import main; sys.exit(main(sys.argv[1:]))"
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -600,3 +606,24 @@ def test_the_samples_writer_gives_up_on_tables_of_other_columns(tmp_path):
     w = store_mod._SamplesWriter(tmp_path / "x.parquet", "f")
     w.put(pa.table({"a": [1.0]}))
     assert w.close(abort=True) is False and sorted(p.name for p in tmp_path.iterdir()) == ["samples.parquet"]
+
+
+def test_a_worker_whose_parent_is_gone_starts_no_task(monkeypatch):
+    ran = []
+
+    class Exited(Exception):
+        pass
+
+    def exit_(code):
+        raise Exited(code)
+
+    monkeypatch.setattr(execute_mod, "run_task", lambda *a: ran.append(a) or "result")
+    monkeypatch.setattr(execute_mod.os, "_exit", exit_)
+    monkeypatch.setattr(execute_mod, "_PARENT_PID", os.getppid())  # (this process's parent: still there)
+    assert execute_mod._run_then(lambda r: r + " stored", "spec", "cell", "lateral") == "result stored"
+    monkeypatch.setattr(execute_mod, "_PARENT_PID", os.getppid() + 100_000)  # (a parent this process no longer has)
+    with pytest.raises(Exited):
+        execute_mod._run_then(lambda r: r, "spec", "cell", "opposition")
+    assert ran == [("spec", "cell", "lateral")]
+    monkeypatch.setattr(execute_mod, "_PARENT_PID", None)  # (not a worker: no check)
+    assert execute_mod._run_then(lambda r: r, "spec", "cell", "opposition") == "result"

@@ -310,6 +310,8 @@ _dry_run = run_task  # preflight's reference to the task function (tests may wra
 #: Seconds between a worker's checks that its parent is still alive (the portable fallback).
 PARENT_POLL_S = 0.5
 _PR_SET_PDEATHSIG = 1
+#: The study process of this worker (set by :func:`worker_init`; None outside a worker).
+_PARENT_PID: int | None = None
 
 
 def worker_init(parent_pid: int | None = None) -> None:
@@ -318,10 +320,12 @@ def worker_init(parent_pid: int | None = None) -> None:
     - one process per core: each process's model evaluation stays single-threaded;
     - a worker dies with the process that started it, even when that one is SIGKILLed (which
       runs no clean-up): on Linux the kernel sends SIGTERM (``prctl(PR_SET_PDEATHSIG)``);
-      everywhere a daemon thread exits the worker once its parent process id changes.
+      everywhere a daemon thread exits the worker once its parent process id changes, and a
+      worker whose parent is gone starts no further task (:func:`_run_then`).
     """
     os.environ.setdefault("THUMBOPT_THREADS", "1")
-    first_parent = os.getppid()
+    global _PARENT_PID
+    first_parent = _PARENT_PID = os.getppid()
     if sys.platform.startswith("linux"):
         try:
             import ctypes
@@ -382,7 +386,11 @@ def connect(scheduler: str):
 
 
 def _run_then(then: Callable[[TaskResult], Any], spec: StudySpec, cell: Cell, posture: str) -> Any:
-    """In a worker: ``then(run_task(spec, cell, posture))``."""
+    """In a worker: ``then(run_task(spec, cell, posture))``; the worker exits instead where the
+    study's process is gone (killed: the tasks already queued to the worker would be run and
+    written for nobody; resume runs them)."""
+    if _PARENT_PID is not None and os.getppid() != _PARENT_PID:
+        os._exit(1)
     return then(run_task(spec, cell, posture))
 
 
