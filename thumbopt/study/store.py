@@ -75,7 +75,7 @@ HANDOVER_RAM_RESERVE_BYTES = 2 * (1 << 29)
 #: pid that of the study's process (the files of a process that no longer runs are removed by the
 #: next run: :func:`remove_stale_handover_files`).
 HANDOVER_PREFIX = "thumbopt-handover."
-_HANDOVER = re.compile(r"^thumbopt-handover\.(?P<pid>[0-9]+)\..+\.arrow$")
+_HANDOVER = re.compile(rf"^{re.escape(HANDOVER_PREFIX)}(?P<pid>[0-9]+)\..+\.arrow$")
 
 
 def task_name(cell: Cell, posture: str) -> str:
@@ -311,19 +311,19 @@ class StoredTask:
     record: dict[str, Any]
 
 
-def handover_location(tasks_dir: Path, name: str, nbytes: int, owner: int) -> tuple[Path, str]:
-    """``(directory, prefix)`` of the hand-over file of task ``name`` (a table of ``nbytes``) for
-    the study process ``owner`` (its pid): :data:`HANDOVER_RAM_DIR` where it is a writable
-    directory with room for the file and :data:`HANDOVER_RAM_RESERVE_BYTES` more, named after the
-    owner; else ``tasks_dir`` with the temporary-file name that resume removes."""
+def handover_location(tasks_dir: Path, name: str, nbytes: int, owner: int) -> tuple[Path, str, str]:
+    """``(directory, prefix, suffix)`` of the hand-over file of task ``name`` (a table of
+    ``nbytes``) for the study process ``owner`` (its pid): :data:`HANDOVER_RAM_DIR` where it is a
+    writable directory with room for the file and :data:`HANDOVER_RAM_RESERVE_BYTES` more, named
+    after the owner; else ``tasks_dir`` with the temporary-file name that resume removes."""
     try:
         if HANDOVER_RAM_DIR.is_dir() and os.access(HANDOVER_RAM_DIR, os.W_OK):
             st = os.statvfs(HANDOVER_RAM_DIR)
             if st.f_bavail * st.f_frsize >= 2 * nbytes + HANDOVER_RAM_RESERVE_BYTES:
-                return HANDOVER_RAM_DIR, f"{HANDOVER_PREFIX}{owner}.{name}."
+                return HANDOVER_RAM_DIR, f"{HANDOVER_PREFIX}{owner}.{name}.", ".arrow"
     except OSError:
         pass
-    return tasks_dir, f".{name}.arrow."
+    return tasks_dir, f".{name}.arrow.", ".tmp"
 
 
 def remove_stale_handover_files(pid: int | None = None) -> list[str]:
@@ -430,10 +430,10 @@ class TaskFiles:
         the task's own files are written, which is what counts)."""
         stored = self.write(res)
         name = task_name(res.cell, res.posture)
-        where, prefix = handover_location(self.tasks_dir, name, stored.table.nbytes, self.owner_pid)
+        where, prefix, suffix = handover_location(self.tasks_dir, name, stored.table.nbytes, self.owner_pid)
         tmp = None
         try:
-            fd, tmp = tempfile.mkstemp(dir=where, prefix=prefix, suffix=".tmp" if where == self.tasks_dir else ".arrow")
+            fd, tmp = tempfile.mkstemp(dir=where, prefix=prefix, suffix=suffix)
             os.close(fd)
             with pa.OSFile(tmp, "wb") as sink, pa.ipc.new_file(sink, stored.table.schema) as writer:
                 writer.write_table(stored.table)
