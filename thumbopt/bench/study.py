@@ -319,7 +319,6 @@ def run(args) -> int:
     spec = load_study(spec_path).with_overrides(solver=args.solver, samples=args.samples)
     n_lps = len(spec.tasks()) * spec.samples * len(spec.directions)
     counts = sorted({1, args.workers or (os.cpu_count() or 1)})
-    runs = {}
     with tempfile.TemporaryDirectory(prefix="thumbopt-bench-study-") as tmp:
         warm = 10
         t = time.perf_counter()

@@ -341,11 +341,16 @@ def worker_init(parent_pid: int | None = None) -> None:
     ).start()
 
 
+def _exit_if_orphaned(parent: int) -> None:
+    """End this worker at once where its parent is no longer ``parent`` (the study process died)."""
+    if os.getppid() != parent:
+        os._exit(1)
+
+
 def _exit_when_orphaned(parent: int) -> None:
     while True:
         time.sleep(PARENT_POLL_S)
-        if os.getppid() != parent:
-            os._exit(1)
+        _exit_if_orphaned(parent)
 
 
 def _pool_context():
@@ -389,8 +394,8 @@ def _run_then(then: Callable[[TaskResult], Any], spec: StudySpec, cell: Cell, po
     """In a worker: ``then(run_task(spec, cell, posture))``; the worker exits instead where the
     study's process is gone (killed: the tasks already queued to the worker would be run and
     written for nobody; resume runs them)."""
-    if _PARENT_PID is not None and os.getppid() != _PARENT_PID:
-        os._exit(1)
+    if _PARENT_PID is not None:
+        _exit_if_orphaned(_PARENT_PID)
     return then(run_task(spec, cell, posture))
 
 
