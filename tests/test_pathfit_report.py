@@ -71,6 +71,29 @@ def test_figures_are_written_as_png_and_svg(report, tmp_path):
     assert "moment arm (mm)" in svg and "#0072b2" in svg.lower()  # units on the axes, Okabe-Ito blue
 
 
+def test_figures_keep_their_legend_titles_and_labels_inside_the_figure(report):
+    """The study report renders these figures at their own size (no tight bounding box at save):
+    a legend placed below the figure's edge would be cut off there."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from thumbopt.pathfit.figures import fig4_figure, fig5_figure
+
+    for fig in (fig5_figure(report), fig4_figure(report)):
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        r = canvas.get_renderer()
+        box = fig.bbox
+        texts = [fig._suptitle] + [t for lg in fig.legends for t in lg.get_texts()]
+        for ax in fig.axes:
+            texts += [ax.title, ax.xaxis.label, ax.yaxis.label]
+        artists = [a for a in [*fig.legends, *texts] if a is not None and (not hasattr(a, "get_text") or a.get_text())]
+        assert fig.legends and len(artists) > 5
+        for a in artists:
+            e = a.get_window_extent(r)
+            assert box.x0 - 0.5 <= e.x0 and e.x1 <= box.x1 + 0.5, a
+            assert box.y0 - 0.5 <= e.y0 and e.y1 <= box.y1 + 0.5, a
+
+
 def test_moment_arms_signs_and_the_seed_list(report):
     model = ThumbModel(load_spec(None))
     for r in report.moment_arms:

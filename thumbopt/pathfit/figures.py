@@ -89,13 +89,15 @@ def fig5_figure(rep: PathfitReport) -> Figure:
                 ax.set_ylabel("palmar force (N)")
             ax.tick_params(labelsize=8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(
-        handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False, bbox_to_anchor=(0.5, -0.03)
-    )
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False)
     fig.suptitle(
         "Tip forces in the proximal-palmar plane (Pearlman's radial view), at Pearlman's applied loads", fontsize=11
     )
-    fig.tight_layout(rect=(0, 0.03, 1, 0.97), h_pad=2.0)
+    # A fixed layout, with the legend inside the figure (the report saves figures at their own
+    # size): the panels are square (equal aspect) and their tick labels at most five characters
+    # at Pearlman's loads, which these margins leave room for. tight_layout measured every tick
+    # label of the 10 panels (0.36 s, a fifth of the report's path-fit figures).
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.14, top=0.86, wspace=0.3, hspace=0.32)
     return fig
 
 
@@ -154,11 +156,9 @@ def fig4_figure(rep: PathfitReport) -> Figure:
                 ax.set_title(f"{posture} pinch", fontsize=10)
             ax.tick_params(labelsize=8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(
-        handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False, bbox_to_anchor=(0.5, -0.01)
-    )
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=9, frameon=False)
     fig.suptitle("Intrinsic moment arms against Smutz et al. 1998 (* = sign opposite to Smutz)", fontsize=11)
-    fig.tight_layout(rect=(0, 0.03, 1, 0.97))
+    fig.tight_layout(rect=(0, 0.035, 1, 0.97))
     return fig
 
 
