@@ -94,6 +94,35 @@ def test_figures_keep_their_legend_titles_and_labels_inside_the_figure(report):
             assert box.y0 - 0.5 <= e.y0 and e.y1 <= box.y1 + 0.5, a
 
 
+def test_figure_data_reads_back_the_same_report_through_json(report):
+    """What a study stores for its report's path-fit figures (``pathfit.json``) is the report itself:
+    every number back exactly (JSON keeps a float's shortest repr), the figures drawn from it alone."""
+    import json
+
+    from thumbopt.pathfit.report import FIGURE_DATA_FORMAT, figures_from_data, report_data, report_from_data
+
+    data = json.loads(json.dumps(report_data(report)))
+    assert data["format"] == FIGURE_DATA_FORMAT
+    back = report_from_data(data)
+    assert back.moment_arms == report.moment_arms and back.muscles_with_path == report.muscles_with_path
+    assert back.model_name == report.model_name and back.fitted_smutz_ratio == report.fitted_smutz_ratio
+    pairs = [(a.comparison, b.comparison) for a, b in zip(back.forces, report.forces, strict=True)]
+    pairs += list(zip(back.smutz.comparisons, report.smutz.comparisons, strict=True))
+    assert len(pairs) == 20
+    for a, b in pairs:
+        for f in ("muscle", "posture", "map", "target_magnitude_sd_N", "angle_deg", "radial_view_sd_deg"):
+            assert getattr(a, f) == getattr(b, f)
+        assert np.array_equal(a.model_force_N, b.model_force_N) and np.array_equal(a.target_force_N, b.target_force_N)
+    assert [name for name, _, _ in figures_from_data(data)] == ["fig5_endpoint_forces", "fig4_moment_arms"]
+    for bad in ({**data, "format": "x"}, {k: v for k, v in data.items() if k != "forces"}, [data]):
+        with pytest.raises(ValueError, match="path-fit figure data|not path-fit figure data"):
+            report_from_data(bad)
+    short = json.loads(json.dumps(data))
+    short["smutz"][0]["target_force_N"] = [1.0, 2.0]
+    with pytest.raises(ValueError, match="3-vectors"):
+        report_from_data(short)
+
+
 def test_moment_arms_signs_and_the_seed_list(report):
     model = ThumbModel(load_spec(None))
     for r in report.moment_arms:

@@ -81,7 +81,9 @@ import json, sys
 import thumbopt.cli, thumbopt.report as r
 from thumbopt.report.parallel import FigurePool
 thumbopt.cli.build_parser()
-path = r.write_report(sys.argv[1], strict=True, svg=True, workers=2)
+workers = int(sys.argv[2]) if len(sys.argv) > 2 else 2
+out = sys.argv[3] if len(sys.argv) > 3 else None
+path = r.write_report(sys.argv[1], out, strict=True, svg=True, workers=workers)
 bad = sorted(m for m in sys.modules if m.split('.')[0] in {SOLVER_MODULES!r}
              or m.startswith(('thumbopt.solvers', 'thumbopt.problems')))
 kernels = sorted(m for m in sys.modules if m.split('.')[0] in {KERNEL_MODULES!r} or m in {KERNEL_THUMBOPT_MODULES!r})
@@ -300,7 +302,9 @@ def test_a_figure_that_hangs_is_stopped_and_reported(study, tmp_path, monkeypatc
     import time
 
     monkeypatch.setattr(figures_mod, "activation_heatmap", _sleeps)
-    monkeypatch.setattr(content_mod, "pathfit_figures", lambda m: pathfit_hook.PathfitFigures(absent_reason="a test"))
+    monkeypatch.setattr(
+        content_mod, "pathfit_figures", lambda m, **k: pathfit_hook.PathfitFigures(absent_reason="a test")
+    )
     t = time.monotonic()
     assert main(["report", str(study), "-o", str(tmp_path / "rep"), "--timeout", "5"]) == 1
     assert time.monotonic() - t < 45  # not the minute the figure sleeps
@@ -356,14 +360,15 @@ def test_report_never_imports_solvers_or_problems(study):
 
 def test_report_process_never_imports_numba(study):
     """The report's own process reads the results, builds the sections and writes the files without
-    numba (nor the model's kernels, scipy, the study runner or pandas): only the path-fit figures use
-    the model's compiled path kernel, and they are drawn in a forked child."""
+    numba (nor the model's kernels, scipy, the study runner or pandas): only the path-fit figures of
+    results without their stored data use the model's compiled path kernel, and they are drawn in a
+    forked child (with the data, no process of the report imports numba: the test below)."""
     record = json.loads((study.parent / "imports.json").read_text())
     if not record["forked"]:
         pytest.skip(
             "figures are made in forked children on Linux only; here the path-fit figures load numba in-process"
         )
-    assert (study / "report" / "figures" / "pathfit_fig4_moment_arms.png").exists()  # the child loaded the model
+    assert (study / "report" / "figures" / "pathfit_fig4_moment_arms.png").exists()  # drawn in the child
     assert record["kernels"] == []
     assert not {"numba", "cvxpy", "thumbopt.solvers"} & set(record["imported"] + record["kernels"])
 
@@ -459,6 +464,70 @@ def test_pathfit_figures_of_the_default_model_are_in_the_report(study):
     for name in ("fig5_endpoint_forces", "fig4_moment_arms"):
         assert f"figures/pathfit_{name}.png" in md
         assert (study / "report" / "figures" / f"pathfit_{name}.png").exists()
+
+
+def test_pathfit_figures_are_drawn_from_the_studys_data_without_numba(study, tmp_path):
+    """The study stored the path-fit figures' data of its model (``pathfit.json``); a report drawn
+    all in one process (any system) then imports neither numba nor the model's kernels."""
+    from thumbopt.model import load_spec
+    from thumbopt.pathfit.report import figure_data
+
+    stored = json.loads((study / "pathfit.json").read_text())
+    assert stored == json.loads(json.dumps(figure_data(load_spec(None))))
+    assert "pathfit.json" in json.loads((study / "manifest.json").read_text())["outputs"]
+    proc = subprocess.run(
+        [sys.executable, "-c", WRITE_AND_LIST_IMPORTS, str(study), "1", str(tmp_path / "rep")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    record = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert record["kernels"] == [] and record["imported"] == []
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Drawn by `thumbopt.pathfit.report.figures_from_data` from the study's `pathfit.json`" in md
+    for name in ("fig5_endpoint_forces", "fig4_moment_arms"):
+        assert (tmp_path / "rep" / "figures" / f"pathfit_{name}.png").exists()
+
+
+@pytest.mark.parametrize("damage", ["missing", "not json", "not the data", "a wrong vector"])
+def test_pathfit_figures_without_usable_stored_data_come_from_the_model(study, tmp_path, damage):
+    """Results of an earlier version (no ``pathfit.json``) or a damaged one: the figures are drawn from
+    the model file, with a note saying why where the file is there but unusable."""
+    d = tmp_path / "r"
+    shutil.copytree(study, d, ignore=shutil.ignore_patterns("report", "tasks"))
+    f = d / "pathfit.json"
+    if damage == "missing":
+        f.unlink()
+    elif damage == "not json":
+        f.write_text("{")
+    elif damage == "not the data":
+        f.write_text(json.dumps({"format": "something else"}))
+    else:
+        data = json.loads(f.read_text())
+        data["forces"][0]["model_force_N"] = [1.0, 2.0]
+        f.write_text(json.dumps(data))
+    m = json.loads((d / "manifest.json").read_text())
+    calls = []
+
+    def load(manifest):
+        from thumbopt.model import load_model
+
+        calls.append("model")
+        return load_model(None)
+
+    out = pathfit_figures(m, results_dir=d, model_loader=load)
+    assert [f[0] for f in out.figures] == ["fig5_endpoint_forces", "fig4_moment_arms"] and not out.problem
+    assert calls == ["model"] and "the study's model file" in out.source
+    if damage == "missing":
+        assert out.notes == ()
+    else:
+        assert len(out.notes) == 1 and "pathfit.json" in out.notes[0] and "drawn from the model file" in out.notes[0]
+    # and the stored data, where usable, is what is drawn: no model loaded
+    if damage == "missing":
+        shutil.copy(study / "pathfit.json", f)
+        out = pathfit_figures(m, results_dir=d, model_loader=lambda _m: 1 / 0)
+        assert len(out.figures) == 2 and "pathfit.json" in out.source and out.notes == ()
 
 
 def _fitted(manifest: dict) -> dict:

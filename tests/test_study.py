@@ -101,6 +101,36 @@ def test_end_to_end_outputs(reference_run):
     assert np.mean(table.column("certified").to_numpy()) > 0.99
 
 
+def test_pathfit_data_is_stored_only_for_fitted_paths_and_never_fails_the_run(monkeypatch):
+    """``pathfit.json`` (the report's path-fit figures of the study's model) where every intrinsic
+    muscle has a fitted path; none where one has a moment-arm table; a failure to make it is the
+    manifest's ``pathfit_figures_error``, not the run's."""
+    from dataclasses import replace
+
+    from thumbopt.model import load_spec
+    from thumbopt.model.spec import INTRINSIC
+    from thumbopt.pathfit import report as pathfit_report
+    from thumbopt.study import run as run_mod
+
+    spec = load_spec(None)
+    data, why = run_mod._pathfit_data(spec)
+    assert why == "" and data == pathfit_report.figure_data(spec)
+    one_table = replace(
+        spec,
+        muscles=tuple(
+            replace(m, points=(), wraps=(), moment_arm_table="smutz1998") if m.name == INTRINSIC[0] else m
+            for m in spec.muscles
+        ),
+    )
+    assert run_mod._pathfit_data(one_table) == (None, "")
+
+    def broken(spec):
+        raise RuntimeError("no figure data")
+
+    monkeypatch.setattr(pathfit_report, "figure_data", broken)
+    assert run_mod._pathfit_data(spec) == (None, "RuntimeError: no figure data")
+
+
 def test_summary_is_recomputable_from_samples(reference_run):
     spec, out, summary = reference_run
     again = summarize(

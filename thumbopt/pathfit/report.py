@@ -23,15 +23,18 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from thumbopt.model import literature
 from thumbopt.model.spec import INTRINSIC, ModelSpec
-from thumbopt.model.thumb import ThumbModel
 from thumbopt.model.validation import EndpointComparison, compare_model
+
+if TYPE_CHECKING:  # (imported where a model is evaluated: drawing stored data needs no numba)
+    from thumbopt.model.thumb import ThumbModel
 
 POSTURES = ("lateral", "opposition")
 CSV_COLUMNS = (
@@ -192,6 +195,8 @@ def smutz_check(model: ThumbModel, muscles: tuple[str, ...] = INTRINSIC) -> Smut
     muscles_tab = tuple(
         replace(m, points=(), wraps=(), moment_arm_table="smutz1998") if m.name in muscles else m for m in spec.muscles
     )
+    from thumbopt.model.thumb import ThumbModel
+
     tab = ThumbModel(replace(spec, muscles=muscles_tab), muscles=model.muscle_names, extensor_hood=False)
     return SmutzCheck(tuple(compare_model(tab, muscles, map="3x3")))
 
@@ -211,6 +216,8 @@ def build_report(
     muscles: tuple[str, ...] = INTRINSIC,
 ) -> PathfitReport:
     """Everything the report shows, from a model (and optionally the ARMS model and a fit record)."""
+    from thumbopt.model.thumb import ThumbModel
+
     model = ThumbModel(spec)
     forces = _force_rows(model, muscles)
     ours = {p: _anatomical_moment_arms(model, p) for p in POSTURES}
@@ -550,9 +557,18 @@ def figures(model: ThumbModel) -> list[tuple[str, object, str]]:
     The interface of :mod:`thumbopt.report.pathfit_hook`: ``[(name, Figure, caption)]``; drawn
     from the model's stored paths and the shipped literature data (no refit).
     """
+    return _figures(build_report(model.spec))
+
+
+def figures_from_data(data: dict[str, Any]) -> list[tuple[str, object, str]]:
+    """:func:`figures` drawn from :func:`figure_data` (a study's ``pathfit.json``) instead of a model:
+    no model is loaded or evaluated (nor numba imported). ValueError if ``data`` is not such data."""
+    return _figures(report_from_data(data))
+
+
+def _figures(rep: PathfitReport) -> list[tuple[str, object, str]]:
     from thumbopt.pathfit import figures as figs
 
-    rep = build_report(model.spec)
     return [
         (
             "fig5_endpoint_forces",
@@ -567,6 +583,69 @@ def figures(model: ThumbModel) -> list[tuple[str, object, str]]:
             "(flexion and abduction positive); * marks a sign opposite to Smutz's.",
         ),
     ]
+
+
+# ============================================================================ stored data
+#: Format tag of :func:`figure_data` (a study's ``pathfit.json``).
+FIGURE_DATA_FORMAT = "thumbopt-pathfit-figures-1"
+_VECTORS = ("model_force_N", "target_force_N")
+
+
+def figure_data(spec: ModelSpec) -> dict[str, Any]:
+    """What :func:`figures` draws for the model ``spec``, as JSON-able data (the study stores it as
+    ``pathfit.json`` beside its results, so that its report draws the figures of the model the study
+    ran, from the results): :func:`report_data` of :func:`build_report` (no ARMS model, no record)."""
+    return report_data(build_report(spec))
+
+
+def _comparison_data(c: EndpointComparison) -> dict[str, Any]:
+    return {f.name: (getattr(c, f.name).tolist() if f.name in _VECTORS else getattr(c, f.name)) for f in fields(c)}
+
+
+def _comparison(d: Any) -> EndpointComparison:
+    if not isinstance(d, dict) or set(d) != {f.name for f in fields(EndpointComparison)}:
+        raise ValueError(
+            f"an endpoint comparison needs exactly the keys {[f.name for f in fields(EndpointComparison)]}"
+        )
+    vec = {k: np.asarray(d[k], dtype=float) for k in _VECTORS}
+    if any(v.shape != (3,) for v in vec.values()):
+        raise ValueError("an endpoint comparison's forces are 3-vectors")
+    return EndpointComparison(**{**d, **vec})
+
+
+def report_data(rep: PathfitReport) -> dict[str, Any]:
+    """``rep`` as JSON-able data (its fit record left out); :func:`report_from_data` reads it back."""
+    return {
+        "format": FIGURE_DATA_FORMAT,
+        "model_name": rep.model_name,
+        "forces": [_comparison_data(r.comparison) for r in rep.forces],
+        "moment_arms": [{f.name: getattr(r, f.name) for f in fields(r)} for r in rep.moment_arms],
+        "smutz": [_comparison_data(c) for c in rep.smutz.comparisons],
+        "fitted_smutz_ratio": rep.fitted_smutz_ratio,
+        "muscles_with_path": list(rep.muscles_with_path),
+        "arms_forces": [_comparison_data(r.comparison) for r in rep.arms_forces],
+        "arms_source": rep.arms_source,
+    }
+
+
+def report_from_data(data: Any) -> PathfitReport:
+    """The :class:`PathfitReport` of :func:`report_data`'s output; ValueError naming what is wrong."""
+    if not isinstance(data, dict) or data.get("format") != FIGURE_DATA_FORMAT:
+        raise ValueError(f"not path-fit figure data (format {FIGURE_DATA_FORMAT!r} expected)")
+    try:
+        arms = tuple(MomentArmRow(**r) for r in data["moment_arms"])
+        return PathfitReport(
+            str(data["model_name"]),
+            tuple(ForceRow(_comparison(c)) for c in data["forces"]),
+            arms,
+            SmutzCheck(tuple(_comparison(c) for c in data["smutz"])),
+            float(data["fitted_smutz_ratio"]),
+            tuple(str(m) for m in data["muscles_with_path"]),
+            tuple(ForceRow(_comparison(c)) for c in data["arms_forces"]),
+            str(data["arms_source"]),
+        )
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"path-fit figure data: {type(exc).__name__}: {exc}") from None
 
 
 def radial_view(v: np.ndarray) -> tuple[float, float]:
@@ -592,4 +671,15 @@ def sd_region(c: EndpointComparison, n: int = 60) -> np.ndarray:
     return np.vstack([outer, inner])
 
 
-__all__ = ["CSV_COLUMNS", "PathfitReport", "build_report", "markdown", "smutz_check", "write_report"]
+__all__ = [
+    "CSV_COLUMNS",
+    "PathfitReport",
+    "build_report",
+    "figure_data",
+    "figures_from_data",
+    "markdown",
+    "report_data",
+    "report_from_data",
+    "smutz_check",
+    "write_report",
+]

@@ -33,7 +33,7 @@ from thumbopt.report.document import Bullets, Details, FigureRef, RenderedFigure
 from thumbopt.report.forcesets_section import forcesets_blocks
 from thumbopt.report.methods import methods_blocks
 from thumbopt.report.parallel import DEFAULT_TIMEOUT_S, FigurePool, FigureTimeout, Rendered
-from thumbopt.report.pathfit_hook import PROVIDER_FUNCTION, PROVIDER_MODULE, PathfitFigures, pathfit_figures
+from thumbopt.report.pathfit_hook import PathfitFigures, pathfit_figures
 from thumbopt.report.results import StoredResults, cell_label, load_results, read_manifest
 from thumbopt.study.analysis import FACTOR_PAIRS, SEED_FACTOR_EFFECTS, factor_effects, published_table3
 from thumbopt.study.compare import Comparison, comparison_of, method_infos, sampling_fingerprint_of
@@ -65,7 +65,7 @@ FIGURE_COST_S = {
     "activations_": 0.4,
     "methods_": 0.6,
     "forceset_": 0.5,
-    "pathfit": 1.8,  # (both path-fit figures, drawn together in one child from the start)
+    "pathfit": 0.9,  # (both path-fit figures, one child from the start; 1.3-1.4 s from a model, no pathfit.json)
 }
 
 
@@ -75,19 +75,21 @@ def figure_cost(name: str) -> float:
 
 
 def _pathfit_rendered(
-    manifest: dict, pool: FigurePool | None = None, svg: bool = True
+    manifest: dict, pool: FigurePool | None = None, svg: bool = True, results_dir: Path | None = None
 ) -> tuple[PathfitFigures, RenderedPathfit]:
     """:func:`pathfit_figures` (without its figures) and its figures rendered: in a child, the whole of
     it; here, each figure through ``pool``."""
-    out = pathfit_figures(manifest)
+    out = pathfit_figures(manifest, results_dir=results_dir)
     pool = pool or FigurePool(1)
     rendered = tuple((name, pool.render(partial(_drawn, fig), svg=svg), caption) for name, fig, caption in out.figures)
     return dataclasses.replace(out, figures=()), rendered
 
 
-def start_pathfit(pool: FigurePool, manifest: dict, svg: bool) -> Callable[[], Any] | None:
+def start_pathfit(
+    pool: FigurePool, manifest: dict, svg: bool, results_dir: Path | None = None
+) -> Callable[[], Any] | None:
     """The path-fit figures started in a child of ``pool`` (None when it makes none)."""
-    return pool.call(_pathfit_rendered, manifest, None, svg, cost=figure_cost("pathfit"))
+    return pool.call(_pathfit_rendered, manifest, None, svg, results_dir, cost=figure_cost("pathfit"))
 
 
 def _isnan(v) -> bool:
@@ -154,7 +156,7 @@ class _Builder:
         self._pending: list[tuple[str, Callable[[], Rendered], str, str, int]] = []
         self._methods_cmp: Comparison | None = None
         # drawn beside this process meanwhile
-        self._pathfit = pathfit if pathfit is not None else start_pathfit(self.pool, res.manifest, svg)
+        self._pathfit = pathfit if pathfit is not None else start_pathfit(self.pool, res.manifest, svg, res.directory)
 
     # -- isolation ------------------------------------------------------------------------------
     def _failed(self, what: str, exc: BaseException) -> Text:
@@ -775,7 +777,9 @@ class _Builder:
                 made = (PathfitFigures(absent_reason=why, problem=why), ())
             except Exception:  # noqa: BLE001 - (a child that died) drawn here instead
                 made = None
-        out, rendered = made if made is not None else _pathfit_rendered(self.res.manifest, self.pool, self.svg)
+        out, rendered = (
+            made if made is not None else _pathfit_rendered(self.res.manifest, self.pool, self.svg, self.res.directory)
+        )
         blocks: list = []
         if out.problem:
             if self.strict:
@@ -795,9 +799,7 @@ class _Builder:
         for name, rendering, caption in rendered:
             blocks.append(self._add(f"pathfit_{name}", rendering, caption, caption))
         if rendered:
-            blocks.append(
-                Text(f"Drawn by `{PROVIDER_MODULE}.{PROVIDER_FUNCTION}(model)` from the study's model.", "note")
-            )
+            blocks.append(Text(f"Drawn by {out.source}.", "note"))
         return blocks
 
     def manifest_sections(self) -> list[Section]:
@@ -1035,7 +1037,7 @@ def build_report(
     with FigurePool(workers, timeout_s=timeout_s) as pool:
         pathfit = None
         if not isinstance(results, StoredResults):  # the path-fit figures need only the manifest: start them first
-            pathfit = start_pathfit(pool, read_manifest(results), svg)
+            pathfit = start_pathfit(pool, read_manifest(results), svg, Path(results))
         res = results if isinstance(results, StoredResults) else load_results(results)
         others = tuple(c if isinstance(c, StoredResults) else load_results(c) for c in compare)
         for o in others:  # refuse a comparison of different draws before any work

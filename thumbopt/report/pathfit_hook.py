@@ -8,11 +8,17 @@ The report includes them when both hold:
 
 **Interface** (implemented by the path-fit package, called here)::
 
-    thumbopt.pathfit.report.figures(model: thumbopt.model.ThumbModel)
+    thumbopt.pathfit.report.figures_from_data(data: dict)
         -> list[tuple[str, matplotlib.figure.Figure, str]]     # (name, figure, caption)
+    thumbopt.pathfit.report.figures(model: thumbopt.model.ThumbModel)
+        -> the same
 
-- ``model`` is the study's model, loaded with :func:`thumbopt.model.load_model` from the
-  manifest's ``spec.model`` (``default`` = the embedded model).
+- ``data`` is the results directory's ``pathfit.json``, which the study wrote from its model
+  (:func:`thumbopt.pathfit.report.figure_data`): the figures of the model the study ran, drawn
+  without loading or evaluating a model (no numba in the report). Where the directory has none
+  (results of an earlier version) or it cannot be read or drawn (said in a note), ``model`` is the
+  study's model file as it is now, loaded with :func:`thumbopt.model.load_model` from the
+  manifest's ``spec.model`` (``default`` = the embedded model), with a note if it changed since.
 - ``name``: a file stem, ``[a-z0-9_-]+`` (e.g. ``fig4_moment_arms``, ``fig5_endpoint_forces``);
   the report writes ``figures/pathfit_<name>.png`` (and ``.svg`` when asked for).
 - ``caption``: plain text (`backticks` for code); say what is drawn and from which data.
@@ -30,6 +36,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import json
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,6 +49,9 @@ from matplotlib.figure import Figure
 INTRINSIC = ("APB", "ADPt", "ADPo", "FPB", "OPP")
 PROVIDER_MODULE = "thumbopt.pathfit.report"
 PROVIDER_FUNCTION = "figures"
+DATA_FUNCTION = "figures_from_data"
+#: The path-fit figures' data a study writes into its results directory.
+DATA_FILE = "pathfit.json"
 NAME_RE = re.compile(r"^[a-z0-9_-]+$")
 DEFAULT_MODEL_FILE = "holzbaur2005_thumb.toml"
 
@@ -49,19 +59,21 @@ DEFAULT_MODEL_FILE = "holzbaur2005_thumb.toml"
 @dataclass(frozen=True)
 class PathfitFigures:
     """``figures``: [(name, Figure, caption)]; ``absent_reason`` when there are none;
-    ``notes``: caveats (e.g. the model changed since the study ran); ``problem``: the provider failed."""
+    ``notes``: caveats (e.g. the model changed since the study ran); ``problem``: the provider failed;
+    ``source``: what the figures were drawn from, in words."""
 
     figures: tuple[tuple[str, Figure, str], ...] = ()
     absent_reason: str = ""
     notes: tuple[str, ...] = ()
     problem: str = ""
+    source: str = ""
 
 
 class _ProviderFailed(Exception):
     pass
 
 
-def _provider() -> tuple[Callable[..., Any] | None, str]:
+def _provider(function: str = PROVIDER_FUNCTION) -> tuple[Callable[..., Any] | None, str]:
     try:
         found = importlib.util.find_spec(PROVIDER_MODULE)
     except ModuleNotFoundError:
@@ -75,9 +87,10 @@ def _provider() -> tuple[Callable[..., Any] | None, str]:
         module = importlib.import_module(PROVIDER_MODULE)
     except Exception as exc:  # a broken provider is reported, not raised into a study run
         raise _ProviderFailed(f"importing `{PROVIDER_MODULE}` failed: {type(exc).__name__}: {exc}") from exc
-    fn = getattr(module, PROVIDER_FUNCTION, None)
+    fn = getattr(module, function, None)
     if not callable(fn):
-        return None, f"`{PROVIDER_MODULE}` has no callable `{PROVIDER_FUNCTION}(model)`"
+        what = "(model)" if function == PROVIDER_FUNCTION else "(data)"
+        return None, f"`{PROVIDER_MODULE}` has no callable `{function}{what}`"
     return fn, ""
 
 
@@ -109,15 +122,52 @@ def _load_model(manifest: dict[str, Any]):
     return load_model(None if m == "default" else m)
 
 
+def _stored_data(results_dir: Path) -> tuple[Any, str]:
+    """(the results directory's path-fit data, "") or (None, a note why it cannot be used; "" where
+    the directory has none)."""
+    path = results_dir / DATA_FILE
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None, ""
+    except OSError as exc:
+        return None, f"`{DATA_FILE}` could not be read ({exc.strerror or exc})"
+    try:
+        return json.loads(text), ""
+    except ValueError as exc:
+        return None, f"`{DATA_FILE}` is not JSON ({exc})"
+
+
+def _checked(out: list, what: str) -> tuple[tuple[tuple[str, Figure, str], ...], str]:
+    """(the provider's figures, "") or ((), what is wrong with them)."""
+    for item in out:
+        if (
+            not isinstance(item, tuple)
+            or len(item) != 3
+            or not isinstance(item[0], str)
+            or not NAME_RE.match(item[0])
+            or not isinstance(item[1], Figure)
+            or not isinstance(item[2], str)
+        ):
+            return (), f"`{what}` returned {item!r:.80}, not (name [a-z0-9_-]+, matplotlib Figure, caption)"
+    if not out:
+        return (), f"`{what}` returned no figures"
+    return tuple(out), ""
+
+
 def pathfit_figures(
     manifest: dict[str, Any],
     *,
+    results_dir: str | Path | None = None,
     provider: Callable[..., Any] | None = None,
     model_loader: Callable[[dict[str, Any]], Any] | None = None,
+    data_provider: Callable[..., Any] | None = None,
 ) -> PathfitFigures:
-    """The path-fit figures for a study's manifest, or the reason they are absent.
+    """The path-fit figures for a study's manifest, or the reason they are absent: drawn from
+    ``results_dir``'s ``pathfit.json`` where it has one that draws, else from the model file.
 
-    ``provider`` and ``model_loader`` replace the hook's function and the model loading (tests).
+    ``provider``, ``model_loader`` and ``data_provider`` replace the hook's functions and the model
+    loading (tests).
     """
     sources = (manifest.get("model") or {}).get("moment_arms_of_muscles")
     if not isinstance(sources, dict):
@@ -135,39 +185,50 @@ def pathfit_figures(
                 "appear once the model carries paths fitted by `thumbopt.pathfit`"
             )
         )
+    notes: list[str] = []
+    data, why = _stored_data(Path(results_dir)) if results_dir is not None else (None, "")
+    if data is not None:
+        fn = data_provider
+        if fn is None:
+            try:
+                fn, why = _provider(DATA_FUNCTION)
+            except _ProviderFailed as exc:
+                return PathfitFigures(absent_reason=str(exc), problem=str(exc))
+        if fn is not None:
+            what = f"{PROVIDER_MODULE}.{DATA_FUNCTION}"
+            try:
+                good, why = _checked(list(fn(data)), what)
+            except Exception as exc:  # noqa: BLE001 - bad stored data: said, and the figures drawn from the model
+                good, why = (), f"`{what}` could not draw `{DATA_FILE}` ({type(exc).__name__}: {exc})"
+            if good:
+                return PathfitFigures(
+                    figures=good,
+                    source=f"`{what}` from the study's `{DATA_FILE}` (written by the study from its model)",
+                )
+    if why:
+        notes.append(f"{why}: the path-fit figures are drawn from the model file as it is now")
     if provider is None:
         try:
             provider, why = _provider()
         except _ProviderFailed as exc:
-            return PathfitFigures(absent_reason=str(exc), problem=str(exc))
+            return PathfitFigures(absent_reason=str(exc), problem=str(exc), notes=tuple(notes))
         if provider is None:
-            return PathfitFigures(absent_reason=why)
-    notes = tuple(n for n in (_model_changed(manifest),) if n)
+            return PathfitFigures(absent_reason=why, notes=tuple(notes))
+    notes += [n for n in (_model_changed(manifest),) if n]
     try:
         model = (model_loader or _load_model)(manifest)
     except Exception as exc:  # noqa: BLE001 - a missing or unreadable model is reported, not raised into a study run
-        return PathfitFigures(absent_reason=f"the study's model could not be loaded ({type(exc).__name__}: {exc})")
+        return PathfitFigures(
+            absent_reason=f"the study's model could not be loaded ({type(exc).__name__}: {exc})", notes=tuple(notes)
+        )
+    what = f"{PROVIDER_MODULE}.{PROVIDER_FUNCTION}"
     try:
         out = list(provider(model))
     except Exception as exc:  # noqa: BLE001 - the provider's failure is shown in the report and listed as a problem
-        msg = f"`{PROVIDER_MODULE}.{PROVIDER_FUNCTION}` failed: {type(exc).__name__}: {exc}"
-        return PathfitFigures(absent_reason=msg, notes=notes, problem=msg)
-    good = []
-    for item in out:
-        if (
-            not isinstance(item, tuple)
-            or len(item) != 3
-            or not isinstance(item[0], str)
-            or not NAME_RE.match(item[0])
-            or not isinstance(item[1], Figure)
-            or not isinstance(item[2], str)
-        ):
-            msg = (
-                f"`{PROVIDER_MODULE}.{PROVIDER_FUNCTION}` returned {item!r:.80}, not (name [a-z0-9_-]+, "
-                "matplotlib Figure, caption)"
-            )
-            return PathfitFigures(absent_reason=msg, notes=notes, problem=msg)
-        good.append(item)
-    if not good:
-        return PathfitFigures(absent_reason=f"`{PROVIDER_MODULE}.{PROVIDER_FUNCTION}` returned no figures", notes=notes)
-    return PathfitFigures(figures=tuple(good), notes=notes)
+        msg = f"`{what}` failed: {type(exc).__name__}: {exc}"
+        return PathfitFigures(absent_reason=msg, notes=tuple(notes), problem=msg)
+    good, msg = _checked(out, what)
+    if msg:
+        problem = msg if out else ""
+        return PathfitFigures(absent_reason=msg, notes=tuple(notes), problem=problem)
+    return PathfitFigures(figures=good, notes=tuple(notes), source=f"`{what}(model)` from the study's model file")

@@ -335,6 +335,11 @@ def _finish(
 
     mspec = load_spec(None if spec.model == "default" else spec.model)
     intrinsic_paths = {m.name: ("path" if m.has_path else f"table:{m.moment_arm_table}") for m in mspec.muscles}
+    outputs = ["samples.parquet", "summary.csv", "table3.csv", "methods_summary.csv", "manifest.json"]
+    pathfit_data, pathfit_error = _pathfit_data(mspec)
+    if pathfit_data is not None:
+        atomic_write_text(d / PATHFIT_FILE, json.dumps(pathfit_data, indent=1))
+        outputs.append(PATHFIT_FILE)
     manifest = {
         "format": "thumbopt-study-manifest-1",
         "study": spec.name,
@@ -414,8 +419,10 @@ def _finish(
                 for r in summary.table3
             },
         },
-        "outputs": ["samples.parquet", "summary.csv", "table3.csv", "methods_summary.csv", "manifest.json"],
+        "outputs": outputs,
     }
+    if pathfit_error:
+        manifest["pathfit_figures_error"] = pathfit_error
     if forcesets is not None:
         manifest["forcesets"] = forcesets
         manifest["outputs"] += forcesets["outputs"]
@@ -427,3 +434,27 @@ def _finish(
         now[1] - start[1] - timing.since(at_start_cpu, cpu=True).get("storage", 0.0),
     )
     return summary
+
+
+#: The path-fit figures' data (the seed's Fig. 4 and Fig. 5 analogs of the study's model), written
+#: where the model has a fitted path for every intrinsic muscle: the report draws those figures from
+#: it (:func:`thumbopt.pathfit.report.figures_from_data`), not from the model file as it is later.
+PATHFIT_FILE = "pathfit.json"
+
+
+def _pathfit_data(mspec) -> tuple[dict[str, Any] | None, str]:
+    """``(data, "")`` of :data:`PATHFIT_FILE` where every intrinsic muscle of ``mspec`` has a fitted
+    path, ``(None, "")`` where one has not (the report then says why the figures are absent), and
+    ``(None, why)`` where the data could not be made (the stored tasks are what counts: the run goes
+    on, the manifest says why, and the report draws the figures from the model file instead)."""
+    from thumbopt.model.spec import INTRINSIC
+
+    names = {m.name: m for m in mspec.muscles}
+    if not all(m in names and names[m].has_path for m in INTRINSIC):
+        return None, ""
+    try:
+        from thumbopt.pathfit.report import figure_data
+
+        return figure_data(mspec), ""
+    except Exception as exc:  # noqa: BLE001 - optional figure data never fails a run whose tasks are stored
+        return None, f"{type(exc).__name__}: {exc}"

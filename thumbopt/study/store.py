@@ -53,7 +53,7 @@ FORMAT = "thumbopt-study-2"
 #: Schema-metadata key of a task table that holds the results fingerprint it was made under.
 FINGERPRINT_KEY = b"thumbopt.results_fingerprint"
 #: Files the store writes at the top of ``DIR`` (their stale temporary files are removed on resume).
-TOP_FILES = ("progress.json", "samples.parquet", "summary.csv", "table3.csv", "manifest.json")
+TOP_FILES = ("progress.json", "samples.parquet", "summary.csv", "table3.csv", "manifest.json", "pathfit.json")
 #: Task tables kept in memory after they are stored, for samples.parquet (not read back from
 #: tasks/), up to this many bytes in all; beyond it, and for tasks of an earlier run, they are read.
 KEEP_TABLE_BYTES = 1 << 29
