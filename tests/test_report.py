@@ -471,7 +471,9 @@ def test_pathfit_figures_are_drawn_from_the_studys_data_without_numba(study, tmp
     all in one process (any system) then imports neither numba nor the model's kernels."""
     from thumbopt.model import load_spec
     from thumbopt.pathfit.report import figure_data
+    from thumbopt.study.store import PATHFIT_FILE
 
+    assert pathfit_hook.DATA_FILE == PATHFIT_FILE == "pathfit.json"  # (the reader's name and the writer's)
     stored = json.loads((study / "pathfit.json").read_text())
     assert stored == json.loads(json.dumps(figure_data(load_spec(None))))
     assert "pathfit.json" in json.loads((study / "manifest.json").read_text())["outputs"]

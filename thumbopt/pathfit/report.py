@@ -633,11 +633,10 @@ def report_from_data(data: Any) -> PathfitReport:
     if not isinstance(data, dict) or data.get("format") != FIGURE_DATA_FORMAT:
         raise ValueError(f"not path-fit figure data (format {FIGURE_DATA_FORMAT!r} expected)")
     try:
-        arms = tuple(MomentArmRow(**r) for r in data["moment_arms"])
         return PathfitReport(
             str(data["model_name"]),
             tuple(ForceRow(_comparison(c)) for c in data["forces"]),
-            arms,
+            tuple(MomentArmRow(**r) for r in data["moment_arms"]),
             SmutzCheck(tuple(_comparison(c) for c in data["smutz"])),
             float(data["fitted_smutz_ratio"]),
             tuple(str(m) for m in data["muscles_with_path"]),

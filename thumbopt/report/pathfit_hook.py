@@ -50,7 +50,8 @@ INTRINSIC = ("APB", "ADPt", "ADPo", "FPB", "OPP")
 PROVIDER_MODULE = "thumbopt.pathfit.report"
 PROVIDER_FUNCTION = "figures"
 DATA_FUNCTION = "figures_from_data"
-#: The path-fit figures' data a study writes into its results directory.
+#: The path-fit figures' data a study writes into its results directory
+#: (``thumbopt.study.store.PATHFIT_FILE``; that module is the study runner's, not imported here).
 DATA_FILE = "pathfit.json"
 NAME_RE = re.compile(r"^[a-z0-9_-]+$")
 DEFAULT_MODEL_FILE = "holzbaur2005_thumb.toml"

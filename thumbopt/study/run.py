@@ -39,7 +39,7 @@ from thumbopt.study.analysis import (
 from thumbopt.study.compare import METHODS_SUMMARY_COLUMNS, method_rows, methods_summary
 from thumbopt.study.execute import check_executor, check_study_methods, connect, execute, preflight, study_plan
 from thumbopt.study.spec import StudySpec
-from thumbopt.study.store import ResultsStore, atomic_write_text, remove_stale_handover_files
+from thumbopt.study.store import PATHFIT_FILE, ResultsStore, atomic_write_text, remove_stale_handover_files
 
 PACKAGES = ("numpy", "scipy", "cvxpy", "highspy", "clarabel", "osqp", "pyarrow", "matplotlib", "dask", "distributed")
 DATA_FILES = (
@@ -436,14 +436,8 @@ def _finish(
     return summary
 
 
-#: The path-fit figures' data (the seed's Fig. 4 and Fig. 5 analogs of the study's model), written
-#: where the model has a fitted path for every intrinsic muscle: the report draws those figures from
-#: it (:func:`thumbopt.pathfit.report.figures_from_data`), not from the model file as it is later.
-PATHFIT_FILE = "pathfit.json"
-
-
 def _pathfit_data(mspec) -> tuple[dict[str, Any] | None, str]:
-    """``(data, "")`` of :data:`PATHFIT_FILE` where every intrinsic muscle of ``mspec`` has a fitted
+    """``(data, "")`` of :data:`~thumbopt.study.store.PATHFIT_FILE` where every intrinsic muscle of ``mspec`` has a fitted
     path, ``(None, "")`` where one has not (the report then says why the figures are absent), and
     ``(None, why)`` where the data could not be made (the stored tasks are what counts: the run goes
     on, the manifest says why, and the report draws the figures from the model file instead)."""

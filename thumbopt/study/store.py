@@ -9,7 +9,8 @@ Layout of ``DIR``:
 - ``progress.json``: the format tag :data:`FORMAT`, the results fingerprint and what it was made
   of (:meth:`~thumbopt.study.spec.StudySpec.fingerprint_inputs`), the finished tasks;
 - at the end: ``samples.parquet`` (every task, in the spec's order), ``summary.csv``,
-  ``table3.csv``, ``manifest.json`` (see :mod:`thumbopt.study.run`).
+  ``table3.csv``, ``manifest.json`` and, for a model with fitted intrinsic paths,
+  :data:`PATHFIT_FILE` (see :mod:`thumbopt.study.run`).
 
 :meth:`ResultsStore.check` decides, without writing anything, whether a run may use ``DIR``: a
 new run needs a new or empty directory; ``resume`` needs an empty one or a thumbopt results
@@ -52,8 +53,13 @@ from thumbopt.study.spec import Cell, StudySpec
 FORMAT = "thumbopt-study-2"
 #: Schema-metadata key of a task table that holds the results fingerprint it was made under.
 FINGERPRINT_KEY = b"thumbopt.results_fingerprint"
+#: The path-fit figures' data (the seed's Fig. 4 and Fig. 5 analogs of the study's model), written at
+#: the end of a run where the model has a fitted path for every intrinsic muscle: the report draws
+#: those figures from it (:func:`thumbopt.pathfit.report.figures_from_data`; the report's reader,
+#: which does not import this module, names it ``thumbopt.report.pathfit_hook.DATA_FILE``).
+PATHFIT_FILE = "pathfit.json"
 #: Files the store writes at the top of ``DIR`` (their stale temporary files are removed on resume).
-TOP_FILES = ("progress.json", "samples.parquet", "summary.csv", "table3.csv", "manifest.json", "pathfit.json")
+TOP_FILES = ("progress.json", "samples.parquet", "summary.csv", "table3.csv", "manifest.json", PATHFIT_FILE)
 #: Task tables kept in memory after they are stored, for samples.parquet (not read back from
 #: tasks/), up to this many bytes in all; beyond it, and for tasks of an earlier run, they are read.
 KEEP_TABLE_BYTES = 1 << 29
